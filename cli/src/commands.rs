@@ -1,0 +1,143 @@
+//! The subcommands: each loads what it needs, calls the library, prints a summary.
+
+use crate::progress::NodeProgress;
+use crate::{ExportArg, RenderArgs, default_scene};
+use anyhow::{Context, Result, bail};
+use avis_pipeline::cache::DiskCache;
+use avis_pipeline::executor::{CacheStatus, RunOutput};
+use avis_pipeline::replay::{Tolerance, replay as replay_node};
+use avis_pipeline::scene::{Scene, load_scene};
+use avis_pipeline::{BackendChoice, Executor, codec, dump, export as exp};
+use avis_stages::plan::{PlanOptions, plan as make_plan};
+use std::ops::Range;
+use std::path::Path;
+use std::process::ExitCode;
+
+fn load(scene: Option<&Path>) -> Result<Scene> {
+    Ok(match scene {
+        Some(p) => load_scene(p)?,
+        None => default_scene::load()?,
+    })
+}
+
+/// Parses `A..B`, `A..=B` or `N` into a half-open range.
+pub fn parse_frames(s: &str) -> Result<Range<u32>> {
+    let num = |t: &str| t.trim().parse::<u32>().with_context(|| format!("--frames {s}: `{t}` is not a frame number"));
+    if let Some((a, b)) = s.split_once("..=") {
+        Ok(num(a)?..num(b)? + 1)
+    } else if let Some((a, b)) = s.split_once("..") {
+        Ok(num(a)?..num(b)?)
+    } else {
+        let n = num(s)?;
+        Ok(n..n + 1)
+    }
+}
+
+fn plan_options(frames: Option<&str>, quality: Option<String>) -> Result<PlanOptions> {
+    Ok(PlanOptions { frames: frames.map(parse_frames).transpose()?, quality })
+}
+
+fn print_summary(run: &RunOutput) {
+    eprintln!("{:<24} {:<18} {:<7} {:<9} {:>10}  digest", "node", "stage", "backend", "cache", "ms");
+    for r in &run.reports {
+        let cache = match r.cache {
+            CacheStatus::Source => "source",
+            CacheStatus::Computed => "computed",
+            CacheStatus::Memory => "memory",
+            CacheStatus::Disk => "disk",
+        };
+        let backend = r.backend.map(|b| b.as_str()).unwrap_or("-");
+        eprintln!("{:<24} {:<18} {:<7} {:<9} {:>10.2}  {}", r.name, r.stage, backend, cache, r.wall_s * 1e3, r.digest.short());
+    }
+}
+
+/// `avis render`.
+pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
+    let scene = load(args.scene.as_deref())?;
+    let plan = make_plan(&scene, &plan_options(args.frames.as_deref(), args.quality.clone())?)?;
+    let mut exec = Executor::new(args.backend.into());
+    if let Some(dir) = &args.cache {
+        exec = exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);
+    }
+    let progress = NodeProgress::new(quiet);
+    let run = exec.run(&plan.dag, &mut |e| progress.on_event(e));
+    progress.finish();
+    let run = run?;
+    if !quiet {
+        print_summary(&run);
+    }
+    if let Some(dir) = &args.dump {
+        let m = dump::write_dump(dir, &plan.dag, &run, &scene.file)?;
+        if !quiet {
+            eprintln!("dumped {} artifacts and manifest.json to {}", m.nodes.len(), dir.display());
+        }
+    }
+    let missing = plan.missing();
+    if !missing.is_empty() {
+        eprintln!(
+            "note: no image written: these stages are not built yet: {} (the stages that exist ran{})",
+            missing.join(", "),
+            if args.dump.is_some() { " and were dumped" } else { "; add --dump DIR to keep their outputs" }
+        );
+        if args.png || args.output.as_os_str() != "out.exr" {
+            tracing::warn!("-o/--png ignored: there is no image to write yet");
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `avis plan`.
+pub fn plan(scene: Option<&Path>, frames: Option<&str>, quality: Option<String>) -> Result<ExitCode> {
+    let scene = load(scene)?;
+    let plan = make_plan(&scene, &plan_options(frames, quality)?)?;
+    println!("scene: {}", scene.file);
+    print!("{}", plan.describe());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `avis replay`.
+pub fn replay(dir: &Path, node: &str, backend: BackendChoice, tol_abs: f64, tol_rel: f64, quiet: bool) -> Result<ExitCode> {
+    let report = replay_node(dir, node, backend, &avis_stages::registry(), Tolerance { abs: tol_abs, rel: tol_rel })?;
+    let d = &report.diff;
+    if !quiet {
+        println!("node {} replayed on {} in {:.2} ms", report.node, report.backend.as_str(), report.wall_s * 1e3);
+        println!("dumped digest   {}", report.dumped_digest);
+        println!("replayed digest {}", report.replayed_digest);
+        println!(
+            "values {}, differing {}, beyond tolerance {}, max abs {:.3e}, max rel {:.3e}",
+            d.values, d.differing, d.beyond_tolerance, d.max_abs, d.max_rel
+        );
+        if let Some(s) = &d.structural {
+            println!("structural difference: {s}");
+        }
+    }
+    if report.passed() {
+        if !quiet {
+            println!("{}", if report.dumped_digest == report.replayed_digest { "identical" } else { "within tolerance" });
+        }
+        Ok(ExitCode::SUCCESS)
+    } else {
+        eprintln!("replay of {} differs from the dump beyond tolerance (abs {tol_abs}, rel {tol_rel})", report.node);
+        Ok(ExitCode::from(1))
+    }
+}
+
+/// `avis export`.
+pub fn export(file: &Path, to: ExportArg, output: Option<&Path>, quiet: bool) -> Result<ExitCode> {
+    let format = match to {
+        ExportArg::Json => exp::Format::Json,
+        ExportArg::Exr => exp::Format::Exr,
+        ExportArg::Npy => exp::Format::Npy,
+        ExportArg::Ply => exp::Format::Ply,
+    };
+    let out = output.map(Path::to_path_buf).unwrap_or_else(|| file.with_extension(format.extension()));
+    if out == file {
+        bail!("{}: the output would overwrite the input; pass -o", out.display());
+    }
+    let (artifact, _) = codec::read_file(file)?;
+    exp::export(&artifact, format, &out).map_err(anyhow::Error::msg).with_context(|| format!("exporting {}", file.display()))?;
+    if !quiet {
+        eprintln!("wrote {} ({} as {})", out.display(), artifact.kind().name(), format.extension());
+    }
+    Ok(ExitCode::SUCCESS)
+}

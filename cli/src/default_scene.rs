@@ -1,0 +1,18 @@
+//! The built-in default scene, compiled into the binary so that `avis
+//! render` works from any directory on a fresh machine.
+
+use avis_pipeline::scene::{EmbeddedResources, Scene, SceneError, load_scene_from};
+
+const TOML: &str = include_str!("../../fixtures/scenes/default.toml");
+
+static FILES: &[(&str, &[u8])] = &[
+    ("../env/city.hdr", include_bytes!("../../fixtures/env/city.hdr")),
+    ("../meshes/plane.obj", include_bytes!("../../fixtures/meshes/plane.obj")),
+    ("../meshes/box.obj", include_bytes!("../../fixtures/meshes/box.obj")),
+    ("../meshes/suzanne.obj", include_bytes!("../../fixtures/meshes/suzanne.obj")),
+];
+
+/// Loads the built-in scene.
+pub fn load() -> Result<Scene, SceneError> {
+    load_scene_from(TOML, "<built-in>/scenes/default.toml", &EmbeddedResources { files: FILES })
+}

@@ -1,0 +1,174 @@
+//! `avis`: the command line. It only wires: load, plan, execute, write.
+
+mod commands;
+mod default_scene;
+mod progress;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+const EXAMPLES: &str = "\
+Examples:
+  avis render                                  render the built-in default scene
+  avis render fixtures/scenes/default.toml -o out.exr --png
+  avis render scene.toml --frames 0..24 --dump dump/ --cache ~/.cache/avis
+  avis plan scene.toml                         show the DAG and why each stage runs
+  avis replay dump/ --node pose_scene          rerun one node from its dumped inputs
+  avis export dump/environment.avis --to exr   convert an artifact for other tools";
+
+/// avis: all-frequency shadows under environment lighting with spherical
+/// signed distance fields, as a DAG of inspectable stages.
+#[derive(Parser)]
+#[command(name = "avis", version, after_help = EXAMPLES)]
+struct Cli {
+    /// More log output (-v info, -vv debug, -vvv trace); RUST_LOG overrides.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    /// Only errors: no progress bars, no summaries.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// `--backend`.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum BackendArg {
+    /// GPU where a stage has a GPU twin and an adapter exists, else CPU.
+    Auto,
+    /// CPU (rayon) everywhere.
+    Cpu,
+    /// GPU for every stage with a twin; an error without an adapter.
+    Gpu,
+}
+
+impl From<BackendArg> for avis_pipeline::BackendChoice {
+    fn from(b: BackendArg) -> Self {
+        match b {
+            BackendArg::Auto => Self::Auto,
+            BackendArg::Cpu => Self::Cpu,
+            BackendArg::Gpu => Self::Gpu,
+        }
+    }
+}
+
+/// `avis export --to`.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ExportArg {
+    /// JSON (any artifact).
+    Json,
+    /// OpenEXR (images, maps).
+    Exr,
+    /// numpy .npy (arrays).
+    Npy,
+    /// PLY (samples, meshes).
+    Ply,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene (no SCENE: the built-in default scene).
+    #[command(after_help = "Example:\n  avis render fixtures/scenes/default.toml -o out.exr --png --dump dump/")]
+    Render(RenderArgs),
+    /// Print the DAG a scene needs and the reason for every stage.
+    #[command(after_help = "Example:\n  avis plan fixtures/scenes/default.toml --frames 0..24")]
+    Plan {
+        /// Scene file (TOML); none: the built-in default scene.
+        scene: Option<PathBuf>,
+        /// Frames to plan, `A..B` (half-open), `A..=B` or `N`.
+        #[arg(long)]
+        frames: Option<String>,
+        /// Quality preset override.
+        #[arg(long)]
+        quality: Option<String>,
+    },
+    /// Rerun one dumped node from its dumped inputs and compare.
+    #[command(after_help = "Example:\n  avis replay dump/ --node pose_scene --backend cpu\nExit status: 0 when the output matches (same digest or within tolerance), 1 when it does not, 2 on error.")]
+    Replay {
+        /// A directory written by `avis render --dump`.
+        dir: PathBuf,
+        /// Node name (as in manifest.json).
+        #[arg(long)]
+        node: String,
+        /// Backend to rerun on.
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: BackendArg,
+        /// Absolute tolerance.
+        #[arg(long, default_value_t = 0.0)]
+        tol_abs: f64,
+        /// Relative tolerance.
+        #[arg(long, default_value_t = 1e-5)]
+        tol_rel: f64,
+    },
+    /// Convert an artifact file for Python (json, npy), an image viewer (exr) or a point-cloud viewer (ply).
+    #[command(after_help = "Example:\n  avis export dump/camera.avis --to json -o camera.json")]
+    Export {
+        /// An artifact file (`.avis`).
+        file: PathBuf,
+        /// Target format.
+        #[arg(long, value_enum)]
+        to: ExportArg,
+        /// Output file (default: FILE with the format's extension).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+}
+
+/// `avis render` arguments.
+#[derive(clap::Args)]
+pub struct RenderArgs {
+    /// Scene file (TOML); none: the built-in default scene.
+    pub scene: Option<PathBuf>,
+    /// Output image (OpenEXR); frames get a number before the extension.
+    #[arg(short, long, default_value = "out.exr")]
+    pub output: PathBuf,
+    /// Also write an sRGB PNG preview beside the EXR.
+    #[arg(long)]
+    pub png: bool,
+    /// Frames to render, `A..B` (half-open), `A..=B` or `N`.
+    #[arg(long)]
+    pub frames: Option<String>,
+    /// Quality preset override (draft, default, high, ultra).
+    #[arg(long)]
+    pub quality: Option<String>,
+    /// Backend.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub backend: BackendArg,
+    /// Write every artifact and manifest.json into DIR.
+    #[arg(long)]
+    pub dump: Option<PathBuf>,
+    /// Reuse and store node outputs in DIR across runs.
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+}
+
+fn init_logging(verbose: u8, quiet: bool) {
+    let level = match (quiet, verbose) {
+        (true, _) => "error",
+        (false, 0) => "warn",
+        (false, 1) => "info",
+        (false, 2) => "debug",
+        _ => "trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.verbose, cli.quiet);
+    let result = match cli.command {
+        Command::Render(args) => commands::render(&args, cli.quiet),
+        Command::Plan { scene, frames, quality } => commands::plan(scene.as_deref(), frames.as_deref(), quality),
+        Command::Replay { dir, node, backend, tol_abs, tol_rel } => commands::replay(&dir, &node, backend.into(), tol_abs, tol_rel, cli.quiet),
+        Command::Export { file, to, output } => commands::export(&file, to, output.as_deref(), cli.quiet),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,113 @@
+//! Content digests (blake3) for artifacts, params and node keys.
+//!
+//! Every cache decision in avis is a digest comparison: a node's key is the
+//! digest of what determines its output, an artifact's digest is the digest
+//! of its encoded payload. Both are 32-byte blake3 hashes, printed as hex.
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// A 32-byte blake3 digest.
+#[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default, Serialize, Deserialize)]
+pub struct Digest(pub [u8; 32]);
+
+impl Digest {
+    /// Digest of a byte string.
+    pub fn of(bytes: &[u8]) -> Self {
+        Digest(*blake3::hash(bytes).as_bytes())
+    }
+
+    /// Lower-case hex, 64 characters.
+    pub fn hex(&self) -> String {
+        self.0.iter().map(|b| format!("{b:02x}")).collect()
+    }
+
+    /// The first 12 hex characters, for logs and tables.
+    pub fn short(&self) -> String {
+        self.hex()[..12].to_string()
+    }
+
+    /// Parses 64 hex characters.
+    pub fn from_hex(s: &str) -> Option<Self> {
+        if s.len() != 64 || !s.is_ascii() {
+            return None;
+        }
+        let mut out = [0u8; 32];
+        for (i, byte) in out.iter_mut().enumerate() {
+            *byte = u8::from_str_radix(&s[2 * i..2 * i + 2], 16).ok()?;
+        }
+        Some(Digest(out))
+    }
+}
+
+impl fmt::Debug for Digest {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Digest({})", self.short())
+    }
+}
+
+impl fmt::Display for Digest {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.hex())
+    }
+}
+
+/// Incremental digest of a sequence of labelled fields.
+///
+/// Each field is length-prefixed, so `("ab", "c")` and `("a", "bc")` differ.
+pub struct DigestBuilder(blake3::Hasher);
+
+impl DigestBuilder {
+    /// Starts a digest in the given domain (e.g. `"avis.node-key.v1"`).
+    pub fn new(domain: &str) -> Self {
+        let mut b = DigestBuilder(blake3::Hasher::new());
+        b.bytes(domain.as_bytes());
+        b
+    }
+
+    /// Adds a length-prefixed byte string.
+    pub fn bytes(&mut self, bytes: &[u8]) -> &mut Self {
+        self.0.update(&(bytes.len() as u64).to_le_bytes());
+        self.0.update(bytes);
+        self
+    }
+
+    /// Adds a string.
+    pub fn str(&mut self, s: &str) -> &mut Self {
+        self.bytes(s.as_bytes())
+    }
+
+    /// Adds an integer.
+    pub fn u64(&mut self, v: u64) -> &mut Self {
+        self.bytes(&v.to_le_bytes())
+    }
+
+    /// Adds another digest.
+    pub fn digest(&mut self, d: &Digest) -> &mut Self {
+        self.bytes(&d.0)
+    }
+
+    /// The final digest.
+    pub fn finish(&self) -> Digest {
+        Digest(*self.0.finalize().as_bytes())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hex_round_trip() {
+        let d = Digest::of(b"avis");
+        assert_eq!(Digest::from_hex(&d.hex()), Some(d));
+        assert_eq!(Digest::from_hex("zz"), None);
+    }
+
+    #[test]
+    fn fields_are_length_prefixed() {
+        let a = DigestBuilder::new("t").str("ab").str("c").finish();
+        let b = DigestBuilder::new("t").str("a").str("bc").finish();
+        assert_ne!(a, b);
+    }
+}

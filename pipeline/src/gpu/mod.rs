@@ -1,0 +1,89 @@
+//! The GPU context: one lazily created wgpu device shared by every stage,
+//! and a small helper for "upload buffers, dispatch one compute shader,
+//! read back the results" — the shape of every GPU twin in avis.
+//!
+//! On a machine without an adapter, [`GpuContext::shared`] returns
+//! [`GpuError::NoAdapter`]; tests print "skipped: no GPU adapter" and the
+//! CLI's `--backend gpu` fails with that message. Mesa's lavapipe (Debian
+//! `mesa-vulkan-drivers`) is a real Vulkan adapter and is what CI uses.
+
+mod dispatch;
+
+pub use dispatch::{Binding, ComputeKernel};
+
+use std::sync::OnceLock;
+
+/// Why no GPU work could be done.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum GpuError {
+    /// No wgpu adapter on this machine.
+    #[error("no GPU adapter: {0} (install a Vulkan driver, e.g. Debian's mesa-vulkan-drivers for lavapipe, or use --backend cpu)")]
+    NoAdapter(String),
+    /// The adapter refused to create a device.
+    #[error("GPU device request failed: {0}")]
+    Device(String),
+    /// A shader failed validation or a dispatch failed.
+    #[error("GPU error in {kernel}: {message}")]
+    Dispatch {
+        /// Kernel label.
+        kernel: String,
+        /// wgpu's message.
+        message: String,
+    },
+}
+
+/// The shared device and queue.
+pub struct GpuContext {
+    /// The wgpu device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+    /// Which adapter it runs on (name, backend, driver).
+    pub adapter_info: wgpu::AdapterInfo,
+    pub(crate) pipelines: std::sync::Mutex<std::collections::HashMap<(crate::Digest, String), wgpu::ComputePipeline>>,
+}
+
+static SHARED: OnceLock<Result<GpuContext, GpuError>> = OnceLock::new();
+
+impl GpuContext {
+    /// The process-wide context, created on first use.
+    pub fn shared() -> Result<&'static GpuContext, GpuError> {
+        SHARED.get_or_init(Self::create).as_ref().map_err(Clone::clone)
+    }
+
+    /// Whether an adapter exists (creates the context if needed).
+    pub fn available() -> bool {
+        Self::shared().is_ok()
+    }
+
+    fn create() -> Result<GpuContext, GpuError> {
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            ..Default::default()
+        }))
+        .map_err(|e| GpuError::NoAdapter(e.to_string()))?;
+        let adapter_info = adapter.get_info();
+        let mut limits = wgpu::Limits::downlevel_defaults();
+        let supported = adapter.limits();
+        limits.max_storage_buffer_binding_size = supported.max_storage_buffer_binding_size;
+        limits.max_buffer_size = supported.max_buffer_size;
+        limits.max_storage_buffers_per_shader_stage = supported.max_storage_buffers_per_shader_stage.min(16);
+        limits.max_compute_workgroups_per_dimension = supported.max_compute_workgroups_per_dimension;
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("avis"),
+            required_limits: limits,
+            ..Default::default()
+        }))
+        .map_err(|e| GpuError::Device(e.to_string()))?;
+        tracing::info!(adapter = %adapter_info.name, backend = ?adapter_info.backend, "GPU context created");
+        Ok(GpuContext { device, queue, adapter_info, pipelines: Default::default() })
+    }
+
+    /// One line naming the adapter, for logs and manifests.
+    pub fn describe(&self) -> String {
+        format!("{} ({:?}, {})", self.adapter_info.name, self.adapter_info.backend, self.adapter_info.driver)
+    }
+}

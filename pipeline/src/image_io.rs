@@ -1,0 +1,103 @@
+//! Reading and writing images: Radiance `.hdr` (`image`), OpenEXR (`exr`),
+//! PNG previews (`image`). Writes are atomic.
+
+use crate::artifact::Image;
+use crate::artifact::image::linear_to_srgb;
+use std::io::Cursor;
+use std::path::Path;
+
+/// Decoded float RGBA pixels, row 0 at the top.
+pub struct RgbaF32 {
+    /// Width.
+    pub width: u32,
+    /// Height.
+    pub height: u32,
+    /// Pixels.
+    pub pixels: Vec<[f32; 4]>,
+}
+
+/// Decodes the first RGB(A) layer of an OpenEXR file held in memory.
+pub fn decode_exr(bytes: &[u8]) -> Result<RgbaF32, String> {
+    use exr::prelude::*;
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .rgba_channels(
+            |resolution, _| RgbaF32 { width: resolution.width() as u32, height: resolution.height() as u32, pixels: vec![[0.0; 4]; resolution.area()] },
+            |img: &mut RgbaF32, pos, (r, g, b, a): (f32, f32, f32, f32)| {
+                let w = img.width as usize;
+                img.pixels[pos.y() * w + pos.x()] = [r, g, b, a];
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        .from_buffered(Cursor::new(bytes))
+        .map_err(|e| format!("cannot decode OpenEXR: {e}"))?;
+    Ok(image.layer_data.channel_data.pixels)
+}
+
+/// Decodes a Radiance `.hdr`.
+pub fn decode_hdr(bytes: &[u8]) -> Result<RgbaF32, String> {
+    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Hdr).map_err(|e| format!("cannot decode Radiance HDR: {e}"))?;
+    let rgb = img.to_rgb32f();
+    Ok(RgbaF32 { width: rgb.width(), height: rgb.height(), pixels: rgb.pixels().map(|p| [p[0], p[1], p[2], 1.0]).collect() })
+}
+
+/// Decodes an 8/16-bit PNG; with `srgb`, colour channels are converted to linear.
+pub fn decode_png(bytes: &[u8], srgb: bool) -> Result<RgbaF32, String> {
+    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png).map_err(|e| format!("cannot decode PNG: {e}"))?;
+    let rgba = img.to_rgba32f();
+    let conv = |c: f32| if srgb { crate::artifact::image::srgb_to_linear(c) } else { c };
+    Ok(RgbaF32 {
+        width: rgba.width(),
+        height: rgba.height(),
+        pixels: rgba.pixels().map(|p| [conv(p[0]), conv(p[1]), conv(p[2]), p[3]]).collect(),
+    })
+}
+
+/// Writes an RGB float image as OpenEXR (channels R, G, B as f32), atomically.
+pub fn write_exr(path: &Path, width: u32, height: u32, pixel: impl Fn(usize, usize) -> [f32; 3] + Sync) -> Result<(), String> {
+    use exr::prelude::*;
+    let channels = SpecificChannels::rgb(|pos: Vec2<usize>| {
+        let p = pixel(pos.x(), pos.y());
+        (p[0], p[1], p[2])
+    });
+    let image = exr::prelude::Image::from_channels((width as usize, height as usize), channels);
+    let mut bytes = Vec::new();
+    image.write().to_buffered(Cursor::new(&mut bytes)).map_err(|e| format!("{}: cannot encode OpenEXR: {e}", path.display()))?;
+    crate::fsutil::write_atomic(path, &bytes).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Writes an [`Image`] as OpenEXR.
+pub fn write_image_exr(path: &Path, image: &Image) -> Result<(), String> {
+    let w = image.width as usize;
+    write_exr(path, image.width, image.height, |x, y| image.pixels[y * w + x])
+}
+
+/// Reads an OpenEXR file into an [`Image`] (first three channels).
+pub fn read_image_exr(path: &Path) -> Result<Image, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let img = decode_exr(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(Image { width: img.width, height: img.height, pixels: img.pixels.iter().map(|p| [p[0], p[1], p[2]]).collect() })
+}
+
+/// Writes an 8-bit sRGB PNG preview (exposure, sRGB transfer, clamp; DESIGN §8).
+pub fn write_png(path: &Path, image: &Image, exposure: f32) -> Result<(), String> {
+    let data = image.to_srgb8(exposure);
+    write_png_rgb8(path, image.width, image.height, &data)
+}
+
+/// Writes raw 8-bit RGB as PNG, atomically.
+pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), String> {
+    use image::ImageEncoder;
+    let mut bytes = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut bytes)
+        .write_image(rgb, width, height, image::ExtendedColorType::Rgb8)
+        .map_err(|e| format!("{}: cannot encode PNG: {e}", path.display()))?;
+    crate::fsutil::write_atomic(path, &bytes).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// The sRGB transfer of a linear value (re-exported for previews).
+pub fn srgb(c: f32) -> f32 {
+    linear_to_srgb(c)
+}

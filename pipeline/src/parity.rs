@@ -1,0 +1,37 @@
+//! The CPU/GPU parity harness: run one configured stage on both backends
+//! over the same inputs and compare the outputs.
+
+use crate::artifact::AnyArtifact;
+use crate::compare::{self, Diff};
+use crate::gpu::GpuContext;
+use crate::stage::{Backend, DynStage, Inputs, RunContext, StageError};
+
+/// The outcome of a parity run.
+pub enum Parity {
+    /// No adapter: the GPU side could not run. Tests print this and pass.
+    Skipped(String),
+    /// Both ran.
+    Compared {
+        /// CPU output.
+        cpu: AnyArtifact,
+        /// GPU output.
+        gpu: AnyArtifact,
+        /// GPU compared against CPU.
+        diff: Diff,
+        /// Adapter description.
+        adapter: String,
+    },
+}
+
+/// Runs `stage` on both backends; `abs`/`rel` is the documented tolerance.
+pub fn cpu_gpu_parity(stage: &dyn DynStage, inputs: &[Option<&AnyArtifact>], abs: f64, rel: f64) -> Result<Parity, StageError> {
+    let gpu = match GpuContext::shared() {
+        Ok(g) => g,
+        Err(e) => return Ok(Parity::Skipped(format!("skipped: no GPU adapter ({e})"))),
+    };
+    let bind = || Inputs::new(stage.name(), stage.inputs(), inputs.to_vec());
+    let cpu_out = stage.run(Backend::Cpu, &bind(), &RunContext::default())?;
+    let gpu_out = stage.run(Backend::Gpu, &bind(), &RunContext::default())?;
+    let diff = compare::diff(&gpu_out, &cpu_out, abs, rel);
+    Ok(Parity::Compared { cpu: cpu_out, gpu: gpu_out, diff, adapter: gpu.describe() })
+}

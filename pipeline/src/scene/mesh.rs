@@ -1,0 +1,227 @@
+//! Mesh loading: OBJ (`tobj`) and glTF/GLB (`gltf`), plus the normal rules
+//! of DESIGN §2: the file's vertex normals; none → area-weighted smooth
+//! normals (welded by position, so UV seams do not crease); `face_normals`
+//! → flat.
+
+use crate::artifact::{Material, Mesh};
+use crate::scene::error::SceneError;
+use glam::{Mat3, Mat4, Vec2, Vec3};
+use std::collections::HashMap;
+
+/// Checks indices and finiteness; names the file and the first bad face.
+pub fn validate(mesh: &Mesh, file: &str) -> Result<(), SceneError> {
+    let n = mesh.positions.len() as u32;
+    if mesh.indices.is_empty() {
+        return Err(SceneError::file(file, "the mesh has no triangles"));
+    }
+    for (f, tri) in mesh.indices.iter().enumerate() {
+        if let Some(&bad) = tri.iter().find(|&&i| i >= n) {
+            return Err(SceneError::file(
+                file,
+                format!("face {f} refers to vertex {bad}, but the mesh has only {n} vertices (bad mesh index)"),
+            ));
+        }
+    }
+    if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
+        return Err(SceneError::file(file, format!("vertex {i} has a non-finite position")));
+    }
+    Ok(())
+}
+
+/// Area-weighted vertex normals; vertices at the same position share one.
+pub fn smooth_normals(positions: &[Vec3], indices: &[[u32; 3]]) -> Vec<Vec3> {
+    let key = |p: Vec3| (p.x.to_bits(), p.y.to_bits(), p.z.to_bits());
+    let mut acc: HashMap<(u32, u32, u32), Vec3> = HashMap::new();
+    for t in indices {
+        let [a, b, c] = t.map(|i| positions[i as usize]);
+        // |(b − a) × (c − a)| = twice the area: the cross product is already area-weighted.
+        let n = (b - a).cross(c - a);
+        for p in [a, b, c] {
+            *acc.entry(key(p)).or_insert(Vec3::ZERO) += n;
+        }
+    }
+    positions.iter().map(|&p| acc.get(&key(p)).and_then(|n| n.try_normalize()).unwrap_or(Vec3::Y)).collect()
+}
+
+/// Splits every triangle into its own three vertices with the face normal.
+pub fn flatten(mesh: &mut Mesh) {
+    let mut positions = Vec::with_capacity(mesh.indices.len() * 3);
+    let mut normals = Vec::with_capacity(mesh.indices.len() * 3);
+    let mut uvs = Vec::new();
+    for t in &mesh.indices {
+        let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
+        let n = (b - a).cross(c - a).try_normalize().unwrap_or(Vec3::Y);
+        for &i in t {
+            positions.push(mesh.positions[i as usize]);
+            normals.push(n);
+            if !mesh.uvs.is_empty() {
+                uvs.push(mesh.uvs[i as usize]);
+            }
+        }
+    }
+    mesh.indices = (0..mesh.indices.len() as u32).map(|f| [3 * f, 3 * f + 1, 3 * f + 2]).collect();
+    mesh.positions = positions;
+    mesh.normals = normals;
+    mesh.uvs = uvs;
+}
+
+/// Loads an OBJ from bytes (all models merged; materials ignored).
+pub fn load_obj(bytes: &[u8], file: &str) -> Result<Mesh, SceneError> {
+    let opts = tobj::LoadOptions { triangulate: true, single_index: true, ignore_points: true, ignore_lines: true };
+    let mut reader = std::io::BufReader::new(bytes);
+    let (models, _) = tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
+        .map_err(|e| SceneError::file(file, format!("cannot parse OBJ: {e}")))?;
+    let mut mesh = Mesh { name: file.to_string(), positions: vec![], normals: vec![], uvs: vec![], indices: vec![], material: None };
+    let mut all_have_normals = true;
+    let mut all_have_uvs = true;
+    for m in &models {
+        let m = &m.mesh;
+        let base = mesh.positions.len() as u32;
+        let count = m.positions.len() / 3;
+        mesh.positions.extend(m.positions.chunks_exact(3).map(|p| Vec3::new(p[0], p[1], p[2])));
+        if m.normals.len() == m.positions.len() {
+            mesh.normals.extend(m.normals.chunks_exact(3).map(|n| Vec3::new(n[0], n[1], n[2]).normalize_or(Vec3::Y)));
+        } else {
+            all_have_normals = false;
+        }
+        if m.texcoords.len() / 2 == count {
+            // OBJ's v points up; avis textures have row 0 (v = 0) at the top.
+            mesh.uvs.extend(m.texcoords.chunks_exact(2).map(|t| Vec2::new(t[0], 1.0 - t[1])));
+        } else {
+            all_have_uvs = false;
+        }
+        for t in m.indices.chunks_exact(3) {
+            mesh.indices.push([t[0] + base, t[1] + base, t[2] + base]);
+        }
+    }
+    if !all_have_uvs {
+        mesh.uvs.clear();
+    }
+    validate(&mesh, file)?;
+    if !all_have_normals {
+        mesh.normals = smooth_normals(&mesh.positions, &mesh.indices);
+    }
+    Ok(mesh)
+}
+
+/// Loads every triangle primitive of a glTF/GLB's default scene, node
+/// transforms baked in, with its metallic-roughness materials (and their
+/// textures, via `push_texture`). Skins are ignored: the bind pose is used.
+pub fn load_gltf(
+    doc: gltf::Document,
+    buffers: Vec<gltf::buffer::Data>,
+    images: Vec<gltf::image::Data>,
+    file: &str,
+    material_base: u32,
+    push_texture: &mut dyn FnMut(&gltf::image::Data, String, bool) -> Result<u32, SceneError>,
+) -> Result<(Vec<Mesh>, Vec<Material>), SceneError> {
+    let mut materials = Vec::new();
+    let mut texture_ids: HashMap<(usize, bool), u32> = HashMap::new();
+    for (mi, m) in doc.materials().enumerate() {
+        let pbr = m.pbr_metallic_roughness();
+        let mut tex = |index: usize, srgb: bool| -> Result<u32, SceneError> {
+            if let Some(&id) = texture_ids.get(&(index, srgb)) {
+                return Ok(id);
+            }
+            let data = images.get(index).ok_or_else(|| SceneError::file(file, format!("material {mi}: image {index} is missing")))?;
+            let id = push_texture(data, format!("{file}#image{index}"), srgb)?;
+            texture_ids.insert((index, srgb), id);
+            Ok(id)
+        };
+        let base_texture = match pbr.base_color_texture() {
+            Some(t) => Some(tex(t.texture().source().index(), true)?),
+            None => None,
+        };
+        let mr_texture = match pbr.metallic_roughness_texture() {
+            Some(t) => Some(tex(t.texture().source().index(), false)?),
+            None => None,
+        };
+        let b = pbr.base_color_factor();
+        materials.push(Material::MetallicRoughness {
+            name: m.name().map(str::to_string).unwrap_or_else(|| format!("{file}#material{mi}")),
+            base_color: [b[0], b[1], b[2]],
+            base_texture,
+            metallic: pbr.metallic_factor(),
+            roughness: pbr.roughness_factor(),
+            mr_texture,
+        });
+    }
+    let scene = doc.default_scene().or_else(|| doc.scenes().next()).ok_or_else(|| SceneError::file(file, "the glTF file has no scene"))?;
+    let mut meshes = Vec::new();
+    let mut stack: Vec<(gltf::Node<'_>, Mat4)> = scene.nodes().map(|n| (n, Mat4::IDENTITY)).collect();
+    while let Some((node, parent)) = stack.pop() {
+        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
+        for child in node.children() {
+            stack.push((child, world));
+        }
+        let Some(gm) = node.mesh() else { continue };
+        // glTF: the transform of a skinned mesh's node is ignored (the joints place it).
+        let xf = if node.skin().is_some() { Mat4::IDENTITY } else { world };
+        let nxf = Mat3::from_mat4(xf).inverse().transpose();
+        for (pi, prim) in gm.primitives().enumerate() {
+            if prim.mode() != gltf::mesh::Mode::Triangles {
+                continue;
+            }
+            let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+            let name = format!("{file}#mesh{}.{pi}", gm.index());
+            let positions: Vec<Vec3> = reader
+                .read_positions()
+                .ok_or_else(|| SceneError::file(file, format!("{name}: no POSITION attribute")))?
+                .map(|p| xf.transform_point3(Vec3::from(p)))
+                .collect();
+            let indices: Vec<u32> = match reader.read_indices() {
+                Some(i) => i.into_u32().collect(),
+                None => (0..positions.len() as u32).collect(),
+            };
+            if indices.len() % 3 != 0 {
+                return Err(SceneError::file(file, format!("{name}: index count {} is not a multiple of 3", indices.len())));
+            }
+            let indices: Vec<[u32; 3]> = indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect();
+            let uvs: Vec<Vec2> = reader.read_tex_coords(0).map(|t| t.into_f32().map(Vec2::from).collect()).unwrap_or_default();
+            let normals: Option<Vec<Vec3>> =
+                reader.read_normals().map(|n| n.map(|n| (nxf * Vec3::from(n)).normalize_or(Vec3::Y)).collect());
+            let mut mesh = Mesh {
+                name,
+                positions,
+                normals: vec![],
+                uvs,
+                indices,
+                material: prim.material().index().map(|i| material_base + i as u32),
+            };
+            validate(&mesh, file)?;
+            mesh.normals = match normals {
+                Some(n) if n.len() == mesh.positions.len() => n,
+                _ => smooth_normals(&mesh.positions, &mesh.indices),
+            };
+            if mesh.uvs.len() != mesh.positions.len() {
+                mesh.uvs.clear();
+            }
+            meshes.push(mesh);
+        }
+    }
+    if meshes.is_empty() {
+        return Err(SceneError::file(file, "the glTF file has no triangle meshes"));
+    }
+    Ok((meshes, materials))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn smooth_normals_are_area_weighted() {
+        // Two triangles sharing vertex 0: a big one facing +Z, a small one facing +X.
+        let p = vec![Vec3::ZERO, Vec3::new(2.0, 0.0, 0.0), Vec3::new(0.0, 2.0, 0.0), Vec3::new(0.0, 0.1, 0.0), Vec3::new(0.0, 0.0, 0.1)];
+        let n = smooth_normals(&p, &[[0, 1, 2], [0, 3, 4]]);
+        let expected = (Vec3::new(0.0, 0.0, 4.0) + Vec3::new(0.01, 0.0, 0.0)).normalize();
+        assert!((n[0] - expected).length() < 1e-6);
+    }
+
+    #[test]
+    fn bad_index_names_the_face() {
+        let obj = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n";
+        let err = load_obj(obj, "bad.obj").unwrap_err();
+        assert!(err.to_string().contains("bad.obj"), "{err}");
+    }
+}

@@ -1,0 +1,417 @@
+//! The scene model and its loaders (DESIGN §7): the TOML file, meshes
+//! (OBJ, glTF/GLB), the environment map, textures, transforms and keyframes.
+//!
+//! [`load_scene`] reads a scene file and everything it references, checks
+//! every value, and returns a [`Scene`]: the source artifacts of the DAG
+//! (the un-posed [`SceneAsset`] and the [`EnvironmentMap`]) plus the render
+//! settings the planner needs. Every error names the file and, for the
+//! scene file, the line and key.
+
+mod envmap;
+mod error;
+mod file;
+mod mesh;
+pub mod pose;
+mod resources;
+
+pub use envmap::load_environment;
+pub use error::SceneError;
+pub use file::{QualityOverrides, SceneFile};
+pub use mesh::{load_obj, smooth_normals};
+pub use resources::{EmbeddedResources, FsResources, Resources};
+
+use crate::artifact::{
+    Camera, ColorParam, EnvTransform, EnvironmentMap, Fresnel, Keyframe, Material, ObjectDesc, ScalarParam, SceneAsset,
+    Texture, Trs,
+};
+use file::{ColorValue, KeyLines, ScalarValue};
+use glam::Vec3;
+use std::collections::HashMap;
+use std::path::Path;
+
+/// The quality preset names (DESIGN §7).
+pub const QUALITY_PRESETS: &[&str] = &["draft", "default", "high", "ultra"];
+
+/// `[render]` after defaults.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderSettings {
+    /// Width.
+    pub width: u32,
+    /// Height.
+    pub height: u32,
+    /// aa override (None: the preset's).
+    pub aa: Option<u32>,
+    /// Shadows on.
+    pub shadows: bool,
+    /// Preset name.
+    pub quality: String,
+    /// Frame count.
+    pub frames: u32,
+    /// Frames per second.
+    pub fps: f32,
+}
+
+/// `[camera]` after defaults.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraSettings {
+    /// Eye.
+    pub origin: Vec3,
+    /// Target.
+    pub target: Vec3,
+    /// Up hint.
+    pub up: Vec3,
+    /// Horizontal fov.
+    pub fov_deg: f32,
+}
+
+/// A loaded scene.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// The scene file, for messages and manifests.
+    pub file: String,
+    /// Render settings.
+    pub render: RenderSettings,
+    /// `[quality]` overrides.
+    pub quality: QualityOverrides,
+    /// Camera settings.
+    pub camera: CameraSettings,
+    /// Meshes, materials, textures, objects.
+    pub asset: SceneAsset,
+    /// The environment map's texels.
+    pub environment: EnvironmentMap,
+}
+
+impl Scene {
+    /// The camera of frame `frame` (cameras are static in this version).
+    pub fn camera_at(&self, _frame: u32) -> Camera {
+        let c = &self.camera;
+        Camera::look_at(c.origin, c.target, c.up, c.fov_deg, self.render.width, self.render.height)
+            .expect("camera validated on load")
+    }
+
+    /// Whether any object has keyframes.
+    pub fn is_animated(&self) -> bool {
+        self.asset.objects.iter().any(|o| !o.keyframes.is_empty())
+    }
+}
+
+/// Loads a scene file from disk.
+pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| SceneError::file(&file, format!("cannot read scene file: {e}")))?;
+    let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    load_scene_from(&text, &file, &FsResources { base })
+}
+
+struct Ctx<'a> {
+    file: &'a str,
+    lines: KeyLines<'a>,
+    res: &'a dyn Resources,
+}
+
+impl Ctx<'_> {
+    fn err(&self, key: &str, message: impl Into<String>) -> SceneError {
+        SceneError { file: self.file.into(), line: self.lines.line(key), key: Some(key.into()), message: message.into() }
+    }
+
+    fn read(&self, key: &str, rel: &str) -> Result<Vec<u8>, SceneError> {
+        self.res.read(rel).map_err(|m| self.err(key, format!("{}: {m}", self.res.describe(rel))))
+    }
+
+    fn finite3(&self, key: &str, v: [f32; 3]) -> Result<Vec3, SceneError> {
+        if v.iter().all(|c| c.is_finite()) { Ok(Vec3::from(v)) } else { Err(self.err(key, "values must be finite numbers")) }
+    }
+}
+
+/// Loads a scene from its text; `resources` resolves the files it names.
+pub fn load_scene_from(text: &str, file: &str, resources: &dyn Resources) -> Result<Scene, SceneError> {
+    let parsed: SceneFile = toml::from_str(text).map_err(|e| {
+        let line = e.span().map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+        SceneError { file: file.into(), line, key: None, message: e.message().trim().to_string() }
+    })?;
+    let cx = Ctx { file, lines: KeyLines::new(text), res: resources };
+    let render = check_render(&cx, &parsed)?;
+    check_quality(&cx, &parsed.quality)?;
+    let camera = check_camera(&cx, &parsed)?;
+
+    let env = &parsed.environment;
+    if !(env.scale.is_finite() && env.scale >= 0.0) {
+        return Err(cx.err("environment.scale", format!("{} is not a finite value ≥ 0", env.scale)));
+    }
+    if !env.rotate_y_deg.is_finite() {
+        return Err(cx.err("environment.rotate_y_deg", "must be a finite angle in degrees"));
+    }
+    let env_bytes = cx.read("environment.path", &env.path)?;
+    let environment = load_environment(&env_bytes, &resources.describe(&env.path))?;
+
+    let mut asset = SceneAsset {
+        meshes: vec![],
+        materials: vec![],
+        textures: vec![],
+        objects: vec![],
+        environment: EnvTransform { scale: env.scale, rotate_y_deg: env.rotate_y_deg },
+    };
+    let mut texture_cache: HashMap<(String, bool), u32> = HashMap::new();
+    let mut material_ids: HashMap<String, u32> = HashMap::new();
+    for (name, m) in &parsed.materials {
+        let mat = load_material(&cx, name, m, &mut asset.textures, &mut texture_cache)?;
+        material_ids.insert(name.clone(), asset.materials.len() as u32);
+        asset.materials.push(mat);
+    }
+    if parsed.objects.is_empty() {
+        return Err(SceneError { file: file.into(), line: None, key: Some("objects".into()), message: "the scene needs at least one [[objects]] entry with a mesh".into() });
+    }
+    let mut default_material: Option<u32> = None;
+    for (i, o) in parsed.objects.iter().enumerate() {
+        load_object(&cx, i, o, &mut asset, &material_ids, &mut default_material)?;
+    }
+    Ok(Scene { file: file.into(), render, quality: parsed.quality, camera, asset, environment })
+}
+
+fn check_render(cx: &Ctx<'_>, f: &SceneFile) -> Result<RenderSettings, SceneError> {
+    let r = &f.render;
+    for (key, v) in [("render.width", r.width), ("render.height", r.height)] {
+        if !(1..=16384).contains(&v) {
+            return Err(cx.err(key, format!("{v} is out of range: use 1 to 16384 pixels")));
+        }
+    }
+    if let Some(aa) = r.aa {
+        if !(1..=16).contains(&aa) {
+            return Err(cx.err("render.aa", format!("{aa} is out of range: use 1 to 16 (aa × aa rays per pixel)")));
+        }
+    }
+    if !QUALITY_PRESETS.contains(&r.quality.as_str()) {
+        return Err(cx.err("render.quality", format!("unknown preset \"{}\": use one of {}", r.quality, QUALITY_PRESETS.join(", "))));
+    }
+    if r.frames == 0 {
+        return Err(cx.err("render.frames", "must be at least 1"));
+    }
+    if !(r.fps.is_finite() && r.fps > 0.0) {
+        return Err(cx.err("render.fps", format!("{} must be a positive number", r.fps)));
+    }
+    Ok(RenderSettings { width: r.width, height: r.height, aa: r.aa, shadows: r.shadows, quality: r.quality.clone(), frames: r.frames, fps: r.fps })
+}
+
+fn check_quality(cx: &Ctx<'_>, q: &QualityOverrides) -> Result<(), SceneError> {
+    let range_u = |key: &str, v: Option<u32>, lo: u32, hi: u32| match v {
+        Some(v) if !(lo..=hi).contains(&v) => Err(cx.err(key, format!("{v} is out of range {lo}..={hi}"))),
+        _ => Ok(()),
+    };
+    range_u("quality.sg_lobes", q.sg_lobes, 1, 512)?;
+    range_u("quality.brdf_lobes", q.brdf_lobes, 1, 4)?;
+    range_u("quality.map_phi", q.map_phi, 4, 512)?;
+    range_u("quality.map_theta", q.map_theta, 2, 256)?;
+    range_u("quality.max_level", q.max_level, 1, 8)?;
+    range_u("quality.sample_budget", q.sample_budget, 1, 10_000_000)?;
+    range_u("quality.cell_depth", q.cell_depth, 0, 8)?;
+    let range_f = |key: &str, v: Option<f32>, lo: f32, hi: f32| match v {
+        Some(v) if !(v.is_finite() && v > lo && v <= hi) => Err(cx.err(key, format!("{v} is out of range ({lo}, {hi}]"))),
+        _ => Ok(()),
+    };
+    range_f("quality.base_spacing", q.base_spacing, 0.0, 1.0)?;
+    range_f("quality.refine_threshold", q.refine_threshold, 0.0, 1.0)?;
+    range_f("quality.normal_tolerance_deg", q.normal_tolerance_deg, 0.0, 60.0)?;
+    Ok(())
+}
+
+fn check_camera(cx: &Ctx<'_>, f: &SceneFile) -> Result<CameraSettings, SceneError> {
+    let c = &f.camera;
+    let origin = cx.finite3("camera.origin", c.origin)?;
+    let target = cx.finite3("camera.target", c.target)?;
+    let up = cx.finite3("camera.up", c.up)?;
+    if !(c.fov_deg.is_finite() && c.fov_deg > 0.0 && c.fov_deg < 180.0) {
+        return Err(cx.err("camera.fov_deg", format!("{} must be between 0 and 180 degrees (horizontal field of view)", c.fov_deg)));
+    }
+    if (target - origin).length() < 1e-6 {
+        return Err(cx.err("camera.target", "target equals origin: the camera has no viewing direction"));
+    }
+    if Camera::look_at(origin, target, up, c.fov_deg, 1, 1).is_none() {
+        return Err(cx.err("camera.up", "up is parallel to the viewing direction (or zero): choose another up vector"));
+    }
+    Ok(CameraSettings { origin, target, up, fov_deg: c.fov_deg })
+}
+
+fn load_texture(
+    cx: &Ctx<'_>,
+    key: &str,
+    rel: &str,
+    srgb: bool,
+    textures: &mut Vec<Texture>,
+    cache: &mut HashMap<(String, bool), u32>,
+) -> Result<u32, SceneError> {
+    if let Some(&id) = cache.get(&(rel.to_string(), srgb)) {
+        return Ok(id);
+    }
+    let bytes = cx.read(key, rel)?;
+    let lower = rel.to_ascii_lowercase();
+    let decoded = if lower.ends_with(".png") {
+        crate::image_io::decode_png(&bytes, srgb)
+    } else if lower.ends_with(".exr") {
+        crate::image_io::decode_exr(&bytes)
+    } else {
+        Err("unsupported texture format: use PNG (sRGB for colours, linear for alpha) or EXR".into())
+    }
+    .map_err(|m| cx.err(key, format!("{}: {m}", cx.res.describe(rel))))?;
+    textures.push(Texture { name: rel.into(), width: decoded.width, height: decoded.height, texels: decoded.pixels });
+    let id = textures.len() as u32 - 1;
+    cache.insert((rel.to_string(), srgb), id);
+    Ok(id)
+}
+
+fn load_material(
+    cx: &Ctx<'_>,
+    name: &str,
+    m: &file::MaterialSection,
+    textures: &mut Vec<Texture>,
+    cache: &mut HashMap<(String, bool), u32>,
+) -> Result<Material, SceneError> {
+    let mut color = |field: &str, v: &Option<ColorValue>, default: f32, max: f32| -> Result<ColorParam, SceneError> {
+        let key = format!("materials.{name}.{field}");
+        let check = |c: [f32; 3]| {
+            if c.iter().all(|x| x.is_finite() && *x >= 0.0 && *x <= max) {
+                Ok(ColorParam::Constant(c))
+            } else {
+                Err(cx.err(&key, format!("{c:?} is out of range: each channel must lie in [0, {max}]")))
+            }
+        };
+        match v {
+            None => Ok(ColorParam::Constant([default; 3])),
+            Some(ColorValue::Grey(g)) => check([*g; 3]),
+            Some(ColorValue::Rgb(c)) => check(*c),
+            Some(ColorValue::Texture(p)) => Ok(ColorParam::Texture(load_texture(cx, &key, p, true, textures, cache)?)),
+        }
+    };
+    let diffuse = color("diffuse", &m.diffuse, 0.5, 1.0)?;
+    let specular = color("specular", &m.specular, 0.0, 1.0)?;
+    let akey = format!("materials.{name}.alpha");
+    let alpha = match &m.alpha {
+        None => ScalarParam::Constant(0.5),
+        Some(ScalarValue::Value(a)) if a.is_finite() && *a > 0.0 && *a <= 1.0 => ScalarParam::Constant(*a),
+        Some(ScalarValue::Value(a)) => return Err(cx.err(&akey, format!("{a} is out of range: GGX alpha must lie in (0, 1] (values below 0.001 are clamped)"))),
+        Some(ScalarValue::Texture(p)) => ScalarParam::Texture { texture: load_texture(cx, &akey, p, false, textures, cache)?, channel: 0 },
+    };
+    let fresnel = match m.fresnel.as_deref() {
+        None | Some("none") => Fresnel::None,
+        Some("schlick") => Fresnel::Schlick,
+        Some(other) => return Err(cx.err(&format!("materials.{name}.fresnel"), format!("\"{other}\" is not a Fresnel mode: use \"none\" or \"schlick\""))),
+    };
+    Ok(Material::Avis { name: name.into(), diffuse, specular, alpha, fresnel })
+}
+
+fn load_object(
+    cx: &Ctx<'_>,
+    i: usize,
+    o: &file::ObjectSection,
+    asset: &mut SceneAsset,
+    material_ids: &HashMap<String, u32>,
+    default_material: &mut Option<u32>,
+) -> Result<(), SceneError> {
+    let key = |k: &str| format!("objects[{i}].{k}");
+    let translate = cx.finite3(&key("translate"), o.translate)?;
+    let rotate_deg = cx.finite3(&key("rotate_deg"), o.rotate_deg)?;
+    let check_scale = |k: &str, s: Vec3| {
+        if s.is_finite() && s.abs().min_element() > 0.0 { Ok(s) } else { Err(cx.err(k, "scale must be finite and non-zero on every axis")) }
+    };
+    let scale = check_scale(&key("scale"), o.scale.map(|s| s.vec()).unwrap_or(Vec3::ONE))?;
+    let mut keyframes = Vec::with_capacity(o.keyframes.len());
+    for (k, kf) in o.keyframes.iter().enumerate() {
+        let kk = |f: &str| format!("objects[{i}].keyframes[{k}].{f}");
+        if !kf.t.is_finite() {
+            return Err(cx.err(&kk("t"), "time must be finite"));
+        }
+        if let Some(prev) = keyframes.last().map(|p: &Keyframe| p.t) {
+            if kf.t <= prev {
+                return Err(cx.err(&kk("t"), format!("keyframe times must increase ({} follows {prev})", kf.t)));
+            }
+        }
+        keyframes.push(Keyframe {
+            t: kf.t,
+            translate: kf.translate.map(|v| cx.finite3(&kk("translate"), v)).transpose()?,
+            rotate_deg: kf.rotate_deg.map(|v| cx.finite3(&kk("rotate_deg"), v)).transpose()?,
+            scale: kf.scale.map(|s| check_scale(&kk("scale"), s.vec())).transpose()?,
+        });
+    }
+    let material = match &o.material {
+        Some(name) => Some(*material_ids.get(name).ok_or_else(|| {
+            let known: Vec<&str> = material_ids.keys().map(String::as_str).collect();
+            cx.err(&key("material"), format!("no material named \"{name}\" (defined: {})", if known.is_empty() { "none".into() } else { known.join(", ") }))
+        })?),
+        None => None,
+    };
+    let lower = o.mesh.to_ascii_lowercase();
+    let described = cx.res.describe(&o.mesh);
+    let meshes = if lower.ends_with(".obj") {
+        let bytes = cx.read(&key("mesh"), &o.mesh)?;
+        vec![load_obj(&bytes, &described)?]
+    } else if lower.ends_with(".gltf") || lower.ends_with(".glb") {
+        let imported = match cx.res.path(&o.mesh) {
+            Some(p) if p.exists() => gltf::import(&p),
+            Some(_) => return Err(cx.err(&key("mesh"), format!("{described}: file not found (paths are relative to the scene file)"))),
+            None => gltf::import_slice(cx.read(&key("mesh"), &o.mesh)?),
+        };
+        let (doc, buffers, images) = imported.map_err(|e| SceneError::file(&described, format!("cannot load glTF: {e}")))?;
+        let base = asset.materials.len() as u32;
+        let textures = &mut asset.textures;
+        let mut push = |img: &gltf::image::Data, name: String, srgb: bool| -> Result<u32, SceneError> {
+            textures.push(gltf_texture(img, name, srgb).map_err(|m| SceneError::file(&described, m))?);
+            Ok(textures.len() as u32 - 1)
+        };
+        let (meshes, materials) = mesh::load_gltf(doc, buffers, images, &described, base, &mut push)?;
+        asset.materials.extend(materials);
+        meshes
+    } else {
+        return Err(cx.err(&key("mesh"), format!("\"{}\": unsupported mesh format (use .obj, .gltf or .glb)", o.mesh)));
+    };
+    for (mi, mut m) in meshes.into_iter().enumerate() {
+        if o.face_normals {
+            mesh::flatten(&mut m);
+        }
+        let mat = match material.or(m.material) {
+            Some(id) => id,
+            None => *default_material.get_or_insert_with(|| {
+                asset.materials.push(Material::Avis {
+                    name: "default".into(),
+                    diffuse: ColorParam::Constant([0.5; 3]),
+                    specular: ColorParam::Constant([0.0; 3]),
+                    alpha: ScalarParam::Constant(0.5),
+                    fresnel: Fresnel::None,
+                });
+                asset.materials.len() as u32 - 1
+            }),
+        };
+        asset.objects.push(ObjectDesc {
+            name: if mi == 0 { format!("objects[{i}] {}", o.mesh) } else { format!("objects[{i}] {} #{mi}", o.mesh) },
+            mesh: asset.meshes.len() as u32,
+            material: mat,
+            transform: Trs { translate, rotate_deg, scale },
+            keyframes: keyframes.clone(),
+            two_sided: o.two_sided,
+        });
+        asset.meshes.push(m);
+    }
+    Ok(())
+}
+
+fn gltf_texture(img: &gltf::image::Data, name: String, srgb: bool) -> Result<Texture, String> {
+    use gltf::image::Format;
+    let channels = match img.format {
+        Format::R8 => 1,
+        Format::R8G8 => 2,
+        Format::R8G8B8 => 3,
+        Format::R8G8B8A8 => 4,
+        other => return Err(format!("texture {name}: unsupported pixel format {other:?}")),
+    };
+    let conv = |c: u8, is_color: bool| {
+        let v = c as f32 / 255.0;
+        if srgb && is_color { crate::artifact::image::srgb_to_linear(v) } else { v }
+    };
+    let texels = img
+        .pixels
+        .chunks_exact(channels)
+        .map(|p| {
+            let g = |k: usize| if k < channels { p[k] } else if k == 3 { 255 } else { p[0] };
+            [conv(g(0), true), conv(g(1), true), conv(g(2), true), conv(g(3), false)]
+        })
+        .collect();
+    Ok(Texture { name, width: img.width, height: img.height, texels })
+}

@@ -1,0 +1,16 @@
+//! avis-stages: the stages of the pipeline, one folder each (`mod.rs` is
+//! the contract and params, `cpu.rs` / `gpu.rs` / `*.wgsl` the twins), the
+//! planner that derives a DAG from a scene, and the registry that lets
+//! replay rebuild any node.
+
+pub mod plan;
+pub mod pose_scene;
+
+use avis_pipeline::StageRegistry;
+
+/// Every stage, by name (for replay).
+pub fn registry() -> StageRegistry {
+    let mut r = StageRegistry::default();
+    r.register::<pose_scene::PoseScene>();
+    r
+}

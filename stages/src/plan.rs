@@ -1,0 +1,208 @@
+//! The planner (DESIGN §6): derive the DAG from the scene, simulating only
+//! what the scene calls for, and say why each stage runs, is reused, is
+//! skipped, or is not built yet.
+//!
+//! It lives here rather than in `avis-pipeline` (where DESIGN §5 puts it)
+//! because it names concrete stages and builds their params; the pipeline
+//! crate stays ignorant of which stages exist.
+
+use avis_pipeline::dag::{Dag, DagError, NodeId};
+use avis_pipeline::scene::{QUALITY_PRESETS, Scene};
+use avis_pipeline::stage::configure;
+use avis_pipeline::{AnyArtifact, artifact::Material};
+use std::fmt;
+use std::ops::Range;
+
+/// Options from the command line.
+#[derive(Clone, Debug, Default)]
+pub struct PlanOptions {
+    /// Frames to render (None: all of `[render] frames`).
+    pub frames: Option<Range<u32>>,
+    /// Preset override (`--quality`).
+    pub quality: Option<String>,
+}
+
+/// What happens to a stage.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Decision {
+    /// Runs (once, or per frame).
+    Run,
+    /// Runs once and its output is reused by later frames.
+    Reuse,
+    /// Not needed by this scene.
+    Skip,
+    /// Needed, but not implemented in this build.
+    NotBuilt,
+}
+
+impl fmt::Display for Decision {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Decision::Run => "run",
+            Decision::Reuse => "reuse",
+            Decision::Skip => "skip",
+            Decision::NotBuilt => "missing",
+        })
+    }
+}
+
+/// One line of `avis plan`.
+#[derive(Clone, Debug)]
+pub struct PlanEntry {
+    /// Stage name.
+    pub stage: &'static str,
+    /// What happens to it.
+    pub decision: Decision,
+    /// Why.
+    pub reason: String,
+    /// Its nodes in the DAG.
+    pub nodes: Vec<String>,
+}
+
+/// The nodes that make one frame.
+#[derive(Clone, Debug)]
+pub struct FrameNodes {
+    /// Frame number.
+    pub frame: u32,
+    /// The posed scene.
+    pub posed: NodeId,
+    /// The camera.
+    pub camera: NodeId,
+}
+
+/// A planned run.
+pub struct Plan {
+    /// The DAG.
+    pub dag: Dag,
+    /// One entry per stage of DESIGN §3, in pipeline order.
+    pub entries: Vec<PlanEntry>,
+    /// Per-frame node ids.
+    pub frames: Vec<FrameNodes>,
+    /// The preset in force.
+    pub quality: String,
+}
+
+/// Why no plan could be made.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    /// `--frames` outside the scene's frames.
+    #[error("--frames {start}..{end}: the scene has frames 0..{count} ([render] frames = {count})")]
+    Frames {
+        /// Start.
+        start: u32,
+        /// End.
+        end: u32,
+        /// Frame count.
+        count: u32,
+    },
+    /// Unknown preset.
+    #[error("--quality {0}: unknown preset (use one of draft, default, high, ultra)")]
+    Quality(String),
+    /// A wiring bug.
+    #[error(transparent)]
+    Dag(#[from] DagError),
+}
+
+/// Builds the DAG for `scene`.
+pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
+    let count = scene.render.frames;
+    let frames = opts.frames.clone().unwrap_or(0..count);
+    if frames.start >= frames.end || frames.end > count {
+        return Err(PlanError::Frames { start: frames.start, end: frames.end, count });
+    }
+    let quality = opts.quality.clone().unwrap_or_else(|| scene.render.quality.clone());
+    if !QUALITY_PRESETS.contains(&quality.as_str()) {
+        return Err(PlanError::Quality(quality));
+    }
+    let mut dag = Dag::new();
+    let mut entries = Vec::new();
+    let asset = dag.add_source("scene", AnyArtifact::SceneAsset(scene.asset.clone()), &scene.file)?;
+    dag.add_source("environment", AnyArtifact::EnvironmentMap(scene.environment.clone()), &scene.environment.source)?;
+    let camera = dag.add_source("camera", AnyArtifact::Camera(scene.camera_at(frames.start)), &scene.file)?;
+
+    let animated = scene.is_animated();
+    let mut frame_nodes = Vec::new();
+    let mut pose_names = Vec::new();
+    let mut static_pose: Option<NodeId> = None;
+    for f in frames.clone() {
+        let posed = match (animated, static_pose) {
+            (false, Some(p)) => p,
+            _ => {
+                let name = if animated { format!("pose_scene.f{f:04}") } else { "pose_scene".into() };
+                let time = if animated { f as f32 / scene.render.fps } else { 0.0 };
+                let node = dag.add_stage(
+                    &name,
+                    configure::<crate::pose_scene::PoseScene>(crate::pose_scene::PoseParams { time }),
+                    &[("scene", asset)],
+                    animated.then_some(f),
+                )?;
+                pose_names.push(name);
+                static_pose = Some(node);
+                node
+            }
+        };
+        frame_nodes.push(FrameNodes { frame: f, posed, camera });
+    }
+    let frame_count = frames.len();
+    entries.push(PlanEntry {
+        stage: "pose_scene",
+        decision: if !animated && frame_count > 1 { Decision::Reuse } else { Decision::Run },
+        reason: if animated {
+            format!("objects have keyframes: posed at t = frame / {} fps for each of {frame_count} frame(s)", scene.render.fps)
+        } else if frame_count > 1 {
+            format!("static geometry: posed once, reused by all {frame_count} frames")
+        } else {
+            "one frame: posed once".into()
+        },
+        nodes: pose_names,
+    });
+
+    let missing = |stage: &'static str, issue: &str| PlanEntry {
+        stage,
+        decision: Decision::NotBuilt,
+        reason: format!("needed, but not built in this version ({issue})"),
+        nodes: vec![],
+    };
+    entries.push(missing("sg_lighting_fit", "SG lighting fit"));
+    let all_diffuse = scene.asset.objects.iter().all(|o| scene.asset.materials[o.material as usize].is_diffuse_only());
+    entries.push(if all_diffuse {
+        PlanEntry { stage: "svbrdf_sg_fit", decision: Decision::Skip, reason: "every material is diffuse (ρs = 0): diffuse-only shading".into(), nodes: vec![] }
+    } else {
+        missing("svbrdf_sg_fit", "SVBRDF SG fit")
+    });
+    for stage in ["spatial_sampling", "visibility_maps", "distance_transform", "interpolation"] {
+        entries.push(if !scene.render.shadows {
+            PlanEntry { stage, decision: Decision::Skip, reason: "[render] shadows = false: V = 1".into(), nodes: vec![] }
+        } else {
+            missing(stage, "visibility")
+        });
+    }
+    entries.push(missing("shading", "shading"));
+    Ok(Plan { dag, entries, frames: frame_nodes, quality })
+}
+
+impl Plan {
+    /// Stages needed but not built yet.
+    pub fn missing(&self) -> Vec<&'static str> {
+        self.entries.iter().filter(|e| e.decision == Decision::NotBuilt).map(|e| e.stage).collect()
+    }
+
+    /// The plan as text, one stage per line, then the DAG's nodes and edges.
+    pub fn describe(&self) -> String {
+        let mut s = format!("quality preset: {}\nstages:\n", self.quality);
+        for e in &self.entries {
+            s += &format!("  {:<20} {:<8} {}\n", e.stage, e.decision.to_string(), e.reason);
+        }
+        s += "nodes:\n";
+        for n in self.dag.nodes() {
+            let inputs: Vec<String> = n.inputs.iter().map(|(slot, id)| format!("{slot} <- {}", self.dag.nodes()[*id].name)).collect();
+            s += &format!("  {:<22} {:<16} {}\n", n.name, n.stage_name(), inputs.join(", "));
+        }
+        s
+    }
+}
+
+/// True when `m` needs no specular lobe fit.
+pub fn is_diffuse(m: &Material) -> bool {
+    m.is_diffuse_only()
+}
