@@ -47,7 +47,15 @@ fn print_summary(run: &RunOutput) {
             CacheStatus::Disk => "disk",
         };
         let backend = r.backend.map(|b| b.as_str()).unwrap_or("-");
-        eprintln!("{:<24} {:<18} {:<7} {:<9} {:>10.2}  {}", r.name, r.stage, backend, cache, r.wall_s * 1e3, r.digest.short());
+        eprintln!(
+            "{:<24} {:<18} {:<7} {:<9} {:>10.2}  {}",
+            r.name,
+            r.stage,
+            backend,
+            cache,
+            r.wall_s * 1e3,
+            r.digest.short()
+        );
     }
 }
 
@@ -96,7 +104,14 @@ pub fn plan(scene: Option<&Path>, frames: Option<&str>, quality: Option<String>)
 }
 
 /// `avis replay`.
-pub fn replay(dir: &Path, node: &str, backend: BackendChoice, tol_abs: f64, tol_rel: f64, quiet: bool) -> Result<ExitCode> {
+pub fn replay(
+    dir: &Path,
+    node: &str,
+    backend: BackendChoice,
+    tol_abs: f64,
+    tol_rel: f64,
+    quiet: bool,
+) -> Result<ExitCode> {
     let report = replay_node(dir, node, backend, &avis_stages::registry(), Tolerance { abs: tol_abs, rel: tol_rel })?;
     let d = &report.diff;
     if !quiet {
@@ -113,7 +128,10 @@ pub fn replay(dir: &Path, node: &str, backend: BackendChoice, tol_abs: f64, tol_
     }
     if report.passed() {
         if !quiet {
-            println!("{}", if report.dumped_digest == report.replayed_digest { "identical" } else { "within tolerance" });
+            println!(
+                "{}",
+                if report.dumped_digest == report.replayed_digest { "identical" } else { "within tolerance" }
+            );
         }
         Ok(ExitCode::SUCCESS)
     } else {
@@ -135,7 +153,9 @@ pub fn export(file: &Path, to: ExportArg, output: Option<&Path>, quiet: bool) ->
         bail!("{}: the output would overwrite the input; pass -o", out.display());
     }
     let (artifact, _) = codec::read_file(file)?;
-    exp::export(&artifact, format, &out).map_err(anyhow::Error::msg).with_context(|| format!("exporting {}", file.display()))?;
+    exp::export(&artifact, format, &out)
+        .map_err(anyhow::Error::msg)
+        .with_context(|| format!("exporting {}", file.display()))?;
     if !quiet {
         eprintln!("wrote {} ({} as {})", out.display(), artifact.kind().name(), format.extension());
     }

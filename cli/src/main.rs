@@ -84,7 +84,9 @@ enum Command {
         quality: Option<String>,
     },
     /// Rerun one dumped node from its dumped inputs and compare.
-    #[command(after_help = "Example:\n  avis replay dump/ --node pose_scene --backend cpu\nExit status: 0 when the output matches (same digest or within tolerance), 1 when it does not, 2 on error.")]
+    #[command(
+        after_help = "Example:\n  avis replay dump/ --node pose_scene --backend cpu\nExit status: 0 when the output matches (same digest or within tolerance), 1 when it does not, 2 on error."
+    )]
     Replay {
         /// A directory written by `avis render --dump`.
         dir: PathBuf,
@@ -151,7 +153,8 @@ fn init_logging(verbose: u8, quiet: bool) {
         (false, 2) => "debug",
         _ => "trace",
     };
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
     tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
 }
 
@@ -161,7 +164,9 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Render(args) => commands::render(&args, cli.quiet),
         Command::Plan { scene, frames, quality } => commands::plan(scene.as_deref(), frames.as_deref(), quality),
-        Command::Replay { dir, node, backend, tol_abs, tol_rel } => commands::replay(&dir, &node, backend.into(), tol_abs, tol_rel, cli.quiet),
+        Command::Replay { dir, node, backend, tol_abs, tol_rel } => {
+            commands::replay(&dir, &node, backend.into(), tol_abs, tol_rel, cli.quiet)
+        }
         Command::Export { file, to, output } => commands::export(&file, to, output.as_deref(), cli.quiet),
     };
     match result {

@@ -58,7 +58,12 @@ pub struct Provenance {
 impl Provenance {
     /// Provenance of a value with no producing stage.
     pub fn source(name: &str) -> Self {
-        Provenance { stage: name.to_string(), stage_version: 0, params_digest: Digest::default(), input_digests: vec![] }
+        Provenance {
+            stage: name.to_string(),
+            stage_version: 0,
+            params_digest: Digest::default(),
+            input_digests: vec![],
+        }
     }
 }
 
@@ -99,7 +104,9 @@ pub enum CodecError {
         found: [u8; 8],
     },
     /// A format version this build does not read.
-    #[error("artifact format version {found} is not supported (this build reads version {expected}); re-create it with this avis")]
+    #[error(
+        "artifact format version {found} is not supported (this build reads version {expected}); re-create it with this avis"
+    )]
     UnsupportedVersion {
         /// Version in the file.
         found: u32,
@@ -205,8 +212,7 @@ pub fn encode(artifact: &AnyArtifact, provenance: &Provenance) -> Result<Vec<u8>
         payload_len: payload.len() as u64,
         payload_digest,
     };
-    let header_bytes =
-        bincode::serde::encode_to_vec(&header, payload_config()).map_err(|e| CodecError::Encode(e.to_string()))?;
+    let header_bytes = encode_header(&header)?;
     let mut out = Vec::with_capacity(16 + header_bytes.len() + payload.len());
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -214,6 +220,11 @@ pub fn encode(artifact: &AnyArtifact, provenance: &Provenance) -> Result<Vec<u8>
     out.extend_from_slice(&header_bytes);
     out.extend_from_slice(&payload);
     Ok(out)
+}
+
+/// Encodes a header (bincode), as written between the prefix and the payload.
+pub fn encode_header(header: &Header) -> Result<Vec<u8>, CodecError> {
+    bincode::serde::encode_to_vec(header, payload_config()).map_err(|e| CodecError::Encode(e.to_string()))
 }
 
 /// Decodes only the header (cheap: no payload digest or decode).

@@ -59,7 +59,7 @@ fn walk(a: &Value, b: &Value, path: &str, abs: f64, rel: f64, d: &mut Diff) {
                 if scale > 0.0 {
                     d.max_rel = d.max_rel.max(e / scale);
                 }
-                if !(e <= abs + rel * y.abs()) {
+                if e.is_nan() || e > abs + rel * y.abs() {
                     d.beyond_tolerance += 1;
                 }
             }

@@ -100,10 +100,14 @@ impl Manifest {
     pub fn read(dir: &Path) -> Result<Self, DumpError> {
         let path = dir.join("manifest.json");
         let err = |message: String| DumpError::Manifest { path: path.display().to_string(), message };
-        let text = std::fs::read_to_string(&path).map_err(|e| err(format!("{e} (is this an `avis render --dump` directory?)")))?;
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| err(format!("{e} (is this an `avis render --dump` directory?)")))?;
         let m: Manifest = serde_json::from_str(&text).map_err(|e| err(format!("not a valid manifest: {e}")))?;
         if m.manifest_version != MANIFEST_VERSION {
-            return Err(err(format!("manifest version {} is not supported (expected {MANIFEST_VERSION})", m.manifest_version)));
+            return Err(err(format!(
+                "manifest version {} is not supported (expected {MANIFEST_VERSION})",
+                m.manifest_version
+            )));
         }
         Ok(m)
     }
@@ -157,7 +161,8 @@ pub fn write_dump(dir: &Path, dag: &Dag, run: &RunOutput, description: &str) -> 
         edges,
     };
     let path = dir.join("manifest.json");
-    let text = serde_json::to_string_pretty(&manifest).map_err(|e| DumpError::Manifest { path: path.display().to_string(), message: e.to_string() })?;
+    let text = serde_json::to_string_pretty(&manifest)
+        .map_err(|e| DumpError::Manifest { path: path.display().to_string(), message: e.to_string() })?;
     crate::fsutil::write_atomic(&path, text.as_bytes())
         .map_err(|e| DumpError::Manifest { path: path.display().to_string(), message: e.to_string() })?;
     Ok(manifest)

@@ -138,7 +138,11 @@ impl Executor {
                 if has_gpu { Backend::Gpu } else { Backend::Cpu }
             }
             BackendChoice::Auto => {
-                if has_gpu && GpuContext::available() { Backend::Gpu } else { Backend::Cpu }
+                if has_gpu && GpuContext::available() {
+                    Backend::Gpu
+                } else {
+                    Backend::Cpu
+                }
             }
         })
     }
@@ -185,8 +189,10 @@ impl Executor {
                 }
                 NodeOp::Stage(stage) => {
                     let backend = self.resolve_backend(stage.has_gpu()).map_err(ExecError::NoGpu)?;
-                    let input_digests: Vec<(&str, Digest)> = node.inputs.iter().map(|(s, i)| (*s, digests[*i])).collect();
-                    let key = Self::node_key(stage.name(), stage.version(), &stage.params_digest(), backend, &input_digests);
+                    let input_digests: Vec<(&str, Digest)> =
+                        node.inputs.iter().map(|(s, i)| (*s, digests[*i])).collect();
+                    let key =
+                        Self::node_key(stage.name(), stage.version(), &stage.params_digest(), backend, &input_digests);
                     let (artifact, digest, cache, stats) = if let Some((a, d)) = self.memory.get(&key) {
                         (a.clone(), *d, CacheStatus::Memory, vec![])
                     } else if let Some((a, d)) = self.disk.as_ref().and_then(|c| c.load(&key)) {
@@ -195,7 +201,9 @@ impl Executor {
                         let values: Vec<Option<&AnyArtifact>> = stage
                             .inputs()
                             .iter()
-                            .map(|slot| node.inputs.iter().find(|(s, _)| *s == slot.name).map(|(_, i)| outputs[*i].as_ref()))
+                            .map(|slot| {
+                                node.inputs.iter().find(|(s, _)| *s == slot.name).map(|(_, i)| outputs[*i].as_ref())
+                            })
                             .collect();
                         let inputs = Inputs::new(stage.name(), stage.inputs(), values);
                         let ctx = RunContext::default();

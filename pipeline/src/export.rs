@@ -39,7 +39,8 @@ ply: SampleSet (points with normal, level, object, parent), PosedScene (triangle
 
 /// Writes `artifact` to `out` in `format`; errors say which formats fit instead.
 pub fn export(artifact: &AnyArtifact, format: Format, out: &Path) -> Result<(), String> {
-    let unsupported = || format!("a {} artifact has no {} form ({SUPPORT})", artifact.kind().name(), format.extension());
+    let unsupported =
+        || format!("a {} artifact has no {} form ({SUPPORT})", artifact.kind().name(), format.extension());
     match format {
         Format::Json => {
             let text = serde_json::to_string_pretty(&artifact.to_json()).map_err(|e| e.to_string())?;
@@ -60,23 +61,45 @@ pub fn export(artifact: &AnyArtifact, format: Format, out: &Path) -> Result<(), 
         },
         Format::Npy => {
             let (shape, data): (Vec<u64>, NpyData) = match artifact {
-                AnyArtifact::Image(i) => (vec![i.height as u64, i.width as u64, 3], NpyData::F32(i.pixels.iter().flatten().copied().collect())),
-                AnyArtifact::EnvironmentMap(m) => (vec![m.height as u64, m.width as u64, 3], NpyData::F32(m.texels.iter().flatten().copied().collect())),
-                AnyArtifact::Ssdf(s) => (vec![s.map_count as u64, s.layout.n_theta as u64, s.layout.n_phi as u64], NpyData::F32(s.values.clone())),
+                AnyArtifact::Image(i) => (
+                    vec![i.height as u64, i.width as u64, 3],
+                    NpyData::F32(i.pixels.iter().flatten().copied().collect()),
+                ),
+                AnyArtifact::EnvironmentMap(m) => (
+                    vec![m.height as u64, m.width as u64, 3],
+                    NpyData::F32(m.texels.iter().flatten().copied().collect()),
+                ),
+                AnyArtifact::Ssdf(s) => (
+                    vec![s.map_count as u64, s.layout.n_theta as u64, s.layout.n_phi as u64],
+                    NpyData::F32(s.values.clone()),
+                ),
                 AnyArtifact::VisibilityMaps(v) => {
                     let n = v.layout.texels();
-                    let bits = (0..v.map_count as usize).flat_map(|m| (0..n).map(move |t| v.visible(m, t) as u8)).collect();
+                    let bits =
+                        (0..v.map_count as usize).flat_map(|m| (0..n).map(move |t| v.visible(m, t) as u8)).collect();
                     (vec![v.map_count as u64, v.layout.n_theta as u64, v.layout.n_phi as u64], NpyData::U8(bits))
                 }
                 AnyArtifact::SampleSet(s) => {
                     let rows = s.samples.iter().flat_map(|p| {
                         let parent = if p.parent == crate::artifact::NO_PARENT { -1.0 } else { p.parent as f32 };
-                        [p.position.x, p.position.y, p.position.z, p.normal.x, p.normal.y, p.normal.z, p.level as f32, p.object as f32, parent]
+                        [
+                            p.position.x,
+                            p.position.y,
+                            p.position.z,
+                            p.normal.x,
+                            p.normal.y,
+                            p.normal.z,
+                            p.level as f32,
+                            p.object as f32,
+                            parent,
+                        ]
                     });
                     (vec![s.samples.len() as u64, 9], NpyData::F32(rows.collect()))
                 }
                 AnyArtifact::LightingSg(sg) => {
-                    let rows = sg.lobes.iter().flat_map(|l| [l.axis.x, l.axis.y, l.axis.z, l.sharpness, l.amplitude[0], l.amplitude[1], l.amplitude[2]]);
+                    let rows = sg.lobes.iter().flat_map(|l| {
+                        [l.axis.x, l.axis.y, l.axis.z, l.sharpness, l.amplitude[0], l.amplitude[1], l.amplitude[2]]
+                    });
                     (vec![sg.lobes.len() as u64, 7], NpyData::F32(rows.collect()))
                 }
                 _ => return Err(unsupported()),
@@ -100,14 +123,18 @@ fn write_npy(out: &Path, shape: &[u64], data: NpyData) -> Result<(), String> {
     use npyz::WriterBuilder;
     let mut bytes = Vec::new();
     let res = match data {
-        NpyData::F32(v) => npyz::WriteOptions::new().default_dtype().shape(shape).writer(&mut bytes).begin_nd().and_then(|mut w| {
-            w.extend(v)?;
-            w.finish()
-        }),
-        NpyData::U8(v) => npyz::WriteOptions::new().default_dtype().shape(shape).writer(&mut bytes).begin_nd().and_then(|mut w| {
-            w.extend(v)?;
-            w.finish()
-        }),
+        NpyData::F32(v) => {
+            npyz::WriteOptions::new().default_dtype().shape(shape).writer(&mut bytes).begin_nd().and_then(|mut w| {
+                w.extend(v)?;
+                w.finish()
+            })
+        }
+        NpyData::U8(v) => {
+            npyz::WriteOptions::new().default_dtype().shape(shape).writer(&mut bytes).begin_nd().and_then(|mut w| {
+                w.extend(v)?;
+                w.finish()
+            })
+        }
     };
     res.map_err(|e| format!("{}: {e}", out.display()))?;
     crate::fsutil::write_atomic(out, &bytes).map_err(|e| format!("{}: {e}", out.display()))
@@ -121,7 +148,12 @@ fn write_sg_reconstruction(out: &Path, sg: &LightingSg) -> Result<(), String> {
 }
 
 /// Maps tiled in a near-square grid, each Nφ wide and Nθ high (θ = 0 at the top).
-fn write_atlas(out: &Path, layout: &MapLayout, count: u32, value: impl Fn(usize, usize) -> f32 + Sync) -> Result<(), String> {
+fn write_atlas(
+    out: &Path,
+    layout: &MapLayout,
+    count: u32,
+    value: impl Fn(usize, usize) -> f32 + Sync,
+) -> Result<(), String> {
     if count == 0 {
         return Err("the artifact holds no maps".into());
     }
@@ -141,7 +173,9 @@ fn write_atlas(out: &Path, layout: &MapLayout, count: u32, value: impl Fn(usize,
 
 mod ply {
     use crate::artifact::{NO_PARENT, PosedScene, SampleSet};
-    use ply_rs_bw::ply::{Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType, ScalarType};
+    use ply_rs_bw::ply::{
+        Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType, ScalarType,
+    };
     use std::path::Path;
 
     fn element(name: &str, props: &[(&str, PropertyType)]) -> ElementDef {
@@ -172,14 +206,31 @@ mod ply {
         let mut ply = new_ply("avis SampleSet");
         ply.header.elements.add(element(
             "vertex",
-            &[("x", f()), ("y", f()), ("z", f()), ("nx", f()), ("ny", f()), ("nz", f()), ("level", i()), ("object", i()), ("parent", i())],
+            &[
+                ("x", f()),
+                ("y", f()),
+                ("z", f()),
+                ("nx", f()),
+                ("ny", f()),
+                ("nz", f()),
+                ("level", i()),
+                ("object", i()),
+                ("parent", i()),
+            ],
         ));
         let verts = s
             .samples
             .iter()
             .map(|p| {
                 let mut e = DefaultElement::new();
-                for (k, v) in [("x", p.position.x), ("y", p.position.y), ("z", p.position.z), ("nx", p.normal.x), ("ny", p.normal.y), ("nz", p.normal.z)] {
+                for (k, v) in [
+                    ("x", p.position.x),
+                    ("y", p.position.y),
+                    ("z", p.position.z),
+                    ("nx", p.normal.x),
+                    ("ny", p.normal.y),
+                    ("nz", p.normal.z),
+                ] {
                     e.insert(k.into(), Property::Float(v));
                 }
                 e.insert("level".into(), Property::Int(p.level as i32));
@@ -196,8 +247,12 @@ mod ply {
     pub fn write_mesh(out: &Path, scene: &PosedScene) -> Result<(), String> {
         let f = || PropertyType::Scalar(ScalarType::Float);
         let mut ply = new_ply("avis PosedScene");
-        ply.header.elements.add(element("vertex", &[("x", f()), ("y", f()), ("z", f()), ("nx", f()), ("ny", f()), ("nz", f())]));
-        ply.header.elements.add(element("face", &[("vertex_indices", PropertyType::List(ScalarType::UChar, ScalarType::Int))]));
+        ply.header
+            .elements
+            .add(element("vertex", &[("x", f()), ("y", f()), ("z", f()), ("nx", f()), ("ny", f()), ("nz", f())]));
+        ply.header
+            .elements
+            .add(element("face", &[("vertex_indices", PropertyType::List(ScalarType::UChar, ScalarType::Int))]));
         let (mut verts, mut faces) = (Vec::new(), Vec::new());
         for o in &scene.objects {
             let base = verts.len() as i32;

@@ -23,7 +23,11 @@ pub fn decode_exr(bytes: &[u8]) -> Result<RgbaF32, String> {
         .no_deep_data()
         .largest_resolution_level()
         .rgba_channels(
-            |resolution, _| RgbaF32 { width: resolution.width() as u32, height: resolution.height() as u32, pixels: vec![[0.0; 4]; resolution.area()] },
+            |resolution, _| RgbaF32 {
+                width: resolution.width() as u32,
+                height: resolution.height() as u32,
+                pixels: vec![[0.0; 4]; resolution.area()],
+            },
             |img: &mut RgbaF32, pos, (r, g, b, a): (f32, f32, f32, f32)| {
                 let w = img.width as usize;
                 img.pixels[pos.y() * w + pos.x()] = [r, g, b, a];
@@ -38,14 +42,20 @@ pub fn decode_exr(bytes: &[u8]) -> Result<RgbaF32, String> {
 
 /// Decodes a Radiance `.hdr`.
 pub fn decode_hdr(bytes: &[u8]) -> Result<RgbaF32, String> {
-    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Hdr).map_err(|e| format!("cannot decode Radiance HDR: {e}"))?;
+    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Hdr)
+        .map_err(|e| format!("cannot decode Radiance HDR: {e}"))?;
     let rgb = img.to_rgb32f();
-    Ok(RgbaF32 { width: rgb.width(), height: rgb.height(), pixels: rgb.pixels().map(|p| [p[0], p[1], p[2], 1.0]).collect() })
+    Ok(RgbaF32 {
+        width: rgb.width(),
+        height: rgb.height(),
+        pixels: rgb.pixels().map(|p| [p[0], p[1], p[2], 1.0]).collect(),
+    })
 }
 
 /// Decodes an 8/16-bit PNG; with `srgb`, colour channels are converted to linear.
 pub fn decode_png(bytes: &[u8], srgb: bool) -> Result<RgbaF32, String> {
-    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png).map_err(|e| format!("cannot decode PNG: {e}"))?;
+    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png)
+        .map_err(|e| format!("cannot decode PNG: {e}"))?;
     let rgba = img.to_rgba32f();
     let conv = |c: f32| if srgb { crate::artifact::image::srgb_to_linear(c) } else { c };
     Ok(RgbaF32 {
@@ -56,7 +66,12 @@ pub fn decode_png(bytes: &[u8], srgb: bool) -> Result<RgbaF32, String> {
 }
 
 /// Writes an RGB float image as OpenEXR (channels R, G, B as f32), atomically.
-pub fn write_exr(path: &Path, width: u32, height: u32, pixel: impl Fn(usize, usize) -> [f32; 3] + Sync) -> Result<(), String> {
+pub fn write_exr(
+    path: &Path,
+    width: u32,
+    height: u32,
+    pixel: impl Fn(usize, usize) -> [f32; 3] + Sync,
+) -> Result<(), String> {
     use exr::prelude::*;
     let channels = SpecificChannels::rgb(|pos: Vec2<usize>| {
         let p = pixel(pos.x(), pos.y());
@@ -64,7 +79,10 @@ pub fn write_exr(path: &Path, width: u32, height: u32, pixel: impl Fn(usize, usi
     });
     let image = exr::prelude::Image::from_channels((width as usize, height as usize), channels);
     let mut bytes = Vec::new();
-    image.write().to_buffered(Cursor::new(&mut bytes)).map_err(|e| format!("{}: cannot encode OpenEXR: {e}", path.display()))?;
+    image
+        .write()
+        .to_buffered(Cursor::new(&mut bytes))
+        .map_err(|e| format!("{}: cannot encode OpenEXR: {e}", path.display()))?;
     crate::fsutil::write_atomic(path, &bytes).map_err(|e| format!("{}: {e}", path.display()))
 }
 

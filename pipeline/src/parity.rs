@@ -13,9 +13,9 @@ pub enum Parity {
     /// Both ran.
     Compared {
         /// CPU output.
-        cpu: AnyArtifact,
+        cpu: Box<AnyArtifact>,
         /// GPU output.
-        gpu: AnyArtifact,
+        gpu: Box<AnyArtifact>,
         /// GPU compared against CPU.
         diff: Diff,
         /// Adapter description.
@@ -24,7 +24,12 @@ pub enum Parity {
 }
 
 /// Runs `stage` on both backends; `abs`/`rel` is the documented tolerance.
-pub fn cpu_gpu_parity(stage: &dyn DynStage, inputs: &[Option<&AnyArtifact>], abs: f64, rel: f64) -> Result<Parity, StageError> {
+pub fn cpu_gpu_parity(
+    stage: &dyn DynStage,
+    inputs: &[Option<&AnyArtifact>],
+    abs: f64,
+    rel: f64,
+) -> Result<Parity, StageError> {
     let gpu = match GpuContext::shared() {
         Ok(g) => g,
         Err(e) => return Ok(Parity::Skipped(format!("skipped: no GPU adapter ({e})"))),
@@ -33,5 +38,5 @@ pub fn cpu_gpu_parity(stage: &dyn DynStage, inputs: &[Option<&AnyArtifact>], abs
     let cpu_out = stage.run(Backend::Cpu, &bind(), &RunContext::default())?;
     let gpu_out = stage.run(Backend::Gpu, &bind(), &RunContext::default())?;
     let diff = compare::diff(&gpu_out, &cpu_out, abs, rel);
-    Ok(Parity::Compared { cpu: cpu_out, gpu: gpu_out, diff, adapter: gpu.describe() })
+    Ok(Parity::Compared { cpu: Box::new(cpu_out), gpu: Box::new(gpu_out), diff, adapter: gpu.describe() })
 }

@@ -133,5 +133,13 @@ pub fn replay(
     let wall_s = start.elapsed().as_secs_f64();
     let replayed_digest = codec::digest_of(&output)?;
     let diff = compare::diff(&output, &dumped, tolerance.abs, tolerance.rel);
-    Ok(ReplayReport { node: name.into(), backend, dumped_digest: header.payload_digest, replayed_digest, diff, wall_s, output })
+    Ok(ReplayReport {
+        node: name.into(),
+        backend,
+        dumped_digest: header.payload_digest,
+        replayed_digest,
+        diff,
+        wall_s,
+        output,
+    })
 }

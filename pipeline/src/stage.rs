@@ -283,7 +283,10 @@ impl StageRegistry {
 
     /// Rebuilds a configured stage from its name and JSON params.
     pub fn configure(&self, name: &str, params: serde_json::Value) -> Result<Arc<dyn DynStage>, String> {
-        let f = self.entries.get(name).ok_or_else(|| format!("unknown stage `{name}` (known: {})", self.names().join(", ")))?;
+        let f = self
+            .entries
+            .get(name)
+            .ok_or_else(|| format!("unknown stage `{name}` (known: {})", self.names().join(", ")))?;
         f(params)
     }
 

@@ -9,7 +9,7 @@
 use avis_pipeline::dag::{Dag, DagError, NodeId};
 use avis_pipeline::scene::{QUALITY_PRESETS, Scene};
 use avis_pipeline::stage::configure;
-use avis_pipeline::{AnyArtifact, artifact::Material};
+use avis_pipeline::AnyArtifact;
 use std::fmt;
 use std::ops::Range;
 
@@ -148,7 +148,10 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         stage: "pose_scene",
         decision: if !animated && frame_count > 1 { Decision::Reuse } else { Decision::Run },
         reason: if animated {
-            format!("objects have keyframes: posed at t = frame / {} fps for each of {frame_count} frame(s)", scene.render.fps)
+            format!(
+                "objects have keyframes: posed at t = frame / {} fps for each of {frame_count} frame(s)",
+                scene.render.fps
+            )
         } else if frame_count > 1 {
             format!("static geometry: posed once, reused by all {frame_count} frames")
         } else {
@@ -166,13 +169,23 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
     entries.push(missing("sg_lighting_fit", "SG lighting fit"));
     let all_diffuse = scene.asset.objects.iter().all(|o| scene.asset.materials[o.material as usize].is_diffuse_only());
     entries.push(if all_diffuse {
-        PlanEntry { stage: "svbrdf_sg_fit", decision: Decision::Skip, reason: "every material is diffuse (ρs = 0): diffuse-only shading".into(), nodes: vec![] }
+        PlanEntry {
+            stage: "svbrdf_sg_fit",
+            decision: Decision::Skip,
+            reason: "every material is diffuse (ρs = 0): diffuse-only shading".into(),
+            nodes: vec![],
+        }
     } else {
         missing("svbrdf_sg_fit", "SVBRDF SG fit")
     });
     for stage in ["spatial_sampling", "visibility_maps", "distance_transform", "interpolation"] {
         entries.push(if !scene.render.shadows {
-            PlanEntry { stage, decision: Decision::Skip, reason: "[render] shadows = false: V = 1".into(), nodes: vec![] }
+            PlanEntry {
+                stage,
+                decision: Decision::Skip,
+                reason: "[render] shadows = false: V = 1".into(),
+                nodes: vec![],
+            }
         } else {
             missing(stage, "visibility")
         });
@@ -195,14 +208,10 @@ impl Plan {
         }
         s += "nodes:\n";
         for n in self.dag.nodes() {
-            let inputs: Vec<String> = n.inputs.iter().map(|(slot, id)| format!("{slot} <- {}", self.dag.nodes()[*id].name)).collect();
+            let inputs: Vec<String> =
+                n.inputs.iter().map(|(slot, id)| format!("{slot} <- {}", self.dag.nodes()[*id].name)).collect();
             s += &format!("  {:<22} {:<16} {}\n", n.name, n.stage_name(), inputs.join(", "));
         }
         s
     }
-}
-
-/// True when `m` needs no specular lobe fit.
-pub fn is_diffuse(m: &Material) -> bool {
-    m.is_diffuse_only()
 }

@@ -140,7 +140,13 @@ mod tests {
     #[test]
     fn one_texel_direction_matches_readme() {
         // fixtures/conventions/README.md: texel (40, 10) of a 64 × 32 map.
-        let map = EnvironmentMap { width: 64, height: 32, texels: vec![[0.0; 3]; 64 * 32], source: String::new(), clamped_texels: 0 };
+        let map = EnvironmentMap {
+            width: 64,
+            height: 32,
+            texels: vec![[0.0; 3]; 64 * 32],
+            source: String::new(),
+            clamped_texels: 0,
+        };
         let d = map.texel_direction(40, 10);
         assert!((d - Vec3::new(-0.628804, 0.528964, 0.569915)).length() < 1e-5, "{d}");
         let rotated = EnvTransform { scale: 1.0, rotate_y_deg: 90.0 }.map_to_world(d);
@@ -159,7 +165,13 @@ mod tests {
 
     #[test]
     fn solid_angles_sum_to_four_pi() {
-        let map = EnvironmentMap { width: 16, height: 8, texels: vec![[1.0; 3]; 128], source: String::new(), clamped_texels: 0 };
+        let map = EnvironmentMap {
+            width: 16,
+            height: 8,
+            texels: vec![[1.0; 3]; 128],
+            source: String::new(),
+            clamped_texels: 0,
+        };
         let total: f64 = (0..8).map(|j| map.texel_solid_angle(j) * 16.0).sum();
         assert!((total - 4.0 * std::f64::consts::PI).abs() < 1e-12);
     }

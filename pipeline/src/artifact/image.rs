@@ -37,10 +37,7 @@ impl Image {
 
     /// 8-bit sRGB preview (DESIGN §8): `exposure`, then the sRGB transfer, clamped.
     pub fn to_srgb8(&self, exposure: f32) -> Vec<u8> {
-        self.pixels
-            .iter()
-            .flat_map(|p| p.map(|c| (linear_to_srgb(c * exposure) * 255.0 + 0.5) as u8))
-            .collect()
+        self.pixels.iter().flat_map(|p| p.map(|c| (linear_to_srgb(c * exposure) * 255.0 + 0.5) as u8)).collect()
     }
 }
 

@@ -17,7 +17,9 @@ use std::sync::OnceLock;
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum GpuError {
     /// No wgpu adapter on this machine.
-    #[error("no GPU adapter: {0} (install a Vulkan driver, e.g. Debian's mesa-vulkan-drivers for lavapipe, or use --backend cpu)")]
+    #[error(
+        "no GPU adapter: {0} (install a Vulkan driver, e.g. Debian's mesa-vulkan-drivers for lavapipe, or use --backend cpu)"
+    )]
     NoAdapter(String),
     /// The adapter refused to create a device.
     #[error("GPU device request failed: {0}")]

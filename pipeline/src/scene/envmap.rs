@@ -42,5 +42,11 @@ pub fn load_environment(bytes: &[u8], file: &str) -> Result<EnvironmentMap, Scen
     if clamped > 0 {
         tracing::warn!("{file}: {clamped} negative, NaN or infinite texels clamped to 0");
     }
-    Ok(EnvironmentMap { width: img.width, height: img.height, texels, source: file.to_string(), clamped_texels: clamped })
+    Ok(EnvironmentMap {
+        width: img.width,
+        height: img.height,
+        texels,
+        source: file.to_string(),
+        clamped_texels: clamped,
+    })
 }

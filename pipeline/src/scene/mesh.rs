@@ -71,7 +71,14 @@ pub fn load_obj(bytes: &[u8], file: &str) -> Result<Mesh, SceneError> {
     let mut reader = std::io::BufReader::new(bytes);
     let (models, _) = tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
         .map_err(|e| SceneError::file(file, format!("cannot parse OBJ: {e}")))?;
-    let mut mesh = Mesh { name: file.to_string(), positions: vec![], normals: vec![], uvs: vec![], indices: vec![], material: None };
+    let mut mesh = Mesh {
+        name: file.to_string(),
+        positions: vec![],
+        normals: vec![],
+        uvs: vec![],
+        indices: vec![],
+        material: None,
+    };
     let mut all_have_normals = true;
     let mut all_have_uvs = true;
     for m in &models {
@@ -123,7 +130,9 @@ pub fn load_gltf(
             if let Some(&id) = texture_ids.get(&(index, srgb)) {
                 return Ok(id);
             }
-            let data = images.get(index).ok_or_else(|| SceneError::file(file, format!("material {mi}: image {index} is missing")))?;
+            let data = images
+                .get(index)
+                .ok_or_else(|| SceneError::file(file, format!("material {mi}: image {index} is missing")))?;
             let id = push_texture(data, format!("{file}#image{index}"), srgb)?;
             texture_ids.insert((index, srgb), id);
             Ok(id)
@@ -146,7 +155,10 @@ pub fn load_gltf(
             mr_texture,
         });
     }
-    let scene = doc.default_scene().or_else(|| doc.scenes().next()).ok_or_else(|| SceneError::file(file, "the glTF file has no scene"))?;
+    let scene = doc
+        .default_scene()
+        .or_else(|| doc.scenes().next())
+        .ok_or_else(|| SceneError::file(file, "the glTF file has no scene"))?;
     let mut meshes = Vec::new();
     let mut stack: Vec<(gltf::Node<'_>, Mat4)> = scene.nodes().map(|n| (n, Mat4::IDENTITY)).collect();
     while let Some((node, parent)) = stack.pop() {
@@ -173,11 +185,15 @@ pub fn load_gltf(
                 Some(i) => i.into_u32().collect(),
                 None => (0..positions.len() as u32).collect(),
             };
-            if indices.len() % 3 != 0 {
-                return Err(SceneError::file(file, format!("{name}: index count {} is not a multiple of 3", indices.len())));
+            if !indices.len().is_multiple_of(3) {
+                return Err(SceneError::file(
+                    file,
+                    format!("{name}: index count {} is not a multiple of 3", indices.len()),
+                ));
             }
             let indices: Vec<[u32; 3]> = indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect();
-            let uvs: Vec<Vec2> = reader.read_tex_coords(0).map(|t| t.into_f32().map(Vec2::from).collect()).unwrap_or_default();
+            let uvs: Vec<Vec2> =
+                reader.read_tex_coords(0).map(|t| t.into_f32().map(Vec2::from).collect()).unwrap_or_default();
             let normals: Option<Vec<Vec3>> =
                 reader.read_normals().map(|n| n.map(|n| (nxf * Vec3::from(n)).normalize_or(Vec3::Y)).collect());
             let mut mesh = Mesh {
@@ -212,7 +228,13 @@ mod tests {
     #[test]
     fn smooth_normals_are_area_weighted() {
         // Two triangles sharing vertex 0: a big one facing +Z, a small one facing +X.
-        let p = vec![Vec3::ZERO, Vec3::new(2.0, 0.0, 0.0), Vec3::new(0.0, 2.0, 0.0), Vec3::new(0.0, 0.1, 0.0), Vec3::new(0.0, 0.0, 0.1)];
+        let p = vec![
+            Vec3::ZERO,
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(0.0, 2.0, 0.0),
+            Vec3::new(0.0, 0.1, 0.0),
+            Vec3::new(0.0, 0.0, 0.1),
+        ];
         let n = smooth_normals(&p, &[[0, 1, 2], [0, 3, 4]]);
         let expected = (Vec3::new(0.0, 0.0, 4.0) + Vec3::new(0.01, 0.0, 0.0)).normalize();
         assert!((n[0] - expected).length() < 1e-6);

@@ -98,7 +98,8 @@ impl Scene {
 /// Loads a scene file from disk.
 pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| SceneError::file(&file, format!("cannot read scene file: {e}")))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| SceneError::file(&file, format!("cannot read scene file: {e}")))?;
     let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
     load_scene_from(&text, &file, &FsResources { base })
 }
@@ -111,7 +112,12 @@ struct Ctx<'a> {
 
 impl Ctx<'_> {
     fn err(&self, key: &str, message: impl Into<String>) -> SceneError {
-        SceneError { file: self.file.into(), line: self.lines.line(key), key: Some(key.into()), message: message.into() }
+        SceneError {
+            file: self.file.into(),
+            line: self.lines.line(key),
+            key: Some(key.into()),
+            message: message.into(),
+        }
     }
 
     fn read(&self, key: &str, rel: &str) -> Result<Vec<u8>, SceneError> {
@@ -119,7 +125,11 @@ impl Ctx<'_> {
     }
 
     fn finite3(&self, key: &str, v: [f32; 3]) -> Result<Vec3, SceneError> {
-        if v.iter().all(|c| c.is_finite()) { Ok(Vec3::from(v)) } else { Err(self.err(key, "values must be finite numbers")) }
+        if v.iter().all(|c| c.is_finite()) {
+            Ok(Vec3::from(v))
+        } else {
+            Err(self.err(key, "values must be finite numbers"))
+        }
     }
 }
 
@@ -159,7 +169,12 @@ pub fn load_scene_from(text: &str, file: &str, resources: &dyn Resources) -> Res
         asset.materials.push(mat);
     }
     if parsed.objects.is_empty() {
-        return Err(SceneError { file: file.into(), line: None, key: Some("objects".into()), message: "the scene needs at least one [[objects]] entry with a mesh".into() });
+        return Err(SceneError {
+            file: file.into(),
+            line: None,
+            key: Some("objects".into()),
+            message: "the scene needs at least one [[objects]] entry with a mesh".into(),
+        });
     }
     let mut default_material: Option<u32> = None;
     for (i, o) in parsed.objects.iter().enumerate() {
@@ -175,13 +190,16 @@ fn check_render(cx: &Ctx<'_>, f: &SceneFile) -> Result<RenderSettings, SceneErro
             return Err(cx.err(key, format!("{v} is out of range: use 1 to 16384 pixels")));
         }
     }
-    if let Some(aa) = r.aa {
-        if !(1..=16).contains(&aa) {
-            return Err(cx.err("render.aa", format!("{aa} is out of range: use 1 to 16 (aa × aa rays per pixel)")));
-        }
+    if let Some(aa) = r.aa
+        && !(1..=16).contains(&aa)
+    {
+        return Err(cx.err("render.aa", format!("{aa} is out of range: use 1 to 16 (aa × aa rays per pixel)")));
     }
     if !QUALITY_PRESETS.contains(&r.quality.as_str()) {
-        return Err(cx.err("render.quality", format!("unknown preset \"{}\": use one of {}", r.quality, QUALITY_PRESETS.join(", "))));
+        return Err(cx.err(
+            "render.quality",
+            format!("unknown preset \"{}\": use one of {}", r.quality, QUALITY_PRESETS.join(", ")),
+        ));
     }
     if r.frames == 0 {
         return Err(cx.err("render.frames", "must be at least 1"));
@@ -189,7 +207,15 @@ fn check_render(cx: &Ctx<'_>, f: &SceneFile) -> Result<RenderSettings, SceneErro
     if !(r.fps.is_finite() && r.fps > 0.0) {
         return Err(cx.err("render.fps", format!("{} must be a positive number", r.fps)));
     }
-    Ok(RenderSettings { width: r.width, height: r.height, aa: r.aa, shadows: r.shadows, quality: r.quality.clone(), frames: r.frames, fps: r.fps })
+    Ok(RenderSettings {
+        width: r.width,
+        height: r.height,
+        aa: r.aa,
+        shadows: r.shadows,
+        quality: r.quality.clone(),
+        frames: r.frames,
+        fps: r.fps,
+    })
 }
 
 fn check_quality(cx: &Ctx<'_>, q: &QualityOverrides) -> Result<(), SceneError> {
@@ -205,7 +231,9 @@ fn check_quality(cx: &Ctx<'_>, q: &QualityOverrides) -> Result<(), SceneError> {
     range_u("quality.sample_budget", q.sample_budget, 1, 10_000_000)?;
     range_u("quality.cell_depth", q.cell_depth, 0, 8)?;
     let range_f = |key: &str, v: Option<f32>, lo: f32, hi: f32| match v {
-        Some(v) if !(v.is_finite() && v > lo && v <= hi) => Err(cx.err(key, format!("{v} is out of range ({lo}, {hi}]"))),
+        Some(v) if !(v.is_finite() && v > lo && v <= hi) => {
+            Err(cx.err(key, format!("{v} is out of range ({lo}, {hi}]")))
+        }
         _ => Ok(()),
     };
     range_f("quality.base_spacing", q.base_spacing, 0.0, 1.0)?;
@@ -220,7 +248,10 @@ fn check_camera(cx: &Ctx<'_>, f: &SceneFile) -> Result<CameraSettings, SceneErro
     let target = cx.finite3("camera.target", c.target)?;
     let up = cx.finite3("camera.up", c.up)?;
     if !(c.fov_deg.is_finite() && c.fov_deg > 0.0 && c.fov_deg < 180.0) {
-        return Err(cx.err("camera.fov_deg", format!("{} must be between 0 and 180 degrees (horizontal field of view)", c.fov_deg)));
+        return Err(cx.err(
+            "camera.fov_deg",
+            format!("{} must be between 0 and 180 degrees (horizontal field of view)", c.fov_deg),
+        ));
     }
     if (target - origin).length() < 1e-6 {
         return Err(cx.err("camera.target", "target equals origin: the camera has no viewing direction"));
@@ -287,13 +318,25 @@ fn load_material(
     let alpha = match &m.alpha {
         None => ScalarParam::Constant(0.5),
         Some(ScalarValue::Value(a)) if a.is_finite() && *a > 0.0 && *a <= 1.0 => ScalarParam::Constant(*a),
-        Some(ScalarValue::Value(a)) => return Err(cx.err(&akey, format!("{a} is out of range: GGX alpha must lie in (0, 1] (values below 0.001 are clamped)"))),
-        Some(ScalarValue::Texture(p)) => ScalarParam::Texture { texture: load_texture(cx, &akey, p, false, textures, cache)?, channel: 0 },
+        Some(ScalarValue::Value(a)) => {
+            return Err(cx.err(
+                &akey,
+                format!("{a} is out of range: GGX alpha must lie in (0, 1] (values below 0.001 are clamped)"),
+            ));
+        }
+        Some(ScalarValue::Texture(p)) => {
+            ScalarParam::Texture { texture: load_texture(cx, &akey, p, false, textures, cache)?, channel: 0 }
+        }
     };
     let fresnel = match m.fresnel.as_deref() {
         None | Some("none") => Fresnel::None,
         Some("schlick") => Fresnel::Schlick,
-        Some(other) => return Err(cx.err(&format!("materials.{name}.fresnel"), format!("\"{other}\" is not a Fresnel mode: use \"none\" or \"schlick\""))),
+        Some(other) => {
+            return Err(cx.err(
+                &format!("materials.{name}.fresnel"),
+                format!("\"{other}\" is not a Fresnel mode: use \"none\" or \"schlick\""),
+            ));
+        }
     };
     Ok(Material::Avis { name: name.into(), diffuse, specular, alpha, fresnel })
 }
@@ -310,7 +353,11 @@ fn load_object(
     let translate = cx.finite3(&key("translate"), o.translate)?;
     let rotate_deg = cx.finite3(&key("rotate_deg"), o.rotate_deg)?;
     let check_scale = |k: &str, s: Vec3| {
-        if s.is_finite() && s.abs().min_element() > 0.0 { Ok(s) } else { Err(cx.err(k, "scale must be finite and non-zero on every axis")) }
+        if s.is_finite() && s.abs().min_element() > 0.0 {
+            Ok(s)
+        } else {
+            Err(cx.err(k, "scale must be finite and non-zero on every axis"))
+        }
     };
     let scale = check_scale(&key("scale"), o.scale.map(|s| s.vec()).unwrap_or(Vec3::ONE))?;
     let mut keyframes = Vec::with_capacity(o.keyframes.len());
@@ -319,10 +366,10 @@ fn load_object(
         if !kf.t.is_finite() {
             return Err(cx.err(&kk("t"), "time must be finite"));
         }
-        if let Some(prev) = keyframes.last().map(|p: &Keyframe| p.t) {
-            if kf.t <= prev {
-                return Err(cx.err(&kk("t"), format!("keyframe times must increase ({} follows {prev})", kf.t)));
-            }
+        if let Some(prev) = keyframes.last().map(|p: &Keyframe| p.t)
+            && kf.t <= prev
+        {
+            return Err(cx.err(&kk("t"), format!("keyframe times must increase ({} follows {prev})", kf.t)));
         }
         keyframes.push(Keyframe {
             t: kf.t,
@@ -334,7 +381,13 @@ fn load_object(
     let material = match &o.material {
         Some(name) => Some(*material_ids.get(name).ok_or_else(|| {
             let known: Vec<&str> = material_ids.keys().map(String::as_str).collect();
-            cx.err(&key("material"), format!("no material named \"{name}\" (defined: {})", if known.is_empty() { "none".into() } else { known.join(", ") }))
+            cx.err(
+                &key("material"),
+                format!(
+                    "no material named \"{name}\" (defined: {})",
+                    if known.is_empty() { "none".into() } else { known.join(", ") }
+                ),
+            )
         })?),
         None => None,
     };
@@ -346,10 +399,15 @@ fn load_object(
     } else if lower.ends_with(".gltf") || lower.ends_with(".glb") {
         let imported = match cx.res.path(&o.mesh) {
             Some(p) if p.exists() => gltf::import(&p),
-            Some(_) => return Err(cx.err(&key("mesh"), format!("{described}: file not found (paths are relative to the scene file)"))),
+            Some(_) => {
+                return Err(
+                    cx.err(&key("mesh"), format!("{described}: file not found (paths are relative to the scene file)"))
+                );
+            }
             None => gltf::import_slice(cx.read(&key("mesh"), &o.mesh)?),
         };
-        let (doc, buffers, images) = imported.map_err(|e| SceneError::file(&described, format!("cannot load glTF: {e}")))?;
+        let (doc, buffers, images) =
+            imported.map_err(|e| SceneError::file(&described, format!("cannot load glTF: {e}")))?;
         let base = asset.materials.len() as u32;
         let textures = &mut asset.textures;
         let mut push = |img: &gltf::image::Data, name: String, srgb: bool| -> Result<u32, SceneError> {
@@ -409,7 +467,15 @@ fn gltf_texture(img: &gltf::image::Data, name: String, srgb: bool) -> Result<Tex
         .pixels
         .chunks_exact(channels)
         .map(|p| {
-            let g = |k: usize| if k < channels { p[k] } else if k == 3 { 255 } else { p[0] };
+            let g = |k: usize| {
+                if k < channels {
+                    p[k]
+                } else if k == 3 {
+                    255
+                } else {
+                    p[0]
+                }
+            };
             [conv(g(0), true), conv(g(1), true), conv(g(2), true), conv(g(3), false)]
         })
         .collect();

@@ -20,7 +20,12 @@ pub fn trs_matrix(translate: Vec3, rotation: Quat, scale: Vec3) -> Mat4 {
     Mat4::from_scale_rotation_translation(scale, rotation, translate)
 }
 
-fn channel<T: Copy>(keys: &[Keyframe], t: f32, get: impl Fn(&Keyframe) -> Option<T>, lerp: impl Fn(T, T, f32) -> T) -> Option<T> {
+fn channel<T: Copy>(
+    keys: &[Keyframe],
+    t: f32,
+    get: impl Fn(&Keyframe) -> Option<T>,
+    lerp: impl Fn(T, T, f32) -> T,
+) -> Option<T> {
     let set: Vec<(f32, T)> = keys.iter().filter_map(|k| get(k).map(|v| (k.t, v))).collect();
     let (first, last) = (set.first()?, set.last()?);
     if t <= first.0 {
@@ -39,7 +44,8 @@ fn channel<T: Copy>(keys: &[Keyframe], t: f32, get: impl Fn(&Keyframe) -> Option
 /// An object's transform at time `t` as (translate, rotation, scale).
 pub fn transform_at(transform: &Trs, keys: &[Keyframe], t: f32) -> (Vec3, Quat, Vec3) {
     let translate = channel(keys, t, |k| k.translate, |a, b, s| a.lerp(b, s)).unwrap_or(transform.translate);
-    let rot = channel(keys, t, |k| k.rotate_deg.map(rotation), |a, b, s| a.slerp(b, s)).unwrap_or_else(|| rotation(transform.rotate_deg));
+    let rot = channel(keys, t, |k| k.rotate_deg.map(rotation), |a, b, s| a.slerp(b, s))
+        .unwrap_or_else(|| rotation(transform.rotate_deg));
     let scale = channel(keys, t, |k| k.scale, |a, b, s| a.lerp(b, s)).unwrap_or(transform.scale);
     (translate, rot, scale)
 }
@@ -78,7 +84,13 @@ pub fn pose(asset: &SceneAsset, t: f32) -> PosedScene {
             }
         })
         .collect();
-    PosedScene { objects, materials: asset.materials.clone(), textures: asset.textures.clone(), environment: asset.environment, bounds }
+    PosedScene {
+        objects,
+        materials: asset.materials.clone(),
+        textures: asset.textures.clone(),
+        environment: asset.environment,
+        bounds,
+    }
 }
 
 #[cfg(test)]

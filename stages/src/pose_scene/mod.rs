@@ -26,7 +26,10 @@ impl Stage for PoseScene {
 
     fn run_cpu(params: &PoseParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<PosedScene, StageError> {
         if !params.time.is_finite() {
-            return Err(StageError::Params { stage: Self::NAME, message: format!("time {} is not finite", params.time) });
+            return Err(StageError::Params {
+                stage: Self::NAME,
+                message: format!("time {} is not finite", params.time),
+            });
         }
         let asset: &SceneAsset = inputs.get("scene")?;
         let posed = pose::pose(asset, params.time);

@@ -1,0 +1,93 @@
+//! The `avis` binary end to end: exit codes, messages, and that nothing
+//! written before an error is lost.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn avis(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_avis")).args(args).current_dir(cwd).env("XDG_RUNTIME_DIR", cwd).output().unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+fn fixtures() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures").canonicalize().unwrap()
+}
+
+#[test]
+fn default_scene_renders_from_any_directory_and_dumps() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = avis(&["render", "--backend", "cpu", "--dump", "dump"], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("not built yet"), "says which stages are missing: {}", text(&o));
+    assert!(dir.path().join("dump/manifest.json").exists());
+    let o = avis(&["replay", "dump", "--node", "pose_scene"], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("identical"));
+    let o = avis(&["export", "dump/camera.avis", "--to", "json"], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let json = std::fs::read_to_string(dir.path().join("dump/camera.json")).unwrap();
+    assert!(json.contains("fov_deg"));
+    let o = avis(&["export", "dump/pose_scene.avis", "--to", "ply", "-o", "scene.ply"], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let ply = std::fs::read_to_string(dir.path().join("scene.ply")).unwrap();
+    assert!(ply.starts_with("ply") && ply.contains("element face 15758"), "plane 2 + box 12 + Suzanne 15744 faces");
+    let o = avis(&["export", "dump/environment.avis", "--to", "exr"], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let o = avis(&["export", "dump/environment.avis", "--to", "npy", "-o", "env.npy"], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(std::fs::read(dir.path().join("env.npy")).unwrap().starts_with(b"\x93NUMPY"));
+}
+
+#[test]
+fn errors_exit_non_zero_with_a_clear_message() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("bad.toml"), "[render]\nwidth = 4\nheight = 4\nwidht = 3\n").unwrap();
+    let o = avis(&["render", "bad.toml"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    let t = text(&o);
+    assert!(t.contains("bad.toml:4") && t.contains("widht"), "{t}");
+    let o = avis(&["render", "missing.toml"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("missing.toml"));
+    let scene = fixtures().join("scenes/default.toml");
+    let o = avis(&["render", scene.to_str().unwrap(), "--frames", "3..5"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("frames 0..1"), "{}", text(&o));
+    let o = avis(&["plan", scene.to_str().unwrap(), "--quality", "extreme"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("extreme"));
+    let o = avis(&["replay", "nowhere", "--node", "x"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("manifest.json"));
+}
+
+#[test]
+fn export_refuses_kinds_without_that_form_and_keeps_existing_files() {
+    let dir = tempfile::tempdir().unwrap();
+    assert!(avis(&["render", "--backend", "cpu", "--dump", "d", "-q"], dir.path()).status.success());
+    std::fs::write(dir.path().join("keep.ply"), "precious").unwrap();
+    let o = avis(&["export", "d/camera.avis", "--to", "ply", "-o", "keep.ply"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("Camera artifact has no ply form"), "{}", text(&o));
+    assert_eq!(std::fs::read_to_string(dir.path().join("keep.ply")).unwrap(), "precious");
+    // A corrupt artifact is named, and nothing is written.
+    std::fs::write(dir.path().join("d/camera.avis"), b"AVISART\0garbage").unwrap();
+    let o = avis(&["export", "d/camera.avis", "--to", "json", "-o", "c.json"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("camera.avis"));
+    assert!(!dir.path().join("c.json").exists());
+}
+
+#[test]
+fn plan_prints_reasons() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = avis(&["plan"], dir.path());
+    assert!(o.status.success());
+    let t = text(&o);
+    assert!(t.contains("pose_scene") && t.contains("nodes:"), "{t}");
+    let o = avis(&["plan", fixtures().join("conventions/furnace/scene.toml").to_str().unwrap()], dir.path());
+    assert!(text(&o).contains("every material is diffuse"), "{}", text(&o));
+}

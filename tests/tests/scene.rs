@@ -1,0 +1,240 @@
+//! Scene files: every shipped scene and README example parses; each class
+//! of bad scene gives an error naming the file, the line and the problem.
+
+use avis_pipeline::artifact::Material;
+use avis_pipeline::scene::{SceneError, load_scene};
+use avis_tests::fixtures;
+use std::path::{Path, PathBuf};
+
+fn fx(rel: &str) -> String {
+    fixtures().join(rel).canonicalize().unwrap().display().to_string()
+}
+
+/// A valid minimal scene with absolute asset paths; `extra` is appended.
+fn minimal(extra: &str) -> String {
+    format!(
+        "[render]\nwidth = 16\nheight = 8\n\n[camera]\norigin = [0.0, 1.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n\n\
+         [environment]\npath = \"{}\"\n\n[[objects]]\nmesh = \"{}\"\n{extra}",
+        fx("conventions/env/constant_16x8.exr"),
+        fx("meshes/plane.obj")
+    )
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn load_err(text: &str) -> (SceneError, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let p = write(dir.path(), "scene.toml", text);
+    let e = load_scene(&p).expect_err("scene should be rejected");
+    let msg = e.to_string();
+    assert!(msg.contains("scene.toml") || msg.contains(dir.path().to_str().unwrap()), "error names no file: {msg}");
+    (e, msg)
+}
+
+#[test]
+fn shipped_scenes_parse() {
+    let mut n = 0;
+    for dir in [
+        "scenes",
+        "conventions/camera_framing",
+        "conventions/env_one_texel",
+        "conventions/env_one_texel_rot90",
+        "conventions/furnace",
+        "conventions/ggx_spheres",
+    ] {
+        for entry in std::fs::read_dir(fixtures().join(dir)).unwrap() {
+            let p = entry.unwrap().path();
+            if p.extension().is_some_and(|e| e == "toml") {
+                let s = load_scene(&p).unwrap_or_else(|e| panic!("{e}"));
+                assert!(!s.asset.objects.is_empty());
+                n += 1;
+            }
+        }
+    }
+    assert!(n >= 6);
+}
+
+#[test]
+fn readme_examples_parse() {
+    let readme = std::fs::read_to_string(fixtures().join("../README.md")).unwrap();
+    let mut blocks = 0;
+    let mut rest = readme.as_str();
+    while let Some(start) = rest.find("```toml\n") {
+        let body = &rest[start + 8..];
+        let end = body.find("```").unwrap();
+        // README examples are written relative to fixtures/scenes/.
+        let dir = fixtures().join("scenes");
+        let p = dir.join(format!(".readme_example_{blocks}.toml"));
+        std::fs::write(&p, &body[..end]).unwrap();
+        let r = load_scene(&p);
+        std::fs::remove_file(&p).unwrap();
+        r.unwrap_or_else(|e| panic!("README example {blocks}: {e}"));
+        blocks += 1;
+        rest = &body[end..];
+    }
+    assert!(blocks >= 1, "README has no ```toml example");
+}
+
+#[test]
+fn defaults_apply() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = load_scene(&write(dir.path(), "s.toml", &minimal(""))).unwrap();
+    assert_eq!((s.render.aa, s.render.shadows, s.render.frames, s.render.fps), (None, true, 1, 24.0));
+    assert_eq!(s.render.quality, "default");
+    assert_eq!(s.camera.fov_deg, 40.0);
+    assert_eq!(s.asset.environment.scale, 1.0);
+    let m = &s.asset.materials[s.asset.objects[0].material as usize];
+    assert!(matches!(m, Material::Avis { name, .. } if name == "default"));
+}
+
+#[test]
+fn unknown_key_names_line_and_key() {
+    let (e, msg) = load_err(&minimal("colour = 3\n"));
+    assert_eq!(e.line, Some(14), "{msg}");
+    assert!(msg.contains("colour"), "{msg}");
+    let (e, msg) = load_err(&minimal("").replace("[render]\n", "[render]\nresolution = 3\n"));
+    assert_eq!(e.line, Some(2), "{msg}");
+    assert!(msg.contains("resolution"));
+}
+
+#[test]
+fn wrong_type_is_reported() {
+    let (e, msg) = load_err(&minimal("").replace("width = 16", "width = \"wide\""));
+    assert_eq!(e.line, Some(2), "{msg}");
+    assert!(msg.contains("invalid type") || msg.contains("expected"), "{msg}");
+}
+
+#[test]
+fn bad_values_name_the_key() {
+    for (from, to, key) in [
+        ("width = 16", "width = 0", "render.width"),
+        ("height = 8", "height = 8\nquality = \"best\"", "render.quality"),
+        ("target = [0.0, 0.0, 0.0]", "target = [0.0, 1.0, 3.0]", "camera.target"),
+        ("target = [0.0, 0.0, 0.0]", "target = [0.0, 0.0, 0.0]\nfov_deg = 190.0", "camera.fov_deg"),
+        ("height = 8", "height = 8\nfps = -1.0", "render.fps"),
+    ] {
+        let (e, msg) = load_err(&minimal("").replace(from, to));
+        assert_eq!(e.key.as_deref(), Some(key), "{msg}");
+        assert!(e.line.is_some(), "{msg}");
+    }
+    let (e, msg) = load_err(&minimal("material = \"gold\"\n"));
+    assert_eq!(e.key.as_deref(), Some("objects[0].material"), "{msg}");
+    assert!(msg.contains("gold"));
+    let (e, msg) =
+        load_err(&minimal("").replace("[[objects]]", "[materials.m]\nalpha = 2.0\nfresnel = \"none\"\n\n[[objects]]"));
+    assert_eq!(e.key.as_deref(), Some("materials.m.alpha"), "{msg}");
+    assert_eq!(e.line, Some(13), "{msg}");
+    let (e, _) = load_err(&minimal("").replace("[[objects]]", "[materials.m]\nfresnel = \"fancy\"\n\n[[objects]]"));
+    assert_eq!(e.key.as_deref(), Some("materials.m.fresnel"));
+    let (e, msg) = load_err(&minimal("keyframes = [ { t = 1.0 }, { t = 0.5 } ]\n"));
+    assert_eq!(e.key.as_deref(), Some("objects[0].keyframes[1].t"), "{msg}");
+}
+
+#[test]
+fn missing_file_is_named() {
+    let text = minimal("").replace(&fx("meshes/plane.obj"), "no/such/mesh.obj");
+    let (e, msg) = load_err(&text);
+    assert_eq!(e.key.as_deref(), Some("objects[0].mesh"));
+    assert!(msg.contains("no/such/mesh.obj") && msg.contains("not found"), "{msg}");
+    let text = minimal("").replace(&fx("conventions/env/constant_16x8.exr"), "sky.hdr");
+    let (_, msg) = load_err(&text);
+    assert!(msg.contains("sky.hdr") && msg.contains("not found"), "{msg}");
+}
+
+#[test]
+fn bad_mesh_index_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "bad.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 7\n");
+    let scene = write(dir.path(), "s.toml", &minimal("").replace(&fx("meshes/plane.obj"), "bad.obj"));
+    let msg = load_scene(&scene).unwrap_err().to_string();
+    assert!(msg.contains("bad.obj"), "{msg}");
+}
+
+#[test]
+fn non_2_to_1_env_map_is_rejected() {
+    let dir = tempfile::tempdir().unwrap();
+    let env = dir.path().join("square.exr");
+    avis_pipeline::image_io::write_exr(&env, 8, 8, |_, _| [1.0; 3]).unwrap();
+    let scene =
+        write(dir.path(), "s.toml", &minimal("").replace(&fx("conventions/env/constant_16x8.exr"), "square.exr"));
+    let msg = load_scene(&scene).unwrap_err().to_string();
+    assert!(msg.contains("square.exr") && msg.contains("8×8") && msg.contains("twice as wide"), "{msg}");
+}
+
+#[test]
+fn obj_normals_follow_the_rules() {
+    let dir = tempfile::tempdir().unwrap();
+    let bunny = fx("meshes/bunny.obj");
+    let smooth =
+        load_scene(&write(dir.path(), "a.toml", &minimal("").replace(&fx("meshes/plane.obj"), &bunny))).unwrap();
+    let flat = load_scene(&write(
+        dir.path(),
+        "b.toml",
+        &minimal("face_normals = true\n").replace(&fx("meshes/plane.obj"), &bunny),
+    ))
+    .unwrap();
+    let (s, f) = (&smooth.asset.meshes[0], &flat.asset.meshes[0]);
+    assert_eq!(s.indices.len(), 3674);
+    assert_eq!(s.positions.len(), 1839, "smooth keeps shared vertices");
+    assert_eq!(f.positions.len(), 3 * 3674, "flat splits every face");
+    for t in f.indices.iter().step_by(97) {
+        let [a, b, c] = t.map(|i| f.positions[i as usize]);
+        let n = (b - a).cross(c - a).normalize_or_zero();
+        if n != glam::Vec3::ZERO {
+            assert!((f.normals[t[0] as usize] - n).length() < 1e-5);
+        }
+    }
+    assert!(s.normals.iter().all(|n| (n.length() - 1.0).abs() < 1e-5));
+}
+
+#[test]
+fn gltf_meshes_and_materials_load() {
+    let dir = tempfile::tempdir().unwrap();
+    let fox =
+        load_scene(&write(dir.path(), "f.toml", &minimal("").replace(&fx("meshes/plane.obj"), &fx("gltf/Fox.glb"))))
+            .unwrap();
+    let obj = &fox.asset.objects[0];
+    let mesh = &fox.asset.meshes[obj.mesh as usize];
+    assert!(mesh.indices.len() > 500 && mesh.uvs.len() == mesh.positions.len());
+    match &fox.asset.materials[obj.material as usize] {
+        Material::MetallicRoughness { base_texture, .. } => {
+            assert!(base_texture.is_some(), "the fox has a base colour texture")
+        }
+        m => panic!("expected the glTF material, got {m:?}"),
+    }
+    assert!(!fox.asset.textures.is_empty());
+    let skin = load_scene(&write(
+        dir.path(),
+        "s.toml",
+        &minimal("").replace(&fx("meshes/plane.obj"), &fx("gltf/SimpleSkin.gltf")),
+    ))
+    .unwrap();
+    assert!(!skin.asset.meshes[0].indices.is_empty());
+}
+
+#[test]
+fn textures_load_as_srgb_or_linear() {
+    let dir = tempfile::tempdir().unwrap();
+    // A 2×1 PNG: mid-grey 128 (sRGB) and white.
+    let img = image_png(&[128, 128, 128, 255, 255, 255]);
+    std::fs::write(dir.path().join("t.png"), img).unwrap();
+    let text = minimal("material = \"m\"\n")
+        .replace("[[objects]]", "[materials.m]\ndiffuse = \"t.png\"\nalpha = \"t.png\"\n\n[[objects]]");
+    let s = load_scene(&write(dir.path(), "s.toml", &text)).unwrap();
+    assert_eq!(s.asset.textures.len(), 2, "one sRGB decode for the colour, one linear for alpha");
+    let srgb = &s.asset.textures[0].texels[0][0];
+    let linear = &s.asset.textures[1].texels[0][0];
+    assert!((srgb - 0.2158).abs() < 1e-3, "{srgb}");
+    assert!((linear - 128.0 / 255.0).abs() < 1e-6, "{linear}");
+}
+
+fn image_png(rgb: &[u8]) -> Vec<u8> {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("x.png");
+    avis_pipeline::image_io::write_png_rgb8(&p, (rgb.len() / 3) as u32, 1, rgb).unwrap();
+    std::fs::read(p).unwrap()
+}
