@@ -6,10 +6,10 @@
 //! because it names concrete stages and builds their params; the pipeline
 //! crate stays ignorant of which stages exist.
 
+use avis_pipeline::AnyArtifact;
 use avis_pipeline::dag::{Dag, DagError, NodeId};
 use avis_pipeline::scene::{QUALITY_PRESETS, Scene};
 use avis_pipeline::stage::configure;
-use avis_pipeline::AnyArtifact;
 use std::fmt;
 use std::ops::Range;
 

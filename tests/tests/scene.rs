@@ -2,7 +2,7 @@
 //! of bad scene gives an error naming the file, the line and the problem.
 
 use avis_pipeline::artifact::Material;
-use avis_pipeline::scene::{SceneError, load_scene};
+use avis_pipeline::scene::{FsResources, SceneError, load_scene, load_scene_from};
 use avis_tests::fixtures;
 use std::path::{Path, PathBuf};
 
@@ -67,12 +67,9 @@ fn readme_examples_parse() {
         let body = &rest[start + 8..];
         let end = body.find("```").unwrap();
         // README examples are written relative to fixtures/scenes/.
-        let dir = fixtures().join("scenes");
-        let p = dir.join(format!(".readme_example_{blocks}.toml"));
-        std::fs::write(&p, &body[..end]).unwrap();
-        let r = load_scene(&p);
-        std::fs::remove_file(&p).unwrap();
-        r.unwrap_or_else(|e| panic!("README example {blocks}: {e}"));
+        let resources = FsResources { base: fixtures().join("scenes") };
+        load_scene_from(&body[..end], &format!("README.md block {blocks}"), &resources)
+            .unwrap_or_else(|e| panic!("README example {blocks}: {e}"));
         blocks += 1;
         rest = &body[end..];
     }

@@ -63,6 +63,6 @@ mod tests {
             assert!((linear_to_srgb(srgb_to_linear(c)) - c).abs() < 1e-5);
         }
         assert_eq!(linear_to_srgb(f32::NAN), 0.0);
-        assert_eq!(linear_to_srgb(7.0), 1.0);
+        assert!((linear_to_srgb(7.0) - 1.0).abs() < 1e-6, "clamped to 1 (up to f32 rounding of 1.055 − 0.055)");
     }
 }
