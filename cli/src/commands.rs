@@ -10,7 +10,7 @@ use avis_pipeline::scene::{Scene, load_scene};
 use avis_pipeline::{BackendChoice, Executor, codec, dump, export as exp};
 use avis_stages::plan::{PlanOptions, plan as make_plan};
 use std::ops::Range;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 fn load(scene: Option<&Path>) -> Result<Scene> {
@@ -158,6 +158,53 @@ pub fn export(file: &Path, to: ExportArg, output: Option<&Path>, quiet: bool) ->
         .with_context(|| format!("exporting {}", file.display()))?;
     if !quiet {
         eprintln!("wrote {} ({} as {})", out.display(), artifact.kind().name(), format.extension());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `avis fit-env`.
+pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, quiet: bool) -> Result<ExitCode> {
+    use avis_stages::sg_lighting_fit::{LightingFitParams, fit_environment};
+    let bytes = std::fs::read(map).with_context(|| format!("{}", map.display()))?;
+    let env = avis_pipeline::scene::load_environment(&bytes, &map.display().to_string())?;
+    if table {
+        println!("| map | L | raw rel. L2 | cosine-prefiltered | gloss-prefiltered | λ min | λ max | fit time (s) |");
+        println!("|---|---|---|---|---|---|---|---|");
+    }
+    for &l in lobes {
+        if !(1..=512).contains(&l) {
+            bail!("--lobes {l}: use 1 to 512 lobes");
+        }
+        let start = std::time::Instant::now();
+        let fit = fit_environment(&env, &LightingFitParams::with_lobes(l));
+        let secs = start.elapsed().as_secs_f64();
+        let (lmin, lmax) =
+            fit.lobes.iter().fold((f32::INFINITY, 0.0f32), |(a, b), l| (a.min(l.sharpness), b.max(l.sharpness)));
+        let name = map.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        if table {
+            println!(
+                "| {name} | {l} | {:.3} | {:.4} | {:.4} | {lmin:.3} | {lmax:.3e} | {secs:.2} |",
+                fit.rel_l2_error, fit.rel_l2_error_cosine, fit.rel_l2_error_gloss
+            );
+            continue;
+        }
+        let stem = match output {
+            Some(p) if lobes.len() == 1 => p.to_path_buf(),
+            Some(p) => PathBuf::from(format!("{}{l}", p.display())),
+            None => PathBuf::from(format!("{}_{l}", map.file_stem().map(|s| s.to_string_lossy()).unwrap_or_default())),
+        };
+        let any = avis_pipeline::AnyArtifact::LightingSg(fit.clone());
+        exp::export(&any, exp::Format::Json, &stem.with_extension("json")).map_err(anyhow::Error::msg)?;
+        exp::export(&any, exp::Format::Exr, &stem.with_extension("exr")).map_err(anyhow::Error::msg)?;
+        if !quiet {
+            println!("{name}: L = {l}, fitted in {secs:.2} s");
+            println!(
+                "  relative L2 error: raw {:.4}, cosine-prefiltered {:.4}, gloss-prefiltered {:.4}",
+                fit.rel_l2_error, fit.rel_l2_error_cosine, fit.rel_l2_error_gloss
+            );
+            println!("  λ from {lmin:.3} to {lmax:.4e}");
+            println!("  wrote {} and {}", stem.with_extension("json").display(), stem.with_extension("exr").display());
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -15,7 +15,8 @@ Examples:
   avis render scene.toml --frames 0..24 --dump dump/ --cache ~/.cache/avis
   avis plan scene.toml                         show the DAG and why each stage runs
   avis replay dump/ --node pose_scene          rerun one node from its dumped inputs
-  avis export dump/environment.avis --to exr   convert an artifact for other tools";
+  avis export dump/environment.avis --to exr   convert an artifact for other tools
+  avis fit-env fixtures/env/park.hdr --lobes 64   fit a map with SGs and look before rendering";
 
 /// avis: all-frequency shadows under environment lighting with spherical
 /// signed distance fields, as a DAG of inspectable stages.
@@ -103,6 +104,23 @@ enum Command {
         #[arg(long, default_value_t = 1e-5)]
         tol_rel: f64,
     },
+    /// Fit an environment map with SG lobes: print the errors, λ range and time; write the lobes (JSON) and the reconstruction (EXR).
+    #[command(
+        after_help = "Examples:\n  avis fit-env fixtures/env/park.hdr --lobes 64 -o park64\n  avis fit-env fixtures/env/city.hdr --lobes 8,16,32,64,128 --table   (the README's table)"
+    )]
+    FitEnv {
+        /// The map (.hdr or .exr, 2:1).
+        map: PathBuf,
+        /// Lobe counts, comma-separated.
+        #[arg(long, default_value = "64", value_delimiter = ',')]
+        lobes: Vec<u32>,
+        /// Output prefix: PREFIX.json (lobes) and PREFIX.exr (reconstruction); default: the map's stem and L.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Print a Markdown table row per L (error, time) and write no files.
+        #[arg(long)]
+        table: bool,
+    },
     /// Convert an artifact file for Python (json, npy), an image viewer (exr) or a point-cloud viewer (ply).
     #[command(after_help = "Example:\n  avis export dump/camera.avis --to json -o camera.json")]
     Export {
@@ -166,6 +184,9 @@ fn main() -> ExitCode {
         Command::Plan { scene, frames, quality } => commands::plan(scene.as_deref(), frames.as_deref(), quality),
         Command::Replay { dir, node, backend, tol_abs, tol_rel } => {
             commands::replay(&dir, &node, backend.into(), tol_abs, tol_rel, cli.quiet)
+        }
+        Command::FitEnv { map, lobes, output, table } => {
+            commands::fit_env(&map, &lobes, output.as_deref(), table, cli.quiet)
         }
         Command::Export { file, to, output } => commands::export(&file, to, output.as_deref(), cli.quiet),
     };

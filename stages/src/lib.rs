@@ -5,6 +5,8 @@
 
 pub mod plan;
 pub mod pose_scene;
+pub mod sg;
+pub mod sg_lighting_fit;
 
 use avis_pipeline::StageRegistry;
 
@@ -12,5 +14,6 @@ use avis_pipeline::StageRegistry;
 pub fn registry() -> StageRegistry {
     let mut r = StageRegistry::default();
     r.register::<pose_scene::PoseScene>();
+    r.register::<sg_lighting_fit::SgLightingFit>();
     r
 }

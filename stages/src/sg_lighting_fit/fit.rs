@@ -1,0 +1,244 @@
+//! The smooth part of the map: L′ lobes by weighted least squares.
+
+use crate::sg::{product, sphere_integral};
+use avis_pipeline::artifact::{EnvironmentMap, SgLobe};
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// Texels of a (downsampled) map as sample points.
+pub struct Samples {
+    /// Texel directions.
+    pub dirs: Vec<DVec3>,
+    /// Texel solid angles (summing to 4π).
+    pub omega: Vec<f64>,
+    /// Texel radiance.
+    pub values: Vec<[f64; 3]>,
+}
+
+/// Box-downsamples `map` to `width` × `width/2` (never up), preserving energy:
+/// each source texel goes to the target texel whose cell holds its centre,
+/// and a target texel's solid angle is the sum of its sources'.
+pub fn downsample(map: &EnvironmentMap, width: u32) -> Samples {
+    let w = width.min(map.width) as usize;
+    let h = (w / 2).max(2);
+    let (sw, sh) = (map.width as usize, map.height as usize);
+    let mut acc = vec![([0.0f64; 3], 0.0f64); w * h];
+    for j in 0..sh {
+        let om = map.texel_solid_angle(j as u32);
+        let tj = ((j as f64 / (sh - 1) as f64) * (h - 1) as f64).round() as usize;
+        for i in 0..sw {
+            let ti = i * w / sw;
+            let t = map.texels[j * sw + i];
+            let a = &mut acc[tj * w + ti];
+            for c in 0..3 {
+                a.0[c] += t[c] as f64 * om;
+            }
+            a.1 += om;
+        }
+    }
+    let probe =
+        EnvironmentMap { width: w as u32, height: h as u32, texels: vec![], source: String::new(), clamped_texels: 0 };
+    let mut s = Samples { dirs: vec![], omega: vec![], values: vec![] };
+    for (k, (sum, om)) in acc.into_iter().enumerate() {
+        if om > 0.0 {
+            let d = probe.texel_direction((k % w) as u32, (k / w) as u32);
+            s.dirs.push(DVec3::new(d.x as f64, d.y as f64, d.z as f64));
+            s.omega.push(om);
+            s.values.push(sum.map(|x| x / om));
+        }
+    }
+    s
+}
+
+#[derive(Clone, Copy)]
+struct Lobe {
+    axis: DVec3,
+    ln_lambda: f64,
+    ln_mu: [f64; 3],
+}
+
+impl Lobe {
+    fn lambda(&self) -> f64 {
+        self.ln_lambda.exp()
+    }
+}
+
+/// Fibonacci-sphere axes, λ chosen so that neighbouring lobes overlap
+/// (2π/λ ≈ twice the solid angle per lobe).
+fn initial(n: usize, mean: [f64; 3]) -> Vec<Lobe> {
+    let lambda = (n as f64 / 4.0).max(0.5);
+    // Amplitudes that reproduce the mean radiance; NNLS replaces them at once.
+    let mu = mean.map(|m| (m.max(1e-12) * 4.0 * std::f64::consts::PI / (n as f64 * sphere_integral(lambda))).ln());
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let phi = i as f64 * std::f64::consts::PI * (3.0 - 5f64.sqrt());
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            Lobe { axis: DVec3::new(r * phi.cos(), z, r * phi.sin()), ln_lambda: lambda.ln(), ln_mu: mu }
+        })
+        .collect()
+}
+
+/// Lobe values below this exponent are skipped (e^−30 ≈ 1e-13).
+const CULL: f64 = 30.0;
+const CHUNK: usize = 256;
+
+/// Non-negative least squares for the amplitudes (axes and λ fixed), per
+/// channel, by projected Gauss–Seidel on the analytic Gram matrix
+/// ∫ G_k G_l dω (closed form through the product), which stays exact for
+/// lobes narrower than a texel.
+fn solve_amplitudes(s: &Samples, lobes: &mut [Lobe]) {
+    let n = lobes.len();
+    let mut gram = vec![0.0f64; n * n];
+    for k in 0..n {
+        for l in 0..n {
+            let (_, lm, e) = product(lobes[k].axis, lobes[k].lambda(), lobes[l].axis, lobes[l].lambda());
+            gram[k * n + l] = e.exp() * sphere_integral(lm);
+        }
+    }
+    let b: Vec<[f64; 3]> = lobes
+        .par_iter()
+        .map(|lobe| {
+            let mut acc = [0.0; 3];
+            let lambda = lobe.lambda();
+            for ((d, om), v) in s.dirs.iter().zip(&s.omega).zip(&s.values) {
+                let x = 0.5 * (*d - lobe.axis).length_squared() * lambda;
+                if x < CULL {
+                    let g = (-x).exp() * om;
+                    for c in 0..3 {
+                        acc[c] += g * v[c];
+                    }
+                }
+            }
+            acc
+        })
+        .collect();
+    for c in 0..3 {
+        let mut mu: Vec<f64> = lobes.iter().map(|l| l.ln_mu[c].exp()).collect();
+        for _ in 0..400 {
+            for k in 0..n {
+                let dot: f64 = (0..n).map(|l| gram[k * n + l] * mu[l]).sum();
+                let diag = gram[k * n + k];
+                if diag > 0.0 {
+                    mu[k] = (mu[k] + (b[k][c] - dot) / diag).max(0.0);
+                }
+            }
+        }
+        for (lobe, m) in lobes.iter_mut().zip(&mu) {
+            lobe.ln_mu[c] = m.max(1e-30).ln();
+        }
+    }
+}
+
+/// Gradient of Σ ω (model − L)² with respect to (axis, ln λ, ln μ), reduced in chunk order.
+fn gradient(s: &Samples, lobes: &[Lobe]) -> Vec<(DVec3, f64, [f64; 3])> {
+    let n = lobes.len();
+    let idx: Vec<usize> = (0..s.dirs.len()).collect();
+    let partials: Vec<Vec<(DVec3, f64, [f64; 3])>> = idx
+        .par_chunks(CHUNK)
+        .map(|chunk| {
+            let mut g = vec![(DVec3::ZERO, 0.0, [0.0; 3]); n];
+            let mut vals = vec![0.0f64; n];
+            for &t in chunk {
+                let d = s.dirs[t];
+                let mut model = [0.0f64; 3];
+                for (k, lobe) in lobes.iter().enumerate() {
+                    let x = 0.5 * (d - lobe.axis).length_squared();
+                    let lx = x * lobe.lambda();
+                    vals[k] = if lx < CULL { (-lx).exp() } else { 0.0 };
+                    for c in 0..3 {
+                        model[c] += lobe.ln_mu[c].exp() * vals[k];
+                    }
+                }
+                let r: [f64; 3] = std::array::from_fn(|c| 2.0 * s.omega[t] * (model[c] - s.values[t][c]));
+                for (k, lobe) in lobes.iter().enumerate() {
+                    if vals[k] == 0.0 {
+                        continue;
+                    }
+                    let mu: [f64; 3] = lobe.ln_mu.map(f64::exp);
+                    let rmu: f64 = (0..3).map(|c| r[c] * mu[c]).sum::<f64>() * vals[k];
+                    let lambda = lobe.lambda();
+                    let x = 0.5 * (d - lobe.axis).length_squared();
+                    g[k].0 += d * (rmu * lambda);
+                    g[k].1 += -rmu * lambda * x;
+                    for c in 0..3 {
+                        g[k].2[c] += r[c] * mu[c] * vals[k];
+                    }
+                }
+            }
+            g
+        })
+        .collect();
+    let mut total = vec![(DVec3::ZERO, 0.0, [0.0; 3]); n];
+    for p in partials {
+        for (t, q) in total.iter_mut().zip(p) {
+            t.0 += q.0;
+            t.1 += q.1;
+            for c in 0..3 {
+                t.2[c] += q.2[c];
+            }
+        }
+    }
+    total
+}
+
+/// Adam on all lobe parameters, with the amplitudes re-solved by NNLS every 20 steps.
+fn optimise(s: &Samples, lobes: &mut [Lobe], iterations: u32) {
+    let n = lobes.len();
+    let (b1, b2, eps) = (0.9, 0.999, 1e-30);
+    let mut m = vec![[0.0f64; 7]; n];
+    let mut v = vec![[0.0f64; 7]; n];
+    solve_amplitudes(s, lobes);
+    for it in 0..iterations {
+        let g = gradient(s, lobes);
+        // Cosine-decayed steps: 0.02 rad for axes, 0.05 for the logs.
+        let decay = 0.5 * (1.0 + (std::f64::consts::PI * it as f64 / iterations.max(1) as f64).cos());
+        let steps = [0.02 * decay, 0.02 * decay, 0.02 * decay, 0.05 * decay, 0.05 * decay, 0.05 * decay, 0.05 * decay];
+        for k in 0..n {
+            // Axis gradient projected onto the tangent plane.
+            let a = lobes[k].axis;
+            let ga = g[k].0 - a * a.dot(g[k].0);
+            let grad = [ga.x, ga.y, ga.z, g[k].1, g[k].2[0], g[k].2[1], g[k].2[2]];
+            let mut delta = [0.0; 7];
+            for p in 0..7 {
+                m[k][p] = b1 * m[k][p] + (1.0 - b1) * grad[p];
+                v[k][p] = b2 * v[k][p] + (1.0 - b2) * grad[p] * grad[p];
+                let mh = m[k][p] / (1.0 - b1.powi(it as i32 + 1));
+                let vh = v[k][p] / (1.0 - b2.powi(it as i32 + 1));
+                delta[p] = -steps[p] * mh / (vh.sqrt() + eps);
+            }
+            let lobe = &mut lobes[k];
+            lobe.axis = (lobe.axis + DVec3::new(delta[0], delta[1], delta[2])).normalize();
+            lobe.ln_lambda = (lobe.ln_lambda + delta[3]).clamp(0.01f64.ln(), 1e4f64.ln());
+            for c in 0..3 {
+                lobe.ln_mu[c] = (lobe.ln_mu[c] + delta[4 + c]).max(-69.0);
+            }
+        }
+        if it % 20 == 19 {
+            solve_amplitudes(s, lobes);
+        }
+    }
+    solve_amplitudes(s, lobes);
+}
+
+/// Fits `n` lobes to `map`: a quarter of the iterations at a quarter of
+/// `width`, then the rest at `width`.
+pub fn fit_smooth(map: &EnvironmentMap, n: usize, width: u32, iterations: u32) -> Vec<SgLobe> {
+    let coarse = downsample(map, (width / 4).max(16));
+    let total_omega: f64 = coarse.omega.iter().sum();
+    let mean: [f64; 3] = std::array::from_fn(|c| {
+        coarse.values.iter().zip(&coarse.omega).map(|(v, o)| v[c] * o).sum::<f64>() / total_omega
+    });
+    let mut lobes = initial(n, mean);
+    optimise(&coarse, &mut lobes, iterations / 4);
+    let fine = downsample(map, width);
+    optimise(&fine, &mut lobes, iterations);
+    lobes
+        .iter()
+        .map(|l| SgLobe {
+            axis: glam::Vec3::new(l.axis.x as f32, l.axis.y as f32, l.axis.z as f32),
+            sharpness: l.lambda() as f32,
+            amplitude: l.ln_mu.map(|x| x.exp() as f32),
+        })
+        .collect()
+}

@@ -1,0 +1,101 @@
+//! `sg_lighting_fit` (stage 1): environment map → `LightingSg`, L lobes.
+//!
+//! The fit has two parts (DESIGN §3 note 1):
+//!
+//! 1. **Bright sources** ([`bright`]): a small source holding a large share
+//!    of the map's energy (park.hdr's sun: 64 % within 0.5°) gets its own
+//!    lobe, measured rather than fitted: axis = the energy centroid, power
+//!    = the background-subtracted energy of its window (so the energy is
+//!    right by construction), λ from the second moment E[1 − p·ω] = 1/λ
+//!    (up to 1e5 for sources smaller than a texel). The window is then
+//!    filled with its background.
+//! 2. **The rest** ([`fit`]): the remaining L′ lobes start on a Fibonacci
+//!    sphere and are fitted by solid-angle weighted least squares on a
+//!    box-downsampled copy of the map (first at a quarter of the working
+//!    width, then at it): Adam on (axis, ln λ, ln μ) — positivity by
+//!    parameterisation — alternating with non-negative least squares for
+//!    the RGB amplitudes. Sums are reduced in a fixed chunk order, so the
+//!    fit is deterministic whatever the thread count.
+//!
+//! The artifact reports the relative L2 error of the reconstruction on the
+//! full-resolution texels, and of the cosine- and gloss-prefiltered maps
+//! ([`error`]), where the raw figure is ruled by a few sun texels.
+
+pub mod bright;
+pub mod error;
+pub mod fit;
+
+use avis_pipeline::artifact::{ArtifactKind, EnvironmentMap, LightingSg};
+use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
+use serde::{Deserialize, Serialize};
+
+/// Params of the lighting fit.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LightingFitParams {
+    /// L, lobes in all (8 to 256).
+    pub lobes: u32,
+    /// Width of the working map (height = width / 2).
+    pub fit_width: u32,
+    /// Adam iterations at the working resolution (a quarter of them at the coarse level).
+    pub iterations: u32,
+    /// Most lobes given to bright sources.
+    pub max_bright_sources: u32,
+}
+
+impl LightingFitParams {
+    /// Provisional defaults for L lobes (the shading issue's study settles L).
+    pub fn with_lobes(lobes: u32) -> Self {
+        LightingFitParams { lobes, fit_width: 128, iterations: 160, max_bright_sources: (lobes / 8).clamp(1, 4) }
+    }
+}
+
+impl Default for LightingFitParams {
+    fn default() -> Self {
+        Self::with_lobes(64)
+    }
+}
+
+/// The stage.
+pub struct SgLightingFit;
+
+impl Stage for SgLightingFit {
+    type Params = LightingFitParams;
+    type Output = LightingSg;
+    const NAME: &'static str = "sg_lighting_fit";
+    const VERSION: u32 = 1;
+    const INPUTS: &'static [Slot] = &[Slot::required("environment", ArtifactKind::EnvironmentMap)];
+
+    fn run_cpu(p: &LightingFitParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<LightingSg, StageError> {
+        let map: &EnvironmentMap = inputs.get("environment")?;
+        if !(1..=512).contains(&p.lobes) || p.fit_width < 16 || !p.fit_width.is_multiple_of(2) {
+            return Err(StageError::Params {
+                stage: Self::NAME,
+                message: format!("lobes {} must be 1..=512 and fit_width {} even and ≥ 16", p.lobes, p.fit_width),
+            });
+        }
+        let out = fit_environment(map, p);
+        ctx.record("lobes", out.lobes.len() as f64);
+        ctx.record("rel_l2_error", out.rel_l2_error as f64);
+        Ok(out)
+    }
+}
+
+/// The whole fit (the stage without the DAG plumbing), for `avis fit-env` and benchmarks.
+pub fn fit_environment(map: &EnvironmentMap, p: &LightingFitParams) -> LightingSg {
+    let max_sources = p.max_bright_sources.min(p.lobes.saturating_sub(1)) as usize;
+    let (sources, residual) = bright::extract(map, max_sources);
+    let rest = p.lobes as usize - sources.len();
+    let mut lobes = sources;
+    if rest > 0 {
+        lobes.extend(fit::fit_smooth(&residual, rest, p.fit_width, p.iterations));
+    }
+    let errors = error::fit_errors(map, &lobes);
+    LightingSg {
+        lobes,
+        source_width: map.width,
+        source_height: map.height,
+        rel_l2_error: errors.raw as f32,
+        rel_l2_error_cosine: errors.cosine as f32,
+        rel_l2_error_gloss: errors.gloss as f32,
+    }
+}
