@@ -60,7 +60,7 @@ fn nested(n: DVec3, theta_max: f64, p: DVec3, lambda: f64, f: impl Fn(DVec3) -> 
             }
         }
         pc.sort_by(f64::total_cmp);
-        pc.windows(2).map(|s| integrate(&g, s[0], s[1], 1e-13)).sum::<f64>()
+        pc.windows(2).map(|s| integrate(g, s[0], s[1], 1e-13)).sum::<f64>()
     };
     tc.windows(2).map(|s| integrate(inner, s[0], s[1], 1e-12)).sum()
 }
