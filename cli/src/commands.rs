@@ -208,3 +208,51 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
     }
     Ok(ExitCode::SUCCESS)
 }
+
+/// `avis fit-brdf`.
+pub fn fit_brdf(lobes: &[u32], entries: bool) -> Result<ExitCode> {
+    use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_table};
+    println!("| M | fit time (s) | max rel. L2, α ≥ 0.05, θo ≤ 60° | max rel. L2, α ≥ 0.05, all θo | max rel. L2, α < 0.05 | max \\|energy error\\| |");
+    println!("|---|---|---|---|---|---|");
+    let mut tables = Vec::new();
+    for &m in lobes {
+        if !(1..=4).contains(&m) {
+            bail!("--lobes {m}: use 1 to 4");
+        }
+        let start = std::time::Instant::now();
+        let t = fit_table(&BrdfFitParams { lobes: m, ..Default::default() });
+        let secs = start.elapsed().as_secs_f64();
+        let max_where = |f: &dyn Fn(f32, f32) -> bool| {
+            let mut worst = 0.0f32;
+            for (a, &alpha) in t.alphas.iter().enumerate() {
+                for (k, &theta) in t.theta_o.iter().enumerate() {
+                    if f(alpha, theta.to_degrees()) {
+                        worst = worst.max(t.entry(a, k).rel_l2_error);
+                    }
+                }
+            }
+            worst
+        };
+        let energy = t.entries.iter().map(|e| e.energy_error.abs()).fold(0.0f32, f32::max);
+        println!(
+            "| {m} | {secs:.2} | {:.3} | {:.3} | {:.3} | {energy:.1e} |",
+            max_where(&|a, th| a >= 0.0499 && th <= 60.01),
+            max_where(&|a, _| a >= 0.0499),
+            max_where(&|a, _| a < 0.0499)
+        );
+        tables.push(t);
+    }
+    if entries {
+        for t in &tables {
+            println!("\nM = {}: relative L2 error of f·cos per (α, θo)\n", t.lobes_per_entry);
+            let head: Vec<String> = t.theta_o.iter().map(|th| format!("{:.0}°", th.to_degrees())).collect();
+            println!("| α \\ θo | {} |", head.join(" | "));
+            println!("|---|{}", "---|".repeat(head.len()));
+            for (a, alpha) in t.alphas.iter().enumerate() {
+                let row: Vec<String> = (0..t.theta_o.len()).map(|k| format!("{:.3}", t.entry(a, k).rel_l2_error)).collect();
+                println!("| {alpha:.4} | {} |", row.join(" | "));
+            }
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -121,6 +121,16 @@ enum Command {
         #[arg(long)]
         table: bool,
     },
+    /// Fit the GGX lobe with M SGs over (α, θo) and print the fit errors (the README's BRDF table).
+    #[command(after_help = "Example:\n  avis fit-brdf --lobes 1,2,3,4")]
+    FitBrdf {
+        /// Lobe counts M, comma-separated.
+        #[arg(long, default_value = "2", value_delimiter = ',')]
+        lobes: Vec<u32>,
+        /// Also print every entry of the table for each M.
+        #[arg(long)]
+        entries: bool,
+    },
     /// Convert an artifact file for Python (json, npy), an image viewer (exr) or a point-cloud viewer (ply).
     #[command(after_help = "Example:\n  avis export dump/camera.avis --to json -o camera.json")]
     Export {
@@ -188,6 +198,7 @@ fn main() -> ExitCode {
         Command::FitEnv { map, lobes, output, table } => {
             commands::fit_env(&map, &lobes, output.as_deref(), table, cli.quiet)
         }
+        Command::FitBrdf { lobes, entries } => commands::fit_brdf(&lobes, entries),
         Command::Export { file, to, output } => commands::export(&file, to, output.as_deref(), cli.quiet),
     };
     match result {

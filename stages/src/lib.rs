@@ -3,10 +3,13 @@
 //! planner that derives a DAG from a scene, and the registry that lets
 //! replay rebuild any node.
 
+pub mod brdf;
+pub mod frame;
 pub mod plan;
 pub mod pose_scene;
 pub mod sg;
 pub mod sg_lighting_fit;
+pub mod svbrdf_sg_fit;
 
 use avis_pipeline::StageRegistry;
 
@@ -15,5 +18,6 @@ pub fn registry() -> StageRegistry {
     let mut r = StageRegistry::default();
     r.register::<pose_scene::PoseScene>();
     r.register::<sg_lighting_fit::SgLightingFit>();
+    r.register::<svbrdf_sg_fit::SvbrdfSgFit>();
     r
 }

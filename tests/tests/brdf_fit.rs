@@ -1,0 +1,113 @@
+//! The SVBRDF SG table: energy against an independent quadrature of the
+//! exact BRDF, the lookup at grid points, and the hard cases (α = 0.001,
+//! α = 1, grazing view).
+
+use avis_pipeline::artifact::{BrdfParams, Fresnel};
+use avis_stages::brdf::specular_cos;
+use avis_stages::sg::{Weight, integrate};
+use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_entry, fit::fit_table, lobes_at, world_lobes};
+use glam::DVec3;
+use std::f64::consts::PI;
+
+/// ∫ f·cos dω over the hemisphere by nested adaptive quadrature in (θi, φi),
+/// split around the mirror direction: independent of the fit's GGX sampling.
+fn exact_energy(alpha: f64, theta_o: f64) -> f64 {
+    let wo = DVec3::new(theta_o.sin(), 0.0, theta_o.cos());
+    let w = (2.0 * alpha).max(1e-3);
+    let mut cuts = vec![0.0, PI / 2.0];
+    for k in [-8.0, -2.0, -1.0, 0.0, 1.0, 2.0, 8.0] {
+        let x = theta_o + k * w;
+        if x > 0.0 && x < PI / 2.0 {
+            cuts.push(x);
+        }
+    }
+    cuts.sort_by(f64::total_cmp);
+    let inner = |theta: f64| {
+        let f = |phi: f64| {
+            let wi = DVec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
+            specular_cos(wi, wo, alpha) * theta.sin()
+        };
+        // The lobe sits at φ = π (opposite ωo's azimuth).
+        let mut pc = vec![0.0, 2.0 * PI];
+        for k in [-8.0, -2.0, -1.0, 0.0, 1.0, 2.0, 8.0] {
+            let x = PI + k * w / theta.sin().max(1e-6);
+            if x > 0.0 && x < 2.0 * PI {
+                pc.push(x);
+            }
+        }
+        pc.sort_by(f64::total_cmp);
+        pc.windows(2).map(|s| integrate(f, s[0], s[1], 1e-11)).sum::<f64>()
+    };
+    cuts.windows(2).map(|s| integrate(inner, s[0], s[1], 1e-10)).sum()
+}
+
+fn fitted_energy(lobes: &[avis_pipeline::artifact::BrdfLobe]) -> f64 {
+    lobes
+        .iter()
+        .map(|l| {
+            let sg = avis_stages::sg::Sg::new(DVec3::new(l.axis.x as f64, 0.0, l.axis.z as f64), l.sharpness as f64, l.amplitude as f64);
+            sg.hemisphere_integral(DVec3::Z, Weight::Flat)
+        })
+        .sum()
+}
+
+#[test]
+fn lobe_energy_is_right_within_three_percent() {
+    for alpha in [0.05, 0.1, 0.25, 0.5, 1.0] {
+        for theta_deg in [0.0f64, 30.0, 60.0, 80.0] {
+            let theta = theta_deg.to_radians();
+            let e = fit_entry(alpha, theta, 3, 32);
+            let (want, got) = (exact_energy(alpha, theta), fitted_energy(&e.lobes));
+            assert!((got - want).abs() < 0.03 * want, "α={alpha} θo={theta_deg}°: fitted {got} vs exact {want}");
+            assert!(e.rel_l2_error.is_finite());
+        }
+    }
+}
+
+#[test]
+fn the_fit_beats_a_single_lobe_and_reports_its_error() {
+    // θo = 0, α = 0.25: three lobes fit f·cos far better than one.
+    let one = fit_entry(0.25, 0.0, 1, 32);
+    let three = fit_entry(0.25, 0.0, 3, 32);
+    assert!(three.rel_l2_error < 0.5 * one.rel_l2_error, "{} vs {}", three.rel_l2_error, one.rel_l2_error);
+    assert!(three.rel_l2_error < 0.10, "{}", three.rel_l2_error);
+}
+
+#[test]
+fn table_lookup_reproduces_grid_entries_and_stays_finite() {
+    let p = BrdfFitParams { lobes: 2, n_alpha: 4, n_theta: 3, samples: 24 };
+    let table = fit_table(&p);
+    assert_eq!(table.entries.len(), 12);
+    for (a, &alpha) in table.alphas.iter().enumerate() {
+        for (t, &theta) in table.theta_o.iter().enumerate() {
+            let got = lobes_at(&table, alpha as f64, theta as f64);
+            let want = &table.entry(a, t).lobes;
+            // Relative to the entry's largest amplitude: a lobe the fit switched off may hold 1e-30.
+            let scale = want.iter().map(|l| l.amplitude).fold(0.0f32, f32::max);
+            for (g, w) in got.iter().zip(want) {
+                assert!((g.sharpness - w.sharpness).abs() <= 1e-3 * w.sharpness, "{g:?} vs {w:?}");
+                assert!((g.amplitude - w.amplitude).abs() <= 1e-3 * scale, "{g:?} vs {w:?}");
+            }
+        }
+    }
+    // Hard cases: α = 0.001 and 1, grazing view n·ωo = 1e-4, view below the surface.
+    for alpha in [0.001f32, 0.003, 1.0] {
+        for cos_o in [1.0f64, 0.5, 1e-4] {
+            let params = BrdfParams { rho_d: [0.1; 3], rho_s: [0.7; 3], alpha, fresnel: Fresnel::Schlick };
+            let n = DVec3::new(0.0, 1.0, 0.0);
+            let wo = DVec3::new((1.0 - cos_o * cos_o).sqrt(), cos_o, 0.0);
+            for (sg, s) in world_lobes(&table, &params, n, wo) {
+                assert!(sg.axis.is_finite() && sg.lambda.is_finite() && sg.lambda > 0.0 && sg.mu.is_finite() && sg.mu >= 0.0);
+                assert!(s.iter().all(|x| x.is_finite() && *x >= 0.0));
+            }
+        }
+        let params = BrdfParams { rho_d: [0.1; 3], rho_s: [0.7; 3], alpha, fresnel: Fresnel::None };
+        assert!(world_lobes(&table, &params, DVec3::Y, -DVec3::Y).is_empty(), "no lobes for a view below the surface");
+    }
+    for e in &table.entries {
+        assert!(e.rel_l2_error.is_finite() && e.energy_error.is_finite());
+        for l in &e.lobes {
+            assert!(l.sharpness.is_finite() && l.sharpness > 0.0 && l.amplitude.is_finite() && l.amplitude >= 0.0);
+        }
+    }
+}
