@@ -212,7 +212,9 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
 /// `avis fit-brdf`.
 pub fn fit_brdf(lobes: &[u32], entries: bool) -> Result<ExitCode> {
     use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_table};
-    println!("| M | fit time (s) | max rel. L2, α ≥ 0.05, θo ≤ 60° | max rel. L2, α ≥ 0.05, all θo | max rel. L2, α < 0.05 | max \\|energy error\\| |");
+    println!(
+        "| M | fit time (s) | max rel. L2, α ≥ 0.05, θo ≤ 60° | max rel. L2, α ≥ 0.05, all θo | max rel. L2, α < 0.05 | max \\|energy error\\| |"
+    );
     println!("|---|---|---|---|---|---|");
     let mut tables = Vec::new();
     for &m in lobes {
@@ -249,7 +251,8 @@ pub fn fit_brdf(lobes: &[u32], entries: bool) -> Result<ExitCode> {
             println!("| α \\ θo | {} |", head.join(" | "));
             println!("|---|{}", "---|".repeat(head.len()));
             for (a, alpha) in t.alphas.iter().enumerate() {
-                let row: Vec<String> = (0..t.theta_o.len()).map(|k| format!("{:.3}", t.entry(a, k).rel_l2_error)).collect();
+                let row: Vec<String> =
+                    (0..t.theta_o.len()).map(|k| format!("{:.3}", t.entry(a, k).rel_l2_error)).collect();
                 println!("| {alpha:.4} | {} |", row.join(" | "));
             }
         }

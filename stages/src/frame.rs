@@ -17,7 +17,13 @@ mod tests {
 
     #[test]
     fn frames_are_orthonormal() {
-        for n in [DVec3::Z, -DVec3::Z, DVec3::X, DVec3::new(0.3, -0.5, 0.8).normalize(), DVec3::new(1e-9, 0.0, -1.0).normalize()] {
+        for n in [
+            DVec3::Z,
+            -DVec3::Z,
+            DVec3::X,
+            DVec3::new(0.3, -0.5, 0.8).normalize(),
+            DVec3::new(1e-9, 0.0, -1.0).normalize(),
+        ] {
             let (t, b) = orthonormal(n);
             assert!(t.dot(b).abs() < 1e-12 && t.dot(n).abs() < 1e-12 && b.dot(n).abs() < 1e-12);
             assert!((t.cross(b) - n).length() < 1e-12);

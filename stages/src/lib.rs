@@ -7,6 +7,7 @@ pub mod brdf;
 pub mod frame;
 pub mod plan;
 pub mod pose_scene;
+pub mod quality;
 pub mod sg;
 pub mod sg_lighting_fit;
 pub mod svbrdf_sg_fit;

@@ -13,6 +13,10 @@ use avis_pipeline::stage::configure;
 use std::fmt;
 use std::ops::Range;
 
+use crate::quality::Quality;
+use crate::sg_lighting_fit::{LightingFitParams, SgLightingFit};
+use crate::svbrdf_sg_fit::{BrdfFitParams, SvbrdfSgFit};
+
 /// Options from the command line.
 #[derive(Clone, Debug, Default)]
 pub struct PlanOptions {
@@ -78,8 +82,8 @@ pub struct Plan {
     pub entries: Vec<PlanEntry>,
     /// Per-frame node ids.
     pub frames: Vec<FrameNodes>,
-    /// The preset in force.
-    pub quality: String,
+    /// The knobs in force.
+    pub quality: Quality,
 }
 
 /// Why no plan could be made.
@@ -110,14 +114,19 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
     if frames.start >= frames.end || frames.end > count {
         return Err(PlanError::Frames { start: frames.start, end: frames.end, count });
     }
-    let quality = opts.quality.clone().unwrap_or_else(|| scene.render.quality.clone());
-    if !QUALITY_PRESETS.contains(&quality.as_str()) {
-        return Err(PlanError::Quality(quality));
+    let preset = opts.quality.clone().unwrap_or_else(|| scene.render.quality.clone());
+    if !QUALITY_PRESETS.contains(&preset.as_str()) {
+        return Err(PlanError::Quality(preset));
     }
+    let quality = crate::quality::resolve(scene, Some(&preset)).ok_or(PlanError::Quality(preset))?;
     let mut dag = Dag::new();
     let mut entries = Vec::new();
     let asset = dag.add_source("scene", AnyArtifact::SceneAsset(scene.asset.clone()), &scene.file)?;
-    dag.add_source("environment", AnyArtifact::EnvironmentMap(scene.environment.clone()), &scene.environment.source)?;
+    let env = dag.add_source(
+        "environment",
+        AnyArtifact::EnvironmentMap(scene.environment.clone()),
+        &scene.environment.source,
+    )?;
     let camera = dag.add_source("camera", AnyArtifact::Camera(scene.camera_at(frames.start)), &scene.file)?;
 
     let animated = scene.is_animated();
@@ -166,7 +175,22 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         reason: format!("needed, but not built in this version ({issue})"),
         nodes: vec![],
     };
-    entries.push(missing("sg_lighting_fit", "SG lighting fit"));
+    let lighting = LightingFitParams::with_lobes(quality.sg_lobes);
+    dag.add_stage("sg_lighting_fit", configure::<SgLightingFit>(lighting), &[("environment", env)], None)?;
+    entries.push(PlanEntry {
+        stage: "sg_lighting_fit",
+        decision: if frame_count > 1 { Decision::Reuse } else { Decision::Run },
+        reason: format!(
+            "static environment: fitted once with L = {} lobes{}",
+            quality.sg_lobes,
+            if scene.asset.environment.rotate_y_deg != 0.0 {
+                "; rotate_y_deg turns the lobes, not the map"
+            } else {
+                ""
+            }
+        ),
+        nodes: vec!["sg_lighting_fit".into()],
+    });
     let all_diffuse = scene.asset.objects.iter().all(|o| scene.asset.materials[o.material as usize].is_diffuse_only());
     entries.push(if all_diffuse {
         PlanEntry {
@@ -176,7 +200,13 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             nodes: vec![],
         }
     } else {
-        missing("svbrdf_sg_fit", "SVBRDF SG fit")
+        let brdf = BrdfFitParams { lobes: quality.brdf_lobes, ..Default::default() };
+        let reason = format!(
+            "glossy materials: M = {} lobes tabulated over {} α × {} θo, looked up per point",
+            brdf.lobes, brdf.n_alpha, brdf.n_theta
+        );
+        dag.add_stage("svbrdf_sg_fit", configure::<SvbrdfSgFit>(brdf), &[], None)?;
+        PlanEntry { stage: "svbrdf_sg_fit", decision: Decision::Run, reason, nodes: vec!["svbrdf_sg_fit".into()] }
     });
     for stage in ["spatial_sampling", "visibility_maps", "distance_transform", "interpolation"] {
         entries.push(if !scene.render.shadows {
@@ -202,7 +232,11 @@ impl Plan {
 
     /// The plan as text, one stage per line, then the DAG's nodes and edges.
     pub fn describe(&self) -> String {
-        let mut s = format!("quality preset: {}\nstages:\n", self.quality);
+        let q = &self.quality;
+        let mut s = format!(
+            "quality preset: {} (L = {}, M = {}, maps {}×{}, aa = {})\nstages:\n",
+            q.preset, q.sg_lobes, q.brdf_lobes, q.map_phi, q.map_theta, q.aa
+        );
         for e in &self.entries {
             s += &format!("  {:<20} {:<8} {}\n", e.stage, e.decision.to_string(), e.reason);
         }

@@ -45,7 +45,11 @@ fn fitted_energy(lobes: &[avis_pipeline::artifact::BrdfLobe]) -> f64 {
     lobes
         .iter()
         .map(|l| {
-            let sg = avis_stages::sg::Sg::new(DVec3::new(l.axis.x as f64, 0.0, l.axis.z as f64), l.sharpness as f64, l.amplitude as f64);
+            let sg = avis_stages::sg::Sg::new(
+                DVec3::new(l.axis.x as f64, 0.0, l.axis.z as f64),
+                l.sharpness as f64,
+                l.amplitude as f64,
+            );
             sg.hemisphere_integral(DVec3::Z, Weight::Flat)
         })
         .sum()
@@ -97,7 +101,13 @@ fn table_lookup_reproduces_grid_entries_and_stays_finite() {
             let n = DVec3::new(0.0, 1.0, 0.0);
             let wo = DVec3::new((1.0 - cos_o * cos_o).sqrt(), cos_o, 0.0);
             for (sg, s) in world_lobes(&table, &params, n, wo) {
-                assert!(sg.axis.is_finite() && sg.lambda.is_finite() && sg.lambda > 0.0 && sg.mu.is_finite() && sg.mu >= 0.0);
+                assert!(
+                    sg.axis.is_finite()
+                        && sg.lambda.is_finite()
+                        && sg.lambda > 0.0
+                        && sg.mu.is_finite()
+                        && sg.mu >= 0.0
+                );
                 assert!(s.iter().all(|x| x.is_finite() && *x >= 0.0));
             }
         }

@@ -36,7 +36,10 @@ fn every_dumped_stage_node_replays_to_the_same_digest() {
     let dir = tempfile::tempdir().unwrap();
     let manifest = dump_animated(dir.path());
     let stages: Vec<_> = manifest.nodes.iter().filter(|n| n.stage != "source").collect();
-    assert_eq!(stages.len(), 3, "one pose per frame of the animated scene");
+    let poses = stages.iter().filter(|n| n.stage == "pose_scene").count();
+    assert_eq!(poses, 3, "one pose per frame of the animated scene");
+    assert!(stages.iter().any(|n| n.stage == "sg_lighting_fit"), "the lighting fit replays too");
+    assert!(!stages.iter().any(|n| n.stage == "svbrdf_sg_fit"), "all-diffuse scene: no BRDF fit");
     for n in stages {
         let r = replay(dir.path(), &n.name, BackendChoice::Cpu, &avis_stages::registry(), EXACT).unwrap();
         assert_eq!(r.replayed_digest, r.dumped_digest, "{}", n.name);
@@ -44,7 +47,7 @@ fn every_dumped_stage_node_replays_to_the_same_digest() {
         assert!(r.passed());
     }
     // The manifest is complete: edges and files.
-    assert_eq!(manifest.edges.len(), 3);
+    assert_eq!(manifest.edges.len(), 4);
     for n in &manifest.nodes {
         let (a, h) = codec::read_file(&dir.path().join(&n.file)).unwrap();
         assert_eq!(a.kind().name(), n.kind);

@@ -169,7 +169,9 @@ fn initial(m: usize, alpha: f64, theta_o: f64, peak: f64) -> Vec<f64> {
         _ => (&[2.5, 1.0, 0.35, 0.1], &[0.4, 0.3, 0.2, 0.1]),
     };
     let lambda = 1.0 / (2.0 * alpha * alpha * theta_o.cos().max(0.05));
-    (0..m).flat_map(|k| [-theta_o, (lambda * scales[k]).min(LAMBDA_MAX).ln(), (peak * shares[k]).max(1e-30).ln()]).collect()
+    (0..m)
+        .flat_map(|k| [-theta_o, (lambda * scales[k]).min(LAMBDA_MAX).ln(), (peak * shares[k]).max(1e-30).ln()])
+        .collect()
 }
 
 fn entry(q: &Quadrature, params: &[f64]) -> BrdfFitEntry {
@@ -186,7 +188,10 @@ fn entry(q: &Quadrature, params: &[f64]) -> BrdfFitEntry {
         .collect();
     let exact: f64 = q.weights.iter().zip(&q.target).map(|(w, t)| w * t).sum();
     let energy = |lobes: &[BrdfLobe]| -> f64 {
-        lobes.iter().map(|l| l.amplitude as f64 * hemisphere_integral(l.sharpness as f64, l.axis.z as f64, Weight::Flat)).sum()
+        lobes
+            .iter()
+            .map(|l| l.amplitude as f64 * hemisphere_integral(l.sharpness as f64, l.axis.z as f64, Weight::Flat))
+            .sum()
     };
     let fitted = energy(&lobes);
     // Keep the energy exact: scale the amplitudes by exact / fitted.
@@ -197,8 +202,10 @@ fn entry(q: &Quadrature, params: &[f64]) -> BrdfFitEntry {
         }
     }
     lobes.sort_by(|a, b| b.sharpness.total_cmp(&a.sharpness));
-    let flat: Vec<f64> =
-        lobes.iter().flat_map(|l| [(l.axis.x as f64).atan2(l.axis.z as f64), (l.sharpness as f64).ln(), (l.amplitude as f64).ln()]).collect();
+    let flat: Vec<f64> = lobes
+        .iter()
+        .flat_map(|l| [(l.axis.x as f64).atan2(l.axis.z as f64), (l.sharpness as f64).ln(), (l.amplitude as f64).ln()])
+        .collect();
     let (mut num, mut den) = (0.0, 0.0);
     for ((d, w), t) in q.dirs.iter().zip(&q.weights).zip(&q.target) {
         num += w * (model(&flat, *d) - t).powi(2);
@@ -210,7 +217,8 @@ fn entry(q: &Quadrature, params: &[f64]) -> BrdfFitEntry {
 
 /// The α and θo grids of a table.
 pub fn grids(p: &BrdfFitParams) -> (Vec<f32>, Vec<f32>) {
-    let alphas = (0..p.n_alpha).map(|i| (1e-3f64.ln() * (1.0 - i as f64 / (p.n_alpha - 1) as f64)).exp() as f32).collect();
+    let alphas =
+        (0..p.n_alpha).map(|i| (1e-3f64.ln() * (1.0 - i as f64 / (p.n_alpha - 1) as f64)).exp() as f32).collect();
     let thetas = (0..p.n_theta).map(|i| (THETA_O_MAX * i as f64 / (p.n_theta - 1) as f64) as f32).collect();
     (alphas, thetas)
 }
@@ -234,7 +242,8 @@ pub fn fit_table(p: &BrdfFitParams) -> BrdfSgTable {
                     let peak = q.target.iter().copied().fold(0.0, f64::max);
                     let mut starts = vec![initial(m, alpha, t, peak)];
                     if let Some((x, t_prev)) = &prev {
-                        let moved: Vec<f64> = x.chunks_exact(3).flat_map(|l| [l[0] - (t - t_prev), l[1], l[2]]).collect();
+                        let moved: Vec<f64> =
+                            x.chunks_exact(3).flat_map(|l| [l[0] - (t - t_prev), l[1], l[2]]).collect();
                         starts.push(moved);
                     }
                     let params = starts

@@ -1,0 +1,93 @@
+//! Quality presets (DESIGN §7): each a set of the pipeline's knobs, with the
+//! scene's `[quality]` keys and `[render] aa` overriding them.
+//!
+//! The values are provisional: the accuracy-vs-time study of the shading
+//! issue (`avis bench`) is what settles them. Only the knobs of the stages
+//! built so far (`sg_lobes`, `brdf_lobes`) change the output today.
+
+use avis_pipeline::scene::{QualityOverrides, Scene};
+use serde::{Deserialize, Serialize};
+
+/// Every knob, resolved.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Quality {
+    /// Preset name.
+    pub preset: String,
+    /// L, lighting lobes.
+    pub sg_lobes: u32,
+    /// M, BRDF lobes.
+    pub brdf_lobes: u32,
+    /// Nφ.
+    pub map_phi: u32,
+    /// Nθ.
+    pub map_theta: u32,
+    /// Level-1 spacing relative to the scene's bounds diagonal.
+    pub base_spacing: f32,
+    /// Level-2 threshold (fraction of differing texels).
+    pub refine_threshold: f32,
+    /// Deepest level.
+    pub max_level: u32,
+    /// Most samples.
+    pub sample_budget: u32,
+    /// β in degrees.
+    pub normal_tolerance_deg: f32,
+    /// Cell subdivision depth.
+    pub cell_depth: u32,
+    /// Seed.
+    pub seed: u64,
+    /// aa × aa primary rays per pixel.
+    pub aa: u32,
+}
+
+/// The preset's knobs.
+pub fn preset(name: &str) -> Option<Quality> {
+    let q =
+        |sg_lobes, brdf_lobes, map_phi, map_theta, base_spacing, max_level, sample_budget, cell_depth, aa| Quality {
+            preset: name.to_string(),
+            sg_lobes,
+            brdf_lobes,
+            map_phi,
+            map_theta,
+            base_spacing,
+            refine_threshold: 0.1,
+            max_level,
+            sample_budget,
+            normal_tolerance_deg: 25.0,
+            cell_depth,
+            seed: 1,
+            aa,
+        };
+    Some(match name {
+        "draft" => q(16, 2, 16, 4, 0.08, 2, 20_000, 1, 1),
+        "default" => q(64, 3, 32, 8, 0.04, 3, 100_000, 2, 2),
+        "high" => q(128, 3, 64, 16, 0.02, 3, 400_000, 3, 3),
+        "ultra" => q(256, 4, 128, 32, 0.01, 4, 1_600_000, 4, 4),
+        _ => return None,
+    })
+}
+
+/// The knobs for `scene` under `preset_name` (the scene's own preset when None).
+pub fn resolve(scene: &Scene, preset_name: Option<&str>) -> Option<Quality> {
+    let mut q = preset(preset_name.unwrap_or(&scene.render.quality))?;
+    let o: &QualityOverrides = &scene.quality;
+    macro_rules! over {
+        ($($k:ident),*) => { $( if let Some(v) = o.$k { q.$k = v; } )* };
+    }
+    over!(
+        sg_lobes,
+        brdf_lobes,
+        map_phi,
+        map_theta,
+        base_spacing,
+        refine_threshold,
+        max_level,
+        sample_budget,
+        normal_tolerance_deg,
+        cell_depth,
+        seed
+    );
+    if let Some(aa) = scene.render.aa {
+        q.aa = aa;
+    }
+    Some(q)
+}
