@@ -164,26 +164,30 @@ pub fn export(file: &Path, to: ExportArg, output: Option<&Path>, quiet: bool) ->
 
 /// `avis fit-env`.
 pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, quiet: bool) -> Result<ExitCode> {
-    use avis_stages::sg_lighting_fit::{LightingFitParams, fit_environment};
+    use avis_stages::sg_lighting_fit::{LightingFitParams, fit_lobes, with_errors};
     let bytes = std::fs::read(map).with_context(|| format!("{}", map.display()))?;
     let env = avis_pipeline::scene::load_environment(&bytes, &map.display().to_string())?;
     if table {
-        println!("| map | L | raw rel. L2 | cosine-prefiltered | gloss-prefiltered | λ min | λ max | fit time (s) |");
-        println!("|---|---|---|---|---|---|---|---|");
+        println!(
+            "| map | L | raw rel. L2 | cosine-prefiltered | gloss-prefiltered | λ min | λ max | fit (s) | error evaluation (s) |"
+        );
+        println!("|---|---|---|---|---|---|---|---|---|");
     }
     for &l in lobes {
         if !(1..=512).contains(&l) {
             bail!("--lobes {l}: use 1 to 512 lobes");
         }
         let start = std::time::Instant::now();
-        let fit = fit_environment(&env, &LightingFitParams::with_lobes(l));
+        let fitted = fit_lobes(&env, &LightingFitParams::with_lobes(l));
         let secs = start.elapsed().as_secs_f64();
+        let fit = with_errors(&env, fitted);
+        let err_secs = start.elapsed().as_secs_f64() - secs;
         let (lmin, lmax) =
             fit.lobes.iter().fold((f32::INFINITY, 0.0f32), |(a, b), l| (a.min(l.sharpness), b.max(l.sharpness)));
         let name = map.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         if table {
             println!(
-                "| {name} | {l} | {:.3} | {:.4} | {:.4} | {lmin:.3} | {lmax:.3e} | {secs:.2} |",
+                "| {name} | {l} | {:.3} | {:.4} | {:.4} | {lmin:.3} | {lmax:.3e} | {secs:.2} | {err_secs:.2} |",
                 fit.rel_l2_error, fit.rel_l2_error_cosine, fit.rel_l2_error_gloss
             );
             continue;
@@ -197,7 +201,7 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
         exp::export(&any, exp::Format::Json, &stem.with_extension("json")).map_err(anyhow::Error::msg)?;
         exp::export(&any, exp::Format::Exr, &stem.with_extension("exr")).map_err(anyhow::Error::msg)?;
         if !quiet {
-            println!("{name}: L = {l}, fitted in {secs:.2} s");
+            println!("{name}: L = {l}, fitted in {secs:.2} s (errors evaluated in {err_secs:.2} s)");
             println!(
                 "  relative L2 error: raw {:.4}, cosine-prefiltered {:.4}, gloss-prefiltered {:.4}",
                 fit.rel_l2_error, fit.rel_l2_error_cosine, fit.rel_l2_error_gloss

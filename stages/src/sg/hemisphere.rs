@@ -67,7 +67,8 @@ fn kernel(x: f64, c: f64, s: f64, weight: Weight) -> f64 {
     }
 }
 
-/// H(λ, c) by exact reduction to 1-D and adaptive quadrature (f64, ~1e-12 relative).
+/// H(λ, c) by exact reduction to 1-D and adaptive quadrature (f64, absolute
+/// error ~1e-11 of the lobe's sphere integral).
 pub fn hemisphere_integral_exact(lambda: f64, c: f64, weight: Weight) -> f64 {
     let c = c.clamp(-1.0, 1.0);
     let s = (1.0 - c * c).max(0.0).sqrt();
@@ -90,7 +91,7 @@ pub fn hemisphere_integral_exact(lambda: f64, c: f64, weight: Weight) -> f64 {
     cuts.sort_by(f64::total_cmp);
     let scale = sphere_integral(lambda);
     cuts.windows(2)
-        .map(|w| integrate(|x| (-lambda * x).exp() * kernel(x, c, s, weight), w[0], w[1], 1e-14 * scale))
+        .map(|w| integrate(|x| (-lambda * x).exp() * kernel(x, c, s, weight), w[0], w[1], 1e-11 * scale))
         .sum()
 }
 
@@ -178,7 +179,15 @@ impl Table {
 static FLAT: OnceLock<Table> = OnceLock::new();
 static COSINE: OnceLock<Table> = OnceLock::new();
 
-/// H(λ, c) from the table (built once per process, in parallel, ~0.5 s).
+/// Builds both tables now (in parallel). Call before entering a parallel
+/// region that uses them: a first use inside a rayon task would build the
+/// table while every other worker waits on it.
+pub fn warm_tables() {
+    FLAT.get_or_init(|| Table::build(Weight::Flat));
+    COSINE.get_or_init(|| Table::build(Weight::Cosine));
+}
+
+/// H(λ, c) from the table (built once per process, in parallel).
 /// Below λ = 1e-4 the λ = 1e-4 row is used (R changes by O(λ) there).
 pub fn hemisphere_integral(lambda: f64, c: f64, weight: Weight) -> f64 {
     let table = match weight {

@@ -42,6 +42,7 @@ fn rel_l2(pairs: &[([f64; 3], [f64; 3], f64)]) -> f64 {
 
 /// Evaluates the three errors of `lobes` against `map`.
 pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
+    crate::sg::hemisphere::warm_tables();
     let lobes: Vec<_> = lobes.iter().map(lobe_f64).collect();
     let (w, h) = (map.width as usize, map.height as usize);
     // Raw: texel centres of the full map, reduced row by row in order.

@@ -25,7 +25,7 @@ pub mod bright;
 pub mod error;
 pub mod fit;
 
-use avis_pipeline::artifact::{ArtifactKind, EnvironmentMap, LightingSg};
+use avis_pipeline::artifact::{ArtifactKind, EnvironmentMap, LightingSg, SgLobe};
 use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
 use serde::{Deserialize, Serialize};
 
@@ -80,8 +80,8 @@ impl Stage for SgLightingFit {
     }
 }
 
-/// The whole fit (the stage without the DAG plumbing), for `avis fit-env` and benchmarks.
-pub fn fit_environment(map: &EnvironmentMap, p: &LightingFitParams) -> LightingSg {
+/// The lobes alone (bright sources, then the smooth part), without the error evaluation.
+pub fn fit_lobes(map: &EnvironmentMap, p: &LightingFitParams) -> Vec<SgLobe> {
     let max_sources = p.max_bright_sources.min(p.lobes.saturating_sub(1)) as usize;
     let (sources, residual) = bright::extract(map, max_sources);
     let rest = p.lobes as usize - sources.len();
@@ -89,6 +89,11 @@ pub fn fit_environment(map: &EnvironmentMap, p: &LightingFitParams) -> LightingS
     if rest > 0 {
         lobes.extend(fit::fit_smooth(&residual, rest, p.fit_width, p.iterations));
     }
+    lobes
+}
+
+/// The artifact for given lobes: the lobes and their three errors against `map`.
+pub fn with_errors(map: &EnvironmentMap, lobes: Vec<SgLobe>) -> LightingSg {
     let errors = error::fit_errors(map, &lobes);
     LightingSg {
         lobes,
@@ -98,4 +103,9 @@ pub fn fit_environment(map: &EnvironmentMap, p: &LightingFitParams) -> LightingS
         rel_l2_error_cosine: errors.cosine as f32,
         rel_l2_error_gloss: errors.gloss as f32,
     }
+}
+
+/// The whole fit (the stage without the DAG plumbing), for `avis fit-env` and benchmarks.
+pub fn fit_environment(map: &EnvironmentMap, p: &LightingFitParams) -> LightingSg {
+    with_errors(map, fit_lobes(map, p))
 }

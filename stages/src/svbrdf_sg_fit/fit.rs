@@ -9,7 +9,7 @@
 //!
 //! **Fit.** Each lobe has an axis in the plane of n and ωo (angle β from n),
 //! ln λ and ln a, so λ and a stay positive. Levenberg–Marquardt on the
-//! weighted squared error, Jacobian by central differences (at most 12
+//! weighted squared error with the analytic Jacobian (at most 12
 //! parameters), from two starts per entry, keeping the better: Wang 2009's
 //! warped NDF lobe (λ = 1/(2α² cos θo), at the mirror direction) and the
 //! previous θo's solution moved with the mirror direction (continuation).
@@ -79,6 +79,35 @@ fn residuals(q: &Quadrature, params: &[f64]) -> Vec<f64> {
     q.dirs.iter().zip(&q.weights).zip(&q.target).map(|((d, w), t)| w.sqrt() * (model(params, *d) - t)).collect()
 }
 
+/// Analytic Jacobian of the residuals: with g = exp(λ (p·ω − 1)),
+/// ∂S/∂ln a = a g, ∂S/∂ln λ = a g λ (p·ω − 1), ∂S/∂β = a g λ (∂p/∂β · ω),
+/// ∂p/∂β = (cos β, 0, −sin β); zero where β or λ sit on their clamps.
+fn jacobian(q: &Quadrature, params: &[f64]) -> Vec<Vec<f64>> {
+    let n = params.len();
+    let mut jac = vec![vec![0.0; q.dirs.len()]; n];
+    for (m, p) in params.chunks_exact(3).enumerate() {
+        let beta = p[0].clamp(-FRAC_PI_2, FRAC_PI_2);
+        let beta_free = (p[0] - beta).abs() == 0.0;
+        let ln_l = p[1].clamp(MIN_LN_LAMBDA, MAX_LN_LAMBDA);
+        let l_free = ln_l == p[1];
+        let (lambda, a) = (ln_l.exp(), p[2].min(MAX_LN_AMPLITUDE).exp());
+        let axis = DVec3::new(beta.sin(), 0.0, beta.cos());
+        let dp = DVec3::new(beta.cos(), 0.0, -beta.sin());
+        for (i, (d, w)) in q.dirs.iter().zip(&q.weights).enumerate() {
+            let x = 0.5 * (*d - axis).length_squared();
+            let ag = w.sqrt() * a * (-lambda * x).exp();
+            if beta_free {
+                jac[3 * m][i] = ag * lambda * dp.dot(*d);
+            }
+            if l_free {
+                jac[3 * m + 1][i] = -ag * lambda * x;
+            }
+            jac[3 * m + 2][i] = if p[2] <= MAX_LN_AMPLITUDE { ag } else { 0.0 };
+        }
+    }
+    jac
+}
+
 fn cost(r: &[f64]) -> f64 {
     r.iter().map(|x| x * x).sum()
 }
@@ -116,15 +145,7 @@ fn levenberg_marquardt(q: &Quadrature, mut p: Vec<f64>, iterations: usize) -> Ve
     let mut c = cost(&r);
     let mut mu = 1e-3;
     for _ in 0..iterations {
-        let jac: Vec<Vec<f64>> = (0..n)
-            .map(|k| {
-                let h = 1e-5 * (1.0 + p[k].abs());
-                let (mut a, mut b) = (p.clone(), p.clone());
-                a[k] += h;
-                b[k] -= h;
-                residuals(q, &a).iter().zip(residuals(q, &b)).map(|(x, y)| (x - y) / (2.0 * h)).collect()
-            })
-            .collect();
+        let jac = jacobian(q, &p);
         let mut jtj = vec![0.0; n * n];
         let mut jtr = vec![0.0; n];
         for i in 0..n {
@@ -227,6 +248,7 @@ pub fn grids(p: &BrdfFitParams) -> (Vec<f32>, Vec<f32>) {
 pub fn fit_table(p: &BrdfFitParams) -> BrdfSgTable {
     let (alphas, thetas) = grids(p);
     let m = p.lobes as usize;
+    crate::sg::hemisphere::warm_tables();
     let rows: Vec<Vec<BrdfFitEntry>> = alphas
         .par_iter()
         .map(|&alpha| {

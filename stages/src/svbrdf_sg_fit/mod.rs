@@ -38,7 +38,7 @@ pub struct BrdfFitParams {
 
 impl Default for BrdfFitParams {
     fn default() -> Self {
-        BrdfFitParams { lobes: 3, n_alpha: 16, n_theta: 12, samples: 32 }
+        BrdfFitParams { lobes: 4, n_alpha: 16, n_theta: 12, samples: 32 }
     }
 }
 
