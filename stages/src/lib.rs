@@ -4,6 +4,7 @@
 //! replay rebuild any node.
 
 pub mod brdf;
+pub mod distance_transform;
 pub mod frame;
 pub mod plan;
 pub mod pose_scene;
@@ -20,5 +21,6 @@ pub fn registry() -> StageRegistry {
     r.register::<pose_scene::PoseScene>();
     r.register::<sg_lighting_fit::SgLightingFit>();
     r.register::<svbrdf_sg_fit::SvbrdfSgFit>();
+    r.register::<distance_transform::DistanceTransform>();
     r
 }

@@ -197,7 +197,7 @@ impl Stage for ScaleImage {
             &[Binding::Uniform(bytemuck::cast_slice(&params)), Binding::ReadWrite(bytemuck::cast_slice(&data))],
             [(data.len() as u32).div_ceil(64), 1, 1],
         )?;
-        let v: &[f32] = bytemuck::cast_slice(&out[0]);
+        let v: Vec<f32> = bytemuck::pod_collect_to_vec(&out[0]);
         Ok(Image { pixels: v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(), ..img.clone() })
     }
 }

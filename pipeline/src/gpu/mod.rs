@@ -42,7 +42,9 @@ pub struct GpuContext {
     pub queue: wgpu::Queue,
     /// Which adapter it runs on (name, backend, driver).
     pub adapter_info: wgpu::AdapterInfo,
-    pub(crate) pipelines: std::sync::Mutex<std::collections::HashMap<(crate::Digest, String), wgpu::ComputePipeline>>,
+    pub(crate) pipelines: std::sync::Mutex<
+        std::collections::HashMap<(crate::Digest, String), (wgpu::ComputePipeline, wgpu::BindGroupLayout)>,
+    >,
 }
 
 static SHARED: OnceLock<Result<GpuContext, GpuError>> = OnceLock::new();
