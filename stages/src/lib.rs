@@ -12,6 +12,7 @@ pub mod quality;
 pub mod sg;
 pub mod sg_lighting_fit;
 pub mod svbrdf_sg_fit;
+pub mod visibility_maps;
 
 use avis_pipeline::StageRegistry;
 
@@ -22,5 +23,6 @@ pub fn registry() -> StageRegistry {
     r.register::<sg_lighting_fit::SgLightingFit>();
     r.register::<svbrdf_sg_fit::SvbrdfSgFit>();
     r.register::<distance_transform::DistanceTransform>();
+    r.register::<visibility_maps::VisibilityMapsStage>();
     r
 }

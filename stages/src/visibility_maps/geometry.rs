@@ -1,0 +1,199 @@
+//! The posed scene as the ray tracers see it: world triangles in BVH
+//! order, the obvhs BVH, its flattened copy for the GPU, and the two pieces
+//! both backends must compute alike: the watertight ray–triangle test
+//! (Woop, Benthin, Wald 2013) and the ray-origin offset (Wächter & Binder,
+//! Ray Tracing Gems ch. 6).
+
+use avis_pipeline::artifact::PosedScene;
+use glam::{Vec3, Vec3A};
+use obvhs::bvh2::Bvh2;
+
+/// A BVH node as the WGSL twin reads it (mirrors `Node` in `visibility_maps.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuNode {
+    /// Box minimum.
+    pub min: [f32; 3],
+    /// Primitives in a leaf (0 for an inner node).
+    pub prim_count: u32,
+    /// Box maximum.
+    pub max: [f32; 3],
+    /// First child (inner) or first primitive (leaf).
+    pub first_index: u32,
+}
+
+/// Triangles and their BVH.
+pub struct TraceScene {
+    /// Triangle vertices, in BVH primitive order, padded to vec4 for WGSL.
+    pub triangles: Vec<[[f32; 4]; 3]>,
+    /// The obvhs BVH (primitive indices already applied to `triangles`).
+    pub bvh: Bvh2,
+    /// Its nodes, flattened for the GPU.
+    pub nodes: Vec<GpuNode>,
+    /// Depth of the deepest leaf (root = 0).
+    pub depth: usize,
+}
+
+/// Deepest traversal stack the WGSL twin supports.
+pub const MAX_STACK: usize = 128;
+
+impl TraceScene {
+    /// Gathers every object's world triangles and builds the BVH.
+    pub fn build(scene: &PosedScene) -> TraceScene {
+        let mut tris = Vec::with_capacity(scene.triangle_count());
+        for o in &scene.objects {
+            for t in &o.indices {
+                let [a, b, c] = t.map(|i| Vec3A::from(o.positions[i as usize]));
+                tris.push(obvhs::triangle::Triangle { v0: a, v1: b, v2: c });
+            }
+        }
+        let bvh = if tris.is_empty() {
+            Bvh2::default()
+        } else {
+            obvhs::bvh2::builder::build_bvh2_from_tris(
+                &tris,
+                obvhs::BvhBuildParams::medium_build(),
+                &mut Default::default(),
+            )
+        };
+        let triangles = bvh
+            .primitive_indices
+            .iter()
+            .map(|&i| {
+                let t = &tris[i as usize];
+                [t.v0, t.v1, t.v2].map(|v| [v.x, v.y, v.z, 0.0])
+            })
+            .collect();
+        let nodes: Vec<GpuNode> = bvh
+            .nodes
+            .iter()
+            .map(|n| GpuNode {
+                min: n.aabb.min.to_array(),
+                prim_count: n.prim_count,
+                max: n.aabb.max.to_array(),
+                first_index: n.first_index,
+            })
+            .collect();
+        let depth = tree_depth(&nodes);
+        TraceScene { triangles, bvh, nodes, depth }
+    }
+}
+
+fn tree_depth(nodes: &[GpuNode]) -> usize {
+    let mut deepest = 0;
+    let mut stack = if nodes.is_empty() { vec![] } else { vec![(0usize, 0usize)] };
+    while let Some((i, d)) = stack.pop() {
+        deepest = deepest.max(d);
+        if nodes[i].prim_count == 0 {
+            let c = nodes[i].first_index as usize;
+            stack.push((c, d + 1));
+            stack.push((c + 1, d + 1));
+        }
+    }
+    deepest
+}
+
+/// Per-ray constants of the watertight test: the dominant axis kz, the
+/// other two (swapped to keep the winding), and the shear.
+#[derive(Clone, Copy, Debug)]
+pub struct RayPre {
+    /// Origin.
+    pub origin: [f32; 3],
+    /// Axis indices kx, ky, kz.
+    pub k: [usize; 3],
+    /// Shear Sx, Sy, Sz.
+    pub s: [f32; 3],
+}
+
+/// Prepares a ray with unit (or any non-zero) direction `d`.
+pub fn prepare(origin: [f32; 3], d: [f32; 3]) -> RayPre {
+    let a = d.map(f32::abs);
+    let kz = if a[0] > a[1] {
+        if a[0] > a[2] { 0 } else { 2 }
+    } else if a[1] > a[2] {
+        1
+    } else {
+        2
+    };
+    let mut kx = (kz + 1) % 3;
+    let mut ky = (kx + 1) % 3;
+    if d[kz] < 0.0 {
+        std::mem::swap(&mut kx, &mut ky);
+    }
+    RayPre { origin, k: [kx, ky, kz], s: [d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]] }
+}
+
+/// Whether the ray hits the triangle at some t > 0 (watertight: a ray
+/// through a shared edge hits exactly one of the two triangles, or both).
+/// The paper's double-precision fallback for U = V = W = 0 is left out in
+/// both twins, which keeps them computing the same f32 operations.
+pub fn hits(r: &RayPre, tri: &[[f32; 4]; 3]) -> bool {
+    let [kx, ky, kz] = r.k;
+    let sub = |v: &[f32; 4]| [v[0] - r.origin[0], v[1] - r.origin[1], v[2] - r.origin[2]];
+    let (a, b, c) = (sub(&tri[0]), sub(&tri[1]), sub(&tri[2]));
+    let ax = a[kx] - r.s[0] * a[kz];
+    let ay = a[ky] - r.s[1] * a[kz];
+    let bx = b[kx] - r.s[0] * b[kz];
+    let by = b[ky] - r.s[1] * b[kz];
+    let cx = c[kx] - r.s[0] * c[kz];
+    let cy = c[ky] - r.s[1] * c[kz];
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+        return false;
+    }
+    let det = u + v + w;
+    if det == 0.0 {
+        return false;
+    }
+    let t = u * (r.s[2] * a[kz]) + v * (r.s[2] * b[kz]) + w * (r.s[2] * c[kz]);
+    (t > 0.0 && det > 0.0) || (t < 0.0 && det < 0.0)
+}
+
+/// Moves `p` off its surface along the geometric normal `n`, by an amount
+/// that scales with the coordinates' magnitude (integer ULP steps), or by a
+/// small constant near the origin (Wächter & Binder 2019).
+pub fn offset_origin(p: Vec3, n: Vec3) -> Vec3 {
+    const ORIGIN: f32 = 1.0 / 32.0;
+    const FLOAT_SCALE: f32 = 1.0 / 65536.0;
+    const INT_SCALE: f32 = 256.0;
+    let step = |p: f32, n: f32| {
+        let of = (INT_SCALE * n) as i32;
+        let pi = f32::from_bits((p.to_bits() as i32 + if p < 0.0 { -of } else { of }) as u32);
+        if p.abs() < ORIGIN { p + FLOAT_SCALE * n } else { pi }
+    };
+    Vec3::new(step(p.x, n.x), step(p.y, n.y), step(p.z, n.z))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shared_edges_are_watertight() {
+        // Two triangles sharing the diagonal of a unit square; rays through points on the diagonal.
+        let quad = [
+            [[0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.0, 0.0]],
+            [[0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]],
+        ];
+        for k in 1..100 {
+            let x = k as f32 / 100.0;
+            let r = prepare([x, x, 1.0], [0.0, 0.0, -1.0]);
+            assert!(hits(&r, &quad[0]) || hits(&r, &quad[1]), "gap at {x}");
+            let r = prepare([x + 0.3, x, 1.0], [0.01, 0.003, -1.0]);
+            let _ = hits(&r, &quad[0]);
+        }
+        // Behind the origin: no hit.
+        let r = prepare([0.5, 0.25, -1.0], [0.0, 0.0, -1.0]);
+        assert!(!hits(&r, &quad[0]));
+    }
+
+    #[test]
+    fn offsets_leave_the_surface() {
+        for p in [Vec3::new(0.0, 0.0, 0.0), Vec3::new(1e4, -3.0, 2.5), Vec3::new(-0.01, 7.0, 1e-6)] {
+            let o = offset_origin(p, Vec3::Y);
+            assert!(o.y > p.y && o.x == p.x && o.z == p.z, "{p} → {o}");
+        }
+    }
+}

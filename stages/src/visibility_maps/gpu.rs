@@ -1,0 +1,75 @@
+//! The GPU twin: `visibility_maps.wgsl` over the flat copy of the BVH.
+
+use super::geometry::{GpuNode, MAX_STACK, TraceScene};
+use super::{frames, local_directions};
+use crate::distance_transform::gpu::workgroups;
+use avis_pipeline::artifact::{MapLayout, PosedScene, SampleSet, VisibilityMaps};
+use avis_pipeline::gpu::{Binding, ComputeKernel, GpuContext, GpuError};
+
+const KERNEL: ComputeKernel =
+    ComputeKernel { label: "visibility_maps", source: include_str!("visibility_maps.wgsl"), entry: "main" };
+
+/// Mirrors `Config` in the WGSL.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Config {
+    sample_count: u32,
+    texels: u32,
+    words_per_map: u32,
+    node_count: u32,
+}
+
+/// Most (sample, word) invocations per dispatch.
+const MAX_INVOCATIONS: usize = 1 << 20;
+
+/// Traces every texel of every sample on the GPU.
+pub fn trace(
+    gpu: &GpuContext,
+    scene: &PosedScene,
+    samples: &SampleSet,
+    layout: &MapLayout,
+) -> Result<VisibilityMaps, GpuError> {
+    let ts = TraceScene::build(scene);
+    // The traversal pushes both children of each inner node: depth + 1 entries at most.
+    if ts.depth + 2 > MAX_STACK {
+        return Err(GpuError::Dispatch {
+            kernel: "visibility_maps".into(),
+            message: format!("BVH depth {} exceeds the shader's stack of {MAX_STACK}", ts.depth),
+        });
+    }
+    let dirs = local_directions(layout);
+    let fr = frames(samples);
+    let words = layout.words_per_map();
+    let nodes: Vec<GpuNode> = if ts.nodes.is_empty() { vec![bytemuck::Zeroable::zeroed()] } else { ts.nodes.clone() };
+    let tris = if ts.triangles.is_empty() { vec![[[0.0; 4]; 3]] } else { ts.triangles.clone() };
+    let mut maps = VisibilityMaps::new(*layout, samples.samples.len() as u32);
+    let batch = (MAX_INVOCATIONS / words.max(1)).max(1);
+    let mut start = 0;
+    while start < fr.len() {
+        let count = batch.min(fr.len() - start);
+        let cfg = Config {
+            sample_count: count as u32,
+            texels: layout.texels() as u32,
+            words_per_map: words as u32,
+            node_count: ts.nodes.len() as u32,
+        };
+        let out = vec![0u32; count * words];
+        let result = gpu.dispatch(
+            &KERNEL,
+            &[
+                Binding::Uniform(bytemuck::bytes_of(&cfg)),
+                Binding::Storage(bytemuck::cast_slice(&nodes)),
+                Binding::Storage(bytemuck::cast_slice(&tris)),
+                Binding::Storage(bytemuck::cast_slice(&fr[start..start + count])),
+                Binding::Storage(bytemuck::cast_slice(&dirs)),
+                Binding::ReadWrite(bytemuck::cast_slice(&out)),
+            ],
+            workgroups(count * words),
+        )?;
+        let bits: Vec<u32> = bytemuck::pod_collect_to_vec(&result[0]);
+        maps.bits[start * words..(start + count) * words].copy_from_slice(&bits);
+        start += count;
+    }
+    maps.rays_traced = (samples.samples.len() * layout.texels()) as u64;
+    Ok(maps)
+}

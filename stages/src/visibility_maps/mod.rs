@@ -1,0 +1,154 @@
+//! `visibility_maps` (stage 4): per sample, a binary Nφ × Nθ map of which
+//! directions of its hemisphere (and β beyond it) see the environment.
+//!
+//! Texel (i, j) is the direction ((i + ½)·2π/Nφ, (j + ½)·θmax/Nθ) in the
+//! sample's (t, b, n) frame, θmax = π/2 + β (DESIGN §3 note 4): a shading
+//! point whose normal differs from the sample's by up to β still finds a
+//! value for its whole hemisphere. The frame comes from the geometric
+//! normal by the branchless ONB of Duff et al. 2017. Rays start at the
+//! sample moved off its surface by [`geometry::offset_origin`]; directions
+//! below the surface therefore hit it and are occluded, which is what a
+//! one-sided surface must do to light from behind.
+//!
+//! The local directions are computed once on the CPU (in f64, rounded to
+//! f32) and shared by both twins, which rotate them into each sample's
+//! frame with the same f32 multiply-adds and run the same watertight test
+//! ([`geometry::hits`]). The CPU twin traverses the obvhs BVH (any-hit);
+//! the GPU twin traverses a flat copy of the same nodes. They agree except
+//! for rays within rounding of a triangle edge (GPU compilers may fuse
+//! multiply-adds, and WGSL division is not correctly rounded); the tests
+//! count those.
+
+pub mod cpu;
+pub mod geometry;
+pub mod gpu;
+
+use avis_pipeline::artifact::{ArtifactKind, MapLayout, PosedScene, SampleSet, VisibilityMaps};
+use avis_pipeline::gpu::GpuContext;
+use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// Params of the visibility maps.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VisibilityParams {
+    /// Nφ.
+    pub n_phi: u32,
+    /// Nθ.
+    pub n_theta: u32,
+    /// β in degrees: θmax = 90° + β.
+    pub normal_tolerance_deg: f32,
+}
+
+impl VisibilityParams {
+    /// The texel grid.
+    pub fn layout(&self) -> MapLayout {
+        MapLayout {
+            n_phi: self.n_phi,
+            n_theta: self.n_theta,
+            theta_max: (90.0 + self.normal_tolerance_deg).to_radians(),
+        }
+    }
+}
+
+/// Local texel directions (x, y, z, 0), texel index j·Nφ + i, from f64.
+pub fn local_directions(layout: &MapLayout) -> Vec<[f32; 4]> {
+    let (np, nt) = (layout.n_phi as usize, layout.n_theta as usize);
+    (0..np * nt)
+        .map(|t| {
+            let phi = ((t % np) as f64 + 0.5) * std::f64::consts::TAU / np as f64;
+            let theta = ((t / np) as f64 + 0.5) * layout.theta_max as f64 / nt as f64;
+            [(theta.sin() * phi.cos()) as f32, (theta.sin() * phi.sin()) as f32, theta.cos() as f32, 0.0]
+        })
+        .collect()
+}
+
+/// A sample's ray origin and frame, as both twins read it (mirrors `Frame` in WGSL).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Frame {
+    /// Offset origin, w unused.
+    pub origin: [f32; 4],
+    /// Tangent t.
+    pub t: [f32; 4],
+    /// Bitangent b.
+    pub b: [f32; 4],
+    /// Normal n.
+    pub n: [f32; 4],
+}
+
+/// The branchless orthonormal basis of Duff et al. 2017 in f32.
+pub fn onb(n: Vec3) -> (Vec3, Vec3) {
+    let sign = 1f32.copysign(n.z);
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    (Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x), Vec3::new(b, sign + n.y * n.y * a, -n.y))
+}
+
+/// Frames of all samples.
+pub fn frames(samples: &SampleSet) -> Vec<Frame> {
+    samples
+        .samples
+        .iter()
+        .map(|s| {
+            let n = s.normal.normalize_or(Vec3::Y);
+            let (t, b) = onb(n);
+            let o = geometry::offset_origin(s.position, n);
+            let w = |v: Vec3| [v.x, v.y, v.z, 0.0];
+            Frame { origin: w(o), t: w(t), b: w(b), n: w(n) }
+        })
+        .collect()
+}
+
+/// World direction of local direction `l` in `f`: t·x + b·y + n·z, in this order.
+pub fn world_direction(f: &Frame, l: &[f32; 4]) -> [f32; 3] {
+    std::array::from_fn(|k| f.t[k] * l[0] + f.b[k] * l[1] + f.n[k] * l[2])
+}
+
+/// The stage.
+pub struct VisibilityMapsStage;
+
+impl Stage for VisibilityMapsStage {
+    type Params = VisibilityParams;
+    type Output = VisibilityMaps;
+    const NAME: &'static str = "visibility_maps";
+    const VERSION: u32 = 1;
+    const INPUTS: &'static [Slot] =
+        &[Slot::required("scene", ArtifactKind::PosedScene), Slot::required("samples", ArtifactKind::SampleSet)];
+    const HAS_GPU: bool = true;
+
+    fn run_cpu(p: &VisibilityParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<VisibilityMaps, StageError> {
+        let (scene, samples) = check(p, inputs)?;
+        let maps = cpu::trace(scene, samples, &p.layout());
+        ctx.record("rays", maps.rays_traced as f64);
+        Ok(maps)
+    }
+
+    fn run_gpu(
+        p: &VisibilityParams,
+        inputs: &Inputs<'_>,
+        g: &GpuContext,
+        ctx: &RunContext,
+    ) -> Result<VisibilityMaps, StageError> {
+        let (scene, samples) = check(p, inputs)?;
+        let maps = gpu::trace(g, scene, samples, &p.layout())?;
+        ctx.record("rays", maps.rays_traced as f64);
+        Ok(maps)
+    }
+}
+
+fn check<'a>(p: &VisibilityParams, inputs: &Inputs<'a>) -> Result<(&'a PosedScene, &'a SampleSet), StageError> {
+    if !(4..=512).contains(&p.n_phi)
+        || !(2..=256).contains(&p.n_theta)
+        || !(0.0..=60.0).contains(&p.normal_tolerance_deg)
+    {
+        return Err(StageError::Params {
+            stage: "visibility_maps",
+            message: format!(
+                "{}×{} maps with β = {}° (need Nφ 4..=512, Nθ 2..=256, β 0..=60°)",
+                p.n_phi, p.n_theta, p.normal_tolerance_deg
+            ),
+        });
+    }
+    Ok((inputs.get("scene")?, inputs.get("samples")?))
+}

@@ -1,0 +1,183 @@
+//! Visibility maps: the open plane, a box's exact solid angle, and CPU/GPU
+//! agreement (differences only for rays within rounding of a triangle edge).
+
+use avis_pipeline::artifact::{MapLayout, NO_PARENT, PosedScene, Sample, SampleSet, VisibilityMaps};
+use avis_pipeline::gpu::GpuContext;
+use avis_pipeline::scene::{load_scene, pose::pose};
+use avis_stages::visibility_maps::{VisibilityParams, cpu, frames, gpu, local_directions, world_direction};
+use avis_tests::fixtures;
+use glam::{DVec3, Vec3};
+
+fn scene(objects: &str) -> PosedScene {
+    let dir = tempfile::tempdir().unwrap();
+    let m = |f: &str| fixtures().join("meshes").join(f).canonicalize().unwrap().display().to_string();
+    let env = fixtures().join("conventions/env/constant_16x8.exr").canonicalize().unwrap();
+    let text = format!(
+        "[render]\nwidth = 8\nheight = 8\n[camera]\norigin = [0.0, 1.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n[environment]\npath = \"{}\"\n{}",
+        env.display(),
+        objects.replace("PLANE", &m("plane.obj")).replace("BOX", &m("box.obj")).replace("SUZANNE", &m("suzanne.obj"))
+    );
+    std::fs::write(dir.path().join("s.toml"), text).unwrap();
+    pose(&load_scene(&dir.path().join("s.toml")).unwrap().asset, 0.0)
+}
+
+fn samples(points: &[(Vec3, Vec3)]) -> SampleSet {
+    SampleSet {
+        samples: points
+            .iter()
+            .map(|&(p, n)| Sample {
+                object: 0,
+                position_object: p,
+                normal_object: n,
+                position: p,
+                normal: n,
+                level: 1,
+                parent: NO_PARENT,
+                spacing: 0.1,
+            })
+            .collect(),
+        neighbour_offsets: vec![0; points.len() + 1],
+        neighbours: vec![],
+        base_spacing: 0.1,
+        seed: 0,
+    }
+}
+
+fn params(n_phi: u32, n_theta: u32) -> VisibilityParams {
+    VisibilityParams { n_phi, n_theta, normal_tolerance_deg: 25.0 }
+}
+
+fn texel_solid_angle(l: &MapLayout, j: u32) -> f64 {
+    let dt = l.theta_max as f64 / l.n_theta as f64;
+    std::f64::consts::TAU / l.n_phi as f64 * ((j as f64 * dt).cos() - ((j + 1) as f64 * dt).cos())
+}
+
+#[test]
+fn open_plane_sees_its_whole_hemisphere() {
+    let s = scene("[[objects]]\nmesh = \"PLANE\"\n");
+    let p = params(32, 12);
+    let maps = cpu::trace(&s, &samples(&[(Vec3::new(0.3, 0.0, -0.2), Vec3::Y)]), &p.layout());
+    let l = p.layout();
+    for j in 0..l.n_theta {
+        let (_, theta) = l.texel_center(0, j);
+        for i in 0..l.n_phi {
+            let v = maps.visible(0, (j * l.n_phi + i) as usize);
+            // Above the horizon: nothing; below it: the plane itself (one-sided surfaces block both ways).
+            assert_eq!(v, theta < std::f32::consts::FRAC_PI_2, "texel ({i}, {j}) θ = {theta}");
+        }
+    }
+    assert_eq!(maps.rays_traced, 32 * 12);
+}
+
+#[test]
+fn a_box_overhead_blocks_its_exact_solid_angle() {
+    // The box's underside: a 4 × 4 square 1.4 above the sample.
+    let s = scene(
+        "[[objects]]\nmesh = \"PLANE\"\n[[objects]]\nmesh = \"BOX\"\ntranslate = [0.0, 1.5, 0.0]\nscale = [4.0, 0.2, 4.0]\n",
+    );
+    let p = params(128, 32);
+    let l = p.layout();
+    let maps = cpu::trace(&s, &samples(&[(Vec3::ZERO, Vec3::Y)]), &l);
+    let (a, h) = (2.0f64, 1.4f64);
+    let exact = 4.0 * (a * a / (h * (2.0 * a * a + h * h).sqrt())).atan();
+    let (mut blocked, mut boundary) = (0.0, 0.0);
+    for j in 0..l.n_theta {
+        let (_, theta) = l.texel_center(0, j);
+        if theta >= std::f32::consts::FRAC_PI_2 {
+            continue;
+        }
+        for i in 0..l.n_phi {
+            let t = (j * l.n_phi + i) as usize;
+            let v = maps.visible(0, t);
+            if !v {
+                blocked += texel_solid_angle(&l, j);
+            }
+            let right = (j * l.n_phi + (i + 1) % l.n_phi) as usize;
+            let up = ((j + 1).min(l.n_theta - 1) * l.n_phi + i) as usize;
+            if maps.visible(0, right) != v || maps.visible(0, up) != v {
+                boundary += texel_solid_angle(&l, j);
+            }
+        }
+    }
+    // Within the texel quantisation: at most the solid angle of the texels on the boundary.
+    assert!(
+        (blocked - exact).abs() <= boundary,
+        "blocked {blocked:.5} sr vs exact {exact:.5} sr (boundary {boundary:.5} sr)"
+    );
+    assert!(exact > 1.5 && blocked > 0.0);
+}
+
+/// Möller–Trumbore in f64: is the ray within `eps` (barycentric) of an edge of a triangle it meets?
+fn near_an_edge(s: &PosedScene, o: DVec3, d: DVec3, eps: f64) -> bool {
+    for obj in &s.objects {
+        for t in &obj.indices {
+            let [a, b, c] = t.map(|i| obj.positions[i as usize].as_dvec3());
+            let (e1, e2) = (b - a, c - a);
+            let pv = d.cross(e2);
+            let det = e1.dot(pv);
+            if det.abs() < 1e-300 {
+                continue;
+            }
+            let tv = o - a;
+            let u = tv.dot(pv) / det;
+            let qv = tv.cross(e1);
+            let v = d.dot(qv) / det;
+            let w = 1.0 - u - v;
+            let dist = e2.dot(qv) / det;
+            if dist > -1e-6 && u > -eps && v > -eps && w > -eps && (u.abs() < eps || v.abs() < eps || w.abs() < eps) {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+fn compare(s: &PosedScene, set: &SampleSet, p: &VisibilityParams, g: &GpuContext) -> (usize, usize) {
+    let l = p.layout();
+    let (c, gm): (VisibilityMaps, VisibilityMaps) = (cpu::trace(s, set, &l), gpu::trace(g, s, set, &l).unwrap());
+    let dirs = local_directions(&l);
+    let fr = frames(set);
+    let mut differing = 0;
+    for m in 0..set.samples.len() {
+        for t in 0..l.texels() {
+            if c.visible(m, t) != gm.visible(m, t) {
+                differing += 1;
+                let o = DVec3::new(fr[m].origin[0] as f64, fr[m].origin[1] as f64, fr[m].origin[2] as f64);
+                let d = world_direction(&fr[m], &dirs[t]);
+                let d = DVec3::new(d[0] as f64, d[1] as f64, d[2] as f64);
+                assert!(near_an_edge(s, o, d, 1e-4), "sample {m} texel {t} differs and is not near an edge");
+            }
+        }
+    }
+    (differing, set.samples.len() * l.texels())
+}
+
+#[test]
+fn cpu_and_gpu_agree() {
+    let g = match GpuContext::shared() {
+        Ok(g) => g,
+        Err(e) => {
+            println!("skipped: no GPU adapter ({e})");
+            return;
+        }
+    };
+    let s = scene(
+        "[[objects]]\nmesh = \"PLANE\"\n[[objects]]\nmesh = \"BOX\"\ntranslate = [1.0, 0.5, -0.5]\n\
+         [[objects]]\nmesh = \"SUZANNE\"\ntranslate = [-0.7, 0.54, 0.3]\nscale = 0.8\nrotate_deg = [0.0, 20.0, 0.0]\n",
+    );
+    // Samples on the plane around both objects, and on Suzanne's vertices (normal from the mesh).
+    let mut pts = Vec::new();
+    for k in 0..40 {
+        let a = k as f32 * 2.399_963;
+        let r = 0.2 + 0.05 * k as f32;
+        pts.push((Vec3::new(r * a.cos(), 0.0, r * a.sin()), Vec3::Y));
+    }
+    let suz = &s.objects[2];
+    for k in (0..suz.positions.len()).step_by(401) {
+        pts.push((suz.positions[k], suz.normals[k]));
+    }
+    let set = samples(&pts);
+    let (differing, total) = compare(&s, &set, &params(64, 16), g);
+    println!("{differing} of {total} texels differ between CPU and GPU on {}", g.describe());
+    assert!(differing as f64 <= 1e-5 * total as f64 + 2.0, "{differing} of {total}");
+}
