@@ -11,6 +11,7 @@ pub mod pose_scene;
 pub mod quality;
 pub mod sg;
 pub mod sg_lighting_fit;
+pub mod spatial_sampling;
 pub mod svbrdf_sg_fit;
 pub mod visibility_maps;
 
@@ -24,5 +25,6 @@ pub fn registry() -> StageRegistry {
     r.register::<svbrdf_sg_fit::SvbrdfSgFit>();
     r.register::<distance_transform::DistanceTransform>();
     r.register::<visibility_maps::VisibilityMapsStage>();
+    r.register::<spatial_sampling::SpatialSampling>();
     r
 }

@@ -13,9 +13,12 @@ use avis_pipeline::stage::configure;
 use std::fmt;
 use std::ops::Range;
 
+use crate::distance_transform::{DistanceTransform, DistanceTransformParams};
 use crate::quality::Quality;
 use crate::sg_lighting_fit::{LightingFitParams, SgLightingFit};
+use crate::spatial_sampling::{SamplingParams, SpatialSampling};
 use crate::svbrdf_sg_fit::{BrdfFitParams, SvbrdfSgFit};
+use crate::visibility_maps::{VisibilityMapsStage, VisibilityParams};
 
 /// Options from the command line.
 #[derive(Clone, Debug, Default)]
@@ -208,17 +211,103 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         dag.add_stage("svbrdf_sg_fit", configure::<SvbrdfSgFit>(brdf), &[], None)?;
         PlanEntry { stage: "svbrdf_sg_fit", decision: Decision::Run, reason, nodes: vec!["svbrdf_sg_fit".into()] }
     });
-    for stage in ["spatial_sampling", "visibility_maps", "distance_transform", "interpolation"] {
-        entries.push(if !scene.render.shadows {
-            PlanEntry {
+    if scene.render.shadows {
+        let mut names: [Vec<String>; 3] = Default::default();
+        let mut posed_done: Vec<NodeId> = Vec::new();
+        for fnode in &frame_nodes {
+            if posed_done.contains(&fnode.posed) {
+                continue;
+            }
+            posed_done.push(fnode.posed);
+            let suffix = if animated { format!(".f{:04}", fnode.frame) } else { String::new() };
+            let frame = animated.then_some(fnode.frame);
+            let vis = VisibilityParams {
+                n_phi: quality.map_phi,
+                n_theta: quality.map_theta,
+                normal_tolerance_deg: quality.normal_tolerance_deg,
+            };
+            let sampling = |level: u8| SamplingParams {
+                level,
+                base_spacing: quality.base_spacing,
+                refine_threshold: quality.refine_threshold,
+                sample_budget: quality.sample_budget,
+                normal_tolerance_deg: quality.normal_tolerance_deg,
+                seed: quality.seed,
+            };
+            let n = format!("spatial_sampling.l1{suffix}");
+            let mut samples =
+                dag.add_stage(&n, configure::<SpatialSampling>(sampling(1)), &[("scene", fnode.posed)], frame)?;
+            names[0].push(n);
+            let n = format!("visibility_maps.l1{suffix}");
+            let mut maps = dag.add_stage(
+                &n,
+                configure::<VisibilityMapsStage>(vis.clone()),
+                &[("scene", fnode.posed), ("samples", samples)],
+                frame,
+            )?;
+            names[1].push(n);
+            for level in 2..=quality.max_level.min(8) as u8 {
+                let n = format!("spatial_sampling.l{level}{suffix}");
+                samples = dag.add_stage(
+                    &n,
+                    configure::<SpatialSampling>(sampling(level)),
+                    &[("scene", fnode.posed), ("samples", samples), ("maps", maps)],
+                    frame,
+                )?;
+                names[0].push(n);
+                let n = format!("visibility_maps.l{level}{suffix}");
+                maps = dag.add_stage(
+                    &n,
+                    configure::<VisibilityMapsStage>(vis.clone()),
+                    &[("scene", fnode.posed), ("samples", samples), ("previous", maps)],
+                    frame,
+                )?;
+                names[1].push(n);
+            }
+            let n = format!("distance_transform{suffix}");
+            dag.add_stage(
+                &n,
+                configure::<DistanceTransform>(DistanceTransformParams::default()),
+                &[("maps", maps)],
+                frame,
+            )?;
+            names[2].push(n);
+        }
+        let per = if animated { "for each frame's posed scene (run-time visibility)" } else { "once: static geometry" };
+        entries.push(PlanEntry {
+            stage: "spatial_sampling",
+            decision: Decision::Run,
+            reason: format!(
+                "level 1 at {} × the bounds diagonal, refined to level {} where neighbours' maps differ by > {}, {per}",
+                quality.base_spacing, quality.max_level, quality.refine_threshold
+            ),
+            nodes: std::mem::take(&mut names[0]),
+        });
+        entries.push(PlanEntry {
+            stage: "visibility_maps",
+            decision: Decision::Run,
+            reason: format!(
+                "{}×{} maps over θ ≤ 90° + {}°; each level traces its new samples only, {per}",
+                quality.map_phi, quality.map_theta, quality.normal_tolerance_deg
+            ),
+            nodes: std::mem::take(&mut names[1]),
+        });
+        entries.push(PlanEntry {
+            stage: "distance_transform",
+            decision: Decision::Run,
+            reason: format!("exact Eq. 4 of all samples' maps, |D| ≤ π/8, {per}"),
+            nodes: std::mem::take(&mut names[2]),
+        });
+        entries.push(missing("interpolation", "visibility"));
+    } else {
+        for stage in ["spatial_sampling", "visibility_maps", "distance_transform", "interpolation"] {
+            entries.push(PlanEntry {
                 stage,
                 decision: Decision::Skip,
                 reason: "[render] shadows = false: V = 1".into(),
                 nodes: vec![],
-            }
-        } else {
-            missing(stage, "visibility")
-        });
+            });
+        }
     }
     entries.push(missing("shading", "shading"));
     Ok(Plan { dag, entries, frames: frame_nodes, quality })
@@ -244,7 +333,7 @@ impl Plan {
         for n in self.dag.nodes() {
             let inputs: Vec<String> =
                 n.inputs.iter().map(|(slot, id)| format!("{slot} <- {}", self.dag.nodes()[*id].name)).collect();
-            s += &format!("  {:<22} {:<16} {}\n", n.name, n.stage_name(), inputs.join(", "));
+            s += &format!("  {:<24} {:<18} {}\n", n.name, n.stage_name(), inputs.join(", "));
         }
         s
     }

@@ -47,7 +47,7 @@ fn every_dumped_stage_node_replays_to_the_same_digest() {
         assert!(r.passed());
     }
     // The manifest is complete: edges and files.
-    assert_eq!(manifest.edges.len(), 4);
+    assert_eq!(manifest.edges.len(), manifest.nodes.iter().map(|n| n.inputs.len()).sum::<usize>());
     for n in &manifest.nodes {
         let (a, h) = codec::read_file(&dir.path().join(&n.file)).unwrap();
         assert_eq!(a.kind().name(), n.kind);

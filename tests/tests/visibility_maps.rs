@@ -56,7 +56,7 @@ fn texel_solid_angle(l: &MapLayout, j: u32) -> f64 {
 fn open_plane_sees_its_whole_hemisphere() {
     let s = scene("[[objects]]\nmesh = \"PLANE\"\n");
     let p = params(32, 12);
-    let maps = cpu::trace(&s, &samples(&[(Vec3::new(0.3, 0.0, -0.2), Vec3::Y)]), &p.layout());
+    let maps = cpu::trace(&s, &samples(&[(Vec3::new(0.3, 0.0, -0.2), Vec3::Y)]).samples, &p.layout());
     let l = p.layout();
     for j in 0..l.n_theta {
         let (_, theta) = l.texel_center(0, j);
@@ -77,7 +77,7 @@ fn a_box_overhead_blocks_its_exact_solid_angle() {
     );
     let p = params(128, 32);
     let l = p.layout();
-    let maps = cpu::trace(&s, &samples(&[(Vec3::ZERO, Vec3::Y)]), &l);
+    let maps = cpu::trace(&s, &samples(&[(Vec3::ZERO, Vec3::Y)]).samples, &l);
     let (a, h) = (2.0f64, 1.4f64);
     let exact = 4.0 * (a * a / (h * (2.0 * a * a + h * h).sqrt())).atan();
     let (mut blocked, mut boundary) = (0.0, 0.0);
@@ -134,9 +134,10 @@ fn near_an_edge(s: &PosedScene, o: DVec3, d: DVec3, eps: f64) -> bool {
 
 fn compare(s: &PosedScene, set: &SampleSet, p: &VisibilityParams, g: &GpuContext) -> (usize, usize) {
     let l = p.layout();
-    let (c, gm): (VisibilityMaps, VisibilityMaps) = (cpu::trace(s, set, &l), gpu::trace(g, s, set, &l).unwrap());
+    let (c, gm): (VisibilityMaps, VisibilityMaps) =
+        (cpu::trace(s, &set.samples, &l), gpu::trace(g, s, &set.samples, &l).unwrap());
     let dirs = local_directions(&l);
-    let fr = frames(set);
+    let fr = frames(&set.samples);
     let mut differing = 0;
     for m in 0..set.samples.len() {
         for t in 0..l.texels() {

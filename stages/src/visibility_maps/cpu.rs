@@ -3,7 +3,7 @@
 
 use super::geometry::{TraceScene, hits, prepare};
 use super::{frames, local_directions, world_direction};
-use avis_pipeline::artifact::{MapLayout, PosedScene, SampleSet, VisibilityMaps};
+use avis_pipeline::artifact::{MapLayout, PosedScene, Sample, VisibilityMaps};
 use obvhs::ray::{Ray, RayHit};
 use rayon::prelude::*;
 
@@ -30,12 +30,12 @@ pub fn occluded(scene: &TraceScene, origin: [f32; 3], dir: [f32; 3]) -> bool {
 }
 
 /// Traces every texel of every sample.
-pub fn trace(scene: &PosedScene, samples: &SampleSet, layout: &MapLayout) -> VisibilityMaps {
+pub fn trace(scene: &PosedScene, samples: &[Sample], layout: &MapLayout) -> VisibilityMaps {
     let ts = TraceScene::build(scene);
     let dirs = local_directions(layout);
     let fr = frames(samples);
     let words = layout.words_per_map();
-    let mut maps = VisibilityMaps::new(*layout, samples.samples.len() as u32);
+    let mut maps = VisibilityMaps::new(*layout, samples.len() as u32);
     maps.bits.par_chunks_mut(words.max(1)).zip(fr.par_iter()).for_each(|(out, f)| {
         let origin = [f.origin[0], f.origin[1], f.origin[2]];
         for (t, l) in dirs.iter().enumerate() {
@@ -44,6 +44,6 @@ pub fn trace(scene: &PosedScene, samples: &SampleSet, layout: &MapLayout) -> Vis
             }
         }
     });
-    maps.rays_traced = (samples.samples.len() * layout.texels()) as u64;
+    maps.rays_traced = (samples.len() * layout.texels()) as u64;
     maps
 }

@@ -3,7 +3,7 @@
 use super::geometry::{GpuNode, MAX_STACK, TraceScene};
 use super::{frames, local_directions};
 use crate::distance_transform::gpu::workgroups;
-use avis_pipeline::artifact::{MapLayout, PosedScene, SampleSet, VisibilityMaps};
+use avis_pipeline::artifact::{MapLayout, PosedScene, Sample, VisibilityMaps};
 use avis_pipeline::gpu::{Binding, ComputeKernel, GpuContext, GpuError};
 
 const KERNEL: ComputeKernel =
@@ -26,7 +26,7 @@ const MAX_INVOCATIONS: usize = 1 << 20;
 pub fn trace(
     gpu: &GpuContext,
     scene: &PosedScene,
-    samples: &SampleSet,
+    samples: &[Sample],
     layout: &MapLayout,
 ) -> Result<VisibilityMaps, GpuError> {
     let ts = TraceScene::build(scene);
@@ -42,7 +42,7 @@ pub fn trace(
     let words = layout.words_per_map();
     let nodes: Vec<GpuNode> = if ts.nodes.is_empty() { vec![bytemuck::Zeroable::zeroed()] } else { ts.nodes.clone() };
     let tris = if ts.triangles.is_empty() { vec![[[0.0; 4]; 3]] } else { ts.triangles.clone() };
-    let mut maps = VisibilityMaps::new(*layout, samples.samples.len() as u32);
+    let mut maps = VisibilityMaps::new(*layout, samples.len() as u32);
     let batch = (MAX_INVOCATIONS / words.max(1)).max(1);
     let mut start = 0;
     while start < fr.len() {
@@ -70,6 +70,6 @@ pub fn trace(
         maps.bits[start * words..(start + count) * words].copy_from_slice(&bits);
         start += count;
     }
-    maps.rays_traced = (samples.samples.len() * layout.texels()) as u64;
+    maps.rays_traced = (samples.len() * layout.texels()) as u64;
     Ok(maps)
 }

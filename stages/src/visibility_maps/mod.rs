@@ -18,12 +18,16 @@
 //! for rays within rounding of a triangle edge (GPU compilers may fuse
 //! multiply-adds, and WGSL division is not correctly rounded); the tests
 //! count those.
+//!
+//! With a `previous` input (the maps of the samples before them: the level
+//! k − 1 maps when tracing level k), only the samples after those are
+//! traced and the previous maps are reused as they are.
 
 pub mod cpu;
 pub mod geometry;
 pub mod gpu;
 
-use avis_pipeline::artifact::{ArtifactKind, MapLayout, PosedScene, SampleSet, VisibilityMaps};
+use avis_pipeline::artifact::{ArtifactKind, MapLayout, PosedScene, Sample, SampleSet, VisibilityMaps};
 use avis_pipeline::gpu::GpuContext;
 use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
 use glam::Vec3;
@@ -85,10 +89,9 @@ pub fn onb(n: Vec3) -> (Vec3, Vec3) {
     (Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x), Vec3::new(b, sign + n.y * n.y * a, -n.y))
 }
 
-/// Frames of all samples.
-pub fn frames(samples: &SampleSet) -> Vec<Frame> {
+/// Frames of the samples.
+pub fn frames(samples: &[Sample]) -> Vec<Frame> {
     samples
-        .samples
         .iter()
         .map(|s| {
             let n = s.normal.normalize_or(Vec3::Y);
@@ -113,15 +116,18 @@ impl Stage for VisibilityMapsStage {
     type Output = VisibilityMaps;
     const NAME: &'static str = "visibility_maps";
     const VERSION: u32 = 1;
-    const INPUTS: &'static [Slot] =
-        &[Slot::required("scene", ArtifactKind::PosedScene), Slot::required("samples", ArtifactKind::SampleSet)];
+    const INPUTS: &'static [Slot] = &[
+        Slot::required("scene", ArtifactKind::PosedScene),
+        Slot::required("samples", ArtifactKind::SampleSet),
+        Slot::optional("previous", ArtifactKind::VisibilityMaps),
+    ];
     const HAS_GPU: bool = true;
 
     fn run_cpu(p: &VisibilityParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<VisibilityMaps, StageError> {
-        let (scene, samples) = check(p, inputs)?;
-        let maps = cpu::trace(scene, samples, &p.layout());
-        ctx.record("rays", maps.rays_traced as f64);
-        Ok(maps)
+        let (scene, samples, previous) = check(p, inputs)?;
+        let first = previous.map_or(0, |m| m.map_count as usize);
+        let new = cpu::trace(scene, &samples.samples[first..], &p.layout());
+        Ok(merge(previous, new, p.layout(), ctx))
     }
 
     fn run_gpu(
@@ -130,14 +136,30 @@ impl Stage for VisibilityMapsStage {
         g: &GpuContext,
         ctx: &RunContext,
     ) -> Result<VisibilityMaps, StageError> {
-        let (scene, samples) = check(p, inputs)?;
-        let maps = gpu::trace(g, scene, samples, &p.layout())?;
-        ctx.record("rays", maps.rays_traced as f64);
-        Ok(maps)
+        let (scene, samples, previous) = check(p, inputs)?;
+        let first = previous.map_or(0, |m| m.map_count as usize);
+        let new = gpu::trace(g, scene, &samples.samples[first..], &p.layout())?;
+        Ok(merge(previous, new, p.layout(), ctx))
     }
 }
 
-fn check<'a>(p: &VisibilityParams, inputs: &Inputs<'a>) -> Result<(&'a PosedScene, &'a SampleSet), StageError> {
+/// The previous level's maps (reused as they are) followed by the new samples' maps.
+fn merge(
+    previous: Option<&VisibilityMaps>,
+    new: VisibilityMaps,
+    layout: MapLayout,
+    ctx: &RunContext,
+) -> VisibilityMaps {
+    ctx.record("rays", new.rays_traced as f64);
+    let Some(prev) = previous else { return new };
+    let mut bits = prev.bits.clone();
+    bits.extend_from_slice(&new.bits);
+    VisibilityMaps { layout, map_count: prev.map_count + new.map_count, bits, rays_traced: new.rays_traced }
+}
+
+type Checked<'a> = (&'a PosedScene, &'a SampleSet, Option<&'a VisibilityMaps>);
+
+fn check<'a>(p: &VisibilityParams, inputs: &Inputs<'a>) -> Result<Checked<'a>, StageError> {
     if !(4..=512).contains(&p.n_phi)
         || !(2..=256).contains(&p.n_theta)
         || !(0.0..=60.0).contains(&p.normal_tolerance_deg)
@@ -150,5 +172,20 @@ fn check<'a>(p: &VisibilityParams, inputs: &Inputs<'a>) -> Result<(&'a PosedScen
             ),
         });
     }
-    Ok((inputs.get("scene")?, inputs.get("samples")?))
+    let samples: &SampleSet = inputs.get("samples")?;
+    let previous: Option<&VisibilityMaps> = inputs.optional("previous")?;
+    if let Some(prev) = previous
+        && (prev.layout != p.layout() || prev.map_count as usize > samples.samples.len())
+    {
+        return Err(StageError::Input {
+            stage: "visibility_maps",
+            slot: "previous",
+            message: format!(
+                "{} maps of another layout or more than the {} samples",
+                prev.map_count,
+                samples.samples.len()
+            ),
+        });
+    }
+    Ok((inputs.get("scene")?, samples, previous))
 }

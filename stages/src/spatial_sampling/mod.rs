@@ -1,0 +1,89 @@
+//! `spatial_sampling` (stage 3): where visibility is sampled.
+//!
+//! **Level 1** spreads points over every surface with area-uniform density
+//! at the base spacing s = `base_spacing` × the scene's bounds diagonal
+//! (relative, never absolute metres). Each triangle gets ⌊A/s² + ξ⌋ points
+//! (ξ a hash of the seed and the triangle, so the expected count is exact
+//! and the result is deterministic), placed by the R2 low-discrepancy
+//! sequence folded into the triangle. Area-uniform rather than per vertex,
+//! because tessellation density says nothing about where shadows are
+//! (Suzanne's 15 744 triangles would otherwise outweigh a 2-triangle floor);
+//! low-discrepancy rather than random, so large triangles are not clumpy.
+//!
+//! **Level k ≥ 2** compares the maps of neighbouring samples of level k−1
+//! (same object, normals within 2°, so texels match direction for
+//! direction): where the fraction of differing texels exceeds
+//! `refine_threshold`, it samples the region around the pair again at half
+//! the spacing, keeping new points that are at least half that spacing from
+//! every sample, up to `sample_budget` in all.
+//!
+//! Samples on animated objects keep their object-space position and
+//! normal, so a later frame can re-pose them.
+
+mod place;
+
+use avis_pipeline::artifact::{ArtifactKind, PosedScene, SampleSet, VisibilityMaps};
+use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
+use serde::{Deserialize, Serialize};
+
+pub use place::{level_one, neighbours, refine};
+
+/// Params of one sampling node.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SamplingParams {
+    /// The level this node produces (1, or 2 and up for refinement).
+    pub level: u8,
+    /// Level-1 spacing as a fraction of the scene's bounds diagonal.
+    pub base_spacing: f32,
+    /// Fraction of differing texels between neighbours that triggers refinement.
+    pub refine_threshold: f32,
+    /// Most samples in all.
+    pub sample_budget: u32,
+    /// β: neighbours must have normals within this angle (degrees).
+    pub normal_tolerance_deg: f32,
+    /// Seed.
+    pub seed: u64,
+}
+
+/// The stage: level 1 from the scene alone; level k from level k−1's samples and maps.
+pub struct SpatialSampling;
+
+impl Stage for SpatialSampling {
+    type Params = SamplingParams;
+    type Output = SampleSet;
+    const NAME: &'static str = "spatial_sampling";
+    const VERSION: u32 = 1;
+    const INPUTS: &'static [Slot] = &[
+        Slot::required("scene", ArtifactKind::PosedScene),
+        Slot::optional("samples", ArtifactKind::SampleSet),
+        Slot::optional("maps", ArtifactKind::VisibilityMaps),
+    ];
+
+    fn run_cpu(p: &SamplingParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<SampleSet, StageError> {
+        if !(p.base_spacing > 0.0 && p.base_spacing <= 1.0) || p.level == 0 {
+            return Err(StageError::Params {
+                stage: Self::NAME,
+                message: format!("base_spacing {} must be in (0, 1], level ≥ 1", p.base_spacing),
+            });
+        }
+        let scene: &PosedScene = inputs.get("scene")?;
+        let out = if p.level == 1 {
+            level_one(scene, p)
+        } else {
+            let prev: &SampleSet = inputs.get("samples")?;
+            let maps: &VisibilityMaps = inputs.get("maps")?;
+            if maps.map_count as usize != prev.samples.len() {
+                return Err(StageError::Input {
+                    stage: Self::NAME,
+                    slot: "maps",
+                    message: format!("{} maps for {} samples", maps.map_count, prev.samples.len()),
+                });
+            }
+            refine(scene, prev, maps, p)
+        };
+        let per_level = out.count_per_level();
+        ctx.record("samples", out.samples.len() as f64);
+        ctx.record(&format!("samples_level_{}", p.level), per_level.get(p.level as usize).copied().unwrap_or(0) as f64);
+        Ok(out)
+    }
+}

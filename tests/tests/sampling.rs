@@ -1,0 +1,104 @@
+//! Two-level adaptive sampling: deterministic per seed, consistent object
+//! space, and denser where neighbouring samples disagree (a contact shadow).
+
+use avis_pipeline::artifact::{NO_PARENT, PosedScene, SampleSet};
+use avis_pipeline::scene::{load_scene, pose::pose};
+use avis_stages::spatial_sampling::{SamplingParams, level_one, refine};
+use avis_stages::visibility_maps::{VisibilityParams, cpu};
+use avis_tests::fixtures;
+use glam::Vec3;
+
+fn box_on_plane() -> PosedScene {
+    let dir = tempfile::tempdir().unwrap();
+    let m = |f: &str| fixtures().join("meshes").join(f).canonicalize().unwrap().display().to_string();
+    let env = fixtures().join("conventions/env/constant_16x8.exr").canonicalize().unwrap();
+    let text = format!(
+        "[render]\nwidth = 8\nheight = 8\n[camera]\norigin = [0.0, 1.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n[environment]\npath = \"{}\"\n\
+         [[objects]]\nmesh = \"{}\"\n[[objects]]\nmesh = \"{}\"\ntranslate = [0.5, 0.5, -0.5]\nrotate_deg = [0.0, 30.0, 0.0]\n",
+        env.display(),
+        m("plane.obj"),
+        m("box.obj")
+    );
+    std::fs::write(dir.path().join("s.toml"), text).unwrap();
+    pose(&load_scene(&dir.path().join("s.toml")).unwrap().asset, 0.0)
+}
+
+fn params(level: u8, seed: u64) -> SamplingParams {
+    SamplingParams {
+        level,
+        base_spacing: 0.03,
+        refine_threshold: 0.05,
+        sample_budget: 100_000,
+        normal_tolerance_deg: 25.0,
+        seed,
+    }
+}
+
+fn two_levels(scene: &PosedScene, seed: u64) -> SampleSet {
+    let l1 = level_one(scene, &params(1, seed));
+    let maps = cpu::trace(
+        scene,
+        &l1.samples,
+        &VisibilityParams { n_phi: 32, n_theta: 8, normal_tolerance_deg: 25.0 }.layout(),
+    );
+    refine(scene, &l1, &maps, &params(2, seed))
+}
+
+#[test]
+fn same_seed_same_samples() {
+    let s = box_on_plane();
+    let (a, b, c) = (two_levels(&s, 7), two_levels(&s, 7), two_levels(&s, 8));
+    assert_eq!(a, b);
+    assert_ne!(a.samples, c.samples);
+}
+
+#[test]
+fn samples_are_consistent() {
+    let s = box_on_plane();
+    let set = two_levels(&s, 1);
+    let counts = set.count_per_level();
+    assert!(counts[1] > 100 && counts.get(2).copied().unwrap_or(0) > 0, "{counts:?}");
+    for (i, x) in set.samples.iter().enumerate() {
+        let m = s.objects[x.object as usize].object_to_world;
+        assert!((m.transform_point3(x.position_object) - x.position).length() < 1e-4, "sample {i}");
+        assert!((x.normal.length() - 1.0).abs() < 1e-5);
+        if x.level == 1 {
+            assert_eq!(x.parent, NO_PARENT);
+        } else {
+            assert!((x.parent as usize) < i && set.samples[x.parent as usize].level == x.level - 1);
+        }
+        for &j in set.neighbours_of(i) {
+            assert_eq!(set.samples[j as usize].object, x.object, "neighbours share the object");
+        }
+    }
+}
+
+#[test]
+fn refinement_concentrates_in_the_contact_shadow() {
+    let s = box_on_plane();
+    let set = two_levels(&s, 1);
+    // Floor samples only; distance from the box's footprint (a unit square about (0.5, −0.5) turned 30°).
+    let centre = Vec3::new(0.5, 0.0, -0.5);
+    let (c, sn) = (30f32.to_radians().cos(), 30f32.to_radians().sin());
+    let outside = |p: Vec3| {
+        let d = p - centre;
+        let (u, v) = (c * d.x - sn * d.z, sn * d.x + c * d.z);
+        (u.abs() - 0.5).max(v.abs() - 0.5).max(0.0)
+    };
+    let floor: Vec<_> = set.samples.iter().filter(|x| x.object == 0).collect();
+    let band = |x: &&&avis_pipeline::artifact::Sample| outside(x.position) < 0.4;
+    let far = |x: &&&avis_pipeline::artifact::Sample| {
+        outside(x.position) > 1.2 && x.position.x.abs() < 2.8 && x.position.z.abs() < 2.8
+    };
+    let l2_near = floor.iter().filter(band).filter(|x| x.level == 2).count() as f64;
+    let l2_far = floor.iter().filter(far).filter(|x| x.level == 2).count() as f64;
+    let l1_near = floor.iter().filter(band).filter(|x| x.level == 1).count() as f64;
+    let l1_far = floor.iter().filter(far).filter(|x| x.level == 1).count() as f64;
+    // Level-1 samples are area-uniform, so their counts measure the regions' areas.
+    let density_near = l2_near / l1_near;
+    let density_far = l2_far / l1_far.max(1.0);
+    println!(
+        "level 2 per level-1 sample: {density_near:.3} in the contact band, {density_far:.3} far away ({l2_near} / {l2_far} samples)"
+    );
+    assert!(density_near > 3.0 * density_far.max(0.01), "near {density_near} vs far {density_far}");
+}
