@@ -6,6 +6,7 @@
 pub mod brdf;
 pub mod distance_transform;
 pub mod frame;
+pub mod interpolation;
 pub mod plan;
 pub mod pose_scene;
 pub mod quality;
@@ -26,5 +27,6 @@ pub fn registry() -> StageRegistry {
     r.register::<distance_transform::DistanceTransform>();
     r.register::<visibility_maps::VisibilityMapsStage>();
     r.register::<spatial_sampling::SpatialSampling>();
+    r.register::<interpolation::Interpolation>();
     r
 }

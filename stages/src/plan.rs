@@ -14,6 +14,7 @@ use std::fmt;
 use std::ops::Range;
 
 use crate::distance_transform::{DistanceTransform, DistanceTransformParams};
+use crate::interpolation::{Interpolation, InterpolationParams};
 use crate::quality::Quality;
 use crate::sg_lighting_fit::{LightingFitParams, SgLightingFit};
 use crate::spatial_sampling::{SamplingParams, SpatialSampling};
@@ -212,7 +213,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         PlanEntry { stage: "svbrdf_sg_fit", decision: Decision::Run, reason, nodes: vec!["svbrdf_sg_fit".into()] }
     });
     if scene.render.shadows {
-        let mut names: [Vec<String>; 3] = Default::default();
+        let mut names: [Vec<String>; 4] = Default::default();
         let mut posed_done: Vec<NodeId> = Vec::new();
         for fnode in &frame_nodes {
             if posed_done.contains(&fnode.posed) {
@@ -265,13 +266,26 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                 names[1].push(n);
             }
             let n = format!("distance_transform{suffix}");
-            dag.add_stage(
+            let ssdf = dag.add_stage(
                 &n,
                 configure::<DistanceTransform>(DistanceTransformParams::default()),
                 &[("maps", maps)],
                 frame,
             )?;
             names[2].push(n);
+            let n = format!("interpolation{suffix}");
+            let ip = InterpolationParams {
+                aa: quality.aa,
+                normal_tolerance_deg: quality.normal_tolerance_deg,
+                cell_depth: quality.cell_depth,
+            };
+            dag.add_stage(
+                &n,
+                configure::<Interpolation>(ip),
+                &[("scene", fnode.posed), ("camera", fnode.camera), ("samples", samples), ("ssdf", ssdf)],
+                frame,
+            )?;
+            names[3].push(n);
         }
         let per = if animated { "for each frame's posed scene (run-time visibility)" } else { "once: static geometry" };
         entries.push(PlanEntry {
@@ -298,7 +312,15 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             reason: format!("exact Eq. 4 of all samples' maps, |D| ≤ π/8, {per}"),
             nodes: std::mem::take(&mut names[2]),
         });
-        entries.push(missing("interpolation", "visibility"));
+        entries.push(PlanEntry {
+            stage: "interpolation",
+            decision: Decision::Run,
+            reason: format!(
+                "{}² primary rays per pixel, one shading point where they share a surface; cells split up to {} times",
+                quality.aa, quality.cell_depth
+            ),
+            nodes: std::mem::take(&mut names[3]),
+        });
     } else {
         for stage in ["spatial_sampling", "visibility_maps", "distance_transform", "interpolation"] {
             entries.push(PlanEntry {

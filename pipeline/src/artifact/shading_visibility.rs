@@ -60,7 +60,8 @@ pub struct ShadingPoint {
     pub traced_own_map: bool,
 }
 
-/// Cells for every shading point of a frame.
+/// Cells for every shading point of a frame: each point lists its occluded
+/// and cut cells; every direction of its hemisphere outside them is visible.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ShadingVisibility {
     /// Image width.

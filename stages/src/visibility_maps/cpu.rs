@@ -31,7 +31,11 @@ pub fn occluded(scene: &TraceScene, origin: [f32; 3], dir: [f32; 3]) -> bool {
 
 /// Traces every texel of every sample.
 pub fn trace(scene: &PosedScene, samples: &[Sample], layout: &MapLayout) -> VisibilityMaps {
-    let ts = TraceScene::build(scene);
+    trace_with(&TraceScene::build(scene), samples, layout)
+}
+
+/// [`trace`] with a prebuilt BVH (for callers that trace many small batches).
+pub fn trace_with(ts: &TraceScene, samples: &[Sample], layout: &MapLayout) -> VisibilityMaps {
     let dirs = local_directions(layout);
     let fr = frames(samples);
     let words = layout.words_per_map();
@@ -39,7 +43,7 @@ pub fn trace(scene: &PosedScene, samples: &[Sample], layout: &MapLayout) -> Visi
     maps.bits.par_chunks_mut(words.max(1)).zip(fr.par_iter()).for_each(|(out, f)| {
         let origin = [f.origin[0], f.origin[1], f.origin[2]];
         for (t, l) in dirs.iter().enumerate() {
-            if !occluded(&ts, origin, world_direction(f, l)) {
+            if !occluded(ts, origin, world_direction(f, l)) {
                 out[t / 32] |= 1 << (t % 32);
             }
         }

@@ -32,6 +32,21 @@ pub struct TraceScene {
     pub nodes: Vec<GpuNode>,
     /// Depth of the deepest leaf (root = 0).
     pub depth: usize,
+    /// (object, triangle) of each entry of `triangles`.
+    pub prim_ids: Vec<(u32, u32)>,
+}
+
+/// The closest hit of a primary ray.
+#[derive(Clone, Copy, Debug)]
+pub struct Hit {
+    /// Distance along the (unit) ray.
+    pub t: f32,
+    /// Object index.
+    pub object: u32,
+    /// Triangle index within the object.
+    pub triangle: u32,
+    /// Barycentric coordinates (of vertices 1 and 2).
+    pub uv: (f32, f32),
 }
 
 /// Deepest traversal stack the WGSL twin supports.
@@ -41,10 +56,12 @@ impl TraceScene {
     /// Gathers every object's world triangles and builds the BVH.
     pub fn build(scene: &PosedScene) -> TraceScene {
         let mut tris = Vec::with_capacity(scene.triangle_count());
-        for o in &scene.objects {
-            for t in &o.indices {
+        let mut ids = Vec::with_capacity(scene.triangle_count());
+        for (oi, o) in scene.objects.iter().enumerate() {
+            for (ti, t) in o.indices.iter().enumerate() {
                 let [a, b, c] = t.map(|i| Vec3A::from(o.positions[i as usize]));
                 tris.push(obvhs::triangle::Triangle { v0: a, v1: b, v2: c });
+                ids.push((oi as u32, ti as u32));
             }
         }
         let bvh = if tris.is_empty() {
@@ -75,7 +92,47 @@ impl TraceScene {
             })
             .collect();
         let depth = tree_depth(&nodes);
-        TraceScene { triangles, bvh, nodes, depth }
+        let prim_ids = bvh.primitive_indices.iter().map(|&i| ids[i as usize]).collect();
+        TraceScene { triangles, bvh, nodes, depth, prim_ids }
+    }
+}
+
+impl TraceScene {
+    /// The closest hit along a unit-direction ray (Möller–Trumbore for t and
+    /// barycentrics; primary rays need no watertightness guarantee).
+    pub fn closest(&self, origin: Vec3, dir: Vec3) -> Option<Hit> {
+        if self.bvh.nodes.is_empty() {
+            return None;
+        }
+        let ray = obvhs::ray::Ray::new(Vec3A::from(origin), Vec3A::from(dir), 0.0, f32::INFINITY);
+        let mut best: Option<Hit> = None;
+        let mut hit = obvhs::ray::RayHit::none();
+        let mut stack = Vec::with_capacity(64);
+        self.bvh.ray_traverse_dynamic(&mut stack, ray, &mut hit, |node, r, _| {
+            for p in node.first_index..node.first_index + node.prim_count {
+                let t = &self.triangles[p as usize];
+                let v = |k: usize| Vec3::new(t[k][0], t[k][1], t[k][2]);
+                let (e1, e2) = (v(1) - v(0), v(2) - v(0));
+                let pv = dir.cross(e2);
+                let det = e1.dot(pv);
+                if det.abs() < 1e-20 {
+                    continue;
+                }
+                let inv = 1.0 / det;
+                let tv = origin - v(0);
+                let u = tv.dot(pv) * inv;
+                let qv = tv.cross(e1);
+                let w = dir.dot(qv) * inv;
+                let d = e2.dot(qv) * inv;
+                if u >= 0.0 && w >= 0.0 && u + w <= 1.0 && d > 0.0 && d < r.tmax {
+                    r.tmax = d;
+                    let (object, triangle) = self.prim_ids[p as usize];
+                    best = Some(Hit { t: d, object, triangle, uv: (u, w) });
+                }
+            }
+            true
+        });
+        best
     }
 }
 

@@ -2,7 +2,8 @@
 //! directions of its hemisphere (and β beyond it) see the environment.
 //!
 //! Texel (i, j) is the direction ((i + ½)·2π/Nφ, (j + ½)·θmax/Nθ) in the
-//! sample's (t, b, n) frame, θmax = π/2 + β (DESIGN §3 note 4): a shading
+//! sample's (t, b, n) frame, θmax ≥ π/2 + β (DESIGN §3 note 4; see
+//! [`VisibilityParams::layout`] for why it is rounded up): a shading
 //! point whose normal differs from the sample's by up to β still finds a
 //! value for its whole hemisphere. The frame comes from the geometric
 //! normal by the branchless ONB of Duff et al. 2017. Rays start at the
@@ -45,13 +46,17 @@ pub struct VisibilityParams {
 }
 
 impl VisibilityParams {
-    /// The texel grid.
+    /// The texel grid. θmax is the smallest multiple of a row height that
+    /// puts the horizon on a row boundary and reaches 90° + β: with
+    /// N↑ = ⌊Nθ · 90/(90 + β)⌋ rows above the horizon, rows are 90°/N↑ high
+    /// and θmax = Nθ · 90°/N↑ (120° for Nθ = 8 and β = 25°). Otherwise the
+    /// row straddling the horizon would blend a flat sample's own
+    /// below-horizon texels into its upper hemisphere, and the SSDF of an
+    /// open plane would cross zero a few degrees above the horizon.
     pub fn layout(&self) -> MapLayout {
-        MapLayout {
-            n_phi: self.n_phi,
-            n_theta: self.n_theta,
-            theta_max: (90.0 + self.normal_tolerance_deg).to_radians(),
-        }
+        let up = ((self.n_theta as f32 * 90.0 / (90.0 + self.normal_tolerance_deg)).floor() as u32).max(1);
+        let row = std::f64::consts::FRAC_PI_2 / up as f64;
+        MapLayout { n_phi: self.n_phi, n_theta: self.n_theta, theta_max: (row * self.n_theta as f64) as f32 }
     }
 }
 

@@ -1,0 +1,164 @@
+//! Finding a point's samples and blending their SSDFs.
+
+use super::points::ShadingPointIn;
+use crate::visibility_maps::geometry::TraceScene;
+use crate::visibility_maps::{cpu, onb};
+use avis_pipeline::artifact::{MapLayout, NO_PARENT, Sample, SampleSet, Ssdf};
+use glam::Vec3;
+use std::collections::HashMap;
+
+/// A spatial hash of the samples (cells of twice the largest spacing).
+pub struct SampleIndex {
+    size: f32,
+    cells: HashMap<(i64, i64, i64), Vec<u32>>,
+}
+
+fn key(p: Vec3, size: f32) -> (i64, i64, i64) {
+    ((p.x / size).floor() as i64, (p.y / size).floor() as i64, (p.z / size).floor() as i64)
+}
+
+impl SampleIndex {
+    /// Indexes `samples`.
+    pub fn new(samples: &SampleSet) -> Self {
+        let size = 2.0 * samples.samples.iter().map(|s| s.spacing).fold(1e-6f32, f32::max);
+        let mut cells: HashMap<(i64, i64, i64), Vec<u32>> = HashMap::new();
+        for (i, s) in samples.samples.iter().enumerate() {
+            cells.entry(key(s.position, size)).or_default().push(i as u32);
+        }
+        SampleIndex { size, cells }
+    }
+
+    /// Sample indices in the 27 cells around `p`, ascending.
+    pub fn near(&self, p: Vec3) -> Vec<u32> {
+        let (x, y, z) = key(p, self.size);
+        let mut out = Vec::new();
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if let Some(v) = self.cells.get(&(x + dx, y + dy, z + dz)) {
+                        out.extend_from_slice(v);
+                    }
+                }
+            }
+        }
+        out.sort_unstable();
+        out
+    }
+}
+
+/// One SSDF map and the frame it lives in.
+#[derive(Clone, Copy)]
+struct MapRef<'a> {
+    values: &'a [f32],
+    layout: MapLayout,
+    t: Vec3,
+    b: Vec3,
+    n: Vec3,
+}
+
+impl MapRef<'_> {
+    /// Bilinear lookup in world direction `w`: periodic in φ, clamped in θ.
+    fn lookup(&self, w: Vec3) -> f32 {
+        let (x, y, z) = (self.t.dot(w), self.b.dot(w), self.n.dot(w));
+        let mut phi = y.atan2(x);
+        if phi < 0.0 {
+            phi += std::f32::consts::TAU;
+        }
+        let theta = (x * x + y * y).sqrt().atan2(z);
+        let (np, nt) = (self.layout.n_phi as usize, self.layout.n_theta as usize);
+        let fx = phi / std::f32::consts::TAU * np as f32 - 0.5;
+        let i0f = fx.floor();
+        let ax = fx - i0f;
+        let i0 = (i0f as i64).rem_euclid(np as i64) as usize;
+        let i1 = (i0 + 1) % np;
+        let fy = (theta / self.layout.theta_max * nt as f32 - 0.5).clamp(0.0, (nt - 1) as f32);
+        let j0 = (fy.floor() as usize).min(nt.saturating_sub(2));
+        let ay = if nt > 1 { fy - j0 as f32 } else { 0.0 };
+        let j1 = (j0 + 1).min(nt - 1);
+        let v = |i: usize, j: usize| self.values[j * np + i];
+        let top = v(i0, j0) + (v(i1, j0) - v(i0, j0)) * ax;
+        let bottom = v(i0, j1) + (v(i1, j1) - v(i0, j1)) * ax;
+        top + (bottom - top) * ay
+    }
+}
+
+/// The SSDF of one shading point: blended samples, or its own map.
+pub struct Field<'a> {
+    maps: Vec<(MapRef<'a>, f32)>,
+    own: Option<(Vec<f32>, MapRef<'static>)>,
+    /// True when no sample qualified and the point traced its own map.
+    pub own_map: bool,
+}
+
+impl Field<'_> {
+    /// D(ω) for a world direction.
+    pub fn d(&self, w: Vec3) -> f32 {
+        if let Some((values, m)) = &self.own {
+            return MapRef { values, ..*m }.lookup(w);
+        }
+        let total: f32 = self.maps.iter().map(|(_, wt)| wt).sum();
+        self.maps.iter().map(|(m, wt)| m.lookup(w) * wt).sum::<f32>() / total
+    }
+}
+
+fn map_of<'a>(ssdf: &'a Ssdf, i: usize, s: &Sample) -> MapRef<'a> {
+    let n = s.normal.normalize_or(Vec3::Y);
+    let (t, b) = onb(n);
+    MapRef { values: ssdf.map(i), layout: ssdf.layout, t, b, n }
+}
+
+/// Most samples blended into one point's field.
+pub const MAX_BLEND: usize = 4;
+
+/// The field of point `p`.
+pub fn field<'a>(
+    index: &SampleIndex,
+    samples: &'a SampleSet,
+    ssdf: &'a Ssdf,
+    ts: &TraceScene,
+    p: &ShadingPointIn,
+    beta: f32,
+) -> Field<'a> {
+    let cos_beta = beta.cos();
+    let mut maps = Vec::new();
+    for i in index.near(p.position) {
+        let s = &samples.samples[i as usize];
+        if s.object != p.object {
+            continue;
+        }
+        let agreement = s.normal.dot(p.geometric);
+        let d = (s.position - p.position).length();
+        let r = 2.0 * s.spacing;
+        if agreement < cos_beta || d > r {
+            continue;
+        }
+        if d < 1e-6 {
+            // At a sample: that sample alone, so the point reproduces it exactly.
+            return Field { maps: vec![(map_of(ssdf, i as usize, s), 1.0)], own: None, own_map: false };
+        }
+        let w = (1.0 - d / r).powi(2) * ((agreement - cos_beta) / (1.0 - cos_beta)).max(1e-6);
+        maps.push((map_of(ssdf, i as usize, s), w));
+    }
+    if !maps.is_empty() {
+        // The four best-weighted samples carry the blend (ties by index: deterministic).
+        maps.sort_by(|a, b| b.1.total_cmp(&a.1));
+        maps.truncate(MAX_BLEND);
+        return Field { maps, own: None, own_map: false };
+    }
+    // No sample qualifies: trace this point's own map and transform it.
+    let own = Sample {
+        object: p.object,
+        position_object: p.position,
+        normal_object: p.geometric,
+        position: p.position,
+        normal: p.geometric,
+        level: 0,
+        parent: NO_PARENT,
+        spacing: 0.0,
+    };
+    let vis = cpu::trace_with(ts, &[own], &ssdf.layout);
+    let sd = crate::distance_transform::cpu::transform(&vis, ssdf.d_max);
+    let n = p.geometric;
+    let (t, b) = onb(n);
+    Field { maps: vec![], own: Some((sd.values, MapRef { values: &[], layout: ssdf.layout, t, b, n })), own_map: true }
+}

@@ -1,0 +1,141 @@
+//! Cells of a shading point's hemisphere (paper Eq. 5).
+
+use super::blend::Field;
+use crate::visibility_maps::onb;
+use avis_pipeline::artifact::{Cell, CellBoundary};
+use glam::Vec3;
+use std::f32::consts::{FRAC_PI_2, TAU};
+
+/// Base grid: 12 cells in φ, 3 in θ over [0, π/2] (30° × 30°). Their
+/// angular radius (≤ 0.36 rad) is below D_max = π/8, so a cell deep in
+/// visible space is proven visible without splitting.
+pub const BASE: (u32, u32) = (12, 3);
+
+struct Frame {
+    t: Vec3,
+    b: Vec3,
+    n: Vec3,
+}
+
+impl Frame {
+    fn dir(&self, phi: f32, theta: f32) -> Vec3 {
+        let (sp, cp) = phi.sin_cos();
+        let (st, ct) = theta.sin_cos();
+        self.t * (st * cp) + self.b * (st * sp) + self.n * ct
+    }
+}
+
+/// |D| below this (radians) counts as on the boundary, and visible: the
+/// horizon of a flat sample is exactly D = 0 up to f32 rounding.
+pub const ZERO: f32 = 1e-5;
+
+fn leaf(field: &Field<'_>, f: &Frame, phi: [f32; 2], theta: [f32; 2]) -> Cell {
+    let corners = [(phi[0], theta[0]), (phi[1], theta[0]), (phi[1], theta[1]), (phi[0], theta[1])];
+    let d: Vec<f32> =
+        corners.iter().map(|&(p, t)| field.d(f.dir(p, t))).map(|x| if x.abs() < ZERO { 0.0 } else { x }).collect();
+    if d.iter().all(|&x| x >= 0.0) {
+        return Cell { phi, theta, boundary: CellBoundary::Visible };
+    }
+    if d.iter().all(|&x| x < 0.0) {
+        return Cell { phi, theta, boundary: CellBoundary::Occluded };
+    }
+    let mut crossings = Vec::new();
+    for e in 0..4 {
+        let (a, b) = (e, (e + 1) % 4);
+        if (d[a] >= 0.0) != (d[b] >= 0.0) {
+            let s = d[a] / (d[a] - d[b]);
+            let (pa, ta) = corners[a];
+            let (pb, tb) = corners[b];
+            crossings.push((pa + (pb - pa) * s, ta + (tb - ta) * s));
+        }
+    }
+    let vis_corner = corners[d.iter().position(|&x| x >= 0.0).expect("mixed signs")];
+    if crossings.len() != 2 {
+        // A saddle (four crossings): the centre decides.
+        let c = field.d(f.dir(0.5 * (phi[0] + phi[1]), 0.5 * (theta[0] + theta[1])));
+        return Cell { phi, theta, boundary: if c >= 0.0 { CellBoundary::Visible } else { CellBoundary::Occluded } };
+    }
+    let ((p1, t1), (p2, t2)) = (crossings[0], crossings[1]);
+    let boundary = if (p2 - p1).abs() <= 1e-6 * (phi[1] - phi[0]) {
+        let c = 0.5 * (p1 + p2);
+        CellBoundary::Meridian { c, visible_left: vis_corner.0 < c }
+    } else {
+        let k = (t2 - t1) / (p2 - p1);
+        let b = t1 - k * p1;
+        CellBoundary::Line { k, b, visible_below: vis_corner.1 < k * vis_corner.0 + b }
+    };
+    Cell { phi, theta, boundary }
+}
+
+fn split(field: &Field<'_>, f: &Frame, phi: [f32; 2], theta: [f32; 2], depth: u32, out: &mut Vec<Cell>) {
+    let (pc, tc) = (0.5 * (phi[0] + phi[1]), 0.5 * (theta[0] + theta[1]));
+    let radius = 0.5 * (((phi[1] - phi[0]) * tc.sin()).powi(2) + (theta[1] - theta[0]).powi(2)).sqrt();
+    if depth > 0 && field.d(f.dir(pc, tc)).abs() < radius {
+        for (p, t) in [
+            ([phi[0], pc], [theta[0], tc]),
+            ([pc, phi[1]], [theta[0], tc]),
+            ([phi[0], pc], [tc, theta[1]]),
+            ([pc, phi[1]], [tc, theta[1]]),
+        ] {
+            split(field, f, p, t, depth - 1, out);
+        }
+    } else {
+        out.push(leaf(field, f, phi, theta));
+    }
+}
+
+/// The occluded and cut cells of the hemisphere about `normal` (φ, θ in the
+/// Duff ONB of `normal`); every direction outside them is visible.
+pub fn build(field: &Field<'_>, normal: Vec3, depth: u32) -> Vec<Cell> {
+    let n = normal.normalize_or(Vec3::Y);
+    let (t, b) = onb(n);
+    let f = Frame { t, b, n };
+    let mut out = Vec::new();
+    let (np, nt) = BASE;
+    for j in 0..nt {
+        for i in 0..np {
+            let phi = [i as f32 * TAU / np as f32, (i + 1) as f32 * TAU / np as f32];
+            let theta = [j as f32 * FRAC_PI_2 / nt as f32, (j + 1) as f32 * FRAC_PI_2 / nt as f32];
+            split(field, &f, phi, theta, depth, &mut out);
+        }
+    }
+    // Only occluded and cut cells are kept: the rest of the hemisphere is visible.
+    out.retain(|c| c.boundary != CellBoundary::Visible);
+    out
+}
+
+/// Solid angle of a cell's rectangle.
+pub fn solid_angle(c: &Cell) -> f64 {
+    (c.phi[1] - c.phi[0]) as f64 * ((c.theta[0] as f64).cos() - (c.theta[1] as f64).cos())
+}
+
+/// Visible solid angle of a point's hemisphere: 2π less the occluded parts of its cells.
+pub fn point_visible_solid_angle(cells: &[Cell]) -> f64 {
+    std::f64::consts::TAU - cells.iter().map(|c| solid_angle(c) - visible_solid_angle(c)).sum::<f64>()
+}
+
+/// The visible solid angle of a cell (16-point midpoint rule in φ for cut cells).
+pub fn visible_solid_angle(c: &Cell) -> f64 {
+    let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
+    let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
+    let band = |a: f64, b: f64| (a.cos() - b.cos()).max(0.0);
+    match c.boundary {
+        CellBoundary::Visible => (p1 - p0) * band(t0, t1),
+        CellBoundary::Occluded => 0.0,
+        CellBoundary::Meridian { c: m, visible_left } => {
+            let m = (m as f64).clamp(p0, p1);
+            (if visible_left { m - p0 } else { p1 - m }) * band(t0, t1)
+        }
+        CellBoundary::Line { k, b, visible_below } => {
+            let n = 16;
+            let dp = (p1 - p0) / n as f64;
+            (0..n)
+                .map(|s| {
+                    let phi = p0 + (s as f64 + 0.5) * dp;
+                    let edge = (k as f64 * phi + b as f64).clamp(t0, t1);
+                    dp * if visible_below { band(t0, edge) } else { band(edge, t1) }
+                })
+                .sum()
+        }
+    }
+}

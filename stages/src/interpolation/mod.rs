@@ -1,0 +1,131 @@
+//! `interpolation` (stage 6): for each shading point, an SSDF blended from
+//! the nearby samples' SSDFs, and the cells of its hemisphere (paper Eq. 5).
+//!
+//! 1. **Shading points** ([`points`]): aa × aa primary rays per pixel at the
+//!    stratum centres; when they all hit one object with normals within 5°
+//!    the pixel has one shading point (their mean), otherwise each hit is a
+//!    point weighted 1/aa² (DESIGN §3, shading rate).
+//! 2. **Blending** ([`blend`]): samples found through a spatial hash that lie
+//!    on the same object, within twice their own spacing of the point and
+//!    with normals within β. Weights `(1 − d/r)² · (n·nₛ − cos β)/(1 − cos β)`; a
+//!    sample closer than 1e-6 of the scene takes the point alone, so a point
+//!    at a sample's position reproduces that sample's SSDF. Each sample's
+//!    SSDF is read in the same world direction, in that sample's frame
+//!    (bilinear, periodic in φ, clamped in θ). Where no sample qualifies,
+//!    the point traces its own map and transforms it (and is counted).
+//! 3. **Cells** ([`cells`]): the hemisphere about the point's normal is a
+//!    grid of 12 × 3 cells in (φ, θ), each split in four while |D| at its
+//!    centre is below its angular radius, up to `cell_depth` splits. A leaf
+//!    whose four corners agree is visible or occluded; otherwise the zero
+//!    crossings on its edges give the iso-line θ = kφ + b, or φ = c when
+//!    they lie on one meridian. Only occluded and cut cells are stored: the
+//!    rest of the hemisphere is visible, which is also how shading uses them
+//!    (integrate the unoccluded lobe once, subtract what the cells block).
+//!    At most [`blend::MAX_BLEND`] samples, the best-weighted, are blended.
+
+pub mod blend;
+pub mod cells;
+pub mod points;
+
+use avis_pipeline::artifact::{ArtifactKind, Camera, PosedScene, SampleSet, ShadingVisibility, Ssdf};
+use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
+use serde::{Deserialize, Serialize};
+
+/// Params of the interpolation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InterpolationParams {
+    /// aa × aa primary rays per pixel.
+    pub aa: u32,
+    /// β in degrees.
+    pub normal_tolerance_deg: f32,
+    /// Most 2 × 2 splits of a base cell.
+    pub cell_depth: u32,
+}
+
+/// The stage.
+pub struct Interpolation;
+
+impl Stage for Interpolation {
+    type Params = InterpolationParams;
+    type Output = ShadingVisibility;
+    const NAME: &'static str = "interpolation";
+    const VERSION: u32 = 1;
+    const INPUTS: &'static [Slot] = &[
+        Slot::required("scene", ArtifactKind::PosedScene),
+        Slot::required("camera", ArtifactKind::Camera),
+        Slot::required("samples", ArtifactKind::SampleSet),
+        Slot::required("ssdf", ArtifactKind::Ssdf),
+    ];
+
+    fn run_cpu(
+        p: &InterpolationParams,
+        inputs: &Inputs<'_>,
+        ctx: &RunContext,
+    ) -> Result<ShadingVisibility, StageError> {
+        let scene: &PosedScene = inputs.get("scene")?;
+        let camera: &Camera = inputs.get("camera")?;
+        let samples: &SampleSet = inputs.get("samples")?;
+        let ssdf: &Ssdf = inputs.get("ssdf")?;
+        if ssdf.map_count as usize != samples.samples.len() {
+            return Err(StageError::Input {
+                stage: Self::NAME,
+                slot: "ssdf",
+                message: format!("{} SSDF maps for {} samples", ssdf.map_count, samples.samples.len()),
+            });
+        }
+        if !(1..=16).contains(&p.aa) || p.cell_depth > 8 {
+            return Err(StageError::Params {
+                stage: Self::NAME,
+                message: format!("aa {} must be 1..=16 and cell_depth {} ≤ 8", p.aa, p.cell_depth),
+            });
+        }
+        let out = interpolate(scene, camera, samples, ssdf, p);
+        ctx.record("shading_points", out.points.len() as f64);
+        ctx.record("cells", out.cells.len() as f64);
+        ctx.record("own_maps", out.own_map_count() as f64);
+        Ok(out)
+    }
+}
+
+/// The whole stage on the CPU.
+pub fn interpolate(
+    scene: &PosedScene,
+    camera: &Camera,
+    samples: &SampleSet,
+    ssdf: &Ssdf,
+    p: &InterpolationParams,
+) -> ShadingVisibility {
+    use rayon::prelude::*;
+    let ts = crate::visibility_maps::geometry::TraceScene::build(scene);
+    let pts = points::shading_points(scene, &ts, camera, p.aa);
+    let index = blend::SampleIndex::new(samples);
+    let beta = p.normal_tolerance_deg.to_radians();
+    let per_point: Vec<(bool, Vec<avis_pipeline::artifact::Cell>)> = pts
+        .par_iter()
+        .map(|sp| {
+            let field = blend::field(&index, samples, ssdf, &ts, sp, beta);
+            let own = field.own_map;
+            (own, cells::build(&field, sp.normal, p.cell_depth))
+        })
+        .collect();
+    let mut out = ShadingVisibility {
+        width: camera.width,
+        height: camera.height,
+        points: Vec::with_capacity(pts.len()),
+        cells: Vec::new(),
+    };
+    for (sp, (own, cells)) in pts.iter().zip(per_point) {
+        out.points.push(avis_pipeline::artifact::ShadingPoint {
+            pixel: sp.pixel,
+            weight: sp.weight,
+            object: sp.object,
+            position: sp.position,
+            normal: sp.normal,
+            first_cell: out.cells.len() as u32,
+            cell_count: cells.len() as u32,
+            traced_own_map: own,
+        });
+        out.cells.extend(cells);
+    }
+    out
+}
