@@ -67,7 +67,9 @@ fn errors_exit_non_zero_with_a_clear_message() {
 #[test]
 fn export_refuses_kinds_without_that_form_and_keeps_existing_files() {
     let dir = tempfile::tempdir().unwrap();
-    assert!(avis(&["render", "--backend", "cpu", "--quality", "draft", "--dump", "d", "-q"], dir.path()).status.success());
+    assert!(
+        avis(&["render", "--backend", "cpu", "--quality", "draft", "--dump", "d", "-q"], dir.path()).status.success()
+    );
     std::fs::write(dir.path().join("keep.ply"), "precious").unwrap();
     let o = avis(&["export", "d/camera.avis", "--to", "ply", "-o", "keep.ply"], dir.path());
     assert_eq!(o.status.code(), Some(2));

@@ -1,0 +1,85 @@
+//! The graph panel's model: nodes, edges, and each node's artifact status.
+
+use avis_pipeline::codec;
+use avis_pipeline::dump::{DumpError, Manifest, ManifestNode};
+use avis_pipeline::{AnyArtifact, ArtifactKind};
+use std::path::{Path, PathBuf};
+
+/// Whether a node's artifact can be shown.
+#[derive(Clone, Debug, PartialEq)]
+pub enum NodeStatus {
+    /// The file decodes; its kind and payload size.
+    Ok {
+        /// Artifact kind.
+        kind: ArtifactKind,
+        /// Payload bytes.
+        payload_bytes: u64,
+    },
+    /// The manifest names a file that is not there.
+    Missing(String),
+    /// The file does not decode: the decoder's message.
+    Corrupt(String),
+}
+
+/// One node as the graph panel lists it.
+#[derive(Clone, Debug)]
+pub struct GraphNode {
+    /// Manifest entry (stage, backend, wall time, cache status, digests).
+    pub manifest: ManifestNode,
+    /// Artifact status.
+    pub status: NodeStatus,
+}
+
+/// A dump directory opened for inspection.
+pub struct DumpGraph {
+    /// The directory.
+    pub dir: PathBuf,
+    /// Nodes in run order.
+    pub nodes: Vec<GraphNode>,
+    /// Edges (from, to, slot), by node index.
+    pub edges: Vec<(usize, usize, String)>,
+}
+
+impl DumpGraph {
+    /// Opens `dir`: reads the manifest and checks every node's file header
+    /// and digest. Fails only when the manifest itself is unreadable.
+    pub fn open(dir: &Path) -> Result<Self, DumpError> {
+        let manifest = Manifest::read(dir)?;
+        let nodes: Vec<GraphNode> = manifest
+            .nodes
+            .iter()
+            .map(|n| {
+                let path = dir.join(&n.file);
+                let status = if !path.exists() {
+                    NodeStatus::Missing(format!("{} is missing", path.display()))
+                } else {
+                    match codec::read_file(&path) {
+                        Ok((a, h)) => NodeStatus::Ok { kind: a.kind(), payload_bytes: h.payload_len },
+                        Err(e) => NodeStatus::Corrupt(e.to_string()),
+                    }
+                };
+                GraphNode { manifest: n.clone(), status }
+            })
+            .collect();
+        let index = |name: &str| manifest.nodes.iter().position(|n| n.name == name);
+        let edges =
+            manifest.edges.iter().filter_map(|e| Some((index(&e.from)?, index(&e.to)?, e.slot.clone()))).collect();
+        Ok(DumpGraph { dir: dir.to_path_buf(), nodes, edges })
+    }
+
+    /// Decodes node `i`'s artifact (for a viewer), or the reason it cannot be shown.
+    pub fn output(&self, i: usize) -> Result<AnyArtifact, String> {
+        let n = self.nodes.get(i).ok_or_else(|| format!("no node {i}"))?;
+        match &n.status {
+            NodeStatus::Ok { .. } => {
+                codec::read_file(&self.dir.join(&n.manifest.file)).map(|(a, _)| a).map_err(|e| e.to_string())
+            }
+            NodeStatus::Missing(m) | NodeStatus::Corrupt(m) => Err(m.clone()),
+        }
+    }
+
+    /// Indices of the nodes feeding node `i`.
+    pub fn inputs_of(&self, i: usize) -> Vec<usize> {
+        self.edges.iter().filter(|e| e.1 == i).map(|e| e.0).collect()
+    }
+}
