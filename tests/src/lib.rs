@@ -241,3 +241,19 @@ pub fn gradient(w: u32, h: u32) -> Image {
     }
     img
 }
+
+/// A posed test scene under the constant 16 × 8 map from `[[objects]]`
+/// TOML, where `PLANE`, `BOX` and `SUZANNE` stand for the fixture meshes.
+pub fn scene_with(objects: &str) -> avis_pipeline::artifact::PosedScene {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let m = |f: &str| fixtures().join("meshes").join(f).canonicalize().expect("fixture mesh").display().to_string();
+    let env = fixtures().join("conventions/env/constant_16x8.exr").canonicalize().expect("fixture map");
+    let text = format!(
+        "[render]\nwidth = 8\nheight = 8\n[camera]\norigin = [0.0, 1.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n[environment]\npath = \"{}\"\n{}",
+        env.display(),
+        objects.replace("PLANE", &m("plane.obj")).replace("BOX", &m("box.obj")).replace("SUZANNE", &m("suzanne.obj"))
+    );
+    std::fs::write(dir.path().join("s.toml"), text).expect("write scene");
+    let scene = avis_pipeline::scene::load_scene(&dir.path().join("s.toml")).expect("valid test scene");
+    avis_pipeline::scene::pose::pose(&scene.asset, 0.0)
+}

@@ -3,24 +3,13 @@
 //! the point's own traced map within the texel quantisation.
 
 use avis_pipeline::artifact::{CellBoundary, NO_PARENT, PosedScene, Sample, SampleSet};
-use avis_pipeline::scene::{load_scene, pose::pose};
 use avis_stages::distance_transform::cpu as dt;
 use avis_stages::interpolation::{blend, cells, points::ShadingPointIn};
 use avis_stages::visibility_maps::{VisibilityParams, cpu, geometry::TraceScene, onb};
-use avis_tests::fixtures;
 use glam::Vec3;
 
 fn scene(objects: &str) -> PosedScene {
-    let dir = tempfile::tempdir().unwrap();
-    let m = |f: &str| fixtures().join("meshes").join(f).canonicalize().unwrap().display().to_string();
-    let env = fixtures().join("conventions/env/constant_16x8.exr").canonicalize().unwrap();
-    let text = format!(
-        "[render]\nwidth = 8\nheight = 8\n[camera]\norigin = [0.0, 1.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n[environment]\npath = \"{}\"\n{}",
-        env.display(),
-        objects.replace("PLANE", &m("plane.obj")).replace("BOX", &m("box.obj"))
-    );
-    std::fs::write(dir.path().join("s.toml"), text).unwrap();
-    pose(&load_scene(&dir.path().join("s.toml")).unwrap().asset, 0.0)
+    avis_tests::scene_with(objects)
 }
 
 fn grid_samples(spacing: f32) -> SampleSet {

@@ -2,25 +2,14 @@
 //! space, and denser where neighbouring samples disagree (a contact shadow).
 
 use avis_pipeline::artifact::{NO_PARENT, PosedScene, SampleSet};
-use avis_pipeline::scene::{load_scene, pose::pose};
 use avis_stages::spatial_sampling::{SamplingParams, level_one, refine};
 use avis_stages::visibility_maps::{VisibilityParams, cpu};
-use avis_tests::fixtures;
 use glam::Vec3;
 
 fn box_on_plane() -> PosedScene {
-    let dir = tempfile::tempdir().unwrap();
-    let m = |f: &str| fixtures().join("meshes").join(f).canonicalize().unwrap().display().to_string();
-    let env = fixtures().join("conventions/env/constant_16x8.exr").canonicalize().unwrap();
-    let text = format!(
-        "[render]\nwidth = 8\nheight = 8\n[camera]\norigin = [0.0, 1.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n[environment]\npath = \"{}\"\n\
-         [[objects]]\nmesh = \"{}\"\n[[objects]]\nmesh = \"{}\"\ntranslate = [0.5, 0.5, -0.5]\nrotate_deg = [0.0, 30.0, 0.0]\n",
-        env.display(),
-        m("plane.obj"),
-        m("box.obj")
-    );
-    std::fs::write(dir.path().join("s.toml"), text).unwrap();
-    pose(&load_scene(&dir.path().join("s.toml")).unwrap().asset, 0.0)
+    avis_tests::scene_with(
+        "[[objects]]\nmesh = \"PLANE\"\n[[objects]]\nmesh = \"BOX\"\ntranslate = [0.5, 0.5, -0.5]\nrotate_deg = [0.0, 30.0, 0.0]\n",
+    )
 }
 
 fn params(level: u8, seed: u64) -> SamplingParams {
