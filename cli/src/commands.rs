@@ -263,3 +263,72 @@ pub fn fit_brdf(lobes: &[u32], entries: bool) -> Result<ExitCode> {
     }
     Ok(ExitCode::SUCCESS)
 }
+
+/// `avis reference`.
+#[allow(clippy::too_many_arguments)]
+pub fn reference(
+    scene: Option<&Path>,
+    spp: u32,
+    seed: u64,
+    frame: u32,
+    output: &Path,
+    png: bool,
+    cache: Option<&Path>,
+    quiet: bool,
+) -> Result<ExitCode> {
+    use avis_pipeline::stage::configure;
+    use avis_stages::pose_scene::{PoseParams, PoseScene};
+    use avis_stages::reference::{Reference, ReferenceParams};
+    if spp == 0 {
+        bail!("--spp 0: use at least 1 path per pixel");
+    }
+    let scene = load(scene)?;
+    if frame >= scene.render.frames {
+        bail!("--frame {frame}: the scene has frames 0..{}", scene.render.frames);
+    }
+    let mut dag = avis_pipeline::Dag::new();
+    let asset = dag.add_source("scene", avis_pipeline::AnyArtifact::SceneAsset(scene.asset.clone()), &scene.file)?;
+    let env = dag.add_source(
+        "environment",
+        avis_pipeline::AnyArtifact::EnvironmentMap(scene.environment.clone()),
+        &scene.file,
+    )?;
+    let cam = dag.add_source("camera", avis_pipeline::AnyArtifact::Camera(scene.camera_at(frame)), &scene.file)?;
+    let time = frame as f32 / scene.render.fps;
+    let posed =
+        dag.add_stage("pose_scene", configure::<PoseScene>(PoseParams { time }), &[("scene", asset)], Some(frame))?;
+    dag.add_stage(
+        "reference",
+        configure::<Reference>(ReferenceParams { spp, seed }),
+        &[("scene", posed), ("camera", cam), ("environment", env)],
+        Some(frame),
+    )?;
+    let mut exec = Executor::new(BackendChoice::Cpu);
+    if let Some(dir) = cache {
+        exec = exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);
+    }
+    let progress = NodeProgress::new(quiet);
+    let run = exec.run(&dag, &mut |e| progress.on_event(e));
+    progress.finish();
+    let run = run?;
+    let report = run.reports.last().expect("reference node");
+    let avis_pipeline::AnyArtifact::Image(img) = run.outputs[report.id].as_ref() else {
+        bail!("the reference produced no image")
+    };
+    avis_pipeline::image_io::write_image_exr(output, img).map_err(anyhow::Error::msg)?;
+    if png {
+        avis_pipeline::image_io::write_png(&output.with_extension("png"), img, 1.0).map_err(anyhow::Error::msg)?;
+    }
+    if !quiet {
+        let cached = if report.cache == CacheStatus::Computed { "rendered" } else { "from cache" };
+        eprintln!(
+            "{} {}×{} at {spp} spp {cached} in {:.2} s → {}",
+            scene.file,
+            img.width,
+            img.height,
+            report.wall_s,
+            output.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -16,7 +16,8 @@ Examples:
   avis plan scene.toml                         show the DAG and why each stage runs
   avis replay dump/ --node pose_scene          rerun one node from its dumped inputs
   avis export dump/environment.avis --to exr   convert an artifact for other tools
-  avis fit-env fixtures/env/park.hdr --lobes 64   fit a map with SGs and look before rendering";
+  avis fit-env fixtures/env/park.hdr --lobes 64   fit a map with SGs and look before rendering
+  avis reference scene.toml --spp 1024 -o ref.exr  Monte Carlo ground truth";
 
 /// avis: all-frequency shadows under environment lighting with spherical
 /// signed distance fields, as a DAG of inspectable stages.
@@ -103,6 +104,32 @@ enum Command {
         /// Relative tolerance.
         #[arg(long, default_value_t = 1e-5)]
         tol_rel: f64,
+    },
+    /// Render the Monte Carlo reference (exact BRDF, map and visibility; env and GGX sampling with MIS).
+    #[command(
+        after_help = "Example:\n  avis reference fixtures/conventions/ggx_spheres/scene.toml --spp 1024 -o ref.exr --png --cache ~/.cache/avis"
+    )]
+    Reference {
+        /// Scene file (TOML); none: the built-in default scene.
+        scene: Option<PathBuf>,
+        /// Paths per pixel.
+        #[arg(long, default_value_t = 256)]
+        spp: u32,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Frame to render.
+        #[arg(long, default_value_t = 0)]
+        frame: u32,
+        /// Output image (OpenEXR).
+        #[arg(short, long, default_value = "ref.exr")]
+        output: PathBuf,
+        /// Also write an sRGB PNG preview.
+        #[arg(long)]
+        png: bool,
+        /// Reuse references across runs (keyed by content digest).
+        #[arg(long)]
+        cache: Option<PathBuf>,
     },
     /// Fit an environment map with SG lobes: print the errors, λ range and time; write the lobes (JSON) and the reconstruction (EXR).
     #[command(
@@ -194,6 +221,9 @@ fn main() -> ExitCode {
         Command::Plan { scene, frames, quality } => commands::plan(scene.as_deref(), frames.as_deref(), quality),
         Command::Replay { dir, node, backend, tol_abs, tol_rel } => {
             commands::replay(&dir, &node, backend.into(), tol_abs, tol_rel, cli.quiet)
+        }
+        Command::Reference { scene, spp, seed, frame, output, png, cache } => {
+            commands::reference(scene.as_deref(), spp, seed, frame, &output, png, cache.as_deref(), cli.quiet)
         }
         Command::FitEnv { map, lobes, output, table } => {
             commands::fit_env(&map, &lobes, output.as_deref(), table, cli.quiet)

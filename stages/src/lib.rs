@@ -10,6 +10,7 @@ pub mod interpolation;
 pub mod plan;
 pub mod pose_scene;
 pub mod quality;
+pub mod reference;
 pub mod sg;
 pub mod sg_lighting_fit;
 pub mod spatial_sampling;
@@ -28,5 +29,6 @@ pub fn registry() -> StageRegistry {
     r.register::<visibility_maps::VisibilityMapsStage>();
     r.register::<spatial_sampling::SpatialSampling>();
     r.register::<interpolation::Interpolation>();
+    r.register::<reference::Reference>();
     r
 }

@@ -21,7 +21,7 @@ mod visibility;
 
 pub use brdf_sg_table::{BrdfFitEntry, BrdfLobe, BrdfSgTable};
 pub use camera::Camera;
-pub use environment::{EnvTransform, EnvironmentMap};
+pub use environment::{EnvTransform, EnvironmentMap, direction_of_uv, uv_of_direction};
 pub use image::Image;
 pub use lighting_sg::{LightingSg, SgLobe};
 pub use material::{BrdfParams, ColorParam, Fresnel, Material, ScalarParam, Texture};

@@ -1,0 +1,212 @@
+//! The path loop: primary hit, then one environment sample and one BRDF
+//! sample, each with its shadow ray, weighted by the power heuristic.
+
+use super::ReferenceParams;
+use super::env_sampling::EnvSampler;
+use crate::brdf::{self, g1_over_cos, ggx_d};
+use crate::frame::orthonormal;
+use crate::visibility_maps::cpu::occluded;
+use crate::visibility_maps::geometry::{TraceScene, offset_origin};
+use avis_pipeline::artifact::{BrdfParams, Camera, EnvironmentMap, Image, PosedScene};
+use glam::{DVec3, Vec3};
+use rayon::prelude::*;
+use std::f64::consts::PI;
+
+/// Counter-based random numbers: a hash of (seed, pixel, sample, dimension).
+struct Rng {
+    key: u64,
+    counter: u64,
+}
+
+impl Rng {
+    fn new(seed: u64, pixel: u64, sample: u64) -> Self {
+        Rng { key: mix(seed ^ mix(pixel.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ mix(sample))), counter: 0 }
+    }
+
+    fn next(&mut self) -> f64 {
+        self.counter += 1;
+        (mix(self.key ^ mix(self.counter)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+fn mix(mut x: u64) -> u64 {
+    x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    x ^ (x >> 31)
+}
+
+/// GGX visible-normal sampling (Heitz 2018), isotropic α, local frame.
+fn sample_vndf(wo: DVec3, alpha: f64, u1: f64, u2: f64) -> DVec3 {
+    let vh = DVec3::new(alpha * wo.x, alpha * wo.y, wo.z).normalize();
+    let lensq = vh.x * vh.x + vh.y * vh.y;
+    let t1 = if lensq > 0.0 { DVec3::new(-vh.y, vh.x, 0.0) / lensq.sqrt() } else { DVec3::X };
+    let t2 = vh.cross(t1);
+    let r = u1.sqrt();
+    let phi = 2.0 * PI * u2;
+    let (p1, mut p2) = (r * phi.cos(), r * phi.sin());
+    let s = 0.5 * (1.0 + vh.z);
+    p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * p2;
+    let nh = t1 * p1 + t2 * p2 + vh * (1.0 - p1 * p1 - p2 * p2).max(0.0).sqrt();
+    DVec3::new(alpha * nh.x, alpha * nh.y, nh.z.max(0.0)).normalize()
+}
+
+struct Lobes {
+    p_spec: f64,
+    alpha: f64,
+}
+
+impl Lobes {
+    fn new(b: &BrdfParams) -> Self {
+        let (s, d) = (
+            b.rho_s.iter().copied().fold(0.0f32, f32::max) as f64,
+            b.rho_d.iter().copied().fold(0.0f32, f32::max) as f64,
+        );
+        Lobes { p_spec: if s + d > 0.0 { s / (s + d) } else { 0.0 }, alpha: b.alpha as f64 }
+    }
+
+    /// Density of sampling `wi` given `wo` (local frame).
+    fn pdf(&self, wi: DVec3, wo: DVec3) -> f64 {
+        if wi.z <= 0.0 || wo.z <= 0.0 {
+            return 0.0;
+        }
+        let diffuse = wi.z / PI;
+        let h = (wi + wo).normalize();
+        let oh = wo.dot(h);
+        let spec = if oh > 0.0 {
+            let g1 = g1_over_cos(wo.z, self.alpha) * wo.z;
+            g1 * oh * ggx_d(h.z, self.alpha) / wo.z / (4.0 * oh)
+        } else {
+            0.0
+        };
+        self.p_spec * spec + (1.0 - self.p_spec) * diffuse
+    }
+
+    fn sample(&self, wo: DVec3, rng: &mut Rng) -> Option<DVec3> {
+        let (pick, u1, u2) = (rng.next(), rng.next(), rng.next());
+        let wi = if pick < self.p_spec {
+            let h = sample_vndf(wo, self.alpha, u1, u2);
+            h * (2.0 * wo.dot(h)) - wo
+        } else {
+            let r = u1.sqrt();
+            let phi = 2.0 * PI * u2;
+            DVec3::new(r * phi.cos(), r * phi.sin(), (1.0 - u1).max(0.0).sqrt())
+        };
+        (wi.z > 0.0).then_some(wi)
+    }
+}
+
+fn v3(v: DVec3) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+struct Ctx<'a> {
+    scene: &'a PosedScene,
+    ts: TraceScene,
+    env: &'a EnvironmentMap,
+    sampler: EnvSampler,
+}
+
+impl Ctx<'_> {
+    fn radiance(&self, d: DVec3) -> [f64; 3] {
+        self.env.lookup(&self.scene.environment, Vec3::new(d.x as f32, d.y as f32, d.z as f32)).map(|c| c as f64)
+    }
+
+    fn visible(&self, p: Vec3, ng: Vec3, d: DVec3) -> bool {
+        let side = if ng.as_dvec3().dot(d) >= 0.0 { ng } else { -ng };
+        let o = offset_origin(p, side);
+        !occluded(&self.ts, o.to_array(), v3(d))
+    }
+
+    /// Radiance along the primary ray from the camera in direction `d`.
+    fn path(&self, origin: Vec3, d: Vec3, rng: &mut Rng) -> [f64; 3] {
+        let Some(hit) = self.ts.closest(origin, d) else {
+            return self.radiance(d.as_dvec3());
+        };
+        let obj = &self.scene.objects[hit.object as usize];
+        let [a, b, c] = obj.indices[hit.triangle as usize];
+        let (u, v) = hit.uv;
+        let bary = |x: Vec3, y: Vec3, z: Vec3| x * (1.0 - u - v) + y * u + z * v;
+        let p = origin + d * hit.t;
+        let mut ns =
+            bary(obj.normals[a as usize], obj.normals[b as usize], obj.normals[c as usize]).normalize_or(Vec3::Y);
+        let [pa, pb, pc] = [a, b, c].map(|i| obj.positions[i as usize]);
+        let mut ng = (pb - pa).cross(pc - pa).normalize_or(ns);
+        let wo_w = -d.as_dvec3();
+        if obj.two_sided && ns.as_dvec3().dot(wo_w) < 0.0 {
+            ns = -ns;
+            ng = -ng;
+        }
+        if ns.as_dvec3().dot(wo_w) <= 0.0 {
+            return [0.0; 3];
+        }
+        let uv = if obj.uvs.is_empty() {
+            [0.0, 0.0]
+        } else {
+            let t = obj.uvs[a as usize] * (1.0 - u - v) + obj.uvs[b as usize] * u + obj.uvs[c as usize] * v;
+            [t.x, t.y]
+        };
+        let params = self.scene.materials[obj.material as usize].eval(uv, &self.scene.textures);
+        let n = ns.as_dvec3();
+        let (t, bt) = orthonormal(n);
+        let to_local = |w: DVec3| DVec3::new(w.dot(t), w.dot(bt), w.dot(n));
+        let wo = to_local(wo_w);
+        let lobes = Lobes::new(&params);
+        let mut out = [0.0; 3];
+        // Light sample.
+        let (dl, pdf_l) = self.sampler.sample([rng.next(), rng.next(), rng.next(), rng.next()]);
+        let wi = to_local(dl);
+        if wi.z > 0.0 && pdf_l > 0.0 && self.visible(p, ng, dl) {
+            let f = brdf::eval(&params, wi, wo);
+            let pb = lobes.pdf(wi, wo);
+            let w = pdf_l * pdf_l / (pdf_l * pdf_l + pb * pb);
+            let l = self.radiance(dl);
+            for k in 0..3 {
+                out[k] += f[k] * l[k] * wi.z / pdf_l * w;
+            }
+        }
+        // BRDF sample.
+        if let Some(wi) = lobes.sample(wo, rng) {
+            let pb = lobes.pdf(wi, wo);
+            let dw = t * wi.x + bt * wi.y + n * wi.z;
+            if pb > 0.0 && self.visible(p, ng, dw) {
+                let f = brdf::eval(&params, wi, wo);
+                let pl = self.sampler.pdf(dw);
+                let w = pb * pb / (pb * pb + pl * pl);
+                let l = self.radiance(dw);
+                for k in 0..3 {
+                    out[k] += f[k] * l[k] * wi.z / pb * w;
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Renders the reference image.
+pub fn render(scene: &PosedScene, camera: &Camera, env: &EnvironmentMap, p: &ReferenceParams) -> Image {
+    let ctx = Ctx { scene, ts: TraceScene::build(scene), env, sampler: EnvSampler::new(env, scene.environment) };
+    let (w, h) = (camera.width, camera.height);
+    let k = (p.spp as f64).sqrt().ceil() as u32;
+    let pixels = (0..w * h)
+        .into_par_iter()
+        .map(|pix| {
+            let (x, y) = ((pix % w) as f32, (pix / w) as f32);
+            let mut acc = [0.0f64; 3];
+            for s in 0..p.spp {
+                let mut rng = Rng::new(p.seed, pix as u64, s as u64);
+                // Stratum of the √N × √N grid, jittered.
+                let (sx, sy) = ((s % k) as f64, ((s / k) % k) as f64);
+                let jx = ((sx + rng.next()) / k as f64) as f32;
+                let jy = ((sy + rng.next()) / k as f64) as f32;
+                let d = camera.ray_direction(x + jx, y + jy);
+                let l = ctx.path(camera.origin, d, &mut rng);
+                for c in 0..3 {
+                    acc[c] += l[c];
+                }
+            }
+            acc.map(|c| (c / p.spp as f64) as f32)
+        })
+        .collect();
+    Image { width: w, height: h, pixels }
+}
