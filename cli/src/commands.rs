@@ -264,7 +264,20 @@ pub fn fit_brdf(lobes: &[u32], entries: bool) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// `avis reference`.
+/// The switches of `avis reference`.
+pub struct Switches {
+    /// Lighting.
+    pub lighting: crate::SwitchArg,
+    /// BRDF.
+    pub brdf: crate::SwitchArg,
+    /// Visibility.
+    pub visibility: crate::SwitchArg,
+    /// Preset of the approximations.
+    pub quality: Option<String>,
+}
+
+/// `avis reference`: the planner's DAG for the frame, cut down to what the
+/// switched approximations need, plus the reference node.
 #[allow(clippy::too_many_arguments)]
 pub fn reference(
     scene: Option<&Path>,
@@ -274,11 +287,12 @@ pub fn reference(
     output: &Path,
     png: bool,
     cache: Option<&Path>,
+    sw: &Switches,
     quiet: bool,
 ) -> Result<ExitCode> {
+    use crate::SwitchArg::Sg;
     use avis_pipeline::stage::configure;
-    use avis_stages::pose_scene::{PoseParams, PoseScene};
-    use avis_stages::reference::{Reference, ReferenceParams};
+    use avis_stages::reference::{BrdfMode, LightingMode, Reference, ReferenceParams, VisibilityMode};
     if spp == 0 {
         bail!("--spp 0: use at least 1 path per pixel");
     }
@@ -286,23 +300,53 @@ pub fn reference(
     if frame >= scene.render.frames {
         bail!("--frame {frame}: the scene has frames 0..{}", scene.render.frames);
     }
-    let mut dag = avis_pipeline::Dag::new();
-    let asset = dag.add_source("scene", avis_pipeline::AnyArtifact::SceneAsset(scene.asset.clone()), &scene.file)?;
-    let env = dag.add_source(
-        "environment",
-        avis_pipeline::AnyArtifact::EnvironmentMap(scene.environment.clone()),
-        &scene.file,
-    )?;
-    let cam = dag.add_source("camera", avis_pipeline::AnyArtifact::Camera(scene.camera_at(frame)), &scene.file)?;
-    let time = frame as f32 / scene.render.fps;
-    let posed =
-        dag.add_stage("pose_scene", configure::<PoseScene>(PoseParams { time }), &[("scene", asset)], Some(frame))?;
-    dag.add_stage(
-        "reference",
-        configure::<Reference>(ReferenceParams { spp, seed }),
-        &[("scene", posed), ("camera", cam), ("environment", env)],
-        Some(frame),
-    )?;
+    let plan = make_plan(&scene, &PlanOptions { frames: Some(frame..frame + 1), quality: sw.quality.clone() })?;
+    let nodes = plan.dag.nodes();
+    let last_of = |stage: &str| nodes.iter().rposition(|n| n.stage_name() == stage);
+    let fnode = &plan.frames[0];
+    let mut needed =
+        vec![fnode.posed, fnode.camera, plan.dag.find("environment").expect("planner adds the environment")];
+    let mut inputs: Vec<(&str, usize)> = vec![("scene", 0), ("camera", 1), ("environment", 2)];
+    let lighting = if sw.lighting == Sg {
+        needed.push(last_of("sg_lighting_fit").expect("planner fits the lighting"));
+        inputs.push(("lighting", needed.len() - 1));
+        LightingMode::Sg
+    } else {
+        LightingMode::Exact
+    };
+    let brdf = if sw.brdf == Sg {
+        let Some(id) = last_of("svbrdf_sg_fit") else {
+            bail!("--brdf sg: every material is diffuse, there is no BRDF fit to use")
+        };
+        needed.push(id);
+        inputs.push(("brdf", needed.len() - 1));
+        BrdfMode::Sg
+    } else {
+        BrdfMode::Exact
+    };
+    let visibility = if sw.visibility == Sg {
+        let (Some(s), Some(d)) = (last_of("spatial_sampling"), last_of("distance_transform")) else {
+            bail!("--visibility ssdf: the scene has [render] shadows = false")
+        };
+        needed.push(s);
+        inputs.push(("samples", needed.len() - 1));
+        needed.push(d);
+        inputs.push(("ssdf", needed.len() - 1));
+        VisibilityMode::Ssdf
+    } else {
+        VisibilityMode::Exact
+    };
+    let (mut dag, ids) = plan.dag.subgraph(&needed);
+    let wired: Vec<(&str, usize)> = inputs.iter().map(|(slot, k)| (*slot, ids[*k])).collect();
+    let params = ReferenceParams {
+        spp,
+        seed,
+        lighting,
+        brdf,
+        visibility,
+        normal_tolerance_deg: plan.quality.normal_tolerance_deg,
+    };
+    dag.add_stage("reference", configure::<Reference>(params), &wired, Some(frame))?;
     let mut exec = Executor::new(BackendChoice::Cpu);
     if let Some(dir) = cache {
         exec = exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);

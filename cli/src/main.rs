@@ -55,6 +55,16 @@ impl From<BackendArg> for avis_pipeline::BackendChoice {
     }
 }
 
+/// A reference switch.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SwitchArg {
+    /// The exact term.
+    Exact,
+    /// The pipeline's approximation (SG lighting, SG BRDF, SSDF visibility).
+    #[value(alias = "ssdf")]
+    Sg,
+}
+
 /// `avis export --to`.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum ExportArg {
@@ -130,6 +140,18 @@ enum Command {
         /// Reuse references across runs (keyed by content digest).
         #[arg(long)]
         cache: Option<PathBuf>,
+        /// Lighting: the map itself, or its SG fit (measures the lighting fit's error alone).
+        #[arg(long, value_enum, default_value = "exact")]
+        lighting: SwitchArg,
+        /// BRDF: exact, or the SVBRDF SG table (measures the BRDF fit's error alone).
+        #[arg(long, value_enum, default_value = "exact")]
+        brdf: SwitchArg,
+        /// Visibility: shadow rays, or the interpolated SSDF (`sg` here means ssdf).
+        #[arg(long, value_enum, default_value = "exact")]
+        visibility: SwitchArg,
+        /// Quality preset for the approximations the switches use.
+        #[arg(long)]
+        quality: Option<String>,
     },
     /// Fit an environment map with SG lobes: print the errors, λ range and time; write the lobes (JSON) and the reconstruction (EXR).
     #[command(
@@ -222,8 +244,19 @@ fn main() -> ExitCode {
         Command::Replay { dir, node, backend, tol_abs, tol_rel } => {
             commands::replay(&dir, &node, backend.into(), tol_abs, tol_rel, cli.quiet)
         }
-        Command::Reference { scene, spp, seed, frame, output, png, cache } => {
-            commands::reference(scene.as_deref(), spp, seed, frame, &output, png, cache.as_deref(), cli.quiet)
+        Command::Reference { scene, spp, seed, frame, output, png, cache, lighting, brdf, visibility, quality } => {
+            let switches = commands::Switches { lighting, brdf, visibility, quality };
+            commands::reference(
+                scene.as_deref(),
+                spp,
+                seed,
+                frame,
+                &output,
+                png,
+                cache.as_deref(),
+                &switches,
+                cli.quiet,
+            )
         }
         Command::FitEnv { map, lobes, output, table } => {
             commands::fit_env(&map, &lobes, output.as_deref(), table, cli.quiet)

@@ -202,6 +202,33 @@ impl Dag {
         }
     }
 
+    /// The DAG of `targets` and everything they depend on, in the same order,
+    /// with the ids of `targets` in the new DAG.
+    pub fn subgraph(&self, targets: &[NodeId]) -> (Dag, Vec<NodeId>) {
+        let mut keep = vec![false; self.nodes.len()];
+        for &t in targets {
+            keep[t] = true;
+        }
+        for i in (0..self.nodes.len()).rev() {
+            if keep[i] {
+                for (_, j) in &self.nodes[i].inputs {
+                    keep[*j] = true;
+                }
+            }
+        }
+        let mut remap = vec![usize::MAX; self.nodes.len()];
+        let mut out = Dag::new();
+        for (i, n) in self.nodes.iter().enumerate() {
+            if keep[i] {
+                let mut node = n.clone();
+                node.inputs = n.inputs.iter().map(|(s, j)| (*s, remap[*j])).collect();
+                remap[i] = out.nodes.len();
+                out.nodes.push(node);
+            }
+        }
+        (out, targets.iter().map(|&t| remap[t]).collect())
+    }
+
     /// Every node that depends on `id`, directly or not (not `id` itself).
     pub fn downstream_of(&self, id: NodeId) -> Vec<NodeId> {
         let mut hit = vec![false; self.nodes.len()];

@@ -5,13 +5,19 @@
 use avis_pipeline::artifact::Image;
 use avis_pipeline::image_io::read_image_exr;
 use avis_pipeline::scene::{load_scene, pose::pose};
-use avis_stages::reference::{ReferenceParams, render};
+use avis_stages::reference::{Approximations, ReferenceParams, render};
 use avis_tests::fixtures;
 
 fn render_convention(name: &str, spp: u32, seed: u64) -> (Image, Image) {
     let dir = fixtures().join("conventions").join(name);
     let scene = load_scene(&dir.join("scene.toml")).unwrap();
-    let img = render(&pose(&scene.asset, 0.0), &scene.camera_at(0), &scene.environment, &ReferenceParams { spp, seed });
+    let img = render(
+        &pose(&scene.asset, 0.0),
+        &scene.camera_at(0),
+        &scene.environment,
+        &ReferenceParams::exact(spp, seed),
+        Approximations::default(),
+    );
     let reference = read_image_exr(&dir.join("ref.exr")).unwrap();
     assert_eq!((img.width, img.height), (reference.width, reference.height));
     assert_eq!(img.non_finite_count(), 0);

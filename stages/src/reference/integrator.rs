@@ -1,8 +1,8 @@
 //! The path loop: primary hit, then one environment sample and one BRDF
 //! sample, each with its shadow ray, weighted by the power heuristic.
 
-use super::ReferenceParams;
 use super::env_sampling::EnvSampler;
+use super::{Approximations, ReferenceParams};
 use crate::brdf::{self, g1_over_cos, ggx_d};
 use crate::frame::orthonormal;
 use crate::visibility_maps::cpu::occluded;
@@ -105,17 +105,61 @@ struct Ctx<'a> {
     ts: TraceScene,
     env: &'a EnvironmentMap,
     sampler: EnvSampler,
+    approx: Approximations<'a>,
+    /// World-space lighting lobes (axis, λ, scaled RGB μ) for `lighting = sg`.
+    lobes: Vec<(DVec3, f64, [f64; 3])>,
+    index: Option<crate::interpolation::blend::SampleIndex>,
+    beta: f32,
+}
+
+/// What the BRDF of one hit is, per switch.
+enum HitBrdf {
+    Exact,
+    Sg(Vec<(crate::sg::Sg, [f64; 3])>),
 }
 
 impl Ctx<'_> {
     fn radiance(&self, d: DVec3) -> [f64; 3] {
+        if self.approx.lighting.is_some() {
+            let mut out = [0.0; 3];
+            for (p, l, mu) in &self.lobes {
+                let e = (-0.5 * l * (d - *p).length_squared()).exp();
+                for c in 0..3 {
+                    out[c] += mu[c] * e;
+                }
+            }
+            return out;
+        }
         self.env.lookup(&self.scene.environment, Vec3::new(d.x as f32, d.y as f32, d.z as f32)).map(|c| c as f64)
     }
 
-    fn visible(&self, p: Vec3, ng: Vec3, d: DVec3) -> bool {
+    fn visible(&self, p: Vec3, ng: Vec3, d: DVec3, field: Option<&crate::interpolation::blend::Field<'_>>) -> bool {
+        if let Some(f) = field {
+            return f.d(Vec3::new(d.x as f32, d.y as f32, d.z as f32)) >= 0.0;
+        }
         let side = if ng.as_dvec3().dot(d) >= 0.0 { ng } else { -ng };
         let o = offset_origin(p, side);
         !occluded(&self.ts, o.to_array(), v3(d))
+    }
+
+    /// f · cos θi for local `wi`, `wo` (world `wi_w` for SG lobes).
+    fn fcos(&self, params: &BrdfParams, hb: &HitBrdf, wi: DVec3, wo: DVec3, wi_w: DVec3) -> [f64; 3] {
+        if wi.z <= 0.0 || wo.z <= 0.0 {
+            return [0.0; 3];
+        }
+        match hb {
+            HitBrdf::Exact => brdf::eval(params, wi, wo).map(|f| f * wi.z),
+            HitBrdf::Sg(lobes) => {
+                let mut out: [f64; 3] = std::array::from_fn(|c| params.rho_d[c] as f64 / PI * wi.z);
+                for (sg, s) in lobes {
+                    let g = sg.eval(wi_w);
+                    for c in 0..3 {
+                        out[c] += s[c] * g;
+                    }
+                }
+                out
+            }
+        }
     }
 
     /// Radiance along the primary ray from the camera in direction `d`.
@@ -148,6 +192,24 @@ impl Ctx<'_> {
         };
         let params = self.scene.materials[obj.material as usize].eval(uv, &self.scene.textures);
         let n = ns.as_dvec3();
+        let hb = match self.approx.brdf {
+            Some(table) => HitBrdf::Sg(crate::svbrdf_sg_fit::world_lobes(table, &params, n, wo_w)),
+            None => HitBrdf::Exact,
+        };
+        let field = match (self.approx.visibility, &self.index) {
+            (Some((samples, ssdf)), Some(index)) => {
+                let sp = crate::interpolation::points::ShadingPointIn {
+                    pixel: 0,
+                    weight: 1.0,
+                    object: hit.object,
+                    position: p,
+                    normal: ns,
+                    geometric: ng,
+                };
+                Some(crate::interpolation::blend::field(index, samples, ssdf, &self.ts, &sp, self.beta.to_radians()))
+            }
+            _ => None,
+        };
         let (t, bt) = orthonormal(n);
         let to_local = |w: DVec3| DVec3::new(w.dot(t), w.dot(bt), w.dot(n));
         let wo = to_local(wo_w);
@@ -156,26 +218,26 @@ impl Ctx<'_> {
         // Light sample.
         let (dl, pdf_l) = self.sampler.sample([rng.next(), rng.next(), rng.next(), rng.next()]);
         let wi = to_local(dl);
-        if wi.z > 0.0 && pdf_l > 0.0 && self.visible(p, ng, dl) {
-            let f = brdf::eval(&params, wi, wo);
+        if wi.z > 0.0 && pdf_l > 0.0 && self.visible(p, ng, dl, field.as_ref()) {
+            let f = self.fcos(&params, &hb, wi, wo, dl);
             let pb = lobes.pdf(wi, wo);
             let w = pdf_l * pdf_l / (pdf_l * pdf_l + pb * pb);
             let l = self.radiance(dl);
             for k in 0..3 {
-                out[k] += f[k] * l[k] * wi.z / pdf_l * w;
+                out[k] += f[k] * l[k] / pdf_l * w;
             }
         }
         // BRDF sample.
         if let Some(wi) = lobes.sample(wo, rng) {
             let pb = lobes.pdf(wi, wo);
             let dw = t * wi.x + bt * wi.y + n * wi.z;
-            if pb > 0.0 && self.visible(p, ng, dw) {
-                let f = brdf::eval(&params, wi, wo);
+            if pb > 0.0 && self.visible(p, ng, dw, field.as_ref()) {
+                let f = self.fcos(&params, &hb, wi, wo, dw);
                 let pl = self.sampler.pdf(dw);
                 let w = pb * pb / (pb * pb + pl * pl);
                 let l = self.radiance(dw);
                 for k in 0..3 {
-                    out[k] += f[k] * l[k] * wi.z / pb * w;
+                    out[k] += f[k] * l[k] / pb * w;
                 }
             }
         }
@@ -183,9 +245,42 @@ impl Ctx<'_> {
     }
 }
 
-/// Renders the reference image.
-pub fn render(scene: &PosedScene, camera: &Camera, env: &EnvironmentMap, p: &ReferenceParams) -> Image {
-    let ctx = Ctx { scene, ts: TraceScene::build(scene), env, sampler: EnvSampler::new(env, scene.environment) };
+/// Renders the reference image (exact, or with the switched approximations).
+pub fn render(
+    scene: &PosedScene,
+    camera: &Camera,
+    env: &EnvironmentMap,
+    p: &ReferenceParams,
+    approx: Approximations<'_>,
+) -> Image {
+    let t = &scene.environment;
+    let lobes = approx
+        .lighting
+        .map(|sg| {
+            sg.lobes
+                .iter()
+                .map(|l| {
+                    let a = t.map_to_world(l.axis.normalize_or(Vec3::Y));
+                    (
+                        DVec3::new(a.x as f64, a.y as f64, a.z as f64).normalize(),
+                        l.sharpness as f64,
+                        l.amplitude.map(|m| m as f64 * t.scale as f64),
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let index = approx.visibility.map(|(s, _)| crate::interpolation::blend::SampleIndex::new(s));
+    let ctx = Ctx {
+        scene,
+        ts: TraceScene::build(scene),
+        env,
+        sampler: EnvSampler::new(env, scene.environment),
+        approx,
+        lobes,
+        index,
+        beta: p.normal_tolerance_deg,
+    };
     let (w, h) = (camera.width, camera.height);
     let k = (p.spp as f64).sqrt().ceil() as u32;
     let pixels = (0..w * h)

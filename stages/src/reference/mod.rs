@@ -13,8 +13,13 @@
 //! (seed, pixel, sample, dimension), so the image does not depend on the
 //! thread count.
 //!
-//! Switches for SG lighting, SG BRDF and SSDF visibility (to measure each
-//! stage's error alone) come with the shading stage.
+//! Three independent switches replace one exact term by the pipeline's
+//! approximation, so that each stage's error can be measured alone:
+//! `lighting = sg` reads radiance from the fitted lobes (rotated and scaled
+//! like the map), `brdf = sg` uses the SVBRDF table's lobes for the
+//! specular f·cos, `visibility = ssdf` tests D ≥ 0 of the point's
+//! interpolated SSDF instead of tracing a shadow ray. The importance
+//! sampling stays the same (it only changes the noise, not the expectation).
 
 pub mod env_sampling;
 mod integrator;
@@ -25,6 +30,36 @@ use avis_pipeline::artifact::{ArtifactKind, Camera, EnvironmentMap, Image, Posed
 use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
 use serde::{Deserialize, Serialize};
 
+/// Which lighting the reference integrates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum LightingMode {
+    /// The environment map itself.
+    #[default]
+    Exact,
+    /// The `LightingSg` lobes.
+    Sg,
+}
+
+/// Which BRDF the reference integrates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum BrdfMode {
+    /// DESIGN §2's BRDF.
+    #[default]
+    Exact,
+    /// Lambert plus the `BrdfSgTable` lobes.
+    Sg,
+}
+
+/// Which visibility the reference uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum VisibilityMode {
+    /// Shadow rays.
+    #[default]
+    Exact,
+    /// The sign of the interpolated SSDF.
+    Ssdf,
+}
+
 /// Params of the reference.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ReferenceParams {
@@ -32,6 +67,47 @@ pub struct ReferenceParams {
     pub spp: u32,
     /// Seed.
     pub seed: u64,
+    /// Lighting switch.
+    #[serde(default)]
+    pub lighting: LightingMode,
+    /// BRDF switch.
+    #[serde(default)]
+    pub brdf: BrdfMode,
+    /// Visibility switch.
+    #[serde(default)]
+    pub visibility: VisibilityMode,
+    /// β for the SSDF blend (degrees), with `visibility = ssdf`.
+    #[serde(default = "default_beta")]
+    pub normal_tolerance_deg: f32,
+}
+
+fn default_beta() -> f32 {
+    25.0
+}
+
+impl ReferenceParams {
+    /// The exact reference.
+    pub fn exact(spp: u32, seed: u64) -> Self {
+        ReferenceParams {
+            spp,
+            seed,
+            lighting: LightingMode::Exact,
+            brdf: BrdfMode::Exact,
+            visibility: VisibilityMode::Exact,
+            normal_tolerance_deg: 25.0,
+        }
+    }
+}
+
+/// The approximations a switched reference reads.
+#[derive(Default, Clone, Copy)]
+pub struct Approximations<'a> {
+    /// For `lighting = sg`.
+    pub lighting: Option<&'a avis_pipeline::artifact::LightingSg>,
+    /// For `brdf = sg`.
+    pub brdf: Option<&'a avis_pipeline::artifact::BrdfSgTable>,
+    /// For `visibility = ssdf`: the samples and their SSDF.
+    pub visibility: Option<(&'a avis_pipeline::artifact::SampleSet, &'a avis_pipeline::artifact::Ssdf)>,
 }
 
 /// The stage.
@@ -46,6 +122,10 @@ impl Stage for Reference {
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
         Slot::required("environment", ArtifactKind::EnvironmentMap),
+        Slot::optional("lighting", ArtifactKind::LightingSg),
+        Slot::optional("brdf", ArtifactKind::BrdfSgTable),
+        Slot::optional("samples", ArtifactKind::SampleSet),
+        Slot::optional("ssdf", ArtifactKind::Ssdf),
     ];
 
     fn run_cpu(p: &ReferenceParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<Image, StageError> {
@@ -55,7 +135,31 @@ impl Stage for Reference {
         let scene: &PosedScene = inputs.get("scene")?;
         let camera: &Camera = inputs.get("camera")?;
         let env: &EnvironmentMap = inputs.get("environment")?;
-        let img = render(scene, camera, env, p);
+        let need = |name: &'static str, what: &str| StageError::Input {
+            stage: Self::NAME,
+            slot: name,
+            message: format!("{what} needs this input"),
+        };
+        let approx = Approximations {
+            lighting: match p.lighting {
+                LightingMode::Sg => {
+                    Some(inputs.optional("lighting")?.ok_or_else(|| need("lighting", "lighting = sg"))?)
+                }
+                LightingMode::Exact => None,
+            },
+            brdf: match p.brdf {
+                BrdfMode::Sg => Some(inputs.optional("brdf")?.ok_or_else(|| need("brdf", "brdf = sg"))?),
+                BrdfMode::Exact => None,
+            },
+            visibility: match p.visibility {
+                VisibilityMode::Ssdf => Some((
+                    inputs.optional("samples")?.ok_or_else(|| need("samples", "visibility = ssdf"))?,
+                    inputs.optional("ssdf")?.ok_or_else(|| need("ssdf", "visibility = ssdf"))?,
+                )),
+                VisibilityMode::Exact => None,
+            },
+        };
+        let img = render(scene, camera, env, p, approx);
         ctx.record("paths", (camera.width as u64 * camera.height as u64 * p.spp as u64) as f64);
         Ok(img)
     }
