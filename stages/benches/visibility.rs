@@ -5,7 +5,7 @@
 //! stage (BVH build + watertight any-hit, rayon) beside raw obvhs any-hit
 //! throughput on the same rays (obvhs's own triangle test, same BVH), and
 //! maps/s of the distance transform at 32×8 and 64×16 (CPU, and GPU when an
-//! adapter exists).
+//! adapter exists), and shading points/s of the interpolation.
 
 use avis_pipeline::artifact::{MapLayout, PosedScene, VisibilityMaps};
 use avis_pipeline::gpu::GpuContext;
@@ -119,5 +119,38 @@ fn dt(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, maps, dt);
+fn interpolation(c: &mut Criterion) {
+    use avis_stages::interpolation::{InterpolationParams, interpolate};
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../fixtures/scenes/default.toml");
+    let loaded = load_scene(std::path::Path::new(path)).expect("fixtures/scenes/default.toml");
+    let scene = pose(&loaded.asset, 0.0);
+    let mut camera = loaded.camera_at(0);
+    // A quarter of the default resolution per axis keeps a sample run short.
+    camera.width = 128;
+    camera.height = 96;
+    let samples = level_one(
+        &scene,
+        &SamplingParams {
+            level: 1,
+            base_spacing: 0.04,
+            refine_threshold: 0.1,
+            sample_budget: 100_000,
+            normal_tolerance_deg: 25.0,
+            seed: 1,
+        },
+    );
+    let layout = VisibilityParams { n_phi: 32, n_theta: 8, normal_tolerance_deg: 25.0 }.layout();
+    let ssdf = distance_transform::cpu::transform(&cpu::trace(&scene, &samples.samples, &layout), 0.39);
+    let p = InterpolationParams { aa: 2, normal_tolerance_deg: 25.0, cell_depth: 1 };
+    let points = interpolate(&scene, &camera, &samples, &ssdf, &p).points.len() as u64;
+    let mut g = c.benchmark_group("interpolation");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(points));
+    g.bench_function(format!("default scene 128×96, aa 2, {points} points"), |b| {
+        b.iter(|| interpolate(black_box(&scene), &camera, &samples, &ssdf, &p))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, maps, dt, interpolation);
 criterion_main!(benches);
