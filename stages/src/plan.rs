@@ -215,6 +215,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
     if scene.render.shadows {
         let mut names: [Vec<String>; 4] = Default::default();
         let mut posed_done: Vec<NodeId> = Vec::new();
+        let mut previous_frame: Option<(NodeId, NodeId, NodeId)> = None;
         for fnode in &frame_nodes {
             if posed_done.contains(&fnode.posed) {
                 continue;
@@ -240,12 +241,16 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                 dag.add_stage(&n, configure::<SpatialSampling>(sampling(1)), &[("scene", fnode.posed)], frame)?;
             names[0].push(n);
             let n = format!("visibility_maps.l1{suffix}");
-            let mut maps = dag.add_stage(
-                &n,
-                configure::<VisibilityMapsStage>(vis.clone()),
-                &[("scene", fnode.posed), ("samples", samples)],
-                frame,
-            )?;
+            // Animated frames after the first reuse the previous frame's level-1 maps
+            // wherever no moving object can be seen (explicit inputs, not a hidden cache).
+            let mut wiring = vec![("scene", fnode.posed), ("samples", samples)];
+            if let Some((pm, ps, pp)) = previous_frame {
+                wiring.extend([("previous_frame", pm), ("previous_frame_samples", ps), ("previous_frame_scene", pp)]);
+            }
+            let mut maps = dag.add_stage(&n, configure::<VisibilityMapsStage>(vis.clone()), &wiring, frame)?;
+            if animated {
+                previous_frame = Some((maps, samples, fnode.posed));
+            }
             names[1].push(n);
             for level in 2..=quality.max_level.min(8) as u8 {
                 let n = format!("spatial_sampling.l{level}{suffix}");
@@ -301,8 +306,15 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             stage: "visibility_maps",
             decision: Decision::Run,
             reason: format!(
-                "{}×{} maps over θ ≤ 90° + {}°; each level traces its new samples only, {per}",
-                quality.map_phi, quality.map_theta, quality.normal_tolerance_deg
+                "{}×{} maps over θ ≤ 90° + {}°; each level traces its new samples only, {per}{}",
+                quality.map_phi,
+                quality.map_theta,
+                quality.normal_tolerance_deg,
+                if animated {
+                    "; level 1 re-traces only rays that can meet a moving object's swept bounds"
+                } else {
+                    ""
+                }
             ),
             nodes: std::mem::take(&mut names[1]),
         });

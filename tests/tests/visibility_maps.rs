@@ -171,3 +171,47 @@ fn cpu_and_gpu_agree() {
     println!("{differing} of {total} texels differ between CPU and GPU on {}", g.describe());
     assert!(differing as f64 <= 1e-5 * total as f64 + 2.0, "{differing} of {total}");
 }
+
+#[test]
+fn incremental_maps_equal_a_full_recompute_and_trace_fewer_rays() {
+    use avis_pipeline::scene::pose::pose;
+    use avis_stages::spatial_sampling::{SamplingParams, level_one};
+    use avis_stages::visibility_maps::cpu::{PreviousFrame, trace_incremental};
+    // A box sliding over a plane (keyframes), two frames 1/24 s apart.
+    let dir = tempfile::tempdir().unwrap();
+    let m = |f: &str| avis_tests::fixtures().join("meshes").join(f).canonicalize().unwrap().display().to_string();
+    let env = avis_tests::fixtures().join("conventions/env/constant_16x8.exr").canonicalize().unwrap();
+    let text = format!(
+        "[render]\nwidth = 8\nheight = 8\nframes = 24\n[camera]\norigin = [0.0, 1.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n[environment]\npath = \"{}\"\n\
+         [[objects]]\nmesh = \"{}\"\n[[objects]]\nmesh = \"{}\"\nscale = 0.5\n\
+         keyframes = [ {{ t = 0.0, translate = [-1.0, 0.4, 0.0] }}, {{ t = 1.0, translate = [1.0, 0.4, 0.0] }} ]\n",
+        env.display(),
+        m("plane.obj"),
+        m("box.obj")
+    );
+    std::fs::write(dir.path().join("a.toml"), text).unwrap();
+    let scene = avis_pipeline::scene::load_scene(&dir.path().join("a.toml")).unwrap();
+    let sp = SamplingParams {
+        level: 1,
+        base_spacing: 0.03,
+        refine_threshold: 0.1,
+        sample_budget: 100_000,
+        normal_tolerance_deg: 25.0,
+        seed: 1,
+    };
+    let layout = params(32, 8).layout();
+    let (s0, s1) = (pose(&scene.asset, 0.0), pose(&scene.asset, 1.0 / 24.0));
+    let (a0, a1) = (level_one(&s0, &sp), level_one(&s1, &sp));
+    let m0 = cpu::trace(&s0, &a0.samples, &layout);
+    let full = cpu::trace(&s1, &a1.samples, &layout);
+    let inc =
+        trace_incremental(&s1, &a1.samples, &layout, &PreviousFrame { scene: &s0, samples: &a0.samples, maps: &m0 });
+    assert_eq!(inc.bits, full.bits, "bit for bit");
+    println!(
+        "incremental frame: {} of {} rays re-traced ({:.1} %)",
+        inc.rays_traced,
+        full.rays_traced,
+        100.0 * inc.rays_traced as f64 / full.rays_traced as f64
+    );
+    assert!(inc.rays_traced * 2 < full.rays_traced, "{} vs {}", inc.rays_traced, full.rays_traced);
+}

@@ -51,3 +51,102 @@ pub fn trace_with(ts: &TraceScene, samples: &[Sample], layout: &MapLayout) -> Vi
     maps.rays_traced = (samples.len() * layout.texels()) as u64;
     maps
 }
+
+/// The previous frame, for incremental maps.
+pub struct PreviousFrame<'a> {
+    /// Its posed scene.
+    pub scene: &'a PosedScene,
+    /// Its samples.
+    pub samples: &'a [Sample],
+    /// Their maps (same layout).
+    pub maps: &'a VisibilityMaps,
+}
+
+fn ray_meets_box(o: [f32; 3], d: [f32; 3], min: glam::Vec3, max: glam::Vec3) -> bool {
+    let (mut t0, mut t1) = (0.0f32, f32::INFINITY);
+    for k in 0..3 {
+        // Pad by a relative epsilon: the test must never miss a box a traced ray could hit.
+        let pad = 1e-4 * (max[k] - min[k]).abs().max(1e-3);
+        let inv = 1.0 / d[k];
+        let (a, b) = ((min[k] - pad - o[k]) * inv, (max[k] + pad - o[k]) * inv);
+        let (a, b) = if a <= b { (a, b) } else { (b, a) };
+        if a.is_nan() || b.is_nan() {
+            // d[k] == 0 and o on a slab face: inside the slab iff o lies within it.
+            if o[k] < min[k] - pad || o[k] > max[k] + pad {
+                return false;
+            }
+            continue;
+        }
+        t0 = t0.max(a);
+        t1 = t1.min(b);
+    }
+    t0 <= t1
+}
+
+/// Incremental maps: a sample that is also in the previous frame, on an
+/// object that does not move, keeps every texel whose ray cannot meet a
+/// moving object's swept bounds (the union of its bounds in both frames) —
+/// such a ray meets only static geometry, as it did before — and re-traces
+/// the rest. Other samples are traced in full. The result equals a full
+/// trace bit for bit; `rays_traced` counts what was traced.
+pub fn trace_incremental(
+    scene: &PosedScene,
+    samples: &[Sample],
+    layout: &MapLayout,
+    prev: &PreviousFrame<'_>,
+) -> VisibilityMaps {
+    use std::collections::HashMap;
+    let ts = TraceScene::build(scene);
+    let dirs = local_directions(layout);
+    let fr = frames(samples);
+    let words = layout.words_per_map();
+    let swept: Vec<(glam::Vec3, glam::Vec3)> = scene
+        .objects
+        .iter()
+        .zip(&prev.scene.objects)
+        .filter(|(now, before)| now.animated || now.object_to_world != before.object_to_world)
+        .map(|(now, before)| (now.bounds.min.min(before.bounds.min), now.bounds.max.max(before.bounds.max)))
+        .collect();
+    let moving: Vec<bool> = scene
+        .objects
+        .iter()
+        .zip(&prev.scene.objects)
+        .map(|(a, b)| a.animated || a.object_to_world != b.object_to_world)
+        .collect();
+    let key = |s: &Sample| (s.object, s.position.to_array().map(f32::to_bits), s.normal.to_array().map(f32::to_bits));
+    let before: HashMap<_, usize> = prev.samples.iter().enumerate().map(|(i, s)| (key(s), i)).collect();
+    let mut maps = VisibilityMaps::new(*layout, samples.len() as u32);
+    let traced: Vec<u64> = maps
+        .bits
+        .par_chunks_mut(words.max(1))
+        .zip(fr.par_iter())
+        .zip(samples.par_iter())
+        .map(|((out, f), s)| {
+            let origin = [f.origin[0], f.origin[1], f.origin[2]];
+            let reuse = if moving[s.object as usize] || prev.maps.layout != *layout {
+                None
+            } else {
+                before.get(&key(s)).copied()
+            };
+            let mut count = 0;
+            for (t, l) in dirs.iter().enumerate() {
+                let d = world_direction(f, l);
+                let visible = match reuse {
+                    Some(m) if !swept.iter().any(|(lo, hi)| ray_meets_box(origin, d, *lo, *hi)) => {
+                        prev.maps.visible(m, t)
+                    }
+                    _ => {
+                        count += 1;
+                        !occluded(&ts, origin, d)
+                    }
+                };
+                if visible {
+                    out[t / 32] |= 1 << (t % 32);
+                }
+            }
+            count
+        })
+        .collect();
+    maps.rays_traced = traced.iter().sum();
+    maps
+}

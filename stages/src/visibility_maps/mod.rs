@@ -23,6 +23,12 @@
 //! With a `previous` input (the maps of the samples before them: the level
 //! k − 1 maps when tracing level k), only the samples after those are
 //! traced and the previous maps are reused as they are.
+//!
+//! **Incremental mode** (CPU): given the previous frame's maps, samples and
+//! posed scene as explicit inputs, static samples re-trace only the texels
+//! whose rays can meet a moving object's swept bounds
+//! ([`cpu::trace_incremental`]); the result equals a full trace bit for bit.
+//! The GPU twin traces in full.
 
 pub mod cpu;
 pub mod geometry;
@@ -125,13 +131,27 @@ impl Stage for VisibilityMapsStage {
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("samples", ArtifactKind::SampleSet),
         Slot::optional("previous", ArtifactKind::VisibilityMaps),
+        Slot::optional("previous_frame", ArtifactKind::VisibilityMaps),
+        Slot::optional("previous_frame_samples", ArtifactKind::SampleSet),
+        Slot::optional("previous_frame_scene", ArtifactKind::PosedScene),
     ];
     const HAS_GPU: bool = true;
 
     fn run_cpu(p: &VisibilityParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<VisibilityMaps, StageError> {
         let (scene, samples, previous) = check(p, inputs)?;
         let first = previous.map_or(0, |m| m.map_count as usize);
-        let new = cpu::trace(scene, &samples.samples[first..], &p.layout());
+        let frame: (Option<&VisibilityMaps>, Option<&SampleSet>, Option<&PosedScene>) = (
+            inputs.optional("previous_frame")?,
+            inputs.optional("previous_frame_samples")?,
+            inputs.optional("previous_frame_scene")?,
+        );
+        let new = match frame {
+            (Some(maps), Some(s), Some(sc)) if previous.is_none() && sc.objects.len() == scene.objects.len() => {
+                let prev = cpu::PreviousFrame { scene: sc, samples: &s.samples, maps };
+                cpu::trace_incremental(scene, &samples.samples, &p.layout(), &prev)
+            }
+            _ => cpu::trace(scene, &samples.samples[first..], &p.layout()),
+        };
         Ok(merge(previous, new, p.layout(), ctx))
     }
 
