@@ -85,23 +85,34 @@ pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
             (DVec3::new(d.x as f64, d.y as f64, d.z as f64), probe.texel_solid_angle(j))
         })
         .collect();
-    let prefiltered = |kernel: &(dyn Fn(DVec3, DVec3) -> f64 + Sync), sg: &(dyn Fn(DVec3) -> [f64; 3] + Sync)| {
-        let pairs: Vec<([f64; 3], [f64; 3], f64)> = normals
-            .par_iter()
-            .map(|&(n, om)| {
-                let mut m = [0.0; 3];
-                for ((d, o), v) in samples.dirs.iter().zip(&samples.omega).zip(&samples.values) {
-                    let k = kernel(n, *d) * o;
+    // Both prefilters of the map in one pass over its texels, per normal:
+    // the clamped cosine is zero behind the normal, and the gloss kernel
+    // exp(λg (n·ω − 1)) is below e^−30 of its peak where n·ω < 1 − 30/λg,
+    // so those texels are skipped (an absolute error under 1e-13 of the kernel's peak).
+    let gloss_cut = 1.0 - 30.0 / GLOSS_LAMBDA;
+    type Prefiltered = ([f64; 3], [f64; 3]);
+    let maps: Vec<Prefiltered> = normals
+        .par_iter()
+        .map(|&(n, _)| {
+            let (mut cos, mut gloss) = ([0.0; 3], [0.0; 3]);
+            for ((d, o), v) in samples.dirs.iter().zip(&samples.omega).zip(&samples.values) {
+                let dot = n.dot(*d);
+                if dot > 0.0 {
                     for c in 0..3 {
-                        m[c] += v[c] * k;
+                        cos[c] += v[c] * dot * o;
                     }
                 }
-                (sg(n), m, om)
-            })
-            .collect();
-        rel_l2(&pairs)
-    };
-    let cosine = prefiltered(&|n, d| n.dot(d).max(0.0), &|n| {
+                if dot > gloss_cut {
+                    let k = (-0.5 * GLOSS_LAMBDA * (n - *d).length_squared()).exp() * o;
+                    for c in 0..3 {
+                        gloss[c] += v[c] * k;
+                    }
+                }
+            }
+            (cos, gloss)
+        })
+        .collect();
+    let sg_cosine = |n: DVec3| {
         let mut s = [0.0; 3];
         for (p, l, mu) in &lobes {
             let hi = hemisphere_integral(*l, n.dot(*p), Weight::Cosine);
@@ -110,8 +121,8 @@ pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
             }
         }
         s
-    });
-    let gloss = prefiltered(&|n, d| (-0.5 * GLOSS_LAMBDA * (n - d).length_squared()).exp(), &|n| {
+    };
+    let sg_gloss = |n: DVec3| {
         let mut s = [0.0; 3];
         for (p, l, mu) in &lobes {
             let (_, lm, e) = product(*p, *l, n, GLOSS_LAMBDA);
@@ -121,6 +132,12 @@ pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
             }
         }
         s
-    });
+    };
+    let pairs =
+        |sg: &dyn Fn(DVec3) -> [f64; 3], pick: fn(&Prefiltered) -> [f64; 3]| -> Vec<([f64; 3], [f64; 3], f64)> {
+            normals.iter().zip(&maps).map(|(&(n, om), m)| (sg(n), pick(m), om)).collect()
+        };
+    let cosine = rel_l2(&pairs(&sg_cosine, |m| m.0));
+    let gloss = rel_l2(&pairs(&sg_gloss, |m| m.1));
     FitErrors { raw, cosine, gloss }
 }
