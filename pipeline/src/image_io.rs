@@ -2,7 +2,6 @@
 //! PNG previews (`image`). Writes are atomic.
 
 use crate::artifact::Image;
-use crate::artifact::image::linear_to_srgb;
 use std::io::Cursor;
 use std::path::Path;
 
@@ -113,9 +112,4 @@ pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Resul
         .write_image(rgb, width, height, image::ExtendedColorType::Rgb8)
         .map_err(|e| format!("{}: cannot encode PNG: {e}", path.display()))?;
     crate::fsutil::write_atomic(path, &bytes).map_err(|e| format!("{}: {e}", path.display()))
-}
-
-/// The sRGB transfer of a linear value (re-exported for previews).
-pub fn srgb(c: f32) -> f32 {
-    linear_to_srgb(c)
 }

@@ -25,19 +25,22 @@ fn default_scene() -> PosedScene {
     pose(&load_scene(std::path::Path::new(path)).expect("fixtures/scenes/default.toml").asset, 0.0)
 }
 
+/// The default preset's level-1 samples.
+fn default_samples(scene: &PosedScene) -> avis_pipeline::artifact::SampleSet {
+    let p = SamplingParams {
+        level: 1,
+        base_spacing: 0.04,
+        refine_threshold: 0.1,
+        sample_budget: 100_000,
+        normal_tolerance_deg: 25.0,
+        seed: 1,
+    };
+    level_one(scene, &p)
+}
+
 fn maps(c: &mut Criterion) {
     let scene = default_scene();
-    let samples = level_one(
-        &scene,
-        &SamplingParams {
-            level: 1,
-            base_spacing: 0.04,
-            refine_threshold: 0.1,
-            sample_budget: 100_000,
-            normal_tolerance_deg: 25.0,
-            seed: 1,
-        },
-    );
+    let samples = default_samples(&scene);
     let layout = VisibilityParams { n_phi: 32, n_theta: 8, normal_tolerance_deg: 25.0 }.layout();
     let rays = (samples.samples.len() * layout.texels()) as u64;
     let mut g = c.benchmark_group("visibility_maps");
@@ -128,17 +131,7 @@ fn interpolation(c: &mut Criterion) {
     // A quarter of the default resolution per axis keeps a sample run short.
     camera.width = 128;
     camera.height = 96;
-    let samples = level_one(
-        &scene,
-        &SamplingParams {
-            level: 1,
-            base_spacing: 0.04,
-            refine_threshold: 0.1,
-            sample_budget: 100_000,
-            normal_tolerance_deg: 25.0,
-            seed: 1,
-        },
-    );
+    let samples = default_samples(&scene);
     let layout = VisibilityParams { n_phi: 32, n_theta: 8, normal_tolerance_deg: 25.0 }.layout();
     let ssdf = distance_transform::cpu::transform(&cpu::trace(&scene, &samples.samples, &layout), 0.39);
     let p = InterpolationParams { aa: 2, normal_tolerance_deg: 25.0, cell_depth: 1 };

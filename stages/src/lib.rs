@@ -10,6 +10,7 @@ pub mod interpolation;
 pub mod plan;
 pub mod pose_scene;
 pub mod quality;
+pub mod random;
 pub mod reference;
 pub mod sg;
 pub mod sg_lighting_fit;

@@ -257,3 +257,35 @@ pub fn scene_with(objects: &str) -> avis_pipeline::artifact::PosedScene {
     let scene = avis_pipeline::scene::load_scene(&dir.path().join("s.toml")).expect("valid test scene");
     avis_pipeline::scene::pose::pose(&scene.asset, 0.0)
 }
+
+/// Global relative RMSE of `a` against `b` (fixtures/conventions/README.md:
+/// sqrt(mean over pixels and channels of (a − b)²) / mean(b)), and the same
+/// without the `drop` pixels of largest Σc (a − b)², same denominator.
+pub fn rel_rmse(a: &Image, b: &Image, drop: usize) -> (f64, f64) {
+    let n = (a.pixels.len() * 3) as f64;
+    let mean = b.pixels.iter().flatten().map(|&x| x as f64).sum::<f64>() / n;
+    let mut per: Vec<f64> = a
+        .pixels
+        .iter()
+        .zip(&b.pixels)
+        .map(|(p, q)| (0..3).map(|c| (p[c] as f64 - q[c] as f64).powi(2)).sum())
+        .collect();
+    let all = (per.iter().sum::<f64>() / n).sqrt() / mean;
+    per.sort_by(|x, y| y.total_cmp(x));
+    let kept = (per[drop.min(per.len())..].iter().sum::<f64>() / n).sqrt() / mean;
+    (all, kept)
+}
+
+/// A level-1 sample at `p` with normal `n` on object 0.
+pub fn sample_at(p: glam::Vec3, n: glam::Vec3, spacing: f32) -> Sample {
+    Sample {
+        object: 0,
+        position_object: p,
+        normal_object: n,
+        position: p,
+        normal: n,
+        level: 1,
+        parent: NO_PARENT,
+        spacing,
+    }
+}

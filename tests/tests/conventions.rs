@@ -6,7 +6,7 @@ use avis_pipeline::artifact::Image;
 use avis_pipeline::image_io::read_image_exr;
 use avis_pipeline::scene::{load_scene, pose::pose};
 use avis_stages::reference::{Approximations, ReferenceParams, render};
-use avis_tests::fixtures;
+use avis_tests::{fixtures, rel_rmse};
 
 fn render_convention(name: &str, spp: u32, seed: u64) -> (Image, Image) {
     let dir = fixtures().join("conventions").join(name);
@@ -22,22 +22,6 @@ fn render_convention(name: &str, spp: u32, seed: u64) -> (Image, Image) {
     assert_eq!((img.width, img.height), (reference.width, reference.height));
     assert_eq!(img.non_finite_count(), 0);
     (img, reference)
-}
-
-/// Global relative RMSE, and the same without the `drop` worst pixels (same denominator).
-fn rel_rmse(a: &Image, b: &Image, drop: usize) -> (f64, f64) {
-    let n = (a.pixels.len() * 3) as f64;
-    let mean = b.pixels.iter().flatten().map(|&x| x as f64).sum::<f64>() / n;
-    let mut per: Vec<f64> = a
-        .pixels
-        .iter()
-        .zip(&b.pixels)
-        .map(|(p, q)| (0..3).map(|c| (p[c] as f64 - q[c] as f64).powi(2)).sum())
-        .collect();
-    let all = (per.iter().sum::<f64>() / n).sqrt() / mean;
-    per.sort_by(|x, y| y.total_cmp(x));
-    let kept = (per[drop.min(per.len())..].iter().sum::<f64>() / n).sqrt() / mean;
-    (all, kept)
 }
 
 /// n_avis = (rel RMSE between two seeds) / √2 (README "How a test should compare").

@@ -56,8 +56,8 @@ fn changing_one_param_recomputes_exactly_downstream() {
 }
 
 #[test]
-fn equal_outputs_keep_downstream_cached() {
-    // scale by 1.0 then by 2.0 differ; but two nodes with identical keys in one DAG are computed once.
+fn identical_nodes_in_one_dag_are_computed_once() {
+    // Two nodes with the same stage, params and inputs have the same key: the second is a memory hit.
     let mut dag = Dag::new();
     let src = dag.add_source("src", AnyArtifact::Image(gradient(4, 4)), "test").unwrap();
     dag.add_stage("x1", configure::<ScaleImage>(ScaleParams { factor: 2.0 }), &[("image", src)], Some(0)).unwrap();

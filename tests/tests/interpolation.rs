@@ -2,10 +2,11 @@
 //! point lists no cells; the visible solid angle of the cells matches
 //! the point's own traced map within the texel quantisation.
 
-use avis_pipeline::artifact::{CellBoundary, NO_PARENT, PosedScene, Sample, SampleSet};
+use avis_pipeline::artifact::{CellBoundary, PosedScene, SampleSet};
 use avis_stages::distance_transform::cpu as dt;
 use avis_stages::interpolation::{blend, cells, points::ShadingPointIn};
 use avis_stages::visibility_maps::{VisibilityParams, cpu, geometry::TraceScene, onb};
+use avis_tests::sample_at;
 use glam::Vec3;
 
 fn scene(objects: &str) -> PosedScene {
@@ -16,17 +17,7 @@ fn grid_samples(spacing: f32) -> SampleSet {
     let mut samples = Vec::new();
     for i in -8..=8 {
         for k in -8..=8 {
-            let p = Vec3::new(i as f32 * spacing, 0.0, k as f32 * spacing);
-            samples.push(Sample {
-                object: 0,
-                position_object: p,
-                normal_object: Vec3::Y,
-                position: p,
-                normal: Vec3::Y,
-                level: 1,
-                parent: NO_PARENT,
-                spacing,
-            });
+            samples.push(sample_at(Vec3::new(i as f32 * spacing, 0.0, k as f32 * spacing), Vec3::Y, spacing));
         }
     }
     SampleSet {
@@ -54,7 +45,7 @@ fn a_point_at_a_sample_reproduces_its_ssdf() {
     let index = blend::SampleIndex::new(&set);
     let k = 8 * 17 + 10; // the sample at (0.3, 0, 0), next to the box
     let field = blend::field(&index, &set, &ssdf, &ts, &point(set.samples[k].position), 25f32.to_radians());
-    assert!(!field.own_map);
+    assert!(!field.own_map());
     let (t, b) = onb(Vec3::Y);
     let mut worst = 0.0f32;
     for j in 0..layout.n_theta {
@@ -91,16 +82,7 @@ fn cells_keep_the_maps_visible_solid_angle() {
     let p = Vec3::new(0.0, 0.0, 0.0);
     let params = VisibilityParams { n_phi: 64, n_theta: 16, normal_tolerance_deg: 25.0 };
     let layout = params.layout();
-    let own = [Sample {
-        object: 0,
-        position_object: p,
-        normal_object: Vec3::Y,
-        position: p,
-        normal: Vec3::Y,
-        level: 1,
-        parent: NO_PARENT,
-        spacing: 0.1,
-    }];
+    let own = [sample_at(p, Vec3::Y, 0.1)];
     let maps = cpu::trace(&s, &own, &layout);
     let ssdf = dt::transform(&maps, 0.39);
     let set = SampleSet {

@@ -14,16 +14,7 @@ use avis_stages::visibility_maps::{VisibilityParams, cpu};
 use avis_tests::fixtures;
 
 fn rel_rmse(a: &Image, b: &Image) -> f64 {
-    let n = (a.pixels.len() * 3) as f64;
-    let mean = b.pixels.iter().flatten().map(|&x| x as f64).sum::<f64>() / n;
-    (a.pixels
-        .iter()
-        .zip(&b.pixels)
-        .map(|(p, q)| (0..3).map(|c| (p[c] as f64 - q[c] as f64).powi(2)).sum::<f64>())
-        .sum::<f64>()
-        / n)
-        .sqrt()
-        / mean
+    avis_tests::rel_rmse(a, b, 0).0
 }
 
 #[test]

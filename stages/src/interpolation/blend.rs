@@ -86,11 +86,14 @@ impl MapRef<'_> {
 pub struct Field<'a> {
     maps: Vec<(MapRef<'a>, f32)>,
     own: Option<(Vec<f32>, MapRef<'static>)>,
-    /// True when no sample qualified and the point traced its own map.
-    pub own_map: bool,
 }
 
 impl Field<'_> {
+    /// True when no sample qualified and the point traced its own map.
+    pub fn own_map(&self) -> bool {
+        self.own.is_some()
+    }
+
     /// D(ω) for a world direction.
     pub fn d(&self, w: Vec3) -> f32 {
         if let Some((values, m)) = &self.own {
@@ -134,7 +137,7 @@ pub fn field<'a>(
         }
         if d < 1e-6 {
             // At a sample: that sample alone, so the point reproduces it exactly.
-            return Field { maps: vec![(map_of(ssdf, i as usize, s), 1.0)], own: None, own_map: false };
+            return Field { maps: vec![(map_of(ssdf, i as usize, s), 1.0)], own: None };
         }
         let w = (1.0 - d / r).powi(2) * ((agreement - cos_beta) / (1.0 - cos_beta)).max(1e-6);
         maps.push((map_of(ssdf, i as usize, s), w));
@@ -143,7 +146,7 @@ pub fn field<'a>(
         // The four best-weighted samples carry the blend (ties by index: deterministic).
         maps.sort_by(|a, b| b.1.total_cmp(&a.1));
         maps.truncate(MAX_BLEND);
-        return Field { maps, own: None, own_map: false };
+        return Field { maps, own: None };
     }
     // No sample qualifies: trace this point's own map and transform it.
     let own = Sample {
@@ -160,5 +163,5 @@ pub fn field<'a>(
     let sd = crate::distance_transform::cpu::transform(&vis, ssdf.d_max);
     let n = p.geometric;
     let (t, b) = onb(n);
-    Field { maps: vec![], own: Some((sd.values, MapRef { values: &[], layout: ssdf.layout, t, b, n })), own_map: true }
+    Field { maps: vec![], own: Some((sd.values, MapRef { values: &[], layout: ssdf.layout, t, b, n })) }
 }

@@ -104,7 +104,7 @@ pub fn interpolate(
         .par_iter()
         .map(|sp| {
             let field = blend::field(&index, samples, ssdf, &ts, sp, beta);
-            let own = field.own_map;
+            let own = field.own_map();
             (own, cells::build(&field, sp.normal, p.cell_depth))
         })
         .collect();

@@ -12,6 +12,7 @@
 //! keeps every direction samplable. Density in solid angle:
 //! p_uv / (2π² sin θ).
 
+use avis_pipeline::artifact::image::luminance as lum;
 use avis_pipeline::artifact::{EnvTransform, EnvironmentMap, direction_of_uv, uv_of_direction};
 use glam::DVec3;
 use std::f64::consts::PI;
@@ -27,10 +28,6 @@ pub struct EnvSampler {
     weights: Vec<f64>,
     total: f64,
     transform: EnvTransform,
-}
-
-fn lum(c: [f32; 3]) -> f64 {
-    0.2126 * c[0] as f64 + 0.7152 * c[1] as f64 + 0.0722 * c[2] as f64
 }
 
 fn search(cdf: &[f64], x: f64) -> usize {

@@ -4,7 +4,8 @@
 use super::env_sampling::EnvSampler;
 use super::{Approximations, ReferenceParams};
 use crate::brdf::{self, g1_over_cos, ggx_d};
-use crate::frame::orthonormal;
+use crate::frame::onb;
+use crate::random::splitmix64 as mix;
 use crate::visibility_maps::cpu::occluded;
 use crate::visibility_maps::geometry::{TraceScene, offset_origin};
 use avis_pipeline::artifact::{BrdfParams, Camera, EnvironmentMap, Image, PosedScene};
@@ -27,13 +28,6 @@ impl Rng {
         self.counter += 1;
         (mix(self.key ^ mix(self.counter)) >> 11) as f64 / (1u64 << 53) as f64
     }
-}
-
-fn mix(mut x: u64) -> u64 {
-    x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    x ^ (x >> 31)
 }
 
 /// GGX visible-normal sampling (Heitz 2018), isotropic α, local frame.
@@ -210,7 +204,8 @@ impl Ctx<'_> {
             }
             _ => None,
         };
-        let (t, bt) = orthonormal(n);
+        let (t, bt) = onb(ns);
+        let (t, bt) = (t.as_dvec3(), bt.as_dvec3());
         let to_local = |w: DVec3| DVec3::new(w.dot(t), w.dot(bt), w.dot(n));
         let wo = to_local(wo_w);
         let lobes = Lobes::new(&params);

@@ -26,7 +26,7 @@
 //! the lobe, that is the error of a shaded lobe.
 
 use super::{LAMBDA_MAX, LAMBDA_MIN, integrate, sphere_integral};
-use std::f64::consts::{PI, TAU};
+use std::f64::consts::TAU;
 use std::sync::OnceLock;
 
 /// Which hemisphere integral.
@@ -197,17 +197,10 @@ pub fn hemisphere_integral(lambda: f64, c: f64, weight: Weight) -> f64 {
     table.lookup(lambda, c.clamp(-1.0, 1.0)) * sphere_integral(lambda)
 }
 
-/// The λ → 0 limits: half the sphere (2π) and the clamped cosine (π).
-pub fn small_lambda_limit(weight: Weight) -> f64 {
-    match weight {
-        Weight::Flat => TAU,
-        Weight::Cosine => PI,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::PI;
 
     #[test]
     fn exact_limits() {

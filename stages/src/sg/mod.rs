@@ -125,6 +125,17 @@ mod tests {
     }
 
     #[test]
+    fn rotation_moves_the_axis_and_keeps_the_integral() {
+        let sg = Sg::new(DVec3::Z, 30.0, 2.0);
+        let q = DQuat::from_rotation_y(std::f64::consts::FRAC_PI_2);
+        let r = sg.rotated(q);
+        assert!((r.axis - DVec3::X).length() < 1e-12, "{}", r.axis);
+        assert_eq!((r.lambda, r.mu), (sg.lambda, sg.mu));
+        let w = DVec3::new(0.9, 0.1, 0.2).normalize();
+        assert!((r.eval(q * w) - sg.eval(w)).abs() < 1e-12);
+    }
+
+    #[test]
     fn sphere_integral_limits() {
         assert!((sphere_integral(0.0) - 4.0 * std::f64::consts::PI).abs() < 1e-15);
         assert!((sphere_integral(1e5) - std::f64::consts::TAU / 1e5).abs() < 1e-15);

@@ -6,10 +6,7 @@ use crate::sg::{LAMBDA_MAX, sphere_integral};
 use avis_pipeline::artifact::{EnvironmentMap, SgLobe};
 use glam::DVec3;
 
-/// Luminance weights (Rec. 709).
-pub fn luminance(c: [f32; 3]) -> f64 {
-    0.2126 * c[0] as f64 + 0.7152 * c[1] as f64 + 0.0722 * c[2] as f64
-}
+pub use avis_pipeline::artifact::image::luminance;
 
 /// A source must hold this share of the map's energy to get its own lobe.
 pub const MIN_ENERGY_SHARE: f64 = 0.02;

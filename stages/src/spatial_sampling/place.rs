@@ -5,13 +5,7 @@ use avis_pipeline::artifact::{NO_PARENT, PosedScene, Sample, SampleSet, Visibili
 use glam::{Mat3, Vec3};
 use std::collections::HashMap;
 
-/// splitmix64: the hash behind every random choice (deterministic per seed).
-fn hash(mut x: u64) -> u64 {
-    x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    x ^ (x >> 31)
-}
+use crate::random::splitmix64 as hash;
 
 fn unit(x: u64) -> f32 {
     (x >> 40) as f32 / (1u64 << 24) as f32

@@ -123,7 +123,11 @@ pub fn world_lobes(table: &BrdfSgTable, p: &BrdfParams, n: DVec3, wo: DVec3) -> 
         return vec![];
     }
     let tangent = wo - n * cos_o;
-    let x = if tangent.length_squared() > 1e-20 { tangent.normalize() } else { crate::frame::orthonormal(n).0 };
+    let x = if tangent.length_squared() > 1e-20 {
+        tangent.normalize()
+    } else {
+        crate::frame::onb(n.as_vec3()).0.as_dvec3()
+    };
     let theta_o = tangent.length().atan2(cos_o);
     lobes_at(table, p.alpha as f64, theta_o)
         .iter()

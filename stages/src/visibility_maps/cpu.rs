@@ -114,7 +114,12 @@ pub fn trace_incremental(
         .map(|(a, b)| a.animated || a.object_to_world != b.object_to_world)
         .collect();
     let key = |s: &Sample| (s.object, s.position.to_array().map(f32::to_bits), s.normal.to_array().map(f32::to_bits));
-    let before: HashMap<_, usize> = prev.samples.iter().enumerate().map(|(i, s)| (key(s), i)).collect();
+    // Maps of another layout cannot be reused at all.
+    let before: HashMap<_, usize> = if prev.maps.layout == *layout {
+        prev.samples.iter().enumerate().map(|(i, s)| (key(s), i)).collect()
+    } else {
+        HashMap::new()
+    };
     let mut maps = VisibilityMaps::new(*layout, samples.len() as u32);
     let traced: Vec<u64> = maps
         .bits

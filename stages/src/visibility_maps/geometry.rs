@@ -238,8 +238,6 @@ mod tests {
             let x = k as f32 / 100.0;
             let r = prepare([x, x, 1.0], [0.0, 0.0, -1.0]);
             assert!(hits(&r, &quad[0]) || hits(&r, &quad[1]), "gap at {x}");
-            let r = prepare([x + 0.3, x, 1.0], [0.01, 0.003, -1.0]);
-            let _ = hits(&r, &quad[0]);
         }
         // Behind the origin: no hit.
         let r = prepare([0.5, 0.25, -1.0], [0.0, 0.0, -1.0]);

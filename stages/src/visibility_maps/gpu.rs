@@ -40,8 +40,10 @@ pub fn trace(
     let dirs = local_directions(layout);
     let fr = frames(samples);
     let words = layout.words_per_map();
-    let nodes: Vec<GpuNode> = if ts.nodes.is_empty() { vec![bytemuck::Zeroable::zeroed()] } else { ts.nodes.clone() };
-    let tris = if ts.triangles.is_empty() { vec![[[0.0; 4]; 3]] } else { ts.triangles.clone() };
+    // An empty scene still needs non-empty bindings (node_count = 0 skips them).
+    let (empty_node, empty_tri) = ([<GpuNode as bytemuck::Zeroable>::zeroed()], [[[0.0f32; 4]; 3]]);
+    let nodes: &[GpuNode] = if ts.nodes.is_empty() { &empty_node } else { &ts.nodes };
+    let tris: &[[[f32; 4]; 3]] = if ts.triangles.is_empty() { &empty_tri } else { &ts.triangles };
     let mut maps = VisibilityMaps::new(*layout, samples.len() as u32);
     let batch = (MAX_INVOCATIONS / words.max(1)).max(1);
     let mut start = 0;
@@ -58,8 +60,8 @@ pub fn trace(
             &KERNEL,
             &[
                 Binding::Uniform(bytemuck::bytes_of(&cfg)),
-                Binding::Storage(bytemuck::cast_slice(&nodes)),
-                Binding::Storage(bytemuck::cast_slice(&tris)),
+                Binding::Storage(bytemuck::cast_slice(nodes)),
+                Binding::Storage(bytemuck::cast_slice(tris)),
                 Binding::Storage(bytemuck::cast_slice(&fr[start..start + count])),
                 Binding::Storage(bytemuck::cast_slice(&dirs)),
                 Binding::ReadWrite(bytemuck::cast_slice(&out)),

@@ -92,13 +92,7 @@ pub struct Frame {
     pub n: [f32; 4],
 }
 
-/// The branchless orthonormal basis of Duff et al. 2017 in f32.
-pub fn onb(n: Vec3) -> (Vec3, Vec3) {
-    let sign = 1f32.copysign(n.z);
-    let a = -1.0 / (sign + n.z);
-    let b = n.x * n.y * a;
-    (Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x), Vec3::new(b, sign + n.y * n.y * a, -n.y))
-}
+pub use crate::frame::onb;
 
 /// Frames of the samples.
 pub fn frames(samples: &[Sample]) -> Vec<Frame> {
