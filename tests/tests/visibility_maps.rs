@@ -1,7 +1,7 @@
 //! Visibility maps: the open plane, a box's exact solid angle, and CPU/GPU
 //! agreement (differences only for rays within rounding of a triangle edge).
 
-use avis_pipeline::artifact::{MapLayout, NO_PARENT, PosedScene, Sample, SampleSet, VisibilityMaps};
+use avis_pipeline::artifact::{MapLayout, PosedScene, SampleSet, VisibilityMaps};
 use avis_pipeline::gpu::GpuContext;
 use avis_stages::visibility_maps::{VisibilityParams, cpu, frames, gpu, local_directions, world_direction};
 use glam::{DVec3, Vec3};
@@ -12,19 +12,7 @@ fn scene(objects: &str) -> PosedScene {
 
 fn samples(points: &[(Vec3, Vec3)]) -> SampleSet {
     SampleSet {
-        samples: points
-            .iter()
-            .map(|&(p, n)| Sample {
-                object: 0,
-                position_object: p,
-                normal_object: n,
-                position: p,
-                normal: n,
-                level: 1,
-                parent: NO_PARENT,
-                spacing: 0.1,
-            })
-            .collect(),
+        samples: points.iter().map(|&(p, n)| avis_tests::sample_at(p, n, 0.1)).collect(),
         neighbour_offsets: vec![0; points.len() + 1],
         neighbours: vec![],
         base_spacing: 0.1,
