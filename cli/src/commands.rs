@@ -80,18 +80,59 @@ pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
             eprintln!("dumped {} artifacts and manifest.json to {}", m.nodes.len(), dir.display());
         }
     }
-    let missing = plan.missing();
-    if !missing.is_empty() {
-        eprintln!(
-            "note: no image written: these stages are not built yet: {} (the stages that exist ran{})",
-            missing.join(", "),
-            if args.dump.is_some() { " and were dumped" } else { "; add --dump DIR to keep their outputs" }
-        );
-        if args.png || args.output.as_os_str() != "out.exr" {
-            tracing::warn!("-o/--png ignored: there is no image to write yet");
+    write_frames(args, &plan, &run, quiet)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Where frame `f` of `count` goes: `out.exr` for one frame, `out.0007.exr` for several.
+pub fn frame_path(output: &Path, frame: u32, count: usize) -> PathBuf {
+    if count <= 1 {
+        return output.to_path_buf();
+    }
+    let stem = output.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+    let ext = output.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_else(|| "exr".into());
+    output.with_file_name(format!("{stem}.{frame:04}.{ext}"))
+}
+
+/// Writes each frame's image (EXR, and PNG with `--png`) and, for an
+/// animation, the per-frame timing summary.
+fn write_frames(args: &RenderArgs, plan: &avis_stages::plan::Plan, run: &RunOutput, quiet: bool) -> Result<()> {
+    if let Some(dir) = args.output.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("-o {}: cannot create {}", args.output.display(), dir.display()))?;
+    }
+    let count = plan.frames.len();
+    let frame_of = |id: usize| plan.dag.nodes()[id].frame;
+    for f in &plan.frames {
+        let avis_pipeline::AnyArtifact::Image(img) = run.outputs[f.image].as_ref() else {
+            bail!("frame {}: the shading node produced no image", f.frame)
+        };
+        let path = frame_path(&args.output, f.frame, count);
+        avis_pipeline::image_io::write_image_exr(&path, img).map_err(anyhow::Error::msg)?;
+        if args.png {
+            avis_pipeline::image_io::write_png(&path.with_extension("png"), img, 1.0).map_err(anyhow::Error::msg)?;
+        }
+        let non_finite = img.non_finite_count();
+        if non_finite > 0 {
+            tracing::warn!("frame {}: {non_finite} non-finite pixels", f.frame);
+        }
+        if !quiet {
+            // Per frame: the wall time of the nodes that belong to it, plus shared nodes in the first frame.
+            let own: f64 = run.reports.iter().filter(|r| frame_of(r.id) == Some(f.frame)).map(|r| r.wall_s).sum();
+            let shared: f64 = run.reports.iter().filter(|r| frame_of(r.id).is_none()).map(|r| r.wall_s).sum();
+            if count > 1 {
+                eprintln!("frame {:>4}: {:>8.3} s per-frame nodes → {}", f.frame, own, path.display());
+            } else {
+                eprintln!("{}×{} in {:.3} s → {}", img.width, img.height, own + shared, path.display());
+            }
         }
     }
-    Ok(ExitCode::SUCCESS)
+    if !quiet && count > 1 {
+        let shared: f64 = run.reports.iter().filter(|r| frame_of(r.id).is_none()).map(|r| r.wall_s).sum();
+        let total: f64 = run.reports.iter().map(|r| r.wall_s).sum();
+        eprintln!("{count} frames: {total:.3} s in all, {shared:.3} s of it in nodes shared by every frame");
+    }
+    Ok(())
 }
 
 /// `avis plan`.
@@ -138,6 +179,100 @@ pub fn replay(
         eprintln!("replay of {} differs from the dump beyond tolerance (abs {tol_abs}, rel {tol_rel})", report.node);
         Ok(ExitCode::from(1))
     }
+}
+
+/// `avis bench`.
+pub fn bench(
+    scene: Option<&Path>,
+    spp: u32,
+    presets_only: bool,
+    output: &Path,
+    cache: Option<&Path>,
+    backend: BackendChoice,
+    quiet: bool,
+) -> Result<ExitCode> {
+    use avis_stages::study::{bench, report};
+    if spp == 0 {
+        bail!("--spp 0: use at least 1 path per pixel");
+    }
+    let scene = load(scene)?;
+    let mut reference_exec = Executor::new(BackendChoice::Cpu);
+    if let Some(dir) = cache {
+        reference_exec =
+            reference_exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);
+    }
+    let opts = bench::BenchOptions { spp, presets_only, backend };
+    let r = bench::bench(&scene, &opts, &mut reference_exec, &mut |line| {
+        if !quiet {
+            eprintln!("{line}");
+        }
+    })?;
+    report::write_all(&r, output).map_err(anyhow::Error::msg)?;
+    if !quiet {
+        println!("{}", report::markdown(&r));
+        eprintln!("wrote bench.csv, bench.json, bench.md, bench.png, bench.svg to {}", output.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `avis compare`.
+pub fn compare(
+    image: &Path,
+    reference: &Path,
+    scene: Option<&Path>,
+    diff: Option<&Path>,
+    diff_max: f64,
+) -> Result<ExitCode> {
+    use avis_pipeline::image_io::read_image_exr;
+    use avis_pipeline::metrics;
+    let x = read_image_exr(image).map_err(anyhow::Error::msg).with_context(|| format!("{}", image.display()))?;
+    let r =
+        read_image_exr(reference).map_err(anyhow::Error::msg).with_context(|| format!("{}", reference.display()))?;
+    if (x.width, x.height) != (r.width, r.height) {
+        bail!(
+            "{} is {}×{} but {} is {}×{}: compare images of the same size",
+            image.display(),
+            x.width,
+            x.height,
+            reference.display(),
+            r.width,
+            r.height
+        );
+    }
+    let print = |what: &str, m: &metrics::ErrorMetrics| {
+        println!(
+            "{what:<9} pixels {:>8}  rel. RMSE {:.4}  per-pixel rel. error p50 {:.4} p90 {:.4} p99 {:.4}",
+            m.pixels, m.rel_rmse, m.p50, m.p90, m.p99
+        );
+    };
+    print("all", &metrics::compare(&x, &r, None));
+    if let Some(path) = scene {
+        let scene = load(Some(path))?;
+        let cam = scene.camera_at(0);
+        if (cam.width, cam.height) != (x.width, x.height) {
+            bail!(
+                "--scene {}: its camera is {}×{}, the images {}×{}",
+                path.display(),
+                cam.width,
+                cam.height,
+                x.width,
+                x.height
+            );
+        }
+        let posed = avis_pipeline::scene::pose::pose(&scene.asset, 0.0);
+        let mask = avis_stages::study::geometry_mask(&posed, &cam);
+        print("geometry", &metrics::compare(&x, &r, Some(&mask)));
+    }
+    if let Some(out) = diff {
+        if diff_max.is_nan() || diff_max <= 0.0 {
+            bail!("--diff-max {diff_max}: use a positive relative error");
+        }
+        let rgb: Vec<u8> =
+            metrics::relative_error_map(&x, &r).iter().flat_map(|&e| metrics::false_colour(e, diff_max)).collect();
+        avis_pipeline::image_io::write_png_rgb8(out, x.width, x.height, &rgb).map_err(anyhow::Error::msg)?;
+        println!("wrote {} (relative error, white ≥ {diff_max})", out.display());
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 /// `avis export`.
@@ -291,8 +426,6 @@ pub fn reference(
     quiet: bool,
 ) -> Result<ExitCode> {
     use crate::SwitchArg::Sg;
-    use avis_pipeline::stage::configure;
-    use avis_stages::reference::{BrdfMode, LightingMode, Reference, ReferenceParams, VisibilityMode};
     if spp == 0 {
         bail!("--spp 0: use at least 1 path per pixel");
     }
@@ -300,53 +433,13 @@ pub fn reference(
     if frame >= scene.render.frames {
         bail!("--frame {frame}: the scene has frames 0..{}", scene.render.frames);
     }
-    let plan = make_plan(&scene, &PlanOptions { frames: Some(frame..frame + 1), quality: sw.quality.clone() })?;
-    let nodes = plan.dag.nodes();
-    let last_of = |stage: &str| nodes.iter().rposition(|n| n.stage_name() == stage);
-    let fnode = &plan.frames[0];
-    let mut needed =
-        vec![fnode.posed, fnode.camera, plan.dag.find("environment").expect("planner adds the environment")];
-    let mut inputs: Vec<(&str, usize)> = vec![("scene", 0), ("camera", 1), ("environment", 2)];
-    let lighting = if sw.lighting == Sg {
-        needed.push(last_of("sg_lighting_fit").expect("planner fits the lighting"));
-        inputs.push(("lighting", needed.len() - 1));
-        LightingMode::Sg
-    } else {
-        LightingMode::Exact
+    let switches = avis_stages::study::Switches {
+        lighting: sw.lighting == Sg,
+        brdf: sw.brdf == Sg,
+        visibility: sw.visibility == Sg,
     };
-    let brdf = if sw.brdf == Sg {
-        let Some(id) = last_of("svbrdf_sg_fit") else {
-            bail!("--brdf sg: every material is diffuse, there is no BRDF fit to use")
-        };
-        needed.push(id);
-        inputs.push(("brdf", needed.len() - 1));
-        BrdfMode::Sg
-    } else {
-        BrdfMode::Exact
-    };
-    let visibility = if sw.visibility == Sg {
-        let (Some(s), Some(d)) = (last_of("spatial_sampling"), last_of("distance_transform")) else {
-            bail!("--visibility ssdf: the scene has [render] shadows = false")
-        };
-        needed.push(s);
-        inputs.push(("samples", needed.len() - 1));
-        needed.push(d);
-        inputs.push(("ssdf", needed.len() - 1));
-        VisibilityMode::Ssdf
-    } else {
-        VisibilityMode::Exact
-    };
-    let (mut dag, ids) = plan.dag.subgraph(&needed);
-    let wired: Vec<(&str, usize)> = inputs.iter().map(|(slot, k)| (*slot, ids[*k])).collect();
-    let params = ReferenceParams {
-        spp,
-        seed,
-        lighting,
-        brdf,
-        visibility,
-        normal_tolerance_deg: plan.quality.normal_tolerance_deg,
-    };
-    dag.add_stage("reference", configure::<Reference>(params), &wired, Some(frame))?;
+    let req = avis_stages::study::ReferenceRequest { frame, quality: sw.quality.as_deref(), spp, seed, switches };
+    let (dag, id) = avis_stages::study::run::reference_dag(&scene, &req)?;
     let mut exec = Executor::new(BackendChoice::Cpu);
     if let Some(dir) = cache {
         exec = exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);
@@ -355,8 +448,8 @@ pub fn reference(
     let run = exec.run(&dag, &mut |e| progress.on_event(e));
     progress.finish();
     let run = run?;
-    let report = run.reports.last().expect("reference node");
-    let avis_pipeline::AnyArtifact::Image(img) = run.outputs[report.id].as_ref() else {
+    let report = run.reports.iter().find(|r| r.id == id).expect("reference node");
+    let avis_pipeline::AnyArtifact::Image(img) = run.outputs[id].as_ref() else {
         bail!("the reference produced no image")
     };
     avis_pipeline::image_io::write_image_exr(output, img).map_err(anyhow::Error::msg)?;

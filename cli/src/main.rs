@@ -115,6 +115,48 @@ enum Command {
         #[arg(long, default_value_t = 1e-5)]
         tol_rel: f64,
     },
+    /// The accuracy-vs-time study: reference once, then every preset and each knob swept; CSV, JSON, Markdown and a chart.
+    #[command(
+        after_help = "Example:\n  avis bench fixtures/scenes/default.toml --spp 1024 -o bench/ --cache ~/.cache/avis\nWrites bench.csv, bench.json, bench.md, bench.png and bench.svg into the output directory."
+    )]
+    Bench {
+        /// Scene file (TOML); none: the built-in default scene.
+        scene: Option<PathBuf>,
+        /// Reference paths per pixel.
+        #[arg(long, default_value_t = 1024)]
+        spp: u32,
+        /// Only the four presets, no knob sweeps.
+        #[arg(long)]
+        presets_only: bool,
+        /// Output directory.
+        #[arg(short, long, default_value = "bench")]
+        output: PathBuf,
+        /// Keep the references across runs (keyed by content digest).
+        #[arg(long)]
+        cache: Option<PathBuf>,
+        /// Backend of the pipeline runs.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendArg,
+    },
+    /// Compare an image with a reference: relative RMSE and per-pixel error percentiles.
+    #[command(
+        after_help = "Example:\n  avis compare out.exr ref.exr --scene fixtures/scenes/default.toml\nWith --scene, the errors over the geometry pixels (centre ray hits an object) are printed too."
+    )]
+    Compare {
+        /// The image (OpenEXR).
+        image: PathBuf,
+        /// The reference (OpenEXR).
+        reference: PathBuf,
+        /// The scene both show: adds the errors over the geometry pixels.
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Write the per-pixel relative error as a false-colour PNG (black 0, white ≥ --diff-max).
+        #[arg(long)]
+        diff: Option<PathBuf>,
+        /// The relative error that maps to white in --diff.
+        #[arg(long, default_value_t = 0.5)]
+        diff_max: f64,
+    },
     /// Render the Monte Carlo reference (exact BRDF, map and visibility; env and GGX sampling with MIS).
     #[command(
         after_help = "Example:\n  avis reference fixtures/conventions/ggx_spheres/scene.toml --spp 1024 -o ref.exr --png --cache ~/.cache/avis"
@@ -262,6 +304,12 @@ fn main() -> ExitCode {
             commands::fit_env(&map, &lobes, output.as_deref(), table, cli.quiet)
         }
         Command::FitBrdf { lobes, entries } => commands::fit_brdf(&lobes, entries),
+        Command::Bench { scene, spp, presets_only, output, cache, backend } => {
+            commands::bench(scene.as_deref(), spp, presets_only, &output, cache.as_deref(), backend.into(), cli.quiet)
+        }
+        Command::Compare { image, reference, scene, diff, diff_max } => {
+            commands::compare(&image, &reference, scene.as_deref(), diff.as_deref(), diff_max)
+        }
         Command::Export { file, to, output } => commands::export(&file, to, output.as_deref(), cli.quiet),
     };
     match result {

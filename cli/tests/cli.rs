@@ -19,9 +19,12 @@ fn fixtures() -> std::path::PathBuf {
 #[test]
 fn default_scene_renders_from_any_directory_and_dumps() {
     let dir = tempfile::tempdir().unwrap();
-    let o = avis(&["render", "--backend", "cpu", "--dump", "dump"], dir.path());
+    let o = avis(&["render", "--backend", "cpu", "--quality", "draft", "--dump", "dump", "--png"], dir.path());
     assert!(o.status.success(), "{}", text(&o));
-    assert!(text(&o).contains("not built yet"), "says which stages are missing: {}", text(&o));
+    let img = avis_pipeline::image_io::read_image_exr(&dir.path().join("out.exr")).unwrap();
+    assert_eq!((img.width, img.height), (512, 384));
+    assert_eq!(img.non_finite_count(), 0);
+    assert!(dir.path().join("out.png").exists());
     assert!(dir.path().join("dump/manifest.json").exists());
     let o = avis(&["replay", "dump", "--node", "pose_scene"], dir.path());
     assert!(o.status.success(), "{}", text(&o));

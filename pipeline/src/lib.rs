@@ -17,6 +17,7 @@ pub mod export;
 pub mod fsutil;
 pub mod gpu;
 pub mod image_io;
+pub mod metrics;
 pub mod parity;
 pub mod replay;
 pub mod scene;

@@ -14,7 +14,9 @@ pub mod random;
 pub mod reference;
 pub mod sg;
 pub mod sg_lighting_fit;
+pub mod shading;
 pub mod spatial_sampling;
+pub mod study;
 pub mod svbrdf_sg_fit;
 pub mod visibility_maps;
 
@@ -31,5 +33,6 @@ pub fn registry() -> StageRegistry {
     r.register::<spatial_sampling::SpatialSampling>();
     r.register::<interpolation::Interpolation>();
     r.register::<reference::Reference>();
+    r.register::<shading::Shading>();
     r
 }

@@ -1,6 +1,6 @@
 //! The planner (DESIGN §6): derive the DAG from the scene, simulating only
-//! what the scene calls for, and say why each stage runs, is reused, is
-//! skipped, or is not built yet.
+//! what the scene calls for, and say why each stage runs, is reused or is
+//! skipped.
 //!
 //! It lives here rather than in `avis-pipeline` (where DESIGN §5 puts it)
 //! because it names concrete stages and builds their params; the pipeline
@@ -17,6 +17,7 @@ use crate::distance_transform::{DistanceTransform, DistanceTransformParams};
 use crate::interpolation::{Interpolation, InterpolationParams};
 use crate::quality::Quality;
 use crate::sg_lighting_fit::{LightingFitParams, SgLightingFit};
+use crate::shading::{Shading, ShadingParams};
 use crate::spatial_sampling::{SamplingParams, SpatialSampling};
 use crate::svbrdf_sg_fit::{BrdfFitParams, SvbrdfSgFit};
 use crate::visibility_maps::{VisibilityMapsStage, VisibilityParams};
@@ -39,8 +40,6 @@ pub enum Decision {
     Reuse,
     /// Not needed by this scene.
     Skip,
-    /// Needed, but not implemented in this build.
-    NotBuilt,
 }
 
 impl fmt::Display for Decision {
@@ -49,7 +48,6 @@ impl fmt::Display for Decision {
             Decision::Run => "run",
             Decision::Reuse => "reuse",
             Decision::Skip => "skip",
-            Decision::NotBuilt => "missing",
         })
     }
 }
@@ -76,6 +74,8 @@ pub struct FrameNodes {
     pub posed: NodeId,
     /// The camera.
     pub camera: NodeId,
+    /// The frame's image (the `shading` node).
+    pub image: NodeId,
 }
 
 /// A planned run.
@@ -154,7 +154,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                 node
             }
         };
-        frame_nodes.push(FrameNodes { frame: f, posed, camera });
+        frame_nodes.push(FrameNodes { frame: f, posed, camera, image: posed });
     }
     let frame_count = frames.len();
     entries.push(PlanEntry {
@@ -173,14 +173,9 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         nodes: pose_names,
     });
 
-    let missing = |stage: &'static str, issue: &str| PlanEntry {
-        stage,
-        decision: Decision::NotBuilt,
-        reason: format!("needed, but not built in this version ({issue})"),
-        nodes: vec![],
-    };
     let lighting = LightingFitParams::with_lobes(quality.sg_lobes);
-    dag.add_stage("sg_lighting_fit", configure::<SgLightingFit>(lighting), &[("environment", env)], None)?;
+    let lighting_node =
+        dag.add_stage("sg_lighting_fit", configure::<SgLightingFit>(lighting), &[("environment", env)], None)?;
     entries.push(PlanEntry {
         stage: "sg_lighting_fit",
         decision: if frame_count > 1 { Decision::Reuse } else { Decision::Run },
@@ -196,6 +191,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         nodes: vec!["sg_lighting_fit".into()],
     });
     let all_diffuse = scene.asset.objects.iter().all(|o| scene.asset.materials[o.material as usize].is_diffuse_only());
+    let mut brdf_node = None;
     entries.push(if all_diffuse {
         PlanEntry {
             stage: "svbrdf_sg_fit",
@@ -209,9 +205,11 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             "glossy materials: M = {} lobes tabulated over {} α × {} θo, looked up per point",
             brdf.lobes, brdf.n_alpha, brdf.n_theta
         );
-        dag.add_stage("svbrdf_sg_fit", configure::<SvbrdfSgFit>(brdf), &[], None)?;
+        brdf_node = Some(dag.add_stage("svbrdf_sg_fit", configure::<SvbrdfSgFit>(brdf), &[], None)?);
         PlanEntry { stage: "svbrdf_sg_fit", decision: Decision::Run, reason, nodes: vec!["svbrdf_sg_fit".into()] }
     });
+    // Per posed scene: its interpolation node (when there are shadows).
+    let mut visibility_of: Vec<(NodeId, NodeId)> = Vec::new();
     if scene.render.shadows {
         let mut names: [Vec<String>; 4] = Default::default();
         let mut posed_done: Vec<NodeId> = Vec::new();
@@ -284,12 +282,13 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                 normal_tolerance_deg: quality.normal_tolerance_deg,
                 cell_depth: quality.cell_depth,
             };
-            dag.add_stage(
+            let interp = dag.add_stage(
                 &n,
                 configure::<Interpolation>(ip),
                 &[("scene", fnode.posed), ("camera", fnode.camera), ("samples", samples), ("ssdf", ssdf)],
                 frame,
             )?;
+            visibility_of.push((fnode.posed, interp));
             names[3].push(n);
         }
         let per = if animated { "for each frame's posed scene (run-time visibility)" } else { "once: static geometry" };
@@ -343,16 +342,55 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             });
         }
     }
-    entries.push(missing("shading", "shading"));
+    let shading =
+        ShadingParams { aa: quality.aa, lambda_split: quality.lambda_split, quadrature: quality.cell_quadrature };
+    let mut shading_names = Vec::new();
+    let mut image_of: Vec<(NodeId, NodeId)> = Vec::new();
+    for fnode in &mut frame_nodes {
+        if let Some(&(_, img)) = image_of.iter().find(|(p, _)| *p == fnode.posed) {
+            fnode.image = img;
+            continue;
+        }
+        let suffix = if animated { format!(".f{:04}", fnode.frame) } else { String::new() };
+        let n = format!("shading{suffix}");
+        let mut wiring =
+            vec![("scene", fnode.posed), ("camera", fnode.camera), ("environment", env), ("lighting", lighting_node)];
+        if let Some(b) = brdf_node {
+            wiring.push(("brdf", b));
+        }
+        if let Some(&(_, v)) = visibility_of.iter().find(|(p, _)| *p == fnode.posed) {
+            wiring.push(("visibility", v));
+        }
+        fnode.image =
+            dag.add_stage(&n, configure::<Shading>(shading.clone()), &wiring, animated.then_some(fnode.frame))?;
+        image_of.push((fnode.posed, fnode.image));
+        shading_names.push(n);
+    }
+    entries.push(PlanEntry {
+        stage: "shading",
+        decision: if !animated && frame_count > 1 { Decision::Reuse } else { Decision::Run },
+        reason: format!(
+            "{} lobe pairs per point{}, wide lobes (λ ≤ {}) by {}² Gauss–Legendre nodes per occluded cell{}",
+            if all_diffuse {
+                "diffuse only: L".to_string()
+            } else {
+                format!("L × M = {}", quality.sg_lobes * quality.brdf_lobes)
+            },
+            if scene.render.shadows { "" } else { ", unshadowed" },
+            shading.lambda_split,
+            shading.quadrature,
+            if !animated && frame_count > 1 {
+                format!("; static scene and camera: one image for all {frame_count} frames")
+            } else {
+                String::new()
+            }
+        ),
+        nodes: shading_names,
+    });
     Ok(Plan { dag, entries, frames: frame_nodes, quality })
 }
 
 impl Plan {
-    /// Stages needed but not built yet.
-    pub fn missing(&self) -> Vec<&'static str> {
-        self.entries.iter().filter(|e| e.decision == Decision::NotBuilt).map(|e| e.stage).collect()
-    }
-
     /// The plan as text, one stage per line, then the DAG's nodes and edges.
     pub fn describe(&self) -> String {
         let q = &self.quality;

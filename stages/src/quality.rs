@@ -33,6 +33,10 @@ pub struct Quality {
     pub normal_tolerance_deg: f32,
     /// Cell subdivision depth.
     pub cell_depth: u32,
+    /// λₛ of the shading (see [`crate::shading::ShadingParams::lambda_split`]).
+    pub lambda_split: f32,
+    /// Gauss–Legendre nodes per axis of an occluded cell.
+    pub cell_quadrature: u32,
     /// Seed.
     pub seed: u64,
     /// aa × aa primary rays per pixel.
@@ -54,6 +58,8 @@ pub fn preset(name: &str) -> Option<Quality> {
             sample_budget,
             normal_tolerance_deg: 25.0,
             cell_depth,
+            lambda_split: 16.0,
+            cell_quadrature: 3,
             seed: 1,
             aa,
         };
@@ -84,6 +90,8 @@ pub fn resolve(scene: &Scene, preset_name: Option<&str>) -> Option<Quality> {
         sample_budget,
         normal_tolerance_deg,
         cell_depth,
+        lambda_split,
+        cell_quadrature,
         seed
     );
     if let Some(aa) = scene.render.aa {

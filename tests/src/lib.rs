@@ -131,6 +131,7 @@ pub fn one_of_each() -> Vec<AnyArtifact> {
                 object: 0,
                 position: Vec3::ONE,
                 normal: Vec3::Y,
+                uv: [0.25, 0.5],
                 first_cell: 0,
                 cell_count: 2,
                 traced_own_map: false,

@@ -30,7 +30,7 @@ fn grid_samples(spacing: f32) -> SampleSet {
 }
 
 fn point(p: Vec3) -> ShadingPointIn {
-    ShadingPointIn { pixel: 0, weight: 1.0, object: 0, position: p, normal: Vec3::Y, geometric: Vec3::Y }
+    ShadingPointIn { pixel: 0, weight: 1.0, object: 0, position: p, normal: Vec3::Y, geometric: Vec3::Y, uv: [0.0; 2] }
 }
 
 const PARAMS: VisibilityParams = VisibilityParams { n_phi: 32, n_theta: 8, normal_tolerance_deg: 25.0 };

@@ -52,6 +52,8 @@ pub struct ShadingPoint {
     pub position: Vec3,
     /// World unit shading normal (flipped toward the viewer where two-sided).
     pub normal: Vec3,
+    /// Texture coordinates (the mean of the sub-samples' when they share the point).
+    pub uv: [f32; 2],
     /// First cell in [`ShadingVisibility::cells`].
     pub first_cell: u32,
     /// Number of cells.

@@ -87,6 +87,10 @@ pub struct QualityOverrides {
     pub normal_tolerance_deg: Option<f32>,
     /// Cell subdivision depth.
     pub cell_depth: Option<u32>,
+    /// λₛ: lobes sharper than this are shadowed by the cell under their axis, wider ones by quadrature.
+    pub lambda_split: Option<f32>,
+    /// Gauss–Legendre nodes per axis of an occluded cell (1 to 8).
+    pub cell_quadrature: Option<u32>,
     /// Seed of every random choice.
     pub seed: Option<u64>,
 }

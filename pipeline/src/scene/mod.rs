@@ -230,6 +230,7 @@ fn check_quality(cx: &Ctx<'_>, q: &QualityOverrides) -> Result<(), SceneError> {
     range_u("quality.max_level", q.max_level, 1, 8)?;
     range_u("quality.sample_budget", q.sample_budget, 1, 10_000_000)?;
     range_u("quality.cell_depth", q.cell_depth, 0, 8)?;
+    range_u("quality.cell_quadrature", q.cell_quadrature, 1, 8)?;
     let range_f = |key: &str, v: Option<f32>, lo: f32, hi: f32| match v {
         Some(v) if !(v.is_finite() && v > lo && v <= hi) => {
             Err(cx.err(key, format!("{v} is out of range ({lo}, {hi}]")))
@@ -239,6 +240,7 @@ fn check_quality(cx: &Ctx<'_>, q: &QualityOverrides) -> Result<(), SceneError> {
     range_f("quality.base_spacing", q.base_spacing, 0.0, 1.0)?;
     range_f("quality.refine_threshold", q.refine_threshold, 0.0, 1.0)?;
     range_f("quality.normal_tolerance_deg", q.normal_tolerance_deg, 0.0, 60.0)?;
+    range_f("quality.lambda_split", q.lambda_split, 0.0, 1e5)?;
     Ok(())
 }
 

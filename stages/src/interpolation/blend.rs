@@ -110,6 +110,22 @@ fn map_of<'a>(ssdf: &'a Ssdf, i: usize, s: &Sample) -> MapRef<'a> {
     MapRef { values: ssdf.map(i), layout: ssdf.layout, t, b, n }
 }
 
+/// Whether the point and the sample see each other: the segment between
+/// them, both ends lifted off the surface by half the sample's spacing (so
+/// the chord of a convex surface stays outside it), meets no triangle. A
+/// sample across an occluder (a floor sample under a box, beside a floor
+/// point outside it) has another visibility altogether and is not blended.
+fn sees(ts: &TraceScene, p: &ShadingPointIn, s: &Sample) -> bool {
+    let lift = 0.5 * s.spacing;
+    let a = p.position + p.geometric * lift;
+    let b = s.position + s.normal * lift;
+    let (dir, len) = ((b - a).normalize_or_zero(), (b - a).length());
+    if len <= 0.0 || dir == Vec3::ZERO {
+        return true;
+    }
+    ts.closest(a, dir).is_none_or(|h| h.t >= len)
+}
+
 /// Most samples blended into one point's field.
 pub const MAX_BLEND: usize = 4;
 
@@ -138,6 +154,9 @@ pub fn field<'a>(
         if d < 1e-6 {
             // At a sample: that sample alone, so the point reproduces it exactly.
             return Field { maps: vec![(map_of(ssdf, i as usize, s), 1.0)], own: None };
+        }
+        if !sees(ts, p, s) {
+            continue;
         }
         let w = (1.0 - d / r).powi(2) * ((agreement - cos_beta) / (1.0 - cos_beta)).max(1e-6);
         maps.push((map_of(ssdf, i as usize, s), w));

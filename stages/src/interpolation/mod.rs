@@ -3,11 +3,13 @@
 //!
 //! 1. **Shading points** ([`points`]): aa × aa primary rays per pixel at the
 //!    stratum centres; when they all hit one object with normals within 5°
-//!    the pixel has one shading point (their mean), otherwise each hit is a
+//!    the pixel has one shading point (the pixel-centre hit: the mean of the
+//!    hits would lie inside a convex surface), otherwise each hit is a
 //!    point weighted 1/aa² (DESIGN §3, shading rate).
 //! 2. **Blending** ([`blend`]): samples found through a spatial hash that lie
 //!    on the same object, within twice their own spacing of the point and
-//!    with normals within β. Weights `(1 − d/r)² · (n·nₛ − cos β)/(1 − cos β)`; a
+//!    with normals within β, and that see the point (no triangle between
+//!    them: a sample across an occluder has other visibility). Weights `(1 − d/r)² · (n·nₛ − cos β)/(1 − cos β)`; a
 //!    sample closer than 1e-6 of the scene takes the point alone, so a point
 //!    at a sample's position reproduces that sample's SSDF. Each sample's
 //!    SSDF is read in the same world direction, in that sample's frame
@@ -49,7 +51,7 @@ impl Stage for Interpolation {
     type Params = InterpolationParams;
     type Output = ShadingVisibility;
     const NAME: &'static str = "interpolation";
-    const VERSION: u32 = 1;
+    const VERSION: u32 = 4;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
@@ -121,6 +123,7 @@ pub fn interpolate(
             object: sp.object,
             position: sp.position,
             normal: sp.normal,
+            uv: sp.uv,
             first_cell: out.cells.len() as u32,
             cell_count: cells.len() as u32,
             traced_own_map: own,

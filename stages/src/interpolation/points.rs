@@ -20,12 +20,18 @@ pub struct ShadingPointIn {
     pub normal: Vec3,
     /// Geometric normal of the hit triangle.
     pub geometric: Vec3,
+    /// Texture coordinates (zero when the mesh has none).
+    pub uv: [f32; 2],
 }
+
+/// One primary hit: object, position, shading normal, geometric normal, uv.
+type PrimaryHit = (u32, Vec3, Vec3, Vec3, [f32; 2]);
 
 /// Sub-samples whose normals differ by more than this make a pixel an edge pixel.
 pub const SHARE_COS: f32 = 0.996_194_7; // cos 5°
 
-fn hit_point(scene: &PosedScene, ts: &TraceScene, o: Vec3, d: Vec3) -> Option<(u32, Vec3, Vec3, Vec3)> {
+/// The closest hit along a primary ray, its normals flipped toward the viewer on two-sided objects.
+pub fn hit_point(scene: &PosedScene, ts: &TraceScene, o: Vec3, d: Vec3) -> Option<PrimaryHit> {
     let h = ts.closest(o, d)?;
     let obj = &scene.objects[h.object as usize];
     let [a, b, c] = obj.indices[h.triangle as usize];
@@ -39,7 +45,13 @@ fn hit_point(scene: &PosedScene, ts: &TraceScene, o: Vec3, d: Vec3) -> Option<(u
         n = -n;
         g = -g;
     }
-    Some((h.object, o + d * h.t, n, g))
+    let uv = if obj.uvs.is_empty() {
+        [0.0, 0.0]
+    } else {
+        let t = obj.uvs[a as usize] * (1.0 - u - v) + obj.uvs[b as usize] * u + obj.uvs[c as usize] * v;
+        [t.x, t.y]
+    };
+    Some((h.object, o + d * h.t, n, g, uv))
 }
 
 /// The shading points of an image (pixels in row order).
@@ -49,7 +61,7 @@ pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, aa: 
         .into_par_iter()
         .map(|pixel| {
             let (x, y) = ((pixel % w) as f32, (pixel / w) as f32);
-            let hits: Vec<Option<(u32, Vec3, Vec3, Vec3)>> = (0..aa * aa)
+            let hits: Vec<Option<PrimaryHit>> = (0..aa * aa)
                 .map(|s| {
                     let (sx, sy) = ((s % aa) as f32 + 0.5, (s / aa) as f32 + 0.5);
                     let d = camera.ray_direction(x + sx / aa as f32, y + sy / aa as f32);
@@ -60,30 +72,43 @@ pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, aa: 
             let shared = first
                 .is_some_and(|f| hits.iter().all(|hh| hh.is_some_and(|q| q.0 == f.0 && q.2.dot(f.2) >= SHARE_COS)));
             if shared {
+                // The point must lie on the surface: the mean of the sub-samples' hits lies
+                // inside a convex surface (and a ray from there is blocked by the surface
+                // itself). The pixel-centre ray's hit is used, or, should it land on another
+                // object, the sub-sample hit nearest the mean.
+                let obj = first.map(|f| f.0).unwrap_or(0);
                 let n = hits.len() as f32;
-                let (p, nn, g) = hits
-                    .iter()
-                    .flatten()
-                    .fold((Vec3::ZERO, Vec3::ZERO, Vec3::ZERO), |a, q| (a.0 + q.1, a.1 + q.2, a.2 + q.3));
+                let mean = hits.iter().flatten().fold(Vec3::ZERO, |a, q| a + q.1) / n;
+                let centre =
+                    hit_point(scene, ts, camera.origin, camera.ray_direction(x + 0.5, y + 0.5)).filter(|c| c.0 == obj);
+                let at = centre.unwrap_or_else(|| {
+                    *hits
+                        .iter()
+                        .flatten()
+                        .min_by(|a, b| (a.1 - mean).length_squared().total_cmp(&(b.1 - mean).length_squared()))
+                        .expect("shared pixels have hits")
+                });
                 vec![ShadingPointIn {
                     pixel,
                     weight: 1.0,
-                    object: first.map(|f| f.0).unwrap_or(0),
-                    position: p / n,
-                    normal: nn.normalize_or(Vec3::Y),
-                    geometric: g.normalize_or(Vec3::Y),
+                    object: obj,
+                    position: at.1,
+                    normal: at.2,
+                    geometric: at.3,
+                    uv: at.4,
                 }]
             } else {
                 let wgt = 1.0 / (aa * aa) as f32;
                 hits.into_iter()
                     .flatten()
-                    .map(|(object, position, normal, geometric)| ShadingPointIn {
+                    .map(|(object, position, normal, geometric, uv)| ShadingPointIn {
                         pixel,
                         weight: wgt,
                         object,
                         position,
                         normal,
                         geometric,
+                        uv,
                     })
                     .collect()
             }

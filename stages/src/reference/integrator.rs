@@ -199,6 +199,7 @@ impl Ctx<'_> {
                     position: p,
                     normal: ns,
                     geometric: ng,
+                    uv,
                 };
                 Some(crate::interpolation::blend::field(index, samples, ssdf, &self.ts, &sp, self.beta.to_radians()))
             }

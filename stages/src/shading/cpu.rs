@@ -1,0 +1,252 @@
+//! The CPU twin: every shading point in parallel (rayon), then the pixels.
+
+use super::cells::{PointFrame, occluded_integral, visibility_at};
+use super::lobes::{WorldLight, hemisphere_cosine, hemisphere_flat, world_lights};
+use super::{ShadingParams, ShadingStats};
+use crate::interpolation::points::{hit_point, shading_points};
+use crate::sg::Sg;
+use crate::visibility_maps::geometry::TraceScene;
+use avis_pipeline::artifact::{
+    BrdfSgTable, Camera, Cell, EnvironmentMap, Image, LightingSg, PosedScene, ShadingPoint, ShadingVisibility,
+};
+use glam::{DVec3, Vec3};
+use rayon::prelude::*;
+use std::f64::consts::PI;
+
+/// Lobe pairs whose product scale e^(−λ1λ2|p1−p2|²/(λm+λ1+λ2)) is below
+/// this are culled: each contributes under 1e-6 of the smaller lobe's
+/// energy times the other's peak.
+pub const CULL_LOG_SCALE: f64 = -13.815_510_557_964_274; // ln 1e-6
+
+/// Everything one frame shades with.
+pub struct FrameInputs<'a> {
+    /// The posed scene (materials, textures, environment placement).
+    pub scene: &'a PosedScene,
+    /// The camera.
+    pub camera: &'a Camera,
+    /// The environment map, for the pixels whose primary rays miss.
+    pub environment: &'a EnvironmentMap,
+    /// The lighting lobes.
+    pub lighting: &'a LightingSg,
+    /// The BRDF table (None: every material is diffuse).
+    pub brdf: Option<&'a BrdfSgTable>,
+    /// Shading points and cells (None: no shadows, V = 1).
+    pub visibility: Option<&'a ShadingVisibility>,
+}
+
+struct Shader<'a> {
+    scene: &'a PosedScene,
+    lights: Vec<WorldLight>,
+    table: Option<&'a BrdfSgTable>,
+    lambda_split: f64,
+    nodes: usize,
+}
+
+/// Per-point counters, summed into [`ShadingStats`].
+#[derive(Default, Clone, Copy)]
+struct Counts {
+    pairs: u64,
+    culled: u64,
+    sharp: u64,
+    nodes: u64,
+}
+
+impl Counts {
+    fn add(self, o: Counts) -> Counts {
+        Counts {
+            pairs: self.pairs + o.pairs,
+            culled: self.culled + o.culled,
+            sharp: self.sharp + o.sharp,
+            nodes: self.nodes + o.nodes,
+        }
+    }
+}
+
+impl Shader<'_> {
+    /// Outgoing radiance toward the camera at one point.
+    fn shade(&self, sp: &ShadingPoint, cells: &[Cell], eye: Vec3) -> ([f64; 3], Counts) {
+        let mut counts = Counts::default();
+        let n = sp.normal.as_dvec3().normalize();
+        let wo = (eye - sp.position).as_dvec3().normalize_or(n);
+        if n.dot(wo) <= 0.0 {
+            return ([0.0; 3], counts);
+        }
+        let obj = &self.scene.objects[sp.object as usize];
+        let params = self.scene.materials[obj.material as usize].eval(sp.uv, &self.scene.textures);
+        let kd: [f64; 3] = params.rho_d.map(|r| r as f64 / PI);
+        let glossy = params.rho_s.iter().any(|&s| s > 0.0);
+        let brdf: Vec<(Sg, [f64; 3])> = match (self.table, glossy) {
+            (Some(t), true) => crate::svbrdf_sg_fit::world_lobes(t, &params, n, wo),
+            _ => vec![],
+        };
+        let occluded = !cells.is_empty();
+        let frame = PointFrame::new(sp.normal.normalize_or(Vec3::Y));
+        let vis = |axis: DVec3, lambda: f64| {
+            let (phi, theta) = frame.angles(axis);
+            visibility_at(cells, phi, theta, lambda)
+        };
+        let mut out = [0.0f64; 3];
+        // Diffuse: ρd/π Σ_l ∫_H G_l (n·ω) dω, sharp lights shadowed at their axis.
+        if kd.iter().any(|&k| k > 0.0) {
+            for l in &self.lights {
+                let mut h = hemisphere_cosine(l.lambda, n.dot(l.axis));
+                if occluded && l.lambda > self.lambda_split && h > 0.0 {
+                    h *= vis(l.axis, l.lambda);
+                    counts.sharp += 1;
+                }
+                for c in 0..3 {
+                    out[c] += kd[c] * l.mu[c] * h;
+                }
+            }
+        }
+        // Specular: Σ_l Σ_m ∫_H G_l G_m dω (the BRDF lobes carry f·cos).
+        for (m, s) in &brdf {
+            for l in &self.lights {
+                let (axis, lambda, log_scale) = crate::sg::product(l.axis, l.lambda, m.axis, m.lambda);
+                if log_scale < CULL_LOG_SCALE {
+                    counts.culled += 1;
+                    continue;
+                }
+                counts.pairs += 1;
+                let mut h = m.mu * log_scale.exp() * hemisphere_flat(lambda, n.dot(axis));
+                if occluded && (l.lambda > self.lambda_split || m.lambda > self.lambda_split) && h > 0.0 {
+                    h *= vis(axis, lambda);
+                    counts.sharp += 1;
+                }
+                for c in 0..3 {
+                    out[c] += s[c] * l.mu[c] * h;
+                }
+            }
+        }
+        // Wide lobes: subtract ∫ over the occluded parts of the cells of
+        // L_wide(ω) (B_wide(ω) + ρd/π cos θ).
+        if occluded {
+            let wide_lights: Vec<&WorldLight> = self.lights.iter().filter(|l| l.lambda <= self.lambda_split).collect();
+            let wide_brdf: Vec<&(Sg, [f64; 3])> = brdf.iter().filter(|(m, _)| m.lambda <= self.lambda_split).collect();
+            if !wide_lights.is_empty() {
+                for cell in cells {
+                    let blocked = occluded_integral(cell, self.nodes, |phi, theta| {
+                        counts.nodes += 1;
+                        let w = frame.dir(phi, theta);
+                        let mut f = kd.map(|k| k * theta.cos());
+                        for (m, s) in &wide_brdf {
+                            let g = m.eval(w);
+                            for c in 0..3 {
+                                f[c] += s[c] * g;
+                            }
+                        }
+                        let mut light = [0.0; 3];
+                        for l in &wide_lights {
+                            let g = (-0.5 * l.lambda * (w - l.axis).length_squared()).exp();
+                            for c in 0..3 {
+                                light[c] += l.mu[c] * g;
+                            }
+                        }
+                        std::array::from_fn(|c| light[c] * f[c])
+                    });
+                    for c in 0..3 {
+                        out[c] -= blocked[c];
+                    }
+                }
+            }
+        }
+        (out.map(|v| v.max(0.0)), counts)
+    }
+}
+
+/// The environment along every missed sub-sample of pixel `pixel`
+/// (box-filtered: each sub-sample weighs 1/aa²).
+fn background(inp: &FrameInputs<'_>, ts: &TraceScene, pixel: u32, aa: u32, trace: bool) -> [f64; 3] {
+    let cam = inp.camera;
+    let (x, y) = ((pixel % cam.width) as f32, (pixel / cam.width) as f32);
+    let w = 1.0 / (aa * aa) as f64;
+    let mut out = [0.0; 3];
+    for s in 0..aa * aa {
+        let (sx, sy) = ((s % aa) as f32 + 0.5, (s / aa) as f32 + 0.5);
+        let d = cam.ray_direction(x + sx / aa as f32, y + sy / aa as f32);
+        if trace && hit_point(inp.scene, ts, cam.origin, d).is_some() {
+            continue;
+        }
+        let l = inp.environment.lookup(&inp.scene.environment, d);
+        for c in 0..3 {
+            out[c] += w * l[c] as f64;
+        }
+    }
+    out
+}
+
+/// Shades a frame on the CPU.
+pub fn shade(inp: &FrameInputs<'_>, p: &ShadingParams) -> (Image, ShadingStats) {
+    crate::sg::hemisphere::warm_tables();
+    let ts = TraceScene::build(inp.scene);
+    let own;
+    let vis: &ShadingVisibility = match inp.visibility {
+        Some(v) => v,
+        None => {
+            own = unshadowed_points(inp, &ts, p.aa);
+            &own
+        }
+    };
+    let shader = Shader {
+        scene: inp.scene,
+        lights: world_lights(inp.lighting, &inp.scene.environment),
+        table: inp.brdf,
+        lambda_split: p.lambda_split as f64,
+        nodes: p.quadrature as usize,
+    };
+    let eye = inp.camera.origin;
+    let shaded: Vec<([f64; 3], Counts)> =
+        (0..vis.points.len()).into_par_iter().map(|i| shader.shade(&vis.points[i], vis.cells_of(i), eye)).collect();
+    let (w, h) = (inp.camera.width, inp.camera.height);
+    let mut acc = vec![[0.0f64; 3]; (w * h) as usize];
+    let mut weight = vec![0.0f64; (w * h) as usize];
+    let mut total = Counts::default();
+    for (sp, (l, c)) in vis.points.iter().zip(&shaded) {
+        let px = sp.pixel as usize;
+        for k in 0..3 {
+            acc[px][k] += sp.weight as f64 * l[k];
+        }
+        weight[px] += sp.weight as f64;
+        total = total.add(*c);
+    }
+    let pixels: Vec<[f32; 3]> = (0..w * h)
+        .into_par_iter()
+        .map(|px| {
+            let (a, wt) = (acc[px as usize], weight[px as usize]);
+            let bg = if wt >= 1.0 - 1e-4 { [0.0; 3] } else { background(inp, &ts, px, p.aa, wt > 0.0) };
+            std::array::from_fn(|c| (a[c] + bg[c]) as f32)
+        })
+        .collect();
+    let stats = ShadingStats {
+        shading_points: vis.points.len() as u64,
+        lobe_pairs: total.pairs,
+        culled_pairs: total.culled,
+        sharp_lookups: total.sharp,
+        quadrature_nodes: total.nodes,
+    };
+    (Image { width: w, height: h, pixels }, stats)
+}
+
+/// Shading points with no cells, for scenes shaded without shadows.
+pub fn unshadowed_points(inp: &FrameInputs<'_>, ts: &TraceScene, aa: u32) -> ShadingVisibility {
+    let pts = shading_points(inp.scene, ts, inp.camera, aa);
+    ShadingVisibility {
+        width: inp.camera.width,
+        height: inp.camera.height,
+        points: pts
+            .iter()
+            .map(|sp| ShadingPoint {
+                pixel: sp.pixel,
+                weight: sp.weight,
+                object: sp.object,
+                position: sp.position,
+                normal: sp.normal,
+                uv: sp.uv,
+                first_cell: 0,
+                cell_count: 0,
+                traced_own_map: false,
+            })
+            .collect(),
+        cells: vec![],
+    }
+}

@@ -1,0 +1,130 @@
+//! `shading` (stage 7): the HDR image, from the lighting lobes, the BRDF
+//! lobes and each shading point's cells (DESIGN §3 note 7).
+//!
+//! For a point with normal n, view ωo, diffuse ρd and specular lobes
+//! B_m (the SVBRDF table's fit of f·cos, so they carry the cosine):
+//!
+//! ```text
+//! L(ωo) = Σ_l ρd/π ∫_V G_l (n·ω) dω  +  Σ_l Σ_m ∫_V G_l B_m dω
+//! ```
+//!
+//! over the visible part V of the hemisphere. Each term is integrated over
+//! the whole hemisphere once ([`lobes`]: tables with a closed-form fast
+//! path), then what the point's occluded and cut cells block is subtracted
+//! ([`cells`]): by quadrature for wide lobes, by the cell under the axis
+//! for sharp ones. Lobe pairs whose product is negligible are culled
+//! ([`cpu::CULL_LOG_SCALE`]). Pixels box-filter their shading points
+//! (one per pixel where the aa² primary hits share a surface); the
+//! sub-samples that miss every object see the environment map itself,
+//! with the same bilinear lookup as the reference.
+//!
+//! Without a `visibility` input (a scene with `shadows = false` or nothing
+//! that casts a shadow) the stage makes its own shading points and V is
+//! the whole hemisphere.
+
+pub mod cells;
+pub mod cpu;
+pub mod lobes;
+pub mod quadrature;
+
+use avis_pipeline::artifact::{ArtifactKind, Image};
+use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
+use serde::{Deserialize, Serialize};
+
+/// Params of the shading.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShadingParams {
+    /// aa × aa primary rays per pixel (must match the interpolation's).
+    pub aa: u32,
+    /// λₛ: lobes at most this sharp are integrated over the cells by
+    /// quadrature, sharper ones (and products with them) read the cell under
+    /// their axis.
+    pub lambda_split: f32,
+    /// Gauss–Legendre nodes per axis of a cell (1 to 8).
+    pub quadrature: u32,
+}
+
+impl Default for ShadingParams {
+    fn default() -> Self {
+        ShadingParams { aa: 2, lambda_split: 16.0, quadrature: 3 }
+    }
+}
+
+/// What a frame's shading did (recorded as node stats).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ShadingStats {
+    /// Shading points shaded.
+    pub shading_points: u64,
+    /// Lighting × BRDF lobe pairs integrated.
+    pub lobe_pairs: u64,
+    /// Pairs culled as negligible.
+    pub culled_pairs: u64,
+    /// Sharp lobes shadowed by the cell under their axis.
+    pub sharp_lookups: u64,
+    /// Quadrature nodes evaluated for wide lobes over occluded cells.
+    pub quadrature_nodes: u64,
+}
+
+/// The stage.
+pub struct Shading;
+
+impl Stage for Shading {
+    type Params = ShadingParams;
+    type Output = Image;
+    const NAME: &'static str = "shading";
+    const VERSION: u32 = 1;
+    const INPUTS: &'static [Slot] = &[
+        Slot::required("scene", ArtifactKind::PosedScene),
+        Slot::required("camera", ArtifactKind::Camera),
+        Slot::required("environment", ArtifactKind::EnvironmentMap),
+        Slot::required("lighting", ArtifactKind::LightingSg),
+        Slot::optional("brdf", ArtifactKind::BrdfSgTable),
+        Slot::optional("visibility", ArtifactKind::ShadingVisibility),
+    ];
+
+    fn run_cpu(p: &ShadingParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<Image, StageError> {
+        let valid = (1..=16).contains(&p.aa)
+            && (1..=quadrature::MAX_NODES as u32).contains(&p.quadrature)
+            && p.lambda_split.is_finite()
+            && p.lambda_split >= 0.0;
+        if !valid {
+            return Err(StageError::Params {
+                stage: Self::NAME,
+                message: format!(
+                    "aa {} must be 1..=16, quadrature {} 1..={}, lambda_split {} finite and ≥ 0",
+                    p.aa,
+                    p.quadrature,
+                    quadrature::MAX_NODES,
+                    p.lambda_split
+                ),
+            });
+        }
+        let inp = cpu::FrameInputs {
+            scene: inputs.get("scene")?,
+            camera: inputs.get("camera")?,
+            environment: inputs.get("environment")?,
+            lighting: inputs.get("lighting")?,
+            brdf: inputs.optional("brdf")?,
+            visibility: inputs.optional("visibility")?,
+        };
+        if let Some(v) = inp.visibility
+            && (v.width, v.height) != (inp.camera.width, inp.camera.height)
+        {
+            return Err(StageError::Input {
+                stage: Self::NAME,
+                slot: "visibility",
+                message: format!(
+                    "shading points for {}×{} but the camera is {}×{}",
+                    v.width, v.height, inp.camera.width, inp.camera.height
+                ),
+            });
+        }
+        let (img, stats) = cpu::shade(&inp, p);
+        ctx.record("shading_points", stats.shading_points as f64);
+        ctx.record("lobe_pairs", stats.lobe_pairs as f64);
+        ctx.record("culled_pairs", stats.culled_pairs as f64);
+        ctx.record("sharp_lookups", stats.sharp_lookups as f64);
+        ctx.record("quadrature_nodes", stats.quadrature_nodes as f64);
+        Ok(img)
+    }
+}

@@ -1,0 +1,256 @@
+//! `avis bench`: the accuracy-vs-time study of one scene.
+//!
+//! 1. The exact reference, once (cached by content digest with `--cache`),
+//!    and a second one with another seed: their difference over √2 is the
+//!    reference's own noise, which bounds what the study can resolve.
+//! 2. Each approximation alone: the reference with one switch flipped
+//!    (SG lighting, SG BRDF, SSDF visibility) against the exact one is the
+//!    error that stage contributes.
+//! 3. The pipeline under every preset and under each knob swept around
+//!    the `default` preset, each run cold (a fresh executor, no cache), with
+//!    wall time per stage, the warm time (what a moving camera re-runs:
+//!    interpolation and shading), peak memory, errors over all pixels and
+//!    over geometry pixels, and ꟻLIP.
+
+use super::mask::geometry_mask;
+use super::run::{ReferenceRequest, StudyError, Switches, reference_frame, render_frame};
+use avis_pipeline::artifact::Image;
+use avis_pipeline::metrics::{ErrorMetrics, compare};
+use avis_pipeline::scene::Scene;
+use avis_pipeline::{BackendChoice, Executor};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct BenchOptions {
+    /// Reference paths per pixel.
+    pub spp: u32,
+    /// Presets only (no knob sweeps).
+    pub presets_only: bool,
+    /// Backend of the pipeline runs.
+    pub backend: BackendChoice,
+}
+
+/// One run of the pipeline.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct BenchRow {
+    /// "preset" or the knob swept.
+    pub sweep: String,
+    /// The preset or the knob's value.
+    pub value: String,
+    /// Wall seconds per stage (summed over its nodes).
+    pub stage_s: BTreeMap<String, f64>,
+    /// Wall seconds of all nodes (cold: nothing cached).
+    pub total_s: f64,
+    /// Wall seconds of interpolation and shading (warm: static geometry, maps reused).
+    pub warm_s: f64,
+    /// Peak resident memory of the process during the run, MiB.
+    pub peak_rss_mib: f64,
+    /// Errors over all pixels.
+    pub all: ErrorMetrics,
+    /// Errors over geometry pixels.
+    pub geometry: ErrorMetrics,
+    /// Mean LDR ꟻLIP (sRGB, exposure 1) over all pixels.
+    pub flip: f64,
+    /// Mean LDR ꟻLIP over geometry pixels.
+    pub flip_geometry: f64,
+    /// Counters the nodes recorded (rays, shading points, lobe pairs, …), summed by name.
+    pub counters: BTreeMap<String, f64>,
+}
+
+/// The error one approximation contributes alone.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Contribution {
+    /// "lighting", "brdf" or "visibility".
+    pub stage: String,
+    /// Over all pixels.
+    pub all: ErrorMetrics,
+    /// Over geometry pixels.
+    pub geometry: ErrorMetrics,
+}
+
+/// The whole study.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct BenchReport {
+    /// Scene file.
+    pub scene: String,
+    /// Image size.
+    pub width: u32,
+    /// Image size.
+    pub height: u32,
+    /// Reference paths per pixel.
+    pub reference_spp: u32,
+    /// Seconds the exact reference took (0 when it came from the cache).
+    pub reference_s: f64,
+    /// The reference's own noise (relative RMSE over geometry pixels).
+    pub reference_noise: f64,
+    /// Each approximation alone, under the default preset.
+    pub contributions: Vec<Contribution>,
+    /// The pipeline runs.
+    pub rows: Vec<BenchRow>,
+}
+
+/// Peak RSS (VmHWM) in MiB, and a reset of it (Linux; 0 elsewhere).
+fn peak_rss_mib(reset: bool) -> f64 {
+    if reset {
+        let _ = std::fs::write("/proc/self/clear_refs", "5");
+        return 0.0;
+    }
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
+        .map(|kib| kib / 1024.0)
+        .unwrap_or(0.0)
+}
+
+/// Mean LDR ꟻLIP of `x` against `r` (all pixels, and over `mask`).
+pub fn flip(x: &Image, r: &Image, mask: &[bool]) -> (f64, f64) {
+    let to8 = |i: &Image| nv_flip::FlipImageRgb8::with_data(i.width, i.height, &i.to_srgb8(1.0));
+    let map = nv_flip::flip(to8(r), to8(x), nv_flip::DEFAULT_PIXELS_PER_DEGREE).to_vec();
+    let all = map.iter().map(|&v| v as f64).sum::<f64>() / map.len().max(1) as f64;
+    let (s, n) = map.iter().zip(mask).filter(|(_, m)| **m).fold((0.0, 0usize), |(s, n), (v, _)| (s + *v as f64, n + 1));
+    (all, if n > 0 { s / n as f64 } else { 0.0 })
+}
+
+/// The knobs swept around the default preset, as scene overrides.
+fn sweeps() -> Vec<(&'static str, Vec<&'static str>)> {
+    vec![
+        ("sg_lobes", vec!["16", "32", "128", "256"]),
+        ("brdf_lobes", vec!["1", "2", "3"]),
+        ("map", vec!["16x4", "64x16"]),
+        ("base_spacing", vec!["0.08", "0.02"]),
+        ("cell_depth", vec!["0", "2"]),
+        ("aa", vec!["1", "3"]),
+        ("lambda_split", vec!["4", "64"]),
+    ]
+}
+
+fn with_knob(scene: &Scene, knob: &str, value: &str) -> Scene {
+    let mut s = scene.clone();
+    let q = &mut s.quality;
+    let u = || value.parse::<u32>().expect("sweep values are numbers");
+    let f = || value.parse::<f32>().expect("sweep values are numbers");
+    match knob {
+        "sg_lobes" => q.sg_lobes = Some(u()),
+        "brdf_lobes" => q.brdf_lobes = Some(u()),
+        "map" => {
+            let (a, b) = value.split_once('x').expect("map sweep is NφxNθ");
+            q.map_phi = a.parse().ok();
+            q.map_theta = b.parse().ok();
+        }
+        "base_spacing" => q.base_spacing = Some(f()),
+        "cell_depth" => q.cell_depth = Some(u()),
+        "lambda_split" => q.lambda_split = Some(f()),
+        "aa" => s.render.aa = Some(u()),
+        _ => unreachable!("unknown sweep {knob}"),
+    }
+    s
+}
+
+/// Runs the study. `reference_cache` keeps references across runs; `log`
+/// gets one line per finished run.
+pub fn bench(
+    scene: &Scene,
+    opts: &BenchOptions,
+    reference_exec: &mut Executor,
+    log: &mut dyn FnMut(&str),
+) -> Result<BenchReport, StudyError> {
+    let none = &mut |_: avis_pipeline::executor::Event<'_>| {};
+    let t0 = std::time::Instant::now();
+    let req = |seed: u64, quality: Option<&'static str>, switches: Switches| ReferenceRequest {
+        frame: 0,
+        quality,
+        spp: opts.spp,
+        seed,
+        switches,
+    };
+    let (reference, run) = reference_frame(scene, &req(1, None, Switches::default()), reference_exec, none)?;
+    let reference_s = if run.computed_count() > 0 { t0.elapsed().as_secs_f64() } else { 0.0 };
+    let posed = avis_pipeline::scene::pose::pose(&scene.asset, 0.0);
+    let camera = scene.camera_at(0);
+    let mask = geometry_mask(&posed, &camera);
+    let (second, _) = reference_frame(scene, &req(2, None, Switches::default()), reference_exec, none)?;
+    let reference_noise = compare(&second, &reference, Some(&mask)).rel_rmse / std::f64::consts::SQRT_2;
+    log(&format!("reference: {} spp, own noise {:.4} (geometry rel. RMSE)", opts.spp, reference_noise));
+
+    let mut contributions = Vec::new();
+    let glossy = scene.asset.materials.iter().any(|m| !m.is_diffuse_only());
+    for (stage, sw) in [
+        ("lighting", Switches { lighting: true, ..Default::default() }),
+        ("brdf", Switches { brdf: true, ..Default::default() }),
+        ("visibility", Switches { visibility: true, ..Default::default() }),
+    ] {
+        if (stage == "brdf" && !glossy) || (stage == "visibility" && !scene.render.shadows) {
+            continue;
+        }
+        let (img, _) = reference_frame(scene, &req(1, Some("default"), sw), reference_exec, none)?;
+        let c = Contribution {
+            stage: stage.into(),
+            all: compare(&img, &reference, None),
+            geometry: compare(&img, &reference, Some(&mask)),
+        };
+        log(&format!("{stage} alone: geometry rel. RMSE {:.4}", c.geometry.rel_rmse));
+        contributions.push(c);
+    }
+
+    let mut runs: Vec<(String, String, Scene, Option<&str>)> = ["draft", "default", "high", "ultra"]
+        .iter()
+        .map(|p| ("preset".to_string(), p.to_string(), scene.clone(), Some(*p)))
+        .collect();
+    if !opts.presets_only {
+        for (knob, values) in sweeps() {
+            for v in values {
+                runs.push((knob.to_string(), v.to_string(), with_knob(scene, knob, v), Some("default")));
+            }
+        }
+    }
+    let mut rows = Vec::new();
+    for (sweep, value, s, preset) in runs {
+        peak_rss_mib(true);
+        let mut exec = Executor::new(opts.backend);
+        let r = render_frame(&s, 0, preset, &mut exec, none)?;
+        let peak = peak_rss_mib(false);
+        let mut stage_s = BTreeMap::new();
+        let mut counters = BTreeMap::new();
+        for rep in &r.run.reports {
+            *stage_s.entry(rep.stage.to_string()).or_insert(0.0) += rep.wall_s;
+            for (k, v) in &rep.stats {
+                *counters.entry(format!("{}.{k}", rep.stage)).or_insert(0.0) += v;
+            }
+        }
+        let total_s: f64 = stage_s.values().sum();
+        let warm_s = ["interpolation", "shading"].iter().filter_map(|k| stage_s.get(*k)).sum();
+        let (flip_all, flip_geometry) = flip(&r.image, &reference, &mask);
+        let row = BenchRow {
+            sweep,
+            value,
+            stage_s,
+            total_s,
+            warm_s,
+            peak_rss_mib: peak,
+            all: compare(&r.image, &reference, None),
+            geometry: compare(&r.image, &reference, Some(&mask)),
+            flip: flip_all,
+            flip_geometry,
+            counters,
+        };
+        log(&format!(
+            "{:<13} {:<8} {:>8.2} s (warm {:>6.2} s)  geometry rel. RMSE {:.4}  ꟻLIP {:.4}  peak {:.0} MiB",
+            row.sweep, row.value, row.total_s, row.warm_s, row.geometry.rel_rmse, row.flip_geometry, row.peak_rss_mib
+        ));
+        rows.push(row);
+    }
+    Ok(BenchReport {
+        scene: scene.file.clone(),
+        width: camera.width,
+        height: camera.height,
+        reference_spp: opts.spp,
+        reference_s,
+        reference_noise,
+        contributions,
+        rows,
+    })
+}

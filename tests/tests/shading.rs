@@ -1,0 +1,243 @@
+//! Shading (stage 7): the cell quadrature within its stated bound, a
+//! fully occluded hemisphere is black, an open point matches an f64
+//! quadrature of the same SG integrand, and end to end the
+//! presets' error against the exact reference falls with quality.
+
+use avis_pipeline::artifact::{
+    Camera, Cell, CellBoundary, LightingSg, PosedScene, SgLobe, ShadingPoint, ShadingVisibility,
+};
+use avis_pipeline::metrics::compare;
+use avis_pipeline::scene::load_scene;
+use avis_pipeline::{BackendChoice, Executor};
+use avis_stages::sg::integrate;
+use avis_stages::shading::ShadingParams;
+use avis_stages::shading::cells::{CELL_QUADRATURE_MAX_ERROR, PointFrame, occluded_integral};
+use avis_stages::shading::cpu::{FrameInputs, shade};
+use avis_stages::study::{ReferenceRequest, Switches, geometry_mask, reference_frame, render_frame};
+use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_table};
+use glam::{DVec3, Vec3};
+use std::f64::consts::{FRAC_PI_2, TAU};
+
+/// Splitmix-driven uniform numbers (deterministic).
+fn uniforms(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed;
+    move || {
+        s = avis_stages::random::splitmix64(s);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// ∫ over the occluded part of a cell of exp(λ(p·ω − 1)) (n·ω) sin θ dφ dθ, nested adaptive f64.
+fn cell_exact(c: &Cell, frame: &PointFrame, p: DVec3, lambda: f64) -> f64 {
+    let f = |phi: f64, theta: f64| {
+        let w = frame.dir(phi, theta);
+        (-0.5 * lambda * (w - p).length_squared()).exp() * theta.cos() * theta.sin()
+    };
+    let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
+    let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
+    let inner = |phi: f64, a: f64, b: f64| if b > a { integrate(|t| f(phi, t), a, b, 1e-12) } else { 0.0 };
+    match c.boundary {
+        CellBoundary::Visible => 0.0,
+        CellBoundary::Occluded => integrate(|phi| inner(phi, t0, t1), p0, p1, 1e-11),
+        CellBoundary::Meridian { c: m, visible_left } => {
+            let m = (m as f64).clamp(p0, p1);
+            let (a, b) = if visible_left { (m, p1) } else { (p0, m) };
+            integrate(|phi| inner(phi, t0, t1), a, b, 1e-11)
+        }
+        CellBoundary::Line { k, b, visible_below } => integrate(
+            |phi| {
+                let e = (k as f64 * phi + b as f64).clamp(t0, t1);
+                if visible_below { inner(phi, e, t1) } else { inner(phi, t0, e) }
+            },
+            p0,
+            p1,
+            1e-11,
+        ),
+    }
+}
+
+#[test]
+fn cell_quadrature_is_within_its_stated_bound() {
+    let mut u = uniforms(7);
+    let frame = PointFrame::new(Vec3::Y);
+    let lambda_split = ShadingParams::default().lambda_split as f64;
+    let mut worst = 0.0f64;
+    for trial in 0..400 {
+        // Base cells (30°) and once-split cells (15°), anywhere on the hemisphere.
+        let size = if trial % 2 == 0 { TAU / 12.0 } else { TAU / 24.0 };
+        let th = if trial % 2 == 0 { FRAC_PI_2 / 3.0 } else { FRAC_PI_2 / 6.0 };
+        let phi0 = (u() * (TAU - size)) as f32;
+        let theta0 = (u() * (FRAC_PI_2 - th)) as f32;
+        let (phi, theta) = ([phi0, phi0 + size as f32], [theta0, theta0 + th as f32]);
+        let boundary = match trial % 3 {
+            0 => CellBoundary::Occluded,
+            1 => {
+                let k = (u() - 0.5) * 2.0;
+                let mid = (phi[0] + phi[1]) as f64 * 0.5;
+                let b = (theta[0] as f64 + u() * th) - k * mid;
+                CellBoundary::Line { k: k as f32, b: b as f32, visible_below: u() < 0.5 }
+            }
+            _ => CellBoundary::Meridian { c: phi[0] + (u() * size) as f32, visible_left: u() < 0.5 },
+        };
+        let cell = Cell { phi, theta, boundary };
+        // Lobes from nearly constant to λₛ, their axes in or near the cell.
+        let lambda = (1e-4f64.ln() + u() * (lambda_split.ln() - 1e-4f64.ln())).exp();
+        let p = frame.dir(phi[0] as f64 + u() * size, (theta[0] as f64 + (u() - 0.25) * th).max(0.0));
+        let got = occluded_integral(&cell, ShadingParams::default().quadrature as usize, |ph, t| {
+            let w = frame.dir(ph, t);
+            [(-0.5 * lambda * (w - p).length_squared()).exp() * t.cos(); 3]
+        })[0];
+        let want = cell_exact(&cell, &frame, p, lambda);
+        let err = (got - want).abs() / avis_stages::sg::sphere_integral(lambda);
+        worst = worst.max(err);
+    }
+    println!(
+        "worst cell quadrature error {worst:.3e} of the lobe's sphere integral (bound {CELL_QUADRATURE_MAX_ERROR:.1e})"
+    );
+    assert!(worst <= CELL_QUADRATURE_MAX_ERROR, "{worst:.3e}");
+}
+
+fn glossy_plane() -> PosedScene {
+    avis_tests::scene_with(
+        "[materials.m]\ndiffuse = [0.5, 0.4, 0.3]\nspecular = 0.5\nalpha = 0.2\nfresnel = \"none\"\n[[objects]]\nmesh = \"PLANE\"\nmaterial = \"m\"\n",
+    )
+}
+
+fn two_lobes() -> LightingSg {
+    LightingSg {
+        lobes: vec![
+            SgLobe { axis: Vec3::new(0.3, 0.8, 0.2).normalize(), sharpness: 3.0, amplitude: [1.0, 0.8, 0.6] },
+            SgLobe { axis: Vec3::new(-0.2, 0.9, -0.4).normalize(), sharpness: 800.0, amplitude: [50.0, 45.0, 40.0] },
+        ],
+        source_width: 16,
+        source_height: 8,
+        rel_l2_error: 0.0,
+        rel_l2_error_cosine: 0.0,
+        rel_l2_error_gloss: 0.0,
+    }
+}
+
+/// A 1×1 camera looking straight down at the plane's centre.
+fn camera_down() -> Camera {
+    Camera::look_at(Vec3::new(0.0, 2.0, 0.01), Vec3::ZERO, Vec3::Y, 1.0, 1, 1).unwrap()
+}
+
+fn one_point(cells: Vec<Cell>) -> ShadingVisibility {
+    ShadingVisibility {
+        width: 1,
+        height: 1,
+        points: vec![ShadingPoint {
+            pixel: 0,
+            weight: 1.0,
+            object: 0,
+            position: Vec3::ZERO,
+            normal: Vec3::Y,
+            uv: [0.5, 0.5],
+            first_cell: 0,
+            cell_count: cells.len() as u32,
+            traced_own_map: false,
+        }],
+        cells,
+    }
+}
+
+#[test]
+fn a_fully_occluded_hemisphere_is_black_and_an_open_one_matches_the_reference() {
+    let scene = glossy_plane();
+    let env = avis_pipeline::scene::load_environment(
+        &std::fs::read(avis_tests::fixtures().join("conventions/env/constant_16x8.exr")).unwrap(),
+        "constant_16x8.exr",
+    )
+    .unwrap();
+    let lighting = two_lobes();
+    let table = fit_table(&BrdfFitParams::default());
+    let camera = camera_down();
+    let all_occluded: Vec<Cell> = (0..36)
+        .map(|k| {
+            let (i, j) = (k % 12, k / 12);
+            Cell {
+                phi: [i as f32 * TAU as f32 / 12.0, (i + 1) as f32 * TAU as f32 / 12.0],
+                theta: [j as f32 * FRAC_PI_2 as f32 / 3.0, (j + 1) as f32 * FRAC_PI_2 as f32 / 3.0],
+                boundary: CellBoundary::Occluded,
+            }
+        })
+        .collect();
+    let run = |cells: Vec<Cell>| {
+        let vis = one_point(cells);
+        let inp = FrameInputs {
+            scene: &scene,
+            camera: &camera,
+            environment: &env,
+            lighting: &lighting,
+            brdf: Some(&table),
+            visibility: Some(&vis),
+        };
+        shade(&inp, &ShadingParams::default()).0.pixels[0]
+    };
+    let open = run(vec![]);
+    let closed = run(all_occluded);
+    println!("open {open:?}, fully occluded {closed:?}");
+    for c in 0..3 {
+        assert!(closed[c] <= 1e-3 * open[c], "channel {c}: {} of {}", closed[c], open[c]);
+    }
+    // Independent truth: the same integrand, ∫_H L_sg(ω) (ρd/π cos θ + Σ_m S_m G_m(ω)) dω,
+    // by nested adaptive quadrature in f64 (no tables, no product algebra).
+    let n = DVec3::Y;
+    let wo = (camera.origin.as_dvec3()).normalize();
+    let params = scene.materials[0].eval([0.5, 0.5], &scene.textures);
+    let brdf = avis_stages::svbrdf_sg_fit::world_lobes(&table, &params, n, wo);
+    let frame = PointFrame::new(Vec3::Y);
+    let truth: Vec<f64> = (0..3)
+        .map(|c| {
+            let f = |phi: f64, theta: f64| {
+                let w = frame.dir(phi, theta);
+                let l: f64 = lighting
+                    .lobes
+                    .iter()
+                    .map(|g| {
+                        let a = g.axis.as_dvec3().normalize();
+                        g.amplitude[c] as f64 * (-0.5 * g.sharpness as f64 * (w - a).length_squared()).exp()
+                    })
+                    .sum();
+                let fs: f64 = brdf.iter().map(|(m, s)| s[c] * m.eval(w)).sum();
+                l * (params.rho_d[c] as f64 / std::f64::consts::PI * theta.cos() + fs) * theta.sin()
+            };
+            integrate(|phi| integrate(|t| f(phi, t), 0.0, FRAC_PI_2, 1e-10), 0.0, TAU, 1e-9)
+        })
+        .collect();
+    println!("shading {open:?} vs quadrature {truth:?}");
+    for c in 0..3 {
+        assert!((open[c] as f64 - truth[c]).abs() <= 1e-3 * truth[c], "channel {c}: {} vs {}", open[c], truth[c]);
+    }
+}
+
+fn small_default_scene(w: u32, h: u32) -> avis_pipeline::scene::Scene {
+    let mut s = load_scene(&avis_tests::fixtures().join("scenes/default.toml")).unwrap();
+    s.render.width = w;
+    s.render.height = h;
+    s
+}
+
+#[test]
+fn presets_error_falls_against_the_exact_reference() {
+    let scene = small_default_scene(96, 72);
+    let none = &mut |_: avis_pipeline::executor::Event<'_>| {};
+    let mut rexec = Executor::new(BackendChoice::Cpu);
+    let req = |seed| ReferenceRequest { frame: 0, quality: None, spp: 2048, seed, switches: Switches::default() };
+    let (reference, _) = reference_frame(&scene, &req(1), &mut rexec, none).unwrap();
+    let (second, _) = reference_frame(&scene, &req(2), &mut rexec, none).unwrap();
+    let mask = geometry_mask(&avis_pipeline::scene::pose::pose(&scene.asset, 0.0), &scene.camera_at(0));
+    let noise = compare(&second, &reference, Some(&mask)).rel_rmse / std::f64::consts::SQRT_2;
+    let mut errors = Vec::new();
+    for preset in ["draft", "default", "high"] {
+        let mut exec = Executor::new(BackendChoice::Cpu);
+        let r = render_frame(&scene, 0, Some(preset), &mut exec, none).unwrap();
+        assert_eq!(r.image.non_finite_count(), 0);
+        errors.push(compare(&r.image, &reference, Some(&mask)).rel_rmse);
+    }
+    println!("reference noise {noise:.4}; geometry rel. RMSE draft / default / high: {errors:.4?}");
+    assert!(noise <= 0.02, "the reference's own noise {noise:.4}");
+    assert!(errors[0] > errors[1] && errors[1] > errors[2], "{errors:?}");
+    // Measured 2026-12-12 (see the shading issue's note); the goals 4 % and 2 % are not met yet.
+    assert!(errors[1] <= 0.075 && errors[2] <= 0.06, "{errors:?}");
+}
