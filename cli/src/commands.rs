@@ -33,8 +33,8 @@ pub fn parse_frames(s: &str) -> Result<Range<u32>> {
     }
 }
 
-fn plan_options(frames: Option<&str>, quality: Option<String>) -> Result<PlanOptions> {
-    Ok(PlanOptions { frames: frames.map(parse_frames).transpose()?, quality })
+fn plan_options(frames: Option<&str>, quality: Option<String>, no_shortcuts: bool) -> Result<PlanOptions> {
+    Ok(PlanOptions { frames: frames.map(parse_frames).transpose()?, quality, no_shortcuts })
 }
 
 fn print_summary(run: &RunOutput) {
@@ -62,7 +62,7 @@ fn print_summary(run: &RunOutput) {
 /// `avis render`.
 pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
     let scene = load(args.scene.as_deref())?;
-    let plan = make_plan(&scene, &plan_options(args.frames.as_deref(), args.quality.clone())?)?;
+    let plan = make_plan(&scene, &plan_options(args.frames.as_deref(), args.quality.clone(), args.no_shortcuts)?)?;
     let mut exec = Executor::new(args.backend.into());
     if let Some(dir) = &args.cache {
         exec = exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);
@@ -121,7 +121,17 @@ fn write_frames(args: &RenderArgs, plan: &avis_stages::plan::Plan, run: &RunOutp
             let own: f64 = run.reports.iter().filter(|r| frame_of(r.id) == Some(f.frame)).map(|r| r.wall_s).sum();
             let shared: f64 = run.reports.iter().filter(|r| frame_of(r.id).is_none()).map(|r| r.wall_s).sum();
             if count > 1 {
-                eprintln!("frame {:>4}: {:>8.3} s per-frame nodes → {}", f.frame, own, path.display());
+                let stat = |name: &str| -> f64 {
+                    run.reports
+                        .iter()
+                        .filter(|r| frame_of(r.id) == Some(f.frame) && r.stage == "visibility_maps")
+                        .flat_map(|r| r.stats.iter().filter(|(k, _)| k == name).map(|(_, v)| *v))
+                        .sum()
+                };
+                let (rays, texels) = (stat("rays"), stat("texels"));
+                let traced =
+                    if texels > 0.0 { format!(", rays {rays:.0} of {texels:.0} texels") } else { String::new() };
+                eprintln!("frame {:>4}: {:>8.3} s per-frame nodes{traced} → {}", f.frame, own, path.display());
             } else {
                 eprintln!("{}×{} in {:.3} s → {}", img.width, img.height, own + shared, path.display());
             }
@@ -136,9 +146,14 @@ fn write_frames(args: &RenderArgs, plan: &avis_stages::plan::Plan, run: &RunOutp
 }
 
 /// `avis plan`.
-pub fn plan(scene: Option<&Path>, frames: Option<&str>, quality: Option<String>) -> Result<ExitCode> {
+pub fn plan(
+    scene: Option<&Path>,
+    frames: Option<&str>,
+    quality: Option<String>,
+    no_shortcuts: bool,
+) -> Result<ExitCode> {
     let scene = load(scene)?;
-    let plan = make_plan(&scene, &plan_options(frames, quality)?)?;
+    let plan = make_plan(&scene, &plan_options(frames, quality, no_shortcuts)?)?;
     println!("scene: {}", scene.file);
     print!("{}", plan.describe());
     Ok(ExitCode::SUCCESS)

@@ -94,6 +94,9 @@ enum Command {
         /// Quality preset override.
         #[arg(long)]
         quality: Option<String>,
+        /// Plan every stage even where a rule would skip it.
+        #[arg(long)]
+        no_shortcuts: bool,
     },
     /// Rerun one dumped node from its dumped inputs and compare.
     #[command(
@@ -262,6 +265,9 @@ pub struct RenderArgs {
     /// Reuse and store node outputs in DIR across runs.
     #[arg(long)]
     pub cache: Option<PathBuf>,
+    /// Run every stage even where a planner rule would skip it (to measure what the rule costs in accuracy).
+    #[arg(long)]
+    pub no_shortcuts: bool,
 }
 
 fn init_logging(verbose: u8, quiet: bool) {
@@ -282,7 +288,9 @@ fn main() -> ExitCode {
     init_logging(cli.verbose, cli.quiet);
     let result = match cli.command {
         Command::Render(args) => commands::render(&args, cli.quiet),
-        Command::Plan { scene, frames, quality } => commands::plan(scene.as_deref(), frames.as_deref(), quality),
+        Command::Plan { scene, frames, quality, no_shortcuts } => {
+            commands::plan(scene.as_deref(), frames.as_deref(), quality, no_shortcuts)
+        }
         Command::Replay { dir, node, backend, tol_abs, tol_rel } => {
             commands::replay(&dir, &node, backend.into(), tol_abs, tol_rel, cli.quiet)
         }

@@ -29,6 +29,39 @@ pub struct PlanOptions {
     pub frames: Option<Range<u32>>,
     /// Preset override (`--quality`).
     pub quality: Option<String>,
+    /// Run every stage even where a rule would skip it (`--no-shortcuts`):
+    /// the BRDF fit for an all-diffuse scene, visibility for one convex
+    /// object. What the rules must reproduce is measured against this.
+    pub no_shortcuts: bool,
+}
+
+/// True when the scene is one convex object: every vertex lies on or
+/// behind the plane of every triangle (to 1e-5 of the mesh's size), so no
+/// point of its surface sees any of it above its tangent plane and
+/// nothing can cast a shadow. Convexity survives the affine T·R·S
+/// transform, so the mesh is checked as loaded. Meshes too large to check
+/// cheaply (over 2·10⁸ vertex–plane tests) are taken as non-convex.
+pub fn single_convex_object(scene: &Scene) -> bool {
+    let [obj] = scene.asset.objects.as_slice() else { return false };
+    let mesh = &scene.asset.meshes[obj.mesh as usize];
+    if mesh.indices.len() * mesh.positions.len() > 200_000_000 || mesh.indices.is_empty() {
+        return false;
+    }
+    let (lo, hi) = mesh
+        .positions
+        .iter()
+        .fold((glam::Vec3::splat(f32::MAX), glam::Vec3::splat(f32::MIN)), |(a, b), p| (a.min(*p), b.max(*p)));
+    let tol = 1e-5 * (hi - lo).length().max(1e-30);
+    mesh.indices.iter().all(|&[a, b, c]| {
+        let [pa, pb, pc] = [a, b, c].map(|i| mesh.positions[i as usize]);
+        let n = (pb - pa).cross(pc - pa);
+        let len = n.length();
+        if len <= 0.0 {
+            return true; // degenerate triangles bound nothing
+        }
+        let n = n / len;
+        mesh.positions.iter().all(|p| n.dot(*p - pa) <= tol)
+    })
 }
 
 /// What happens to a stage.
@@ -192,7 +225,8 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
     });
     let all_diffuse = scene.asset.objects.iter().all(|o| scene.asset.materials[o.material as usize].is_diffuse_only());
     let mut brdf_node = None;
-    entries.push(if all_diffuse {
+    let skip_brdf = all_diffuse && !opts.no_shortcuts;
+    entries.push(if skip_brdf {
         PlanEntry {
             stage: "svbrdf_sg_fit",
             decision: Decision::Skip,
@@ -210,7 +244,8 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
     });
     // Per posed scene: its interpolation node (when there are shadows).
     let mut visibility_of: Vec<(NodeId, NodeId)> = Vec::new();
-    if scene.render.shadows {
+    let convex = single_convex_object(scene) && !opts.no_shortcuts;
+    if scene.render.shadows && !convex {
         let mut names: [Vec<String>; 4] = Default::default();
         let mut posed_done: Vec<NodeId> = Vec::new();
         let mut previous_frame: Option<(NodeId, NodeId, NodeId)> = None;
@@ -333,13 +368,13 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             nodes: std::mem::take(&mut names[3]),
         });
     } else {
+        let reason = if scene.render.shadows {
+            "one convex object: nothing can shadow it, V = 1 (--no-shortcuts traces it anyway)"
+        } else {
+            "[render] shadows = false: V = 1"
+        };
         for stage in ["spatial_sampling", "visibility_maps", "distance_transform", "interpolation"] {
-            entries.push(PlanEntry {
-                stage,
-                decision: Decision::Skip,
-                reason: "[render] shadows = false: V = 1".into(),
-                nodes: vec![],
-            });
+            entries.push(PlanEntry { stage, decision: Decision::Skip, reason: reason.into(), nodes: vec![] });
         }
     }
     let shading =
@@ -376,7 +411,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             } else {
                 format!("L × M = {}", quality.sg_lobes * quality.brdf_lobes)
             },
-            if scene.render.shadows { "" } else { ", unshadowed" },
+            if visibility_of.is_empty() { ", unshadowed" } else { "" },
             shading.lambda_split,
             shading.quadrature,
             if !animated && frame_count > 1 {

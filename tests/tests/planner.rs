@@ -37,7 +37,8 @@ fn static_scenes_pose_once_and_fit_lighting_once() {
     assert!(p.frames.iter().all(|f| f.posed == p.frames[0].posed));
     assert_eq!(entry(&p, "pose_scene").decision, Decision::Reuse);
     assert_eq!(entry(&p, "sg_lighting_fit").decision, Decision::Reuse);
-    let sub = plan(&scene, &PlanOptions { frames: Some(2..5), quality: Some("draft".into()) }).unwrap();
+    let sub =
+        plan(&scene, &PlanOptions { frames: Some(2..5), quality: Some("draft".into()), ..Default::default() }).unwrap();
     assert_eq!(sub.frames.iter().map(|f| f.frame).collect::<Vec<_>>(), vec![2, 3, 4]);
     assert_eq!(sub.quality.sg_lobes, 16);
 }
@@ -56,5 +57,77 @@ fn quality_overrides_and_shadows_off() {
     assert_eq!((p.quality.preset.as_str(), p.quality.sg_lobes, p.quality.aa, p.quality.map_phi), ("high", 24, 3, 64));
     for stage in ["spatial_sampling", "visibility_maps", "distance_transform", "interpolation"] {
         assert_eq!(entry(&p, stage).decision, Decision::Skip, "{stage}");
+    }
+}
+
+fn small(path: &str, w: u32, h: u32) -> avis_pipeline::scene::Scene {
+    let mut s = load_scene(&fixtures().join(path)).unwrap();
+    s.render.width = w;
+    s.render.height = h;
+    s
+}
+
+fn image_of(scene: &avis_pipeline::scene::Scene, opts: &PlanOptions) -> (avis_pipeline::artifact::Image, Vec<String>) {
+    let mut exec = avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu);
+    let r = avis_stages::study::render_frame(scene, opts, &mut exec, &mut |_| {}).unwrap();
+    (r.image, r.plan.dag.nodes().iter().map(|n| n.stage_name().to_string()).collect())
+}
+
+#[test]
+fn one_convex_object_skips_visibility_within_its_tolerance() {
+    let scene = load_scene(&fixtures().join("conventions/furnace/scene.toml")).unwrap();
+    let p = plan(&scene, &PlanOptions::default()).unwrap();
+    assert_eq!(entry(&p, "visibility_maps").decision, Decision::Skip);
+    assert!(avis_stages::plan::single_convex_object(&scene));
+    let shortcut = image_of(&scene, &avis_stages::study::frame_options(0, Some("draft")));
+    let full =
+        image_of(&scene, &PlanOptions { no_shortcuts: true, ..avis_stages::study::frame_options(0, Some("draft")) });
+    assert!(!shortcut.1.iter().any(|s| s == "visibility_maps") && full.1.iter().any(|s| s == "visibility_maps"));
+    let err = avis_pipeline::metrics::compare(&shortcut.0, &full.0, None).rel_rmse;
+    println!("one convex object, V = 1 against traced visibility: rel. RMSE {err:.2e}");
+    // The tessellated sphere's smooth normals see a sliver of its own facets near the horizon.
+    assert!(err <= 0.01, "{err}");
+    // The default scene is not one convex object.
+    let default = load_scene(&fixtures().join("scenes/default.toml")).unwrap();
+    assert!(!avis_stages::plan::single_convex_object(&default));
+}
+
+#[test]
+fn rules_that_only_reuse_give_the_same_bits_as_a_full_run() {
+    // All diffuse: no BRDF fit; the forced run fits one and shades ρs = 0 with it.
+    let scene = small("scenes/diffuse.toml", 48, 36);
+    let shortcut = image_of(&scene, &avis_stages::study::frame_options(0, Some("draft")));
+    let full =
+        image_of(&scene, &PlanOptions { no_shortcuts: true, ..avis_stages::study::frame_options(0, Some("draft")) });
+    assert!(!shortcut.1.iter().any(|s| s == "svbrdf_sg_fit") && full.1.iter().any(|s| s == "svbrdf_sg_fit"));
+    assert_eq!(shortcut.0, full.0, "diffuse rule changed the image");
+    // Static scene over 3 frames: one pose, one image, the same bits as frame 2 planned alone.
+    let mut s = small("scenes/default.toml", 32, 24);
+    s.render.frames = 3;
+    let p = plan(&s, &PlanOptions { quality: Some("draft".into()), ..Default::default() }).unwrap();
+    assert_eq!(p.dag.nodes().iter().filter(|n| n.stage_name() == "shading").count(), 1);
+    let mut exec = avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu);
+    let run = exec.run(&p.dag, &mut |_| {}).unwrap();
+    let alone = image_of(&s, &avis_stages::study::frame_options(2, Some("draft")));
+    let avis_pipeline::AnyArtifact::Image(frame2) = run.outputs[p.frames[2].image].as_ref() else { panic!("image") };
+    assert_eq!(frame2, &alone.0);
+}
+
+#[test]
+fn animated_frames_retrace_fewer_rays_than_texels() {
+    let scene = small("scenes/animated.toml", 32, 24);
+    let p =
+        plan(&scene, &PlanOptions { frames: Some(0..3), quality: Some("draft".into()), ..Default::default() }).unwrap();
+    let mut exec = avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu);
+    let run = exec.run(&p.dag, &mut |_| {}).unwrap();
+    for f in 0..3 {
+        let r = run.reports.iter().find(|r| r.name == format!("visibility_maps.l1.f{f:04}")).unwrap();
+        let stat = |k: &str| r.stats.iter().find(|(n, _)| n == k).unwrap().1;
+        println!("frame {f}: level-1 rays {} of {} texels", stat("rays"), stat("texels"));
+        if f == 0 {
+            assert_eq!(stat("rays"), stat("texels"));
+        } else {
+            assert!(stat("rays") < stat("texels"), "frame {f}");
+        }
     }
 }

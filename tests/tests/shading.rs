@@ -13,7 +13,7 @@ use avis_stages::sg::integrate;
 use avis_stages::shading::ShadingParams;
 use avis_stages::shading::cells::{CELL_QUADRATURE_MAX_ERROR, PointFrame, occluded_integral};
 use avis_stages::shading::cpu::{FrameInputs, shade};
-use avis_stages::study::{ReferenceRequest, Switches, geometry_mask, reference_frame, render_frame};
+use avis_stages::study::{ReferenceRequest, Switches, frame_options, geometry_mask, reference_frame, render_frame};
 use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_table};
 use glam::{DVec3, Vec3};
 use std::f64::consts::{FRAC_PI_2, TAU};
@@ -231,7 +231,7 @@ fn presets_error_falls_against_the_exact_reference() {
     let mut errors = Vec::new();
     for preset in ["draft", "default", "high"] {
         let mut exec = Executor::new(BackendChoice::Cpu);
-        let r = render_frame(&scene, 0, Some(preset), &mut exec, none).unwrap();
+        let r = render_frame(&scene, &frame_options(0, Some(preset)), &mut exec, none).unwrap();
         assert_eq!(r.image.non_finite_count(), 0);
         errors.push(compare(&r.image, &reference, Some(&mask)).rel_rmse);
     }
@@ -240,4 +240,25 @@ fn presets_error_falls_against_the_exact_reference() {
     assert!(errors[0] > errors[1] && errors[1] > errors[2], "{errors:?}");
     // Measured 2026-12-12 (see the shading issue's note); the goals 4 % and 2 % are not met yet.
     assert!(errors[1] <= 0.075 && errors[2] <= 0.06, "{errors:?}");
+}
+
+#[test]
+fn every_fixture_scene_renders_finite() {
+    let dir = avis_tests::fixtures().join("scenes");
+    let mut names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+    names.sort();
+    assert!(names.len() >= 7, "{names:?}");
+    for path in names.iter().filter(|p| p.extension().is_some_and(|e| e == "toml")) {
+        let mut scene = load_scene(path).unwrap();
+        scene.render.width = 40;
+        scene.render.height = 30;
+        let frames: &[u32] = if scene.render.frames > 1 { &[0, scene.render.frames / 2] } else { &[0] };
+        for &f in frames {
+            let mut exec = Executor::new(BackendChoice::Cpu);
+            let r = render_frame(&scene, &frame_options(f, Some("draft")), &mut exec, &mut |_| {}).unwrap();
+            assert_eq!(r.image.non_finite_count(), 0, "{} frame {f}", path.display());
+            let mean: f64 = r.image.pixels.iter().flatten().map(|&v| v as f64).sum::<f64>() / (40.0 * 30.0 * 3.0);
+            assert!(mean > 0.0, "{} frame {f} is black", path.display());
+        }
+    }
 }

@@ -13,7 +13,7 @@
 //!    over geometry pixels, and ꟻLIP.
 
 use super::mask::geometry_mask;
-use super::run::{ReferenceRequest, StudyError, Switches, reference_frame, render_frame};
+use super::run::{ReferenceRequest, StudyError, Switches, frame_options, reference_frame, render_frame};
 use avis_pipeline::artifact::Image;
 use avis_pipeline::metrics::{ErrorMetrics, compare};
 use avis_pipeline::scene::Scene;
@@ -183,10 +183,15 @@ pub fn bench(
         ("brdf", Switches { brdf: true, ..Default::default() }),
         ("visibility", Switches { visibility: true, ..Default::default() }),
     ] {
-        if (stage == "brdf" && !glossy) || (stage == "visibility" && !scene.render.shadows) {
+        if stage == "brdf" && !glossy {
             continue;
         }
-        let (img, _) = reference_frame(scene, &req(1, Some("default"), sw), reference_exec, none)?;
+        let img = match reference_frame(scene, &req(1, Some("default"), sw), reference_exec, none) {
+            Ok((img, _)) => img,
+            // The scene has no such stage (no shadows, or nothing that casts one).
+            Err(StudyError::Switch(_)) => continue,
+            Err(e) => return Err(e),
+        };
         let c = Contribution {
             stage: stage.into(),
             all: compare(&img, &reference, None),
@@ -211,7 +216,7 @@ pub fn bench(
     for (sweep, value, s, preset) in runs {
         peak_rss_mib(true);
         let mut exec = Executor::new(opts.backend);
-        let r = render_frame(&s, 0, preset, &mut exec, none)?;
+        let r = render_frame(&s, &frame_options(0, preset), &mut exec, none)?;
         let peak = peak_rss_mib(false);
         let mut stage_s = BTreeMap::new();
         let mut counters = BTreeMap::new();

@@ -9,4 +9,4 @@ pub mod report;
 pub mod run;
 
 pub use mask::geometry_mask;
-pub use run::{ReferenceRequest, Rendered, StudyError, Switches, reference_frame, render_frame};
+pub use run::{ReferenceRequest, Rendered, StudyError, Switches, frame_options, reference_frame, render_frame};

@@ -64,15 +64,19 @@ pub struct Rendered {
     pub run: RunOutput,
 }
 
-/// Renders frame `frame` of `scene` under preset `quality` (None: the scene's).
+/// The options that plan frame `frame` alone under preset `quality` (None: the scene's).
+pub fn frame_options(frame: u32, quality: Option<&str>) -> PlanOptions {
+    PlanOptions { frames: Some(frame..frame + 1), quality: quality.map(str::to_string), no_shortcuts: false }
+}
+
+/// Renders the first frame `opts` plans.
 pub fn render_frame(
     scene: &Scene,
-    frame: u32,
-    quality: Option<&str>,
+    opts: &PlanOptions,
     exec: &mut Executor,
     observer: &mut dyn FnMut(Event<'_>),
 ) -> Result<Rendered, StudyError> {
-    let plan = plan(scene, &PlanOptions { frames: Some(frame..frame + 1), quality: quality.map(str::to_string) })?;
+    let plan = plan(scene, opts)?;
     let run = exec.run(&plan.dag, observer)?;
     let AnyArtifact::Image(img) = run.outputs[plan.frames[0].image].as_ref() else {
         unreachable!("the shading node's output is an image")
@@ -84,7 +88,7 @@ pub fn render_frame(
 /// approximations need, plus the reference node (returned).
 pub fn reference_dag(scene: &Scene, req: &ReferenceRequest<'_>) -> Result<(Dag, NodeId), StudyError> {
     let (frame, quality, sw) = (req.frame, req.quality, req.switches);
-    let plan = plan(scene, &PlanOptions { frames: Some(frame..frame + 1), quality: quality.map(str::to_string) })?;
+    let plan = plan(scene, &frame_options(frame, quality))?;
     let nodes = plan.dag.nodes();
     let last_of = |stage: &str| nodes.iter().rposition(|n| n.stage_name() == stage);
     let fnode = &plan.frames[0];
@@ -104,7 +108,10 @@ pub fn reference_dag(scene: &Scene, req: &ReferenceRequest<'_>) -> Result<(Dag, 
     }
     if sw.visibility {
         let (Some(s), Some(d)) = (last_of("spatial_sampling"), last_of("distance_transform")) else {
-            return Err(StudyError::Switch("--visibility ssdf: the scene has [render] shadows = false".into()));
+            return Err(StudyError::Switch(
+                "--visibility ssdf: the scene has no visibility stages ([render] shadows = false, or one convex object)"
+                    .into(),
+            ));
         };
         needed.push(s);
         inputs.push(("samples", needed.len() - 1));

@@ -170,6 +170,7 @@ fn merge(
     ctx: &RunContext,
 ) -> VisibilityMaps {
     ctx.record("rays", new.rays_traced as f64);
+    ctx.record("texels", (new.map_count as usize * layout.texels()) as f64);
     let Some(prev) = previous else { return new };
     let mut bits = prev.bits.clone();
     bits.extend_from_slice(&new.bits);
