@@ -74,13 +74,30 @@ pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
     if !quiet {
         print_summary(&run);
     }
-    if let Some(dir) = &args.dump {
+    // --inspect without --dump dumps to a temporary directory that lives until the window closes.
+    let temp = if args.inspect && args.dump.is_none() {
+        Some(
+            tempfile::Builder::new()
+                .prefix("avis-inspect-")
+                .tempdir()
+                .context("creating a temporary dump directory")?,
+        )
+    } else {
+        None
+    };
+    let dump_dir = args.dump.clone().or_else(|| temp.as_ref().map(|t| t.path().to_path_buf()));
+    if let Some(dir) = &dump_dir {
         let m = dump::write_dump(dir, &plan.dag, &run, &scene.file)?;
         if !quiet {
             eprintln!("dumped {} artifacts and manifest.json to {}", m.nodes.len(), dir.display());
         }
     }
     write_frames(args, &plan, &run, quiet)?;
+    if args.inspect
+        && let Some(dir) = &dump_dir
+    {
+        return inspect(dir, None);
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -227,6 +244,19 @@ pub fn bench(
         println!("{}", report::markdown(&r));
         eprintln!("wrote bench.csv, bench.json, bench.md, bench.png, bench.svg to {}", output.display());
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `avis inspect`.
+pub fn inspect(dir: &Path, node: Option<&str>) -> Result<ExitCode> {
+    let graph =
+        avis_inspector::graph::DumpGraph::open(dir).with_context(|| format!("opening dump {}", dir.display()))?;
+    if let Some(n) = node
+        && !graph.nodes.iter().any(|g| g.manifest.name == n)
+    {
+        bail!("--node {n}: {} has no such node (see its manifest.json)", dir.display());
+    }
+    avis_inspector::run(graph, node).map_err(anyhow::Error::msg)?;
     Ok(ExitCode::SUCCESS)
 }
 

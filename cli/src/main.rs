@@ -141,6 +141,15 @@ enum Command {
         #[arg(long, value_enum, default_value = "auto")]
         backend: BackendArg,
     },
+    /// Open the inspector on a dump directory (written by `avis render --dump DIR`).
+    #[command(after_help = "Example:\n  avis render --dump dump/ && avis inspect dump/")]
+    Inspect {
+        /// The dump directory.
+        dir: PathBuf,
+        /// Node selected at start (default: the final image).
+        #[arg(long)]
+        node: Option<String>,
+    },
     /// Compare an image with a reference: relative RMSE and per-pixel error percentiles.
     #[command(
         after_help = "Example:\n  avis compare out.exr ref.exr --scene fixtures/scenes/default.toml\nWith --scene, the errors over the geometry pixels (centre ray hits an object) are printed too."
@@ -268,6 +277,9 @@ pub struct RenderArgs {
     /// Run every stage even where a planner rule would skip it (to measure what the rule costs in accuracy).
     #[arg(long)]
     pub no_shortcuts: bool,
+    /// Dump to a temporary directory (or --dump DIR) and open the inspector on it.
+    #[arg(long)]
+    pub inspect: bool,
 }
 
 fn init_logging(verbose: u8, quiet: bool) {
@@ -315,6 +327,7 @@ fn main() -> ExitCode {
         Command::Bench { scene, spp, presets_only, output, cache, backend } => {
             commands::bench(scene.as_deref(), spp, presets_only, &output, cache.as_deref(), backend.into(), cli.quiet)
         }
+        Command::Inspect { dir, node } => commands::inspect(&dir, node.as_deref()),
         Command::Compare { image, reference, scene, diff, diff_max } => {
             commands::compare(&image, &reference, scene.as_deref(), diff.as_deref(), diff_max)
         }

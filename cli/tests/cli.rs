@@ -96,3 +96,41 @@ fn plan_prints_reasons() {
     let o = avis(&["plan", fixtures().join("conventions/furnace/scene.toml").to_str().unwrap()], dir.path());
     assert!(text(&o).contains("every material is diffuse"), "{}", text(&o));
 }
+
+#[test]
+fn bench_writes_its_table_chart_and_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = fixtures().join("conventions/furnace/scene.toml");
+    let o = avis(
+        &["bench", scene.to_str().unwrap(), "--spp", "16", "--presets-only", "-o", "b", "--backend", "cpu"],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let csv = std::fs::read_to_string(dir.path().join("b/bench.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5, "header and four presets: {csv}");
+    assert!(csv.lines().skip(1).all(|l| l.starts_with("preset,")));
+    for f in ["bench.json", "bench.md", "bench.png", "bench.svg"] {
+        assert!(dir.path().join("b").join(f).metadata().unwrap().len() > 100, "{f}");
+    }
+    // compare: an image against itself has zero error; a missing file is a clear error.
+    let exr = dir.path().join("ref.exr");
+    let o = avis(&["reference", scene.to_str().unwrap(), "--spp", "4", "-o", exr.to_str().unwrap()], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let o = avis(&["compare", "ref.exr", "ref.exr", "--diff", "d.png"], dir.path());
+    assert!(o.status.success() && text(&o).contains("rel. RMSE 0.0000"), "{}", text(&o));
+    let o = avis(&["compare", "ref.exr", "nope.exr"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("nope.exr"));
+}
+
+#[test]
+fn inspect_refuses_what_is_not_a_dump() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = avis(&["inspect", "nowhere"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("nowhere"), "{}", text(&o));
+    let o =
+        avis(&["inspect", fixtures().join("inspector/dump").to_str().unwrap(), "--node", "no_such_node"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("no_such_node"), "{}", text(&o));
+}

@@ -1,10 +1,18 @@
-//! avis-inspector: what the inspector window shows, independent of the GUI.
+//! avis-inspector: an egui window onto every stage's output.
 //!
 //! [`graph::DumpGraph`] reads a dump directory (`avis render --dump DIR`):
 //! the DAG of its manifest, and for every node whether its artifact file
 //! decodes, with the decoder's error when it does not — a corrupt or
-//! missing file is a state to show, never a crash. The viewers (one per
-//! artifact kind, rerun-style) build on it; like the stages, this crate
-//! knows artifacts, not stage internals.
+//! missing file is a state to show, never a crash. [`app::InspectorApp`]
+//! draws the graph panel and the selected node's viewer, one module per
+//! artifact kind in [`viewers`] (rerun-style). Like the stages, the
+//! viewers know artifacts, not stage internals; the stages know nothing
+//! of egui.
 
+pub mod app;
+pub mod colour;
 pub mod graph;
+pub mod textures;
+pub mod viewers;
+
+pub use app::{InspectorApp, run};
