@@ -213,21 +213,39 @@ pub fn replay(
     }
 }
 
+/// The options of `avis bench`.
+pub struct BenchArgs {
+    /// Reference paths per pixel.
+    pub spp: u32,
+    /// Presets only.
+    pub presets_only: bool,
+    /// `WxH` override.
+    pub size: Option<String>,
+    /// Output directory.
+    pub output: PathBuf,
+    /// Reference cache.
+    pub cache: Option<PathBuf>,
+    /// Backend of the pipeline runs.
+    pub backend: BackendChoice,
+}
+
 /// `avis bench`.
-pub fn bench(
-    scene: Option<&Path>,
-    spp: u32,
-    presets_only: bool,
-    output: &Path,
-    cache: Option<&Path>,
-    backend: BackendChoice,
-    quiet: bool,
-) -> Result<ExitCode> {
+pub fn bench(scene: Option<&Path>, args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
     use avis_stages::study::{bench, report};
+    let (spp, presets_only, output, cache, backend) =
+        (args.spp, args.presets_only, args.output.as_path(), args.cache.as_deref(), args.backend);
     if spp == 0 {
         bail!("--spp 0: use at least 1 path per pixel");
     }
-    let scene = load(scene)?;
+    let mut scene = load(scene)?;
+    if let Some(s) = &args.size {
+        let parsed = s.split_once(['x', 'X']).and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)));
+        let Some((w, h)) = parsed.filter(|&(w, h)| (1..=16384).contains(&w) && (1..=16384).contains(&h)) else {
+            bail!("--size {s}: use WIDTHxHEIGHT, each 1 to 16384 (e.g. 256x192)");
+        };
+        scene.render.width = w;
+        scene.render.height = h;
+    }
     let mut reference_exec = Executor::new(BackendChoice::Cpu);
     if let Some(dir) = cache {
         reference_exec =

@@ -131,6 +131,9 @@ enum Command {
         /// Only the four presets, no knob sweeps.
         #[arg(long)]
         presets_only: bool,
+        /// Image size WxH instead of the scene's [render] width and height (e.g. 256x192).
+        #[arg(long)]
+        size: Option<String>,
         /// Output directory.
         #[arg(short, long, default_value = "bench")]
         output: PathBuf,
@@ -324,9 +327,11 @@ fn main() -> ExitCode {
             commands::fit_env(&map, &lobes, output.as_deref(), table, cli.quiet)
         }
         Command::FitBrdf { lobes, entries } => commands::fit_brdf(&lobes, entries),
-        Command::Bench { scene, spp, presets_only, output, cache, backend } => {
-            commands::bench(scene.as_deref(), spp, presets_only, &output, cache.as_deref(), backend.into(), cli.quiet)
-        }
+        Command::Bench { scene, spp, presets_only, size, output, cache, backend } => commands::bench(
+            scene.as_deref(),
+            &commands::BenchArgs { spp, presets_only, size, output, cache, backend: backend.into() },
+            cli.quiet,
+        ),
         Command::Inspect { dir, node } => commands::inspect(&dir, node.as_deref()),
         Command::Compare { image, reference, scene, diff, diff_max } => {
             commands::compare(&image, &reference, scene.as_deref(), diff.as_deref(), diff_max)

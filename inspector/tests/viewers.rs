@@ -173,6 +173,18 @@ fn clicking_a_pixel_shows_its_cells() {
     assert_eq!(h.state().states.shading.pixel, Some((x, y)));
     h.get_by_label_contains("shading point(s)");
     h.get_by_label("blocks (of the unoccluded irradiance)");
+    h.get_by_label_contains("interpolated SSDF over the hemisphere");
+    // The point is partly occluded: its interpolated SSDF has both signs.
+    let (neg, pos) = h
+        .state()
+        .states
+        .shading
+        .fields
+        .values()
+        .map(|(v, _)| avis_inspector::viewers::ssdf::sign_counts(v))
+        .next()
+        .unwrap();
+    assert!(neg > 0 && pos > 0, "{neg} occluded, {pos} visible");
     h.snapshot_options("shading_visibility_viewer", &opts());
 }
 

@@ -1,7 +1,9 @@
 //! `ShadingVisibility`: click a pixel of the rendered image to see its
-//! shading point(s): the cells of the hemisphere in (φ, θ), occluded
-//! (dark) or cut by an iso-line (drawn), and what each cell blocks of the
-//! SG lighting's cosine-weighted irradiance.
+//! shading point(s): the interpolated SSDF over the point's hemisphere
+//! (re-blended from the dump's samples and SSDFs as the interpolation stage
+//! does), the cells in (φ, θ), occluded (dark) or cut by an iso-line
+//! (drawn), and what each cell blocks of the SG lighting's cosine-weighted
+//! irradiance.
 
 use super::ViewCtx;
 use super::image::{image_widget, to_rgb8};
@@ -17,12 +19,60 @@ pub struct ShadingState {
     pub pixel: Option<(u32, u32)>,
     /// Zoom of the image.
     pub zoom: f32,
+    /// Interpolated SSDFs computed so far, by (node, point): values on [`FIELD_GRID`] and D_max.
+    pub fields: std::collections::HashMap<(usize, usize), (Vec<f32>, f32)>,
 }
 
 impl Default for ShadingState {
     fn default() -> Self {
-        ShadingState { pixel: None, zoom: 2.0 }
+        ShadingState { pixel: None, zoom: 2.0, fields: Default::default() }
     }
+}
+
+/// Grid of the interpolated-SSDF view: φ × θ over the upper hemisphere.
+const FIELD_GRID: (usize, usize) = (48, 12);
+
+/// The point's interpolated SSDF on [`FIELD_GRID`], re-blended from the
+/// dump's last samples and SSDFs (the shading normal stands in for the
+/// geometric one, which the artifact does not keep), with D_max.
+fn interpolated_field(cx: &mut ViewCtx<'_>, p: &avis_pipeline::artifact::ShadingPoint) -> Option<(Vec<f32>, f32)> {
+    use avis_stages::interpolation::{blend, points::ShadingPointIn};
+    let (_, samples) = cx.artifacts.find(cx.graph, |stage, _| stage == "spatial_sampling")?;
+    let (_, ssdf) = cx.artifacts.find(cx.graph, |stage, _| stage == "distance_transform")?;
+    let (_, posed) = cx.artifacts.find(cx.graph, |stage, _| stage == "pose_scene")?;
+    let (AnyArtifact::SampleSet(samples), AnyArtifact::Ssdf(ssdf), AnyArtifact::PosedScene(posed)) =
+        (samples.as_ref(), ssdf.as_ref(), posed.as_ref())
+    else {
+        return None;
+    };
+    if ssdf.map_count as usize != samples.samples.len() {
+        return None;
+    }
+    let beta =
+        cx.graph.nodes[cx.node].manifest.params.get("normal_tolerance_deg").and_then(|v| v.as_f64()).unwrap_or(25.0);
+    let ts = avis_stages::visibility_maps::geometry::TraceScene::build(posed);
+    let index = blend::SampleIndex::new(samples);
+    let sp = ShadingPointIn {
+        pixel: p.pixel,
+        weight: p.weight,
+        object: p.object,
+        position: p.position,
+        normal: p.normal,
+        geometric: p.normal,
+        uv: p.uv,
+    };
+    let field = blend::field(&index, samples, ssdf, &ts, &sp, (beta as f32).to_radians());
+    let frame = PointFrame::new(p.normal);
+    let (w, h) = FIELD_GRID;
+    let values = (0..w * h)
+        .map(|k| {
+            let (i, j) = (k % w, k / w);
+            let phi = (i as f64 + 0.5) / w as f64 * std::f64::consts::TAU;
+            let theta = (j as f64 + 0.5) / h as f64 * std::f64::consts::FRAC_PI_2;
+            field.d(frame.dir(phi, theta).as_vec3())
+        })
+        .collect();
+    Some((values, ssdf.d_max))
 }
 
 /// What cell `c` blocks of ∫ L_sg (n·ω) dω at a point with normal `n`.
@@ -107,6 +157,26 @@ pub fn show(ui: &mut egui::Ui, v: &ShadingVisibility, st: &mut ShadingState, cx:
                     cells.len(),
                     if p.traced_own_map { ", own map" } else { "" }
                 ));
+                if !st.fields.contains_key(&(cx.node, i))
+                    && let Some(f) = interpolated_field(cx, p)
+                {
+                    st.fields.insert((cx.node, i), f);
+                }
+                if let Some((values, d_max)) = st.fields.get(&(cx.node, i)) {
+                    let (w, h) = FIELD_GRID;
+                    let (neg, pos) = crate::viewers::ssdf::sign_counts(values);
+                    ui.label(format!(
+                        "interpolated SSDF over the hemisphere (φ across, θ down to 90°): {neg} of {} directions occluded",
+                        neg + pos
+                    ));
+                    let tex = cx
+                        .textures
+                        .get(ui.ctx(), &format!("sv_field:{}:{i}", cx.node), || {
+                            (w, h, values.iter().flat_map(|&d| crate::colour::diverging(d, *d_max)).collect())
+                        })
+                        .clone();
+                    ui.add(egui::Image::new((tex.id(), egui::vec2(360.0, 90.0))));
+                }
                 cell_plot(ui, cells);
                 if let Some(lobes) = &lobes {
                     let unoccluded: f64 = lobes
