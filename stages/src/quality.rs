@@ -1,9 +1,13 @@
 //! Quality presets (DESIGN §7): each a set of the pipeline's knobs, with the
 //! scene's `[quality]` keys and `[render] aa` overriding them.
 //!
-//! The values are provisional: the accuracy-vs-time study of the shading
-//! issue (`avis bench`) is what settles them. Only the knobs of the stages
-//! built so far (`sg_lobes`, `brdf_lobes`) change the output today.
+//! The values come from the accuracy-vs-time study (`avis bench`, README
+//! "Accuracy vs time"): on the default scene, halving the level-1 spacing
+//! (0.04 → 0.02 of the bounds diagonal) and 64 × 16 maps were the cheapest
+//! steps down in error (5.7 % → 4.4 % over geometry pixels at 160 × 120,
+//! for 1.7 s more), so `default` takes both; `high` halves the spacing
+//! again and adds a cell split and aa 3; more lobes (L) or BRDF lobes (M)
+//! past 64 and 4 bought almost nothing there.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};
@@ -65,8 +69,8 @@ pub fn preset(name: &str) -> Option<Quality> {
         };
     Some(match name {
         "draft" => q(16, 2, 16, 4, 0.08, 2, 20_000, 0, 1),
-        "default" => q(64, 4, 32, 8, 0.04, 3, 100_000, 1, 2),
-        "high" => q(128, 4, 64, 16, 0.02, 3, 400_000, 2, 3),
+        "default" => q(64, 4, 64, 16, 0.02, 3, 100_000, 1, 2),
+        "high" => q(128, 4, 64, 16, 0.01, 3, 400_000, 2, 3),
         "ultra" => q(256, 4, 128, 32, 0.01, 4, 1_600_000, 3, 4),
         _ => return None,
     })

@@ -11,7 +11,9 @@ use avis_tests::fixtures;
 
 fn dump(dir: &std::path::Path) {
     let scene = load_scene(&fixtures().join("conventions/furnace/scene.toml")).unwrap();
-    let p = plan(&scene, &PlanOptions { quality: Some("draft".into()), ..Default::default() }).unwrap();
+    // Every stage (the furnace is one convex object, which the planner would trace no visibility for).
+    let opts = PlanOptions { quality: Some("draft".into()), no_shortcuts: true, ..Default::default() };
+    let p = plan(&scene, &opts).unwrap();
     let run = Executor::new(BackendChoice::Cpu).run(&p.dag, &mut |_| {}).unwrap();
     write_dump(dir, &p.dag, &run, &scene.file).unwrap();
 }
