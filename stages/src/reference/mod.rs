@@ -117,7 +117,8 @@ impl Stage for Reference {
     type Params = ReferenceParams;
     type Output = Image;
     const NAME: &'static str = "reference";
-    const VERSION: u32 = 1;
+    // 2: `visibility = ssdf` blends only samples that see the point (interpolation v4).
+    const VERSION: u32 = 2;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
