@@ -25,14 +25,29 @@ impl Frame {
     }
 }
 
+/// D of a point's field at (φ, θ), memoised: neighbouring cells share
+/// their corners (computed by the same expressions, so the same bits), and
+/// each D costs a bilinear lookup in up to four maps.
+struct Memo<'a, 'f> {
+    field: &'a Field<'f>,
+    frame: Frame,
+    seen: std::collections::HashMap<(u32, u32), f32>,
+}
+
+impl Memo<'_, '_> {
+    fn d(&mut self, phi: f32, theta: f32) -> f32 {
+        let (field, frame) = (self.field, &self.frame);
+        *self.seen.entry((phi.to_bits(), theta.to_bits())).or_insert_with(|| field.d(frame.dir(phi, theta)))
+    }
+}
+
 /// |D| below this (radians) counts as on the boundary, and visible: the
 /// horizon of a flat sample is exactly D = 0 up to f32 rounding.
 pub const ZERO: f32 = 1e-5;
 
-fn leaf(field: &Field<'_>, f: &Frame, phi: [f32; 2], theta: [f32; 2]) -> Cell {
+fn leaf(m: &mut Memo<'_, '_>, phi: [f32; 2], theta: [f32; 2]) -> Cell {
     let corners = [(phi[0], theta[0]), (phi[1], theta[0]), (phi[1], theta[1]), (phi[0], theta[1])];
-    let d: Vec<f32> =
-        corners.iter().map(|&(p, t)| field.d(f.dir(p, t))).map(|x| if x.abs() < ZERO { 0.0 } else { x }).collect();
+    let d: Vec<f32> = corners.iter().map(|&(p, t)| m.d(p, t)).map(|x| if x.abs() < ZERO { 0.0 } else { x }).collect();
     if d.iter().all(|&x| x >= 0.0) {
         return Cell { phi, theta, boundary: CellBoundary::Visible };
     }
@@ -52,7 +67,7 @@ fn leaf(field: &Field<'_>, f: &Frame, phi: [f32; 2], theta: [f32; 2]) -> Cell {
     let vis_corner = corners[d.iter().position(|&x| x >= 0.0).expect("mixed signs")];
     if crossings.len() != 2 {
         // A saddle (four crossings): the centre decides.
-        let c = field.d(f.dir(0.5 * (phi[0] + phi[1]), 0.5 * (theta[0] + theta[1])));
+        let c = m.d(0.5 * (phi[0] + phi[1]), 0.5 * (theta[0] + theta[1]));
         return Cell { phi, theta, boundary: if c >= 0.0 { CellBoundary::Visible } else { CellBoundary::Occluded } };
     }
     let ((p1, t1), (p2, t2)) = (crossings[0], crossings[1]);
@@ -67,20 +82,20 @@ fn leaf(field: &Field<'_>, f: &Frame, phi: [f32; 2], theta: [f32; 2]) -> Cell {
     Cell { phi, theta, boundary }
 }
 
-fn split(field: &Field<'_>, f: &Frame, phi: [f32; 2], theta: [f32; 2], depth: u32, out: &mut Vec<Cell>) {
+fn split(m: &mut Memo<'_, '_>, phi: [f32; 2], theta: [f32; 2], depth: u32, out: &mut Vec<Cell>) {
     let (pc, tc) = (0.5 * (phi[0] + phi[1]), 0.5 * (theta[0] + theta[1]));
     let radius = 0.5 * (((phi[1] - phi[0]) * tc.sin()).powi(2) + (theta[1] - theta[0]).powi(2)).sqrt();
-    if depth > 0 && field.d(f.dir(pc, tc)).abs() < radius {
+    if depth > 0 && m.d(pc, tc).abs() < radius {
         for (p, t) in [
             ([phi[0], pc], [theta[0], tc]),
             ([pc, phi[1]], [theta[0], tc]),
             ([phi[0], pc], [tc, theta[1]]),
             ([pc, phi[1]], [tc, theta[1]]),
         ] {
-            split(field, f, p, t, depth - 1, out);
+            split(m, p, t, depth - 1, out);
         }
     } else {
-        out.push(leaf(field, f, phi, theta));
+        out.push(leaf(m, phi, theta));
     }
 }
 
@@ -89,14 +104,14 @@ fn split(field: &Field<'_>, f: &Frame, phi: [f32; 2], theta: [f32; 2], depth: u3
 pub fn build(field: &Field<'_>, normal: Vec3, depth: u32) -> Vec<Cell> {
     let n = normal.normalize_or(Vec3::Y);
     let (t, b) = onb(n);
-    let f = Frame { t, b, n };
+    let mut memo = Memo { field, frame: Frame { t, b, n }, seen: std::collections::HashMap::with_capacity(128) };
     let mut out = Vec::new();
     let (np, nt) = BASE;
     for j in 0..nt {
         for i in 0..np {
             let phi = [i as f32 * TAU / np as f32, (i + 1) as f32 * TAU / np as f32];
             let theta = [j as f32 * FRAC_PI_2 / nt as f32, (j + 1) as f32 * FRAC_PI_2 / nt as f32];
-            split(field, &f, phi, theta, depth, &mut out);
+            split(&mut memo, phi, theta, depth, &mut out);
         }
     }
     // Only occluded and cut cells are kept: the rest of the hemisphere is visible.
