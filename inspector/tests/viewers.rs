@@ -219,3 +219,49 @@ fn a_corrupt_artifact_shows_an_error_panel() {
     h.get_by_label("○ missing");
     h.snapshot_options("corrupt_artifact", &opts());
 }
+
+#[test]
+fn image_difference_against_another_image_of_the_dump() {
+    if !have_gpu("image_difference_against_another_image_of_the_dump") {
+        return;
+    }
+    // The fixture dump plus a second image, "reference": the shading image 10 % brighter.
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("two_images");
+    std::fs::create_dir(&dir).unwrap();
+    for e in std::fs::read_dir(dump()).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), dir.join(e.file_name())).unwrap();
+    }
+    let (art, header) = avis_pipeline::codec::read_file(&dir.join("shading.avis")).unwrap();
+    let avis_pipeline::AnyArtifact::Image(mut img) = art else { panic!("image") };
+    for p in &mut img.pixels {
+        *p = p.map(|c| c * 1.1);
+    }
+    let digest = avis_pipeline::codec::write_file(
+        &dir.join("reference.avis"),
+        &avis_pipeline::AnyArtifact::Image(img),
+        &header.provenance,
+    )
+    .unwrap();
+    let path = dir.join("manifest.json");
+    let mut m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let nodes = m["nodes"].as_array_mut().unwrap();
+    let mut extra = nodes.iter().find(|n| n["name"] == "shading").unwrap().clone();
+    extra["name"] = "reference".into();
+    extra["file"] = "reference.avis".into();
+    extra["digest"] = digest.hex().into();
+    nodes.push(extra);
+    std::fs::write(&path, serde_json::to_string_pretty(&m).unwrap()).unwrap();
+
+    let mut app = InspectorApp::new(DumpGraph::open(&dir).unwrap());
+    assert!(app.select("shading"));
+    let reference = app.graph.nodes.iter().position(|n| n.manifest.name == "reference").unwrap();
+    app.states.image.compare_with = Some(reference);
+    let mut h = harness(app);
+    h.run();
+    // x = r / 1.1 everywhere: relative RMSE 1 − 1/1.1 = 0.0909.
+    h.get_by_label_contains("against reference: rel. RMSE 0.0909");
+    h.get_by_label("difference");
+    h.snapshot_options("image_difference", &opts());
+}
