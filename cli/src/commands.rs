@@ -120,6 +120,8 @@ fn write_frames(args: &RenderArgs, plan: &avis_stages::plan::Plan, run: &RunOutp
     }
     let count = plan.frames.len();
     let frame_of = |id: usize| plan.dag.nodes()[id].frame;
+    // Nodes shared by every frame (fits, a static pose): counted once.
+    let shared: f64 = run.reports.iter().filter(|r| frame_of(r.id).is_none()).map(|r| r.wall_s).sum();
     for f in &plan.frames {
         let avis_pipeline::AnyArtifact::Image(img) = run.outputs[f.image].as_ref() else {
             bail!("frame {}: the shading node produced no image", f.frame)
@@ -136,7 +138,6 @@ fn write_frames(args: &RenderArgs, plan: &avis_stages::plan::Plan, run: &RunOutp
         if !quiet {
             // Per frame: the wall time of the nodes that belong to it, plus shared nodes in the first frame.
             let own: f64 = run.reports.iter().filter(|r| frame_of(r.id) == Some(f.frame)).map(|r| r.wall_s).sum();
-            let shared: f64 = run.reports.iter().filter(|r| frame_of(r.id).is_none()).map(|r| r.wall_s).sum();
             if count > 1 {
                 let stat = |name: &str| -> f64 {
                     run.reports
@@ -155,7 +156,6 @@ fn write_frames(args: &RenderArgs, plan: &avis_stages::plan::Plan, run: &RunOutp
         }
     }
     if !quiet && count > 1 {
-        let shared: f64 = run.reports.iter().filter(|r| frame_of(r.id).is_none()).map(|r| r.wall_s).sum();
         let total: f64 = run.reports.iter().map(|r| r.wall_s).sum();
         eprintln!("{count} frames: {total:.3} s in all, {shared:.3} s of it in nodes shared by every frame");
     }

@@ -70,12 +70,17 @@ pub fn show_lobes(ui: &mut egui::Ui, sg: &LightingSg, st: &mut EnvState, cx: &mu
         sg.rel_l2_error_cosine,
         sg.rel_l2_error_gloss
     ));
-    let map = cx.artifacts.find(cx.graph, |stage, _| stage == "source").and_then(|_| {
-        (0..cx.graph.nodes.len()).find_map(|i| match cx.artifacts.get(cx.graph, i).ok()?.as_ref() {
+    // The map it was fitted to: the dump's EnvironmentMap node (only that one is decoded).
+    let map =
+        (0..cx.graph.nodes.len()).find(|&i| cx.graph.nodes[i].manifest.kind == "EnvironmentMap").and_then(|i| match cx
+            .artifacts
+            .get(cx.graph, i)
+            .ok()?
+            .as_ref()
+        {
             AnyArtifact::EnvironmentMap(m) => Some(as_image(m)),
             _ => None,
-        })
-    });
+        });
     let (w, h) = map.as_ref().map(|m| (m.width, m.height)).unwrap_or((sg.source_width, sg.source_height));
     let (w, h) = (w.clamp(2, 1024), h.clamp(1, 512));
     let e = st.exposure;

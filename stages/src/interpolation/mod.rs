@@ -117,17 +117,7 @@ pub fn interpolate(
         cells: Vec::new(),
     };
     for (sp, (own, cells)) in pts.iter().zip(per_point) {
-        out.points.push(avis_pipeline::artifact::ShadingPoint {
-            pixel: sp.pixel,
-            weight: sp.weight,
-            object: sp.object,
-            position: sp.position,
-            normal: sp.normal,
-            uv: sp.uv,
-            first_cell: out.cells.len() as u32,
-            cell_count: cells.len() as u32,
-            traced_own_map: own,
-        });
+        out.points.push(sp.to_point(out.cells.len() as u32, cells.len() as u32, own));
         out.cells.extend(cells);
     }
     out

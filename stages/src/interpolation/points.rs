@@ -1,7 +1,7 @@
 //! Primary rays to shading points.
 
 use crate::visibility_maps::geometry::TraceScene;
-use avis_pipeline::artifact::{Camera, PosedScene};
+use avis_pipeline::artifact::{Camera, PosedScene, ShadingPoint};
 use glam::Vec3;
 use rayon::prelude::*;
 
@@ -22,6 +22,23 @@ pub struct ShadingPointIn {
     pub geometric: Vec3,
     /// Texture coordinates (zero when the mesh has none).
     pub uv: [f32; 2],
+}
+
+impl ShadingPointIn {
+    /// The artifact's point, with its cells `first_cell..first_cell + cell_count`.
+    pub fn to_point(&self, first_cell: u32, cell_count: u32, traced_own_map: bool) -> ShadingPoint {
+        ShadingPoint {
+            pixel: self.pixel,
+            weight: self.weight,
+            object: self.object,
+            position: self.position,
+            normal: self.normal,
+            uv: self.uv,
+            first_cell,
+            cell_count,
+            traced_own_map,
+        }
+    }
 }
 
 /// One primary hit: object, position, shading normal, geometric normal, uv.

@@ -233,20 +233,7 @@ pub fn unshadowed_points(inp: &FrameInputs<'_>, ts: &TraceScene, aa: u32) -> Sha
     ShadingVisibility {
         width: inp.camera.width,
         height: inp.camera.height,
-        points: pts
-            .iter()
-            .map(|sp| ShadingPoint {
-                pixel: sp.pixel,
-                weight: sp.weight,
-                object: sp.object,
-                position: sp.position,
-                normal: sp.normal,
-                uv: sp.uv,
-                first_cell: 0,
-                cell_count: 0,
-                traced_own_map: false,
-            })
-            .collect(),
+        points: pts.iter().map(|sp| sp.to_point(0, 0, false)).collect(),
         cells: vec![],
     }
 }
