@@ -8,8 +8,8 @@
 //! sin θ at its centre (marginal CDF over rows, conditional per row); inside
 //! it, (s, t) is drawn from the bilinear density itself (a linear marginal
 //! in t, then a linear conditional in s, each inverted in closed form). A
-//! one-texel map is then sampled with almost no variance. A small floor
-//! keeps every direction samplable. Density in solid angle:
+//! one-texel map is then sampled with almost no variance. A floor of 1 %
+//! of the mean keeps every direction samplable. Density in solid angle:
 //! p_uv / (2π² sin θ).
 
 use avis_pipeline::artifact::image::luminance as lum;
@@ -48,16 +48,21 @@ impl EnvSampler {
         let (w, h) = (map.width as usize, map.height as usize);
         let rows = h - 1;
         let mut corners = Vec::with_capacity(w * rows);
-        let mut max = 0.0f64;
+        let mut mean = 0.0f64;
         for j in 0..rows {
             for i in 0..w {
                 let t = |ii: usize, jj: usize| lum(map.texels[jj * w + ii % w]);
                 let c = [t(i, j), t(i + 1, j), t(i, j + 1), t(i + 1, j + 1)];
-                max = max.max(c.iter().copied().fold(0.0, f64::max));
+                mean += 0.25 * (c[0] + c[1] + c[2] + c[3]);
                 corners.push(c);
             }
         }
-        let floor = if max > 0.0 { 1e-4 * max } else { 1.0 };
+        mean /= (w * rows) as f64;
+        // The floor takes about 1 % of the sampling mass whatever the map's
+        // dynamic range. (Relative to the peak, a sun of 6·10⁴ against a sky
+        // of 1 made the floor 90 % of the mass: park.hdr's sun, 64 % of the
+        // energy, got 6 % of the samples, and a diffuse floor 3.4× the noise.)
+        let floor = if mean > 0.0 { 0.01 * mean } else { 1.0 };
         let mut weights = Vec::with_capacity(w * rows);
         for j in 0..rows {
             let sin = (PI * (j as f64 + 0.5) / rows as f64).sin();

@@ -118,7 +118,8 @@ impl Stage for Reference {
     type Output = Image;
     const NAME: &'static str = "reference";
     // 2: `visibility = ssdf` blends only samples that see the point (interpolation v4).
-    const VERSION: u32 = 2;
+    // 3: the environment sampler's floor is 1 % of the mean, not 1e-4 of the peak.
+    const VERSION: u32 = 3;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
