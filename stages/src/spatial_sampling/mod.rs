@@ -1,21 +1,33 @@
 //! `spatial_sampling` (stage 3): where visibility is sampled.
 //!
 //! **Level 1** spreads points over every surface with area-uniform density
-//! at the base spacing s = `base_spacing` × the scene's bounds diagonal
-//! (relative, never absolute metres). Each triangle gets ⌊A/s² + ξ⌋ points
-//! (ξ a hash of the seed and the triangle, so the expected count is exact
-//! and the result is deterministic), placed by the R2 low-discrepancy
-//! sequence folded into the triangle. Area-uniform rather than per vertex,
-//! because tessellation density says nothing about where shadows are
-//! (Suzanne's 15 744 triangles would otherwise outweigh a 2-triangle floor);
-//! low-discrepancy rather than random, so large triangles are not clumpy.
+//! at a spacing relative to the geometry, never absolute metres: for each
+//! object, `base_spacing` × the smaller of the scene's bounds diagonal and
+//! the object's own (object-space bounds at its scale, so rigid motion
+//! keeps it). A head on a wide floor has detail at its own scale; at the
+//! scene's it would get a few dozen samples, too far apart for any two to
+//! have normals within β, and nothing between them could be blended or
+//! refined. Each triangle gets ⌊A/s² + ξ⌋ points (ξ a hash of the seed and
+//! the triangle, so the expected count is exact and the result is
+//! deterministic), placed by the R2 low-discrepancy sequence folded into
+//! the triangle. Area-uniform rather than per vertex, because tessellation
+//! density says nothing about where shadows are (Suzanne's 15 744 triangles
+//! would otherwise outweigh a 2-triangle floor); low-discrepancy rather
+//! than random, so large triangles are not clumpy.
 //!
-//! **Level k ≥ 2** compares the maps of neighbouring samples of level k−1
-//! (same object, normals within 2°, so texels match direction for
-//! direction): where the fraction of differing texels exceeds
-//! `refine_threshold`, it samples the region around the pair again at half
-//! the spacing, keeping new points that are at least half that spacing from
-//! every sample, up to `sample_budget` in all.
+//! **Level k ≥ 2** looks at each pair of nearby samples of level k−1 (same
+//! object, within twice the larger spacing) and samples the region around
+//! it again at half the spacing when
+//! - the normals are within 2° and the fraction of differing texels,
+//!   texel for texel, exceeds `refine_threshold`;
+//! - the normals are within β and the fraction of differing directions,
+//!   compared in world directions above both horizons, exceeds it;
+//! - the normals are further apart than β but less than
+//!   [`CURVATURE_LIMIT_DEG`]: the surface curves faster than the
+//!   spacing resolves (a fold — a crease, a box edge — is left alone).
+//!
+//! New points are kept at least half their spacing from every sample, up
+//! to `sample_budget` in all.
 //!
 //! Samples on animated objects keep their object-space position and
 //! normal, so a later frame can re-pose them.
@@ -26,7 +38,7 @@ use avis_pipeline::artifact::{ArtifactKind, PosedScene, SampleSet, VisibilityMap
 use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
 use serde::{Deserialize, Serialize};
 
-pub use place::{level_one, neighbours, refine};
+pub use place::{CURVATURE_LIMIT_DEG, level_one, neighbours, object_spacings, refine};
 
 /// Params of one sampling node.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -52,7 +64,8 @@ impl Stage for SpatialSampling {
     type Params = SamplingParams;
     type Output = SampleSet;
     const NAME: &'static str = "spatial_sampling";
-    const VERSION: u32 = 1;
+    // 2: per-object level-1 spacing; refinement compares curved neighbours in world directions.
+    const VERSION: u32 = 2;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::optional("samples", ArtifactKind::SampleSet),

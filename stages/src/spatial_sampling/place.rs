@@ -40,16 +40,17 @@ fn make_sample(scene: &PosedScene, object: usize, p: Vec3, n: Vec3, level: u8, p
     }
 }
 
-/// Points of spacing `s` on the triangles `accept` admits, for `level` (its own hash stream).
+/// Points at spacing `spacing[object]` on the triangles `accept` admits, for `level` (its own hash stream).
 fn scatter(
     scene: &PosedScene,
-    s: f32,
+    spacing: &[f32],
     seed: u64,
     level: u8,
     accept: &dyn Fn(usize, Vec3, Vec3, Vec3) -> bool,
 ) -> Vec<(usize, Vec3, Vec3)> {
     let mut out = Vec::new();
     for (oi, o) in scene.objects.iter().enumerate() {
+        let s = spacing[oi];
         for (ti, t) in o.indices.iter().enumerate() {
             let [a, b, c] = t.map(|i| o.positions[i as usize]);
             if !accept(oi, a, b, c) {
@@ -69,28 +70,70 @@ fn scatter(
     out
 }
 
-/// The level-1 spacing in world units.
+/// The level-1 spacing in world units: `base_spacing` × the scene's
+/// bounds diagonal.
 pub fn base_spacing(scene: &PosedScene, p: &SamplingParams) -> f32 {
     (p.base_spacing * scene.bounds.diagonal()).max(1e-6)
 }
 
-/// Level 1: area-uniform samples at the base spacing (widened if the budget demands).
-pub fn level_one(scene: &PosedScene, p: &SamplingParams) -> SampleSet {
-    let mut s = base_spacing(scene, p);
-    let area: f32 = scene
+/// The diagonal of object `o`'s own bounds at its own scale: the
+/// object-space bounds × the transform's scale, so rigid motion keeps it.
+fn object_diagonal(o: &avis_pipeline::artifact::PosedObject) -> f32 {
+    let m = o.object_to_world;
+    let inv = m.inverse();
+    let (lo, hi) = o.positions.iter().map(|&x| inv.transform_point3(x)).fold(
+        (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+        |(lo, hi), x| (lo.min(x), hi.max(x)),
+    );
+    let scale = Mat3::from_mat4(m).determinant().abs().cbrt();
+    if lo.cmple(hi).all() { (hi - lo).length() * scale } else { 0.0 }
+}
+
+/// Level-1 spacing per object: `base_spacing` × the smaller of the scene's
+/// and the object's own bounds diagonal. A head on a wide floor has detail
+/// at its own scale; at the scene's it would get a handful of samples,
+/// too few for any two to have normals within β, and then nothing between
+/// them can be blended or refined.
+pub fn object_spacings(scene: &PosedScene, p: &SamplingParams) -> Vec<f32> {
+    let whole = base_spacing(scene, p);
+    scene
         .objects
         .iter()
-        .flat_map(|o| o.indices.iter().map(move |t| (o, t)))
-        .map(|(o, t)| {
-            let [a, b, c] = t.map(|i| o.positions[i as usize]);
-            0.5 * (b - a).cross(c - a).length()
+        .map(|o| {
+            let own = p.base_spacing * object_diagonal(o);
+            if own > 1e-6 { own.min(whole) } else { whole }
+        })
+        .collect()
+}
+
+/// Level 1: area-uniform samples at each object's spacing (all widened by
+/// one factor if the budget demands).
+pub fn level_one(scene: &PosedScene, p: &SamplingParams) -> SampleSet {
+    let mut spacing = object_spacings(scene, p);
+    let expected: f32 = scene
+        .objects
+        .iter()
+        .zip(&spacing)
+        .map(|(o, s)| {
+            let area: f32 = o
+                .indices
+                .iter()
+                .map(|t| {
+                    let [a, b, c] = t.map(|i| o.positions[i as usize]);
+                    0.5 * (b - a).cross(c - a).length()
+                })
+                .sum();
+            area / (s * s)
         })
         .sum();
-    if area / (s * s) > p.sample_budget as f32 {
-        s = (area / p.sample_budget as f32).sqrt();
+    if expected > p.sample_budget as f32 {
+        let k = (expected / p.sample_budget as f32).sqrt();
+        spacing.iter_mut().for_each(|s| *s *= k);
     }
-    let pts = scatter(scene, s, p.seed, 1, &|_, _, _, _| true);
-    let samples: Vec<Sample> = pts.into_iter().map(|(o, x, n)| make_sample(scene, o, x, n, 1, NO_PARENT, s)).collect();
+    let pts = scatter(scene, &spacing, p.seed, 1, &|_, _, _, _| true);
+    let samples: Vec<Sample> =
+        pts.into_iter().map(|(o, x, n)| make_sample(scene, o, x, n, 1, NO_PARENT, spacing[o])).collect();
+    let s = spacing.iter().copied().fold(0.0f32, f32::max);
     let mut set = SampleSet { samples, neighbour_offsets: vec![], neighbours: vec![], base_spacing: s, seed: p.seed };
     neighbours(&mut set, p.normal_tolerance_deg);
     set
@@ -141,30 +184,104 @@ pub fn neighbours(set: &mut SampleSet, beta_deg: f32) {
     set.neighbours = list;
 }
 
-/// Fraction of texels that differ between maps `a` and `b`.
+/// Fraction of texels that differ between maps `a` and `b`, texel for
+/// texel: right when the two frames are the same (normals within 2°).
 pub fn disagreement(maps: &VisibilityMaps, a: usize, b: usize) -> f32 {
     let words = maps.layout.words_per_map();
     let diff: u32 = (0..words).map(|w| (maps.bits[a * words + w] ^ maps.bits[b * words + w]).count_ones()).sum();
     diff as f32 / maps.layout.texels() as f32
 }
 
-/// Level k = `p.level`: refines around disagreeing neighbour pairs of level k − 1.
+/// Fraction of directions where the maps of samples `a` and `b` disagree,
+/// compared in world directions: each of a's texel centres above both
+/// horizons, read in b's texel that holds it. Frames that differ by more
+/// than a fraction of a texel (a curved surface) make the texel-for-texel
+/// count meaningless; this one only sees what differs in the world.
+pub fn disagreement_world(maps: &VisibilityMaps, dirs: &[[f32; 4]], a: (usize, &Sample), b: (usize, &Sample)) -> f32 {
+    let l = maps.layout;
+    let (na, nb) = (a.1.normal.normalize_or(Vec3::Y), b.1.normal.normalize_or(Vec3::Y));
+    let ((ta, ba), (tb, bb)) = (crate::frame::onb(na), crate::frame::onb(nb));
+    let (np, nt) = (l.n_phi as usize, l.n_theta as usize);
+    let (mut compared, mut differ) = (0u32, 0u32);
+    for (t, d) in dirs.iter().enumerate() {
+        if d[2] <= 0.0 {
+            continue;
+        }
+        let w = ta * d[0] + ba * d[1] + na * d[2];
+        let z = w.dot(nb);
+        if z <= 0.0 {
+            continue;
+        }
+        let mut phi = w.dot(bb).atan2(w.dot(tb));
+        if phi < 0.0 {
+            phi += std::f32::consts::TAU;
+        }
+        let i = ((phi / std::f32::consts::TAU * np as f32) as usize).min(np - 1);
+        let j = ((z.clamp(-1.0, 1.0).acos() / l.theta_max * nt as f32) as usize).min(nt - 1);
+        compared += 1;
+        if maps.visible(a.0, t) != maps.visible(b.0, j * np + i) {
+            differ += 1;
+        }
+    }
+    if compared == 0 { 0.0 } else { differ as f32 / compared as f32 }
+}
+
+/// Normals of nearby samples further apart than this are a fold (a crease,
+/// a box edge, the two sides of an ear), not unresolved curvature.
+pub const CURVATURE_LIMIT_DEG: f32 = 60.0;
+
+/// Level k = `p.level`: refines around the pairs of level k − 1 (with any
+/// sample near them) whose maps disagree, and where the surface curves
+/// faster than the spacing resolves.
 pub fn refine(scene: &PosedScene, prev: &SampleSet, maps: &VisibilityMaps, p: &SamplingParams) -> SampleSet {
     let parent_level = p.level - 1;
     let cos_match = 2f32.to_radians().cos();
-    // Regions: (centre, radius, parent) for each disagreeing pair, in sample order.
+    let cos_beta = p.normal_tolerance_deg.to_radians().cos();
+    let cos_fold = CURVATURE_LIMIT_DEG.to_radians().cos();
+    let dirs = crate::visibility_maps::local_directions(&maps.layout);
+    let max_spacing = prev.samples.iter().map(|s| s.spacing).fold(0.0f32, f32::max).max(1e-9);
+    let size = 2.0 * max_spacing;
+    let mut grid: HashMap<(i64, i64, i64), Vec<u32>> = HashMap::new();
+    for (i, s) in prev.samples.iter().enumerate() {
+        grid.entry(cell(s.position, size)).or_default().push(i as u32);
+    }
+    // Regions: (centre, radius, parent) for each pair that asks for more
+    // samples, in sample order.
     let mut regions: Vec<(Vec3, f32, u32, usize)> = Vec::new();
     for (i, s) in prev.samples.iter().enumerate() {
         if s.level != parent_level {
             continue;
         }
-        for &j in prev.neighbours_of(i) {
+        let (cx, cy, cz) = cell(s.position, size);
+        let mut near: Vec<u32> = (-1..=1)
+            .flat_map(|dx| (-1..=1).flat_map(move |dy| (-1..=1).map(move |dz| (cx + dx, cy + dy, cz + dz))))
+            .filter_map(|k| grid.get(&k))
+            .flatten()
+            .copied()
+            .collect();
+        near.sort_unstable();
+        for j in near {
             let o = &prev.samples[j as usize];
-            if (j as usize) < i && o.level == parent_level {
+            if j as usize == i || o.object != s.object || ((j as usize) < i && o.level == parent_level) {
                 continue;
             }
-            if o.normal.dot(s.normal) >= cos_match && disagreement(maps, i, j as usize) > p.refine_threshold {
-                regions.push(((s.position + o.position) * 0.5, s.spacing.max(o.spacing), i as u32, s.object as usize));
+            let spacing = s.spacing.max(o.spacing);
+            if (o.position - s.position).length() > 2.0 * spacing {
+                continue;
+            }
+            let c = o.normal.dot(s.normal);
+            let split = if c >= cos_match {
+                disagreement(maps, i, j as usize) > p.refine_threshold
+            } else if c >= cos_beta {
+                disagreement_world(maps, &dirs, (i, s), (j as usize, o)) > p.refine_threshold
+            } else {
+                // Normals further apart than β: no point between them can
+                // blend either, so the surface between is unresolved — unless
+                // it folds (a crease or the two sides of a thin part).
+                c >= cos_fold
+            };
+            if split {
+                regions.push(((s.position + o.position) * 0.5, spacing, i as u32, s.object as usize));
             }
         }
     }
@@ -172,8 +289,12 @@ pub fn refine(scene: &PosedScene, prev: &SampleSet, maps: &VisibilityMaps, p: &S
     if regions.is_empty() || set.samples.len() >= p.sample_budget as usize {
         return set;
     }
-    let s = regions.iter().map(|r| r.1).fold(0.0f32, f32::max) * 0.5;
-    let size = 2.0 * s.max(1e-9);
+    // Each object's new spacing: half its coarsest refined pair's.
+    let mut spacing = vec![0.0f32; scene.objects.len()];
+    for r in &regions {
+        spacing[r.3] = spacing[r.3].max(0.5 * r.1);
+    }
+    let size = 2.0 * spacing.iter().copied().fold(1e-9f32, f32::max);
     let mut region_grid: HashMap<(i64, i64, i64), Vec<usize>> = HashMap::new();
     for (k, r) in regions.iter().enumerate() {
         region_grid.entry(cell(r.0, size)).or_default().push(k);
@@ -195,12 +316,27 @@ pub fn refine(scene: &PosedScene, prev: &SampleSet, maps: &VisibilityMaps, p: &S
         }
         best
     };
+    // A triangle is scattered when a region centre lies near its bounds:
+    // through the region grid for small triangles, by a scan for large ones.
     let accept = |oi: usize, a: Vec3, b: Vec3, c: Vec3| {
-        let lo = a.min(b).min(c) - Vec3::splat(2.0 * s);
-        let hi = a.max(b).max(c) + Vec3::splat(2.0 * s);
-        regions.iter().any(|r| r.3 == oi && r.0.cmpge(lo).all() && r.0.cmple(hi).all())
+        if spacing[oi] <= 0.0 {
+            return false;
+        }
+        let lo = a.min(b).min(c) - Vec3::splat(2.0 * spacing[oi]);
+        let hi = a.max(b).max(c) + Vec3::splat(2.0 * spacing[oi]);
+        let inside = |r: &(Vec3, f32, u32, usize)| r.3 == oi && r.0.cmpge(lo).all() && r.0.cmple(hi).all();
+        let (l, h) = (cell(lo, size), cell(hi, size));
+        let cells = (h.0 - l.0 + 1) * (h.1 - l.1 + 1) * (h.2 - l.2 + 1);
+        if cells > 64 {
+            return regions.iter().any(inside);
+        }
+        (l.0..=h.0).any(|x| {
+            (l.1..=h.1).any(|y| {
+                (l.2..=h.2).any(|z| region_grid.get(&(x, y, z)).is_some_and(|v| v.iter().any(|&k| inside(&regions[k]))))
+            })
+        })
     };
-    let candidates = scatter(scene, s, p.seed, p.level, &accept);
+    let candidates = scatter(scene, &spacing, p.seed, p.level, &accept);
     let mut occupied: HashMap<(i64, i64, i64), Vec<Vec3>> = HashMap::new();
     for x in &set.samples {
         occupied.entry(cell(x.position, size)).or_default().push(x.position);
@@ -216,7 +352,7 @@ pub fn refine(scene: &PosedScene, prev: &SampleSet, maps: &VisibilityMaps, p: &S
                 (-1..=1).any(|dz| {
                     occupied
                         .get(&(cx + dx, cy + dy, cz + dz))
-                        .is_some_and(|v| v.iter().any(|q| (*q - x).length() < 0.5 * s))
+                        .is_some_and(|v| v.iter().any(|q| (*q - x).length() < 0.5 * spacing[oi]))
                 })
             })
         });
@@ -224,7 +360,7 @@ pub fn refine(scene: &PosedScene, prev: &SampleSet, maps: &VisibilityMaps, p: &S
             continue;
         }
         occupied.entry((cx, cy, cz)).or_default().push(x);
-        set.samples.push(make_sample(scene, oi, x, n, p.level, regions[k].2, s));
+        set.samples.push(make_sample(scene, oi, x, n, p.level, regions[k].2, spacing[oi]));
     }
     neighbours(&mut set, p.normal_tolerance_deg);
     set
