@@ -238,8 +238,8 @@ fn presets_error_falls_against_the_exact_reference() {
     println!("reference noise {noise:.4}; geometry rel. RMSE draft / default / high: {errors:.4?}");
     assert!(noise <= 0.02, "the reference's own noise {noise:.4}");
     assert!(errors[0] > errors[1] && errors[1] > errors[2], "{errors:?}");
-    // Measured 2026-12-12: 9.1 %, 4.6 %, 4.4 % (see the shading issue's note); the goals 4 % and 2 % are not met yet.
-    assert!(errors[1] <= 0.05 && errors[2] <= 0.05, "{errors:?}");
+    // Measured 2026-12-12: 8.3 %, 3.2 %, 3.1 % (reference noise 1.1 %); the goal of 2 % for `high` is not met yet.
+    assert!(errors[1] <= 0.04 && errors[2] <= 0.04, "{errors:?}");
 }
 
 #[test]

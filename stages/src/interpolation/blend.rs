@@ -139,7 +139,8 @@ pub fn field<'a>(
     beta: f32,
 ) -> Field<'a> {
     let cos_beta = beta.cos();
-    let mut maps = Vec::new();
+    // Candidates: same object, normal within β, within twice their own spacing.
+    let mut near = Vec::new();
     for i in index.near(p.position) {
         let s = &samples.samples[i as usize];
         if s.object != p.object {
@@ -147,15 +148,24 @@ pub fn field<'a>(
         }
         let agreement = s.normal.dot(p.geometric);
         let d = (s.position - p.position).length();
-        let r = 2.0 * s.spacing;
-        if agreement < cos_beta || d > r {
+        if agreement < cos_beta || d > 2.0 * s.spacing {
             continue;
         }
         if d < 1e-6 {
             // At a sample: that sample alone, so the point reproduces it exactly.
             return Field { maps: vec![(map_of(ssdf, i as usize, s), 1.0)], own: None };
         }
-        if !sees(ts, p, s) {
+        near.push((i, d, agreement));
+    }
+    // The local spacing is the finest candidate's: level 2 put those samples
+    // here because the coarser ones disagree, so a coarse sample farther than
+    // twice the local spacing is not blended (it would outweigh the fine ones).
+    let local = near.iter().map(|&(i, _, _)| samples.samples[i as usize].spacing).fold(f32::INFINITY, f32::min);
+    let r = 2.0 * local;
+    let mut maps = Vec::new();
+    for (i, d, agreement) in near {
+        let s = &samples.samples[i as usize];
+        if d > r || !sees(ts, p, s) {
             continue;
         }
         let w = (1.0 - d / r).powi(2) * ((agreement - cos_beta) / (1.0 - cos_beta)).max(1e-6);

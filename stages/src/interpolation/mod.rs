@@ -9,7 +9,11 @@
 //! 2. **Blending** ([`blend`]): samples found through a spatial hash that lie
 //!    on the same object, within twice their own spacing of the point and
 //!    with normals within β, and that see the point (no triangle between
-//!    them: a sample across an occluder has other visibility). Weights `(1 − d/r)² · (n·nₛ − cos β)/(1 − cos β)`; a
+//!    them: a sample across an occluder has other visibility). Of those,
+//!    only the ones within r = twice the finest such spacing are blended:
+//!    level 2 put the fine samples there because the coarse ones disagree,
+//!    and a coarse sample's wider reach would otherwise outweigh them.
+//!    Weights `(1 − d/r)² · (n·nₛ − cos β)/(1 − cos β)`, the four largest; a
 //!    sample closer than 1e-6 of the scene takes the point alone, so a point
 //!    at a sample's position reproduces that sample's SSDF. Each sample's
 //!    SSDF is read in the same world direction, in that sample's frame
@@ -51,7 +55,8 @@ impl Stage for Interpolation {
     type Params = InterpolationParams;
     type Output = ShadingVisibility;
     const NAME: &'static str = "interpolation";
-    const VERSION: u32 = 4;
+    // 5: only samples within twice the local (finest) spacing are blended.
+    const VERSION: u32 = 5;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
