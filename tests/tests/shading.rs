@@ -262,3 +262,72 @@ fn every_fixture_scene_renders_finite() {
         }
     }
 }
+
+/// The GPU twin against the CPU on the same inputs (the CPU pipeline's
+/// lobes, table and cells): a glossy scene under area lights, the SVBRDF
+/// scene (textures) and the hard cases (a near-mirror under the sun).
+#[test]
+fn cpu_and_gpu_shading_agree() {
+    let gpu = match avis_pipeline::gpu::GpuContext::shared() {
+        Ok(g) => g,
+        Err(e) => {
+            println!("skipped: no GPU adapter ({e})");
+            return;
+        }
+    };
+    for name in ["glossy_studio", "svbrdf", "hard_cases"] {
+        let mut scene = load_scene(&avis_tests::fixtures().join(format!("scenes/{name}.toml"))).unwrap();
+        scene.render.width = 48;
+        scene.render.height = 36;
+        let mut exec = Executor::new(BackendChoice::Cpu);
+        let r = render_frame(&scene, &frame_options(0, Some("default")), &mut exec, &mut |_| {}).unwrap();
+        let art = |n: &str| r.run.outputs[r.plan.dag.find(n).unwrap_or_else(|| panic!("{name}: no node {n}"))].clone();
+        let (scene_a, cam_a, env_a, light_a) =
+            (art("pose_scene"), art("camera"), art("environment"), art("sg_lighting_fit"));
+        let brdf_a = r.plan.dag.find("svbrdf_sg_fit").map(|id| r.run.outputs[id].clone());
+        let vis_a = art("interpolation");
+        use avis_pipeline::AnyArtifact as A;
+        let (A::PosedScene(s), A::Camera(c), A::EnvironmentMap(e), A::LightingSg(l), A::ShadingVisibility(v)) =
+            (scene_a.as_ref(), cam_a.as_ref(), env_a.as_ref(), light_a.as_ref(), vis_a.as_ref())
+        else {
+            panic!("{name}: unexpected artifact kinds")
+        };
+        let brdf = match brdf_a.as_deref() {
+            Some(A::BrdfSgTable(t)) => Some(t),
+            _ => None,
+        };
+        let inp = FrameInputs { scene: s, camera: c, environment: e, lighting: l, brdf, visibility: Some(v) };
+        let p = ShadingParams::default();
+        let (cpu_img, cpu_stats) = shade(&inp, &p);
+        let (gpu_img, gpu_stats) = avis_stages::shading::gpu::shade(gpu, &inp, &p).unwrap();
+        assert_eq!(gpu_img.non_finite_count(), 0, "{name}");
+        let mean = cpu_img.pixels.iter().flatten().map(|&x| x as f64).sum::<f64>() / (cpu_img.pixels.len() * 3) as f64;
+        // Differences relative to the image's mean: f32 against f64 moves a
+        // sharp lobe's axis across a cell edge now and then, and in a shadow
+        // the remainder of "whole hemisphere minus blocked cells" is small.
+        let (mut worst, mut at) = (0.0f64, 0);
+        for (i, (a, b)) in cpu_img.pixels.iter().zip(&gpu_img.pixels).enumerate() {
+            for k in 0..3 {
+                let e = (a[k] as f64 - b[k] as f64).abs() / mean;
+                if e > worst {
+                    (worst, at) = (e, i);
+                }
+            }
+        }
+        let rel = compare(&gpu_img, &cpu_img, None).rel_rmse;
+        println!(
+            "{name}: GPU vs CPU rel. RMSE {rel:.2e}, worst pixel {worst:.2e} of the mean (pixel {at}: {:?} vs {:?}); \
+             lobe pairs {} / {}, sharp lookups {} / {}, quadrature nodes {} / {}",
+            gpu_img.pixels[at],
+            cpu_img.pixels[at],
+            gpu_stats.lobe_pairs,
+            cpu_stats.lobe_pairs,
+            gpu_stats.sharp_lookups,
+            cpu_stats.sharp_lookups,
+            gpu_stats.quadrature_nodes,
+            cpu_stats.quadrature_nodes
+        );
+        assert_eq!((cpu_stats.shading_points, cpu_stats.lobe_pairs), (gpu_stats.shading_points, gpu_stats.lobe_pairs));
+        assert!(rel < 5e-4 && worst < 1e-2, "{name}: rel {rel}, worst {worst}");
+    }
+}

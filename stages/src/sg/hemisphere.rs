@@ -187,6 +187,19 @@ pub fn warm_tables() {
     COSINE.get_or_init(|| Table::build(Weight::Cosine));
 }
 
+/// The grid's shape, for twins that read the table elsewhere (the GPU
+/// shading): rows of ln λ from ln 1e-4 to ln 1e5, columns of the stretched v.
+pub const TABLE_SHAPE: (usize, usize) = (N_LAMBDA, N_V);
+
+/// The table of `weight` as f32, row-major (`TABLE_SHAPE`), R = H / sphere integral.
+pub fn table_f32(weight: Weight) -> Vec<f32> {
+    let table = match weight {
+        Weight::Flat => FLAT.get_or_init(|| Table::build(Weight::Flat)),
+        Weight::Cosine => COSINE.get_or_init(|| Table::build(Weight::Cosine)),
+    };
+    table.ratio.iter().map(|&r| r as f32).collect()
+}
+
 /// H(λ, c) from the table (built once per process, in parallel).
 /// Below λ = 1e-4 the λ = 1e-4 row is used (R changes by O(λ) there).
 pub fn hemisphere_integral(lambda: f64, c: f64, weight: Weight) -> f64 {

@@ -62,22 +62,46 @@ impl Counts {
     }
 }
 
+/// What a point shades with: its normal, ρd/π and world BRDF lobes (the
+/// same for both twins; the GPU one uploads it).
+pub struct PointSetup {
+    /// Unit shading normal.
+    pub n: DVec3,
+    /// ρd / π.
+    pub kd: [f64; 3],
+    /// The SVBRDF table's lobes of f·cos at this point and view, with their RGB weights.
+    pub brdf: Vec<(Sg, [f64; 3])>,
+}
+
+/// The setup of point `sp` seen from `eye`; None when it faces away.
+pub fn point_setup(
+    scene: &PosedScene,
+    table: Option<&BrdfSgTable>,
+    sp: &ShadingPoint,
+    eye: Vec3,
+) -> Option<PointSetup> {
+    let n = sp.normal.as_dvec3().normalize();
+    let wo = (eye - sp.position).as_dvec3().normalize_or(n);
+    if n.dot(wo) <= 0.0 {
+        return None;
+    }
+    let obj = &scene.objects[sp.object as usize];
+    let params = scene.materials[obj.material as usize].eval(sp.uv, &scene.textures);
+    let kd: [f64; 3] = params.rho_d.map(|r| r as f64 / PI);
+    let glossy = params.rho_s.iter().any(|&s| s > 0.0);
+    let brdf: Vec<(Sg, [f64; 3])> = match (table, glossy) {
+        (Some(t), true) => crate::svbrdf_sg_fit::world_lobes(t, &params, n, wo),
+        _ => vec![],
+    };
+    Some(PointSetup { n, kd, brdf })
+}
+
 impl Shader<'_> {
     /// Outgoing radiance toward the camera at one point.
     fn shade(&self, sp: &ShadingPoint, cells: &[Cell], eye: Vec3) -> ([f64; 3], Counts) {
         let mut counts = Counts::default();
-        let n = sp.normal.as_dvec3().normalize();
-        let wo = (eye - sp.position).as_dvec3().normalize_or(n);
-        if n.dot(wo) <= 0.0 {
+        let Some(PointSetup { n, kd, brdf }) = point_setup(self.scene, self.table, sp, eye) else {
             return ([0.0; 3], counts);
-        }
-        let obj = &self.scene.objects[sp.object as usize];
-        let params = self.scene.materials[obj.material as usize].eval(sp.uv, &self.scene.textures);
-        let kd: [f64; 3] = params.rho_d.map(|r| r as f64 / PI);
-        let glossy = params.rho_s.iter().any(|&s| s > 0.0);
-        let brdf: Vec<(Sg, [f64; 3])> = match (self.table, glossy) {
-            (Some(t), true) => crate::svbrdf_sg_fit::world_lobes(t, &params, n, wo),
-            _ => vec![],
         };
         let occluded = !cells.is_empty();
         let frame = PointFrame::new(sp.normal.normalize_or(Vec3::Y));
@@ -175,18 +199,50 @@ fn background(inp: &FrameInputs<'_>, ts: &TraceScene, pixel: u32, aa: u32, trace
     out
 }
 
+/// The frame's shading points: the interpolation's, or (no `visibility`
+/// input) the stage's own, with no cells.
+pub fn frame_points<'a>(inp: &FrameInputs<'a>, ts: &TraceScene, aa: u32) -> std::borrow::Cow<'a, ShadingVisibility> {
+    match inp.visibility {
+        Some(v) => std::borrow::Cow::Borrowed(v),
+        None => std::borrow::Cow::Owned(unshadowed_points(inp, ts, aa)),
+    }
+}
+
+/// Box-filters the points' radiance into pixels and adds the environment
+/// along the missed sub-samples.
+pub fn resolve(
+    inp: &FrameInputs<'_>,
+    ts: &TraceScene,
+    vis: &ShadingVisibility,
+    radiance: &[[f64; 3]],
+    aa: u32,
+) -> Image {
+    let (w, h) = (inp.camera.width, inp.camera.height);
+    let mut acc = vec![[0.0f64; 3]; (w * h) as usize];
+    let mut weight = vec![0.0f64; (w * h) as usize];
+    for (sp, l) in vis.points.iter().zip(radiance) {
+        let px = sp.pixel as usize;
+        for k in 0..3 {
+            acc[px][k] += sp.weight as f64 * l[k];
+        }
+        weight[px] += sp.weight as f64;
+    }
+    let pixels: Vec<[f32; 3]> = (0..w * h)
+        .into_par_iter()
+        .map(|px| {
+            let (a, wt) = (acc[px as usize], weight[px as usize]);
+            let bg = if wt >= 1.0 - 1e-4 { [0.0; 3] } else { background(inp, ts, px, aa, wt > 0.0) };
+            std::array::from_fn(|c| (a[c] + bg[c]) as f32)
+        })
+        .collect();
+    Image { width: w, height: h, pixels }
+}
+
 /// Shades a frame on the CPU.
 pub fn shade(inp: &FrameInputs<'_>, p: &ShadingParams) -> (Image, ShadingStats) {
     crate::sg::hemisphere::warm_tables();
     let ts = TraceScene::build(inp.scene);
-    let own;
-    let vis: &ShadingVisibility = match inp.visibility {
-        Some(v) => v,
-        None => {
-            own = unshadowed_points(inp, &ts, p.aa);
-            &own
-        }
-    };
+    let vis = frame_points(inp, &ts, p.aa);
     let shader = Shader {
         scene: inp.scene,
         lights: world_lights(inp.lighting, &inp.scene.environment),
@@ -197,26 +253,8 @@ pub fn shade(inp: &FrameInputs<'_>, p: &ShadingParams) -> (Image, ShadingStats) 
     let eye = inp.camera.origin;
     let shaded: Vec<([f64; 3], Counts)> =
         (0..vis.points.len()).into_par_iter().map(|i| shader.shade(&vis.points[i], vis.cells_of(i), eye)).collect();
-    let (w, h) = (inp.camera.width, inp.camera.height);
-    let mut acc = vec![[0.0f64; 3]; (w * h) as usize];
-    let mut weight = vec![0.0f64; (w * h) as usize];
-    let mut total = Counts::default();
-    for (sp, (l, c)) in vis.points.iter().zip(&shaded) {
-        let px = sp.pixel as usize;
-        for k in 0..3 {
-            acc[px][k] += sp.weight as f64 * l[k];
-        }
-        weight[px] += sp.weight as f64;
-        total = total.add(*c);
-    }
-    let pixels: Vec<[f32; 3]> = (0..w * h)
-        .into_par_iter()
-        .map(|px| {
-            let (a, wt) = (acc[px as usize], weight[px as usize]);
-            let bg = if wt >= 1.0 - 1e-4 { [0.0; 3] } else { background(inp, &ts, px, p.aa, wt > 0.0) };
-            std::array::from_fn(|c| (a[c] + bg[c]) as f32)
-        })
-        .collect();
+    let total = shaded.iter().fold(Counts::default(), |t, (_, c)| t.add(*c));
+    let radiance: Vec<[f64; 3]> = shaded.iter().map(|(l, _)| *l).collect();
     let stats = ShadingStats {
         shading_points: vis.points.len() as u64,
         lobe_pairs: total.pairs,
@@ -224,7 +262,7 @@ pub fn shade(inp: &FrameInputs<'_>, p: &ShadingParams) -> (Image, ShadingStats) 
         sharp_lookups: total.sharp,
         quadrature_nodes: total.nodes,
     };
-    (Image { width: w, height: h, pixels }, stats)
+    (resolve(inp, &ts, &vis, &radiance, p.aa), stats)
 }
 
 /// Shading points with no cells, for scenes shaded without shadows.

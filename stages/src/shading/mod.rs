@@ -24,10 +24,12 @@
 
 pub mod cells;
 pub mod cpu;
+pub mod gpu;
 pub mod lobes;
 pub mod quadrature;
 
 use avis_pipeline::artifact::{ArtifactKind, Image};
+use avis_pipeline::gpu::GpuContext;
 use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
 use serde::{Deserialize, Serialize};
 
@@ -82,49 +84,68 @@ impl Stage for Shading {
         Slot::optional("visibility", ArtifactKind::ShadingVisibility),
     ];
 
+    const HAS_GPU: bool = true;
+
     fn run_cpu(p: &ShadingParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<Image, StageError> {
-        let valid = (1..=16).contains(&p.aa)
-            && (1..=quadrature::MAX_NODES as u32).contains(&p.quadrature)
-            && p.lambda_split.is_finite()
-            && p.lambda_split >= 0.0;
-        if !valid {
-            return Err(StageError::Params {
-                stage: Self::NAME,
-                message: format!(
-                    "aa {} must be 1..=16, quadrature {} 1..={}, lambda_split {} finite and ≥ 0",
-                    p.aa,
-                    p.quadrature,
-                    quadrature::MAX_NODES,
-                    p.lambda_split
-                ),
-            });
-        }
-        let inp = cpu::FrameInputs {
-            scene: inputs.get("scene")?,
-            camera: inputs.get("camera")?,
-            environment: inputs.get("environment")?,
-            lighting: inputs.get("lighting")?,
-            brdf: inputs.optional("brdf")?,
-            visibility: inputs.optional("visibility")?,
-        };
-        if let Some(v) = inp.visibility
-            && (v.width, v.height) != (inp.camera.width, inp.camera.height)
-        {
-            return Err(StageError::Input {
-                stage: Self::NAME,
-                slot: "visibility",
-                message: format!(
-                    "shading points for {}×{} but the camera is {}×{}",
-                    v.width, v.height, inp.camera.width, inp.camera.height
-                ),
-            });
-        }
+        let inp = frame_inputs(p, inputs)?;
         let (img, stats) = cpu::shade(&inp, p);
-        ctx.record("shading_points", stats.shading_points as f64);
-        ctx.record("lobe_pairs", stats.lobe_pairs as f64);
-        ctx.record("culled_pairs", stats.culled_pairs as f64);
-        ctx.record("sharp_lookups", stats.sharp_lookups as f64);
-        ctx.record("quadrature_nodes", stats.quadrature_nodes as f64);
+        record(ctx, &stats);
         Ok(img)
     }
+
+    fn run_gpu(p: &ShadingParams, inputs: &Inputs<'_>, g: &GpuContext, ctx: &RunContext) -> Result<Image, StageError> {
+        let inp = frame_inputs(p, inputs)?;
+        let (img, stats) = gpu::shade(g, &inp, p)?;
+        record(ctx, &stats);
+        Ok(img)
+    }
+}
+
+fn record(ctx: &RunContext, stats: &ShadingStats) {
+    ctx.record("shading_points", stats.shading_points as f64);
+    ctx.record("lobe_pairs", stats.lobe_pairs as f64);
+    ctx.record("culled_pairs", stats.culled_pairs as f64);
+    ctx.record("sharp_lookups", stats.sharp_lookups as f64);
+    ctx.record("quadrature_nodes", stats.quadrature_nodes as f64);
+}
+
+/// The checked params and inputs of one frame.
+fn frame_inputs<'a>(p: &ShadingParams, inputs: &Inputs<'a>) -> Result<cpu::FrameInputs<'a>, StageError> {
+    let valid = (1..=16).contains(&p.aa)
+        && (1..=quadrature::MAX_NODES as u32).contains(&p.quadrature)
+        && p.lambda_split.is_finite()
+        && p.lambda_split >= 0.0;
+    if !valid {
+        return Err(StageError::Params {
+            stage: Shading::NAME,
+            message: format!(
+                "aa {} must be 1..=16, quadrature {} 1..={}, lambda_split {} finite and ≥ 0",
+                p.aa,
+                p.quadrature,
+                quadrature::MAX_NODES,
+                p.lambda_split
+            ),
+        });
+    }
+    let inp = cpu::FrameInputs {
+        scene: inputs.get("scene")?,
+        camera: inputs.get("camera")?,
+        environment: inputs.get("environment")?,
+        lighting: inputs.get("lighting")?,
+        brdf: inputs.optional("brdf")?,
+        visibility: inputs.optional("visibility")?,
+    };
+    if let Some(v) = inp.visibility
+        && (v.width, v.height) != (inp.camera.width, inp.camera.height)
+    {
+        return Err(StageError::Input {
+            stage: Shading::NAME,
+            slot: "visibility",
+            message: format!(
+                "shading points for {}×{} but the camera is {}×{}",
+                v.width, v.height, inp.camera.width, inp.camera.height
+            ),
+        });
+    }
+    Ok(inp)
 }

@@ -81,10 +81,11 @@ pub fn base_spacing(scene: &PosedScene, p: &SamplingParams) -> f32 {
 fn object_diagonal(o: &avis_pipeline::artifact::PosedObject) -> f32 {
     let m = o.object_to_world;
     let inv = m.inverse();
-    let (lo, hi) = o.positions.iter().map(|&x| inv.transform_point3(x)).fold(
-        (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
-        |(lo, hi), x| (lo.min(x), hi.max(x)),
-    );
+    let (lo, hi) = o
+        .positions
+        .iter()
+        .map(|&x| inv.transform_point3(x))
+        .fold((Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)), |(lo, hi), x| (lo.min(x), hi.max(x)));
     let scale = Mat3::from_mat4(m).determinant().abs().cbrt();
     if lo.cmple(hi).all() { (hi - lo).length() * scale } else { 0.0 }
 }

@@ -1,0 +1,181 @@
+//! The GPU twin: `shading.wgsl`, one invocation per shading point.
+//!
+//! The CPU prepares what is per point and cheap — the normal, ρd/π and the
+//! BRDF lobes of the SVBRDF table at that point and view
+//! ([`super::cpu::point_setup`], the same code the CPU twin runs), the
+//! lighting lobes in world space and the hemisphere tables as f32 — and the
+//! GPU does the L × M lobe pairs, the sharp-lobe cell lookups and the wide
+//! lobes' quadrature over the cells. The pixels are box-filtered on the CPU
+//! ([`super::cpu::resolve`]), as are the missed sub-samples' environment.
+//! Points go in batches whose cells fit one storage binding.
+
+use super::cpu::{CULL_LOG_SCALE, FrameInputs, frame_points, point_setup, resolve};
+use super::lobes::world_lights;
+use super::quadrature::gauss_legendre;
+use super::{ShadingParams, ShadingStats};
+use crate::distance_transform::gpu::workgroups;
+use crate::sg::Weight;
+use crate::visibility_maps::geometry::TraceScene;
+use avis_pipeline::artifact::{CellBoundary, Image};
+use avis_pipeline::gpu::{Binding, ComputeKernel, GpuContext, GpuError};
+
+const KERNEL: ComputeKernel = ComputeKernel { label: "shading", source: include_str!("shading.wgsl"), entry: "shade" };
+
+/// Most points in one batch.
+const MAX_POINTS: usize = 1 << 20;
+/// Most cell bytes in one batch (well under wgpu's default 128 MiB binding limit).
+const MAX_CELL_BYTES: usize = 64 << 20;
+
+/// Mirrors `Config` in `shading.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Config {
+    point_count: u32,
+    light_count: u32,
+    nodes: u32,
+    _pad0: u32,
+    lambda_split: f32,
+    cull_log_scale: f32,
+    _pad1: [f32; 2],
+    rule: [[f32; 4]; 8],
+}
+
+/// Mirrors `Point`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct GpuPoint {
+    n: [f32; 4],
+    t: [f32; 4],
+    b: [f32; 4],
+    kd: [f32; 4],
+    range: [u32; 4],
+}
+
+/// Mirrors `Lobe` and `Light`: (axis, λ), (RGB, μ or unused).
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct GpuLobe {
+    axis_lambda: [f32; 4],
+    rgb_mu: [f32; 4],
+}
+
+/// Mirrors `GCell`: (φ0, φ1, θ0, θ1), (kind, k or c, b, visible side).
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct GpuCell {
+    bounds: [f32; 4],
+    line: [f32; 4],
+}
+
+fn gpu_cell(c: &avis_pipeline::artifact::Cell) -> GpuCell {
+    let side = |b: bool| if b { 1.0 } else { 0.0 };
+    let line = match c.boundary {
+        CellBoundary::Visible => [0.0; 4],
+        CellBoundary::Occluded => [1.0, 0.0, 0.0, 0.0],
+        CellBoundary::Line { k, b, visible_below } => [2.0, k, b, side(visible_below)],
+        CellBoundary::Meridian { c, visible_left } => [3.0, c, 0.0, side(visible_left)],
+    };
+    GpuCell { bounds: [c.phi[0], c.phi[1], c.theta[0], c.theta[1]], line }
+}
+
+/// Shades a frame on the GPU.
+pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Result<(Image, ShadingStats), GpuError> {
+    let ts = TraceScene::build(inp.scene);
+    let vis = frame_points(inp, &ts, p.aa);
+    let lights: Vec<GpuLobe> = world_lights(inp.lighting, &inp.scene.environment)
+        .iter()
+        .map(|l| GpuLobe {
+            axis_lambda: [l.axis.x as f32, l.axis.y as f32, l.axis.z as f32, l.lambda as f32],
+            rgb_mu: [l.mu[0] as f32, l.mu[1] as f32, l.mu[2] as f32, 0.0],
+        })
+        .collect();
+    let mut tables = crate::sg::hemisphere::table_f32(Weight::Flat);
+    tables.extend(crate::sg::hemisphere::table_f32(Weight::Cosine));
+    let mut rule = [[0.0f32; 4]; 8];
+    for (slot, (x, w)) in rule.iter_mut().zip(gauss_legendre(p.quadrature as usize)) {
+        *slot = [*x as f32, *w as f32, 0.0, 0.0];
+    }
+    let eye = inp.camera.origin;
+    let n_points = vis.points.len();
+    let mut radiance = vec![[0.0f64; 3]; n_points];
+    let mut stats = ShadingStats { shading_points: n_points as u64, ..Default::default() };
+    let mut start = 0;
+    while start < n_points {
+        // A batch: as many points as fit the limits (at least one).
+        let mut end = start;
+        let first_cell = vis.points[start].first_cell as usize;
+        while end < n_points && end - start < MAX_POINTS {
+            let last = (vis.points[end].first_cell + vis.points[end].cell_count) as usize;
+            if end > start && (last - first_cell) * std::mem::size_of::<GpuCell>() > MAX_CELL_BYTES {
+                break;
+            }
+            end += 1;
+        }
+        let mut points = Vec::with_capacity(end - start);
+        let mut lobes = Vec::new();
+        let mut cells = Vec::new();
+        for sp in &vis.points[start..end] {
+            let setup = point_setup(inp.scene, inp.brdf, sp, eye);
+            let nf = sp.normal.normalize_or(glam::Vec3::Y);
+            let (t, b) = crate::frame::onb(nf);
+            let c0 = cells.len() as u32;
+            let first = sp.first_cell as usize;
+            cells.extend(vis.cells[first..first + sp.cell_count as usize].iter().map(gpu_cell));
+            let (valid, kd, n) = match &setup {
+                Some(s) => (1.0, s.kd.map(|k| k as f32), s.n),
+                None => (0.0, [0.0; 3], nf.as_dvec3()),
+            };
+            let l0 = lobes.len() as u32;
+            for (sg, s) in setup.iter().flat_map(|s| s.brdf.iter()) {
+                lobes.push(GpuLobe {
+                    axis_lambda: [sg.axis.x as f32, sg.axis.y as f32, sg.axis.z as f32, sg.lambda as f32],
+                    rgb_mu: [s[0] as f32, s[1] as f32, s[2] as f32, sg.mu as f32],
+                });
+            }
+            points.push(GpuPoint {
+                n: [n.x as f32, n.y as f32, n.z as f32, valid],
+                t: [t.x, t.y, t.z, 0.0],
+                b: [b.x, b.y, b.z, 0.0],
+                kd: [kd[0], kd[1], kd[2], 0.0],
+                range: [c0, sp.cell_count, lobes.len() as u32 - l0, l0],
+            });
+        }
+        let cfg = Config {
+            point_count: points.len() as u32,
+            light_count: lights.len() as u32,
+            nodes: p.quadrature,
+            _pad0: 0,
+            lambda_split: p.lambda_split,
+            cull_log_scale: CULL_LOG_SCALE as f32,
+            _pad1: [0.0; 2],
+            rule,
+        };
+        let out = vec![[0.0f32; 4]; points.len()];
+        let counts = vec![[0u32; 4]; points.len()];
+        let result = gpu.dispatch(
+            &KERNEL,
+            &[
+                Binding::Uniform(bytemuck::bytes_of(&cfg)),
+                Binding::Storage(bytemuck::cast_slice(&points)),
+                Binding::Storage(bytemuck::cast_slice(&lobes)),
+                Binding::Storage(bytemuck::cast_slice(&lights)),
+                Binding::Storage(bytemuck::cast_slice(&cells)),
+                Binding::Storage(bytemuck::cast_slice(&tables)),
+                Binding::ReadWrite(bytemuck::cast_slice(&out)),
+                Binding::ReadWrite(bytemuck::cast_slice(&counts)),
+            ],
+            workgroups(points.len()),
+        )?;
+        let got: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&result[0]);
+        let got_counts: Vec<[u32; 4]> = bytemuck::pod_collect_to_vec(&result[1]);
+        for (k, (l, c)) in got.iter().zip(&got_counts).enumerate() {
+            radiance[start + k] = [l[0] as f64, l[1] as f64, l[2] as f64];
+            stats.lobe_pairs += c[0] as u64;
+            stats.culled_pairs += c[1] as u64;
+            stats.sharp_lookups += c[2] as u64;
+            stats.quadrature_nodes += c[3] as u64;
+        }
+        start = end;
+    }
+    Ok((resolve(inp, &ts, &vis, &radiance, p.aa), stats))
+}

@@ -1,0 +1,424 @@
+// The GPU twin of `shading::cpu::Shader::shade`: one invocation per shading
+// point, the same three parts in the same order, in f32.
+//
+// 1. Diffuse: Σ_l ρd/π μ_l H₁(λ_l, n·p_l), a sharp light scaled by the
+//    visibility of the cell under its axis.
+// 2. Specular: Σ_m Σ_l s_m μ_l μ_m e^(log scale) H₀(λ_lm, n·p_lm) over the
+//    lobe products, culled below e^(cull_log_scale), sharp ones shadowed the
+//    same way.
+// 3. Wide lobes: minus the n × n Gauss–Legendre integral over each cell's
+//    occluded part of L_wide(ω) (B_wide(ω) + ρd/π cos θ).
+//
+// H₀ and H₁ read the hemisphere tables of `sg::hemisphere` (the same f64
+// ratios, stored as f32) with the same Catmull–Rom interpolation and the
+// same closed-form fast path for lobes clear of the horizon. Mirrors of the
+// Rust structs are in `shading/gpu.rs`.
+
+struct Config {
+    point_count: u32,
+    light_count: u32,
+    nodes: u32,
+    _pad0: u32,
+    lambda_split: f32,
+    cull_log_scale: f32,
+    _pad1: f32,
+    _pad2: f32,
+    // Gauss–Legendre (node, weight) in .xy.
+    rule: array<vec4<f32>, 8>,
+}
+
+struct Point {
+    n: vec4<f32>,     // shading normal; w = 1 when the point faces the viewer
+    t: vec4<f32>,     // tangent of the cells' frame
+    b: vec4<f32>,     // bitangent
+    kd: vec4<f32>,    // ρd / π
+    range: vec4<u32>, // first cell (in this batch), cell count, BRDF lobe count, first lobe
+}
+
+struct Lobe {
+    axis_lambda: vec4<f32>, // world axis, λ
+    s_mu: vec4<f32>,        // RGB specular weight, μ
+}
+
+struct Light {
+    axis_lambda: vec4<f32>,
+    mu: vec4<f32>,
+}
+
+struct GCell {
+    bounds: vec4<f32>, // φ0, φ1, θ0, θ1
+    line: vec4<f32>,   // kind (0 visible, 1 occluded, 2 line, 3 meridian), k or c, b, visible side (1/0)
+}
+
+@group(0) @binding(0) var<uniform> cfg: Config;
+@group(0) @binding(1) var<storage, read> points: array<Point>;
+@group(0) @binding(2) var<storage, read> lobes: array<Lobe>;
+@group(0) @binding(3) var<storage, read> lights: array<Light>;
+@group(0) @binding(4) var<storage, read> cells: array<GCell>;
+// The flat table, then the cosine table, each N_LAMBDA × N_V.
+@group(0) @binding(5) var<storage, read> tables: array<f32>;
+@group(0) @binding(6) var<storage, read_write> radiance: array<vec4<f32>>;
+// Per point: lobe pairs, culled pairs, sharp lookups, quadrature nodes.
+@group(0) @binding(7) var<storage, read_write> counts: array<vec4<u32>>;
+
+const TAU: f32 = 6.283185307179586;
+const HALF_PI: f32 = 1.5707963267948966;
+const N_LAMBDA: u32 = 129u;
+const N_V: u32 = 257u;
+const LN_MIN: f32 = -9.210340371976184;
+const LN_MAX: f32 = 11.512925464970229;
+const LAMBDA_MIN: f32 = 1e-4;
+const LAMBDA_MAX: f32 = 1e5;
+
+// e^x − 1 without cancellation for small |x|.
+fn expm1(x: f32) -> f32 {
+    if abs(x) < 1e-3 {
+        return x * (1.0 + x * (0.5 + x / 6.0));
+    }
+    return exp(x) - 1.0;
+}
+
+// 2π (1 − e^(−2λ)) / λ.
+fn sphere_integral(lambda: f32) -> f32 {
+    if lambda < 1e-8 {
+        return TAU * (2.0 - 2.0 * lambda);
+    }
+    return TAU * (-expm1(-2.0 * lambda) / lambda);
+}
+
+fn stretch(lambda: f32) -> f32 {
+    return asinh(sqrt(lambda));
+}
+
+fn v_of_c(c: f32, k: f32) -> f32 {
+    if k < 1e-6 {
+        return c;
+    }
+    return asinh(c * sinh(k)) / k;
+}
+
+fn row_lambda(i: u32) -> f32 {
+    return exp(LN_MIN + (LN_MAX - LN_MIN) * f32(i) / f32(N_LAMBDA - 1u));
+}
+
+fn catmull_rom(p0: f32, p1: f32, p2: f32, p3: f32, f: f32) -> f32 {
+    return p1 + 0.5 * f * (p2 - p0 + f * (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3 + f * (3.0 * (p1 - p2) + p3 - p0)));
+}
+
+fn raw(base: u32, i: u32, k: i32) -> f32 {
+    // Ghost points past either end extrapolate linearly.
+    if k < 0 {
+        return 2.0 * tables[base + i * N_V] - tables[base + i * N_V + 1u];
+    }
+    if k >= i32(N_V) {
+        return 2.0 * tables[base + i * N_V + N_V - 1u] - tables[base + i * N_V + N_V - 2u];
+    }
+    return tables[base + i * N_V + u32(k)];
+}
+
+fn table_row(base: u32, i: u32, c: f32, lambda: f32) -> f32 {
+    let v = clamp(v_of_c(c, stretch(lambda)), -1.0, 1.0);
+    let t = (v + 1.0) * 0.5 * f32(N_V - 1u);
+    let j = min(u32(floor(t)), N_V - 2u);
+    let f = t - f32(j);
+    let ji = i32(j);
+    let r = catmull_rom(raw(base, i, ji - 1), raw(base, i, ji), raw(base, i, ji + 1), raw(base, i, ji + 2), f);
+    return clamp(r, 0.0, 1.0);
+}
+
+fn row_value(base: u32, r: u32, c: f32, lambda: f32) -> f32 {
+    var l = row_lambda(r);
+    if lambda > LAMBDA_MAX {
+        l = lambda;
+    }
+    return table_row(base, r, c, l);
+}
+
+fn row_ghost(base: u32, k: i32, c: f32, lambda: f32) -> f32 {
+    if k < 0 {
+        return 2.0 * row_value(base, 0u, c, lambda) - row_value(base, 1u, c, lambda);
+    }
+    if k >= i32(N_LAMBDA) {
+        return 2.0 * row_value(base, N_LAMBDA - 1u, c, lambda) - row_value(base, N_LAMBDA - 2u, c, lambda);
+    }
+    return row_value(base, u32(k), c, lambda);
+}
+
+// R(λ, c) of the table at `base` (0: flat, N_LAMBDA·N_V: cosine).
+fn table_lookup(base: u32, lambda: f32, c: f32) -> f32 {
+    let l = clamp(lambda, LAMBDA_MIN, LAMBDA_MAX);
+    let t = (log(l) - LN_MIN) / (LN_MAX - LN_MIN) * f32(N_LAMBDA - 1u);
+    let i = min(u32(floor(t)), N_LAMBDA - 2u);
+    let f = clamp(t - f32(i), 0.0, 1.0);
+    let ii = i32(i);
+    let r = catmull_rom(
+        row_ghost(base, ii - 1, c, lambda),
+        row_ghost(base, ii, c, lambda),
+        row_ghost(base, ii + 1, c, lambda),
+        row_ghost(base, ii + 2, c, lambda),
+        f,
+    );
+    return clamp(r, 0.0, 1.0);
+}
+
+// e^(λ(√(1 − c²) − 1)) below e^(−16): the lobe does not reach the horizon.
+fn clear_of_horizon(lambda: f32, c: f32) -> bool {
+    let s = sqrt(max(1.0 - c * c, 0.0));
+    return lambda * (c * c / (1.0 + s)) > 16.0;
+}
+
+// ∫ over the hemisphere of exp(λ (p·ω − 1)), c = n·p.
+fn hemisphere_flat(lambda: f32, c: f32) -> f32 {
+    if clear_of_horizon(lambda, c) {
+        if c > 0.0 {
+            return sphere_integral(lambda);
+        }
+        return 0.0;
+    }
+    return table_lookup(0u, lambda, clamp(c, -1.0, 1.0)) * sphere_integral(lambda);
+}
+
+// ∫ over the hemisphere of exp(λ (p·ω − 1)) (n·ω), c = n·p.
+fn hemisphere_cosine(lambda: f32, c: f32) -> f32 {
+    if clear_of_horizon(lambda, c) {
+        if c <= 0.0 {
+            return 0.0;
+        }
+        let e = exp(-2.0 * lambda);
+        return c * TAU * ((1.0 + e) / lambda + expm1(-2.0 * lambda) / (lambda * lambda));
+    }
+    return table_lookup(N_LAMBDA * N_V, lambda, clamp(c, -1.0, 1.0)) * sphere_integral(lambda);
+}
+
+// erfc by Numerical Recipes' Chebyshev fit (fractional error < 1.2e-7).
+fn erfc(x: f32) -> f32 {
+    let z = abs(x);
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let r = t * exp(-z * z - 1.26551223 + t * (1.00002368 + t * (0.37409196 + t * (0.09678418 + t * (-0.18628806
+        + t * (0.27886807 + t * (-1.13520398 + t * (1.48851587 + t * (-0.82215223 + t * 0.17087277)))))))));
+    if x >= 0.0 {
+        return r;
+    }
+    return 2.0 - r;
+}
+
+fn phi_cdf(x: f32) -> f32 {
+    return 0.5 * erfc(-x * 0.7071067811865476);
+}
+
+// Visible fraction of a sharp lobe whose axis is at (φ, θ) (`cells::visibility_at`).
+fn visibility_at(first: u32, count: u32, phi: f32, theta: f32, lambda: f32) -> f32 {
+    if theta > HALF_PI {
+        return 1.0;
+    }
+    for (var i = 0u; i < count; i = i + 1u) {
+        let c = cells[first + i];
+        if phi < c.bounds.x || phi >= c.bounds.y || theta < c.bounds.z || theta >= c.bounds.w {
+            continue;
+        }
+        let s = max(sin(theta), 1e-6);
+        let kind = u32(c.line.x);
+        var d = 0.0;
+        if kind == 0u {
+            return 1.0;
+        } else if kind == 1u {
+            return 0.0;
+        } else if kind == 2u {
+            let k = c.line.y;
+            d = (theta - k * phi - c.line.z) / sqrt(1.0 + (k / s) * (k / s));
+            if c.line.w > 0.5 {
+                d = -d;
+            }
+        } else {
+            d = (phi - c.line.y) * s;
+            if c.line.w > 0.5 {
+                d = -d;
+            }
+        }
+        return phi_cdf(d * sqrt(lambda));
+    }
+    return 1.0;
+}
+
+// (φ, θ) of a unit direction; θ by atan2, which keeps f32 accuracy near the
+// pole where acos would lose half the digits (a sun's Φ(d√λ) would feel it).
+fn angles(p: Point, w: vec3<f32>) -> vec2<f32> {
+    let x = dot(w, p.t.xyz);
+    let y = dot(w, p.b.xyz);
+    var phi = atan2(y, x);
+    if phi < 0.0 {
+        phi = phi + TAU;
+    }
+    return vec2<f32>(phi, atan2(sqrt(x * x + y * y), dot(w, p.n.xyz)));
+}
+
+fn dir(p: Point, phi: f32, theta: f32) -> vec3<f32> {
+    let st = sin(theta);
+    return p.t.xyz * (st * cos(phi)) + p.b.xyz * (st * sin(phi)) + p.n.xyz * cos(theta);
+}
+
+// L_wide(ω) (B_wide(ω) + ρd/π cos θ) at (φ, θ) of point `p`.
+fn wide_integrand(p: Point, phi: f32, theta: f32) -> vec3<f32> {
+    let w = dir(p, phi, theta);
+    var f = p.kd.xyz * cos(theta);
+    for (var m = 0u; m < p.range.z; m = m + 1u) {
+        let lobe = lobes[p.range.w + m];
+        if lobe.axis_lambda.w <= cfg.lambda_split {
+            let d = w - lobe.axis_lambda.xyz;
+            f = f + lobe.s_mu.xyz * (lobe.s_mu.w * exp(-0.5 * lobe.axis_lambda.w * dot(d, d)));
+        }
+    }
+    var light = vec3<f32>(0.0);
+    for (var l = 0u; l < cfg.light_count; l = l + 1u) {
+        let li = lights[l];
+        if li.axis_lambda.w <= cfg.lambda_split {
+            let d = w - li.axis_lambda.xyz;
+            light = light + li.mu.xyz * exp(-0.5 * li.axis_lambda.w * dot(d, d));
+        }
+    }
+    return light * f;
+}
+
+// ∫ over the θ interval [ta, tb] at one φ node, weight wp·hp.
+fn theta_column(p: Point, phi: f32, ta: f32, tb: f32, w: f32, nodes_used: ptr<function, u32>) -> vec3<f32> {
+    let ht = 0.5 * (tb - ta);
+    let mt = 0.5 * (ta + tb);
+    var out = vec3<f32>(0.0);
+    if ht <= 0.0 {
+        return out;
+    }
+    for (var j = 0u; j < cfg.nodes; j = j + 1u) {
+        let theta = mt + ht * cfg.rule[j].x;
+        *nodes_used = *nodes_used + 1u;
+        out = out + wide_integrand(p, phi, theta) * (w * cfg.rule[j].y * ht * sin(theta));
+    }
+    return out;
+}
+
+// `cells::occluded_integral` of the wide integrand over cell `c`.
+fn occluded_integral(p: Point, c: GCell, nodes_used: ptr<function, u32>) -> vec3<f32> {
+    let kind = u32(c.line.x);
+    var pa = c.bounds.x;
+    var pb = c.bounds.y;
+    if kind == 0u {
+        return vec3<f32>(0.0);
+    }
+    if kind == 3u {
+        let m = clamp(c.line.y, c.bounds.x, c.bounds.y);
+        if c.line.w > 0.5 {
+            pa = m;
+        } else {
+            pb = m;
+        }
+    }
+    let hp = 0.5 * (pb - pa);
+    let mp = 0.5 * (pa + pb);
+    var out = vec3<f32>(0.0);
+    if hp <= 0.0 {
+        return out;
+    }
+    for (var i = 0u; i < cfg.nodes; i = i + 1u) {
+        let phi = mp + hp * cfg.rule[i].x;
+        var ta = c.bounds.z;
+        var tb = c.bounds.w;
+        if kind == 2u {
+            let edge = clamp(c.line.y * phi + c.line.z, c.bounds.z, c.bounds.w);
+            if c.line.w > 0.5 {
+                ta = edge;
+            } else {
+                tb = edge;
+            }
+        }
+        out = out + theta_column(p, phi, ta, tb, cfg.rule[i].y * hp, nodes_used);
+    }
+    return out;
+}
+
+@compute @workgroup_size(64)
+fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let idx = gid.x + gid.y * groups.x * 64u;
+    if idx >= cfg.point_count {
+        return;
+    }
+    let p = points[idx];
+    if p.n.w < 0.5 {
+        radiance[idx] = vec4<f32>(0.0);
+        counts[idx] = vec4<u32>(0u);
+        return;
+    }
+    let n = p.n.xyz;
+    let first = p.range.x;
+    let count = p.range.y;
+    let occluded = count > 0u;
+    var pairs = 0u;
+    var culled = 0u;
+    var sharp = 0u;
+    var nodes_used = 0u;
+    var out = vec3<f32>(0.0);
+    // Diffuse.
+    if any(p.kd.xyz > vec3<f32>(0.0)) {
+        for (var l = 0u; l < cfg.light_count; l = l + 1u) {
+            let li = lights[l];
+            let lambda = li.axis_lambda.w;
+            var h = hemisphere_cosine(lambda, dot(n, li.axis_lambda.xyz));
+            if occluded && lambda > cfg.lambda_split && h > 0.0 {
+                let a = angles(p, li.axis_lambda.xyz);
+                h = h * visibility_at(first, count, a.x, a.y, lambda);
+                sharp = sharp + 1u;
+            }
+            out = out + p.kd.xyz * li.mu.xyz * h;
+        }
+    }
+    // Specular.
+    for (var m = 0u; m < p.range.z; m = m + 1u) {
+        let lobe = lobes[p.range.w + m];
+        let p2 = lobe.axis_lambda.xyz;
+        let l2 = lobe.axis_lambda.w;
+        for (var l = 0u; l < cfg.light_count; l = l + 1u) {
+            let li = lights[l];
+            let p1 = li.axis_lambda.xyz;
+            let l1 = li.axis_lambda.w;
+            let v = p1 * l1 + p2 * l2;
+            let lm = length(v);
+            var axis = p1;
+            if lm > 0.0 {
+                axis = v / lm;
+            }
+            let denom = lm + l1 + l2;
+            var log_scale = 0.0;
+            if denom > 0.0 {
+                let d = p1 - p2;
+                log_scale = -l1 * l2 * dot(d, d) / denom;
+            }
+            if log_scale < cfg.cull_log_scale {
+                culled = culled + 1u;
+                continue;
+            }
+            pairs = pairs + 1u;
+            var h = lobe.s_mu.w * exp(log_scale) * hemisphere_flat(lm, dot(n, axis));
+            if occluded && (l1 > cfg.lambda_split || l2 > cfg.lambda_split) && h > 0.0 {
+                let a = angles(p, axis);
+                h = h * visibility_at(first, count, a.x, a.y, lm);
+                sharp = sharp + 1u;
+            }
+            out = out + lobe.s_mu.xyz * li.mu.xyz * h;
+        }
+    }
+    // Wide lobes over the occluded parts of the cells.
+    if occluded {
+        var any_wide = false;
+        for (var l = 0u; l < cfg.light_count; l = l + 1u) {
+            if lights[l].axis_lambda.w <= cfg.lambda_split {
+                any_wide = true;
+                break;
+            }
+        }
+        if any_wide {
+            for (var i = 0u; i < count; i = i + 1u) {
+                out = out - occluded_integral(p, cells[first + i], &nodes_used);
+            }
+        }
+    }
+    radiance[idx] = vec4<f32>(max(out, vec3<f32>(0.0)), 0.0);
+    counts[idx] = vec4<u32>(pairs, culled, sharp, nodes_used);
+}
