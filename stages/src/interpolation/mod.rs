@@ -56,7 +56,8 @@ impl Stage for Interpolation {
     type Output = ShadingVisibility;
     const NAME: &'static str = "interpolation";
     // 5: only samples within twice the local (finest) spacing are blended.
-    const VERSION: u32 = 5;
+    // 6: hits whose interpolated normal faces away from the viewer shade with the geometric one.
+    const VERSION: u32 = 6;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -47,6 +47,15 @@ type PrimaryHit = (u32, Vec3, Vec3, Vec3, [f32; 2]);
 /// Sub-samples whose normals differ by more than this make a pixel an edge pixel.
 pub const SHARE_COS: f32 = 0.996_194_7; // cos 5°
 
+/// The cosine of the largest normal spread a pixel of a material of
+/// roughness α may have and still be shaded once: 5°, narrowed to 30°·α
+/// (at least 0.5°) for glossy materials. A sharp highlight (α = 0.1 under a
+/// sun) can be smaller than a pixel; shaded at one point it is the whole
+/// pixel's value, where the reference averages it over the pixel.
+pub fn share_cos(alpha: f32) -> f32 {
+    (30.0 * alpha).clamp(0.5, 5.0).to_radians().cos()
+}
+
 /// The closest hit along a primary ray, its normals flipped toward the viewer on two-sided objects.
 pub fn hit_point(scene: &PosedScene, ts: &TraceScene, o: Vec3, d: Vec3) -> Option<PrimaryHit> {
     let h = ts.closest(o, d)?;
@@ -62,6 +71,7 @@ pub fn hit_point(scene: &PosedScene, ts: &TraceScene, o: Vec3, d: Vec3) -> Optio
         n = -n;
         g = -g;
     }
+    let n = crate::frame::facing_normal(n, g, -d);
     let uv = if obj.uvs.is_empty() {
         [0.0, 0.0]
     } else {
@@ -86,8 +96,12 @@ pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, aa: 
                 })
                 .collect();
             let first = hits.iter().flatten().next().copied();
+            let share_cos = first.map_or(SHARE_COS, |f| {
+                let obj = &scene.objects[f.0 as usize];
+                share_cos(scene.materials[obj.material as usize].eval(f.4, &scene.textures).alpha)
+            });
             let shared = first
-                .is_some_and(|f| hits.iter().all(|hh| hh.is_some_and(|q| q.0 == f.0 && q.2.dot(f.2) >= SHARE_COS)));
+                .is_some_and(|f| hits.iter().all(|hh| hh.is_some_and(|q| q.0 == f.0 && q.2.dot(f.2) >= share_cos)));
             if shared {
                 // The point must lie on the surface: the mean of the sub-samples' hits lies
                 // inside a convex surface (and a ray from there is blocked by the surface

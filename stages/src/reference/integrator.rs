@@ -175,6 +175,7 @@ impl Ctx<'_> {
             ns = -ns;
             ng = -ng;
         }
+        let ns = crate::frame::facing_normal(ns, ng, -d);
         if ns.as_dvec3().dot(wo_w) <= 0.0 {
             return [0.0; 3];
         }

@@ -119,7 +119,8 @@ impl Stage for Reference {
     const NAME: &'static str = "reference";
     // 2: `visibility = ssdf` blends only samples that see the point (interpolation v4).
     // 3: the environment sampler's floor is 1 % of the mean, not 1e-4 of the peak.
-    const VERSION: u32 = 3;
+    // 4: hits whose interpolated normal faces away from the viewer shade with the geometric one.
+    const VERSION: u32 = 4;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
