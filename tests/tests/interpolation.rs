@@ -117,3 +117,77 @@ fn cells_keep_the_maps_visible_solid_angle() {
         "cells {from_cells:.4} sr vs map {from_map:.4} sr"
     );
 }
+
+/// The GPU twin against the CPU on a glossy scene's real samples and SSDF:
+/// the same points, the same cells (an iso-line may differ in its last
+/// bits, and a corner's D near zero may round across it on one side only)
+/// and the same visible solid angle to rounding.
+#[test]
+fn cpu_and_gpu_interpolation_agree() {
+    use avis_pipeline::{AnyArtifact, BackendChoice, Executor};
+    use avis_stages::interpolation::{InterpolationParams, gpu, interpolate};
+    use avis_stages::study::{frame_options, render_frame};
+    let g = match avis_pipeline::gpu::GpuContext::shared() {
+        Ok(g) => g,
+        Err(e) => {
+            println!("skipped: no GPU adapter ({e})");
+            return;
+        }
+    };
+    let mut scene =
+        avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/glossy_studio.toml")).unwrap();
+    scene.render.width = 48;
+    scene.render.height = 36;
+    let mut exec = Executor::new(BackendChoice::Cpu);
+    let r = render_frame(&scene, &frame_options(0, Some("default")), &mut exec, &mut |_| {}).unwrap();
+    let art = |n: &str| r.run.outputs[r.plan.dag.find(n).unwrap()].clone();
+    let (s, c, d) = (art("pose_scene"), art("camera"), art("distance_transform"));
+    let last = r.plan.dag.nodes().iter().rposition(|n| n.stage_name() == "spatial_sampling").unwrap();
+    let set = r.run.outputs[last].clone();
+    let (AnyArtifact::PosedScene(s), AnyArtifact::Camera(c), AnyArtifact::SampleSet(set), AnyArtifact::Ssdf(d)) =
+        (s.as_ref(), c.as_ref(), set.as_ref(), d.as_ref())
+    else {
+        panic!("unexpected artifact kinds")
+    };
+    for depth in [0, 1, 2] {
+        let p = InterpolationParams { aa: 2, normal_tolerance_deg: 25.0, cell_depth: depth };
+        let cpu = interpolate(s, c, set, d, &p);
+        let gpu = gpu::interpolate(g, s, c, set, d, &p).unwrap();
+        assert_eq!(cpu.points.len(), gpu.points.len());
+        assert!(
+            cpu.points
+                .iter()
+                .zip(&gpu.points)
+                .all(|(a, b)| (a.pixel, a.position, a.traced_own_map) == (b.pixel, b.position, b.traced_own_map)),
+            "depth {depth}: the same points"
+        );
+        let (mut same, mut worst, mut sum, mut off) = (0usize, 0.0f64, 0.0f64, 0usize);
+        for i in 0..cpu.points.len() {
+            let (a, b) = (cpu.cells_of(i), gpu.cells_of(i));
+            // The same cells and kinds of boundary; iso-lines may differ in their last bits.
+            let kind = |c: &avis_pipeline::artifact::Cell| (c.phi, c.theta, std::mem::discriminant(&c.boundary));
+            if a.len() == b.len() && a.iter().zip(b).all(|(x, y)| kind(x) == kind(y)) {
+                same += 1;
+            }
+            let e = (cells::point_visible_solid_angle(a) - cells::point_visible_solid_angle(b)).abs();
+            worst = worst.max(e);
+            sum += e;
+            off += (e > 1e-3) as usize;
+        }
+        let n = cpu.points.len();
+        println!(
+            "depth {depth}: {same} of {n} points with the same cells; visible solid angle |GPU − CPU| mean {:.2e} sr, max {worst:.2e} sr ({off} points off by > 1e-3 sr); cells {} / {}",
+            sum / n as f64,
+            gpu.cells.len(),
+            cpu.cells.len()
+        );
+        assert!(same as f64 >= 0.99 * n as f64, "depth {depth}: {same} of {n}");
+        // A corner's D within ~1e-5 of zero on both sides of an edge makes the
+        // crossing, and the iso-line, sensitive to its last bits: a few points.
+        assert!(
+            sum / (n as f64) < 2e-4 && off * 200 <= n,
+            "depth {depth}: mean {} max {worst}, {off} points off by > 1e-3 sr",
+            sum / n as f64
+        );
+    }
+}

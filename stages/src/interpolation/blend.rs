@@ -50,6 +50,8 @@ impl SampleIndex {
 #[derive(Clone, Copy)]
 struct MapRef<'a> {
     values: &'a [f32],
+    /// The sample whose map this is (unused for a point's own map).
+    sample: u32,
     layout: MapLayout,
     t: Vec3,
     b: Vec3,
@@ -94,6 +96,17 @@ impl Field<'_> {
         self.own.is_some()
     }
 
+    /// The blended samples and their (unnormalised) weights; empty for a
+    /// point that traced its own map.
+    pub fn blend(&self) -> Vec<(u32, f32)> {
+        self.maps.iter().map(|(m, w)| (m.sample, *w)).collect()
+    }
+
+    /// The point's own SSDF map and its frame (t, b, n), if it traced one.
+    pub fn own(&self) -> Option<(&[f32], [Vec3; 3])> {
+        self.own.as_ref().map(|(v, m)| (&v[..], [m.t, m.b, m.n]))
+    }
+
     /// D(ω) for a world direction.
     pub fn d(&self, w: Vec3) -> f32 {
         if let Some((values, m)) = &self.own {
@@ -107,7 +120,7 @@ impl Field<'_> {
 fn map_of<'a>(ssdf: &'a Ssdf, i: usize, s: &Sample) -> MapRef<'a> {
     let n = s.normal.normalize_or(Vec3::Y);
     let (t, b) = onb(n);
-    MapRef { values: ssdf.map(i), layout: ssdf.layout, t, b, n }
+    MapRef { values: ssdf.map(i), sample: i as u32, layout: ssdf.layout, t, b, n }
 }
 
 /// Whether the point and the sample see each other: the segment between
@@ -192,5 +205,8 @@ pub fn field<'a>(
     let sd = crate::distance_transform::cpu::transform(&vis, ssdf.d_max);
     let n = p.geometric;
     let (t, b) = onb(n);
-    Field { maps: vec![], own: Some((sd.values, MapRef { values: &[], layout: ssdf.layout, t, b, n })) }
+    Field {
+        maps: vec![],
+        own: Some((sd.values, MapRef { values: &[], sample: u32::MAX, layout: ssdf.layout, t, b, n })),
+    }
 }

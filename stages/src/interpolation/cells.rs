@@ -18,6 +18,7 @@ struct Frame {
 }
 
 impl Frame {
+    /// World direction of (φ, θ) (the GPU twin computes the same).
     fn dir(&self, phi: f32, theta: f32) -> Vec3 {
         let (sp, cp) = phi.sin_cos();
         let (st, ct) = theta.sin_cos();
@@ -25,19 +26,84 @@ impl Frame {
     }
 }
 
-/// D of a point's field at (φ, θ), memoised: neighbouring cells share
-/// their corners (computed by the same expressions, so the same bits), and
-/// each D costs a bilinear lookup in up to four maps.
+/// Where a point's D(φ, θ) comes from: its field, memoised (neighbouring
+/// cells share their corners, computed by the same expressions, so the
+/// same bits, and each D costs a bilinear lookup in up to four maps), or a
+/// grid of values the GPU twin evaluated at every corner the subdivision
+/// can ask for ([`grid_angles`]).
+trait DSource {
+    fn d(&mut self, phi: f32, theta: f32) -> f32;
+}
+
 struct Memo<'a, 'f> {
     field: &'a Field<'f>,
     frame: Frame,
     seen: std::collections::HashMap<(u32, u32), f32>,
 }
 
-impl Memo<'_, '_> {
+impl DSource for Memo<'_, '_> {
     fn d(&mut self, phi: f32, theta: f32) -> f32 {
         let (field, frame) = (self.field, &self.frame);
         *self.seen.entry((phi.to_bits(), theta.to_bits())).or_insert_with(|| field.d(frame.dir(phi, theta)))
+    }
+}
+
+/// D read from a grid of node values (see [`Grid`]).
+struct GridSource<'a> {
+    grid: &'a Grid,
+    values: &'a [f32],
+}
+
+impl DSource for GridSource<'_> {
+    fn d(&mut self, phi: f32, theta: f32) -> f32 {
+        let i = self.grid.phi.binary_search_by(|x| x.total_cmp(&phi)).expect("a grid node's φ");
+        let j = self.grid.theta.binary_search_by(|x| x.total_cmp(&theta)).expect("a grid node's θ");
+        self.values[j * self.grid.phi.len() + i]
+    }
+}
+
+/// Every (φ, θ) the subdivision to `depth` can evaluate: the base grid's
+/// edges halved `depth + 1` times (the last for the centres of the finest
+/// cells), each value computed by the same f32 expressions as the
+/// recursion (`k·2π/12`, then midpoints `½(a + b)`), so its bits match.
+#[derive(Clone, Debug)]
+pub struct Grid {
+    /// φ nodes, ascending, 0 to 2π.
+    pub phi: Vec<f32>,
+    /// θ nodes, ascending, 0 to π/2.
+    pub theta: Vec<f32>,
+}
+
+impl Grid {
+    /// The grid for cell depth `depth`.
+    pub fn new(depth: u32) -> Self {
+        let halve = |mut v: Vec<f32>| {
+            for _ in 0..=depth {
+                let mut next = Vec::with_capacity(2 * v.len());
+                for w in v.windows(2) {
+                    next.push(w[0]);
+                    next.push(0.5 * (w[0] + w[1]));
+                }
+                next.push(*v.last().expect("non-empty"));
+                v = next;
+            }
+            v
+        };
+        let (np, nt) = BASE;
+        Grid {
+            phi: halve((0..=np).map(|i| i as f32 * TAU / np as f32).collect()),
+            theta: halve((0..=nt).map(|j| j as f32 * FRAC_PI_2 / nt as f32).collect()),
+        }
+    }
+
+    /// Node count (φ fastest).
+    pub fn len(&self) -> usize {
+        self.phi.len() * self.theta.len()
+    }
+
+    /// Always false: a grid has the base corners at least.
+    pub fn is_empty(&self) -> bool {
+        false
     }
 }
 
@@ -45,7 +111,7 @@ impl Memo<'_, '_> {
 /// horizon of a flat sample is exactly D = 0 up to f32 rounding.
 pub const ZERO: f32 = 1e-5;
 
-fn leaf(m: &mut Memo<'_, '_>, phi: [f32; 2], theta: [f32; 2]) -> Cell {
+fn leaf(m: &mut dyn DSource, phi: [f32; 2], theta: [f32; 2]) -> Cell {
     let corners = [(phi[0], theta[0]), (phi[1], theta[0]), (phi[1], theta[1]), (phi[0], theta[1])];
     let d: Vec<f32> = corners.iter().map(|&(p, t)| m.d(p, t)).map(|x| if x.abs() < ZERO { 0.0 } else { x }).collect();
     if d.iter().all(|&x| x >= 0.0) {
@@ -82,7 +148,7 @@ fn leaf(m: &mut Memo<'_, '_>, phi: [f32; 2], theta: [f32; 2]) -> Cell {
     Cell { phi, theta, boundary }
 }
 
-fn split(m: &mut Memo<'_, '_>, phi: [f32; 2], theta: [f32; 2], depth: u32, out: &mut Vec<Cell>) {
+fn split(m: &mut dyn DSource, phi: [f32; 2], theta: [f32; 2], depth: u32, out: &mut Vec<Cell>) {
     let (pc, tc) = (0.5 * (phi[0] + phi[1]), 0.5 * (theta[0] + theta[1]));
     let radius = 0.5 * (((phi[1] - phi[0]) * tc.sin()).powi(2) + (theta[1] - theta[0]).powi(2)).sqrt();
     if depth > 0 && m.d(pc, tc).abs() < radius {
@@ -105,13 +171,23 @@ pub fn build(field: &Field<'_>, normal: Vec3, depth: u32) -> Vec<Cell> {
     let n = normal.normalize_or(Vec3::Y);
     let (t, b) = onb(n);
     let mut memo = Memo { field, frame: Frame { t, b, n }, seen: std::collections::HashMap::with_capacity(128) };
+    cells_from(&mut memo, depth)
+}
+
+/// The same cells from D at every node of `grid` (`values[j·Nφ + i]`,
+/// `grid` built for `depth`).
+pub fn build_from_grid(grid: &Grid, values: &[f32], depth: u32) -> Vec<Cell> {
+    cells_from(&mut GridSource { grid, values }, depth)
+}
+
+fn cells_from(m: &mut dyn DSource, depth: u32) -> Vec<Cell> {
     let mut out = Vec::new();
     let (np, nt) = BASE;
     for j in 0..nt {
         for i in 0..np {
             let phi = [i as f32 * TAU / np as f32, (i + 1) as f32 * TAU / np as f32];
             let theta = [j as f32 * FRAC_PI_2 / nt as f32, (j + 1) as f32 * FRAC_PI_2 / nt as f32];
-            split(&mut memo, phi, theta, depth, &mut out);
+            split(m, phi, theta, depth, &mut out);
         }
     }
     // Only occluded and cut cells are kept: the rest of the hemisphere is visible.

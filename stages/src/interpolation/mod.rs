@@ -31,9 +31,11 @@
 
 pub mod blend;
 pub mod cells;
+pub mod gpu;
 pub mod points;
 
 use avis_pipeline::artifact::{ArtifactKind, Camera, PosedScene, SampleSet, ShadingVisibility, Ssdf};
+use avis_pipeline::gpu::GpuContext;
 use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
 use serde::{Deserialize, Serialize};
 
@@ -64,35 +66,61 @@ impl Stage for Interpolation {
         Slot::required("samples", ArtifactKind::SampleSet),
         Slot::required("ssdf", ArtifactKind::Ssdf),
     ];
+    const HAS_GPU: bool = true;
 
     fn run_cpu(
         p: &InterpolationParams,
         inputs: &Inputs<'_>,
         ctx: &RunContext,
     ) -> Result<ShadingVisibility, StageError> {
-        let scene: &PosedScene = inputs.get("scene")?;
-        let camera: &Camera = inputs.get("camera")?;
-        let samples: &SampleSet = inputs.get("samples")?;
-        let ssdf: &Ssdf = inputs.get("ssdf")?;
-        if ssdf.map_count as usize != samples.samples.len() {
-            return Err(StageError::Input {
-                stage: Self::NAME,
-                slot: "ssdf",
-                message: format!("{} SSDF maps for {} samples", ssdf.map_count, samples.samples.len()),
-            });
-        }
-        if !(1..=16).contains(&p.aa) || p.cell_depth > 8 {
-            return Err(StageError::Params {
-                stage: Self::NAME,
-                message: format!("aa {} must be 1..=16 and cell_depth {} ≤ 8", p.aa, p.cell_depth),
-            });
-        }
+        let (scene, camera, samples, ssdf) = checked(p, inputs)?;
         let out = interpolate(scene, camera, samples, ssdf, p);
-        ctx.record("shading_points", out.points.len() as f64);
-        ctx.record("cells", out.cells.len() as f64);
-        ctx.record("own_maps", out.own_map_count() as f64);
+        record(ctx, &out);
         Ok(out)
     }
+
+    fn run_gpu(
+        p: &InterpolationParams,
+        inputs: &Inputs<'_>,
+        g: &GpuContext,
+        ctx: &RunContext,
+    ) -> Result<ShadingVisibility, StageError> {
+        let (scene, camera, samples, ssdf) = checked(p, inputs)?;
+        let out = gpu::interpolate(g, scene, camera, samples, ssdf, p)?;
+        record(ctx, &out);
+        Ok(out)
+    }
+}
+
+fn record(ctx: &RunContext, out: &ShadingVisibility) {
+    ctx.record("shading_points", out.points.len() as f64);
+    ctx.record("cells", out.cells.len() as f64);
+    ctx.record("own_maps", out.own_map_count() as f64);
+}
+
+/// The inputs, checked against each other and the params.
+fn checked<'a>(
+    p: &InterpolationParams,
+    inputs: &Inputs<'a>,
+) -> Result<(&'a PosedScene, &'a Camera, &'a SampleSet, &'a Ssdf), StageError> {
+    let scene: &PosedScene = inputs.get("scene")?;
+    let camera: &Camera = inputs.get("camera")?;
+    let samples: &SampleSet = inputs.get("samples")?;
+    let ssdf: &Ssdf = inputs.get("ssdf")?;
+    if ssdf.map_count as usize != samples.samples.len() {
+        return Err(StageError::Input {
+            stage: Interpolation::NAME,
+            slot: "ssdf",
+            message: format!("{} SSDF maps for {} samples", ssdf.map_count, samples.samples.len()),
+        });
+    }
+    if !(1..=16).contains(&p.aa) || p.cell_depth > 8 {
+        return Err(StageError::Params {
+            stage: Interpolation::NAME,
+            message: format!("aa {} must be 1..=16 and cell_depth {} ≤ 8", p.aa, p.cell_depth),
+        });
+    }
+    Ok((scene, camera, samples, ssdf))
 }
 
 /// The whole stage on the CPU.

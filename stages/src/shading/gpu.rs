@@ -1,4 +1,5 @@
-//! The GPU twin: `shading.wgsl`, one invocation per shading point.
+//! The GPU twin: `shading.wgsl`, one invocation per shading point and
+//! chunk of lighting lobes.
 //!
 //! The CPU prepares what is per point and cheap — the normal, ρd/π and the
 //! BRDF lobes of the SVBRDF table at that point and view
@@ -33,12 +34,19 @@ struct Config {
     point_count: u32,
     light_count: u32,
     nodes: u32,
-    _pad0: u32,
+    chunk: u32,
     lambda_split: f32,
     cull_log_scale: f32,
-    _pad1: [f32; 2],
+    chunks: u32,
+    node_chunk: u32,
     rule: [[f32; 4]; 8],
 }
+
+/// Lighting lobes per invocation. One invocation per point ran hundreds of
+/// thousands of loop iterations at `ultra` (256 lobes, cells split three
+/// times), and on lavapipe such invocations came back with part of their
+/// work missing; a point's chunks are summed on the CPU.
+const LIGHTS_PER_INVOCATION: usize = 16;
 
 /// Mirrors `Point`.
 #[repr(C)]
@@ -140,18 +148,28 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
                 range: [c0, sp.cell_count, lobes.len() as u32 - l0, l0],
             });
         }
+        // A binding must hold one whole element even where none is read.
+        if lobes.is_empty() {
+            lobes.push(GpuLobe { axis_lambda: [0.0; 4], rgb_mu: [0.0; 4] });
+        }
+        if cells.is_empty() {
+            cells.push(GpuCell { bounds: [0.0; 4], line: [0.0; 4] });
+        }
+        let chunks = lights.len().div_ceil(LIGHTS_PER_INVOCATION).max(1);
+        let first_wide = lights.iter().position(|l| l.axis_lambda[3] <= p.lambda_split).unwrap_or(0);
         let cfg = Config {
             point_count: points.len() as u32,
             light_count: lights.len() as u32,
             nodes: p.quadrature,
-            _pad0: 0,
+            chunk: LIGHTS_PER_INVOCATION as u32,
             lambda_split: p.lambda_split,
             cull_log_scale: CULL_LOG_SCALE as f32,
-            _pad1: [0.0; 2],
+            chunks: chunks as u32,
+            node_chunk: (first_wide / LIGHTS_PER_INVOCATION) as u32,
             rule,
         };
-        let out = vec![[0.0f32; 4]; points.len()];
-        let counts = vec![[0u32; 4]; points.len()];
+        let out = vec![[0.0f32; 4]; points.len() * chunks];
+        let counts = vec![[0u32; 4]; points.len() * chunks];
         let result = gpu.dispatch(
             &KERNEL,
             &[
@@ -164,16 +182,19 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
                 Binding::ReadWrite(bytemuck::cast_slice(&out)),
                 Binding::ReadWrite(bytemuck::cast_slice(&counts)),
             ],
-            workgroups(points.len()),
+            workgroups(points.len() * chunks),
         )?;
         let got: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&result[0]);
         let got_counts: Vec<[u32; 4]> = bytemuck::pod_collect_to_vec(&result[1]);
-        for (k, (l, c)) in got.iter().zip(&got_counts).enumerate() {
-            radiance[start + k] = [l[0] as f64, l[1] as f64, l[2] as f64];
-            stats.lobe_pairs += c[0] as u64;
-            stats.culled_pairs += c[1] as u64;
-            stats.sharp_lookups += c[2] as u64;
-            stats.quadrature_nodes += c[3] as u64;
+        for (k, (l, c)) in got.chunks(chunks).zip(got_counts.chunks(chunks)).enumerate() {
+            let sum = l.iter().fold([0.0f64; 3], |a, x| [a[0] + x[0] as f64, a[1] + x[1] as f64, a[2] + x[2] as f64]);
+            radiance[start + k] = sum.map(|v| v.max(0.0));
+            for c in c {
+                stats.lobe_pairs += c[0] as u64;
+                stats.culled_pairs += c[1] as u64;
+                stats.sharp_lookups += c[2] as u64;
+                stats.quadrature_nodes += c[3] as u64;
+            }
         }
         start = end;
     }

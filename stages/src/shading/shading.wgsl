@@ -1,5 +1,6 @@
 // The GPU twin of `shading::cpu::Shader::shade`: one invocation per shading
-// point, the same three parts in the same order, in f32.
+// point and chunk of lighting lobes, the same three parts in the same order,
+// in f32; the CPU sums a point's chunks.
 //
 // 1. Diffuse: Σ_l ρd/π μ_l H₁(λ_l, n·p_l), a sharp light scaled by the
 //    visibility of the cell under its axis.
@@ -18,11 +19,14 @@ struct Config {
     point_count: u32,
     light_count: u32,
     nodes: u32,
-    _pad0: u32,
+    // Lights per invocation: each invocation shades one point against one
+    // chunk of the lights, so no invocation runs long.
+    chunk: u32,
     lambda_split: f32,
     cull_log_scale: f32,
-    _pad1: f32,
-    _pad2: f32,
+    chunks: u32,
+    // The chunk that holds the first wide light: it counts the quadrature nodes.
+    node_chunk: u32,
     // Gauss–Legendre (node, weight) in .xy.
     rule: array<vec4<f32>, 8>,
 }
@@ -258,7 +262,7 @@ fn dir(p: Point, phi: f32, theta: f32) -> vec3<f32> {
 }
 
 // L_wide(ω) (B_wide(ω) + ρd/π cos θ) at (φ, θ) of point `p`.
-fn wide_integrand(p: Point, phi: f32, theta: f32) -> vec3<f32> {
+fn wide_integrand(p: Point, phi: f32, theta: f32, l0: u32, l1: u32) -> vec3<f32> {
     let w = dir(p, phi, theta);
     var f = p.kd.xyz * cos(theta);
     for (var m = 0u; m < p.range.z; m = m + 1u) {
@@ -269,7 +273,7 @@ fn wide_integrand(p: Point, phi: f32, theta: f32) -> vec3<f32> {
         }
     }
     var light = vec3<f32>(0.0);
-    for (var l = 0u; l < cfg.light_count; l = l + 1u) {
+    for (var l = l0; l < l1; l = l + 1u) {
         let li = lights[l];
         if li.axis_lambda.w <= cfg.lambda_split {
             let d = w - li.axis_lambda.xyz;
@@ -279,68 +283,16 @@ fn wide_integrand(p: Point, phi: f32, theta: f32) -> vec3<f32> {
     return light * f;
 }
 
-// ∫ over the θ interval [ta, tb] at one φ node, weight wp·hp.
-fn theta_column(p: Point, phi: f32, ta: f32, tb: f32, w: f32, nodes_used: ptr<function, u32>) -> vec3<f32> {
-    let ht = 0.5 * (tb - ta);
-    let mt = 0.5 * (ta + tb);
-    var out = vec3<f32>(0.0);
-    if ht <= 0.0 {
-        return out;
-    }
-    for (var j = 0u; j < cfg.nodes; j = j + 1u) {
-        let theta = mt + ht * cfg.rule[j].x;
-        *nodes_used = *nodes_used + 1u;
-        out = out + wide_integrand(p, phi, theta) * (w * cfg.rule[j].y * ht * sin(theta));
-    }
-    return out;
-}
-
-// `cells::occluded_integral` of the wide integrand over cell `c`.
-fn occluded_integral(p: Point, c: GCell, nodes_used: ptr<function, u32>) -> vec3<f32> {
-    let kind = u32(c.line.x);
-    var pa = c.bounds.x;
-    var pb = c.bounds.y;
-    if kind == 0u {
-        return vec3<f32>(0.0);
-    }
-    if kind == 3u {
-        let m = clamp(c.line.y, c.bounds.x, c.bounds.y);
-        if c.line.w > 0.5 {
-            pa = m;
-        } else {
-            pb = m;
-        }
-    }
-    let hp = 0.5 * (pb - pa);
-    let mp = 0.5 * (pa + pb);
-    var out = vec3<f32>(0.0);
-    if hp <= 0.0 {
-        return out;
-    }
-    for (var i = 0u; i < cfg.nodes; i = i + 1u) {
-        let phi = mp + hp * cfg.rule[i].x;
-        var ta = c.bounds.z;
-        var tb = c.bounds.w;
-        if kind == 2u {
-            let edge = clamp(c.line.y * phi + c.line.z, c.bounds.z, c.bounds.w);
-            if c.line.w > 0.5 {
-                ta = edge;
-            } else {
-                tb = edge;
-            }
-        }
-        out = out + theta_column(p, phi, ta, tb, cfg.rule[i].y * hp, nodes_used);
-    }
-    return out;
-}
-
 @compute @workgroup_size(64)
 fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let idx = gid.x + gid.y * groups.x * 64u;
-    if idx >= cfg.point_count {
+    if idx >= cfg.point_count * cfg.chunks {
         return;
     }
-    let p = points[idx];
+    let p = points[idx / cfg.chunks];
+    let ch = idx % cfg.chunks;
+    let l0 = ch * cfg.chunk;
+    let l1 = min(l0 + cfg.chunk, cfg.light_count);
     if p.n.w < 0.5 {
         radiance[idx] = vec4<f32>(0.0);
         counts[idx] = vec4<u32>(0u);
@@ -357,7 +309,7 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     var out = vec3<f32>(0.0);
     // Diffuse.
     if any(p.kd.xyz > vec3<f32>(0.0)) {
-        for (var l = 0u; l < cfg.light_count; l = l + 1u) {
+        for (var l = l0; l < l1; l = l + 1u) {
             let li = lights[l];
             let lambda = li.axis_lambda.w;
             var h = hemisphere_cosine(lambda, dot(n, li.axis_lambda.xyz));
@@ -374,7 +326,7 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
         let lobe = lobes[p.range.w + m];
         let p2 = lobe.axis_lambda.xyz;
         let l2 = lobe.axis_lambda.w;
-        for (var l = 0u; l < cfg.light_count; l = l + 1u) {
+        for (var l = l0; l < l1; l = l + 1u) {
             let li = lights[l];
             let p1 = li.axis_lambda.xyz;
             let l1 = li.axis_lambda.w;
@@ -407,7 +359,7 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     // Wide lobes over the occluded parts of the cells.
     if occluded {
         var any_wide = false;
-        for (var l = 0u; l < cfg.light_count; l = l + 1u) {
+        for (var l = l0; l < l1; l = l + 1u) {
             if lights[l].axis_lambda.w <= cfg.lambda_split {
                 any_wide = true;
                 break;
@@ -415,10 +367,56 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
         }
         if any_wide {
             for (var i = 0u; i < count; i = i + 1u) {
-                out = out - occluded_integral(p, cells[first + i], &nodes_used);
+                let c = cells[first + i];
+                let kind = u32(c.line.x);
+                if kind == 0u {
+                    continue;
+                }
+                var pa = c.bounds.x;
+                var pb = c.bounds.y;
+                if kind == 3u {
+                    let m = clamp(c.line.y, c.bounds.x, c.bounds.y);
+                    if c.line.w > 0.5 {
+                        pa = m;
+                    } else {
+                        pb = m;
+                    }
+                }
+                let hp = 0.5 * (pb - pa);
+                let mp = 0.5 * (pa + pb);
+                if hp <= 0.0 {
+                    continue;
+                }
+                for (var a = 0u; a < cfg.nodes; a = a + 1u) {
+                    let phi = mp + hp * cfg.rule[a].x;
+                    var ta = c.bounds.z;
+                    var tb = c.bounds.w;
+                    if kind == 2u {
+                        let edge = clamp(c.line.y * phi + c.line.z, c.bounds.z, c.bounds.w);
+                        if c.line.w > 0.5 {
+                            ta = edge;
+                        } else {
+                            tb = edge;
+                        }
+                    }
+                    let ht = 0.5 * (tb - ta);
+                    let mt = 0.5 * (ta + tb);
+                    if ht <= 0.0 {
+                        continue;
+                    }
+                    let wp = cfg.rule[a].y * hp;
+                    for (var b = 0u; b < cfg.nodes; b = b + 1u) {
+                        let theta = mt + ht * cfg.rule[b].x;
+                        if ch == cfg.node_chunk {
+                            nodes_used = nodes_used + 1u;
+                        }
+                        out = out - wide_integrand(p, phi, theta, l0, l1) * (wp * cfg.rule[b].y * ht * sin(theta));
+                    }
+                }
             }
         }
     }
-    radiance[idx] = vec4<f32>(max(out, vec3<f32>(0.0)), 0.0);
+    // Unclamped: the chunks are summed (and the sum clamped at 0) on the CPU.
+    radiance[idx] = vec4<f32>(out, 0.0);
     counts[idx] = vec4<u32>(pairs, culled, sharp, nodes_used);
 }
