@@ -211,35 +211,61 @@ fn a_fully_occluded_hemisphere_is_black_and_an_open_one_matches_the_reference() 
     }
 }
 
-fn small_default_scene(w: u32, h: u32) -> avis_pipeline::scene::Scene {
-    let mut s = load_scene(&avis_tests::fixtures().join("scenes/default.toml")).unwrap();
+fn small_scene(name: &str, w: u32, h: u32) -> avis_pipeline::scene::Scene {
+    let mut s = load_scene(&avis_tests::fixtures().join(format!("scenes/{name}.toml"))).unwrap();
     s.render.width = w;
     s.render.height = h;
     s
 }
 
-#[test]
-fn presets_error_falls_against_the_exact_reference() {
-    let scene = small_default_scene(96, 72);
+/// The reference's own noise (seed 2 against seed 1, over √2) and the
+/// geometry-pixel rel. RMSE of draft, default and high against seed 1.
+fn preset_errors(name: &str, w: u32, h: u32, spp: u32) -> (f64, [f64; 3]) {
+    let scene = small_scene(name, w, h);
     let none = &mut |_: avis_pipeline::executor::Event<'_>| {};
     let mut rexec = Executor::new(BackendChoice::Cpu);
-    let req = |seed| ReferenceRequest { frame: 0, quality: None, spp: 2048, seed, switches: Switches::default() };
+    let req = |seed| ReferenceRequest { frame: 0, quality: None, spp, seed, switches: Switches::default() };
     let (reference, _) = reference_frame(&scene, &req(1), &mut rexec, none).unwrap();
     let (second, _) = reference_frame(&scene, &req(2), &mut rexec, none).unwrap();
     let mask = geometry_mask(&avis_pipeline::scene::pose::pose(&scene.asset, 0.0), &scene.camera_at(0));
     let noise = compare(&second, &reference, Some(&mask)).rel_rmse / std::f64::consts::SQRT_2;
-    let mut errors = Vec::new();
-    for preset in ["draft", "default", "high"] {
+    let errors = ["draft", "default", "high"].map(|preset| {
         let mut exec = Executor::new(BackendChoice::Cpu);
         let r = render_frame(&scene, &frame_options(0, Some(preset)), &mut exec, none).unwrap();
-        assert_eq!(r.image.non_finite_count(), 0);
-        errors.push(compare(&r.image, &reference, Some(&mask)).rel_rmse);
-    }
-    println!("reference noise {noise:.4}; geometry rel. RMSE draft / default / high: {errors:.4?}");
+        assert_eq!(r.image.non_finite_count(), 0, "{name} {preset}");
+        compare(&r.image, &reference, Some(&mask)).rel_rmse
+    });
+    println!("{name}: reference noise {noise:.4}; geometry rel. RMSE draft / default / high: {errors:.4?}");
+    (noise, errors)
+}
+
+#[test]
+fn presets_error_falls_against_the_exact_reference() {
+    let (noise, errors) = preset_errors("default", 96, 72, 2048);
     assert!(noise <= 0.02, "the reference's own noise {noise:.4}");
     assert!(errors[0] > errors[1] && errors[1] > errors[2], "{errors:?}");
     // Measured 2026-12-12: 8.3 %, 3.2 %, 3.1 % (reference noise 1.1 %); the goal of 2 % for `high` is not met yet.
     assert!(errors[1] <= 0.04 && errors[2] <= 0.04, "{errors:?}");
+}
+
+/// The glossy fixture scenes at the bench's 96 × 72 (references of 2048
+/// spp, so that their noise is under a third of the `default` bound), each
+/// against its measured figures (README "Accuracy vs time"). The issue's
+/// goals, 4 % for `default` and 2 % for `high`, are not met: glossy_city's
+/// `default` is at the edge (4.00 %), the rest above.
+#[test]
+fn glossy_scenes_error_falls_across_the_presets() {
+    // (scene, bound for default, bound for high): the measured value and a margin. Measured 2026-12-12
+    // (draft / default / high, reference noise): glossy_city 10.7 / 4.00 / 3.07 % (1.17 %), glossy_park
+    // 51.9 / 7.35 / 3.51 % (1.09 %), glossy_studio 40.9 / 8.86 / 7.42 % (1.57 %).
+    for (name, default_bound, high_bound) in
+        [("glossy_city", 0.045, 0.035), ("glossy_park", 0.08, 0.04), ("glossy_studio", 0.095, 0.08)]
+    {
+        let (noise, errors) = preset_errors(name, 96, 72, 2048);
+        assert!(noise <= default_bound / 3.0, "{name}: the reference's own noise {noise:.4}");
+        assert!(errors[0] > errors[1] && errors[1] > errors[2], "{name}: {errors:?}");
+        assert!(errors[1] <= default_bound && errors[2] <= high_bound, "{name}: {errors:?}");
+    }
 }
 
 #[test]
@@ -275,7 +301,7 @@ fn cpu_and_gpu_shading_agree() {
             return;
         }
     };
-    for name in ["glossy_studio", "svbrdf", "hard_cases"] {
+    for name in ["glossy_city", "glossy_studio", "svbrdf", "hard_cases"] {
         let mut scene = load_scene(&avis_tests::fixtures().join(format!("scenes/{name}.toml"))).unwrap();
         scene.render.width = 48;
         scene.render.height = 36;
@@ -302,9 +328,9 @@ fn cpu_and_gpu_shading_agree() {
         let (gpu_img, gpu_stats) = avis_stages::shading::gpu::shade(gpu, &inp, &p).unwrap();
         assert_eq!(gpu_img.non_finite_count(), 0, "{name}");
         let mean = cpu_img.pixels.iter().flatten().map(|&x| x as f64).sum::<f64>() / (cpu_img.pixels.len() * 3) as f64;
-        // Differences relative to the image's mean: f32 against f64 moves a
-        // sharp lobe's axis across a cell edge now and then, and in a shadow
-        // the remainder of "whole hemisphere minus blocked cells" is small.
+        // Differences relative to the image's mean: f32 against f64 can move a
+        // sharp lobe's axis across a cell edge, and in a shadow the remainder
+        // of "whole hemisphere minus blocked cells" is small.
         let (mut worst, mut at) = (0.0f64, 0);
         for (i, (a, b)) in cpu_img.pixels.iter().zip(&gpu_img.pixels).enumerate() {
             for k in 0..3 {
@@ -328,6 +354,6 @@ fn cpu_and_gpu_shading_agree() {
             cpu_stats.quadrature_nodes
         );
         assert_eq!((cpu_stats.shading_points, cpu_stats.lobe_pairs), (gpu_stats.shading_points, gpu_stats.lobe_pairs));
-        assert!(rel < 5e-4 && worst < 1e-2, "{name}: rel {rel}, worst {worst}");
+        assert!(rel < 1e-5 && worst < 1e-3, "{name}: rel {rel}, worst {worst}");
     }
 }

@@ -65,7 +65,8 @@ impl Stage for SpatialSampling {
     type Output = SampleSet;
     const NAME: &'static str = "spatial_sampling";
     // 2: per-object level-1 spacing; refinement compares curved neighbours in world directions.
-    const VERSION: u32 = 2;
+    // 3: the world-direction comparison reads about 256 directions.
+    const VERSION: u32 = 3;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::optional("samples", ArtifactKind::SampleSet),

@@ -193,9 +193,12 @@ pub fn disagreement(maps: &VisibilityMaps, a: usize, b: usize) -> f32 {
     diff as f32 / maps.layout.texels() as f32
 }
 
+/// Directions [`disagreement_world`] compares, about.
+pub const WORLD_DIRECTIONS: usize = 256;
+
 /// Fraction of directions where the maps of samples `a` and `b` disagree,
-/// compared in world directions: each of a's texel centres above both
-/// horizons, read in b's texel that holds it. Frames that differ by more
+/// compared in world directions: every k-th of a's texel centres (about
+/// [`WORLD_DIRECTIONS`]) above both horizons, read in b's texel that holds it. Frames that differ by more
 /// than a fraction of a texel (a curved surface) make the texel-for-texel
 /// count meaningless; this one only sees what differs in the world.
 pub fn disagreement_world(maps: &VisibilityMaps, dirs: &[[f32; 4]], a: (usize, &Sample), b: (usize, &Sample)) -> f32 {
@@ -204,7 +207,10 @@ pub fn disagreement_world(maps: &VisibilityMaps, dirs: &[[f32; 4]], a: (usize, &
     let ((ta, ba), (tb, bb)) = (crate::frame::onb(na), crate::frame::onb(nb));
     let (np, nt) = (l.n_phi as usize, l.n_theta as usize);
     let (mut compared, mut differ) = (0u32, 0u32);
-    for (t, d) in dirs.iter().enumerate() {
+    // About 256 directions estimate the fraction to a few % of the
+    // threshold's scale, at any map size (a 128 × 32 map has 4 096).
+    let stride = (dirs.len() / WORLD_DIRECTIONS).max(1);
+    for (t, d) in dirs.iter().enumerate().step_by(stride) {
         if d[2] <= 0.0 {
             continue;
         }
