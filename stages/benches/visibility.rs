@@ -27,13 +27,14 @@ fn default_scene() -> PosedScene {
 
 /// The default preset's level-1 samples.
 fn default_samples(scene: &PosedScene) -> avis_pipeline::artifact::SampleSet {
+    let q = avis_stages::quality::preset("default").expect("the default preset");
     let p = SamplingParams {
         level: 1,
-        base_spacing: 0.04,
-        refine_threshold: 0.1,
-        sample_budget: 100_000,
-        normal_tolerance_deg: 25.0,
-        seed: 1,
+        base_spacing: q.base_spacing,
+        refine_threshold: q.refine_threshold,
+        sample_budget: q.sample_budget,
+        normal_tolerance_deg: q.normal_tolerance_deg,
+        seed: q.seed,
     };
     level_one(scene, &p)
 }
@@ -132,16 +133,23 @@ fn interpolation(c: &mut Criterion) {
     camera.width = 128;
     camera.height = 96;
     let samples = default_samples(&scene);
-    let layout = VisibilityParams { n_phi: 32, n_theta: 8, normal_tolerance_deg: 25.0 }.layout();
+    let layout = VisibilityParams { n_phi: 64, n_theta: 16, normal_tolerance_deg: 25.0 }.layout();
     let ssdf = distance_transform::cpu::transform(&cpu::trace(&scene, &samples.samples, &layout), 0.39);
     let p = InterpolationParams { aa: 2, normal_tolerance_deg: 25.0, cell_depth: 1 };
     let points = interpolate(&scene, &camera, &samples, &ssdf, &p).points.len() as u64;
     let mut g = c.benchmark_group("interpolation");
     g.sample_size(10);
     g.throughput(Throughput::Elements(points));
-    g.bench_function(format!("default scene 128×96, aa 2, {points} points"), |b| {
+    g.bench_function(format!("cpu, default scene 128×96, aa 2, 64×16 maps, {points} points"), |b| {
         b.iter(|| interpolate(black_box(&scene), &camera, &samples, &ssdf, &p))
     });
+    if let Ok(gpu) = avis_pipeline::gpu::GpuContext::shared() {
+        g.bench_function(format!("gpu ({}), same points", gpu.adapter_info.name), |b| {
+            b.iter(|| {
+                avis_stages::interpolation::gpu::interpolate(gpu, black_box(&scene), &camera, &samples, &ssdf, &p)
+            })
+        });
+    }
     g.finish();
 }
 
