@@ -205,4 +205,72 @@ fn incremental_maps_equal_a_full_recompute_and_trace_fewer_rays() {
     // diagonal), so its samples, all re-traced, are most of the rays: 80 %.
     // The floor's are re-traced only where their rays can meet the box.
     assert!(10 * inc.rays_traced < 9 * full.rays_traced, "{} vs {}", inc.rays_traced, full.rays_traced);
+    // The GPU twin follows the same plan: the same bits and the same count.
+    match GpuContext::shared() {
+        Ok(g) => {
+            let prev = PreviousFrame { scene: &s0, samples: &a0.samples, maps: &m0 };
+            let ginc = gpu::trace_incremental(g, &s1, &a1.samples, &layout, &prev).unwrap();
+            assert_eq!(ginc.bits, full.bits, "GPU incremental, bit for bit");
+            assert_eq!(ginc.rays_traced, inc.rays_traced);
+        }
+        Err(e) => println!("GPU part skipped: no GPU adapter ({e})"),
+    }
+}
+
+/// Over random scenes (a plane under a soup of 60 random triangles, three
+/// seeds), CPU and GPU maps differ in at most 1e-5 of the texels, each a ray
+/// within rounding of a triangle edge (checked in f64 by `compare`).
+#[test]
+fn cpu_and_gpu_agree_on_random_scenes() {
+    let g = match GpuContext::shared() {
+        Ok(g) => g,
+        Err(e) => {
+            println!("skipped: no GPU adapter ({e})");
+            return;
+        }
+    };
+    let (mut differing, mut total) = (0, 0);
+    for seed in 1..=3u64 {
+        let mut s = scene("[[objects]]\nmesh = \"PLANE\"\n");
+        let mut rng = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let mut r = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut soup = s.objects[0].clone();
+        soup.name = "soup".into();
+        soup.positions.clear();
+        soup.normals.clear();
+        soup.uvs.clear();
+        soup.indices.clear();
+        for t in 0..60u32 {
+            let c = Vec3::new(4.0 * r() - 2.0, 0.2 + 1.5 * r(), 4.0 * r() - 2.0);
+            for _ in 0..3 {
+                soup.positions.push(c + Vec3::new(r() - 0.5, r() - 0.5, r() - 0.5) * 0.8);
+                soup.normals.push(Vec3::Y);
+            }
+            soup.indices.push([3 * t, 3 * t + 1, 3 * t + 2]);
+        }
+        soup.bounds = soup.positions.iter().fold(avis_pipeline::artifact::Aabb::EMPTY, |b, &p| b.grow(p));
+        s.bounds = s.bounds.union(soup.bounds);
+        s.objects.push(soup);
+        let pts: Vec<(Vec3, Vec3)> =
+            (0..30).map(|_| (Vec3::new(4.0 * r() - 2.0, 0.0, 4.0 * r() - 2.0), Vec3::Y)).collect();
+        let set = samples(&pts);
+        let layout = params(64, 16).layout();
+        let maps = avis_stages::visibility_maps::cpu::trace(&s, &set.samples, &layout);
+        // The soup must block part of the sky, or the comparison would be empty.
+        let sky_blocked = (0..set.samples.len())
+            .flat_map(|m| (0..layout.texels()).map(move |t| (m, t)))
+            .filter(|&(m, t)| layout.texel_center(0, (t / layout.n_phi as usize) as u32).1 < 1.5 && !maps.visible(m, t))
+            .count();
+        assert!(sky_blocked > 100, "seed {seed}: only {sky_blocked} sky texels blocked");
+        let (d, t) = compare(&s, &set, &params(64, 16), g);
+        differing += d;
+        total += t;
+    }
+    println!("random scenes: {differing} of {total} texels differ between CPU and GPU on {}", g.describe());
+    assert!(differing as f64 <= 1e-5 * total as f64 + 2.0, "{differing} of {total}");
 }

@@ -83,20 +83,35 @@ fn ray_meets_box(o: [f32; 3], d: [f32; 3], min: glam::Vec3, max: glam::Vec3) -> 
     t0 <= t1
 }
 
-/// Incremental maps: a sample that is also in the previous frame, on an
-/// object that does not move, keeps every texel whose ray cannot meet a
-/// moving object's swept bounds (the union of its bounds in both frames) —
-/// such a ray meets only static geometry, as it did before — and re-traces
-/// the rest. Other samples are traced in full. The result equals a full
-/// trace bit for bit; `rays_traced` counts what was traced.
-pub fn trace_incremental(
+/// Which texels of each sample an incremental frame re-traces, and the
+/// values it keeps for the others: a sample that is also in the previous
+/// frame, on an object that does not move, keeps every texel whose ray
+/// cannot meet a moving object's swept bounds (the union of its bounds in
+/// both frames) — such a ray meets only static geometry, as it did before —
+/// and re-traces the rest. Other samples are traced in full. Both twins
+/// follow this plan, so both equal a full trace bit for bit.
+pub struct RetracePlan {
+    /// Per (sample, word): bit set where the texel is traced.
+    pub trace: Vec<u32>,
+    /// Per (sample, word): the kept visibility where the texel is not traced.
+    pub kept: Vec<u32>,
+}
+
+impl RetracePlan {
+    /// Texels to trace (bits past the last texel are never set).
+    pub fn rays(&self) -> u64 {
+        self.trace.iter().map(|w| w.count_ones() as u64).sum()
+    }
+}
+
+/// The plan for `samples` in `scene` against the previous frame.
+pub fn retrace_plan(
     scene: &PosedScene,
     samples: &[Sample],
     layout: &MapLayout,
     prev: &PreviousFrame<'_>,
-) -> VisibilityMaps {
+) -> RetracePlan {
     use std::collections::HashMap;
-    let ts = TraceScene::build(scene);
     let dirs = local_directions(layout);
     let fr = frames(samples);
     let words = layout.words_per_map();
@@ -120,38 +135,58 @@ pub fn trace_incremental(
     } else {
         HashMap::new()
     };
-    let mut maps = VisibilityMaps::new(*layout, samples.len() as u32);
-    let traced: Vec<u64> = maps
-        .bits
+    let mut trace = vec![0u32; samples.len() * words];
+    let mut kept = vec![0u32; samples.len() * words];
+    trace
         .par_chunks_mut(words.max(1))
-        .zip(fr.par_iter())
-        .zip(samples.par_iter())
-        .map(|((out, f), s)| {
+        .zip(kept.par_chunks_mut(words.max(1)))
+        .zip(fr.par_iter().zip(samples.par_iter()))
+        .for_each(|((tr, kp), (f, s))| {
             let origin = [f.origin[0], f.origin[1], f.origin[2]];
-            let reuse = if moving[s.object as usize] || prev.maps.layout != *layout {
-                None
-            } else {
-                before.get(&key(s)).copied()
-            };
-            let mut count = 0;
+            let reuse = if moving[s.object as usize] { None } else { before.get(&key(s)).copied() };
             for (t, l) in dirs.iter().enumerate() {
                 let d = world_direction(f, l);
-                let visible = match reuse {
+                match reuse {
                     Some(m) if !swept.iter().any(|(lo, hi)| ray_meets_box(origin, d, *lo, *hi)) => {
-                        prev.maps.visible(m, t)
+                        if prev.maps.visible(m, t) {
+                            kp[t / 32] |= 1 << (t % 32);
+                        }
                     }
-                    _ => {
-                        count += 1;
-                        !occluded(&ts, origin, d)
-                    }
-                };
-                if visible {
+                    _ => tr[t / 32] |= 1 << (t % 32),
+                }
+            }
+        });
+    RetracePlan { trace, kept }
+}
+
+/// Incremental maps on the CPU: [`retrace_plan`], then the planned texels
+/// traced. The result equals a full trace bit for bit; `rays_traced` counts
+/// what was traced.
+pub fn trace_incremental(
+    scene: &PosedScene,
+    samples: &[Sample],
+    layout: &MapLayout,
+    prev: &PreviousFrame<'_>,
+) -> VisibilityMaps {
+    let plan = retrace_plan(scene, samples, layout, prev);
+    let ts = TraceScene::build(scene);
+    let dirs = local_directions(layout);
+    let fr = frames(samples);
+    let words = layout.words_per_map();
+    let mut maps = VisibilityMaps::new(*layout, samples.len() as u32);
+    maps.bits
+        .par_chunks_mut(words.max(1))
+        .zip(plan.trace.par_chunks(words.max(1)).zip(plan.kept.par_chunks(words.max(1))))
+        .zip(fr.par_iter())
+        .for_each(|((out, (tr, kp)), f)| {
+            let origin = [f.origin[0], f.origin[1], f.origin[2]];
+            out.copy_from_slice(kp);
+            for (t, l) in dirs.iter().enumerate() {
+                if tr[t / 32] >> (t % 32) & 1 == 1 && !occluded(&ts, origin, world_direction(f, l)) {
                     out[t / 32] |= 1 << (t % 32);
                 }
             }
-            count
-        })
-        .collect();
-    maps.rays_traced = traced.iter().sum();
+        });
+    maps.rays_traced = plan.rays();
     maps
 }

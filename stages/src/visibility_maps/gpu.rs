@@ -1,7 +1,7 @@
 //! The GPU twin: `visibility_maps.wgsl` over the flat copy of the BVH.
 
 use super::geometry::{GpuNode, MAX_STACK, TraceScene};
-use super::{frames, local_directions};
+use super::{cpu, frames, local_directions};
 use crate::distance_transform::gpu::workgroups;
 use avis_pipeline::artifact::{MapLayout, PosedScene, Sample, VisibilityMaps};
 use avis_pipeline::gpu::{Binding, ComputeKernel, GpuContext, GpuError};
@@ -28,6 +28,30 @@ pub fn trace(
     scene: &PosedScene,
     samples: &[Sample],
     layout: &MapLayout,
+) -> Result<VisibilityMaps, GpuError> {
+    trace_planned(gpu, scene, samples, layout, None)
+}
+
+/// Incremental maps on the GPU: the CPU's [`cpu::retrace_plan`] says which
+/// texels to trace and what the others keep; equal to a full trace bit for
+/// bit, like the CPU twin.
+pub fn trace_incremental(
+    gpu: &GpuContext,
+    scene: &PosedScene,
+    samples: &[Sample],
+    layout: &MapLayout,
+    prev: &cpu::PreviousFrame<'_>,
+) -> Result<VisibilityMaps, GpuError> {
+    let plan = cpu::retrace_plan(scene, samples, layout, prev);
+    trace_planned(gpu, scene, samples, layout, Some(&plan))
+}
+
+fn trace_planned(
+    gpu: &GpuContext,
+    scene: &PosedScene,
+    samples: &[Sample],
+    layout: &MapLayout,
+    plan: Option<&cpu::RetracePlan>,
 ) -> Result<VisibilityMaps, GpuError> {
     let ts = TraceScene::build(scene);
     // The traversal pushes both children of each inner node: depth + 1 entries at most.
@@ -56,6 +80,13 @@ pub fn trace(
             node_count: ts.nodes.len() as u32,
         };
         let out = vec![0u32; count * words];
+        let (mask, kept) = match plan {
+            Some(pl) => (
+                pl.trace[start * words..(start + count) * words].to_vec(),
+                pl.kept[start * words..(start + count) * words].to_vec(),
+            ),
+            None => (vec![u32::MAX; count * words], vec![0u32; count * words]),
+        };
         let result = gpu.dispatch(
             &KERNEL,
             &[
@@ -65,6 +96,8 @@ pub fn trace(
                 Binding::Storage(bytemuck::cast_slice(&fr[start..start + count])),
                 Binding::Storage(bytemuck::cast_slice(&dirs)),
                 Binding::ReadWrite(bytemuck::cast_slice(&out)),
+                Binding::Storage(bytemuck::cast_slice(&mask)),
+                Binding::Storage(bytemuck::cast_slice(&kept)),
             ],
             workgroups(count * words),
         )?;
@@ -72,6 +105,6 @@ pub fn trace(
         maps.bits[start * words..(start + count) * words].copy_from_slice(&bits);
         start += count;
     }
-    maps.rays_traced = (samples.len() * layout.texels()) as u64;
+    maps.rays_traced = plan.map_or((samples.len() * layout.texels()) as u64, |p| p.rays());
     Ok(maps)
 }

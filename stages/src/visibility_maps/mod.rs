@@ -134,12 +134,7 @@ impl Stage for VisibilityMapsStage {
     fn run_cpu(p: &VisibilityParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<VisibilityMaps, StageError> {
         let (scene, samples, previous) = check(p, inputs)?;
         let first = previous.map_or(0, |m| m.map_count as usize);
-        let frame: (Option<&VisibilityMaps>, Option<&SampleSet>, Option<&PosedScene>) = (
-            inputs.optional("previous_frame")?,
-            inputs.optional("previous_frame_samples")?,
-            inputs.optional("previous_frame_scene")?,
-        );
-        let new = match frame {
+        let new = match previous_frame(inputs)? {
             (Some(maps), Some(s), Some(sc)) if previous.is_none() && sc.objects.len() == scene.objects.len() => {
                 let prev = cpu::PreviousFrame { scene: sc, samples: &s.samples, maps };
                 cpu::trace_incremental(scene, &samples.samples, &p.layout(), &prev)
@@ -157,9 +152,26 @@ impl Stage for VisibilityMapsStage {
     ) -> Result<VisibilityMaps, StageError> {
         let (scene, samples, previous) = check(p, inputs)?;
         let first = previous.map_or(0, |m| m.map_count as usize);
-        let new = gpu::trace(g, scene, &samples.samples[first..], &p.layout())?;
+        let new = match previous_frame(inputs)? {
+            (Some(maps), Some(s), Some(sc)) if previous.is_none() && sc.objects.len() == scene.objects.len() => {
+                let prev = cpu::PreviousFrame { scene: sc, samples: &s.samples, maps };
+                gpu::trace_incremental(g, scene, &samples.samples, &p.layout(), &prev)?
+            }
+            _ => gpu::trace(g, scene, &samples.samples[first..], &p.layout())?,
+        };
         Ok(merge(previous, new, p.layout(), ctx))
     }
+}
+
+/// The previous frame's maps, samples and posed scene, where wired (animated scenes).
+type PreviousFrameInputs<'a> = (Option<&'a VisibilityMaps>, Option<&'a SampleSet>, Option<&'a PosedScene>);
+
+fn previous_frame<'a>(inputs: &Inputs<'a>) -> Result<PreviousFrameInputs<'a>, StageError> {
+    Ok((
+        inputs.optional("previous_frame")?,
+        inputs.optional("previous_frame_samples")?,
+        inputs.optional("previous_frame_scene")?,
+    ))
 }
 
 /// The previous level's maps (reused as they are) followed by the new samples' maps.

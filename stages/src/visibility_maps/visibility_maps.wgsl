@@ -36,6 +36,10 @@ struct Tri {
 @group(0) @binding(3) var<storage, read> frames: array<Frame>;
 @group(0) @binding(4) var<storage, read> dirs: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read_write> bits: array<u32>;
+// Per (sample, word): the texels to trace (all, for a full trace), and the
+// visibility kept for the others (an incremental frame's plan).
+@group(0) @binding(6) var<storage, read> trace_mask: array<u32>;
+@group(0) @binding(7) var<storage, read> kept: array<u32>;
 
 fn comp(v: vec3<f32>, k: u32) -> f32 {
     if (k == 0u) { return v.x; }
@@ -112,10 +116,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let m = id / cfg.words_per_map;
     let w = id % cfg.words_per_map;
     let f = frames[m];
-    var word = 0u;
+    let mask = trace_mask[id];
+    var word = kept[id] & ~mask;
     for (var b = 0u; b < 32u; b++) {
         let t = w * 32u + b;
         if (t >= cfg.texels) { break; }
+        if (((mask >> b) & 1u) == 0u) { continue; }
         let l = dirs[t];
         let d = f.t.xyz * l.x + f.b.xyz * l.y + f.n.xyz * l.z;
         if (!occluded(f.origin.xyz, d)) { word |= 1u << b; }
