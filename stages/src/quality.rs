@@ -7,7 +7,11 @@
 //! steps down in error (5.7 % → 4.4 % over geometry pixels at 160 × 120,
 //! for 1.7 s more), so `default` takes both; `high` halves the spacing
 //! again and adds a cell split and aa 3; more lobes (L) or BRDF lobes (M)
-//! past 64 and 4 bought almost nothing there.
+//! past 64 and 4 bought almost nothing there. After the sampling fixes of
+//! the same day the default scene reads 8.2 / 2.8 / 2.8 / 2.6 % across the
+//! presets; a `high` with L = 256, spacing 0.02 and one cell split was better
+//! there (2.6 %) but worse on `glossy_studio` (9.4 % against 7.6 %), whose
+//! Suzanne needs the finer spacing, so `high` kept it.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};
