@@ -331,7 +331,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             stage: "spatial_sampling",
             decision: Decision::Run,
             reason: format!(
-                "level 1 at {} × the bounds diagonal, refined to level {} where neighbours' maps differ by > {}, {per}",
+                "level 1 at {} × each object's bounds diagonal (at most the scene's), refined to level {} where neighbours' maps differ by > {} or their normals by β to 60°, {per}",
                 quality.base_spacing, quality.max_level, quality.refine_threshold
             ),
             nodes: std::mem::take(&mut names[0]),

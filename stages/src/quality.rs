@@ -29,7 +29,7 @@ pub struct Quality {
     pub map_phi: u32,
     /// Nθ.
     pub map_theta: u32,
-    /// Level-1 spacing relative to the scene's bounds diagonal.
+    /// Level-1 spacing relative to each object's bounds diagonal (at most the scene's).
     pub base_spacing: f32,
     /// Level-2 threshold (fraction of differing texels).
     pub refine_threshold: f32,

@@ -75,7 +75,7 @@ pub struct QualityOverrides {
     pub map_phi: Option<u32>,
     /// Nθ.
     pub map_theta: Option<u32>,
-    /// Level-1 spacing, relative to the scene's bounds diagonal.
+    /// Level-1 spacing, relative to each object's bounds diagonal (at most the scene's).
     pub base_spacing: Option<f32>,
     /// Level-2 refinement threshold (fraction of differing texels).
     pub refine_threshold: Option<f32>,

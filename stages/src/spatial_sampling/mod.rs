@@ -45,7 +45,7 @@ pub use place::{CURVATURE_LIMIT_DEG, level_one, neighbours, object_spacings, ref
 pub struct SamplingParams {
     /// The level this node produces (1, or 2 and up for refinement).
     pub level: u8,
-    /// Level-1 spacing as a fraction of the scene's bounds diagonal.
+    /// Level-1 spacing as a fraction of each object's bounds diagonal (at most the scene's).
     pub base_spacing: f32,
     /// Fraction of differing texels between neighbours that triggers refinement.
     pub refine_threshold: f32,
