@@ -260,7 +260,7 @@ fn cpu_and_gpu_agree_on_random_scenes() {
             (0..30).map(|_| (Vec3::new(4.0 * r() - 2.0, 0.0, 4.0 * r() - 2.0), Vec3::Y)).collect();
         let set = samples(&pts);
         let layout = params(64, 16).layout();
-        let maps = avis_stages::visibility_maps::cpu::trace(&s, &set.samples, &layout);
+        let maps = cpu::trace(&s, &set.samples, &layout);
         // The soup must block part of the sky, or the comparison would be empty.
         let sky_blocked = (0..set.samples.len())
             .flat_map(|m| (0..layout.texels()).map(move |t| (m, t)))

@@ -117,9 +117,16 @@ impl Field<'_> {
     }
 }
 
-fn map_of<'a>(ssdf: &'a Ssdf, i: usize, s: &Sample) -> MapRef<'a> {
+/// The frame (t, b, n) a sample's SSDF is read in: the frame its map was
+/// traced in. The GPU twin uploads the same.
+pub fn sample_frame(s: &Sample) -> [Vec3; 3] {
     let n = s.normal.normalize_or(Vec3::Y);
     let (t, b) = onb(n);
+    [t, b, n]
+}
+
+fn map_of<'a>(ssdf: &'a Ssdf, i: usize, s: &Sample) -> MapRef<'a> {
+    let [t, b, n] = sample_frame(s);
     MapRef { values: ssdf.map(i), sample: i as u32, layout: ssdf.layout, t, b, n }
 }
 

@@ -100,11 +100,6 @@ pub fn interpolate(
             (f.blend(), f.own().map(|(v, frame)| (v.to_vec(), frame)))
         })
         .collect();
-    let sample_frame = |i: usize| {
-        let n = samples.samples[i].normal.normalize_or(Vec3::Y);
-        let (t, b) = crate::frame::onb(n);
-        GpuFrame { t: v4(t), b: v4(b), n: v4(n) }
-    };
     let grid = Grid::new(p.cell_depth);
     let nodes: Vec<[f32; 4]> = grid
         .theta
@@ -139,7 +134,8 @@ pub fn interpolate(
                 None => {
                     for &(s, w) in blend {
                         let m = *local.entry(s).or_insert_with(|| {
-                            frames.push(sample_frame(s as usize));
+                            let [t, b, n] = blend::sample_frame(&samples.samples[s as usize]);
+                            frames.push(GpuFrame { t: v4(t), b: v4(b), n: v4(n) });
                             values.extend_from_slice(ssdf.map(s as usize));
                             frames.len() as u32 - 1
                         });
@@ -155,7 +151,10 @@ pub fn interpolate(
             if end - start == 1 {
                 return Err(GpuError::Dispatch {
                     kernel: KERNEL.label.into(),
-                    message: format!("one point's maps exceed the adapter's {} MiB storage binding", limit >> 20),
+                    message: format!(
+                        "one point's maps exceed the adapter's {} MiB storage binding; use --backend cpu",
+                        limit >> 20
+                    ),
                 });
             }
             size = (end - start).div_ceil(2);

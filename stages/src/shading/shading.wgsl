@@ -325,22 +325,22 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     for (var m = 0u; m < p.range.z; m = m + 1u) {
         let lobe = lobes[p.range.w + m];
         let p2 = lobe.axis_lambda.xyz;
-        let l2 = lobe.axis_lambda.w;
+        let lam2 = lobe.axis_lambda.w;
         for (var l = l0; l < l1; l = l + 1u) {
             let li = lights[l];
             let p1 = li.axis_lambda.xyz;
-            let l1 = li.axis_lambda.w;
-            let v = p1 * l1 + p2 * l2;
+            let lam1 = li.axis_lambda.w;
+            let v = p1 * lam1 + p2 * lam2;
             let lm = length(v);
             var axis = p1;
             if lm > 0.0 {
                 axis = v / lm;
             }
-            let denom = lm + l1 + l2;
+            let denom = lm + lam1 + lam2;
             var log_scale = 0.0;
             if denom > 0.0 {
                 let d = p1 - p2;
-                log_scale = -l1 * l2 * dot(d, d) / denom;
+                log_scale = -lam1 * lam2 * dot(d, d) / denom;
             }
             if log_scale < cfg.cull_log_scale {
                 culled = culled + 1u;
@@ -348,7 +348,7 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
             }
             pairs = pairs + 1u;
             var h = lobe.s_mu.w * exp(log_scale) * hemisphere_flat(lm, dot(n, axis));
-            if occluded && (l1 > cfg.lambda_split || l2 > cfg.lambda_split) && h > 0.0 {
+            if occluded && (lam1 > cfg.lambda_split || lam2 > cfg.lambda_split) && h > 0.0 {
                 let a = angles(p, axis);
                 h = h * visibility_at(first, count, a.x, a.y, lm);
                 sharp = sharp + 1u;

@@ -198,9 +198,10 @@ pub const WORLD_DIRECTIONS: usize = 256;
 
 /// Fraction of directions where the maps of samples `a` and `b` disagree,
 /// compared in world directions: every k-th of a's texel centres (about
-/// [`WORLD_DIRECTIONS`]) above both horizons, read in b's texel that holds it. Frames that differ by more
-/// than a fraction of a texel (a curved surface) make the texel-for-texel
-/// count meaningless; this one only sees what differs in the world.
+/// [`WORLD_DIRECTIONS`]) above both horizons, read in b's texel that holds
+/// it. Frames that differ by more than a fraction of a texel (a curved
+/// surface) make the texel-for-texel count meaningless; this one only sees
+/// what differs in the world.
 pub fn disagreement_world(maps: &VisibilityMaps, dirs: &[[f32; 4]], a: (usize, &Sample), b: (usize, &Sample)) -> f32 {
     let l = maps.layout;
     let (na, nb) = (a.1.normal.normalize_or(Vec3::Y), b.1.normal.normalize_or(Vec3::Y));
