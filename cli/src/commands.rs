@@ -448,7 +448,7 @@ pub fn fit_brdf(lobes: &[u32], entries: bool) -> Result<ExitCode> {
     }
     if entries {
         for t in &tables {
-            println!("\nM = {}: relative L2 error of f·cos per (α, θo)\n", t.lobes_per_entry);
+            println!("\nM = {} and the horizon lobe: relative L2 error of f·cos per (α, θo)\n", t.lobes_per_entry - 1);
             let head: Vec<String> = t.theta_o.iter().map(|th| format!("{:.0}°", th.to_degrees())).collect();
             println!("| α \\ θo | {} |", head.join(" | "));
             println!("|---|{}", "---|".repeat(head.len()));

@@ -25,10 +25,10 @@ fn brdf(c: &mut Criterion) {
     let mut g = c.benchmark_group("svbrdf_sg_fit");
     g.sample_size(10);
     g.bench_function("one entry α=0.25 θo=45° M=3", |b| {
-        b.iter(|| fit_entry(black_box(0.25), 45f64.to_radians(), 3, 32))
+        b.iter(|| fit_entry(black_box(0.25), 45f64.to_radians(), 3, true, 32))
     });
     g.bench_function("table 4×3 M=2", |b| {
-        b.iter(|| fit_table(&BrdfFitParams { lobes: 2, n_alpha: 4, n_theta: 3, samples: 24 }))
+        b.iter(|| fit_table(&BrdfFitParams { lobes: 2, n_alpha: 4, n_theta: 3, samples: 24, horizon_lobe: true }))
     });
     g.finish();
 }

@@ -9,10 +9,10 @@ use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_entry, fit::fit_table, 
 use glam::DVec3;
 use std::f64::consts::PI;
 
-/// ∫ f·cos dω over the hemisphere by nested adaptive quadrature in (θi, φi),
-/// split around the mirror direction: independent of the fit's GGX sampling.
-fn exact_energy(alpha: f64, theta_o: f64) -> f64 {
-    let wo = DVec3::new(theta_o.sin(), 0.0, theta_o.cos());
+/// ∫ g(ωi) dω over the hemisphere by nested adaptive quadrature in (θi, φi),
+/// split around the mirror direction of (α, θo): independent of the fit's
+/// GGX sampling. `tol` is the inner rule's absolute tolerance.
+fn hemisphere(alpha: f64, theta_o: f64, tol: f64, g: &dyn Fn(DVec3) -> f64) -> f64 {
     let w = (2.0 * alpha).max(1e-3);
     let mut cuts = vec![0.0, PI / 2.0];
     for k in [-8.0, -2.0, -1.0, 0.0, 1.0, 2.0, 8.0] {
@@ -25,7 +25,7 @@ fn exact_energy(alpha: f64, theta_o: f64) -> f64 {
     let inner = |theta: f64| {
         let f = |phi: f64| {
             let wi = DVec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
-            specular_cos(wi, wo, alpha) * theta.sin()
+            g(wi) * theta.sin()
         };
         // The lobe sits at φ = π (opposite ωo's azimuth).
         let mut pc = vec![0.0, 2.0 * PI];
@@ -36,9 +36,26 @@ fn exact_energy(alpha: f64, theta_o: f64) -> f64 {
             }
         }
         pc.sort_by(f64::total_cmp);
-        pc.windows(2).map(|s| integrate(f, s[0], s[1], 1e-11)).sum::<f64>()
+        pc.windows(2).map(|s| integrate(f, s[0], s[1], tol)).sum::<f64>()
     };
-    cuts.windows(2).map(|s| integrate(inner, s[0], s[1], 1e-10)).sum()
+    cuts.windows(2).map(|s| integrate(inner, s[0], s[1], 10.0 * tol)).sum()
+}
+
+/// ∫ f·cos dω of the exact GGX lobe.
+fn exact_energy(alpha: f64, theta_o: f64) -> f64 {
+    let wo = DVec3::new(theta_o.sin(), 0.0, theta_o.cos());
+    hemisphere(alpha, theta_o, 1e-11, &|wi| specular_cos(wi, wo, alpha))
+}
+
+/// The sum of a table entry's lobes at ωi (local frame).
+fn fitted(lobes: &[avis_pipeline::artifact::BrdfLobe], wi: DVec3) -> f64 {
+    lobes
+        .iter()
+        .map(|l| {
+            let axis = DVec3::new(l.axis.x as f64, 0.0, l.axis.z as f64);
+            l.amplitude as f64 * (-0.5 * l.sharpness as f64 * (wi - axis).length_squared()).exp()
+        })
+        .sum()
 }
 
 fn fitted_energy(lobes: &[avis_pipeline::artifact::BrdfLobe]) -> f64 {
@@ -60,7 +77,7 @@ fn lobe_energy_is_right_within_three_percent() {
     for alpha in [0.05, 0.1, 0.25, 0.5, 1.0] {
         for theta_deg in [0.0f64, 30.0, 60.0, 80.0] {
             let theta = theta_deg.to_radians();
-            let e = fit_entry(alpha, theta, 3, 32);
+            let e = fit_entry(alpha, theta, 3, true, 32);
             let (want, got) = (exact_energy(alpha, theta), fitted_energy(&e.lobes));
             assert!((got - want).abs() < 0.03 * want, "α={alpha} θo={theta_deg}°: fitted {got} vs exact {want}");
             assert!(e.rel_l2_error.is_finite());
@@ -71,15 +88,15 @@ fn lobe_energy_is_right_within_three_percent() {
 #[test]
 fn the_fit_beats_a_single_lobe_and_reports_its_error() {
     // θo = 0, α = 0.25: three lobes fit f·cos far better than one.
-    let one = fit_entry(0.25, 0.0, 1, 32);
-    let three = fit_entry(0.25, 0.0, 3, 32);
+    let one = fit_entry(0.25, 0.0, 1, false, 32);
+    let three = fit_entry(0.25, 0.0, 3, false, 32);
     assert!(three.rel_l2_error < 0.5 * one.rel_l2_error, "{} vs {}", three.rel_l2_error, one.rel_l2_error);
     assert!(three.rel_l2_error < 0.10, "{}", three.rel_l2_error);
 }
 
 #[test]
 fn table_lookup_reproduces_grid_entries_and_stays_finite() {
-    let p = BrdfFitParams { lobes: 2, n_alpha: 4, n_theta: 3, samples: 24 };
+    let p = BrdfFitParams { lobes: 2, n_alpha: 4, n_theta: 3, samples: 24, horizon_lobe: true };
     let table = fit_table(&p);
     assert_eq!(table.entries.len(), 12);
     for (a, &alpha) in table.alphas.iter().enumerate() {
@@ -87,7 +104,7 @@ fn table_lookup_reproduces_grid_entries_and_stays_finite() {
             let got = lobes_at(&table, alpha as f64, theta as f64);
             let want = &table.entry(a, t).lobes;
             // Relative to the entry's largest amplitude: a lobe the fit switched off may hold 1e-30.
-            let scale = want.iter().map(|l| l.amplitude).fold(0.0f32, f32::max);
+            let scale = want.iter().map(|l| l.amplitude.abs()).fold(0.0f32, f32::max);
             for (g, w) in got.iter().zip(want) {
                 assert!((g.sharpness - w.sharpness).abs() <= 1e-3 * w.sharpness, "{g:?} vs {w:?}");
                 assert!((g.amplitude - w.amplitude).abs() <= 1e-3 * scale, "{g:?} vs {w:?}");
@@ -101,13 +118,7 @@ fn table_lookup_reproduces_grid_entries_and_stays_finite() {
             let n = DVec3::new(0.0, 1.0, 0.0);
             let wo = DVec3::new((1.0 - cos_o * cos_o).sqrt(), cos_o, 0.0);
             for (sg, s) in world_lobes(&table, &params, n, wo) {
-                assert!(
-                    sg.axis.is_finite()
-                        && sg.lambda.is_finite()
-                        && sg.lambda > 0.0
-                        && sg.mu.is_finite()
-                        && sg.mu >= 0.0
-                );
+                assert!(sg.axis.is_finite() && sg.lambda.is_finite() && sg.lambda > 0.0 && sg.mu.is_finite());
                 assert!(s.iter().all(|x| x.is_finite() && *x >= 0.0));
             }
         }
@@ -116,8 +127,53 @@ fn table_lookup_reproduces_grid_entries_and_stays_finite() {
     }
     for e in &table.entries {
         assert!(e.rel_l2_error.is_finite() && e.energy_error.is_finite());
-        for l in &e.lobes {
-            assert!(l.sharpness.is_finite() && l.sharpness > 0.0 && l.amplitude.is_finite() && l.amplitude >= 0.0);
+        // Two positive lobes, then the horizon lobe, which is never positive.
+        assert_eq!(e.lobes.len(), 3);
+        for (k, l) in e.lobes.iter().enumerate() {
+            assert!(l.sharpness.is_finite() && l.sharpness > 0.0 && l.amplitude.is_finite());
+            assert!(if k < 2 { l.amplitude >= 0.0 } else { l.amplitude <= 0.0 }, "lobe {k}: {l:?}");
         }
     }
+}
+
+/// The default table (M = 4 and the horizon lobe), checked entry by entry
+/// against an adaptive quadrature of the exact lobe: the relative L2 error
+/// of f·cos is under 10 % for α ≥ 0.05 and θo ≤ 60° (the target),
+/// the table reports it truthfully, and the fitted f·cos is nowhere
+/// negative by more than 1 % of its peak (a negative lobe must not make the
+/// BRDF subtract light).
+#[test]
+fn default_table_is_within_ten_percent_for_alpha_from_005_and_theta_to_60() {
+    let table = fit_table(&BrdfFitParams::default());
+    let mut worst = 0.0f64;
+    for (a, &alpha) in table.alphas.iter().enumerate() {
+        for (t, &theta) in table.theta_o.iter().enumerate() {
+            let (alpha, theta) = (alpha as f64, theta as f64);
+            if alpha < 0.0499 || theta > 60f64.to_radians() {
+                continue;
+            }
+            let e = table.entry(a, t);
+            let wo = DVec3::new(theta.sin(), 0.0, theta.cos());
+            let exact = |wi: DVec3| specular_cos(wi, wo, alpha);
+            let peak = exact(DVec3::new(-theta.sin(), 0.0, theta.cos()));
+            let tol = 1e-9 * peak * peak;
+            let den = hemisphere(alpha, theta, tol, &|wi| exact(wi).powi(2));
+            let num = hemisphere(alpha, theta, tol, &|wi| (fitted(&e.lobes, wi) - exact(wi)).powi(2));
+            let rel = (num / den).sqrt();
+            worst = worst.max(rel);
+            let deg = theta.to_degrees();
+            assert!(rel < 0.10, "α {alpha:.3} θo {deg:.0}°: rel. L2 {rel:.4}");
+            let reported = e.rel_l2_error as f64;
+            assert!(
+                (rel - reported).abs() < 0.1 * rel + 2e-3,
+                "α {alpha:.3} θo {deg:.0}°: the table says {reported:.4}, the quadrature {rel:.4}"
+            );
+            let lowest = (0..=90)
+                .flat_map(|i| (0..=36).map(move |j| (i as f64 * PI / 180.0, j as f64 * PI / 36.0)))
+                .map(|(th, ph)| fitted(&e.lobes, DVec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos())))
+                .fold(f64::INFINITY, f64::min);
+            assert!(lowest > -0.01 * peak, "α {alpha:.3} θo {deg:.0}°: f·cos reaches {lowest} (peak {peak})");
+        }
+    }
+    println!("worst relative L2 error for α ≥ 0.05, θo ≤ 60°: {worst:.4}");
 }

@@ -114,7 +114,7 @@ impl Shader<'_> {
         if kd.iter().any(|&k| k > 0.0) {
             for l in &self.lights {
                 let mut h = hemisphere_cosine(l.lambda, n.dot(l.axis));
-                if occluded && l.lambda > self.lambda_split && h > 0.0 {
+                if occluded && l.lambda > self.lambda_split && h != 0.0 {
                     h *= vis(l.axis, l.lambda);
                     counts.sharp += 1;
                 }
@@ -133,7 +133,7 @@ impl Shader<'_> {
                 }
                 counts.pairs += 1;
                 let mut h = m.mu * log_scale.exp() * hemisphere_flat(lambda, n.dot(axis));
-                if occluded && (l.lambda > self.lambda_split || m.lambda > self.lambda_split) && h > 0.0 {
+                if occluded && (l.lambda > self.lambda_split || m.lambda > self.lambda_split) && h != 0.0 {
                     h *= vis(axis, lambda);
                     counts.sharp += 1;
                 }

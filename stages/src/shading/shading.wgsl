@@ -313,7 +313,7 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
             let li = lights[l];
             let lambda = li.axis_lambda.w;
             var h = hemisphere_cosine(lambda, dot(n, li.axis_lambda.xyz));
-            if occluded && lambda > cfg.lambda_split && h > 0.0 {
+            if occluded && lambda > cfg.lambda_split && h != 0.0 {
                 let a = angles(p, li.axis_lambda.xyz);
                 h = h * visibility_at(first, count, a.x, a.y, lambda);
                 sharp = sharp + 1u;
@@ -348,7 +348,7 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
             }
             pairs = pairs + 1u;
             var h = lobe.s_mu.w * exp(log_scale) * hemisphere_flat(lm, dot(n, axis));
-            if occluded && (lam1 > cfg.lambda_split || lam2 > cfg.lambda_split) && h > 0.0 {
+            if occluded && (lam1 > cfg.lambda_split || lam2 > cfg.lambda_split) && h != 0.0 {
                 let a = angles(p, axis);
                 h = h * visibility_at(first, count, a.x, a.y, lm);
                 sharp = sharp + 1u;

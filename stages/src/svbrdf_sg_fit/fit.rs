@@ -1,11 +1,14 @@
 //! Fitting one table entry: M SGs to f·cos(θi) for given (α, θo).
 //!
-//! **Quadrature.** Points come from the GGX distribution of half vectors,
+//! **Quadrature.** N points come from the GGX distribution of half vectors,
 //! stratified in (u, φ) with tan θh = α √(u/(1 − u)) and reflected about h,
-//! so that they crowd where the lobe is for every α down to 1e-3. Each has
-//! weight 1/(N · pdf(ωi)), pdf(ωi) = D(h) cos θh / (4 |ωo·h|). Points whose
-//! ωi is under the horizon carry f = 0 and are left out of the objective
-//! (the shading integral stops at the horizon).
+//! so that they crowd where the lobe is for every α down to 1e-3, and N/4
+//! are stratified uniformly over the hemisphere, so that the objective also
+//! sees what a lobe puts far from the GGX peak (without them a fit could
+//! hide a faint negative floor there). Each point weighs 1/(N pdf_GGX(ωi) +
+//! N/4 pdf_uniform) (the balance heuristic), pdf_GGX(ωi) = D(h) cos θh /
+//! (4 |ωo·h|). GGX points whose ωi is under the horizon are left out (the
+//! shading integral stops there).
 //!
 //! **Fit.** Each lobe has an axis in the plane of n and ωo (angle β from n),
 //! ln λ and ln a, so λ and a stay positive. Levenberg–Marquardt on the
@@ -25,13 +28,48 @@ use std::f64::consts::FRAC_PI_2;
 struct Quadrature {
     dirs: Vec<DVec3>,
     weights: Vec<f64>,
+    /// √weights, which the residuals use.
+    sqrt_weights: Vec<f64>,
     target: Vec<f64>,
+    /// ∫ f·cos dω over the points: the energy every fit must keep.
+    energy: f64,
+    /// Weight of the energy residual: √(Σ w t²) · ENERGY_WEIGHT / energy, so
+    /// a relative energy error ε costs like a relative L2 error of ENERGY_WEIGHT·ε.
+    energy_scale: f64,
+    /// Where the horizon lobe is and how large it may be.
+    layout: Layout,
 }
 
-fn quadrature(alpha: f64, theta_o: f64, n: u32) -> Quadrature {
+/// How much an energy error weighs against the shape error (see [`Quadrature::energy_scale`]).
+const ENERGY_WEIGHT: f64 = 10.0;
+
+/// Density of the GGX-reflected directions at ωi (0 where none land).
+fn ggx_pdf(wi: DVec3, wo: DVec3, alpha: f64) -> f64 {
+    let h = (wi + wo).normalize_or_zero();
+    let oh = wo.dot(h);
+    if oh <= 0.0 || h.z <= 0.0 { 0.0 } else { ggx_d(h.z, alpha) * h.z / (4.0 * oh) }
+}
+
+fn quadrature(alpha: f64, theta_o: f64, n: u32, horizon: bool) -> Quadrature {
     let wo = DVec3::new(theta_o.sin(), 0.0, theta_o.cos());
-    let mut q = Quadrature { dirs: vec![], weights: vec![], target: vec![] };
-    let total = (n * n) as f64;
+    let mut q = Quadrature {
+        dirs: vec![],
+        weights: vec![],
+        sqrt_weights: vec![],
+        target: vec![],
+        energy: 0.0,
+        energy_scale: 0.0,
+        layout: Layout { horizon, max_ln_mass: 0.0 },
+    };
+    let nu = (n / 2).max(4);
+    let (n_ggx, n_uniform) = ((n * n) as f64, (nu * nu) as f64);
+    let uniform_pdf = 1.0 / std::f64::consts::TAU;
+    let mut push = |wi: DVec3| {
+        let pdf = n_ggx * ggx_pdf(wi, wo, alpha) + n_uniform * uniform_pdf;
+        q.dirs.push(wi);
+        q.weights.push(1.0 / pdf);
+        q.target.push(specular_cos(wi, wo, alpha));
+    };
     for a in 0..n {
         let u = (a as f64 + 0.5) / n as f64;
         let tan_h = alpha * (u / (1.0 - u)).sqrt();
@@ -41,19 +79,27 @@ fn quadrature(alpha: f64, theta_o: f64, n: u32) -> Quadrature {
             let phi = (b as f64 + 0.5) / n as f64 * std::f64::consts::TAU;
             let h = DVec3::new(sin_h * phi.cos(), sin_h * phi.sin(), cos_h);
             let oh = wo.dot(h);
-            if oh <= 0.0 {
-                continue;
-            }
             let wi = h * (2.0 * oh) - wo;
-            if wi.z <= 0.0 {
-                continue;
+            if oh > 0.0 && wi.z > 0.0 {
+                push(wi);
             }
-            let pdf = ggx_d(cos_h, alpha) * cos_h / (4.0 * oh);
-            q.dirs.push(wi);
-            q.weights.push(1.0 / (total * pdf));
-            q.target.push(specular_cos(wi, wo, alpha));
         }
     }
+    // The uniform strata, and one more ring on the horizon itself, where a
+    // horizon lobe would otherwise be free to dip below zero unseen.
+    for a in std::iter::once(-0.5).chain((0..nu).map(|a| a as f64)) {
+        let z = ((a + 0.5) / nu as f64).max(1e-4);
+        let r = (1.0 - z * z).sqrt();
+        for b in 0..nu {
+            let phi = (b as f64 + 0.5) / nu as f64 * std::f64::consts::TAU;
+            push(DVec3::new(r * phi.cos(), r * phi.sin(), z));
+        }
+    }
+    q.sqrt_weights = q.weights.iter().map(|w| w.sqrt()).collect();
+    q.energy = q.weights.iter().zip(&q.target).map(|(w, t)| w * t).sum();
+    let norm = q.weights.iter().zip(&q.target).map(|(w, t)| w * t * t).sum::<f64>().sqrt();
+    q.energy_scale = if q.energy > 0.0 { ENERGY_WEIGHT * norm / q.energy } else { 0.0 };
+    q.layout.max_ln_mass = (HORIZON_MASS * q.energy).max(1e-300).ln();
     q
 }
 
@@ -62,47 +108,155 @@ const MIN_LN_LAMBDA: f64 = -9.210_340_371_976_184; // ln 1e-4
 /// Caps amplitudes (f·cos peaks near 1/(π α²) ≈ 3e5 at α = 1e-3) so no step overflows.
 const MAX_LN_AMPLITUDE: f64 = 30.0;
 
-fn model(params: &[f64], w: DVec3) -> f64 {
-    params
-        .chunks_exact(3)
-        .map(|p| {
-            // Axes stay on or above the horizon: a lobe below it shades nothing.
-            let beta = p[0].clamp(-FRAC_PI_2, FRAC_PI_2);
-            let axis = DVec3::new(beta.sin(), 0.0, beta.cos());
-            let lambda = p[1].clamp(MIN_LN_LAMBDA, MAX_LN_LAMBDA).exp();
-            p[2].min(MAX_LN_AMPLITUDE).exp() * (-0.5 * lambda * (w - axis).length_squared()).exp()
-        })
-        .sum()
+/// How the parameter vector is laid out.
+#[derive(Clone, Copy)]
+struct Layout {
+    /// Whether the last lobe is the negative horizon lobe.
+    horizon: bool,
+    /// ln of the largest sphere integral |a| · 2π(1 − e^(−2λ))/λ the horizon
+    /// lobe may have: [`HORIZON_MASS`] × the entry's energy.
+    max_ln_mass: f64,
 }
 
+/// The horizon lobe's sphere integral is at most this many times the
+/// entry's energy. Most of a horizon lobe lies under the horizon; the
+/// shading's hemisphere table errs by up to 2e-4 of a lobe's sphere
+/// integral, so an unbounded lobe (the fit found 430× at α = 0.25) would
+/// turn that into percent-level errors.
+const HORIZON_MASS: f64 = 8.0;
+
+/// One lobe decoded from its three parameters: (β, ln λ, ln |a|) for a
+/// positive lobe, (β, ln λ, ln of its sphere integral) for the horizon lobe.
+struct Decoded {
+    axis: DVec3,
+    /// ∂axis/∂β.
+    d_axis: DVec3,
+    lambda: f64,
+    /// Signed amplitude.
+    amplitude: f64,
+    /// ∂ln|a|/∂ln λ: 0, or for the horizon lobe −∂ln S/∂ln λ = 1 − 2λ/(e^(2λ) − 1).
+    d_ln_amplitude: f64,
+    beta_free: bool,
+    lambda_free: bool,
+    amplitude_free: bool,
+}
+
+/// Decodes lobe `k` of `params`. The positive lobes keep their axes on or
+/// above the horizon (a lobe below it would only shade through its tail);
+/// the horizon lobe (the last one, where the layout has it) is negative,
+/// its axis may sit anywhere in the plane of n and ωo (usually under the
+/// horizon) and its sphere integral is bounded.
+fn decode(params: &[f64], k: usize, layout: Layout) -> Decoded {
+    let p = &params[3 * k..3 * k + 3];
+    let is_horizon = layout.horizon && k == params.len() / 3 - 1;
+    let beta = if is_horizon { p[0] } else { p[0].clamp(-FRAC_PI_2, FRAC_PI_2) };
+    let ln_l = p[1].clamp(MIN_LN_LAMBDA, MAX_LN_LAMBDA);
+    let lambda = ln_l.exp();
+    let (amplitude, d_ln_amplitude, amplitude_free) = if is_horizon {
+        let ln_mass = p[2].min(layout.max_ln_mass);
+        let a = -ln_mass.exp() / crate::sg::sphere_integral(lambda);
+        (a, 1.0 - 2.0 * lambda / (2.0 * lambda).exp_m1(), p[2] <= layout.max_ln_mass)
+    } else {
+        (p[2].min(MAX_LN_AMPLITUDE).exp(), 0.0, p[2] <= MAX_LN_AMPLITUDE)
+    };
+    Decoded {
+        axis: DVec3::new(beta.sin(), 0.0, beta.cos()),
+        d_axis: DVec3::new(beta.cos(), 0.0, -beta.sin()),
+        lambda,
+        amplitude,
+        d_ln_amplitude,
+        beta_free: beta == p[0],
+        lambda_free: ln_l == p[1],
+        amplitude_free,
+    }
+}
+
+/// Every lobe of `params`, decoded once.
+fn decode_all(params: &[f64], layout: Layout) -> Vec<Decoded> {
+    (0..params.len() / 3).map(|k| decode(params, k, layout)).collect()
+}
+
+fn model(lobes: &[Decoded], w: DVec3) -> f64 {
+    lobes.iter().map(|l| l.amplitude * (-0.5 * l.lambda * (w - l.axis).length_squared()).exp()).sum()
+}
+
+/// The model's energy over the upper hemisphere, by the closed form the shading uses.
+fn model_energy(params: &[f64], layout: Layout) -> f64 {
+    decode_all(params, layout).iter().map(|l| l.amplitude * hemisphere_integral(l.lambda, l.axis.z, Weight::Flat)).sum()
+}
+
+/// How much more a negative model value costs than a positive error of the
+/// same size: the horizon lobe may cancel the positive lobes' tails, not
+/// subtract light (f·cos stays ≥ −1 % of its peak; `tests/tests/brdf_fit.rs`).
+const NEGATIVE_WEIGHT: f64 = 10.0;
+
+/// Residuals at the points (a negative model value weighs 1 +
+/// [`NEGATIVE_WEIGHT`] times), then the energy residual: a least-squares fit
+/// alone loses 5–15 % of the energy at grazing θo (it trades the GGX tail for
+/// the peak), and scaling that back afterwards doubled the shape error.
 fn residuals(q: &Quadrature, params: &[f64]) -> Vec<f64> {
-    q.dirs.iter().zip(&q.weights).zip(&q.target).map(|((d, w), t)| w.sqrt() * (model(params, *d) - t)).collect()
+    let lobes = decode_all(params, q.layout);
+    let mut r: Vec<f64> = q
+        .dirs
+        .iter()
+        .zip(&q.sqrt_weights)
+        .zip(&q.target)
+        .map(|((d, w), t)| {
+            let m = model(&lobes, *d);
+            w * (m - t + NEGATIVE_WEIGHT * m.min(0.0))
+        })
+        .collect();
+    r.push(q.energy_scale * (model_energy(params, q.layout) - q.energy));
+    r
 }
 
-/// Analytic Jacobian of the residuals: with g = exp(λ (p·ω − 1)),
-/// ∂S/∂ln a = a g, ∂S/∂ln λ = a g λ (p·ω − 1), ∂S/∂β = a g λ (∂p/∂β · ω),
-/// ∂p/∂β = (cos β, 0, −sin β); zero where β or λ sit on their clamps.
+/// Analytic Jacobian of the point residuals: with g = exp(λ (p·ω − 1)),
+/// ∂S/∂ln|a| = a g, ∂S/∂ln λ = a g λ (p·ω − 1), ∂S/∂β = a g λ (∂p/∂β · ω),
+/// ∂p/∂β = (cos β, 0, −sin β); zero where β or λ sit on their clamps. The
+/// energy row by central differences (the hemisphere integral is tabulated).
 fn jacobian(q: &Quadrature, params: &[f64]) -> Vec<Vec<f64>> {
     let n = params.len();
-    let mut jac = vec![vec![0.0; q.dirs.len()]; n];
-    for (m, p) in params.chunks_exact(3).enumerate() {
-        let beta = p[0].clamp(-FRAC_PI_2, FRAC_PI_2);
-        let beta_free = (p[0] - beta).abs() == 0.0;
-        let ln_l = p[1].clamp(MIN_LN_LAMBDA, MAX_LN_LAMBDA);
-        let l_free = ln_l == p[1];
-        let (lambda, a) = (ln_l.exp(), p[2].min(MAX_LN_AMPLITUDE).exp());
-        let axis = DVec3::new(beta.sin(), 0.0, beta.cos());
-        let dp = DVec3::new(beta.cos(), 0.0, -beta.sin());
-        for (i, (d, w)) in q.dirs.iter().zip(&q.weights).enumerate() {
-            let x = 0.5 * (*d - axis).length_squared();
-            let ag = w.sqrt() * a * (-lambda * x).exp();
-            if beta_free {
-                jac[3 * m][i] = ag * lambda * dp.dot(*d);
+    let mut jac = vec![vec![0.0; q.dirs.len() + 1]; n];
+    let lobes = decode_all(params, q.layout);
+    // The hinge's slope per point: 1, or 1 + NEGATIVE_WEIGHT where the model is negative.
+    let slope: Vec<f64> = q
+        .dirs
+        .iter()
+        .zip(&q.sqrt_weights)
+        .map(|(d, w)| w * if model(&lobes, *d) < 0.0 { 1.0 + NEGATIVE_WEIGHT } else { 1.0 })
+        .collect();
+    for (m, l) in lobes.iter().enumerate() {
+        for (i, (d, w)) in q.dirs.iter().zip(&slope).enumerate() {
+            let x = 0.5 * (*d - l.axis).length_squared();
+            let ag = w * l.amplitude * (-l.lambda * x).exp();
+            if l.beta_free {
+                jac[3 * m][i] = ag * l.lambda * l.d_axis.dot(*d);
             }
-            if l_free {
-                jac[3 * m + 1][i] = -ag * lambda * x;
+            if l.lambda_free {
+                jac[3 * m + 1][i] = ag * (l.d_ln_amplitude - l.lambda * x);
             }
-            jac[3 * m + 2][i] = if p[2] <= MAX_LN_AMPLITUDE { ag } else { 0.0 };
+            if l.amplitude_free {
+                jac[3 * m + 2][i] = ag;
+            }
+        }
+    }
+    // Each lobe's energy depends on its own three parameters only:
+    // ∂E/∂ln|a| = E_k exactly, β and ln λ by central differences.
+    let last = q.dirs.len();
+    let lobe_energy = |p: &[f64], k: usize| {
+        let l = decode(p, k, q.layout);
+        l.amplitude * hemisphere_integral(l.lambda, l.axis.z, Weight::Flat)
+    };
+    for k in 0..n / 3 {
+        let h = 1e-6;
+        for j in [3 * k, 3 * k + 1] {
+            let (mut up, mut down) = (params.to_vec(), params.to_vec());
+            up[j] += h;
+            down[j] -= h;
+            jac[j][last] = q.energy_scale * (lobe_energy(&up, k) - lobe_energy(&down, k)) / (2.0 * h);
+        }
+        if decode(params, k, q.layout).amplitude_free {
+            jac[3 * k + 2][last] = q.energy_scale * lobe_energy(params, k);
         }
     }
     jac
@@ -149,16 +303,21 @@ fn levenberg_marquardt(q: &Quadrature, mut p: Vec<f64>, iterations: usize) -> Ve
         let mut jtj = vec![0.0; n * n];
         let mut jtr = vec![0.0; n];
         for i in 0..n {
-            for j in 0..n {
-                jtj[i * n + j] = jac[i].iter().zip(&jac[j]).map(|(a, b)| a * b).sum();
+            for j in 0..=i {
+                let v: f64 = jac[i].iter().zip(&jac[j]).map(|(a, b)| a * b).sum();
+                jtj[i * n + j] = v;
+                jtj[j * n + i] = v;
             }
             jtr[i] = -jac[i].iter().zip(&r).map(|(a, b)| a * b).sum::<f64>();
         }
         let mut improved = false;
-        for _ in 0..8 {
+        // Marquardt's scaling, floored so a parameter the residuals barely
+        // see (a faint lobe's) cannot take unbounded steps.
+        let floor = 1e-8 * (0..n).map(|i| jtj[i * n + i]).fold(1e-300, f64::max);
+        for _ in 0..12 {
             let mut a = jtj.clone();
             for i in 0..n {
-                a[i * n + i] += mu * jtj[i * n + i].max(1e-30);
+                a[i * n + i] += mu * jtj[i * n + i].max(floor);
             }
             let Some(step) = solve(a, jtr.clone(), n) else { break };
             let trial: Vec<f64> = p.iter().zip(&step).map(|(x, s)| x + s).collect();
@@ -181,8 +340,10 @@ fn levenberg_marquardt(q: &Quadrature, mut p: Vec<f64>, iterations: usize) -> Ve
     p
 }
 
-/// Splits of λ and of the peak value for M lobes at the first θo of an α.
-fn initial(m: usize, alpha: f64, theta_o: f64, peak: f64) -> Vec<f64> {
+/// Splits of λ and of the peak value for M lobes at the first θo of an α,
+/// then (with `horizon_ln_mass`) the horizon lobe at −n, λ = 2, with that ln
+/// of its sphere integral.
+fn initial(m: usize, alpha: f64, theta_o: f64, peak: f64, horizon_ln_mass: Option<f64>) -> Vec<f64> {
     let (scales, shares): (&[f64], &[f64]) = match m {
         1 => (&[1.0], &[1.0]),
         2 => (&[1.6, 0.35], &[0.7, 0.3]),
@@ -190,31 +351,43 @@ fn initial(m: usize, alpha: f64, theta_o: f64, peak: f64) -> Vec<f64> {
         _ => (&[2.5, 1.0, 0.35, 0.1], &[0.4, 0.3, 0.2, 0.1]),
     };
     let lambda = 1.0 / (2.0 * alpha * alpha * theta_o.cos().max(0.05));
-    (0..m)
+    let mut p: Vec<f64> = (0..m)
         .flat_map(|k| [-theta_o, (lambda * scales[k]).min(LAMBDA_MAX).ln(), (peak * shares[k]).max(1e-30).ln()])
+        .collect();
+    if let Some(ln_mass) = horizon_ln_mass {
+        p.extend([std::f64::consts::PI, 2f64.ln(), ln_mass]);
+    }
+    p
+}
+
+/// The parameters of stored lobes (the inverse of [`decode`]).
+fn encode(lobes: &[BrdfLobe], layout: Layout) -> Vec<f64> {
+    let last = lobes.len().wrapping_sub(1);
+    lobes
+        .iter()
+        .enumerate()
+        .flat_map(|(k, l)| {
+            let lambda = l.sharpness as f64;
+            let magnitude = l.amplitude.abs() as f64;
+            let p2 = if layout.horizon && k == last {
+                (magnitude * crate::sg::sphere_integral(lambda)).ln()
+            } else {
+                magnitude.ln()
+            };
+            [(l.axis.x as f64).atan2(l.axis.z as f64), lambda.ln(), p2]
+        })
         .collect()
 }
 
 fn entry(q: &Quadrature, params: &[f64]) -> BrdfFitEntry {
-    let mut lobes: Vec<BrdfLobe> = params
-        .chunks_exact(3)
-        .map(|p| {
-            let beta = p[0].clamp(-FRAC_PI_2, FRAC_PI_2);
-            BrdfLobe {
-                axis: glam::Vec3::new(beta.sin() as f32, 0.0, beta.cos() as f32),
-                sharpness: p[1].clamp(MIN_LN_LAMBDA, MAX_LN_LAMBDA).exp() as f32,
-                amplitude: p[2].min(MAX_LN_AMPLITUDE).exp() as f32,
-            }
+    let mut lobes: Vec<BrdfLobe> = (0..params.len() / 3)
+        .map(|k| {
+            let l = decode(params, k, q.layout);
+            BrdfLobe { axis: l.axis.as_vec3(), sharpness: l.lambda as f32, amplitude: l.amplitude as f32 }
         })
         .collect();
-    let exact: f64 = q.weights.iter().zip(&q.target).map(|(w, t)| w * t).sum();
-    let energy = |lobes: &[BrdfLobe]| -> f64 {
-        lobes
-            .iter()
-            .map(|l| l.amplitude as f64 * hemisphere_integral(l.sharpness as f64, l.axis.z as f64, Weight::Flat))
-            .sum()
-    };
-    let fitted = energy(&lobes);
+    let exact = q.energy;
+    let fitted = model_energy(&encode(&lobes, q.layout), q.layout);
     // Keep the energy exact: scale the amplitudes by exact / fitted.
     if fitted > 1e-12 * exact && exact > 0.0 {
         let s = (exact / fitted) as f32;
@@ -222,18 +395,55 @@ fn entry(q: &Quadrature, params: &[f64]) -> BrdfFitEntry {
             l.amplitude *= s;
         }
     }
-    lobes.sort_by(|a, b| b.sharpness.total_cmp(&a.sharpness));
-    let flat: Vec<f64> = lobes
-        .iter()
-        .flat_map(|l| [(l.axis.x as f64).atan2(l.axis.z as f64), (l.sharpness as f64).ln(), (l.amplitude as f64).ln()])
-        .collect();
+    // Positive lobes sharpest first, the horizon lobe (if any) last.
+    let positive = lobes.len() - usize::from(q.layout.horizon);
+    // Ties (lobes on the λ cap) by amplitude, so that neighbouring entries' slots correspond.
+    lobes[..positive].sort_by(|a, b| b.sharpness.total_cmp(&a.sharpness).then(b.amplitude.total_cmp(&a.amplitude)));
+    let flat = encode(&lobes, q.layout);
+    let decoded = decode_all(&flat, q.layout);
     let (mut num, mut den) = (0.0, 0.0);
     for ((d, w), t) in q.dirs.iter().zip(&q.weights).zip(&q.target) {
-        num += w * (model(&flat, *d) - t).powi(2);
+        num += w * (model(&decoded, *d) - t).powi(2);
         den += w * t * t;
     }
-    let energy_error = if exact > 0.0 { ((energy(&lobes) - exact) / exact) as f32 } else { 0.0 };
+    let energy_error = if exact > 0.0 { ((model_energy(&flat, q.layout) - exact) / exact) as f32 } else { 0.0 };
     BrdfFitEntry { lobes, rel_l2_error: if den > 0.0 { (num / den).sqrt() as f32 } else { 0.0 }, energy_error }
+}
+
+/// Fits one entry from several starts and keeps the best.
+fn best_fit(q: &Quadrature, starts: Vec<Vec<f64>>, iterations: usize) -> Vec<f64> {
+    starts
+        .into_iter()
+        .map(|s0| levenberg_marquardt(q, s0, iterations))
+        .min_by(|a, b| cost(&residuals(q, a)).total_cmp(&cost(&residuals(q, b))))
+        .expect("one start at least")
+}
+
+/// Where the horizon lobe starts strong (its sphere integral the entry's energy) rather than
+/// faint: below it the fit never wants one (measured on the default table).
+const BROAD_ALPHA: f64 = 0.2;
+
+/// The starts of one entry: Wang's warped lobe with a horizon lobe (strong
+/// from α = [`BROAD_ALPHA`], faint below), and
+/// the previous θo's solution with its positive lobes moved with the mirror
+/// direction (continuation).
+fn starts(m: usize, q: &Quadrature, alpha: f64, theta_o: f64, prev: Option<(&[f64], f64)>) -> Vec<Vec<f64>> {
+    let peak = q.target.iter().copied().fold(0.0, f64::max);
+    let mut out = if q.layout.horizon {
+        let share = if alpha < BROAD_ALPHA { 1e-6 } else { 1.0 };
+        vec![initial(m, alpha, theta_o, peak, Some((share * q.energy).max(1e-300).ln()))]
+    } else {
+        vec![initial(m, alpha, theta_o, peak, None)]
+    };
+    if let Some((x, t_prev)) = prev {
+        let moved = x
+            .chunks_exact(3)
+            .enumerate()
+            .flat_map(|(k, l)| [if k < m { l[0] - (theta_o - t_prev) } else { l[0] }, l[1], l[2]])
+            .collect();
+        out.push(moved);
+    }
+    out
 }
 
 /// The α and θo grids of a table.
@@ -258,34 +468,22 @@ pub fn fit_table(p: &BrdfFitParams) -> BrdfSgTable {
                 .iter()
                 .map(|&t| {
                     let t = t as f64;
-                    let q = quadrature(alpha, t, p.samples);
-                    // Two starts: the previous θo's lobes moved with the mirror
-                    // direction (continuation), and Wang's warped lobe; keep the better.
-                    let peak = q.target.iter().copied().fold(0.0, f64::max);
-                    let mut starts = vec![initial(m, alpha, t, peak)];
-                    if let Some((x, t_prev)) = &prev {
-                        let moved: Vec<f64> =
-                            x.chunks_exact(3).flat_map(|l| [l[0] - (t - t_prev), l[1], l[2]]).collect();
-                        starts.push(moved);
-                    }
-                    let params = starts
-                        .into_iter()
-                        .map(|s0| levenberg_marquardt(&q, s0, 60))
-                        .min_by(|a, b| cost(&residuals(&q, a)).total_cmp(&cost(&residuals(&q, b))))
-                        .expect("one start at least");
+                    let q = quadrature(alpha, t, p.samples, p.horizon_lobe);
+                    let s = starts(m, &q, alpha, t, prev.as_ref().map(|(x, tp)| (x.as_slice(), *tp)));
+                    let params = best_fit(&q, s, 30);
                     prev = Some((params.clone(), t));
                     entry(&q, &params)
                 })
                 .collect()
         })
         .collect();
-    BrdfSgTable { lobes_per_entry: p.lobes, alphas, theta_o: thetas, entries: rows.into_iter().flatten().collect() }
+    let lobes_per_entry = p.lobes + u32::from(p.horizon_lobe);
+    BrdfSgTable { lobes_per_entry, alphas, theta_o: thetas, entries: rows.into_iter().flatten().collect() }
 }
 
 /// Fits one (α, θo) entry on its own (for studies and tests).
-pub fn fit_entry(alpha: f64, theta_o: f64, lobes: u32, samples: u32) -> BrdfFitEntry {
-    let q = quadrature(alpha, theta_o, samples);
-    let peak = q.target.iter().copied().fold(0.0, f64::max);
-    let params = levenberg_marquardt(&q, initial(lobes as usize, alpha, 0.0f64.max(theta_o), peak), 80);
+pub fn fit_entry(alpha: f64, theta_o: f64, lobes: u32, horizon_lobe: bool, samples: u32) -> BrdfFitEntry {
+    let q = quadrature(alpha, theta_o, samples, horizon_lobe);
+    let params = best_fit(&q, starts(lobes as usize, &q, alpha, theta_o, None), 80);
     entry(&q, &params)
 }

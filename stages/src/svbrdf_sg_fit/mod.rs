@@ -17,7 +17,7 @@
 
 pub mod fit;
 
-use crate::sg::Sg;
+use crate::sg::{Sg, Weight, hemisphere_integral};
 use avis_pipeline::artifact::{BrdfLobe, BrdfParams, BrdfSgTable, Fresnel};
 use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
 use glam::DVec3;
@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 /// Params of the BRDF fit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BrdfFitParams {
-    /// M, lobes per entry (1 to 4).
+    /// M, positive lobes per entry (1 to 4).
     pub lobes: u32,
     /// Entries in α (log-spaced over [1e-3, 1]).
     pub n_alpha: u32,
@@ -34,11 +34,21 @@ pub struct BrdfFitParams {
     pub n_theta: u32,
     /// Quadrature points per axis of the half-vector grid.
     pub samples: u32,
+    /// Adds one negative lobe per entry, its axis free in the plane of n and
+    /// ωo (usually under the horizon): f·cos of a broad lobe falls linearly
+    /// to zero at the horizon, which no sum of positive SGs can follow
+    /// (α = 1: relative L2 error 0.14 without it, under 0.01 with it).
+    #[serde(default = "yes")]
+    pub horizon_lobe: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for BrdfFitParams {
     fn default() -> Self {
-        BrdfFitParams { lobes: 4, n_alpha: 16, n_theta: 12, samples: 32 }
+        BrdfFitParams { lobes: 4, n_alpha: 16, n_theta: 12, samples: 32, horizon_lobe: true }
     }
 }
 
@@ -52,7 +62,7 @@ impl Stage for SvbrdfSgFit {
     type Params = BrdfFitParams;
     type Output = BrdfSgTable;
     const NAME: &'static str = "svbrdf_sg_fit";
-    const VERSION: u32 = 1;
+    const VERSION: u32 = 2;
     const INPUTS: &'static [Slot] = &[];
 
     fn run_cpu(p: &BrdfFitParams, _inputs: &Inputs<'_>, ctx: &RunContext) -> Result<BrdfSgTable, StageError> {
@@ -82,35 +92,63 @@ fn bracket(grid: &[f32], x: f64) -> (usize, f64) {
 
 /// The table's lobes at (α, θo), in the local frame (n = +Z, ωo in the x–z
 /// plane with x ≥ 0), for ρs = 1 and S = 1.
+///
+/// Each slot interpolates its (axis angle, ln λ, ln |a|) bilinearly; a slot's
+/// sign is the same in every entry (positive lobes, then the negative
+/// horizon lobe), and its angles are unwrapped against the first corner's
+/// (the horizon lobe sits near β = ±π). The amplitudes are then scaled so
+/// that the lobes' energy is the bilinear blend of the four entries'
+/// (exact) energies: where the fit changes how it uses its lobes between
+/// two entries (at α ≤ 0.0016 several lobes merge on the λ cap), blending
+/// ln |a| of unrelated lobes would otherwise lose energy in between.
 pub fn lobes_at(table: &BrdfSgTable, alpha: f64, theta_o: f64) -> Vec<BrdfLobe> {
     let ln_alphas: Vec<f32> = table.alphas.iter().map(|a| a.ln()).collect();
     let (ia, fa) = bracket(&ln_alphas, alpha.max(1e-3).ln());
     let (it, ft) = bracket(&table.theta_o, theta_o);
     let m = table.lobes_per_entry as usize;
-    (0..m)
+    let angle = |l: &BrdfLobe| (l.axis.x as f64).atan2(l.axis.z as f64);
+    let energy = |lobes: &[BrdfLobe]| -> f64 {
+        lobes
+            .iter()
+            .map(|l| l.amplitude as f64 * hemisphere_integral(l.sharpness as f64, l.axis.z as f64, Weight::Flat))
+            .sum()
+    };
+    let corners: Vec<(&[BrdfLobe], f64)> = [(0, 1.0 - fa), (1, fa)]
+        .into_iter()
+        .flat_map(|(da, wa)| [(0, 1.0 - ft), (1, ft)].map(|(dt, wt)| (da, dt, wa * wt)))
+        .filter(|c| c.2 > 0.0)
+        .map(|(da, dt, w)| (table.entry(ia + da, it + dt).lobes.as_slice(), w))
+        .collect();
+    let mut lobes: Vec<BrdfLobe> = (0..m)
         .map(|k| {
-            let mut beta = 0.0;
-            let mut ln_l = 0.0;
-            let mut ln_a = 0.0;
-            for (da, wa) in [(0, 1.0 - fa), (1, fa)] {
-                for (dt, wt) in [(0, 1.0 - ft), (1, ft)] {
-                    let w = wa * wt;
-                    if w == 0.0 {
-                        continue;
-                    }
-                    let l = &table.entry(ia + da, it + dt).lobes[k];
-                    beta += w * (l.axis.x as f64).atan2(l.axis.z as f64);
-                    ln_l += w * (l.sharpness as f64).ln();
-                    ln_a += w * (l.amplitude as f64).max(1e-30).ln();
-                }
+            let first = &corners[0].0[k];
+            let (beta0, sign) = (angle(first), if first.amplitude < 0.0 { -1.0 } else { 1.0 });
+            let (mut beta, mut ln_l, mut ln_a) = (0.0, 0.0, 0.0);
+            for (lobes, w) in &corners {
+                let l = &lobes[k];
+                let turn = angle(l) - beta0;
+                beta += w * (beta0 + turn - std::f64::consts::TAU * (turn / std::f64::consts::TAU).round());
+                ln_l += w * (l.sharpness as f64).ln();
+                ln_a += w * (l.amplitude.abs() as f64).max(1e-30).ln();
             }
             BrdfLobe {
                 axis: glam::Vec3::new(beta.sin() as f32, 0.0, beta.cos() as f32),
                 sharpness: ln_l.exp() as f32,
-                amplitude: ln_a.exp() as f32,
+                amplitude: (sign * ln_a.exp()) as f32,
             }
         })
-        .collect()
+        .collect();
+    if corners.len() > 1 {
+        let want: f64 = corners.iter().map(|(l, w)| w * energy(l)).sum();
+        let got = energy(&lobes);
+        if got > 0.0 && want > 0.0 {
+            let s = (want / got) as f32;
+            for l in &mut lobes {
+                l.amplitude *= s;
+            }
+        }
+    }
+    lobes
 }
 
 /// The specular lobes of a point in world space, per channel of ρs:
@@ -129,18 +167,30 @@ pub fn world_lobes(table: &BrdfSgTable, p: &BrdfParams, n: DVec3, wo: DVec3) -> 
         crate::frame::onb(n.as_vec3()).0.as_dvec3()
     };
     let theta_o = tangent.length().atan2(cos_o);
-    lobes_at(table, p.alpha as f64, theta_o)
-        .iter()
-        .map(|l| {
-            let axis = (x * l.axis.x as f64 + n * l.axis.z as f64).normalize();
-            let s: [f64; 3] = std::array::from_fn(|c| match p.fresnel {
+    let lobes = lobes_at(table, p.alpha as f64, theta_o);
+    // A horizon lobe carries the Fresnel weight of the broadest positive lobe
+    // (the one whose tail it cancels), and is dropped where it is negligible
+    // (sharp α: under 1e-5 of the positive lobes' sphere integral).
+    let mass = |l: &BrdfLobe| l.amplitude.abs() as f64 * crate::sg::sphere_integral(l.sharpness as f64);
+    let positive_mass: f64 = lobes.iter().filter(|l| l.amplitude > 0.0).map(mass).sum();
+    let mut out: Vec<(Sg, [f64; 3])> = Vec::with_capacity(lobes.len());
+    for l in &lobes {
+        let axis = (x * l.axis.x as f64 + n * l.axis.z as f64).normalize();
+        let s: [f64; 3] = if l.amplitude < 0.0 {
+            if mass(l) < 1e-5 * positive_mass {
+                continue;
+            }
+            out.last().map_or(p.rho_s.map(|r| r as f64), |(_, s)| *s)
+        } else {
+            std::array::from_fn(|c| match p.fresnel {
                 Fresnel::None => p.rho_s[c] as f64,
                 Fresnel::Schlick => {
                     let h = (axis + wo).normalize();
                     crate::brdf::schlick(p.rho_s[c] as f64, h.dot(axis))
                 }
-            });
-            (Sg { axis, lambda: l.sharpness as f64, mu: l.amplitude as f64 }, s)
-        })
-        .collect()
+            })
+        };
+        out.push((Sg { axis, lambda: l.sharpness as f64, mu: l.amplitude as f64 }, s));
+    }
+    out
 }
