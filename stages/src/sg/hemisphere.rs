@@ -102,6 +102,10 @@ const LN_MAX: f64 = 11.512_925_464_970_229; // ln 1e5
 
 struct Table {
     ratio: Vec<f64>, // N_LAMBDA × N_V
+    /// Per row: its stretch k and sinh k (a lookup reads four rows; these
+    /// are the f64 values the stretch of `row_lambda(i)` gives, so
+    /// precomputing them changes no bit and saves four transcendentals per row).
+    row_k: Vec<(f64, f64)>,
 }
 
 fn stretch(lambda: f64) -> f64 {
@@ -114,10 +118,6 @@ fn row_lambda(i: usize) -> f64 {
 
 fn c_of_v(v: f64, k: f64) -> f64 {
     if k < 1e-6 { v } else { (k * v).sinh() / k.sinh() }
-}
-
-fn v_of_c(c: f64, k: f64) -> f64 {
-    if k < 1e-6 { c } else { (c * k.sinh()).asinh() / k }
 }
 
 impl Table {
@@ -133,11 +133,19 @@ impl Table {
                 hemisphere_integral_exact(lambda, c, weight) / sphere_integral(lambda)
             })
             .collect();
-        Table { ratio }
+        let row_k = (0..N_LAMBDA)
+            .map(|i| {
+                let k = stretch(row_lambda(i));
+                (k, k.sinh())
+            })
+            .collect();
+        Table { ratio, row_k }
     }
 
-    fn row(&self, i: usize, c: f64, lambda: f64) -> f64 {
-        let v = v_of_c(c, stretch(lambda)).clamp(-1.0, 1.0);
+    /// Row `i` read at c with stretch `k` (sinh k given): v = asinh(c sinh k)/k,
+    /// the inverse of `c_of_v`.
+    fn row(&self, i: usize, c: f64, (k, sinh_k): (f64, f64)) -> f64 {
+        let v = (if k < 1e-6 { c } else { (c * sinh_k).asinh() / k }).clamp(-1.0, 1.0);
         let t = (v + 1.0) * 0.5 * (N_V - 1) as f64;
         let j = (t.floor() as usize).min(N_V - 2);
         let f = t - j as f64;
@@ -163,7 +171,11 @@ impl Table {
         // Each row is read at its own stretch, with the query's c; past the
         // grid the last row is read at the query's stretch (the profile in v
         // is self-similar for large λ). Catmull–Rom across rows in ln λ.
-        let row = |r: usize| self.row(r, c, if lambda > LAMBDA_MAX { lambda } else { row_lambda(r) });
+        let beyond = (lambda > LAMBDA_MAX).then(|| {
+            let k = stretch(lambda);
+            (k, k.sinh())
+        });
+        let row = |r: usize| self.row(r, c, beyond.unwrap_or(self.row_k[r]));
         let at = |k: isize| match k {
             -1 => 2.0 * row(0) - row(1),
             k if k >= N_LAMBDA as isize => 2.0 * row(N_LAMBDA - 1) - row(N_LAMBDA - 2),

@@ -1,7 +1,7 @@
 //! The CPU twin: every shading point in parallel (rayon), then the pixels.
 
 use super::cells::{PointFrame, occluded_integral, visibility_at};
-use super::lobes::{WorldLight, hemisphere_cosine, hemisphere_flat, world_lights};
+use super::lobes::{WideLightMap, WorldLight, hemisphere_cosine, hemisphere_flat, world_lights};
 use super::{ShadingParams, ShadingStats};
 use crate::interpolation::points::{hit_point, shading_points};
 use crate::sg::Sg;
@@ -37,6 +37,7 @@ pub struct FrameInputs<'a> {
 struct Shader<'a> {
     scene: &'a PosedScene,
     lights: Vec<WorldLight>,
+    wide_map: WideLightMap,
     table: Option<&'a BrdfSgTable>,
     lambda_split: f64,
     nodes: usize,
@@ -143,34 +144,25 @@ impl Shader<'_> {
             }
         }
         // Wide lobes: subtract ∫ over the occluded parts of the cells of
-        // L_wide(ω) (B_wide(ω) + ρd/π cos θ).
-        if occluded {
-            let wide_lights: Vec<&WorldLight> = self.lights.iter().filter(|l| l.lambda <= self.lambda_split).collect();
+        // L_wide(ω) (B_wide(ω) + ρd/π cos θ), L_wide from the frame's map.
+        if occluded && self.wide_map.any {
             let wide_brdf: Vec<&(Sg, [f64; 3])> = brdf.iter().filter(|(m, _)| m.lambda <= self.lambda_split).collect();
-            if !wide_lights.is_empty() {
-                for cell in cells {
-                    let blocked = occluded_integral(cell, self.nodes, |phi, theta| {
-                        counts.nodes += 1;
-                        let w = frame.dir(phi, theta);
-                        let mut f = kd.map(|k| k * theta.cos());
-                        for (m, s) in &wide_brdf {
-                            let g = m.eval(w);
-                            for c in 0..3 {
-                                f[c] += s[c] * g;
-                            }
+            for cell in cells {
+                let blocked = occluded_integral(cell, self.nodes, |phi, theta| {
+                    counts.nodes += 1;
+                    let w = frame.dir(phi, theta);
+                    let mut f = kd.map(|k| k * theta.cos());
+                    for (m, s) in &wide_brdf {
+                        let g = m.eval(w);
+                        for c in 0..3 {
+                            f[c] += s[c] * g;
                         }
-                        let mut light = [0.0; 3];
-                        for l in &wide_lights {
-                            let g = (-0.5 * l.lambda * (w - l.axis).length_squared()).exp();
-                            for c in 0..3 {
-                                light[c] += l.mu[c] * g;
-                            }
-                        }
-                        std::array::from_fn(|c| light[c] * f[c])
-                    });
-                    for c in 0..3 {
-                        out[c] -= blocked[c];
                     }
+                    let light = self.wide_map.lookup(w);
+                    std::array::from_fn(|c| light[c] * f[c])
+                });
+                for c in 0..3 {
+                    out[c] -= blocked[c];
                 }
             }
         }
@@ -243,9 +235,11 @@ pub fn shade(inp: &FrameInputs<'_>, p: &ShadingParams) -> (Image, ShadingStats) 
     crate::sg::hemisphere::warm_tables();
     let ts = TraceScene::build(inp.scene);
     let vis = frame_points(inp, &ts, p.aa);
+    let lights = world_lights(inp.lighting, &inp.scene.environment);
     let shader = Shader {
         scene: inp.scene,
-        lights: world_lights(inp.lighting, &inp.scene.environment),
+        wide_map: WideLightMap::build(&lights, p.lambda_split as f64),
+        lights,
         table: inp.brdf,
         lambda_split: p.lambda_split as f64,
         nodes: p.quadrature as usize,

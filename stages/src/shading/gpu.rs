@@ -4,14 +4,15 @@
 //! The CPU prepares what is per point and cheap — the normal, ρd/π and the
 //! BRDF lobes of the SVBRDF table at that point and view
 //! ([`super::cpu::point_setup`], the same code the CPU twin runs), the
-//! lighting lobes in world space and the hemisphere tables as f32 — and the
-//! GPU does the L × M lobe pairs, the sharp-lobe cell lookups and the wide
-//! lobes' quadrature over the cells. The pixels are box-filtered on the CPU
+//! lighting lobes in world space, the hemisphere tables and the frame's
+//! wide-light map as f32 — and the GPU does the L × M lobe pairs, the
+//! sharp-lobe cell lookups and the wide lobes' quadrature over the cells
+//! (in the chunk that holds the first wide light). The pixels are box-filtered on the CPU
 //! ([`super::cpu::resolve`]), as are the missed sub-samples' environment.
 //! Points go in batches whose cells fit one storage binding.
 
 use super::cpu::{CULL_LOG_SCALE, FrameInputs, frame_points, point_setup, resolve};
-use super::lobes::world_lights;
+use super::lobes::{WideLightMap, world_lights};
 use super::quadrature::gauss_legendre;
 use super::{ShadingParams, ShadingStats};
 use crate::distance_transform::gpu::workgroups;
@@ -39,6 +40,10 @@ struct Config {
     cull_log_scale: f32,
     chunks: u32,
     node_chunk: u32,
+    map_width: u32,
+    map_height: u32,
+    map_any: u32,
+    _pad: u32,
     rule: [[f32; 4]; 8],
 }
 
@@ -90,7 +95,11 @@ fn gpu_cell(c: &avis_pipeline::artifact::Cell) -> GpuCell {
 pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Result<(Image, ShadingStats), GpuError> {
     let ts = TraceScene::build(inp.scene);
     let vis = frame_points(inp, &ts, p.aa);
-    let lights: Vec<GpuLobe> = world_lights(inp.lighting, &inp.scene.environment)
+    let world = world_lights(inp.lighting, &inp.scene.environment);
+    // The same f32 texels the CPU twin reads.
+    let wide_map = WideLightMap::build(&world, p.lambda_split as f64);
+    let map_texels: Vec<[f32; 4]> = wide_map.texels.iter().map(|t| [t[0], t[1], t[2], 0.0]).collect();
+    let lights: Vec<GpuLobe> = world
         .iter()
         .map(|l| GpuLobe {
             axis_lambda: [l.axis.x as f32, l.axis.y as f32, l.axis.z as f32, l.lambda as f32],
@@ -166,6 +175,10 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
             cull_log_scale: CULL_LOG_SCALE as f32,
             chunks: chunks as u32,
             node_chunk: (first_wide / LIGHTS_PER_INVOCATION) as u32,
+            map_width: wide_map.width as u32,
+            map_height: wide_map.height as u32,
+            map_any: u32::from(wide_map.any),
+            _pad: 0,
             rule,
         };
         let out = vec![[0.0f32; 4]; points.len() * chunks];
@@ -181,6 +194,7 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
                 Binding::Storage(bytemuck::cast_slice(&tables)),
                 Binding::ReadWrite(bytemuck::cast_slice(&out)),
                 Binding::ReadWrite(bytemuck::cast_slice(&counts)),
+                Binding::Storage(bytemuck::cast_slice(&map_texels)),
             ],
             workgroups(points.len() * chunks),
         )?;

@@ -8,7 +8,8 @@
 //    lobe products, culled below e^(cull_log_scale), sharp ones shadowed the
 //    same way.
 // 3. Wide lobes: minus the n × n Gauss–Legendre integral over each cell's
-//    occluded part of L_wide(ω) (B_wide(ω) + ρd/π cos θ).
+//    occluded part of L_wide(ω) (B_wide(ω) + ρd/π cos θ), L_wide read from
+//    the frame's wide-light map, in one chunk only.
 //
 // H₀ and H₁ read the hemisphere tables of `sg::hemisphere` (the same f64
 // ratios, stored as f32) with the same Catmull–Rom interpolation and the
@@ -25,8 +26,14 @@ struct Config {
     lambda_split: f32,
     cull_log_scale: f32,
     chunks: u32,
-    // The chunk that holds the first wide light: it counts the quadrature nodes.
+    // The chunk that holds the first wide light: it integrates the wide
+    // lobes over the cells (all of them, through the map) and counts the nodes.
     node_chunk: u32,
+    // The wide-light map (`shading::lobes::WideLightMap`): W × H, whether any lobe is wide.
+    map_width: u32,
+    map_height: u32,
+    map_any: u32,
+    pad: u32,
     // Gauss–Legendre (node, weight) in .xy.
     rule: array<vec4<f32>, 8>,
 }
@@ -64,6 +71,8 @@ struct GCell {
 @group(0) @binding(6) var<storage, read_write> radiance: array<vec4<f32>>;
 // Per point: lobe pairs, culled pairs, sharp lookups, quadrature nodes.
 @group(0) @binding(7) var<storage, read_write> counts: array<vec4<u32>>;
+// The wide-light map's RGB texels, row-major.
+@group(0) @binding(8) var<storage, read> wide_map: array<vec4<f32>>;
 
 const TAU: f32 = 6.283185307179586;
 const HALF_PI: f32 = 1.5707963267948966;
@@ -261,8 +270,33 @@ fn dir(p: Point, phi: f32, theta: f32) -> vec3<f32> {
     return p.t.xyz * (st * cos(phi)) + p.b.xyz * (st * sin(phi)) + p.n.xyz * cos(theta);
 }
 
+// The wide lighting at unit world direction `d`: bilinear in the map, as
+// `WideLightMap::lookup` (column i at φ = 2π i / W, row j at θ = π j / (H − 1)).
+fn wide_light(d: vec3<f32>) -> vec3<f32> {
+    let pi = 3.14159265358979;
+    let w = cfg.map_width;
+    let h = cfg.map_height;
+    let phi = atan2(d.x, -d.z);
+    let theta = atan2(sqrt(d.x * d.x + d.z * d.z), d.y);
+    var u = phi / (2.0 * pi);
+    u = u - floor(u);
+    let x = u * f32(w);
+    let y = clamp(theta / pi * f32(h - 1u), 0.0, f32(h - 1u));
+    let x0 = floor(x);
+    let y0 = floor(y);
+    let fx = x - x0;
+    let fy = y - y0;
+    let i0 = u32(x0) % w;
+    let i1 = (i0 + 1u) % w;
+    let j0 = min(u32(y0), h - 1u);
+    let j1 = min(j0 + 1u, h - 1u);
+    let top = wide_map[j0 * w + i0].xyz * (1.0 - fx) + wide_map[j0 * w + i1].xyz * fx;
+    let bottom = wide_map[j1 * w + i0].xyz * (1.0 - fx) + wide_map[j1 * w + i1].xyz * fx;
+    return top * (1.0 - fy) + bottom * fy;
+}
+
 // L_wide(ω) (B_wide(ω) + ρd/π cos θ) at (φ, θ) of point `p`.
-fn wide_integrand(p: Point, phi: f32, theta: f32, l0: u32, l1: u32) -> vec3<f32> {
+fn wide_integrand(p: Point, phi: f32, theta: f32) -> vec3<f32> {
     let w = dir(p, phi, theta);
     var f = p.kd.xyz * cos(theta);
     for (var m = 0u; m < p.range.z; m = m + 1u) {
@@ -272,15 +306,7 @@ fn wide_integrand(p: Point, phi: f32, theta: f32, l0: u32, l1: u32) -> vec3<f32>
             f = f + lobe.s_mu.xyz * (lobe.s_mu.w * exp(-0.5 * lobe.axis_lambda.w * dot(d, d)));
         }
     }
-    var light = vec3<f32>(0.0);
-    for (var l = l0; l < l1; l = l + 1u) {
-        let li = lights[l];
-        if li.axis_lambda.w <= cfg.lambda_split {
-            let d = w - li.axis_lambda.xyz;
-            light = light + li.mu.xyz * exp(-0.5 * li.axis_lambda.w * dot(d, d));
-        }
-    }
-    return light * f;
+    return wide_light(w) * f;
 }
 
 @compute @workgroup_size(64)
@@ -357,15 +383,8 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
         }
     }
     // Wide lobes over the occluded parts of the cells.
-    if occluded {
-        var any_wide = false;
-        for (var l = l0; l < l1; l = l + 1u) {
-            if lights[l].axis_lambda.w <= cfg.lambda_split {
-                any_wide = true;
-                break;
-            }
-        }
-        if any_wide {
+    if occluded && cfg.map_any == 1u && ch == cfg.node_chunk {
+        {
             for (var i = 0u; i < count; i = i + 1u) {
                 let c = cells[first + i];
                 let kind = u32(c.line.x);
@@ -407,10 +426,8 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
                     let wp = cfg.rule[a].y * hp;
                     for (var b = 0u; b < cfg.nodes; b = b + 1u) {
                         let theta = mt + ht * cfg.rule[b].x;
-                        if ch == cfg.node_chunk {
-                            nodes_used = nodes_used + 1u;
-                        }
-                        out = out - wide_integrand(p, phi, theta, l0, l1) * (wp * cfg.rule[b].y * ht * sin(theta));
+                        nodes_used = nodes_used + 1u;
+                        out = out - wide_integrand(p, phi, theta) * (wp * cfg.rule[b].y * ht * sin(theta));
                     }
                 }
             }
