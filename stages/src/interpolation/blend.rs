@@ -7,10 +7,24 @@ use avis_pipeline::artifact::{MapLayout, NO_PARENT, Sample, SampleSet, Ssdf};
 use glam::Vec3;
 use std::collections::HashMap;
 
-/// A spatial hash of the samples (cells of twice the largest spacing).
-pub struct SampleIndex {
+/// Hash maps keyed by small integers: foldhash's fixed-seed hasher
+/// (deterministic, several times faster than SipHash on these keys).
+type FastMap<K, V> = HashMap<K, V, foldhash::fast::FixedState>;
+
+/// One spatial hash: cells of `size`, sample indices per cell.
+struct Grid {
     size: f32,
-    cells: HashMap<(i64, i64, i64), Vec<u32>>,
+    cells: FastMap<(i64, i64, i64), Vec<u32>>,
+}
+
+/// A spatial hash of the samples, one per object and spacing (each with
+/// cells of twice that spacing), so a query on a finely sampled head
+/// beside a coarsely sampled floor sees only its own neighbourhood: a
+/// single grid sized by the floor's spacing put thousands of the head's
+/// samples in every query.
+pub struct SampleIndex {
+    /// Per object: its grids, one per distinct spacing.
+    objects: FastMap<u32, Vec<Grid>>,
 }
 
 fn key(p: Vec3, size: f32) -> (i64, i64, i64) {
@@ -20,23 +34,37 @@ fn key(p: Vec3, size: f32) -> (i64, i64, i64) {
 impl SampleIndex {
     /// Indexes `samples`.
     pub fn new(samples: &SampleSet) -> Self {
-        let size = 2.0 * samples.samples.iter().map(|s| s.spacing).fold(1e-6f32, f32::max);
-        let mut cells: HashMap<(i64, i64, i64), Vec<u32>> = HashMap::new();
+        let mut by_spacing: FastMap<(u32, u32), Grid> = FastMap::default();
         for (i, s) in samples.samples.iter().enumerate() {
-            cells.entry(key(s.position, size)).or_default().push(i as u32);
+            let size = 2.0 * s.spacing.max(1e-6);
+            let grid = by_spacing
+                .entry((s.object, size.to_bits()))
+                .or_insert_with(|| Grid { size, cells: FastMap::default() });
+            grid.cells.entry(key(s.position, size)).or_default().push(i as u32);
         }
-        SampleIndex { size, cells }
+        let mut objects: FastMap<u32, Vec<Grid>> = FastMap::default();
+        let mut keys: Vec<(u32, u32)> = by_spacing.keys().copied().collect();
+        keys.sort_unstable();
+        for k in keys {
+            let grid = by_spacing.remove(&k).expect("a key just listed");
+            objects.entry(k.0).or_default().push(grid);
+        }
+        SampleIndex { objects }
     }
 
-    /// Sample indices in the 27 cells around `p`, ascending.
-    pub fn near(&self, p: Vec3) -> Vec<u32> {
-        let (x, y, z) = key(p, self.size);
+    /// Indices of the samples of `object` in the 27 cells around `p` of
+    /// each of its grids (every sample within twice its own spacing of `p`
+    /// is among them), ascending.
+    pub fn near(&self, p: Vec3, object: u32) -> Vec<u32> {
         let mut out = Vec::new();
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    if let Some(v) = self.cells.get(&(x + dx, y + dy, z + dz)) {
-                        out.extend_from_slice(v);
+        for grid in self.objects.get(&object).into_iter().flatten() {
+            let (x, y, z) = key(p, grid.size);
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        if let Some(v) = grid.cells.get(&(x + dx, y + dy, z + dz)) {
+                            out.extend_from_slice(v);
+                        }
                     }
                 }
             }
@@ -161,7 +189,7 @@ pub fn field<'a>(
     let cos_beta = beta.cos();
     // Candidates: same object, normal within β, within twice their own spacing.
     let mut near = Vec::new();
-    for i in index.near(p.position) {
+    for i in index.near(p.position, p.object) {
         let s = &samples.samples[i as usize];
         if s.object != p.object {
             continue;

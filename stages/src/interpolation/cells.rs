@@ -38,7 +38,7 @@ trait DSource {
 struct Memo<'a, 'f> {
     field: &'a Field<'f>,
     frame: Frame,
-    seen: std::collections::HashMap<(u32, u32), f32>,
+    seen: std::collections::HashMap<(u32, u32), f32, foldhash::fast::FixedState>,
 }
 
 impl DSource for Memo<'_, '_> {
@@ -170,7 +170,11 @@ fn split(m: &mut dyn DSource, phi: [f32; 2], theta: [f32; 2], depth: u32, out: &
 pub fn build(field: &Field<'_>, normal: Vec3, depth: u32) -> Vec<Cell> {
     let n = normal.normalize_or(Vec3::Y);
     let (t, b) = onb(n);
-    let mut memo = Memo { field, frame: Frame { t, b, n }, seen: std::collections::HashMap::with_capacity(128) };
+    let mut memo = Memo {
+        field,
+        frame: Frame { t, b, n },
+        seen: std::collections::HashMap::with_capacity_and_hasher(128, Default::default()),
+    };
     cells_from(&mut memo, depth)
 }
 
