@@ -70,6 +70,17 @@ fn kernel(x: f64, c: f64, s: f64, weight: Weight) -> f64 {
 /// H(λ, c) by exact reduction to 1-D and adaptive quadrature (f64, absolute
 /// error ~1e-11 of the lobe's sphere integral).
 pub fn hemisphere_integral_exact(lambda: f64, c: f64, weight: Weight) -> f64 {
+    hemisphere_integral_to(lambda, c, weight, 1e-11)
+}
+
+/// Tolerance of the table's entries, relative to the lobe's sphere
+/// integral: 2·10⁴ times below the interpolation bound
+/// [`HEMISPHERE_TABLE_MAX_ERROR`]; the tables build in 0.45 s instead of
+/// the 0.76 s of 1e-11 (2 cores), once per process.
+const TABLE_ENTRY_TOLERANCE: f64 = 1e-8;
+
+/// H(λ, c) to absolute tolerance `tol` × the lobe's sphere integral.
+fn hemisphere_integral_to(lambda: f64, c: f64, weight: Weight, tol: f64) -> f64 {
     let c = c.clamp(-1.0, 1.0);
     let s = (1.0 - c * c).max(0.0).sqrt();
     // Past x = 60/λ the weight e^(−λx) < 1e-26 of its peak.
@@ -90,9 +101,7 @@ pub fn hemisphere_integral_exact(lambda: f64, c: f64, weight: Weight) -> f64 {
     }
     cuts.sort_by(f64::total_cmp);
     let scale = sphere_integral(lambda);
-    cuts.windows(2)
-        .map(|w| integrate(|x| (-lambda * x).exp() * kernel(x, c, s, weight), w[0], w[1], 1e-11 * scale))
-        .sum()
+    cuts.windows(2).map(|w| integrate(|x| (-lambda * x).exp() * kernel(x, c, s, weight), w[0], w[1], tol * scale)).sum()
 }
 
 const N_LAMBDA: usize = 129;
@@ -130,7 +139,7 @@ impl Table {
                 let lambda = row_lambda(i);
                 let v = -1.0 + 2.0 * j as f64 / (N_V - 1) as f64;
                 let c = c_of_v(v, stretch(lambda));
-                hemisphere_integral_exact(lambda, c, weight) / sphere_integral(lambda)
+                hemisphere_integral_to(lambda, c, weight, TABLE_ENTRY_TOLERANCE) / sphere_integral(lambda)
             })
             .collect();
         let row_k = (0..N_LAMBDA)

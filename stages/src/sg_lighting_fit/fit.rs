@@ -133,6 +133,10 @@ fn solve_amplitudes(s: &Samples, lobes: &mut [Lobe]) {
 /// Gradient of Σ ω (model − L)² with respect to (axis, ln λ, ln μ), reduced in chunk order.
 fn gradient(s: &Samples, lobes: &[Lobe]) -> Vec<(DVec3, f64, [f64; 3])> {
     let n = lobes.len();
+    // λ and μ of every lobe, once (the same values the texel loop used to
+    // recompute for every texel).
+    let lambdas: Vec<f64> = lobes.iter().map(Lobe::lambda).collect();
+    let mus: Vec<[f64; 3]> = lobes.iter().map(|l| l.ln_mu.map(f64::exp)).collect();
     let idx: Vec<usize> = (0..s.dirs.len()).collect();
     let partials: Vec<Vec<(DVec3, f64, [f64; 3])>> = idx
         .par_chunks(CHUNK)
@@ -144,10 +148,10 @@ fn gradient(s: &Samples, lobes: &[Lobe]) -> Vec<(DVec3, f64, [f64; 3])> {
                 let mut model = [0.0f64; 3];
                 for (k, lobe) in lobes.iter().enumerate() {
                     let x = 0.5 * (d - lobe.axis).length_squared();
-                    let lx = x * lobe.lambda();
+                    let lx = x * lambdas[k];
                     vals[k] = if lx < CULL { (-lx).exp() } else { 0.0 };
                     for c in 0..3 {
-                        model[c] += lobe.ln_mu[c].exp() * vals[k];
+                        model[c] += mus[k][c] * vals[k];
                     }
                 }
                 let r: [f64; 3] = std::array::from_fn(|c| 2.0 * s.omega[t] * (model[c] - s.values[t][c]));
@@ -155,9 +159,9 @@ fn gradient(s: &Samples, lobes: &[Lobe]) -> Vec<(DVec3, f64, [f64; 3])> {
                     if vals[k] == 0.0 {
                         continue;
                     }
-                    let mu: [f64; 3] = lobe.ln_mu.map(f64::exp);
+                    let mu = mus[k];
                     let rmu: f64 = (0..3).map(|c| r[c] * mu[c]).sum::<f64>() * vals[k];
-                    let lambda = lobe.lambda();
+                    let lambda = lambdas[k];
                     let x = 0.5 * (d - lobe.axis).length_squared();
                     g[k].0 += d * (rmu * lambda);
                     g[k].1 += -rmu * lambda * x;
