@@ -40,9 +40,9 @@ struct Config {
     cull_log_scale: f32,
     chunks: u32,
     node_chunk: u32,
-    map_width: u32,
-    map_height: u32,
+    map_size: u32,
     map_any: u32,
+    _pad0: u32,
     _pad: u32,
     rule: [[f32; 4]; 8],
 }
@@ -175,9 +175,9 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
             cull_log_scale: CULL_LOG_SCALE as f32,
             chunks: chunks as u32,
             node_chunk: (first_wide / LIGHTS_PER_INVOCATION) as u32,
-            map_width: wide_map.width as u32,
-            map_height: wide_map.height as u32,
+            map_size: wide_map.size as u32,
             map_any: u32::from(wide_map.any),
+            _pad0: 0,
             _pad: 0,
             rule,
         };

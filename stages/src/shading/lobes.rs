@@ -66,23 +66,27 @@ pub fn hemisphere_cosine(lambda: f64, c: f64) -> f64 {
     hemisphere_integral(lambda, c, Weight::Cosine)
 }
 
-/// The wide lighting lobes (λ ≤ λₛ) summed once per frame on an
-/// equirectangular grid of world directions, so that the quadrature over
-/// the occluded cells reads one bilinear lookup per node instead of
-/// summing every wide lobe (32 M nodes × ~40 lobes on the default scene).
+/// The wide lighting lobes (λ ≤ λₛ) summed once per frame on a cube map
+/// of world directions, so that the quadrature over the occluded cells
+/// reads one bilinear lookup per node instead of summing every wide lobe
+/// (32 M nodes × ~40 lobes on the default scene).
 ///
-/// Column i lies at φ = 2π i / W (periodic), row j at θ = π j / (H − 1)
-/// from +Y (the poles are rows). Bilinear interpolation of a lobe of
-/// sharpness λ errs by at most h² λ / 8 of its peak for a grid step h, so
-/// the step is chosen from λₛ to keep that under [`WIDE_MAP_MAX_ERROR`].
-/// The texels are f32: the GPU twin uploads the same values.
+/// Face f = 2a + (d[a] < 0) holds the directions whose largest component is
+/// axis a; its coordinates are u = d[b]/|d[a]|, v = d[c]/|d[a]| with
+/// (b, c) = (a + 1, a + 2) mod 3, on N × N texels of side h = 2/N plus a
+/// one-texel border evaluated past the face's edge (the projection extends
+/// beyond ±1), so bilinear interpolation never needs another face. A lookup
+/// is a division and four reads: an equirectangular map needed two atan2
+/// per node, a third of the stage. Bilinear interpolation of a lobe of
+/// sharpness λ errs by at most about h² (λ + 1.6 √λ) / 4 of its peak (the
+/// second derivative of the lobe along u, with the projection's curvature),
+/// so N is chosen from λₛ to keep that under [`WIDE_MAP_MAX_ERROR`]. The
+/// texels are f32: the GPU twin uploads the same values.
 #[derive(Clone, Debug)]
 pub struct WideLightMap {
-    /// Columns W (= 2 (H − 1)).
-    pub width: usize,
-    /// Rows H.
-    pub height: usize,
-    /// RGB, row-major.
+    /// Texels per face side, N (each face stores (N + 2)² with the border).
+    pub size: usize,
+    /// RGB, face by face, row-major (v rows, u columns).
     pub texels: Vec<[f32; 3]>,
     /// Whether any lobe is wide (otherwise the map is all zero and unused).
     pub any: bool,
@@ -94,22 +98,23 @@ pub struct WideLightMap {
 pub const WIDE_MAP_MAX_ERROR: f64 = 2.5e-4;
 
 impl WideLightMap {
-    /// Sums the lobes of `lights` with λ ≤ `lambda_split` on the grid.
+    /// Sums the lobes of `lights` with λ ≤ `lambda_split` on the faces.
     pub fn build(lights: &[WorldLight], lambda_split: f64) -> Self {
         use rayon::prelude::*;
         let wide: Vec<&WorldLight> = lights.iter().filter(|l| l.lambda <= lambda_split).collect();
         let sharpest = wide.iter().map(|l| l.lambda).fold(1.0, f64::max);
-        // h² λ / 8 ≤ bound, h = π / (H − 1).
-        let step = (8.0 * WIDE_MAP_MAX_ERROR / sharpest).sqrt();
-        let height = ((std::f64::consts::PI / step).ceil() as usize + 1).clamp(17, 2049);
-        let width = 2 * (height - 1);
+        // h² (λ + 1.6 √λ) / 4 ≤ bound, h = 2 / N.
+        let h = (4.0 * WIDE_MAP_MAX_ERROR / (sharpest + 1.6 * sharpest.sqrt())).sqrt();
+        let size = ((2.0 / h).ceil() as usize).clamp(8, 2048);
+        let side = size + 2;
         let texels = if wide.is_empty() {
-            vec![[0.0; 3]; width * height]
+            vec![[0.0; 3]; 6 * side * side]
         } else {
-            (0..width * height)
+            (0..6 * side * side)
                 .into_par_iter()
                 .map(|k| {
-                    let d = Self::direction(k % width, k / width, width, height);
+                    let (face, j, i) = (k / (side * side), (k / side) % side, k % side);
+                    let d = Self::direction(face, i, j, size);
                     let mut sum = [0.0f64; 3];
                     for l in &wide {
                         let g = (-0.5 * l.lambda * (d - l.axis).length_squared()).exp();
@@ -121,32 +126,47 @@ impl WideLightMap {
                 })
                 .collect()
         };
-        WideLightMap { width, height, texels, any: !wide.is_empty() }
+        WideLightMap { size, texels, any: !wide.is_empty() }
     }
 
-    fn direction(i: usize, j: usize, width: usize, height: usize) -> DVec3 {
-        let phi = TAU * i as f64 / width as f64;
-        let theta = std::f64::consts::PI * j as f64 / (height - 1) as f64;
-        DVec3::new(theta.sin() * phi.sin(), theta.cos(), -theta.sin() * phi.cos())
+    /// The unit direction of texel (i, j) of `face` (border included: i, j ∈ 0..N + 2).
+    fn direction(face: usize, i: usize, j: usize, size: usize) -> DVec3 {
+        let h = 2.0 / size as f64;
+        let (a, sign) = (face / 2, if face.is_multiple_of(2) { 1.0 } else { -1.0 });
+        let mut d = [0.0; 3];
+        d[a] = sign;
+        d[(a + 1) % 3] = -1.0 + (i as f64 - 0.5) * h;
+        d[(a + 2) % 3] = -1.0 + (j as f64 - 0.5) * h;
+        DVec3::from_array(d).normalize()
     }
 
     /// The wide lighting at unit world direction `d`, bilinearly.
     pub fn lookup(&self, d: DVec3) -> [f64; 3] {
-        let phi = d.x.atan2(-d.z);
-        let theta = (d.x * d.x + d.z * d.z).sqrt().atan2(d.y);
-        let x = (phi / TAU).rem_euclid(1.0) * self.width as f64;
-        let y = (theta / std::f64::consts::PI * (self.height - 1) as f64).clamp(0.0, (self.height - 1) as f64);
-        let (x0, y0) = (x.floor(), y.floor());
-        let (fx, fy) = (x - x0, y - y0);
-        let i0 = (x0 as usize) % self.width;
-        let i1 = (i0 + 1) % self.width;
-        let j0 = (y0 as usize).min(self.height - 1);
-        let j1 = (j0 + 1).min(self.height - 1);
-        let t = |i: usize, j: usize| self.texels[j * self.width + i];
-        let (a, b, c, e) = (t(i0, j0), t(i1, j0), t(i0, j1), t(i1, j1));
+        let abs = d.abs();
+        let a = if abs.x >= abs.y && abs.x >= abs.z {
+            0
+        } else if abs.y >= abs.z {
+            1
+        } else {
+            2
+        };
+        let v = d.to_array();
+        let face = 2 * a + usize::from(v[a] < 0.0);
+        let inv = 1.0 / v[a].abs();
+        let scale = self.size as f64 / 2.0;
+        // Texel i sits at u = −1 + (i − ½) h: x = (u + 1)/h + ½ ∈ [½, N + ½].
+        let x = (v[(a + 1) % 3] * inv + 1.0) * scale + 0.5;
+        let y = (v[(a + 2) % 3] * inv + 1.0) * scale + 0.5;
+        let side = self.size + 2;
+        // x, y ≥ ½, so truncation is the floor (and no libm call).
+        let (x0, y0) = ((x as usize).min(self.size), (y as usize).min(self.size));
+        let (fx, fy) = (x - x0 as f64, y - y0 as f64);
+        let base = face * side * side + y0 * side + x0;
+        let t = |k: usize| self.texels[k];
+        let (p, q, r, s) = (t(base), t(base + 1), t(base + side), t(base + side + 1));
         std::array::from_fn(|k| {
-            let top = a[k] as f64 * (1.0 - fx) + b[k] as f64 * fx;
-            let bottom = c[k] as f64 * (1.0 - fx) + e[k] as f64 * fx;
+            let top = p[k] as f64 * (1.0 - fx) + q[k] as f64 * fx;
+            let bottom = r[k] as f64 * (1.0 - fx) + s[k] as f64 * fx;
             top * (1.0 - fy) + bottom * fy
         })
     }
@@ -198,6 +218,10 @@ mod tests {
                 worst = worst.max((got[c] - want).abs() / peak);
             }
         }
+        println!(
+            "wide map: worst bilinear error {worst:.2e} of the peak (bound {WIDE_MAP_MAX_ERROR:.1e}), {} texels per face side",
+            map.size
+        );
         assert!(worst < WIDE_MAP_MAX_ERROR, "worst {worst}");
         assert!(worst > 0.0);
     }

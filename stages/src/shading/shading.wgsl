@@ -29,10 +29,10 @@ struct Config {
     // The chunk that holds the first wide light: it integrates the wide
     // lobes over the cells (all of them, through the map) and counts the nodes.
     node_chunk: u32,
-    // The wide-light map (`shading::lobes::WideLightMap`): W × H, whether any lobe is wide.
-    map_width: u32,
-    map_height: u32,
+    // The wide-light cube map (`shading::lobes::WideLightMap`): N, whether any lobe is wide.
+    map_size: u32,
     map_any: u32,
+    pad0: u32,
     pad: u32,
     // Gauss–Legendre (node, weight) in .xy.
     rule: array<vec4<f32>, 8>,
@@ -270,28 +270,34 @@ fn dir(p: Point, phi: f32, theta: f32) -> vec3<f32> {
     return p.t.xyz * (st * cos(phi)) + p.b.xyz * (st * sin(phi)) + p.n.xyz * cos(theta);
 }
 
-// The wide lighting at unit world direction `d`: bilinear in the map, as
-// `WideLightMap::lookup` (column i at φ = 2π i / W, row j at θ = π j / (H − 1)).
+// The wide lighting at unit world direction `d`: bilinear in the cube map,
+// as `WideLightMap::lookup` (face 2a + (d[a] < 0) of the largest component
+// a, u = d[a+1]/|d[a]|, v = d[a+2]/|d[a]|, N × N texels plus a border).
 fn wide_light(d: vec3<f32>) -> vec3<f32> {
-    let pi = 3.14159265358979;
-    let w = cfg.map_width;
-    let h = cfg.map_height;
-    let phi = atan2(d.x, -d.z);
-    let theta = atan2(sqrt(d.x * d.x + d.z * d.z), d.y);
-    var u = phi / (2.0 * pi);
-    u = u - floor(u);
-    let x = u * f32(w);
-    let y = clamp(theta / pi * f32(h - 1u), 0.0, f32(h - 1u));
-    let x0 = floor(x);
-    let y0 = floor(y);
+    let ad = abs(d);
+    var a = 2u;
+    if ad.x >= ad.y && ad.x >= ad.z {
+        a = 0u;
+    } else if ad.y >= ad.z {
+        a = 1u;
+    }
+    var face = 2u * a;
+    if d[a] < 0.0 {
+        face = face + 1u;
+    }
+    let inv = 1.0 / abs(d[a]);
+    let n = cfg.map_size;
+    let scale = f32(n) * 0.5;
+    let x = (d[(a + 1u) % 3u] * inv + 1.0) * scale + 0.5;
+    let y = (d[(a + 2u) % 3u] * inv + 1.0) * scale + 0.5;
+    let side = n + 2u;
+    let x0 = clamp(floor(x), 0.0, f32(n));
+    let y0 = clamp(floor(y), 0.0, f32(n));
     let fx = x - x0;
     let fy = y - y0;
-    let i0 = u32(x0) % w;
-    let i1 = (i0 + 1u) % w;
-    let j0 = min(u32(y0), h - 1u);
-    let j1 = min(j0 + 1u, h - 1u);
-    let top = wide_map[j0 * w + i0].xyz * (1.0 - fx) + wide_map[j0 * w + i1].xyz * fx;
-    let bottom = wide_map[j1 * w + i0].xyz * (1.0 - fx) + wide_map[j1 * w + i1].xyz * fx;
+    let base = face * side * side + u32(y0) * side + u32(x0);
+    let top = wide_map[base].xyz * (1.0 - fx) + wide_map[base + 1u].xyz * fx;
+    let bottom = wide_map[base + side].xyz * (1.0 - fx) + wide_map[base + side + 1u].xyz * fx;
     return top * (1.0 - fy) + bottom * fy;
 }
 
