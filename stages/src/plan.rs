@@ -103,8 +103,11 @@ pub struct PlanEntry {
 pub struct FrameNodes {
     /// Frame number.
     pub frame: u32,
-    /// The posed scene.
+    /// The posed scene the frame's visibility is sampled in.
     pub posed: NodeId,
+    /// The posed scene the frame is shaded with: `posed`, or, where only the
+    /// environment rotates, the same geometry with the frame's rotation.
+    pub lit: NodeId,
     /// The camera.
     pub camera: NodeId,
     /// The frame's image (the `shading` node).
@@ -167,18 +170,26 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
     let camera = dag.add_source("camera", AnyArtifact::Camera(scene.camera_at(frames.start)), &scene.file)?;
 
     let animated = scene.is_animated();
+    // A rotating map changes what each frame is shaded with, not its geometry.
+    let rotates = scene.environment_rotates();
+    let per_frame = animated || rotates;
     let mut frame_nodes = Vec::new();
     let mut pose_names = Vec::new();
     let mut static_pose: Option<NodeId> = None;
+    let pose_params = |time: f32| crate::pose_scene::PoseParams {
+        time,
+        rotate_y_deg: rotates.then(|| scene.environment_rotation_at(time)),
+    };
     for f in frames.clone() {
+        let time = f as f32 / scene.render.fps;
         let posed = match (animated, static_pose) {
             (false, Some(p)) => p,
             _ => {
                 let name = if animated { format!("pose_scene.f{f:04}") } else { "pose_scene".into() };
-                let time = if animated { f as f32 / scene.render.fps } else { 0.0 };
+                let params = if animated { pose_params(time) } else { pose_params(0.0) };
                 let node = dag.add_stage(
                     &name,
-                    configure::<crate::pose_scene::PoseScene>(crate::pose_scene::PoseParams { time }),
+                    configure::<crate::pose_scene::PoseScene>(params),
                     &[("scene", asset)],
                     animated.then_some(f),
                 )?;
@@ -187,16 +198,36 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                 node
             }
         };
-        frame_nodes.push(FrameNodes { frame: f, posed, camera, image: posed });
+        // Static geometry under a rotating map: the visibility's pose is
+        // shared, and each frame gets a pose with its own rotation to shade with.
+        let lit = if rotates && !animated {
+            let name = format!("pose_scene.lit.f{f:04}");
+            let node = dag.add_stage(
+                &name,
+                configure::<crate::pose_scene::PoseScene>(pose_params(time)),
+                &[("scene", asset)],
+                Some(f),
+            )?;
+            pose_names.push(name);
+            node
+        } else {
+            posed
+        };
+        frame_nodes.push(FrameNodes { frame: f, posed, lit, camera, image: posed });
     }
     let frame_count = frames.len();
     entries.push(PlanEntry {
         stage: "pose_scene",
-        decision: if !animated && frame_count > 1 { Decision::Reuse } else { Decision::Run },
+        decision: if !per_frame && frame_count > 1 { Decision::Reuse } else { Decision::Run },
         reason: if animated {
             format!(
-                "objects have keyframes: posed at t = frame / {} fps for each of {frame_count} frame(s)",
-                scene.render.fps
+                "objects have keyframes: posed at t = frame / {} fps for each of {frame_count} frame(s){}",
+                scene.render.fps,
+                if rotates { ", with the environment's rotation at t" } else { "" }
+            )
+        } else if rotates {
+            format!(
+                "static geometry posed once for visibility; the environment rotates (keyframes), so each of {frame_count} frame(s) also gets a pose with its rotation to shade with"
             )
         } else if frame_count > 1 {
             format!("static geometry: posed once, reused by all {frame_count} frames")
@@ -212,15 +243,22 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
     entries.push(PlanEntry {
         stage: "sg_lighting_fit",
         decision: if frame_count > 1 { Decision::Reuse } else { Decision::Run },
-        reason: format!(
-            "static environment: fitted once with L = {} lobes{}",
-            quality.sg_lobes,
-            if scene.asset.environment.rotate_y_deg != 0.0 {
-                "; rotate_y_deg turns the lobes, not the map"
-            } else {
-                ""
-            }
-        ),
+        reason: if rotates {
+            format!(
+                "rotating environment (keyframed rotate_y_deg): the map is fitted once in map space with L = {} lobes, and each frame turns the lobes instead of refitting",
+                quality.sg_lobes
+            )
+        } else {
+            format!(
+                "static environment: fitted once with L = {} lobes{}",
+                quality.sg_lobes,
+                if scene.asset.environment.rotate_y_deg != 0.0 {
+                    "; rotate_y_deg turns the lobes, not the map"
+                } else {
+                    ""
+                }
+            )
+        },
         nodes: vec!["sg_lighting_fit".into()],
     });
     let all_diffuse = scene.asset.objects.iter().all(|o| scene.asset.materials[o.material as usize].is_diffuse_only());
@@ -382,14 +420,14 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
     let mut shading_names = Vec::new();
     let mut image_of: Vec<(NodeId, NodeId)> = Vec::new();
     for fnode in &mut frame_nodes {
-        if let Some(&(_, img)) = image_of.iter().find(|(p, _)| *p == fnode.posed) {
+        if let Some(&(_, img)) = image_of.iter().find(|(p, _)| *p == fnode.lit) {
             fnode.image = img;
             continue;
         }
-        let suffix = if animated { format!(".f{:04}", fnode.frame) } else { String::new() };
+        let suffix = if per_frame { format!(".f{:04}", fnode.frame) } else { String::new() };
         let n = format!("shading{suffix}");
         let mut wiring =
-            vec![("scene", fnode.posed), ("camera", fnode.camera), ("environment", env), ("lighting", lighting_node)];
+            vec![("scene", fnode.lit), ("camera", fnode.camera), ("environment", env), ("lighting", lighting_node)];
         if let Some(b) = brdf_node {
             wiring.push(("brdf", b));
         }
@@ -397,24 +435,24 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             wiring.push(("visibility", v));
         }
         fnode.image =
-            dag.add_stage(&n, configure::<Shading>(shading.clone()), &wiring, animated.then_some(fnode.frame))?;
-        image_of.push((fnode.posed, fnode.image));
+            dag.add_stage(&n, configure::<Shading>(shading.clone()), &wiring, per_frame.then_some(fnode.frame))?;
+        image_of.push((fnode.lit, fnode.image));
         shading_names.push(n);
     }
     entries.push(PlanEntry {
         stage: "shading",
-        decision: if !animated && frame_count > 1 { Decision::Reuse } else { Decision::Run },
+        decision: if !per_frame && frame_count > 1 { Decision::Reuse } else { Decision::Run },
         reason: format!(
             "{} lobe pairs per point{}, wide lobes (λ ≤ {}) by {}² Gauss–Legendre nodes per occluded cell{}",
             if all_diffuse {
                 "diffuse only: L".to_string()
             } else {
-                format!("L × M = {}", quality.sg_lobes * quality.brdf_lobes)
+                format!("L × (M + the horizon lobe) = {}", quality.sg_lobes * (quality.brdf_lobes + 1))
             },
             if visibility_of.is_empty() { ", unshadowed" } else { "" },
             shading.lambda_split,
             shading.quadrature,
-            if !animated && frame_count > 1 {
+            if !per_frame && frame_count > 1 {
                 format!("; static scene and camera: one image for all {frame_count} frames")
             } else {
                 String::new()

@@ -131,3 +131,71 @@ fn animated_frames_retrace_fewer_rays_than_texels() {
         }
     }
 }
+
+/// A rotating map (`[environment] keyframes`): the lighting is fitted once
+/// and the visibility sampled once, each frame shades with its own pose of
+/// the same geometry; reusing them gives the same bits as rendering that
+/// frame's rotation as a static scene from scratch.
+#[test]
+fn a_rotating_map_fits_once_and_turns_the_lobes() {
+    let scene = small("scenes/rotating_sky.toml", 48, 36);
+    assert!(scene.environment_rotates());
+    let opts = PlanOptions { frames: Some(0..3), quality: Some("draft".into()), ..Default::default() };
+    let p = plan(&scene, &opts).unwrap();
+    let count = |stage: &str| p.dag.nodes().iter().filter(|n| n.stage_name() == stage).count();
+    assert_eq!(count("sg_lighting_fit"), 1);
+    assert_eq!(count("distance_transform"), 1, "static geometry: visibility once");
+    assert_eq!(count("shading"), 3);
+    assert!(entry(&p, "sg_lighting_fit").reason.contains("turns the lobes"));
+    assert!(p.frames.iter().all(|f| f.posed == p.frames[0].posed));
+    assert!(p.frames[1].lit != p.frames[2].lit);
+
+    let mut exec = avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu);
+    let run = exec.run(&p.dag, &mut |_| {}).unwrap();
+    let frame_image = |k: usize| match run.outputs[p.frames[k].image].as_ref() {
+        avis_pipeline::artifact::AnyArtifact::Image(img) => img.clone(),
+        _ => unreachable!("shading makes images"),
+    };
+    for k in [0usize, 2] {
+        let mut alone = scene.clone();
+        alone.environment_keys.clear();
+        alone.asset.environment.rotate_y_deg = scene.environment_rotation_at(k as f32 / scene.render.fps);
+        alone.render.frames = 1;
+        let (want, _) = image_of(&alone, &PlanOptions { quality: Some("draft".into()), ..Default::default() });
+        assert_eq!(frame_image(k).pixels, want.pixels, "frame {k}");
+    }
+    assert_ne!(frame_image(0).pixels, frame_image(2).pixels, "the map turned 15° between them");
+}
+
+/// The rule's approximation: turning the fitted lobes instead of refitting
+/// the turned map. The map is turned by a whole number of its columns, so
+/// the turned map's texels are the original's, exactly; the two renders
+/// then differ only by how the fit depends on the map's orientation.
+/// Stated tolerance: 1 % relative RMSE over the image (measured below).
+#[test]
+fn turning_the_lobes_instead_of_refitting_holds_its_tolerance() {
+    use avis_pipeline::artifact::EnvTransform;
+    let base = small("scenes/glossy_park.toml", 48, 36);
+    let map = &base.environment;
+    let columns = map.width / 16;
+    let angle = 360.0 * columns as f32 / map.width as f32;
+    let turn = EnvTransform { scale: 1.0, rotate_y_deg: angle };
+    let mut turned_map = map.clone();
+    for j in 0..map.height {
+        for i in 0..map.width {
+            turned_map.texels[(j * map.width + i) as usize] = map.lookup(&turn, map.texel_direction(i, j));
+        }
+    }
+    let mut lobes_turned = base.clone();
+    lobes_turned.asset.environment.rotate_y_deg = angle;
+    let mut refitted = base.clone();
+    refitted.environment = turned_map;
+    refitted.asset.environment.rotate_y_deg = 0.0;
+    let opts = PlanOptions { quality: Some("default".into()), ..Default::default() };
+    let (a, _) = image_of(&lobes_turned, &opts);
+    let (b, _) = image_of(&refitted, &opts);
+    let diff = avis_pipeline::metrics::compare(&a, &b, None).rel_rmse;
+    println!("turned lobes vs a refit of the map turned by {angle}°: rel. RMSE {diff:.4}");
+    assert!(diff > 0.0, "two fits of differently oriented maps are not identical");
+    assert!(diff < 0.01, "{diff}");
+}

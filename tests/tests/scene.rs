@@ -129,6 +129,18 @@ fn bad_values_name_the_key() {
     assert_eq!(e.key.as_deref(), Some("materials.m.fresnel"));
     let (e, msg) = load_err(&minimal("keyframes = [ { t = 1.0 }, { t = 0.5 } ]\n"));
     assert_eq!(e.key.as_deref(), Some("objects[0].keyframes[1].t"), "{msg}");
+    // A rotating map's keys: increasing times, both fields required.
+    let env_keys =
+        |keys: &str| minimal("").replace("\n\n[[objects]]", &format!("\nkeyframes = [ {keys} ]\n\n[[objects]]"));
+    let (e, msg) = load_err(&env_keys("{ t = 1.0, rotate_y_deg = 0.0 }, { t = 1.0, rotate_y_deg = 90.0 }"));
+    assert_eq!(e.key.as_deref(), Some("environment.keyframes[1].t"), "{msg}");
+    assert!(msg.contains("increase"), "{msg}");
+    let (_, msg) = load_err(&env_keys("{ t = 0.0 }"));
+    assert!(msg.contains("rotate_y_deg"), "{msg}");
+    let dir = tempfile::tempdir().unwrap();
+    let ok = env_keys("{ t = 0.0, rotate_y_deg = 10.0 }, { t = 2.0, rotate_y_deg = 50.0 }");
+    let s = load_scene(&write(dir.path(), "s.toml", &ok)).unwrap();
+    assert_eq!([-1.0, 0.0, 1.0, 2.0, 3.0].map(|t| s.environment_rotation_at(t)), [10.0, 10.0, 30.0, 50.0, 50.0]);
 }
 
 #[test]

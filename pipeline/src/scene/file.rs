@@ -130,6 +130,19 @@ pub struct EnvironmentSection {
     /// Rotation about +Y.
     #[serde(default)]
     pub rotate_y_deg: f32,
+    /// A rotating map: `rotate_y_deg` over time.
+    #[serde(default)]
+    pub keyframes: Vec<EnvironmentKeySection>,
+}
+
+/// One key of `[environment] keyframes = [...]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvironmentKeySection {
+    /// Time in seconds.
+    pub t: f32,
+    /// The map's rotation about +Y at `t`, in degrees.
+    pub rotate_y_deg: f32,
 }
 
 fn unit() -> f32 {

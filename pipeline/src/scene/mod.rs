@@ -79,9 +79,43 @@ pub struct Scene {
     pub asset: SceneAsset,
     /// The environment map's texels.
     pub environment: EnvironmentMap,
+    /// A rotating map's keys (empty: the map's rotation is
+    /// `asset.environment.rotate_y_deg` at every frame).
+    pub environment_keys: Vec<EnvironmentKey>,
+}
+
+/// One key of a rotating environment map.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EnvironmentKey {
+    /// Time in seconds.
+    pub t: f32,
+    /// Rotation about +Y in degrees.
+    pub rotate_y_deg: f32,
 }
 
 impl Scene {
+    /// Whether the environment map rotates over time.
+    pub fn environment_rotates(&self) -> bool {
+        !self.environment_keys.is_empty()
+    }
+
+    /// The map's rotation about +Y at time `t`: linear between keys, held
+    /// before the first and after the last.
+    pub fn environment_rotation_at(&self, t: f32) -> f32 {
+        let keys = &self.environment_keys;
+        let Some(first) = keys.first() else { return self.asset.environment.rotate_y_deg };
+        if t <= first.t {
+            return first.rotate_y_deg;
+        }
+        for w in keys.windows(2) {
+            if t <= w[1].t {
+                let s = (t - w[0].t) / (w[1].t - w[0].t);
+                return w[0].rotate_y_deg + (w[1].rotate_y_deg - w[0].rotate_y_deg) * s;
+            }
+        }
+        keys[keys.len() - 1].rotate_y_deg
+    }
+
     /// The camera of frame `frame` (cameras are static in this version).
     pub fn camera_at(&self, _frame: u32) -> Camera {
         let c = &self.camera;
@@ -151,6 +185,19 @@ pub fn load_scene_from(text: &str, file: &str, resources: &dyn Resources) -> Res
     if !env.rotate_y_deg.is_finite() {
         return Err(cx.err("environment.rotate_y_deg", "must be a finite angle in degrees"));
     }
+    let mut environment_keys: Vec<EnvironmentKey> = Vec::with_capacity(env.keyframes.len());
+    for (k, key) in env.keyframes.iter().enumerate() {
+        let field = |f: &str| format!("environment.keyframes[{k}].{f}");
+        if !key.t.is_finite() || !key.rotate_y_deg.is_finite() {
+            return Err(cx.err(&field("t"), "t and rotate_y_deg must be finite (seconds, degrees)"));
+        }
+        if let Some(prev) = environment_keys.last()
+            && key.t <= prev.t
+        {
+            return Err(cx.err(&field("t"), format!("keyframe times must increase ({} follows {})", key.t, prev.t)));
+        }
+        environment_keys.push(EnvironmentKey { t: key.t, rotate_y_deg: key.rotate_y_deg });
+    }
     let env_bytes = cx.read("environment.path", &env.path)?;
     let environment = load_environment(&env_bytes, &resources.describe(&env.path))?;
 
@@ -180,7 +227,7 @@ pub fn load_scene_from(text: &str, file: &str, resources: &dyn Resources) -> Res
     for (i, o) in parsed.objects.iter().enumerate() {
         load_object(&cx, i, o, &mut asset, &material_ids, &mut default_material)?;
     }
-    Ok(Scene { file: file.into(), render, quality: parsed.quality, camera, asset, environment })
+    Ok(Scene { file: file.into(), render, quality: parsed.quality, camera, asset, environment, environment_keys })
 }
 
 fn check_render(cx: &Ctx<'_>, f: &SceneFile) -> Result<RenderSettings, SceneError> {

@@ -93,7 +93,7 @@ pub fn reference_dag(scene: &Scene, req: &ReferenceRequest<'_>) -> Result<(Dag, 
     let last_of = |stage: &str| nodes.iter().rposition(|n| n.stage_name() == stage);
     let fnode = &plan.frames[0];
     let env = plan.dag.find("environment").expect("the planner adds the environment");
-    let mut needed = vec![fnode.posed, fnode.camera, env];
+    let mut needed = vec![fnode.lit, fnode.camera, env];
     let mut inputs: Vec<(&str, usize)> = vec![("scene", 0), ("camera", 1), ("environment", 2)];
     if sw.lighting {
         needed.push(last_of("sg_lighting_fit").expect("the planner fits the lighting"));
