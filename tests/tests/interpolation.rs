@@ -191,3 +191,40 @@ fn cpu_and_gpu_interpolation_agree() {
         );
     }
 }
+
+/// Shading points per pixel: one where the sub-samples share a surface,
+/// aa² at edges, and (aa + 2)² inside a glossy object (α < 1/6) whose
+/// normals spread past 30°·α (a highlight that varies within the pixel).
+/// Every pixel's weights sum to at most 1 (less where sub-samples miss
+/// every object), and a refined pixel's to exactly 1.
+#[test]
+fn highlight_pixels_are_sampled_finer_and_weights_cover_the_pixel() {
+    use avis_stages::interpolation::points::shading_points;
+    use std::collections::BTreeMap;
+    let count = |path: &str| {
+        let mut s = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join(path)).unwrap();
+        s.render.width = 64;
+        s.render.height = 48;
+        let posed = avis_pipeline::scene::pose::pose(&s.asset, 0.0);
+        let ts = TraceScene::build(&posed);
+        let pts = shading_points(&posed, &ts, &s.camera_at(0), 2);
+        let mut per: BTreeMap<u32, (usize, f32)> = BTreeMap::new();
+        for p in &pts {
+            let e = per.entry(p.pixel).or_default();
+            e.0 += 1;
+            e.1 += p.weight;
+        }
+        for (px, (_, w)) in &per {
+            assert!(*w <= 1.0 + 1e-5, "pixel {px}: weights {w}");
+        }
+        let fine = per.values().filter(|(n, w)| *n == 16 && (w - 1.0).abs() < 1e-5).count();
+        let split = per.values().filter(|(n, _)| *n > 1 && *n <= 4).count();
+        (fine, split, per.values().all(|(n, _)| [1, 2, 3, 4, 16].contains(n)))
+    };
+    // glossy_park: the bunny is α = 0.1 under a sun.
+    let (fine, _, shapes) = count("scenes/glossy_park.toml");
+    assert!(fine > 10 && shapes, "{fine}");
+    // glossy_studio: Suzanne is α = 0.3, split at the 5° limit but never refined.
+    let (fine, split, shapes) = count("scenes/glossy_studio.toml");
+    assert!(fine == 0 && split > 10 && shapes, "{fine} {split}");
+}

@@ -5,7 +5,9 @@
 //!    stratum centres; when they all hit one object with normals within 5°
 //!    the pixel has one shading point (the pixel-centre hit: the mean of the
 //!    hits would lie inside a convex surface), otherwise each hit is a
-//!    point weighted 1/aa² (DESIGN §3, shading rate).
+//!    point weighted 1/aa² (DESIGN §3, shading rate). Inside one object of
+//!    α < 1/6 whose normals spread past 30°·α, a highlight varies within
+//!    the pixel: it is traced again at (aa + 2)² sub-samples.
 //! 2. **Blending** ([`blend`]): samples found through a spatial hash that lie
 //!    on the same object, within twice their own spacing of the point and
 //!    with normals within β, and that see the point (no triangle between
@@ -59,7 +61,8 @@ impl Stage for Interpolation {
     const NAME: &'static str = "interpolation";
     // 5: only samples within twice the local (finest) spacing are blended.
     // 6: hits whose interpolated normal faces away from the viewer shade with the geometric one.
-    const VERSION: u32 = 6;
+    // 7: highlight pixels (one object, normals past the tolerance) sampled at aa + 2.
+    const VERSION: u32 = 7;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -81,7 +81,32 @@ pub fn hit_point(scene: &PosedScene, ts: &TraceScene, o: Vec3, d: Vec3) -> Optio
     Some((h.object, o + d * h.t, n, g, uv))
 }
 
-/// The shading points of an image (pixels in row order).
+/// Most sub-samples per side of a pixel refined for a highlight (see
+/// [`shading_points`]).
+pub const MAX_GLINT_AA: u32 = 8;
+
+/// One point per hit of an `n` × `n` sub-sample grid, each weighing 1/n².
+fn points_of(pixel: u32, hits: impl Iterator<Item = Option<PrimaryHit>>, n: u32) -> Vec<ShadingPointIn> {
+    let weight = 1.0 / (n * n) as f32;
+    hits.flatten()
+        .map(|(object, position, normal, geometric, uv)| ShadingPointIn {
+            pixel,
+            weight,
+            object,
+            position,
+            normal,
+            geometric,
+            uv,
+        })
+        .collect()
+}
+
+/// The shading points of an image (pixels in row order): one per pixel
+/// whose aa² sub-samples share a surface, one per sub-sample otherwise, and
+/// (aa + 2)² (at most [`MAX_GLINT_AA`]²) for a pixel inside one object of
+/// α < 1/6 whose normals spread past that material's tolerance 30°·α
+/// ([`share_cos`]): a sun glint on a glossy curve, which aa = 2
+/// undersampled (glossy_park, α = 0.1: 6.7 % at aa 2, 3.6 % with this).
 pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, aa: u32) -> Vec<ShadingPointIn> {
     let (w, h) = (camera.width, camera.height);
     (0..w * h)
@@ -129,19 +154,31 @@ pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, aa: 
                     uv: at.4,
                 }]
             } else {
-                let wgt = 1.0 / (aa * aa) as f32;
-                hits.into_iter()
-                    .flatten()
-                    .map(|(object, position, normal, geometric, uv)| ShadingPointIn {
-                        pixel,
-                        weight: wgt,
-                        object,
-                        position,
-                        normal,
-                        geometric,
-                        uv,
-                    })
-                    .collect()
+                // A pixel inside one object whose normals spread past its
+                // material's tolerance holds a highlight that varies within
+                // the pixel: sampled with two more sub-samples per side. Kept
+                // only where every finer ray hits that object too, so the
+                // weights still cover the pixel (an edge keeps its aa² points).
+                // Only where the material's own tolerance (30°·α) is what
+                // split the pixel, that is α < 1/6: rougher materials split
+                // at the 5° geometric limit, and their highlights are wider
+                // than the spread.
+                let one_object = first.is_some_and(|f| hits.iter().all(|hh| hh.is_some_and(|q| q.0 == f.0)));
+                let fine = (aa + 2).min(MAX_GLINT_AA);
+                if one_object && share_cos > SHARE_COS && fine > aa {
+                    let obj = first.map(|f| f.0).unwrap_or(0);
+                    let finer: Option<Vec<PrimaryHit>> = (0..fine * fine)
+                        .map(|s| {
+                            let (sx, sy) = ((s % fine) as f32 + 0.5, (s / fine) as f32 + 0.5);
+                            let d = camera.ray_direction(x + sx / fine as f32, y + sy / fine as f32);
+                            hit_point(scene, ts, camera.origin, d).filter(|q| q.0 == obj)
+                        })
+                        .collect();
+                    if let Some(finer) = finer {
+                        return points_of(pixel, finer.into_iter().map(Some), fine);
+                    }
+                }
+                points_of(pixel, hits.into_iter(), aa)
             }
         })
         .flatten()

@@ -74,7 +74,7 @@ impl Stage for Shading {
     type Params = ShadingParams;
     type Output = Image;
     const NAME: &'static str = "shading";
-    const VERSION: u32 = 2;
+    const VERSION: u32 = 3;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
