@@ -251,16 +251,18 @@ fn presets_error_falls_against_the_exact_reference() {
 /// The glossy fixture scenes at the bench's 96 × 72 (references of 2048
 /// spp, so that their noise is under a third of the `default` bound), each
 /// against its measured figures (README "Accuracy vs time"). The issue's
-/// goals, 4 % for `default` and 2 % for `high`: glossy_city's `default`
-/// meets it (3.80 %, asserted at the goal itself); the rest are above.
+/// goals, 4 % for `default` and 2 % for `high`: glossy_city's and
+/// glossy_park's `default` meet the first (asserted at 4 %), glossy_studio
+/// does not, and no `high` meets the second.
 #[test]
 fn glossy_scenes_error_falls_across_the_presets() {
     // (scene, bound for default, bound for high): the measured value and a margin. Measured 2026-12-13
-    // with the horizon-lobe BRDF fit (draft / default / high, reference noise): glossy_city
-    // 10.6 / 3.80 / 2.63 % (1.17 %), glossy_park 45.4 / 7.00 / 3.06 % (1.09 %), glossy_studio
-    // 40.2 / 8.42 / 6.83 % (1.57 %); before it 4.00 / 3.07, 7.35 / 3.51 and 8.86 / 7.42 %.
+    // with the horizon-lobe BRDF fit and highlight pixels at (aa + 2)² (draft / default / high,
+    // reference noise): glossy_city 10.6 / 3.64 / 2.48 % (1.17 %), glossy_park 45.4 / 3.13 / 2.10 %
+    // (1.09 %), glossy_studio 39.5 / 8.46 / 6.87 % (1.57 %); before both 4.00 / 3.07, 7.35 / 3.51
+    // and 8.86 / 7.42 %.
     for (name, default_bound, high_bound) in
-        [("glossy_city", 0.04, 0.03), ("glossy_park", 0.075, 0.035), ("glossy_studio", 0.09, 0.075)]
+        [("glossy_city", 0.04, 0.03), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.09, 0.075)]
     {
         let (noise, errors) = preset_errors(name, 96, 72, 2048);
         assert!(noise <= default_bound / 3.0, "{name}: the reference's own noise {noise:.4}");
