@@ -23,7 +23,8 @@ pub struct Quality {
     pub preset: String,
     /// L, lighting lobes.
     pub sg_lobes: u32,
-    /// M, BRDF lobes.
+    /// M, positive BRDF lobes per table entry (every table adds the negative
+    /// horizon lobe, see [`crate::svbrdf_sg_fit::BrdfFitParams::horizon_lobe`]).
     pub brdf_lobes: u32,
     /// Nφ.
     pub map_phi: u32,
