@@ -1,4 +1,5 @@
-//! Fitting one table entry: M SGs to f·cos(θi) for given (α, θo).
+//! Fitting one table entry: M positive SGs and one negative horizon lobe to
+//! f·cos(θi) for given (α, θo).
 //!
 //! **Quadrature.** N points come from the GGX distribution of half vectors,
 //! stratified in (u, φ) with tan θh = α √(u/(1 − u)) and reflected about h,
@@ -11,11 +12,15 @@
 //! shading integral stops there).
 //!
 //! **Fit.** Each lobe has an axis in the plane of n and ωo (angle β from n),
-//! ln λ and ln a, so λ and a stay positive. Levenberg–Marquardt on the
-//! weighted squared error with the analytic Jacobian (at most 12
-//! parameters), from two starts per entry, keeping the better: Wang 2009's
-//! warped NDF lobe (λ = 1/(2α² cos θo), at the mirror direction) and the
-//! previous θo's solution moved with the mirror direction (continuation).
+//! ln λ and ln |a| (the horizon lobe: ln of its sphere integral, bounded by
+//! `HORIZON_MASS` × the entry's energy), so λ stays positive and each
+//! lobe keeps its sign. Levenberg–Marquardt on the weighted squared error
+//! (negative model values weighted 1 + `NEGATIVE_WEIGHT`) plus the energy
+//! residual, with the analytic Jacobian (the energy row by differences of the
+//! tabulated hemisphere integral), from two starts per entry, keeping the
+//! better: Wang 2009's warped NDF lobe (λ = 1/(2α² cos θo), at the mirror
+//! direction) with a horizon lobe at −n, and the previous θo's solution
+//! moved with the mirror direction (continuation).
 
 use super::{BrdfFitParams, THETA_O_MAX};
 use crate::brdf::{ggx_d, specular_cos};
@@ -114,7 +119,7 @@ struct Layout {
     /// Whether the last lobe is the negative horizon lobe.
     horizon: bool,
     /// ln of the largest sphere integral |a| · 2π(1 − e^(−2λ))/λ the horizon
-    /// lobe may have: [`HORIZON_MASS`] × the entry's energy.
+    /// lobe may have: `HORIZON_MASS` × the entry's energy.
     max_ln_mass: f64,
 }
 

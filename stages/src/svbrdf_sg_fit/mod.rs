@@ -1,19 +1,23 @@
 //! `svbrdf_sg_fit` (stage 2): the GGX specular lobe times the cosine as M
-//! SGs, tabulated over α (log-spaced, 1e-3 to 1) and θo, and the per-point
-//! lookup that turns a point's (α, ρs, Fresnel, n, ωo) into world lobes.
+//! positive SGs and one negative horizon lobe, tabulated over α
+//! (log-spaced, 1e-3 to 1) and θo, and the per-point lookup that turns a
+//! point's (α, ρs, Fresnel, n, ωo) into world lobes.
 //!
 //! Wang 2009 fits the NDF with SGs, warps them into the reflected direction
 //! and evaluates F·G·cos at the lobe centre; past θo = 60° that errs by
 //! 30–90 % even at α = 0.1 (DESIGN §3 note 2). Here each (α, θo) entry is
 //! fitted to f·cos itself ([`fit`]), so G, the cosine and the off-specular
-//! shift of the lobe are all in the fit. Each entry records the relative L2
-//! error of f·cos and the error of its energy ∫ f·cos dω, which is then made
-//! exact by scaling the amplitudes (energy is what a glossy highlight must
-//! not lose).
+//! shift of the lobe are all in the fit, with the energy ∫ f·cos dω as one
+//! of the fit's residuals (energy is what a glossy highlight must not lose)
+//! and a negative lobe that lets a broad lobe fall to zero at the horizon.
+//! Each entry records the relative L2 error of f·cos and the error of its
+//! energy, which is then made exact by scaling the amplitudes.
 //!
-//! Lookup interpolates each lobe's (axis angle, ln λ, ln amplitude)
-//! bilinearly in (ln α, θo); lobes are stored sharpest first and fitted by
-//! continuation in θo, so neighbouring entries' lobes correspond.
+//! Lookup interpolates each lobe's (axis angle, ln λ, ln |amplitude|)
+//! bilinearly in (ln α, θo) and keeps the blended energy of the four
+//! entries; positive lobes are stored sharpest first, the horizon lobe
+//! last, and fitted by continuation in θo, so neighbouring entries' lobes
+//! correspond.
 
 pub mod fit;
 
