@@ -312,16 +312,26 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                 dag.add_stage(&n, configure::<SpatialSampling>(sampling(1)), &[("scene", fnode.posed)], frame)?;
             names[0].push(n);
             let n = format!("visibility_maps.l1{suffix}");
-            // Animated frames after the first reuse the previous frame's level-1 maps
-            // wherever no moving object can be seen (explicit inputs, not a hidden cache).
-            let mut wiring = vec![("scene", fnode.posed), ("samples", samples)];
-            if let Some((pm, ps, pp)) = previous_frame {
-                wiring.extend([("previous_frame", pm), ("previous_frame_samples", ps), ("previous_frame_scene", pp)]);
-            }
-            let mut maps = dag.add_stage(&n, configure::<VisibilityMapsStage>(vis.clone()), &wiring, frame)?;
-            if animated {
-                previous_frame = Some((maps, samples, fnode.posed));
-            }
+            // Animated frames after the first reuse the previous frame's maps, at
+            // every level, wherever no moving object can be seen: a sample at the
+            // same place on a static object keeps those texels (explicit inputs,
+            // not a hidden cache; samples are matched by object, position, normal).
+            let with_previous = |mut wiring: Vec<(&'static str, NodeId)>| {
+                if let Some((pm, ps, pp)) = previous_frame {
+                    wiring.extend([
+                        ("previous_frame", pm),
+                        ("previous_frame_samples", ps),
+                        ("previous_frame_scene", pp),
+                    ]);
+                }
+                wiring
+            };
+            let mut maps = dag.add_stage(
+                &n,
+                configure::<VisibilityMapsStage>(vis.clone()),
+                &with_previous(vec![("scene", fnode.posed), ("samples", samples)]),
+                frame,
+            )?;
             names[1].push(n);
             for level in 2..=quality.max_level.min(8) as u8 {
                 let n = format!("spatial_sampling.l{level}{suffix}");
@@ -336,10 +346,13 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                 maps = dag.add_stage(
                     &n,
                     configure::<VisibilityMapsStage>(vis.clone()),
-                    &[("scene", fnode.posed), ("samples", samples), ("previous", maps)],
+                    &with_previous(vec![("scene", fnode.posed), ("samples", samples), ("previous", maps)]),
                     frame,
                 )?;
                 names[1].push(n);
+            }
+            if animated {
+                previous_frame = Some((maps, samples, fnode.posed));
             }
             let n = format!("distance_transform{suffix}");
             let ssdf = dag.add_stage(
@@ -383,7 +396,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                 quality.map_theta,
                 quality.normal_tolerance_deg,
                 if animated {
-                    "; level 1 re-traces only rays that can meet a moving object's swept bounds"
+                    "; every level re-traces only rays that can meet a moving object's swept bounds"
                 } else {
                     ""
                 }

@@ -121,15 +121,37 @@ fn animated_frames_retrace_fewer_rays_than_texels() {
     let mut exec = avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu);
     let run = exec.run(&p.dag, &mut |_| {}).unwrap();
     for f in 0..3 {
-        let r = run.reports.iter().find(|r| r.name == format!("visibility_maps.l1.f{f:04}")).unwrap();
-        let stat = |k: &str| r.stats.iter().find(|(n, _)| n == k).unwrap().1;
-        println!("frame {f}: level-1 rays {} of {} texels", stat("rays"), stat("texels"));
-        if f == 0 {
-            assert_eq!(stat("rays"), stat("texels"));
-        } else {
-            assert!(stat("rays") < stat("texels"), "frame {f}");
+        for level in 1..=2 {
+            let r = run.reports.iter().find(|r| r.name == format!("visibility_maps.l{level}.f{f:04}")).unwrap();
+            let stat = |k: &str| r.stats.iter().find(|(n, _)| n == k).unwrap().1;
+            println!("frame {f}: level-{level} rays {} of {} texels", stat("rays"), stat("texels"));
+            if f == 0 {
+                assert_eq!(stat("rays"), stat("texels"));
+            } else {
+                assert!(stat("rays") < stat("texels"), "frame {f}, level {level}");
+            }
         }
     }
+    // The reuse is exact: frame 2's maps and image equal frame 2 planned alone (no previous frame).
+    let alone_plan =
+        plan(&scene, &PlanOptions { frames: Some(2..3), quality: Some("draft".into()), ..Default::default() }).unwrap();
+    let alone =
+        avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu).run(&alone_plan.dag, &mut |_| {}).unwrap();
+    use avis_pipeline::AnyArtifact as A;
+    let maps = |p: &avis_stages::plan::Plan, r: &avis_pipeline::executor::RunOutput| match r.outputs
+        [p.dag.find("visibility_maps.l2.f0002").expect("frame 2's level-2 maps")]
+    .as_ref()
+    {
+        A::VisibilityMaps(m) => (m.map_count, m.bits.clone()),
+        _ => unreachable!("maps"),
+    };
+    assert_eq!(maps(&p, &run), maps(&alone_plan, &alone), "frame 2's maps, incremental vs alone");
+    let (A::Image(seq), A::Image(one)) =
+        (run.outputs[p.frames[2].image].as_ref(), alone.outputs[alone_plan.frames[0].image].as_ref())
+    else {
+        unreachable!("images")
+    };
+    assert_eq!(seq.pixels, one.pixels);
 }
 
 /// A rotating map (`[environment] keyframes`): the lighting is fitted once

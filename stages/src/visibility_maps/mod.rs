@@ -135,9 +135,9 @@ impl Stage for VisibilityMapsStage {
         let (scene, samples, previous) = check(p, inputs)?;
         let first = previous.map_or(0, |m| m.map_count as usize);
         let new = match previous_frame(inputs)? {
-            (Some(maps), Some(s), Some(sc)) if previous.is_none() && sc.objects.len() == scene.objects.len() => {
+            (Some(maps), Some(s), Some(sc)) if sc.objects.len() == scene.objects.len() => {
                 let prev = cpu::PreviousFrame { scene: sc, samples: &s.samples, maps };
-                cpu::trace_incremental(scene, &samples.samples, &p.layout(), &prev)
+                cpu::trace_incremental(scene, &samples.samples[first..], &p.layout(), &prev)
             }
             _ => cpu::trace(scene, &samples.samples[first..], &p.layout()),
         };
@@ -153,9 +153,9 @@ impl Stage for VisibilityMapsStage {
         let (scene, samples, previous) = check(p, inputs)?;
         let first = previous.map_or(0, |m| m.map_count as usize);
         let new = match previous_frame(inputs)? {
-            (Some(maps), Some(s), Some(sc)) if previous.is_none() && sc.objects.len() == scene.objects.len() => {
+            (Some(maps), Some(s), Some(sc)) if sc.objects.len() == scene.objects.len() => {
                 let prev = cpu::PreviousFrame { scene: sc, samples: &s.samples, maps };
-                gpu::trace_incremental(g, scene, &samples.samples, &p.layout(), &prev)?
+                gpu::trace_incremental(g, scene, &samples.samples[first..], &p.layout(), &prev)?
             }
             _ => gpu::trace(g, scene, &samples.samples[first..], &p.layout())?,
         };
