@@ -5,7 +5,7 @@
 use avis_pipeline::artifact::{BrdfParams, Fresnel};
 use avis_stages::brdf::specular_cos;
 use avis_stages::sg::{Weight, integrate};
-use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_entry, fit::fit_table, lobes_at, world_lobes};
+use avis_stages::svbrdf_sg_fit::{BrdfFitParams, BrdfLookup, fit::fit_entry, fit::fit_table, lobes_at};
 use glam::DVec3;
 use std::f64::consts::PI;
 
@@ -117,13 +117,16 @@ fn table_lookup_reproduces_grid_entries_and_stays_finite() {
             let params = BrdfParams { rho_d: [0.1; 3], rho_s: [0.7; 3], alpha, fresnel: Fresnel::Schlick };
             let n = DVec3::new(0.0, 1.0, 0.0);
             let wo = DVec3::new((1.0 - cos_o * cos_o).sqrt(), cos_o, 0.0);
-            for (sg, s) in world_lobes(&table, &params, n, wo) {
+            for (sg, s) in BrdfLookup::new(&table).world_lobes(&params, n, wo) {
                 assert!(sg.axis.is_finite() && sg.lambda.is_finite() && sg.lambda > 0.0 && sg.mu.is_finite());
                 assert!(s.iter().all(|x| x.is_finite() && *x >= 0.0));
             }
         }
         let params = BrdfParams { rho_d: [0.1; 3], rho_s: [0.7; 3], alpha, fresnel: Fresnel::None };
-        assert!(world_lobes(&table, &params, DVec3::Y, -DVec3::Y).is_empty(), "no lobes for a view below the surface");
+        assert!(
+            BrdfLookup::new(&table).world_lobes(&params, DVec3::Y, -DVec3::Y).is_empty(),
+            "no lobes for a view below the surface"
+        );
     }
     for e in &table.entries {
         assert!(e.rel_l2_error.is_finite() && e.energy_error.is_finite());

@@ -185,7 +185,7 @@ fn a_fully_occluded_hemisphere_is_black_and_an_open_one_matches_the_reference() 
     let n = DVec3::Y;
     let wo = (camera.origin.as_dvec3()).normalize();
     let params = scene.materials[0].eval([0.5, 0.5], &scene.textures);
-    let brdf = avis_stages::svbrdf_sg_fit::world_lobes(&table, &params, n, wo);
+    let brdf = avis_stages::svbrdf_sg_fit::BrdfLookup::new(&table).world_lobes(&params, n, wo);
     let frame = PointFrame::new(Vec3::Y);
     let truth: Vec<f64> = (0..3)
         .map(|c| {

@@ -103,6 +103,8 @@ struct Ctx<'a> {
     /// World-space lighting lobes (axis, λ, scaled RGB μ) for `lighting = sg`.
     lobes: Vec<(DVec3, f64, [f64; 3])>,
     index: Option<crate::interpolation::blend::SampleIndex>,
+    /// The SVBRDF table prepared for lookups, for `brdf = sg`.
+    brdf: Option<crate::svbrdf_sg_fit::BrdfLookup<'a>>,
     beta: f32,
 }
 
@@ -187,8 +189,8 @@ impl Ctx<'_> {
         };
         let params = self.scene.materials[obj.material as usize].eval(uv, &self.scene.textures);
         let n = ns.as_dvec3();
-        let hb = match self.approx.brdf {
-            Some(table) => HitBrdf::Sg(crate::svbrdf_sg_fit::world_lobes(table, &params, n, wo_w)),
+        let hb = match &self.brdf {
+            Some(table) => HitBrdf::Sg(table.world_lobes(&params, n, wo_w)),
             None => HitBrdf::Exact,
         };
         let field = match (self.approx.visibility, &self.index) {
@@ -273,6 +275,7 @@ pub fn render(
         ts: TraceScene::build(scene),
         env,
         sampler: EnvSampler::new(env, scene.environment),
+        brdf: approx.brdf.map(crate::svbrdf_sg_fit::BrdfLookup::new),
         approx,
         lobes,
         index,

@@ -5,6 +5,7 @@ use super::lobes::{WideLightMap, WorldLight, hemisphere_cosine, hemisphere_flat,
 use super::{ShadingParams, ShadingStats};
 use crate::interpolation::points::{hit_point, shading_points};
 use crate::sg::Sg;
+use crate::svbrdf_sg_fit::BrdfLookup;
 use crate::visibility_maps::geometry::TraceScene;
 use avis_pipeline::artifact::{
     BrdfSgTable, Camera, Cell, EnvironmentMap, Image, LightingSg, PosedScene, ShadingPoint, ShadingVisibility,
@@ -38,7 +39,7 @@ struct Shader<'a> {
     scene: &'a PosedScene,
     lights: Vec<WorldLight>,
     wide_map: WideLightMap,
-    table: Option<&'a BrdfSgTable>,
+    table: Option<BrdfLookup<'a>>,
     lambda_split: f64,
     nodes: usize,
 }
@@ -77,7 +78,7 @@ pub struct PointSetup {
 /// The setup of point `sp` seen from `eye`; None when it faces away.
 pub fn point_setup(
     scene: &PosedScene,
-    table: Option<&BrdfSgTable>,
+    table: Option<&BrdfLookup<'_>>,
     sp: &ShadingPoint,
     eye: Vec3,
 ) -> Option<PointSetup> {
@@ -91,7 +92,7 @@ pub fn point_setup(
     let kd: [f64; 3] = params.rho_d.map(|r| r as f64 / PI);
     let glossy = params.rho_s.iter().any(|&s| s > 0.0);
     let brdf: Vec<(Sg, [f64; 3])> = match (table, glossy) {
-        (Some(t), true) => crate::svbrdf_sg_fit::world_lobes(t, &params, n, wo),
+        (Some(t), true) => t.world_lobes(&params, n, wo),
         _ => vec![],
     };
     Some(PointSetup { n, kd, brdf })
@@ -101,7 +102,7 @@ impl Shader<'_> {
     /// Outgoing radiance toward the camera at one point.
     fn shade(&self, sp: &ShadingPoint, cells: &[Cell], eye: Vec3) -> ([f64; 3], Counts) {
         let mut counts = Counts::default();
-        let Some(PointSetup { n, kd, brdf }) = point_setup(self.scene, self.table, sp, eye) else {
+        let Some(PointSetup { n, kd, brdf }) = point_setup(self.scene, self.table.as_ref(), sp, eye) else {
             return ([0.0; 3], counts);
         };
         let occluded = !cells.is_empty();
@@ -240,7 +241,7 @@ pub fn shade(inp: &FrameInputs<'_>, p: &ShadingParams) -> (Image, ShadingStats) 
         scene: inp.scene,
         wide_map: WideLightMap::build(&lights, p.lambda_split as f64),
         lights,
-        table: inp.brdf,
+        table: inp.brdf.map(BrdfLookup::new),
         lambda_split: p.lambda_split as f64,
         nodes: p.quadrature as usize,
     };

@@ -113,6 +113,7 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
         *slot = [*x as f32, *w as f32, 0.0, 0.0];
     }
     let eye = inp.camera.origin;
+    let brdf = inp.brdf.map(crate::svbrdf_sg_fit::BrdfLookup::new);
     let n_points = vis.points.len();
     let mut radiance = vec![[0.0f64; 3]; n_points];
     let mut stats = ShadingStats { shading_points: n_points as u64, ..Default::default() };
@@ -132,7 +133,7 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
         let mut lobes = Vec::new();
         let mut cells = Vec::new();
         for sp in &vis.points[start..end] {
-            let setup = point_setup(inp.scene, inp.brdf, sp, eye);
+            let setup = point_setup(inp.scene, brdf.as_ref(), sp, eye);
             let nf = sp.normal.normalize_or(glam::Vec3::Y);
             let (t, b) = crate::frame::onb(nf);
             let c0 = cells.len() as u32;

@@ -94,107 +94,139 @@ fn bracket(grid: &[f32], x: f64) -> (usize, f64) {
     (i, (x - grid[i] as f64) / (grid[i + 1] - grid[i]) as f64)
 }
 
-/// The table's lobes at (α, θo), in the local frame (n = +Z, ωo in the x–z
-/// plane with x ≥ 0), for ρs = 1 and S = 1.
-///
-/// Each slot interpolates its (axis angle, ln λ, ln |a|) bilinearly; a slot's
-/// sign is the same in every entry (positive lobes, then the negative
-/// horizon lobe), and its angles are unwrapped against the first corner's
-/// (the horizon lobe sits near β = ±π). The amplitudes are then scaled so
-/// that the lobes' energy is the bilinear blend of the four entries'
-/// (exact) energies: where the fit changes how it uses its lobes between
-/// two entries (at α ≤ 0.0016 several lobes merge on the λ cap), blending
-/// ln |a| of unrelated lobes would otherwise lose energy in between.
-pub fn lobes_at(table: &BrdfSgTable, alpha: f64, theta_o: f64) -> Vec<BrdfLobe> {
-    let ln_alphas: Vec<f32> = table.alphas.iter().map(|a| a.ln()).collect();
-    let (ia, fa) = bracket(&ln_alphas, alpha.max(1e-3).ln());
-    let (it, ft) = bracket(&table.theta_o, theta_o);
-    let m = table.lobes_per_entry as usize;
-    let angle = |l: &BrdfLobe| (l.axis.x as f64).atan2(l.axis.z as f64);
-    let energy = |lobes: &[BrdfLobe]| -> f64 {
-        lobes
-            .iter()
-            .map(|l| l.amplitude as f64 * hemisphere_integral(l.sharpness as f64, l.axis.z as f64, Weight::Flat))
-            .sum()
-    };
-    let corners: Vec<(&[BrdfLobe], f64)> = [(0, 1.0 - fa), (1, fa)]
-        .into_iter()
-        .flat_map(|(da, wa)| [(0, 1.0 - ft), (1, ft)].map(|(dt, wt)| (da, dt, wa * wt)))
-        .filter(|c| c.2 > 0.0)
-        .map(|(da, dt, w)| (table.entry(ia + da, it + dt).lobes.as_slice(), w))
-        .collect();
-    let mut lobes: Vec<BrdfLobe> = (0..m)
-        .map(|k| {
-            let first = &corners[0].0[k];
-            let (beta0, sign) = (angle(first), if first.amplitude < 0.0 { -1.0 } else { 1.0 });
-            let (mut beta, mut ln_l, mut ln_a) = (0.0, 0.0, 0.0);
-            for (lobes, w) in &corners {
-                let l = &lobes[k];
-                let turn = angle(l) - beta0;
-                beta += w * (beta0 + turn - std::f64::consts::TAU * (turn / std::f64::consts::TAU).round());
-                ln_l += w * (l.sharpness as f64).ln();
-                ln_a += w * (l.amplitude.abs() as f64).max(1e-30).ln();
-            }
-            BrdfLobe {
-                axis: glam::Vec3::new(beta.sin() as f32, 0.0, beta.cos() as f32),
-                sharpness: ln_l.exp() as f32,
-                amplitude: (sign * ln_a.exp()) as f32,
-            }
-        })
-        .collect();
-    if corners.len() > 1 {
-        let want: f64 = corners.iter().map(|(l, w)| w * energy(l)).sum();
-        let got = energy(&lobes);
-        if got > 0.0 && want > 0.0 {
-            let s = (want / got) as f32;
-            for l in &mut lobes {
-                l.amplitude *= s;
-            }
-        }
-    }
+/// ∫ f·cos dω of stored lobes, by the closed form the shading uses.
+fn energy(lobes: &[BrdfLobe]) -> f64 {
     lobes
+        .iter()
+        .map(|l| l.amplitude as f64 * hemisphere_integral(l.sharpness as f64, l.axis.z as f64, Weight::Flat))
+        .sum()
 }
 
-/// The specular lobes of a point in world space, per channel of ρs:
-/// `(lobe with μ = 1, [S_r, S_g, S_b])`. `n` is the shading normal, `wo`
-/// the unit view direction (n·ωo > 0). With Schlick, S is evaluated at the
-/// half vector of the lobe axis and ωo.
-pub fn world_lobes(table: &BrdfSgTable, p: &BrdfParams, n: DVec3, wo: DVec3) -> Vec<(Sg, [f64; 3])> {
-    let cos_o = n.dot(wo).clamp(-1.0, 1.0);
-    if cos_o <= 0.0 {
-        return vec![];
+/// A table ready for per-point lookups: the ln α grid and every entry's
+/// energy computed once. A lookup blends four entries' energies; computing
+/// them per call made it 5.6 µs, a tenth of the default scene's shading.
+pub struct BrdfLookup<'a> {
+    /// The table.
+    pub table: &'a BrdfSgTable,
+    ln_alphas: Vec<f32>,
+    energies: Vec<f64>,
+}
+
+impl<'a> BrdfLookup<'a> {
+    /// Prepares `table`.
+    pub fn new(table: &'a BrdfSgTable) -> Self {
+        BrdfLookup {
+            table,
+            ln_alphas: table.alphas.iter().map(|a| a.ln()).collect(),
+            energies: table.entries.iter().map(|e| energy(&e.lobes)).collect(),
+        }
     }
-    let tangent = wo - n * cos_o;
-    let x = if tangent.length_squared() > 1e-20 {
-        tangent.normalize()
-    } else {
-        crate::frame::onb(n.as_vec3()).0.as_dvec3()
-    };
-    let theta_o = tangent.length().atan2(cos_o);
-    let lobes = lobes_at(table, p.alpha as f64, theta_o);
-    // A horizon lobe carries the Fresnel weight of the broadest positive lobe
-    // (the one whose tail it cancels), and is dropped where it is negligible
-    // (sharp α: under 1e-5 of the positive lobes' sphere integral).
-    let mass = |l: &BrdfLobe| l.amplitude.abs() as f64 * crate::sg::sphere_integral(l.sharpness as f64);
-    let positive_mass: f64 = lobes.iter().filter(|l| l.amplitude > 0.0).map(mass).sum();
-    let mut out: Vec<(Sg, [f64; 3])> = Vec::with_capacity(lobes.len());
-    for l in &lobes {
-        let axis = (x * l.axis.x as f64 + n * l.axis.z as f64).normalize();
-        let s: [f64; 3] = if l.amplitude < 0.0 {
-            if mass(l) < 1e-5 * positive_mass {
-                continue;
-            }
-            out.last().map_or(p.rho_s.map(|r| r as f64), |(_, s)| *s)
-        } else {
-            std::array::from_fn(|c| match p.fresnel {
-                Fresnel::None => p.rho_s[c] as f64,
-                Fresnel::Schlick => {
-                    let h = (axis + wo).normalize();
-                    crate::brdf::schlick(p.rho_s[c] as f64, h.dot(axis))
+
+    /// The table's lobes at (α, θo), in the local frame (n = +Z, ωo in the
+    /// x–z plane with x ≥ 0), for ρs = 1 and S = 1.
+    ///
+    /// Each slot interpolates its (axis angle, ln λ, ln |a|) bilinearly; a
+    /// slot's sign is the same in every entry (positive lobes, then the
+    /// negative horizon lobe), and its angles are unwrapped against the first
+    /// corner's (the horizon lobe sits near β = ±π). The amplitudes are then
+    /// scaled so that the lobes' energy is the bilinear blend of the four
+    /// entries' (exact) energies: where the fit changes how it uses its lobes
+    /// between two entries (at α ≤ 0.0016 several lobes merge on the λ cap),
+    /// blending ln |a| of unrelated lobes would otherwise lose energy in between.
+    pub fn lobes_at(&self, alpha: f64, theta_o: f64) -> Vec<BrdfLobe> {
+        let table = self.table;
+        let (ia, fa) = bracket(&self.ln_alphas, alpha.max(1e-3).ln());
+        let (it, ft) = bracket(&table.theta_o, theta_o);
+        let m = table.lobes_per_entry as usize;
+        let angle = |l: &BrdfLobe| (l.axis.x as f64).atan2(l.axis.z as f64);
+        // (lobes, energy, weight) of the corners that count.
+        let corners: Vec<(&[BrdfLobe], f64, f64)> = [(0, 1.0 - fa), (1, fa)]
+            .into_iter()
+            .flat_map(|(da, wa)| [(0, 1.0 - ft), (1, ft)].map(|(dt, wt)| (da, dt, wa * wt)))
+            .filter(|c| c.2 > 0.0)
+            .map(|(da, dt, w)| {
+                let k = (ia + da) * table.theta_o.len() + it + dt;
+                (table.entries[k].lobes.as_slice(), self.energies[k], w)
+            })
+            .collect();
+        let mut lobes: Vec<BrdfLobe> = (0..m)
+            .map(|k| {
+                let first = &corners[0].0[k];
+                let (beta0, sign) = (angle(first), if first.amplitude < 0.0 { -1.0 } else { 1.0 });
+                let (mut beta, mut ln_l, mut ln_a) = (0.0, 0.0, 0.0);
+                for (lobes, _, w) in &corners {
+                    let l = &lobes[k];
+                    let turn = angle(l) - beta0;
+                    beta += w * (beta0 + turn - std::f64::consts::TAU * (turn / std::f64::consts::TAU).round());
+                    ln_l += w * (l.sharpness as f64).ln();
+                    ln_a += w * (l.amplitude.abs() as f64).max(1e-30).ln();
+                }
+                BrdfLobe {
+                    axis: glam::Vec3::new(beta.sin() as f32, 0.0, beta.cos() as f32),
+                    sharpness: ln_l.exp() as f32,
+                    amplitude: (sign * ln_a.exp()) as f32,
                 }
             })
-        };
-        out.push((Sg { axis, lambda: l.sharpness as f64, mu: l.amplitude as f64 }, s));
+            .collect();
+        if corners.len() > 1 {
+            let want: f64 = corners.iter().map(|(_, e, w)| w * e).sum();
+            let got = energy(&lobes);
+            if got > 0.0 && want > 0.0 {
+                let s = (want / got) as f32;
+                for l in &mut lobes {
+                    l.amplitude *= s;
+                }
+            }
+        }
+        lobes
     }
-    out
+
+    /// The specular lobes of a point in world space, per channel of ρs:
+    /// `(lobe with μ = 1, [S_r, S_g, S_b])`. `n` is the shading normal, `wo`
+    /// the unit view direction (n·ωo > 0). With Schlick, S is evaluated at the
+    /// half vector of the lobe axis and ωo.
+    pub fn world_lobes(&self, p: &BrdfParams, n: DVec3, wo: DVec3) -> Vec<(Sg, [f64; 3])> {
+        let cos_o = n.dot(wo).clamp(-1.0, 1.0);
+        if cos_o <= 0.0 {
+            return vec![];
+        }
+        let tangent = wo - n * cos_o;
+        let x = if tangent.length_squared() > 1e-20 {
+            tangent.normalize()
+        } else {
+            crate::frame::onb(n.as_vec3()).0.as_dvec3()
+        };
+        let theta_o = tangent.length().atan2(cos_o);
+        let lobes = self.lobes_at(p.alpha as f64, theta_o);
+        // A horizon lobe carries the Fresnel weight of the broadest positive lobe
+        // (the one whose tail it cancels), and is dropped where it is negligible
+        // (sharp α: under 1e-5 of the positive lobes' sphere integral).
+        let mass = |l: &BrdfLobe| l.amplitude.abs() as f64 * crate::sg::sphere_integral(l.sharpness as f64);
+        let positive_mass: f64 = lobes.iter().filter(|l| l.amplitude > 0.0).map(mass).sum();
+        let mut out: Vec<(Sg, [f64; 3])> = Vec::with_capacity(lobes.len());
+        for l in &lobes {
+            let axis = (x * l.axis.x as f64 + n * l.axis.z as f64).normalize();
+            let s: [f64; 3] = if l.amplitude < 0.0 {
+                if mass(l) < 1e-5 * positive_mass {
+                    continue;
+                }
+                out.last().map_or(p.rho_s.map(|r| r as f64), |(_, s)| *s)
+            } else {
+                std::array::from_fn(|c| match p.fresnel {
+                    Fresnel::None => p.rho_s[c] as f64,
+                    Fresnel::Schlick => {
+                        let h = (axis + wo).normalize();
+                        crate::brdf::schlick(p.rho_s[c] as f64, h.dot(axis))
+                    }
+                })
+            };
+            out.push((Sg { axis, lambda: l.sharpness as f64, mu: l.amplitude as f64 }, s));
+        }
+        out
+    }
+}
+
+/// [`BrdfLookup::lobes_at`] for a one-off lookup (prepares the table each call).
+pub fn lobes_at(table: &BrdfSgTable, alpha: f64, theta_o: f64) -> Vec<BrdfLobe> {
+    BrdfLookup::new(table).lobes_at(alpha, theta_o)
 }
