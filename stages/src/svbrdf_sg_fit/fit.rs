@@ -216,9 +216,11 @@ fn residuals(q: &Quadrature, params: &[f64]) -> Vec<f64> {
 }
 
 /// Analytic Jacobian of the point residuals: with g = exp(λ (p·ω − 1)),
-/// ∂S/∂ln|a| = a g, ∂S/∂ln λ = a g λ (p·ω − 1), ∂S/∂β = a g λ (∂p/∂β · ω),
-/// ∂p/∂β = (cos β, 0, −sin β); zero where β or λ sit on their clamps. The
-/// energy row by central differences (the hemisphere integral is tabulated).
+/// ∂S/∂ln|a| = a g, ∂S/∂ln λ = a g (λ (p·ω − 1) + ∂ln|a|/∂ln λ) (the last
+/// term nonzero for the horizon lobe only), ∂S/∂β = a g λ (∂p/∂β · ω),
+/// ∂p/∂β = (cos β, 0, −sin β), each times the hinge's slope; zero where a
+/// parameter sits on its clamp. The energy row by central differences (the
+/// hemisphere integral is tabulated).
 fn jacobian(q: &Quadrature, params: &[f64]) -> Vec<Vec<f64>> {
     let n = params.len();
     let mut jac = vec![vec![0.0; q.dirs.len() + 1]; n];
@@ -260,7 +262,7 @@ fn jacobian(q: &Quadrature, params: &[f64]) -> Vec<Vec<f64>> {
             down[j] -= h;
             jac[j][last] = q.energy_scale * (lobe_energy(&up, k) - lobe_energy(&down, k)) / (2.0 * h);
         }
-        if decode(params, k, q.layout).amplitude_free {
+        if lobes[k].amplitude_free {
             jac[3 * k + 2][last] = q.energy_scale * lobe_energy(params, k);
         }
     }
@@ -298,7 +300,8 @@ fn solve(mut a: Vec<f64>, mut b: Vec<f64>, n: usize) -> Option<Vec<f64>> {
     Some(x)
 }
 
-fn levenberg_marquardt(q: &Quadrature, mut p: Vec<f64>, iterations: usize) -> Vec<f64> {
+/// The parameters and their cost.
+fn levenberg_marquardt(q: &Quadrature, mut p: Vec<f64>, iterations: usize) -> (Vec<f64>, f64) {
     let n = p.len();
     let mut r = residuals(q, &p);
     let mut c = cost(&r);
@@ -342,7 +345,7 @@ fn levenberg_marquardt(q: &Quadrature, mut p: Vec<f64>, iterations: usize) -> Ve
             break;
         }
     }
-    p
+    (p, c)
 }
 
 /// Splits of λ and of the peak value for M lobes at the first θo of an α,
@@ -420,8 +423,9 @@ fn best_fit(q: &Quadrature, starts: Vec<Vec<f64>>, iterations: usize) -> Vec<f64
     starts
         .into_iter()
         .map(|s0| levenberg_marquardt(q, s0, iterations))
-        .min_by(|a, b| cost(&residuals(q, a)).total_cmp(&cost(&residuals(q, b))))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
         .expect("one start at least")
+        .0
 }
 
 /// Where the horizon lobe starts strong (its sphere integral the entry's energy) rather than
