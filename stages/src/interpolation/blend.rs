@@ -81,6 +81,8 @@ struct MapRef<'a> {
     /// The sample whose map this is (unused for a point's own map).
     sample: u32,
     layout: MapLayout,
+    /// Where the map was traced (world).
+    origin: Vec3,
     t: Vec3,
     b: Vec3,
     n: Vec3,
@@ -124,7 +126,7 @@ impl Field<'_> {
         self.own.is_some()
     }
 
-    /// The blended samples and their (unnormalised) weights; empty for a
+    /// The blended samples and their weights (summing to 1); empty for a
     /// point that traced its own map.
     pub fn blend(&self) -> Vec<(u32, f32)> {
         self.maps.iter().map(|(m, w)| (m.sample, *w)).collect()
@@ -145,6 +147,52 @@ impl Field<'_> {
     }
 }
 
+/// Turns the Shepard weights `w` into moving-least-squares weights with
+/// linear precision: the blend is the value at the point of the weighted
+/// least-squares plane a + b·u through the samples' fields (u: a sample's
+/// offset in the point's tangent plane), so a field that varies linearly
+/// along the surface is reproduced exactly whatever the samples' layout.
+/// Shepard weights alone reproduce only constants: a point off-centre
+/// among its samples took their mean, and the parallax of a shadow edge
+/// between samples blurred it (glossy_studio's floor, SSDF visibility
+/// alone 6.1 % → 4.5 %). The coefficient of sample i is
+/// wᵢ (1 − mᵀ C⁻¹ (uᵢ − m)) / Σw, with m, C the weighted mean and
+/// covariance of the offsets; they sum to 1 and may be negative. A ridge
+/// of (0.1 r)² on C keeps collinear or lone samples near Shepard's weights.
+fn linear_precision(maps: &mut [(MapRef<'_>, f32)], p: &ShadingPointIn, r: f32) {
+    let (t, b) = onb(p.geometric);
+    let uv: Vec<(f64, f64)> = maps
+        .iter()
+        .map(|(m, _)| {
+            let s = m.origin - p.position;
+            (t.dot(s) as f64, b.dot(s) as f64)
+        })
+        .collect();
+    let wsum: f64 = maps.iter().map(|(_, w)| *w as f64).sum();
+    let mean = maps.iter().zip(&uv).fold((0.0, 0.0), |a, ((_, w), u)| (a.0 + *w as f64 * u.0, a.1 + *w as f64 * u.1));
+    let mean = (mean.0 / wsum, mean.1 / wsum);
+    let ridge = (RIDGE * r as f64).powi(2);
+    let (mut cxx, mut cxy, mut cyy) = (ridge, 0.0, ridge);
+    for ((_, w), u) in maps.iter().zip(&uv) {
+        let (dx, dy) = (u.0 - mean.0, u.1 - mean.1);
+        let w = *w as f64 / wsum;
+        cxx += w * dx * dx;
+        cxy += w * dx * dy;
+        cyy += w * dy * dy;
+    }
+    let det = cxx * cyy - cxy * cxy;
+    // g = C⁻¹ m: the coefficient of sample i is wᵢ (1 − g·(uᵢ − m)).
+    let g = ((cyy * mean.0 - cxy * mean.1) / det, (cxx * mean.1 - cxy * mean.0) / det);
+    for ((_, w), u) in maps.iter_mut().zip(&uv) {
+        let k = 1.0 - g.0 * (u.0 - mean.0) - g.1 * (u.1 - mean.1);
+        *w = (*w as f64 / wsum * k) as f32;
+    }
+}
+
+/// Ridge of the linear fit, as a fraction of the blend radius r (0.05 to
+/// 0.1 measured best on glossy_studio; 0.4 gave back half the gain).
+const RIDGE: f64 = 0.1;
+
 /// The frame (t, b, n) a sample's SSDF is read in: the frame its map was
 /// traced in. The GPU twin uploads the same.
 pub fn sample_frame(s: &Sample) -> [Vec3; 3] {
@@ -155,7 +203,7 @@ pub fn sample_frame(s: &Sample) -> [Vec3; 3] {
 
 fn map_of<'a>(ssdf: &'a Ssdf, i: usize, s: &Sample) -> MapRef<'a> {
     let [t, b, n] = sample_frame(s);
-    MapRef { values: ssdf.map(i), sample: i as u32, layout: ssdf.layout, t, b, n }
+    MapRef { values: ssdf.map(i), sample: i as u32, layout: ssdf.layout, origin: s.position, t, b, n }
 }
 
 /// Whether the point and the sample see each other: the segment between
@@ -223,6 +271,7 @@ pub fn field<'a>(
         // The four best-weighted samples carry the blend (ties by index: deterministic).
         maps.sort_by(|a, b| b.1.total_cmp(&a.1));
         maps.truncate(MAX_BLEND);
+        linear_precision(&mut maps, p, r);
         return Field { maps, own: None };
     }
     // No sample qualifies: trace this point's own map and transform it.
@@ -242,6 +291,9 @@ pub fn field<'a>(
     let (t, b) = onb(n);
     Field {
         maps: vec![],
-        own: Some((sd.values, MapRef { values: &[], sample: u32::MAX, layout: ssdf.layout, t, b, n })),
+        own: Some((
+            sd.values,
+            MapRef { values: &[], sample: u32::MAX, layout: ssdf.layout, origin: p.position, t, b, n },
+        )),
     }
 }

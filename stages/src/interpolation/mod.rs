@@ -15,7 +15,10 @@
 //!    only the ones within r = twice the finest such spacing are blended:
 //!    level 2 put the fine samples there because the coarse ones disagree,
 //!    and a coarse sample's wider reach would otherwise outweigh them.
-//!    Weights `(1 − d/r)² · (n·nₛ − cos β)/(1 − cos β)`, the four largest; a
+//!    Weights `(1 − d/r)² · (n·nₛ − cos β)/(1 − cos β)`, the four largest,
+//!    made linear-precision by a moving-least-squares fit over the tangent
+//!    plane (a field varying linearly along the surface is reproduced
+//!    exactly; the weights sum to 1 and may be negative); a
 //!    sample closer than 1e-6 of the scene takes the point alone, so a point
 //!    at a sample's position reproduces that sample's SSDF. Each sample's
 //!    SSDF is read in the same world direction, in that sample's frame
@@ -62,7 +65,8 @@ impl Stage for Interpolation {
     // 5: only samples within twice the local (finest) spacing are blended.
     // 6: hits whose interpolated normal faces away from the viewer shade with the geometric one.
     // 7: highlight pixels (one object, normals past the tolerance) sampled at aa + 2.
-    const VERSION: u32 = 7;
+    // 8: linear-precision (moving least squares) blend weights.
+    const VERSION: u32 = 8;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -2,6 +2,7 @@
 //! sample, each with its shadow ray, weighted by the power heuristic.
 
 use super::env_sampling::EnvSampler;
+use super::sg_sampling::SgSampler;
 use super::{Approximations, ReferenceParams};
 use crate::brdf::{self, g1_over_cos, ggx_d};
 use crate::frame::onb;
@@ -98,7 +99,7 @@ struct Ctx<'a> {
     scene: &'a PosedScene,
     ts: TraceScene,
     env: &'a EnvironmentMap,
-    sampler: EnvSampler,
+    sampler: LightSampler,
     approx: Approximations<'a>,
     /// World-space lighting lobes (axis, λ, scaled RGB μ) for `lighting = sg`.
     lobes: Vec<(DVec3, f64, [f64; 3])>,
@@ -106,6 +107,28 @@ struct Ctx<'a> {
     /// The SVBRDF table prepared for lookups, for `brdf = sg`.
     brdf: Option<crate::svbrdf_sg_fit::BrdfLookup<'a>>,
     beta: f32,
+}
+
+/// The light's importance sampler: the map's, or the lobes' for `lighting = sg`.
+enum LightSampler {
+    Map(EnvSampler),
+    Sg(SgSampler),
+}
+
+impl LightSampler {
+    fn sample(&self, r: [f64; 4]) -> (DVec3, f64) {
+        match self {
+            LightSampler::Map(s) => s.sample(r),
+            LightSampler::Sg(s) => s.sample([r[0], r[1], r[2]]),
+        }
+    }
+
+    fn pdf(&self, d: DVec3) -> f64 {
+        match self {
+            LightSampler::Map(s) => s.pdf(d),
+            LightSampler::Sg(s) => s.pdf(d),
+        }
+    }
 }
 
 /// What the BRDF of one hit is, per switch.
@@ -253,7 +276,7 @@ pub fn render(
     approx: Approximations<'_>,
 ) -> Image {
     let t = &scene.environment;
-    let lobes = approx
+    let lobes: Vec<(DVec3, f64, [f64; 3])> = approx
         .lighting
         .map(|sg| {
             sg.lobes
@@ -274,7 +297,11 @@ pub fn render(
         scene,
         ts: TraceScene::build(scene),
         env,
-        sampler: EnvSampler::new(env, scene.environment),
+        sampler: if approx.lighting.is_some() {
+            LightSampler::Sg(SgSampler::new(&lobes))
+        } else {
+            LightSampler::Map(EnvSampler::new(env, scene.environment))
+        },
         brdf: approx.brdf.map(crate::svbrdf_sg_fit::BrdfLookup::new),
         approx,
         lobes,

@@ -18,11 +18,14 @@
 //! `lighting = sg` reads radiance from the fitted lobes (rotated and scaled
 //! like the map), `brdf = sg` uses the SVBRDF table's lobes for the
 //! specular f·cos, `visibility = ssdf` tests D ≥ 0 of the point's
-//! interpolated SSDF instead of tracing a shadow ray. The importance
-//! sampling stays the same (it only changes the noise, not the expectation).
+//! interpolated SSDF instead of tracing a shadow ray. Under `lighting = sg`
+//! the light samples come from the lobes ([`sg_sampling`]), not the map:
+//! the sampler changes only the noise, not the expectation, and the map's
+//! density left the switched image noisier than the exact one.
 
 pub mod env_sampling;
 mod integrator;
+pub mod sg_sampling;
 
 pub use integrator::render;
 
@@ -120,7 +123,8 @@ impl Stage for Reference {
     // 2: `visibility = ssdf` blends only samples that see the point (interpolation v4).
     // 3: the environment sampler's floor is 1 % of the mean, not 1e-4 of the peak.
     // 4: hits whose interpolated normal faces away from the viewer shade with the geometric one.
-    const VERSION: u32 = 4;
+    // 5: `lighting = sg` samples the lobes; `visibility = ssdf` blends with linear precision (interpolation v8).
+    const VERSION: u32 = 5;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
