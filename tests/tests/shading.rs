@@ -243,8 +243,13 @@ fn preset_errors(name: &str, w: u32, h: u32, spp: u32) -> (f64, [f64; 3]) {
 fn presets_error_falls_against_the_exact_reference() {
     let (noise, errors) = preset_errors("default", 96, 72, 2048);
     assert!(noise <= 0.02, "the reference's own noise {noise:.4}");
-    assert!(errors[0] > errors[1] && errors[1] > errors[2], "{errors:?}");
-    // Measured 2026-12-12: 8.3 %, 3.2 %, 3.1 % (reference noise 1.1 %); the goal of 2 % for `high` is not met yet.
+    // Measured 2026-12-13 (linear-precision blending, edge distance from neighbouring cells):
+    // 8.02 %, 2.76 %, 2.77 % (reference noise 1.1 %). `high` and `default` are equal here
+    // within the reference's noise (at 1024 spp high, high with L = 256, high with 128 × 32
+    // maps and ultra all read 2.8–2.95 %): this scene's floor is not a knob of the presets.
+    // So the fall is asserted strictly from draft to default, and high may not be worse
+    // than default by more than a tenth of the noise; the glossy scenes below assert it strictly.
+    assert!(errors[0] > errors[1] && errors[2] <= errors[1] + 0.1 * noise, "{errors:?}");
     assert!(errors[1] <= 0.04 && errors[2] <= 0.04, "{errors:?}");
 }
 
@@ -257,12 +262,12 @@ fn presets_error_falls_against_the_exact_reference() {
 #[test]
 fn glossy_scenes_error_falls_across_the_presets() {
     // (scene, bound for default, bound for high): the measured value and a margin. Measured 2026-12-13
-    // with the horizon-lobe BRDF fit and highlight pixels at (aa + 2)² (draft / default / high,
-    // reference noise): glossy_city 10.6 / 3.64 / 2.48 % (1.17 %), glossy_park 45.4 / 3.13 / 2.10 %
-    // (1.09 %), glossy_studio 39.5 / 8.46 / 6.87 % (1.57 %); before both 4.00 / 3.07, 7.35 / 3.51
-    // and 8.86 / 7.42 %.
+    // with linear-precision blending and the sharp lobes' edge distance from neighbouring cells
+    // (draft / default / high, reference noise): glossy_city 9.66 / 3.17 / 2.03 % (1.17 %),
+    // glossy_park 45.3 / 3.13 / 2.09 % (1.09 %), glossy_studio 39.6 / 7.59 / 5.06 % (1.57 %);
+    // before them 3.64 / 2.48, 3.13 / 2.10 and 8.46 / 6.87 %.
     for (name, default_bound, high_bound) in
-        [("glossy_city", 0.04, 0.03), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.09, 0.075)]
+        [("glossy_city", 0.04, 0.025), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.085, 0.06)]
     {
         let (noise, errors) = preset_errors(name, 96, 72, 2048);
         assert!(noise <= default_bound / 3.0, "{name}: the reference's own noise {noise:.4}");

@@ -13,10 +13,12 @@
 //!   `tests/tests/shading.rs` bounds against an adaptive f64 quadrature.
 //! - **Sharp lobes** (a sun, a near-mirror highlight, or a product with
 //!   either) are narrow against the cells, so the visibility across one is
-//!   a straight edge or nothing: [`visibility_at`] reads the cell under the
-//!   lobe's axis and, in a cut cell, the lobe's Gaussian mass on the
-//!   visible side of the iso-line, Φ(d √λ) with d the signed angular
-//!   distance from the axis to the line (σ = 1/√λ for large λ).
+//!   a straight edge or nothing: [`visibility_at`] takes the lobe's
+//!   Gaussian mass on the visible side of the nearest edge, Φ(d √λ) with d
+//!   the signed angular distance from the axis to it (σ = 1/√λ for large
+//!   λ): the iso-line of the cut cell under the axis, or, from a cell that
+//!   is all visible or all occluded, the nearest iso-line segment (or
+//!   occluded cell) within 3σ, so a penumbra runs on past cell borders.
 
 use super::quadrature::gauss_legendre;
 use avis_pipeline::artifact::{Cell, CellBoundary};
@@ -67,38 +69,129 @@ fn phi_cdf(x: f64) -> f64 {
     0.5 * libm::erfc(-x * std::f64::consts::FRAC_1_SQRT_2)
 }
 
+/// How far (in units of the lobe's σ = 1/√λ) [`visibility_at`] looks for
+/// the nearest boundary when the axis lies in a cell that is all visible
+/// or all occluded: Φ(3) = 0.9987, so a boundary farther away changes the
+/// fraction by less than 0.13 %.
+pub const EDGE_REACH_SIGMAS: f64 = 3.0;
+
+/// φ difference wrapped to (−π, π].
+fn wrap(d: f64) -> f64 {
+    if d > std::f64::consts::PI {
+        d - TAU
+    } else if d <= -std::f64::consts::PI {
+        d + TAU
+    } else {
+        d
+    }
+}
+
+/// Distance from the axis (φ₀, θ₀) to cell `c`'s box, in the local metric
+/// (Δφ sin θ₀, Δθ).
+fn box_distance(c: &Cell, phi: f64, theta: f64, s: f64) -> f64 {
+    let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
+    let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
+    let (a, b) = (wrap(p0 - phi), wrap(p1 - phi));
+    // Inside the φ range when the wrapped ends straddle 0 (the range is under π wide).
+    let dx = if a <= 0.0 && b >= 0.0 { 0.0 } else { a.abs().min(b.abs()) };
+    let dy = (t0 - theta).max(theta - t1).max(0.0);
+    (dx * s).hypot(dy)
+}
+
+/// Distance from the axis to the iso-line segment of cut cell `c`, in the
+/// same local metric; None for a cell without a boundary.
+fn segment_distance(c: &Cell, phi: f64, theta: f64, s: f64) -> Option<f64> {
+    let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
+    let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
+    let (a, b) = match c.boundary {
+        CellBoundary::Visible | CellBoundary::Occluded => return None,
+        CellBoundary::Meridian { c: m, .. } => {
+            let m = (m as f64).clamp(p0, p1);
+            ((m, t0), (m, t1))
+        }
+        CellBoundary::Line { k, b, .. } => {
+            let (k, b) = (k as f64, b as f64);
+            // The φ range where t0 ≤ kφ + b ≤ t1, within the cell.
+            let (mut lo, mut hi) = (p0, p1);
+            if k.abs() > 1e-12 {
+                let (x0, x1) = ((t0 - b) / k, (t1 - b) / k);
+                lo = lo.max(x0.min(x1));
+                hi = hi.min(x0.max(x1));
+            }
+            if lo > hi {
+                return None;
+            }
+            ((lo, (k * lo + b).clamp(t0, t1)), (hi, (k * hi + b).clamp(t0, t1)))
+        }
+    };
+    let to_local = |(p, t): (f64, f64)| (wrap(p - phi) * s, t - theta);
+    let ((ax, ay), (bx, by)) = (to_local(a), to_local(b));
+    let (ex, ey) = (bx - ax, by - ay);
+    let len2 = ex * ex + ey * ey;
+    let u = if len2 > 0.0 { (-(ax * ex + ay * ey) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    Some((ax + u * ex).hypot(ay + u * ey))
+}
+
 /// Visible fraction of a sharp lobe of sharpness `lambda` whose axis is at
-/// (φ, θ): 1 outside every stored cell (and below the horizon, where the
-/// hemisphere integral has already cut the lobe), 0 in an occluded cell,
-/// Φ(d √λ) in a cut cell.
+/// (φ, θ): Φ(d √λ), d the signed angular distance from the axis to the
+/// nearest boundary (positive on the visible side). In a cut cell d is the
+/// distance to its iso-line; in an occluded cell, minus the distance to
+/// the nearest cut cell's iso-line segment; elsewhere (a visible cell, or
+/// no stored cell: visible) the distance to the nearest iso-line segment or
+/// occluded cell. Only cells within [`EDGE_REACH_SIGMAS`] σ count: beyond
+/// that the lobe is wholly on one side (1 or 0). Reading the cell under
+/// the axis alone cut a penumbra at every cell border (a finer cell grid
+/// was then *less* accurate). Below the horizon the hemisphere integral
+/// has already cut the lobe: 1.
 pub fn visibility_at(cells: &[Cell], phi: f64, theta: f64, lambda: f64) -> f64 {
     if theta > FRAC_PI_2 {
         return 1.0;
     }
+    let s = theta.sin().max(1e-6);
+    let sqrt_l = lambda.sqrt();
+    let mut under = None;
     for c in cells {
         let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
         let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
         if phi < p0 || phi >= p1 || theta < t0 || theta >= t1 {
             continue;
         }
-        let s = theta.sin().max(1e-6);
-        let d_visible = match c.boundary {
-            CellBoundary::Visible => return 1.0,
-            CellBoundary::Occluded => return 0.0,
+        match c.boundary {
             CellBoundary::Line { k, b, visible_below } => {
                 let (k, b) = (k as f64, b as f64);
                 // g = θ − kφ − b; |∇g| in the metric dθ² + sin²θ dφ².
                 let d = (theta - k * phi - b) / (1.0 + (k / s).powi(2)).sqrt();
-                if visible_below { -d } else { d }
+                return phi_cdf(if visible_below { -d } else { d } * sqrt_l);
             }
             CellBoundary::Meridian { c: m, visible_left } => {
                 let d = (phi - m as f64) * s;
-                if visible_left { -d } else { d }
+                return phi_cdf(if visible_left { -d } else { d } * sqrt_l);
             }
-        };
-        return phi_cdf(d_visible * lambda.sqrt());
+            b => under = Some(b),
+        }
+        break;
     }
-    1.0
+    let occluded = matches!(under, Some(CellBoundary::Occluded));
+    let reach = EDGE_REACH_SIGMAS / sqrt_l;
+    let mut nearest = reach;
+    for c in cells {
+        let db = box_distance(c, phi, theta, s);
+        if db >= nearest {
+            continue;
+        }
+        let d = match c.boundary {
+            CellBoundary::Occluded if !occluded => Some(db),
+            CellBoundary::Line { .. } | CellBoundary::Meridian { .. } => segment_distance(c, phi, theta, s),
+            _ => None,
+        };
+        if let Some(d) = d {
+            nearest = nearest.min(d);
+        }
+    }
+    if nearest >= reach {
+        return if occluded { 0.0 } else { 1.0 };
+    }
+    phi_cdf(if occluded { -nearest } else { nearest } * sqrt_l)
 }
 
 /// ∫ f(ω) sin θ dφ dθ over the occluded part of cell `c` by an n × n
@@ -171,6 +264,36 @@ mod tests {
         assert!(visibility_at(&[cell], 0.5, 0.70, 1e4) > 0.999);
         assert!(visibility_at(&[cell], 0.5, 0.80, 1e4) < 0.001);
         assert_eq!(visibility_at(&[cell], 2.0, 0.8, 1e4), 1.0);
+    }
+
+    /// A straight edge θ = 0.75 cuts one cell; the cells beside it are all
+    /// occluded (below) or not stored (visible, above). A lobe swept across
+    /// the edge and past the cut cell's borders sees the half-plane's
+    /// closed form Φ(−(θ − 0.75) √λ) throughout, up to the reach cut-off
+    /// Φ(−3): before the edge distance came from neighbouring cells the
+    /// penumbra stopped at the cut cell's border (0 or 1 past it).
+    #[test]
+    fn a_penumbra_continues_past_the_cut_cells_border() {
+        let cells = [
+            Cell {
+                phi: [0.0, 0.5],
+                theta: [0.6, 0.9],
+                boundary: CellBoundary::Line { k: 0.0, b: 0.75, visible_below: true },
+            },
+            Cell { phi: [0.0, 0.5], theta: [0.9, 1.2], boundary: CellBoundary::Occluded },
+        ];
+        let lambda = 400.0; // σ = 0.05: the penumbra reaches 0.15 past the edge, beyond both borders
+        for i in 0..=60 {
+            let theta = 0.55 + 0.01 * i as f64;
+            let got = visibility_at(&cells, 0.25, theta, lambda);
+            let want = phi_cdf(-(theta - 0.75) * lambda.sqrt());
+            assert!((got - want).abs() <= phi_cdf(-EDGE_REACH_SIGMAS) + 1e-9, "θ {theta}: {got} vs {want}");
+        }
+        // Across φ = 0.5 (the cells' right border, nothing stored past it: visible),
+        // the occluded cell's side is an edge too.
+        let got = visibility_at(&cells, 0.55, 1.0, lambda);
+        let want = phi_cdf(0.05 * 1.0f64.sin() * lambda.sqrt());
+        assert!((got - want).abs() < 1e-6, "{got} vs {want}");
     }
 
     #[test]

@@ -11,8 +11,8 @@
 //! over the visible part V of the hemisphere. Each term is integrated over
 //! the whole hemisphere once ([`lobes`]: tables with a closed-form fast
 //! path), then what the point's occluded and cut cells block is subtracted
-//! ([`cells`]): by quadrature for wide lobes, by the cell under the axis
-//! for sharp ones. Lobe pairs whose product is negligible are culled
+//! ([`cells`]): by quadrature for wide lobes, by the distance from the axis
+//! to the nearest cell edge for sharp ones. Lobe pairs whose product is negligible are culled
 //! ([`cpu::CULL_LOG_SCALE`]). Pixels box-filter their shading points
 //! (one per pixel where the aa² primary hits share a surface); the
 //! sub-samples that miss every object see the environment map itself,
@@ -39,7 +39,7 @@ pub struct ShadingParams {
     /// aa × aa primary rays per pixel (must match the interpolation's).
     pub aa: u32,
     /// λₛ: lobes at most this sharp are integrated over the cells by
-    /// quadrature, sharper ones (and products with them) read the cell under
+    /// quadrature, sharper ones (and products with them) read the edges near
     /// their axis.
     pub lambda_split: f32,
     /// Gauss–Legendre nodes per axis of a cell (1 to 8).
@@ -61,7 +61,7 @@ pub struct ShadingStats {
     pub lobe_pairs: u64,
     /// Pairs culled as negligible.
     pub culled_pairs: u64,
-    /// Sharp lobes shadowed by the cell under their axis.
+    /// Sharp lobes shadowed by the cell edges near their axis.
     pub sharp_lookups: u64,
     /// Quadrature nodes evaluated for wide lobes over occluded cells.
     pub quadrature_nodes: u64,
@@ -74,7 +74,8 @@ impl Stage for Shading {
     type Params = ShadingParams;
     type Output = Image;
     const NAME: &'static str = "shading";
-    const VERSION: u32 = 3;
+    // 4: a sharp lobe's edge distance also from the cut cells near its axis.
+    const VERSION: u32 = 4;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -3,7 +3,7 @@
 // in f32; the CPU sums a point's chunks.
 //
 // 1. Diffuse: Σ_l ρd/π μ_l H₁(λ_l, n·p_l), a sharp light scaled by the
-//    visibility of the cell under its axis.
+//    visibility at the edges near its axis (`visibility_at`).
 // 2. Specular: Σ_m Σ_l s_m μ_l μ_m e^(log scale) H₀(λ_lm, n·p_lm) over the
 //    lobe products, culled below e^(cull_log_scale), sharp ones shadowed the
 //    same way.
@@ -75,6 +75,8 @@ struct GCell {
 @group(0) @binding(8) var<storage, read> wide_map: array<vec4<f32>>;
 
 const TAU: f32 = 6.283185307179586;
+const PI: f32 = 3.141592653589793;
+const EDGE_REACH_SIGMAS: f32 = 3.0;
 const HALF_PI: f32 = 1.5707963267948966;
 const N_LAMBDA: u32 = 129u;
 const N_V: u32 = 257u;
@@ -219,38 +221,124 @@ fn phi_cdf(x: f32) -> f32 {
     return 0.5 * erfc(-x * 0.7071067811865476);
 }
 
-// Visible fraction of a sharp lobe whose axis is at (φ, θ) (`cells::visibility_at`).
+// φ difference wrapped to (−π, π] (`cells::wrap`).
+fn wrap_phi(d: f32) -> f32 {
+    if d > PI {
+        return d - TAU;
+    }
+    if d <= -PI {
+        return d + TAU;
+    }
+    return d;
+}
+
+// Distance from the axis to a cell's box, local metric (`cells::box_distance`).
+fn box_distance(c: GCell, phi: f32, theta: f32, s: f32) -> f32 {
+    let a = wrap_phi(c.bounds.x - phi);
+    let b = wrap_phi(c.bounds.y - phi);
+    var dx = min(abs(a), abs(b));
+    if a <= 0.0 && b >= 0.0 {
+        dx = 0.0;
+    }
+    let dy = max(max(c.bounds.z - theta, theta - c.bounds.w), 0.0);
+    return length(vec2<f32>(dx * s, dy));
+}
+
+// Distance from the axis to a cut cell's iso-line segment; -1 for none
+// (`cells::segment_distance`).
+fn segment_distance(c: GCell, phi: f32, theta: f32, s: f32) -> f32 {
+    let kind = u32(c.line.x);
+    var pa = vec2<f32>(0.0);
+    var pb = vec2<f32>(0.0);
+    if kind == 3u {
+        let m = clamp(c.line.y, c.bounds.x, c.bounds.y);
+        pa = vec2<f32>(m, c.bounds.z);
+        pb = vec2<f32>(m, c.bounds.w);
+    } else if kind == 2u {
+        let k = c.line.y;
+        let b = c.line.z;
+        var lo = c.bounds.x;
+        var hi = c.bounds.y;
+        if abs(k) > 1e-12 {
+            let x0 = (c.bounds.z - b) / k;
+            let x1 = (c.bounds.w - b) / k;
+            lo = max(lo, min(x0, x1));
+            hi = min(hi, max(x0, x1));
+        }
+        if lo > hi {
+            return -1.0;
+        }
+        pa = vec2<f32>(lo, clamp(k * lo + b, c.bounds.z, c.bounds.w));
+        pb = vec2<f32>(hi, clamp(k * hi + b, c.bounds.z, c.bounds.w));
+    } else {
+        return -1.0;
+    }
+    let a = vec2<f32>(wrap_phi(pa.x - phi) * s, pa.y - theta);
+    let e = vec2<f32>(wrap_phi(pb.x - phi) * s, pb.y - theta) - a;
+    let len2 = dot(e, e);
+    var u = 0.0;
+    if len2 > 0.0 {
+        u = clamp(-dot(a, e) / len2, 0.0, 1.0);
+    }
+    return length(a + u * e);
+}
+
+// Visible fraction of a sharp lobe whose axis is at (φ, θ): Φ(d√λ), d the
+// signed distance to the nearest boundary within EDGE_REACH_SIGMAS σ
+// (`cells::visibility_at`).
 fn visibility_at(first: u32, count: u32, phi: f32, theta: f32, lambda: f32) -> f32 {
     if theta > HALF_PI {
         return 1.0;
     }
+    let s = max(sin(theta), 1e-6);
+    let sqrt_l = sqrt(lambda);
+    var occluded = false;
     for (var i = 0u; i < count; i = i + 1u) {
         let c = cells[first + i];
         if phi < c.bounds.x || phi >= c.bounds.y || theta < c.bounds.z || theta >= c.bounds.w {
             continue;
         }
-        let s = max(sin(theta), 1e-6);
         let kind = u32(c.line.x);
-        var d = 0.0;
-        if kind == 0u {
-            return 1.0;
-        } else if kind == 1u {
-            return 0.0;
-        } else if kind == 2u {
+        if kind == 2u {
             let k = c.line.y;
-            d = (theta - k * phi - c.line.z) / sqrt(1.0 + (k / s) * (k / s));
+            var d = (theta - k * phi - c.line.z) / sqrt(1.0 + (k / s) * (k / s));
             if c.line.w > 0.5 {
                 d = -d;
             }
-        } else {
-            d = (phi - c.line.y) * s;
+            return phi_cdf(d * sqrt_l);
+        } else if kind == 3u {
+            var d = (phi - c.line.y) * s;
             if c.line.w > 0.5 {
                 d = -d;
             }
+            return phi_cdf(d * sqrt_l);
         }
-        return phi_cdf(d * sqrt(lambda));
+        occluded = kind == 1u;
+        break;
     }
-    return 1.0;
+    let reach = EDGE_REACH_SIGMAS / sqrt_l;
+    var nearest = reach;
+    for (var i = 0u; i < count; i = i + 1u) {
+        let c = cells[first + i];
+        let db = box_distance(c, phi, theta, s);
+        if db >= nearest {
+            continue;
+        }
+        let kind = u32(c.line.x);
+        var d = -1.0;
+        if kind == 1u && !occluded {
+            d = db;
+        } else if kind >= 2u {
+            d = segment_distance(c, phi, theta, s);
+        }
+        if d >= 0.0 {
+            nearest = min(nearest, d);
+        }
+    }
+    if nearest >= reach {
+        return select(1.0, 0.0, occluded);
+    }
+    return phi_cdf(select(nearest, -nearest, occluded) * sqrt_l);
 }
 
 // (φ, θ) of a unit direction; θ by atan2, which keeps f32 accuracy near the
