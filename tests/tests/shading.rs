@@ -276,6 +276,37 @@ fn glossy_scenes_error_falls_across_the_presets() {
     }
 }
 
+/// The issue's `high` goal, 2 %, measured as it asks: against a reference
+/// whose own noise is at most a third of the bound. At 2048 spp the
+/// references' noise (1.1–1.2 %) is more than half the bound and reads as
+/// error (city 2.03 %, park 2.09 % above); here each reference is the mean of
+/// two 4096-spp renders with different seeds, whose difference gives the
+/// noise of one (over √2) and so of their mean (over √2 again).
+#[test]
+fn high_is_within_two_percent_on_city_and_park_against_a_quiet_reference() {
+    for name in ["glossy_city", "glossy_park"] {
+        let scene = small_scene(name, 96, 72);
+        let none = &mut |_: avis_pipeline::executor::Event<'_>| {};
+        let mut rexec = Executor::new(BackendChoice::Cpu);
+        let req = |seed| ReferenceRequest { frame: 0, quality: None, spp: 4096, seed, switches: Switches::default() };
+        let (a, _) = reference_frame(&scene, &req(1), &mut rexec, none).unwrap();
+        let (b, _) = reference_frame(&scene, &req(2), &mut rexec, none).unwrap();
+        let mask = geometry_mask(&avis_pipeline::scene::pose::pose(&scene.asset, 0.0), &scene.camera_at(0));
+        let noise = compare(&b, &a, Some(&mask)).rel_rmse / 2.0;
+        let mut reference = a.clone();
+        for (r, q) in reference.pixels.iter_mut().zip(&b.pixels) {
+            *r = std::array::from_fn(|c| 0.5 * (r[c] + q[c]));
+        }
+        let mut exec = Executor::new(BackendChoice::Cpu);
+        let r = render_frame(&scene, &frame_options(0, Some("high")), &mut exec, none).unwrap();
+        let error = compare(&r.image, &reference, Some(&mask)).rel_rmse;
+        println!("{name}: reference (8192 spp) noise {noise:.4}; high geometry rel. RMSE {error:.4}");
+        assert!(noise <= 0.02 / 3.0, "{name}: the reference's own noise {noise:.4}");
+        // Measured 2026-12-13 against one 8192-spp reference: city 1.78 %, park 1.67 %.
+        assert!(error <= 0.02, "{name}: high {error:.4}");
+    }
+}
+
 #[test]
 fn every_fixture_scene_renders_finite() {
     let dir = avis_tests::fixtures().join("scenes");
