@@ -86,21 +86,21 @@ fn wrap(d: f64) -> f64 {
     }
 }
 
-/// Distance from the axis (φ₀, θ₀) to cell `c`'s box, in the local metric
-/// (Δφ sin θ₀, Δθ).
-fn box_distance(c: &Cell, phi: f64, theta: f64, s: f64) -> f64 {
+/// Squared distance from the axis (φ₀, θ₀) to cell `c`'s box, in the local
+/// metric (Δφ sin θ₀, Δθ).
+fn box_distance2(c: &Cell, phi: f64, theta: f64, s: f64) -> f64 {
     let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
     let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
     let (a, b) = (wrap(p0 - phi), wrap(p1 - phi));
     // Inside the φ range when the wrapped ends straddle 0 (the range is under π wide).
     let dx = if a <= 0.0 && b >= 0.0 { 0.0 } else { a.abs().min(b.abs()) };
     let dy = (t0 - theta).max(theta - t1).max(0.0);
-    (dx * s).hypot(dy)
+    (dx * s) * (dx * s) + dy * dy
 }
 
-/// Distance from the axis to the iso-line segment of cut cell `c`, in the
-/// same local metric; None for a cell without a boundary.
-fn segment_distance(c: &Cell, phi: f64, theta: f64, s: f64) -> Option<f64> {
+/// Squared distance from the axis to the iso-line segment of cut cell `c`,
+/// in the same local metric; None for a cell without a boundary.
+fn segment_distance2(c: &Cell, phi: f64, theta: f64, s: f64) -> Option<f64> {
     let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
     let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
     let (a, b) = match c.boundary {
@@ -129,7 +129,8 @@ fn segment_distance(c: &Cell, phi: f64, theta: f64, s: f64) -> Option<f64> {
     let (ex, ey) = (bx - ax, by - ay);
     let len2 = ex * ex + ey * ey;
     let u = if len2 > 0.0 { (-(ax * ex + ay * ey) / len2).clamp(0.0, 1.0) } else { 0.0 };
-    Some((ax + u * ex).hypot(ay + u * ey))
+    let (x, y) = (ax + u * ex, ay + u * ey);
+    Some(x * x + y * y)
 }
 
 /// Visible fraction of a sharp lobe of sharpness `lambda` whose axis is at
@@ -173,24 +174,38 @@ pub fn visibility_at(cells: &[Cell], phi: f64, theta: f64, lambda: f64) -> f64 {
     }
     let occluded = matches!(under, Some(CellBoundary::Occluded));
     let reach = EDGE_REACH_SIGMAS / sqrt_l;
-    let mut nearest = reach;
+    // Squared distances from here on (no square root per cell).
+    let mut nearest2 = reach * reach;
     for c in cells {
-        let db = box_distance(c, phi, theta, s);
-        if db >= nearest {
+        // Cheap reject first: the θ gap alone (most cells are far in θ or φ).
+        let dy = (c.theta[0] as f64 - theta).max(theta - c.theta[1] as f64).max(0.0);
+        if dy * dy >= nearest2 {
             continue;
         }
-        let d = match c.boundary {
-            CellBoundary::Occluded if !occluded => Some(db),
-            CellBoundary::Line { .. } | CellBoundary::Meridian { .. } => segment_distance(c, phi, theta, s),
-            _ => None,
+        let wanted = match c.boundary {
+            CellBoundary::Occluded => !occluded,
+            CellBoundary::Line { .. } | CellBoundary::Meridian { .. } => true,
+            CellBoundary::Visible => false,
         };
-        if let Some(d) = d {
-            nearest = nearest.min(d);
+        if !wanted {
+            continue;
+        }
+        let db2 = box_distance2(c, phi, theta, s);
+        if db2 >= nearest2 {
+            continue;
+        }
+        let d2 = match c.boundary {
+            CellBoundary::Occluded => Some(db2),
+            _ => segment_distance2(c, phi, theta, s),
+        };
+        if let Some(d2) = d2 {
+            nearest2 = nearest2.min(d2);
         }
     }
-    if nearest >= reach {
+    if nearest2 >= reach * reach {
         return if occluded { 0.0 } else { 1.0 };
     }
+    let nearest = nearest2.sqrt();
     phi_cdf(if occluded { -nearest } else { nearest } * sqrt_l)
 }
 

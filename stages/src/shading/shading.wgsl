@@ -232,8 +232,8 @@ fn wrap_phi(d: f32) -> f32 {
     return d;
 }
 
-// Distance from the axis to a cell's box, local metric (`cells::box_distance`).
-fn box_distance(c: GCell, phi: f32, theta: f32, s: f32) -> f32 {
+// Squared distance from the axis to a cell's box, local metric (`cells::box_distance2`).
+fn box_distance2(c: GCell, phi: f32, theta: f32, s: f32) -> f32 {
     let a = wrap_phi(c.bounds.x - phi);
     let b = wrap_phi(c.bounds.y - phi);
     var dx = min(abs(a), abs(b));
@@ -241,12 +241,12 @@ fn box_distance(c: GCell, phi: f32, theta: f32, s: f32) -> f32 {
         dx = 0.0;
     }
     let dy = max(max(c.bounds.z - theta, theta - c.bounds.w), 0.0);
-    return length(vec2<f32>(dx * s, dy));
+    return dx * s * dx * s + dy * dy;
 }
 
-// Distance from the axis to a cut cell's iso-line segment; -1 for none
-// (`cells::segment_distance`).
-fn segment_distance(c: GCell, phi: f32, theta: f32, s: f32) -> f32 {
+// Squared distance from the axis to a cut cell's iso-line segment; -1 for
+// none (`cells::segment_distance2`).
+fn segment_distance2(c: GCell, phi: f32, theta: f32, s: f32) -> f32 {
     let kind = u32(c.line.x);
     var pa = vec2<f32>(0.0);
     var pb = vec2<f32>(0.0);
@@ -280,7 +280,8 @@ fn segment_distance(c: GCell, phi: f32, theta: f32, s: f32) -> f32 {
     if len2 > 0.0 {
         u = clamp(-dot(a, e) / len2, 0.0, 1.0);
     }
-    return length(a + u * e);
+    let q = a + u * e;
+    return dot(q, q);
 }
 
 // Visible fraction of a sharp lobe whose axis is at (φ, θ): Φ(d√λ), d the
@@ -317,27 +318,33 @@ fn visibility_at(first: u32, count: u32, phi: f32, theta: f32, lambda: f32) -> f
         break;
     }
     let reach = EDGE_REACH_SIGMAS / sqrt_l;
-    var nearest = reach;
+    var nearest2 = reach * reach;
     for (var i = 0u; i < count; i = i + 1u) {
         let c = cells[first + i];
-        let db = box_distance(c, phi, theta, s);
-        if db >= nearest {
+        let dy = max(max(c.bounds.z - theta, theta - c.bounds.w), 0.0);
+        if dy * dy >= nearest2 {
             continue;
         }
         let kind = u32(c.line.x);
-        var d = -1.0;
-        if kind == 1u && !occluded {
-            d = db;
-        } else if kind >= 2u {
-            d = segment_distance(c, phi, theta, s);
+        if kind == 0u || (kind == 1u && occluded) {
+            continue;
         }
-        if d >= 0.0 {
-            nearest = min(nearest, d);
+        let db2 = box_distance2(c, phi, theta, s);
+        if db2 >= nearest2 {
+            continue;
+        }
+        var d2 = db2;
+        if kind >= 2u {
+            d2 = segment_distance2(c, phi, theta, s);
+        }
+        if d2 >= 0.0 {
+            nearest2 = min(nearest2, d2);
         }
     }
-    if nearest >= reach {
+    if nearest2 >= reach * reach {
         return select(1.0, 0.0, occluded);
     }
+    let nearest = sqrt(nearest2);
     return phi_cdf(select(nearest, -nearest, occluded) * sqrt_l);
 }
 
