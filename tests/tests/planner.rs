@@ -154,6 +154,46 @@ fn animated_frames_retrace_fewer_rays_than_texels() {
     assert_eq!(seq.pixels, one.pixels);
 }
 
+/// The GPU twin of the incremental maps at every level: on the animated
+/// scene (draft: two levels), frames 0–2 planned together on the GPU
+/// backend re-trace exactly the texels the CPU run does, level by level, and
+/// frame 2's level-2 maps equal frame 2 planned alone on the GPU, bit for
+/// bit (the reuse is exact on the GPU too, not only at level 1).
+#[test]
+fn gpu_incremental_maps_are_exact_at_every_level() {
+    if let Err(e) = avis_pipeline::gpu::GpuContext::shared() {
+        println!("skipped: no GPU adapter ({e})");
+        return;
+    }
+    let scene = small("scenes/animated.toml", 32, 24);
+    let opts = |frames| PlanOptions { frames: Some(frames), quality: Some("draft".into()), ..Default::default() };
+    let p = plan(&scene, &opts(0..3)).unwrap();
+    let run_on = |b, p: &avis_stages::plan::Plan| avis_pipeline::Executor::new(b).run(&p.dag, &mut |_| {}).unwrap();
+    let (cpu, gpu) = (run_on(avis_pipeline::BackendChoice::Cpu, &p), run_on(avis_pipeline::BackendChoice::Gpu, &p));
+    for f in 0..3 {
+        for level in 1..=2 {
+            let name = format!("visibility_maps.l{level}.f{f:04}");
+            let stat = |r: &avis_pipeline::executor::RunOutput| {
+                let rep = r.reports.iter().find(|r| r.name == name).unwrap();
+                rep.stats.iter().find(|(n, _)| n == "rays").unwrap().1
+            };
+            println!("{name}: rays CPU {} GPU {}", stat(&cpu), stat(&gpu));
+            assert_eq!(stat(&cpu), stat(&gpu), "{name}: the same re-trace plan");
+        }
+    }
+    let alone_plan = plan(&scene, &opts(2..3)).unwrap();
+    let alone = run_on(avis_pipeline::BackendChoice::Gpu, &alone_plan);
+    use avis_pipeline::AnyArtifact as A;
+    let maps = |p: &avis_stages::plan::Plan, r: &avis_pipeline::executor::RunOutput| match r.outputs
+        [p.dag.find("visibility_maps.l2.f0002").expect("frame 2's level-2 maps")]
+    .as_ref()
+    {
+        A::VisibilityMaps(m) => (m.map_count, m.bits.clone()),
+        _ => unreachable!("maps"),
+    };
+    assert_eq!(maps(&p, &gpu), maps(&alone_plan, &alone), "GPU: frame 2's level-2 maps, incremental vs alone");
+}
+
 /// A rotating map (`[environment] keyframes`): the lighting is fitted once
 /// and the visibility sampled once, each frame shades with its own pose of
 /// the same geometry; reusing them gives the same bits as rendering that
