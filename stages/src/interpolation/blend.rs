@@ -297,3 +297,51 @@ pub fn field<'a>(
         )),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Four samples around a point that is off-centre among them, each map
+    /// constant at a value linear in the sample's position: the blend gives
+    /// the linear function's value at the point (Shepard's weights would
+    /// give a weighted mean of the four, 0.13 away here), and the weights
+    /// sum to 1.
+    #[test]
+    fn a_field_linear_along_the_surface_is_reproduced_off_centre() {
+        let layout = MapLayout { n_phi: 4, n_theta: 2, theta_max: 2.0 };
+        let f = |p: Vec3| 2.0 + 3.0 * p.x - 1.5 * p.z;
+        let origins = [Vec3::ZERO, Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.2, 0.0, 0.9)];
+        let values: Vec<Vec<f32>> = origins.iter().map(|&o| vec![f(o); 8]).collect();
+        let p = ShadingPointIn {
+            pixel: 0,
+            weight: 1.0,
+            object: 0,
+            position: Vec3::new(0.25, 0.0, 0.15),
+            normal: Vec3::Y,
+            geometric: Vec3::Y,
+            uv: [0.0; 2],
+        };
+        let r = 2.0;
+        let (t, b) = onb(Vec3::Y);
+        let mut maps: Vec<(MapRef<'_>, f32)> = origins
+            .iter()
+            .zip(&values)
+            .enumerate()
+            .map(|(i, (&o, v))| {
+                let w = (1.0 - (o - p.position).length() / r).powi(2);
+                (MapRef { values: v, sample: i as u32, layout, origin: o, t, b, n: Vec3::Y }, w)
+            })
+            .collect();
+        let shepard = Field { maps: maps.clone(), own: None }.d(Vec3::Y);
+        linear_precision(&mut maps, &p, r);
+        let sum: f32 = maps.iter().map(|(_, w)| w).sum();
+        assert!((sum - 1.0).abs() < 1e-6, "weights sum to {sum}");
+        // The ridge (0.1 r)² flattens the plane a little: measured 0.0099 off here, Shepard 0.128.
+        let got = Field { maps, own: None }.d(Vec3::Y);
+        let want = f(p.position);
+        println!("linear {got}, Shepard {shepard}, exact {want}");
+        assert!((got - want).abs() < 0.02, "linear-precision blend {got} vs {want}");
+        assert!((shepard - want).abs() > 4.0 * (got - want).abs(), "Shepard {shepard}, linear {got}, want {want}");
+    }
+}
