@@ -113,6 +113,20 @@ fn rules_that_only_reuse_give_the_same_bits_as_a_full_run() {
     assert_eq!(frame2, &alone.0);
 }
 
+/// The `rays` stat of node `name` in `run`.
+fn rays_of(run: &avis_pipeline::executor::RunOutput, name: &str) -> f64 {
+    let r = run.reports.iter().find(|r| r.name == name).unwrap_or_else(|| panic!("node {name}"));
+    r.stats.iter().find(|(n, _)| n == "rays").expect("the maps node counts its rays").1
+}
+
+/// Map count and bits of the visibility maps node `name` of plan `p` in `run`.
+fn maps_of(p: &avis_stages::plan::Plan, run: &avis_pipeline::executor::RunOutput, name: &str) -> (u32, Vec<u32>) {
+    match run.outputs[p.dag.find(name).unwrap_or_else(|| panic!("node {name}"))].as_ref() {
+        avis_pipeline::AnyArtifact::VisibilityMaps(m) => (m.map_count, m.bits.clone()),
+        _ => unreachable!("{name} makes maps"),
+    }
+}
+
 #[test]
 fn animated_frames_retrace_fewer_rays_than_texels() {
     let scene = small("scenes/animated.toml", 32, 24);
@@ -137,15 +151,9 @@ fn animated_frames_retrace_fewer_rays_than_texels() {
         plan(&scene, &PlanOptions { frames: Some(2..3), quality: Some("draft".into()), ..Default::default() }).unwrap();
     let alone =
         avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu).run(&alone_plan.dag, &mut |_| {}).unwrap();
+    let l2 = "visibility_maps.l2.f0002";
+    assert_eq!(maps_of(&p, &run, l2), maps_of(&alone_plan, &alone, l2), "frame 2's maps, incremental vs alone");
     use avis_pipeline::AnyArtifact as A;
-    let maps = |p: &avis_stages::plan::Plan, r: &avis_pipeline::executor::RunOutput| match r.outputs
-        [p.dag.find("visibility_maps.l2.f0002").expect("frame 2's level-2 maps")]
-    .as_ref()
-    {
-        A::VisibilityMaps(m) => (m.map_count, m.bits.clone()),
-        _ => unreachable!("maps"),
-    };
-    assert_eq!(maps(&p, &run), maps(&alone_plan, &alone), "frame 2's maps, incremental vs alone");
     let (A::Image(seq), A::Image(one)) =
         (run.outputs[p.frames[2].image].as_ref(), alone.outputs[alone_plan.frames[0].image].as_ref())
     else {
@@ -173,25 +181,18 @@ fn gpu_incremental_maps_are_exact_at_every_level() {
     for f in 0..3 {
         for level in 1..=2 {
             let name = format!("visibility_maps.l{level}.f{f:04}");
-            let stat = |r: &avis_pipeline::executor::RunOutput| {
-                let rep = r.reports.iter().find(|r| r.name == name).unwrap();
-                rep.stats.iter().find(|(n, _)| n == "rays").unwrap().1
-            };
-            println!("{name}: rays CPU {} GPU {}", stat(&cpu), stat(&gpu));
-            assert_eq!(stat(&cpu), stat(&gpu), "{name}: the same re-trace plan");
+            println!("{name}: rays CPU {} GPU {}", rays_of(&cpu, &name), rays_of(&gpu, &name));
+            assert_eq!(rays_of(&cpu, &name), rays_of(&gpu, &name), "{name}: the same re-trace plan");
         }
     }
     let alone_plan = plan(&scene, &opts(2..3)).unwrap();
     let alone = run_on(avis_pipeline::BackendChoice::Gpu, &alone_plan);
-    use avis_pipeline::AnyArtifact as A;
-    let maps = |p: &avis_stages::plan::Plan, r: &avis_pipeline::executor::RunOutput| match r.outputs
-        [p.dag.find("visibility_maps.l2.f0002").expect("frame 2's level-2 maps")]
-    .as_ref()
-    {
-        A::VisibilityMaps(m) => (m.map_count, m.bits.clone()),
-        _ => unreachable!("maps"),
-    };
-    assert_eq!(maps(&p, &gpu), maps(&alone_plan, &alone), "GPU: frame 2's level-2 maps, incremental vs alone");
+    let l2 = "visibility_maps.l2.f0002";
+    assert_eq!(
+        maps_of(&p, &gpu, l2),
+        maps_of(&alone_plan, &alone, l2),
+        "GPU: frame 2's level-2 maps, incremental vs alone"
+    );
 }
 
 /// A rotating map (`[environment] keyframes`): the lighting is fitted once

@@ -4,7 +4,7 @@
 //! presets' error against the exact reference falls with quality.
 
 use avis_pipeline::artifact::{
-    Camera, Cell, CellBoundary, LightingSg, PosedScene, SgLobe, ShadingPoint, ShadingVisibility,
+    Camera, Cell, CellBoundary, Image, LightingSg, PosedScene, SgLobe, ShadingPoint, ShadingVisibility,
 };
 use avis_pipeline::metrics::compare;
 use avis_pipeline::scene::load_scene;
@@ -218,23 +218,32 @@ fn small_scene(name: &str, w: u32, h: u32) -> avis_pipeline::scene::Scene {
     s
 }
 
+/// Two exact references of `scene` (seeds 1 and 2, `spp` paths each) and its geometry mask.
+fn two_references(scene: &avis_pipeline::scene::Scene, spp: u32) -> (Image, Image, Vec<bool>) {
+    let none = &mut |_: avis_pipeline::executor::Event<'_>| {};
+    let mut rexec = Executor::new(BackendChoice::Cpu);
+    let req = |seed| ReferenceRequest { frame: 0, quality: None, spp, seed, switches: Switches::default() };
+    let (a, _) = reference_frame(scene, &req(1), &mut rexec, none).unwrap();
+    let (b, _) = reference_frame(scene, &req(2), &mut rexec, none).unwrap();
+    let mask = geometry_mask(&avis_pipeline::scene::pose::pose(&scene.asset, 0.0), &scene.camera_at(0));
+    (a, b, mask)
+}
+
+/// The geometry-pixel rel. RMSE of `scene` under `preset` against `reference` (every pixel finite).
+fn preset_error(scene: &avis_pipeline::scene::Scene, preset: &str, reference: &Image, mask: &[bool]) -> f64 {
+    let mut exec = Executor::new(BackendChoice::Cpu);
+    let r = render_frame(scene, &frame_options(0, Some(preset)), &mut exec, &mut |_| {}).unwrap();
+    assert_eq!(r.image.non_finite_count(), 0, "{} {preset}", scene.file);
+    compare(&r.image, reference, Some(mask)).rel_rmse
+}
+
 /// The reference's own noise (seed 2 against seed 1, over √2) and the
 /// geometry-pixel rel. RMSE of draft, default and high against seed 1.
 fn preset_errors(name: &str, w: u32, h: u32, spp: u32) -> (f64, [f64; 3]) {
     let scene = small_scene(name, w, h);
-    let none = &mut |_: avis_pipeline::executor::Event<'_>| {};
-    let mut rexec = Executor::new(BackendChoice::Cpu);
-    let req = |seed| ReferenceRequest { frame: 0, quality: None, spp, seed, switches: Switches::default() };
-    let (reference, _) = reference_frame(&scene, &req(1), &mut rexec, none).unwrap();
-    let (second, _) = reference_frame(&scene, &req(2), &mut rexec, none).unwrap();
-    let mask = geometry_mask(&avis_pipeline::scene::pose::pose(&scene.asset, 0.0), &scene.camera_at(0));
+    let (reference, second, mask) = two_references(&scene, spp);
     let noise = compare(&second, &reference, Some(&mask)).rel_rmse / std::f64::consts::SQRT_2;
-    let errors = ["draft", "default", "high"].map(|preset| {
-        let mut exec = Executor::new(BackendChoice::Cpu);
-        let r = render_frame(&scene, &frame_options(0, Some(preset)), &mut exec, none).unwrap();
-        assert_eq!(r.image.non_finite_count(), 0, "{name} {preset}");
-        compare(&r.image, &reference, Some(&mask)).rel_rmse
-    });
+    let errors = ["draft", "default", "high"].map(|preset| preset_error(&scene, preset, &reference, &mask));
     println!("{name}: reference noise {noise:.4}; geometry rel. RMSE draft / default / high: {errors:.4?}");
     (noise, errors)
 }
@@ -286,23 +295,16 @@ fn glossy_scenes_error_falls_across_the_presets() {
 fn high_is_within_two_percent_on_city_and_park_against_a_quiet_reference() {
     for name in ["glossy_city", "glossy_park"] {
         let scene = small_scene(name, 96, 72);
-        let none = &mut |_: avis_pipeline::executor::Event<'_>| {};
-        let mut rexec = Executor::new(BackendChoice::Cpu);
-        let req = |seed| ReferenceRequest { frame: 0, quality: None, spp: 4096, seed, switches: Switches::default() };
-        let (a, _) = reference_frame(&scene, &req(1), &mut rexec, none).unwrap();
-        let (b, _) = reference_frame(&scene, &req(2), &mut rexec, none).unwrap();
-        let mask = geometry_mask(&avis_pipeline::scene::pose::pose(&scene.asset, 0.0), &scene.camera_at(0));
+        let (a, b, mask) = two_references(&scene, 4096);
         let noise = compare(&b, &a, Some(&mask)).rel_rmse / 2.0;
         let mut reference = a.clone();
         for (r, q) in reference.pixels.iter_mut().zip(&b.pixels) {
             *r = std::array::from_fn(|c| 0.5 * (r[c] + q[c]));
         }
-        let mut exec = Executor::new(BackendChoice::Cpu);
-        let r = render_frame(&scene, &frame_options(0, Some("high")), &mut exec, none).unwrap();
-        let error = compare(&r.image, &reference, Some(&mask)).rel_rmse;
+        let error = preset_error(&scene, "high", &reference, &mask);
         println!("{name}: reference (8192 spp) noise {noise:.4}; high geometry rel. RMSE {error:.4}");
         assert!(noise <= 0.02 / 3.0, "{name}: the reference's own noise {noise:.4}");
-        // Measured 2026-12-13 against one 8192-spp reference: city 1.78 %, park 1.67 %.
+        // Measured 2026-12-13: city 1.78 %, park 1.72 % (1.67 % against one 8192-spp render).
         assert!(error <= 0.02, "{name}: high {error:.4}");
     }
 }

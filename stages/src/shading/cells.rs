@@ -150,7 +150,8 @@ pub fn visibility_at(cells: &[Cell], phi: f64, theta: f64, lambda: f64) -> f64 {
     }
     let s = theta.sin().max(1e-6);
     let sqrt_l = lambda.sqrt();
-    let mut under = None;
+    // Whether the cell under the axis is all occluded (else visible, stored or not).
+    let mut occluded = false;
     for c in cells {
         let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
         let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
@@ -168,11 +169,11 @@ pub fn visibility_at(cells: &[Cell], phi: f64, theta: f64, lambda: f64) -> f64 {
                 let d = (phi - m as f64) * s;
                 return phi_cdf(if visible_left { -d } else { d } * sqrt_l);
             }
-            b => under = Some(b),
+            CellBoundary::Occluded => occluded = true,
+            CellBoundary::Visible => {}
         }
         break;
     }
-    let occluded = matches!(under, Some(CellBoundary::Occluded));
     let reach = EDGE_REACH_SIGMAS / sqrt_l;
     // Squared distances from here on (no square root per cell).
     let mut nearest2 = reach * reach;
