@@ -3,6 +3,7 @@
 //! planner that derives a DAG from a scene, and the registry that lets
 //! replay rebuild any node.
 
+pub mod atan;
 pub mod brdf;
 pub mod distance_transform;
 pub mod frame;

@@ -92,19 +92,22 @@ impl MapRef<'_> {
     /// Bilinear lookup in world direction `w`: periodic in φ, clamped in θ.
     fn lookup(&self, w: Vec3) -> f32 {
         let (x, y, z) = (self.t.dot(w), self.b.dot(w), self.n.dot(w));
-        let mut phi = y.atan2(x);
+        let mut phi = crate::atan::atan2(y, x);
         if phi < 0.0 {
             phi += std::f32::consts::TAU;
         }
-        let theta = (x * x + y * y).sqrt().atan2(z);
+        let theta = crate::atan::atan2((x * x + y * y).sqrt(), z);
         let (np, nt) = (self.layout.n_phi as usize, self.layout.n_theta as usize);
+        // fx ∈ [−½, Nφ − ½] and fy ≥ 0: floors by truncation of a positive
+        // number (libm's floorf is a call on baseline x86-64), the φ wrap by
+        // comparison (no integer division).
         let fx = phi / std::f32::consts::TAU * np as f32 - 0.5;
-        let i0f = fx.floor();
+        let i0f = ((fx + 1.0) as i32 - 1) as f32;
         let ax = fx - i0f;
-        let i0 = (i0f as i64).rem_euclid(np as i64) as usize;
-        let i1 = (i0 + 1) % np;
+        let i0 = if i0f < 0.0 { np - 1 } else { (i0f as usize).min(np - 1) };
+        let i1 = if i0 + 1 == np { 0 } else { i0 + 1 };
         let fy = (theta / self.layout.theta_max * nt as f32 - 0.5).clamp(0.0, (nt - 1) as f32);
-        let j0 = (fy.floor() as usize).min(nt.saturating_sub(2));
+        let j0 = (fy as usize).min(nt.saturating_sub(2));
         let ay = if nt > 1 { fy - j0 as f32 } else { 0.0 };
         let j1 = (j0 + 1).min(nt - 1);
         let v = |i: usize, j: usize| self.values[j * np + i];

@@ -17,34 +17,79 @@ struct Frame {
     n: Vec3,
 }
 
-impl Frame {
-    /// World direction of (φ, θ) (the GPU twin computes the same).
-    fn dir(&self, phi: f32, theta: f32) -> Vec3 {
-        let (sp, cp) = phi.sin_cos();
-        let (st, ct) = theta.sin_cos();
-        self.t * (st * cp) + self.b * (st * sp) + self.n * ct
-    }
-}
-
 /// Where a point's D(φ, θ) comes from: its field, memoised (neighbouring
 /// cells share their corners, computed by the same expressions, so the
 /// same bits, and each D costs a bilinear lookup in up to four maps), or a
 /// grid of values the GPU twin evaluated at every corner the subdivision
-/// can ask for ([`grid_angles`]).
+/// can ask for ([`Grid`]).
 trait DSource {
     fn d(&mut self, phi: f32, theta: f32) -> f32;
 }
 
+/// The field's D, memoised by grid node: every (φ, θ) the subdivision asks
+/// for is a node of the [`Grid`] of its depth, whose index is the angle
+/// over the finest step, rounded (the f32 midpoints differ from i·step by
+/// a few ULP, a step is 2^−(depth+1) of a base cell). NaN marks a node not
+/// yet evaluated. The nodes' sines and cosines come from [`NodeTrig`].
 struct Memo<'a, 'f> {
     field: &'a Field<'f>,
     frame: Frame,
-    seen: std::collections::HashMap<(u32, u32), f32, foldhash::fast::FixedState>,
+    trig: &'static NodeTrig,
+    /// The finest steps' reciprocals.
+    inv_dphi: f32,
+    inv_dtheta: f32,
+    values: Vec<f32>,
+}
+
+/// sin and cos of every node angle of the [`Grid`] of one depth, computed
+/// once per process: the f32 `sin_cos` of the same values the recursion
+/// would pass, so the directions keep their bits (and match the GPU twin's
+/// uploaded node table).
+struct NodeTrig {
+    /// (sin φᵢ, cos φᵢ).
+    phi: Vec<(f32, f32)>,
+    /// (sin θⱼ, cos θⱼ).
+    theta: Vec<(f32, f32)>,
+}
+
+fn node_trig(depth: u32) -> &'static NodeTrig {
+    static TABLES: [std::sync::OnceLock<NodeTrig>; 9] = [const { std::sync::OnceLock::new() }; 9];
+    TABLES[depth as usize].get_or_init(|| {
+        let g = Grid::new(depth);
+        NodeTrig {
+            phi: g.phi.iter().map(|p| p.sin_cos()).collect(),
+            theta: g.theta.iter().map(|t| t.sin_cos()).collect(),
+        }
+    })
+}
+
+impl<'a, 'f> Memo<'a, 'f> {
+    fn new(field: &'a Field<'f>, frame: Frame, depth: u32) -> Self {
+        let trig = node_trig(depth);
+        let (n_phi, n_theta) = (trig.phi.len(), trig.theta.len());
+        Memo {
+            field,
+            frame,
+            trig,
+            inv_dphi: (n_phi - 1) as f32 / TAU,
+            inv_dtheta: (n_theta - 1) as f32 / FRAC_PI_2,
+            values: vec![f32::NAN; n_phi * n_theta],
+        }
+    }
 }
 
 impl DSource for Memo<'_, '_> {
     fn d(&mut self, phi: f32, theta: f32) -> f32 {
-        let (field, frame) = (self.field, &self.frame);
-        *self.seen.entry((phi.to_bits(), theta.to_bits())).or_insert_with(|| field.d(frame.dir(phi, theta)))
+        // Non-negative angles: rounding is truncation of x + ½.
+        let i = (phi * self.inv_dphi + 0.5) as usize;
+        let j = (theta * self.inv_dtheta + 0.5) as usize;
+        let slot = &mut self.values[j * self.trig.phi.len() + i];
+        if slot.is_nan() {
+            let ((sp, cp), (st, ct)) = (self.trig.phi[i], self.trig.theta[j]);
+            let f = &self.frame;
+            *slot = self.field.d(f.t * (st * cp) + f.b * (st * sp) + f.n * ct);
+        }
+        *slot
     }
 }
 
@@ -113,25 +158,28 @@ pub const ZERO: f32 = 1e-5;
 
 fn leaf(m: &mut dyn DSource, phi: [f32; 2], theta: [f32; 2]) -> Cell {
     let corners = [(phi[0], theta[0]), (phi[1], theta[0]), (phi[1], theta[1]), (phi[0], theta[1])];
-    let d: Vec<f32> = corners.iter().map(|&(p, t)| m.d(p, t)).map(|x| if x.abs() < ZERO { 0.0 } else { x }).collect();
+    let d: [f32; 4] = corners.map(|(p, t)| m.d(p, t)).map(|x| if x.abs() < ZERO { 0.0 } else { x });
     if d.iter().all(|&x| x >= 0.0) {
         return Cell { phi, theta, boundary: CellBoundary::Visible };
     }
     if d.iter().all(|&x| x < 0.0) {
         return Cell { phi, theta, boundary: CellBoundary::Occluded };
     }
-    let mut crossings = Vec::new();
+    // At most four crossings (a saddle); no allocation per leaf.
+    let mut crossings = [(0.0f32, 0.0f32); 4];
+    let mut count = 0;
     for e in 0..4 {
         let (a, b) = (e, (e + 1) % 4);
         if (d[a] >= 0.0) != (d[b] >= 0.0) {
             let s = d[a] / (d[a] - d[b]);
             let (pa, ta) = corners[a];
             let (pb, tb) = corners[b];
-            crossings.push((pa + (pb - pa) * s, ta + (tb - ta) * s));
+            crossings[count] = (pa + (pb - pa) * s, ta + (tb - ta) * s);
+            count += 1;
         }
     }
     let vis_corner = corners[d.iter().position(|&x| x >= 0.0).expect("mixed signs")];
-    if crossings.len() != 2 {
+    if count != 2 {
         // A saddle (four crossings): the centre decides.
         let c = m.d(0.5 * (phi[0] + phi[1]), 0.5 * (theta[0] + theta[1]));
         return Cell { phi, theta, boundary: if c >= 0.0 { CellBoundary::Visible } else { CellBoundary::Occluded } };
@@ -170,11 +218,7 @@ fn split(m: &mut dyn DSource, phi: [f32; 2], theta: [f32; 2], depth: u32, out: &
 pub fn build(field: &Field<'_>, normal: Vec3, depth: u32) -> Vec<Cell> {
     let n = normal.normalize_or(Vec3::Y);
     let (t, b) = onb(n);
-    let mut memo = Memo {
-        field,
-        frame: Frame { t, b, n },
-        seen: std::collections::HashMap::with_capacity_and_hasher(128, Default::default()),
-    };
+    let mut memo = Memo::new(field, Frame { t, b, n }, depth);
     cells_from(&mut memo, depth)
 }
 

@@ -66,7 +66,8 @@ impl Stage for Interpolation {
     // 6: hits whose interpolated normal faces away from the viewer shade with the geometric one.
     // 7: highlight pixels (one object, normals past the tolerance) sampled at aa + 2.
     // 8: linear-precision (moving least squares) blend weights.
-    const VERSION: u32 = 8;
+    // 9: polynomial atan2 in the map lookups (error ≤ 4e-7 rad).
+    const VERSION: u32 = 9;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
