@@ -125,6 +125,16 @@ fn row_lambda(i: usize) -> f64 {
     (LN_MIN + (LN_MAX - LN_MIN) * i as f64 / (N_LAMBDA - 1) as f64).exp()
 }
 
+/// Every row's stretch k and sinh k.
+fn row_stretches() -> Vec<(f64, f64)> {
+    (0..N_LAMBDA)
+        .map(|i| {
+            let k = stretch(row_lambda(i));
+            (k, k.sinh())
+        })
+        .collect()
+}
+
 fn c_of_v(v: f64, k: f64) -> f64 {
     if k < 1e-6 { v } else { (k * v).sinh() / k.sinh() }
 }
@@ -142,13 +152,7 @@ impl Table {
                 hemisphere_integral_to(lambda, c, weight, TABLE_ENTRY_TOLERANCE) / sphere_integral(lambda)
             })
             .collect();
-        let row_k = (0..N_LAMBDA)
-            .map(|i| {
-                let k = stretch(row_lambda(i));
-                (k, k.sinh())
-            })
-            .collect();
-        Table { ratio, row_k }
+        Table { ratio, row_k: row_stretches() }
     }
 
     /// Row `i` read at c with stretch `k` (sinh k given): v = asinh(c sinh k)/k,
@@ -200,12 +204,43 @@ impl Table {
 static FLAT: OnceLock<Table> = OnceLock::new();
 static COSINE: OnceLock<Table> = OnceLock::new();
 
-/// Builds both tables now (in parallel). Call before entering a parallel
-/// region that uses them: a first use inside a rayon task would build the
-/// table while every other worker waits on it.
+/// Both tables as [`Table::build`] makes them (H₀ then H₁, row-major, f64
+/// little-endian): building them took 0.9 s of every process's first
+/// stage that shades or fits (2 cores), for values that never change.
+/// `embedded_tables_are_a_fresh_build` checks every bit and rewrites the
+/// file when run with `AVIS_WRITE_TABLES=1` (after a change to the
+/// quadrature or the grid).
+const EMBEDDED: &[u8] = include_bytes!("hemisphere_tables.bin");
+
+/// Bytes of one embedded table.
+const TABLE_BYTES: usize = N_LAMBDA * N_V * 8;
+
+impl Table {
+    /// The embedded table of `weight`; None when the file does not hold
+    /// tables of this shape (then they are built).
+    fn embedded(weight: Weight) -> Option<Table> {
+        if EMBEDDED.len() != 2 * TABLE_BYTES {
+            return None;
+        }
+        let start = if weight == Weight::Flat { 0 } else { TABLE_BYTES };
+        let ratio = EMBEDDED[start..start + TABLE_BYTES]
+            .chunks_exact(8)
+            .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
+            .collect();
+        Some(Table { ratio, row_k: row_stretches() })
+    }
+
+    fn get(weight: Weight) -> &'static Table {
+        let cell = if weight == Weight::Flat { &FLAT } else { &COSINE };
+        cell.get_or_init(|| Table::embedded(weight).unwrap_or_else(|| Table::build(weight)))
+    }
+}
+
+/// Loads both tables now (building them, in parallel, should the embedded
+/// file not match). Call before entering a parallel region that uses them.
 pub fn warm_tables() {
-    FLAT.get_or_init(|| Table::build(Weight::Flat));
-    COSINE.get_or_init(|| Table::build(Weight::Cosine));
+    Table::get(Weight::Flat);
+    Table::get(Weight::Cosine);
 }
 
 /// The grid's shape, for twins that read the table elsewhere (the GPU
@@ -214,27 +249,40 @@ pub const TABLE_SHAPE: (usize, usize) = (N_LAMBDA, N_V);
 
 /// The table of `weight` as f32, row-major (`TABLE_SHAPE`), R = H / sphere integral.
 pub fn table_f32(weight: Weight) -> Vec<f32> {
-    let table = match weight {
-        Weight::Flat => FLAT.get_or_init(|| Table::build(Weight::Flat)),
-        Weight::Cosine => COSINE.get_or_init(|| Table::build(Weight::Cosine)),
-    };
-    table.ratio.iter().map(|&r| r as f32).collect()
+    Table::get(weight).ratio.iter().map(|&r| r as f32).collect()
 }
 
 /// H(λ, c) from the table (built once per process, in parallel).
 /// Below λ = 1e-4 the λ = 1e-4 row is used (R changes by O(λ) there).
 pub fn hemisphere_integral(lambda: f64, c: f64, weight: Weight) -> f64 {
-    let table = match weight {
-        Weight::Flat => FLAT.get_or_init(|| Table::build(Weight::Flat)),
-        Weight::Cosine => COSINE.get_or_init(|| Table::build(Weight::Cosine)),
-    };
-    table.lookup(lambda, c.clamp(-1.0, 1.0)) * sphere_integral(lambda)
+    Table::get(weight).lookup(lambda, c.clamp(-1.0, 1.0)) * sphere_integral(lambda)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    /// The embedded tables are what a build makes now, bit for bit; with
+    /// `AVIS_WRITE_TABLES=1` the test writes them instead.
+    #[test]
+    fn embedded_tables_are_a_fresh_build() {
+        let fresh = [Table::build(Weight::Flat), Table::build(Weight::Cosine)];
+        let bytes: Vec<u8> = fresh.iter().flat_map(|t| t.ratio.iter().flat_map(|r| r.to_le_bytes())).collect();
+        if std::env::var_os("AVIS_WRITE_TABLES").is_some() {
+            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/sg/hemisphere_tables.bin");
+            std::fs::write(&path, &bytes).expect("write the tables");
+            println!("wrote {}", path.display());
+            return;
+        }
+        assert!(
+            EMBEDDED == bytes.as_slice(),
+            "src/sg/hemisphere_tables.bin is stale: rerun this test with AVIS_WRITE_TABLES=1 and commit the file"
+        );
+        for w in [Weight::Flat, Weight::Cosine] {
+            assert_eq!(Table::embedded(w).expect("embedded").row_k, fresh[(w == Weight::Cosine) as usize].row_k);
+        }
+    }
 
     #[test]
     fn exact_limits() {
