@@ -135,6 +135,15 @@ fn row_stretches() -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// asinh x = sign(x) ln(|x| + √(x² + 1)): one logarithm and one square
+/// root, where libm's `asinh` (log1p and hypot, for the last ULP near 0)
+/// was a fifth of the shading stage. Near 0 the absolute error is a few
+/// 1e-16, which is what a table coordinate needs.
+fn asinh(x: f64) -> f64 {
+    let a = x.abs();
+    (a + (a * a + 1.0).sqrt()).ln().copysign(x)
+}
+
 fn c_of_v(v: f64, k: f64) -> f64 {
     if k < 1e-6 { v } else { (k * v).sinh() / k.sinh() }
 }
@@ -158,9 +167,10 @@ impl Table {
     /// Row `i` read at c with stretch `k` (sinh k given): v = asinh(c sinh k)/k,
     /// the inverse of `c_of_v`.
     fn row(&self, i: usize, c: f64, (k, sinh_k): (f64, f64)) -> f64 {
-        let v = (if k < 1e-6 { c } else { (c * sinh_k).asinh() / k }).clamp(-1.0, 1.0);
+        let v = (if k < 1e-6 { c } else { asinh(c * sinh_k) / k }).clamp(-1.0, 1.0);
+        // t ≥ 0: truncation is the floor.
         let t = (v + 1.0) * 0.5 * (N_V - 1) as f64;
-        let j = (t.floor() as usize).min(N_V - 2);
+        let j = (t as usize).min(N_V - 2);
         let f = t - j as f64;
         // Past either end of the row, ghost points extrapolate linearly:
         // clamping them would make the end intervals only first-order.
@@ -179,7 +189,7 @@ impl Table {
     fn lookup(&self, lambda: f64, c: f64) -> f64 {
         let l = lambda.clamp(LAMBDA_MIN, LAMBDA_MAX);
         let t = (l.ln() - LN_MIN) / (LN_MAX - LN_MIN) * (N_LAMBDA - 1) as f64;
-        let i = (t.floor() as usize).min(N_LAMBDA - 2);
+        let i = (t.max(0.0) as usize).min(N_LAMBDA - 2);
         let f = (t - i as f64).clamp(0.0, 1.0);
         // Each row is read at its own stretch, with the query's c; past the
         // grid the last row is read at the query's stretch (the profile in v

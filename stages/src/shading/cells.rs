@@ -210,6 +210,38 @@ pub fn visibility_at(cells: &[Cell], phi: f64, theta: f64, lambda: f64) -> f64 {
     phi_cdf(if occluded { -nearest } else { nearest } * sqrt_l)
 }
 
+/// A point's cells with the θ range they cover, so that a sharp lobe whose
+/// axis is more than [`EDGE_REACH_SIGMAS`] σ above or below every cell is
+/// seen as visible without a scan: [`visibility_at`] would skip every cell
+/// by its θ gap and return 1 (a cell exactly at the reach may fall either
+/// way by one rounding, a change of under Φ(−3)). On a floor the cells hug
+/// the horizon and most lights stand above them: the default scene's
+/// shading went from 6.6 to 5.3 s (2 cores).
+pub struct CellSet<'a> {
+    cells: &'a [Cell],
+    /// Smallest θ₀ and largest θ₁ of the cells (f64 of their f32 bounds).
+    theta: (f64, f64),
+}
+
+impl<'a> CellSet<'a> {
+    /// The set of `cells` (of one point).
+    pub fn new(cells: &'a [Cell]) -> Self {
+        let theta = cells.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| {
+            (lo.min(c.theta[0] as f64), hi.max(c.theta[1] as f64))
+        });
+        CellSet { cells, theta }
+    }
+
+    /// [`visibility_at`] of these cells.
+    pub fn visibility_at(&self, phi: f64, theta: f64, lambda: f64) -> f64 {
+        let reach = EDGE_REACH_SIGMAS / lambda.sqrt();
+        if theta > FRAC_PI_2 || theta + reach <= self.theta.0 || theta - reach >= self.theta.1 {
+            return 1.0;
+        }
+        visibility_at(self.cells, phi, theta, lambda)
+    }
+}
+
 /// ∫ f(ω) sin θ dφ dθ over the occluded part of cell `c` by an n × n
 /// Gauss–Legendre rule, where `f(φ, θ)` accumulates into an RGB sum.
 pub fn occluded_integral(c: &Cell, n: usize, mut f: impl FnMut(f64, f64) -> [f64; 3]) -> [f64; 3] {

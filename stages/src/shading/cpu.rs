@@ -1,6 +1,6 @@
 //! The CPU twin: every shading point in parallel (rayon), then the pixels.
 
-use super::cells::{PointFrame, occluded_integral, visibility_at};
+use super::cells::{CellSet, PointFrame, occluded_integral};
 use super::lobes::{WideLightMap, WorldLight, hemisphere_cosine, hemisphere_flat, world_lights};
 use super::{ShadingParams, ShadingStats};
 use crate::interpolation::points::{hit_point, shading_points};
@@ -107,9 +107,10 @@ impl Shader<'_> {
         };
         let occluded = !cells.is_empty();
         let frame = PointFrame::new(sp.normal.normalize_or(Vec3::Y));
+        let set = CellSet::new(cells);
         let vis = |axis: DVec3, lambda: f64| {
             let (phi, theta) = frame.angles(axis);
-            visibility_at(cells, phi, theta, lambda)
+            set.visibility_at(phi, theta, lambda)
         };
         let mut out = [0.0f64; 3];
         // Diffuse: ρd/π Σ_l ∫_H G_l (n·ω) dω, sharp lights shadowed at their axis.

@@ -287,12 +287,15 @@ fn segment_distance2(c: GCell, phi: f32, theta: f32, s: f32) -> f32 {
 // Visible fraction of a sharp lobe whose axis is at (φ, θ): Φ(d√λ), d the
 // signed distance to the nearest boundary within EDGE_REACH_SIGMAS σ
 // (`cells::visibility_at`).
-fn visibility_at(first: u32, count: u32, phi: f32, theta: f32, lambda: f32) -> f32 {
-    if theta > HALF_PI {
+// `band` is the θ range of the point's cells (`cells::CellSet`): an axis
+// farther than the reach from it sees no cell.
+fn visibility_at(first: u32, count: u32, band: vec2<f32>, phi: f32, theta: f32, lambda: f32) -> f32 {
+    let sqrt_l = sqrt(lambda);
+    let reach_band = EDGE_REACH_SIGMAS / sqrt_l;
+    if theta > HALF_PI || theta + reach_band <= band.x || theta - reach_band >= band.y {
         return 1.0;
     }
     let s = max(sin(theta), 1e-6);
-    let sqrt_l = sqrt(lambda);
     var occluded = false;
     for (var i = 0u; i < count; i = i + 1u) {
         let c = cells[first + i];
@@ -429,6 +432,11 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     let first = p.range.x;
     let count = p.range.y;
     let occluded = count > 0u;
+    var band = vec2<f32>(1e9, -1e9);
+    for (var i = 0u; i < count; i = i + 1u) {
+        let b = cells[first + i].bounds;
+        band = vec2<f32>(min(band.x, b.z), max(band.y, b.w));
+    }
     var pairs = 0u;
     var culled = 0u;
     var sharp = 0u;
@@ -442,7 +450,7 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
             var h = hemisphere_cosine(lambda, dot(n, li.axis_lambda.xyz));
             if occluded && lambda > cfg.lambda_split && h != 0.0 {
                 let a = angles(p, li.axis_lambda.xyz);
-                h = h * visibility_at(first, count, a.x, a.y, lambda);
+                h = h * visibility_at(first, count, band, a.x, a.y, lambda);
                 sharp = sharp + 1u;
             }
             out = out + p.kd.xyz * li.mu.xyz * h;
@@ -477,7 +485,7 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
             var h = lobe.s_mu.w * exp(log_scale) * hemisphere_flat(lm, dot(n, axis));
             if occluded && (lam1 > cfg.lambda_split || lam2 > cfg.lambda_split) && h != 0.0 {
                 let a = angles(p, axis);
-                h = h * visibility_at(first, count, a.x, a.y, lm);
+                h = h * visibility_at(first, count, band, a.x, a.y, lm);
                 sharp = sharp + 1u;
             }
             out = out + lobe.s_mu.xyz * li.mu.xyz * h;
