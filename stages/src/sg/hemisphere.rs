@@ -268,6 +268,56 @@ pub fn hemisphere_integral(lambda: f64, c: f64, weight: Weight) -> f64 {
     Table::get(weight).lookup(lambda, c.clamp(-1.0, 1.0)) * sphere_integral(lambda)
 }
 
+/// Entries of a [`LambdaRow`]: linear interpolation over 2049 values of the
+/// row's stretched v errs by under 1e-5 of the sphere integral even at
+/// λ = 1e5 (`a_lambda_row_matches_the_table`), a twentieth of the table's bound.
+pub const ROW_ENTRIES: usize = 2049;
+
+/// H(λ, c) for one fixed λ as a function of c alone: the table read at
+/// [`ROW_ENTRIES`] values of v in λ's own stretch (c = sinh(k v)/sinh k,
+/// k = asinh √λ), then interpolated linearly in v. A lighting lobe's λ is
+/// fixed for a frame, so its diffuse integral H₁(λ, n·p) at every shading
+/// point costs one logarithm, where the table's lookup costs four (a row
+/// per λ node, each in its own stretch) and a Catmull–Rom pair: on the
+/// default scene, 64 lights × 134 635 points were a third of the shading.
+#[derive(Clone, Debug)]
+pub struct LambdaRow {
+    /// k and sinh k of λ.
+    pub k: f64,
+    /// sinh k.
+    pub sinh_k: f64,
+    /// The sphere integral of λ (H = R × it).
+    pub sphere: f64,
+    /// R at v = −1 + 2i/(N − 1).
+    pub ratio: Vec<f64>,
+}
+
+impl LambdaRow {
+    /// The row of `lambda` for `weight`.
+    pub fn new(lambda: f64, weight: Weight) -> Self {
+        let table = Table::get(weight);
+        let l = lambda.clamp(LAMBDA_MIN, LAMBDA_MAX);
+        let k = stretch(l);
+        let ratio = (0..ROW_ENTRIES)
+            .map(|i| {
+                let v = -1.0 + 2.0 * i as f64 / (ROW_ENTRIES - 1) as f64;
+                table.lookup(lambda, c_of_v(v, k).clamp(-1.0, 1.0))
+            })
+            .collect();
+        LambdaRow { k, sinh_k: k.sinh(), sphere: sphere_integral(lambda), ratio }
+    }
+
+    /// H(λ, c).
+    pub fn eval(&self, c: f64) -> f64 {
+        let c = c.clamp(-1.0, 1.0);
+        let v = (if self.k < 1e-6 { c } else { asinh(c * self.sinh_k) / self.k }).clamp(-1.0, 1.0);
+        let t = (v + 1.0) * 0.5 * (ROW_ENTRIES - 1) as f64;
+        let j = (t as usize).min(ROW_ENTRIES - 2);
+        let f = t - j as f64;
+        (self.ratio[j] + (self.ratio[j + 1] - self.ratio[j]) * f) * self.sphere
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -292,6 +342,26 @@ mod tests {
         for w in [Weight::Flat, Weight::Cosine] {
             assert_eq!(Table::embedded(w).expect("embedded").row_k, fresh[(w == Weight::Cosine) as usize].row_k);
         }
+    }
+
+    #[test]
+    fn a_lambda_row_matches_the_table() {
+        let mut worst = 0.0f64;
+        for i in 0..=36 {
+            let lambda = 10f64.powf(-4.0 + 9.0 * i as f64 / 36.0);
+            for w in [Weight::Flat, Weight::Cosine] {
+                let row = LambdaRow::new(lambda, w);
+                for j in 0..=4000 {
+                    // Dense near the horizon, where sharp lobes change.
+                    let u = -1.0 + 2.0 * j as f64 / 4000.0;
+                    let c = u * u.abs() * u.abs();
+                    let d = (row.eval(c) - hemisphere_integral(lambda, c, w)).abs() / sphere_integral(lambda);
+                    worst = worst.max(d);
+                }
+            }
+        }
+        println!("λ rows: worst {worst:.2e} of the sphere integral");
+        assert!(worst < 1e-5, "worst {worst}");
     }
 
     #[test]

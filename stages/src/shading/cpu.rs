@@ -1,10 +1,11 @@
 //! The CPU twin: every shading point in parallel (rayon), then the pixels.
 
 use super::cells::{CellSet, PointFrame, occluded_integral};
-use super::lobes::{WideLightMap, WorldLight, hemisphere_cosine, hemisphere_flat, world_lights};
+use super::lobes::{WideLightMap, WorldLight, hemisphere_cosine_row, hemisphere_flat, world_lights};
 use super::{ShadingParams, ShadingStats};
 use crate::interpolation::points::{hit_point, shading_points};
 use crate::sg::Sg;
+use crate::sg::hemisphere::LambdaRow;
 use crate::svbrdf_sg_fit::BrdfLookup;
 use crate::visibility_maps::geometry::TraceScene;
 use avis_pipeline::artifact::{
@@ -38,6 +39,8 @@ pub struct FrameInputs<'a> {
 struct Shader<'a> {
     scene: &'a PosedScene,
     lights: Vec<WorldLight>,
+    /// Each light's H₁ row (its λ is fixed for the frame).
+    rows: Vec<LambdaRow>,
     wide_map: WideLightMap,
     table: Option<BrdfLookup<'a>>,
     lambda_split: f64,
@@ -115,8 +118,8 @@ impl Shader<'_> {
         let mut out = [0.0f64; 3];
         // Diffuse: ρd/π Σ_l ∫_H G_l (n·ω) dω, sharp lights shadowed at their axis.
         if kd.iter().any(|&k| k > 0.0) {
-            for l in &self.lights {
-                let mut h = hemisphere_cosine(l.lambda, n.dot(l.axis));
+            for (l, row) in self.lights.iter().zip(&self.rows) {
+                let mut h = hemisphere_cosine_row(row, l.lambda, n.dot(l.axis));
                 if occluded && l.lambda > self.lambda_split && h != 0.0 {
                     h *= vis(l.axis, l.lambda);
                     counts.sharp += 1;
@@ -232,6 +235,11 @@ pub fn resolve(
     Image { width: w, height: h, pixels }
 }
 
+/// Every light's H₁ row (both twins read these).
+pub fn cosine_rows(lights: &[WorldLight]) -> Vec<LambdaRow> {
+    lights.par_iter().map(|l| LambdaRow::new(l.lambda, crate::sg::Weight::Cosine)).collect()
+}
+
 /// Shades a frame on the CPU.
 pub fn shade(inp: &FrameInputs<'_>, p: &ShadingParams) -> (Image, ShadingStats) {
     crate::sg::hemisphere::warm_tables();
@@ -241,6 +249,7 @@ pub fn shade(inp: &FrameInputs<'_>, p: &ShadingParams) -> (Image, ShadingStats) 
     let shader = Shader {
         scene: inp.scene,
         wide_map: WideLightMap::build(&lights, p.lambda_split as f64),
+        rows: cosine_rows(&lights),
         lights,
         table: inp.brdf.map(BrdfLookup::new),
         lambda_split: p.lambda_split as f64,

@@ -108,6 +108,11 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
         .collect();
     let mut tables = crate::sg::hemisphere::table_f32(Weight::Flat);
     tables.extend(crate::sg::hemisphere::table_f32(Weight::Cosine));
+    // Each light's H₁ row, as the CPU twin reads it (`light_cosine` in the kernel).
+    for row in super::cpu::cosine_rows(&world) {
+        tables.extend([row.k as f32, row.sinh_k as f32, row.sphere as f32, 0.0]);
+        tables.extend(row.ratio.iter().map(|&r| r as f32));
+    }
     let mut rule = [[0.0f32; 4]; 8];
     for (slot, (x, w)) in rule.iter_mut().zip(gauss_legendre(p.quadrature as usize)) {
         *slot = [*x as f32, *w as f32, 0.0, 0.0];

@@ -8,6 +8,7 @@
 //! the horizon: when the lobe's value on the horizon is below e^(−16)
 //! (~1e-7) of its peak, the hemisphere holds all or none of it.
 
+use crate::sg::hemisphere::LambdaRow;
 use crate::sg::{Weight, hemisphere_integral, sphere_integral};
 use avis_pipeline::artifact::{EnvTransform, LightingSg};
 use glam::{DVec3, Vec3};
@@ -64,6 +65,16 @@ pub fn hemisphere_cosine(lambda: f64, c: f64) -> f64 {
         return c * TAU * ((1.0 + e) / lambda + (-2.0 * lambda).exp_m1() / (lambda * lambda));
     }
     hemisphere_integral(lambda, c, Weight::Cosine)
+}
+
+/// [`hemisphere_cosine`] of a lobe whose λ has a precomputed [`LambdaRow`]
+/// (a lighting lobe: one per light and frame): the same fast path, then
+/// the row instead of the table.
+pub fn hemisphere_cosine_row(row: &LambdaRow, lambda: f64, c: f64) -> f64 {
+    if clear_of_horizon(lambda, c) {
+        return hemisphere_cosine(lambda, c);
+    }
+    row.eval(c)
 }
 
 /// The wide lighting lobes (λ ≤ λₛ) summed once per frame on a cube map

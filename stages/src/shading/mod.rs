@@ -75,7 +75,8 @@ impl Stage for Shading {
     type Output = Image;
     const NAME: &'static str = "shading";
     // 4: a sharp lobe's edge distance also from the cut cells near its axis.
-    const VERSION: u32 = 4;
+    // 5: the diffuse H₁ of each light from its λ row (`sg::hemisphere::LambdaRow`).
+    const VERSION: u32 = 5;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -2,7 +2,7 @@
 // point and chunk of lighting lobes, the same three parts in the same order,
 // in f32; the CPU sums a point's chunks.
 //
-// 1. Diffuse: Σ_l ρd/π μ_l H₁(λ_l, n·p_l), a sharp light scaled by the
+// 1. Diffuse: Σ_l ρd/π μ_l H₁(λ_l, n·p_l) (H₁ from the light's row), a sharp light scaled by the
 //    visibility at the edges near its axis (`visibility_at`).
 // 2. Specular: Σ_m Σ_l s_m μ_l μ_m e^(log scale) H₀(λ_lm, n·p_lm) over the
 //    lobe products, culled below e^(cull_log_scale), sharp ones shadowed the
@@ -66,7 +66,8 @@ struct GCell {
 @group(0) @binding(2) var<storage, read> lobes: array<Lobe>;
 @group(0) @binding(3) var<storage, read> lights: array<Light>;
 @group(0) @binding(4) var<storage, read> cells: array<GCell>;
-// The flat table, then the cosine table, each N_LAMBDA × N_V.
+// The flat table, then the cosine table, each N_LAMBDA × N_V, then each
+// light's H₁ row (`light_cosine`).
 @group(0) @binding(5) var<storage, read> tables: array<f32>;
 @group(0) @binding(6) var<storage, read_write> radiance: array<vec4<f32>>;
 // Per point: lobe pairs, culled pairs, sharp lookups, quadrature nodes.
@@ -84,6 +85,7 @@ const LN_MIN: f32 = -9.210340371976184;
 const LN_MAX: f32 = 11.512925464970229;
 const LAMBDA_MIN: f32 = 1e-4;
 const LAMBDA_MAX: f32 = 1e5;
+const ROW_ENTRIES: u32 = 2049u;
 
 // e^x − 1 without cancellation for small |x|.
 fn expm1(x: f32) -> f32 {
@@ -203,6 +205,28 @@ fn hemisphere_cosine(lambda: f32, c: f32) -> f32 {
         return c * TAU * ((1.0 + e) / lambda + expm1(-2.0 * lambda) / (lambda * lambda));
     }
     return table_lookup(N_LAMBDA * N_V, lambda, clamp(c, -1.0, 1.0)) * sphere_integral(lambda);
+}
+
+// H₁ of light l from its row (`sg::hemisphere::LambdaRow`), stored after
+// the two tables: k, sinh k, the sphere integral, 0, then ROW_ENTRIES
+// ratios over the light's stretched v, read linearly.
+fn light_cosine(l: u32, lambda: f32, c: f32) -> f32 {
+    if clear_of_horizon(lambda, c) {
+        return hemisphere_cosine(lambda, c);
+    }
+    let base = 2u * N_LAMBDA * N_V + l * (4u + ROW_ENTRIES);
+    let k = tables[base];
+    let cc = clamp(c, -1.0, 1.0);
+    var v = cc;
+    if k >= 1e-6 {
+        v = asinh(cc * tables[base + 1u]) / k;
+    }
+    let t = (clamp(v, -1.0, 1.0) + 1.0) * 0.5 * f32(ROW_ENTRIES - 1u);
+    let j = min(u32(t), ROW_ENTRIES - 2u);
+    let f = t - f32(j);
+    let r0 = tables[base + 4u + j];
+    let r1 = tables[base + 5u + j];
+    return (r0 + (r1 - r0) * f) * tables[base + 2u];
 }
 
 // erfc by Numerical Recipes' Chebyshev fit (fractional error < 1.2e-7).
@@ -447,7 +471,7 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
         for (var l = l0; l < l1; l = l + 1u) {
             let li = lights[l];
             let lambda = li.axis_lambda.w;
-            var h = hemisphere_cosine(lambda, dot(n, li.axis_lambda.xyz));
+            var h = light_cosine(l, lambda, dot(n, li.axis_lambda.xyz));
             if occluded && lambda > cfg.lambda_split && h != 0.0 {
                 let a = angles(p, li.axis_lambda.xyz);
                 h = h * visibility_at(first, count, band, a.x, a.y, lambda);
