@@ -10,6 +10,7 @@
 //! test checks against f64. Crates of approximations (micromath) stop at
 //! ~1e-3 rad, the width of a penumbra at the maps' resolution.
 
+use glam::Vec4;
 use std::f32::consts::{FRAC_PI_2, PI};
 
 /// Bound on |[`atan2`] − atan2| in radians (measured 3.3e-7 with the f32
@@ -44,9 +45,53 @@ pub fn atan2(y: f32, x: f32) -> f32 {
     if y < 0.0 { -r } else { r }
 }
 
+/// [`atan2`] of four lanes at once (SSE on x86-64), the same operations in
+/// the same order per lane, so each lane's bits equal the scalar's: the
+/// interpolation reads up to four samples' maps in one direction.
+#[inline]
+pub fn atan2_4(y: Vec4, x: Vec4) -> Vec4 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let swap = ax.cmplt(ay);
+    let lo = Vec4::select(swap, ax, ay);
+    let hi = Vec4::select(swap, ay, ax);
+    let a = lo / hi;
+    let t = a * a;
+    let mut p = Vec4::splat(P[0]);
+    for &c in &P[1..] {
+        p = p * t + Vec4::splat(c);
+    }
+    let mut r = a * p;
+    r = Vec4::select(ay.cmpgt(ax), Vec4::splat(FRAC_PI_2) - r, r);
+    r = Vec4::select(x.cmplt(Vec4::ZERO), Vec4::splat(PI) - r, r);
+    r = Vec4::select(y.cmplt(Vec4::ZERO), -r, r);
+    Vec4::select(hi.cmpeq(Vec4::ZERO), Vec4::ZERO, r)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn four_lanes_give_the_scalar_bits() {
+        let mut s = 7u64;
+        let mut next = || {
+            s = crate::random::splitmix64(s);
+            // Mixed magnitudes and signs, zeros included.
+            let u = (s >> 40) as f32 / (1u64 << 24) as f32;
+            match s % 7 {
+                0 => 0.0,
+                1 => -0.0,
+                _ => (u - 0.5) * 10f32.powi((s % 13) as i32 - 6),
+            }
+        };
+        for _ in 0..50_000 {
+            let (y, x) = (Vec4::new(next(), next(), next(), next()), Vec4::new(next(), next(), next(), next()));
+            let got = atan2_4(y, x).to_array();
+            for k in 0..4 {
+                assert_eq!(got[k].to_bits(), atan2(y[k], x[k]).to_bits(), "atan2({}, {})", y[k], x[k]);
+            }
+        }
+    }
 
     #[test]
     fn atan2_is_within_its_bound_everywhere() {

@@ -91,12 +91,22 @@ struct MapRef<'a> {
 impl MapRef<'_> {
     /// Bilinear lookup in world direction `w`: periodic in φ, clamped in θ.
     fn lookup(&self, w: Vec3) -> f32 {
-        let (x, y, z) = (self.t.dot(w), self.b.dot(w), self.n.dot(w));
+        let (x, y, z) = self.local(w);
         let mut phi = crate::atan::atan2(y, x);
         if phi < 0.0 {
             phi += std::f32::consts::TAU;
         }
         let theta = crate::atan::atan2((x * x + y * y).sqrt(), z);
+        self.bilinear(phi, theta)
+    }
+
+    /// `w` in this map's frame.
+    fn local(&self, w: Vec3) -> (f32, f32, f32) {
+        (self.t.dot(w), self.b.dot(w), self.n.dot(w))
+    }
+
+    /// The bilinear read at (φ ∈ [0, 2π], θ ≥ 0).
+    fn bilinear(&self, phi: f32, theta: f32) -> f32 {
         let (np, nt) = (self.layout.n_phi as usize, self.layout.n_theta as usize);
         // fx ∈ [−½, Nφ − ½] and fy ≥ 0: floors by truncation of a positive
         // number (libm's floorf is a call on baseline x86-64), the φ wrap by
@@ -146,7 +156,20 @@ impl Field<'_> {
             return MapRef { values, ..*m }.lookup(w);
         }
         let total: f32 = self.maps.iter().map(|(_, wt)| wt).sum();
-        self.maps.iter().map(|(m, wt)| m.lookup(w) * wt).sum::<f32>() / total
+        if self.maps.len() == 1 {
+            return self.maps[0].0.lookup(w) * self.maps[0].1 / total;
+        }
+        // Up to four maps' angles at once (the same bits as `lookup`'s),
+        // then each map's bilinear read.
+        let lane = |k: usize| self.maps[k.min(self.maps.len() - 1)].0.local(w);
+        let [l0, l1, l2, l3] = [lane(0), lane(1), lane(2), lane(3)];
+        let x = glam::Vec4::new(l0.0, l1.0, l2.0, l3.0);
+        let y = glam::Vec4::new(l0.1, l1.1, l2.1, l3.1);
+        let z = glam::Vec4::new(l0.2, l1.2, l2.2, l3.2);
+        let phi = crate::atan::atan2_4(y, x);
+        let phi = glam::Vec4::select(phi.cmplt(glam::Vec4::ZERO), phi + std::f32::consts::TAU, phi).to_array();
+        let theta = crate::atan::atan2_4((x * x + y * y).sqrt(), z).to_array();
+        self.maps.iter().enumerate().map(|(k, (m, wt))| m.bilinear(phi[k], theta[k]) * wt).sum::<f32>() / total
     }
 }
 
