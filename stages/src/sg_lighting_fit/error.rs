@@ -56,9 +56,14 @@ pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
                 let d = DVec3::new(d.x as f64, d.y as f64, d.z as f64);
                 let mut s = [0.0; 3];
                 for (p, l, mu) in &lobes {
-                    let e = (-0.5 * l * (d - *p).length_squared()).exp();
-                    for c in 0..3 {
-                        s[c] += mu[c] * e;
+                    // Below e^−30 of its peak a lobe adds under 1e-13 of its
+                    // amplitude: skipped (most of a sharp lobe's sphere).
+                    let x = 0.5 * l * (d - *p).length_squared();
+                    if x < 30.0 {
+                        let e = (-x).exp();
+                        for c in 0..3 {
+                            s[c] += mu[c] * e;
+                        }
                     }
                 }
                 let t = map.texels[j * w + i];
