@@ -227,6 +227,8 @@ pub struct BenchArgs {
     pub cache: Option<PathBuf>,
     /// Backend of the pipeline runs.
     pub backend: BackendChoice,
+    /// Runs per configuration.
+    pub repeat: u32,
 }
 
 /// `avis bench`.
@@ -236,6 +238,9 @@ pub fn bench(scene: Option<&Path>, args: &BenchArgs, quiet: bool) -> Result<Exit
         (args.spp, args.presets_only, args.output.as_path(), args.cache.as_deref(), args.backend);
     if spp == 0 {
         bail!("--spp 0: use at least 1 path per pixel");
+    }
+    if !(1..=100).contains(&args.repeat) {
+        bail!("--repeat {}: use 1 to 100 runs per configuration", args.repeat);
     }
     let mut scene = load(scene)?;
     if let Some(s) = &args.size {
@@ -251,7 +256,7 @@ pub fn bench(scene: Option<&Path>, args: &BenchArgs, quiet: bool) -> Result<Exit
         reference_exec =
             reference_exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);
     }
-    let opts = bench::BenchOptions { spp, presets_only, backend };
+    let opts = bench::BenchOptions { spp, presets_only, backend, repeat: args.repeat };
     let r = bench::bench(&scene, &opts, &mut reference_exec, &mut |line| {
         if !quiet {
             eprintln!("{line}");

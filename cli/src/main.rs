@@ -143,6 +143,9 @@ enum Command {
         /// Backend of the pipeline runs.
         #[arg(long, value_enum, default_value = "auto")]
         backend: BackendArg,
+        /// Runs per configuration; the tables keep each stage's fastest (for a noisy machine).
+        #[arg(long, default_value_t = 1)]
+        repeat: u32,
     },
     /// Open the inspector on a dump directory (written by `avis render --dump DIR`).
     #[command(after_help = "Example:\n  avis render --dump dump/ && avis inspect dump/")]
@@ -327,9 +330,9 @@ fn main() -> ExitCode {
             commands::fit_env(&map, &lobes, output.as_deref(), table, cli.quiet)
         }
         Command::FitBrdf { lobes, entries } => commands::fit_brdf(&lobes, entries),
-        Command::Bench { scene, spp, presets_only, size, output, cache, backend } => commands::bench(
+        Command::Bench { scene, spp, presets_only, size, output, cache, backend, repeat } => commands::bench(
             scene.as_deref(),
-            &commands::BenchArgs { spp, presets_only, size, output, cache, backend: backend.into() },
+            &commands::BenchArgs { spp, presets_only, size, output, cache, backend: backend.into(), repeat },
             cli.quiet,
         ),
         Command::Inspect { dir, node } => commands::inspect(&dir, node.as_deref()),

@@ -102,7 +102,19 @@ fn bench_writes_its_table_chart_and_data() {
     let dir = tempfile::tempdir().unwrap();
     let scene = fixtures().join("conventions/furnace/scene.toml");
     let o = avis(
-        &["bench", scene.to_str().unwrap(), "--spp", "16", "--presets-only", "-o", "b", "--backend", "cpu"],
+        &[
+            "bench",
+            scene.to_str().unwrap(),
+            "--spp",
+            "16",
+            "--presets-only",
+            "-o",
+            "b",
+            "--backend",
+            "cpu",
+            "--repeat",
+            "2",
+        ],
         dir.path(),
     );
     assert!(o.status.success(), "{}", text(&o));
@@ -112,6 +124,15 @@ fn bench_writes_its_table_chart_and_data() {
     for f in ["bench.json", "bench.md", "bench.png", "bench.svg"] {
         assert!(dir.path().join("b").join(f).metadata().unwrap().len() > 100, "{f}");
     }
+    // Two runs per preset: the same image both times (else the bench fails), the spread of
+    // their totals (slowest over fastest) in the last CSV column, the table says so.
+    let spread = csv.lines().nth(1).and_then(|l| l.split(',').nth(15)).and_then(|v| v.parse::<f64>().ok());
+    assert!(spread.is_some_and(|s| s >= 1.0), "{csv}");
+    let md = std::fs::read_to_string(dir.path().join("b/bench.md")).unwrap();
+    assert!(md.contains("fastest of 2 runs"), "{md}");
+    let o = avis(&["bench", scene.to_str().unwrap(), "--repeat", "0", "-o", "b0"], dir.path());
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("--repeat 0"), "{}", text(&o));
     // compare: an image against itself has zero error; a missing file is a clear error.
     let exr = dir.path().join("ref.exr");
     let o = avis(&["reference", scene.to_str().unwrap(), "--spp", "4", "-o", exr.to_str().unwrap()], dir.path());

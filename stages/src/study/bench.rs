@@ -30,6 +30,12 @@ pub struct BenchOptions {
     pub presets_only: bool,
     /// Backend of the pipeline runs.
     pub backend: BackendChoice,
+    /// Runs of each configuration (≥ 1): its times are each stage's
+    /// fastest, so that a disturbance on a shared machine (another process,
+    /// a noisy neighbour of a virtual machine) shows as a spread rather than
+    /// as a slower configuration. The image is the first run's; every
+    /// repeat must give the same bits (the pipeline is deterministic).
+    pub repeat: u32,
 }
 
 /// One run of the pipeline.
@@ -39,8 +45,11 @@ pub struct BenchRow {
     pub sweep: String,
     /// The preset or the knob's value.
     pub value: String,
-    /// Wall seconds per stage (summed over its nodes).
+    /// Wall seconds per stage (summed over its nodes; the fastest of the repeats).
     pub stage_s: BTreeMap<String, f64>,
+    /// The slowest repeat's total over the fastest's (1 with one run): the
+    /// machine's noise during this row.
+    pub spread: f64,
     /// Wall seconds of all nodes (cold: nothing cached).
     pub total_s: f64,
     /// Wall seconds of interpolation and shading (warm: static geometry, maps reused).
@@ -81,6 +90,8 @@ pub struct BenchReport {
     pub height: u32,
     /// Reference paths per pixel.
     pub reference_spp: u32,
+    /// Runs per configuration (the times are each stage's fastest).
+    pub repeat: u32,
     /// Seconds the exact reference took (0 when it came from the cache).
     pub reference_s: f64,
     /// The reference's own noise (relative RMSE over geometry pixels).
@@ -215,24 +226,47 @@ pub fn bench(
     let mut rows = Vec::new();
     for (sweep, value, s, preset) in runs {
         peak_rss_mib(true);
-        let mut exec = Executor::new(opts.backend);
-        let r = render_frame(&s, &frame_options(0, preset), &mut exec, none)?;
-        let peak = peak_rss_mib(false);
-        let mut stage_s = BTreeMap::new();
+        let mut first: Option<super::Rendered> = None;
+        let mut stage_s: BTreeMap<String, f64> = BTreeMap::new();
         let mut counters = BTreeMap::new();
-        for rep in &r.run.reports {
-            *stage_s.entry(rep.stage.to_string()).or_insert(0.0) += rep.wall_s;
-            for (k, v) in &rep.stats {
-                *counters.entry(format!("{}.{k}", rep.stage)).or_insert(0.0) += v;
+        let mut totals = Vec::new();
+        for repeat in 0..opts.repeat.max(1) {
+            let mut exec = Executor::new(opts.backend);
+            let r = render_frame(&s, &frame_options(0, preset), &mut exec, none)?;
+            let mut times = BTreeMap::new();
+            for rep in &r.run.reports {
+                *times.entry(rep.stage.to_string()).or_insert(0.0) += rep.wall_s;
+                if repeat == 0 {
+                    for (k, v) in &rep.stats {
+                        *counters.entry(format!("{}.{k}", rep.stage)).or_insert(0.0) += v;
+                    }
+                }
+            }
+            totals.push(times.values().sum::<f64>());
+            for (k, t) in times {
+                let best = stage_s.entry(k).or_insert(f64::INFINITY);
+                *best = best.min(t);
+            }
+            match &first {
+                None => first = Some(r),
+                Some(f) if f.image.pixels != r.image.pixels => {
+                    return Err(StudyError::Nondeterministic(format!("{sweep} = {value}, repeat {repeat}")));
+                }
+                Some(_) => {}
             }
         }
+        let r = first.expect("at least one run");
+        let peak = peak_rss_mib(false);
         let total_s: f64 = stage_s.values().sum();
+        let fastest = totals.iter().copied().fold(f64::INFINITY, f64::min);
+        let spread = totals.iter().copied().fold(0.0, f64::max) / fastest.max(1e-12);
         let warm_s = ["interpolation", "shading"].iter().filter_map(|k| stage_s.get(*k)).sum();
         let (flip_all, flip_geometry) = flip(&r.image, &reference, &mask);
         let row = BenchRow {
             sweep,
             value,
             stage_s,
+            spread,
             total_s,
             warm_s,
             peak_rss_mib: peak,
@@ -243,8 +277,15 @@ pub fn bench(
             counters,
         };
         log(&format!(
-            "{:<13} {:<8} {:>8.2} s (warm {:>6.2} s)  geometry rel. RMSE {:.4}  ꟻLIP {:.4}  peak {:.0} MiB",
-            row.sweep, row.value, row.total_s, row.warm_s, row.geometry.rel_rmse, row.flip_geometry, row.peak_rss_mib
+            "{:<13} {:<8} {:>8.2} s (warm {:>6.2} s, spread {:.2})  geometry rel. RMSE {:.4}  ꟻLIP {:.4}  peak {:.0} MiB",
+            row.sweep,
+            row.value,
+            row.total_s,
+            row.warm_s,
+            row.spread,
+            row.geometry.rel_rmse,
+            row.flip_geometry,
+            row.peak_rss_mib
         ));
         rows.push(row);
     }
@@ -253,6 +294,7 @@ pub fn bench(
         width: camera.width,
         height: camera.height,
         reference_spp: opts.spp,
+        repeat: opts.repeat.max(1),
         reference_s,
         reference_noise,
         contributions,

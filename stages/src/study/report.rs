@@ -21,7 +21,7 @@ pub fn csv(r: &BenchReport) -> String {
     stages.sort();
     stages.dedup();
     let mut s = String::from("sweep,value,total_s,warm_s,peak_rss_mib,rel_rmse_all,p50_all,p90_all,p99_all,");
-    s += "rel_rmse_geometry,p50_geometry,p90_geometry,p99_geometry,flip_all,flip_geometry";
+    s += "rel_rmse_geometry,p50_geometry,p90_geometry,p99_geometry,flip_all,flip_geometry,spread";
     for st in &stages {
         s += &format!(",{st}_s");
     }
@@ -29,7 +29,7 @@ pub fn csv(r: &BenchReport) -> String {
     for row in &r.rows {
         let (a, g) = (&row.all, &row.geometry);
         s += &format!(
-            "{},{},{:.4},{:.4},{:.1},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5}",
+            "{},{},{:.4},{:.4},{:.1},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.3}",
             row.sweep,
             row.value,
             row.total_s,
@@ -44,7 +44,8 @@ pub fn csv(r: &BenchReport) -> String {
             g.p90,
             g.p99,
             row.flip,
-            row.flip_geometry
+            row.flip_geometry,
+            row.spread
         );
         for st in &stages {
             s += &format!(",{:.4}", row.stage_s.get(*st).copied().unwrap_or(0.0));
@@ -57,8 +58,13 @@ pub fn csv(r: &BenchReport) -> String {
 /// The README's table: one row per run.
 pub fn markdown(r: &BenchReport) -> String {
     let mut s = format!(
-        "{} at {}×{}; reference {} spp (own noise {:.4}).\n\n",
-        r.scene, r.width, r.height, r.reference_spp, r.reference_noise
+        "{} at {}×{}; reference {} spp (own noise {:.4}){}.\n\n",
+        r.scene,
+        r.width,
+        r.height,
+        r.reference_spp,
+        r.reference_noise,
+        if r.repeat > 1 { format!("; times are each stage's fastest of {} runs", r.repeat) } else { String::new() }
     );
     if !r.contributions.is_empty() {
         s += "| approximation alone (default preset) | rel. RMSE, geometry | rel. RMSE, all |\n|---|---|---|\n";

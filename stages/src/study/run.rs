@@ -26,6 +26,10 @@ pub enum StudyError {
     /// A switch needs a stage this scene does not have.
     #[error("{0}")]
     Switch(String),
+    /// Two runs of one configuration gave different images (a bug: the
+    /// pipeline is deterministic, whatever the thread count).
+    #[error("bench --repeat: {0} gave another image than the first run; please report this with the scene")]
+    Nondeterministic(String),
 }
 
 /// The reference's three switches (false: exact).
