@@ -282,7 +282,7 @@ pub const ROW_ENTRIES: usize = 2049;
 /// default scene, 64 lights × 134 635 points were a third of the shading.
 #[derive(Clone, Debug)]
 pub struct LambdaRow {
-    /// k and sinh k of λ.
+    /// The stretch k = asinh √λ (λ clamped to the tables' range).
     pub k: f64,
     /// sinh k.
     pub sinh_k: f64,

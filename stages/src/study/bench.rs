@@ -226,7 +226,9 @@ pub fn bench(
     let mut rows = Vec::new();
     for (sweep, value, s, preset) in runs {
         peak_rss_mib(true);
-        let mut first: Option<super::Rendered> = None;
+        // Only the first run's image is kept between repeats (a run's outputs
+        // would otherwise stay in memory and count in the next run's peak).
+        let mut first: Option<Image> = None;
         let mut stage_s: BTreeMap<String, f64> = BTreeMap::new();
         let mut counters = BTreeMap::new();
         let mut totals = Vec::new();
@@ -248,20 +250,20 @@ pub fn bench(
                 *best = best.min(t);
             }
             match &first {
-                None => first = Some(r),
-                Some(f) if f.image.pixels != r.image.pixels => {
+                None => first = Some(r.image),
+                Some(f) if f.pixels != r.image.pixels => {
                     return Err(StudyError::Nondeterministic(format!("{sweep} = {value}, repeat {repeat}")));
                 }
                 Some(_) => {}
             }
         }
-        let r = first.expect("at least one run");
+        let image = first.expect("at least one run");
         let peak = peak_rss_mib(false);
         let total_s: f64 = stage_s.values().sum();
         let fastest = totals.iter().copied().fold(f64::INFINITY, f64::min);
         let spread = totals.iter().copied().fold(0.0, f64::max) / fastest.max(1e-12);
         let warm_s = ["interpolation", "shading"].iter().filter_map(|k| stage_s.get(*k)).sum();
-        let (flip_all, flip_geometry) = flip(&r.image, &reference, &mask);
+        let (flip_all, flip_geometry) = flip(&image, &reference, &mask);
         let row = BenchRow {
             sweep,
             value,
@@ -270,8 +272,8 @@ pub fn bench(
             total_s,
             warm_s,
             peak_rss_mib: peak,
-            all: compare(&r.image, &reference, None),
-            geometry: compare(&r.image, &reference, Some(&mask)),
+            all: compare(&image, &reference, None),
+            geometry: compare(&image, &reference, Some(&mask)),
             flip: flip_all,
             flip_geometry,
             counters,
