@@ -344,6 +344,53 @@ mod tests {
         assert!((got - want).abs() < 1e-6, "{got} vs {want}");
     }
 
+    /// The θ-band shortcut of [`CellSet`] answers as the full scan does:
+    /// random cells in one band of θ (as a floor's hug the horizon), random
+    /// axes and sharpness, the same value up to the rounding of a boundary
+    /// exactly at the reach (Φ(−3)).
+    #[test]
+    fn a_cell_set_answers_as_the_full_scan() {
+        let mut s = 11u64;
+        let mut u = || {
+            s = crate::random::splitmix64(s);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut shortcut, mut scanned) = (0, 0);
+        for _ in 0..2000 {
+            let band = (0.6 + 0.5 * u(), 0.2 + 0.2 * u());
+            let cells: Vec<Cell> = (0..1 + (u() * 12.0) as usize)
+                .map(|_| {
+                    let (p0, t0) = (u() * 5.5, (band.0 + u() * band.1).min(1.5));
+                    let (p1, t1) = ((p0 + 0.1 + 0.4 * u()) as f32, (t0 + 0.05 + 0.1 * u()).min(FRAC_PI_2) as f32);
+                    let boundary = match (u() * 3.0) as u32 {
+                        0 => CellBoundary::Occluded,
+                        1 => CellBoundary::Meridian { c: (p0 + 0.05) as f32, visible_left: u() < 0.5 },
+                        _ => CellBoundary::Line {
+                            k: (u() - 0.5) as f32,
+                            b: (t0 + 0.02) as f32,
+                            visible_below: u() < 0.5,
+                        },
+                    };
+                    Cell { phi: [p0 as f32, p1], theta: [t0 as f32, t1], boundary }
+                })
+                .collect();
+            let set = CellSet::new(&cells);
+            for _ in 0..20 {
+                let (phi, theta, lambda) = (u() * TAU, u() * FRAC_PI_2, 17.0 * 10f64.powf(3.0 * u()));
+                let (a, b) = (set.visibility_at(phi, theta, lambda), visibility_at(&cells, phi, theta, lambda));
+                assert!((a - b).abs() <= phi_cdf(-EDGE_REACH_SIGMAS), "φ {phi} θ {theta} λ {lambda}: {a} vs {b}");
+                let reach = EDGE_REACH_SIGMAS / lambda.sqrt();
+                if theta + reach <= set.theta.0 || theta - reach >= set.theta.1 {
+                    shortcut += 1;
+                } else {
+                    scanned += 1;
+                }
+            }
+        }
+        println!("cell sets: {shortcut} lookups by the θ band, {scanned} scanned");
+        assert!(shortcut > 1000 && scanned > 1000, "{shortcut} / {scanned}");
+    }
+
     #[test]
     fn an_occluded_cell_integrates_its_solid_angle() {
         let cell = Cell { phi: [0.2, 0.9], theta: [0.1, 0.6], boundary: CellBoundary::Occluded };
