@@ -137,11 +137,16 @@ fn row_stretches() -> Vec<(f64, f64)> {
 
 /// asinh x = sign(x) ln(|x| + √(x² + 1)): one logarithm and one square
 /// root, where libm's `asinh` (log1p and hypot, for the last ULP near 0)
-/// was a fifth of the shading stage. Near 0 the absolute error is a few
+/// was 13 % of the shading stage. Near 0 the absolute error is a few
 /// 1e-16, which is what a table coordinate needs.
 fn asinh(x: f64) -> f64 {
     let a = x.abs();
     (a + (a * a + 1.0).sqrt()).ln().copysign(x)
+}
+
+/// v = asinh(c sinh k)/k, the inverse of [`c_of_v`], clamped to [−1, 1].
+fn v_of_c(c: f64, (k, sinh_k): (f64, f64)) -> f64 {
+    (if k < 1e-6 { c } else { asinh(c * sinh_k) / k }).clamp(-1.0, 1.0)
 }
 
 fn c_of_v(v: f64, k: f64) -> f64 {
@@ -166,8 +171,8 @@ impl Table {
 
     /// Row `i` read at c with stretch `k` (sinh k given): v = asinh(c sinh k)/k,
     /// the inverse of `c_of_v`.
-    fn row(&self, i: usize, c: f64, (k, sinh_k): (f64, f64)) -> f64 {
-        let v = (if k < 1e-6 { c } else { asinh(c * sinh_k) / k }).clamp(-1.0, 1.0);
+    fn row(&self, i: usize, c: f64, stretch: (f64, f64)) -> f64 {
+        let v = v_of_c(c, stretch);
         // t ≥ 0: truncation is the floor.
         let t = (v + 1.0) * 0.5 * (N_V - 1) as f64;
         let j = (t as usize).min(N_V - 2);
@@ -278,10 +283,12 @@ pub const ROW_ENTRIES: usize = 2049;
 /// k = asinh √λ), then interpolated linearly in v. A lighting lobe's λ is
 /// fixed for a frame, so its diffuse integral H₁(λ, n·p) at every shading
 /// point costs one logarithm, where the table's lookup costs four (a row
-/// per λ node, each in its own stretch) and a Catmull–Rom pair: on the
-/// default scene, 64 lights × 134 635 points were a third of the shading.
+/// per λ node, each in its own stretch) and a Catmull–Rom pair (the
+/// default scene's shading, 64 lights × 134 635 points: 5.4 → 4.6 s).
 #[derive(Clone, Debug)]
 pub struct LambdaRow {
+    /// λ.
+    pub lambda: f64,
     /// The stretch k = asinh √λ (λ clamped to the tables' range).
     pub k: f64,
     /// sinh k.
@@ -304,13 +311,12 @@ impl LambdaRow {
                 table.lookup(lambda, c_of_v(v, k).clamp(-1.0, 1.0))
             })
             .collect();
-        LambdaRow { k, sinh_k: k.sinh(), sphere: sphere_integral(lambda), ratio }
+        LambdaRow { lambda, k, sinh_k: k.sinh(), sphere: sphere_integral(lambda), ratio }
     }
 
     /// H(λ, c).
     pub fn eval(&self, c: f64) -> f64 {
-        let c = c.clamp(-1.0, 1.0);
-        let v = (if self.k < 1e-6 { c } else { asinh(c * self.sinh_k) / self.k }).clamp(-1.0, 1.0);
+        let v = v_of_c(c.clamp(-1.0, 1.0), (self.k, self.sinh_k));
         let t = (v + 1.0) * 0.5 * (ROW_ENTRIES - 1) as f64;
         let j = (t as usize).min(ROW_ENTRIES - 2);
         let f = t - j as f64;

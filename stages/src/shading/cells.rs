@@ -215,8 +215,8 @@ pub fn visibility_at(cells: &[Cell], phi: f64, theta: f64, lambda: f64) -> f64 {
 /// seen as visible without a scan: [`visibility_at`] would skip every cell
 /// by its θ gap and return 1 (a cell exactly at the reach may fall either
 /// way by one rounding, a change of under Φ(−3)). On a floor the cells hug
-/// the horizon and most lights stand above them: the default scene's
-/// shading went from 6.6 to 5.3 s (2 cores).
+/// the horizon and most lights stand above them (with the table's cheaper
+/// asinh, the default scene's shading went from 6.6 to 5.3 s, 2 cores).
 pub struct CellSet<'a> {
     cells: &'a [Cell],
     /// Smallest θ₀ and largest θ₁ of the cells (f64 of their f32 bounds).
@@ -235,7 +235,7 @@ impl<'a> CellSet<'a> {
     /// [`visibility_at`] of these cells.
     pub fn visibility_at(&self, phi: f64, theta: f64, lambda: f64) -> f64 {
         let reach = EDGE_REACH_SIGMAS / lambda.sqrt();
-        if theta > FRAC_PI_2 || theta + reach <= self.theta.0 || theta - reach >= self.theta.1 {
+        if theta + reach <= self.theta.0 || theta - reach >= self.theta.1 {
             return 1.0;
         }
         visibility_at(self.cells, phi, theta, lambda)

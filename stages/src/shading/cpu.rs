@@ -119,7 +119,7 @@ impl Shader<'_> {
         // Diffuse: ρd/π Σ_l ∫_H G_l (n·ω) dω, sharp lights shadowed at their axis.
         if kd.iter().any(|&k| k > 0.0) {
             for (l, row) in self.lights.iter().zip(&self.rows) {
-                let mut h = hemisphere_cosine_row(row, l.lambda, n.dot(l.axis));
+                let mut h = hemisphere_cosine_row(row, n.dot(l.axis));
                 if occluded && l.lambda > self.lambda_split && h != 0.0 {
                     h *= vis(l.axis, l.lambda);
                     counts.sharp += 1;

@@ -67,12 +67,12 @@ pub fn hemisphere_cosine(lambda: f64, c: f64) -> f64 {
     hemisphere_integral(lambda, c, Weight::Cosine)
 }
 
-/// [`hemisphere_cosine`] of a lobe whose λ has a precomputed [`LambdaRow`]
-/// (a lighting lobe: one per light and frame): the same fast path, then
-/// the row instead of the table.
-pub fn hemisphere_cosine_row(row: &LambdaRow, lambda: f64, c: f64) -> f64 {
-    if clear_of_horizon(lambda, c) {
-        return hemisphere_cosine(lambda, c);
+/// [`hemisphere_cosine`] of the lobe of a precomputed [`LambdaRow`] (a
+/// lighting lobe: one per light and frame): the same fast path, then the
+/// row instead of the table.
+pub fn hemisphere_cosine_row(row: &LambdaRow, c: f64) -> f64 {
+    if clear_of_horizon(row.lambda, c) {
+        return hemisphere_cosine(row.lambda, c);
     }
     row.eval(c)
 }
