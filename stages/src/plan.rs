@@ -367,6 +367,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                 aa: quality.aa,
                 normal_tolerance_deg: quality.normal_tolerance_deg,
                 cell_depth: quality.cell_depth,
+                refine_spread_deg: quality.refine_spread_deg,
             };
             let interp = dag.add_stage(
                 &n,
@@ -413,8 +414,15 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             stage: "interpolation",
             decision: Decision::Run,
             reason: format!(
-                "{}² primary rays per pixel, one shading point where they share a surface; cells split up to {} times",
-                quality.aa, quality.cell_depth
+                "{}² primary rays per pixel, one shading point where they share a surface, {}² where they straddle an edge{}; cells split up to {} times",
+                quality.aa,
+                crate::interpolation::points::refined_aa(quality.aa),
+                if quality.refine_spread_deg < 180.0 {
+                    format!(" or their normals spread past {}°", quality.refine_spread_deg)
+                } else {
+                    String::new()
+                },
+                quality.cell_depth
             ),
             nodes: std::mem::take(&mut names[3]),
         });
@@ -428,8 +436,12 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             entries.push(PlanEntry { stage, decision: Decision::Skip, reason: reason.into(), nodes: vec![] });
         }
     }
-    let shading =
-        ShadingParams { aa: quality.aa, lambda_split: quality.lambda_split, quadrature: quality.cell_quadrature };
+    let shading = ShadingParams {
+        aa: quality.aa,
+        lambda_split: quality.lambda_split,
+        quadrature: quality.cell_quadrature,
+        refine_spread_deg: quality.refine_spread_deg,
+    };
     let mut shading_names = Vec::new();
     let mut image_of: Vec<(NodeId, NodeId)> = Vec::new();
     for fnode in &mut frame_nodes {

@@ -11,7 +11,11 @@
 //! the same day the default scene reads 8.2 / 2.8 / 2.8 / 2.6 % across the
 //! presets; a `high` with L = 256, spacing 0.02 and one cell split was better
 //! there (2.6 %) but worse on `glossy_studio` (9.4 % against 7.6 %), whose
-//! Suzanne needs the finer spacing, so `high` kept it.
+//! Suzanne needs the finer spacing, so `high` kept it. Every preset refines
+//! silhouettes and object borders at (aa + 2)²; `high` and `ultra` also
+//! every pixel whose normals spread past 5° (`refine_spread_deg`): at
+//! 96 × 72 that took glossy_studio's `high` from 5.06 % to 4.67 %, where
+//! in `default` it would cost the default scene 2.1 × in shading time.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};
@@ -50,33 +54,40 @@ pub struct Quality {
     pub seed: u64,
     /// aa × aa primary rays per pixel.
     pub aa: u32,
+    /// Normal spread (degrees) within a pixel past which it is traced again
+    /// at (aa + 2)² sub-samples; silhouettes and object borders always are
+    /// (see [`crate::interpolation::points::Sampling`]).
+    pub refine_spread_deg: f32,
 }
 
 /// The preset's knobs.
 pub fn preset(name: &str) -> Option<Quality> {
     let q =
-        |sg_lobes, brdf_lobes, map_phi, map_theta, base_spacing, max_level, sample_budget, cell_depth, aa| Quality {
-            preset: name.to_string(),
-            sg_lobes,
-            brdf_lobes,
-            map_phi,
-            map_theta,
-            base_spacing,
-            refine_threshold: 0.1,
-            max_level,
-            sample_budget,
-            normal_tolerance_deg: 25.0,
-            cell_depth,
-            lambda_split: 16.0,
-            cell_quadrature: 3,
-            seed: 1,
-            aa,
+        |sg_lobes, brdf_lobes, map_phi, map_theta, base_spacing, max_level, sample_budget, cell_depth, aa, spread| {
+            Quality {
+                preset: name.to_string(),
+                sg_lobes,
+                brdf_lobes,
+                map_phi,
+                map_theta,
+                base_spacing,
+                refine_threshold: 0.1,
+                max_level,
+                sample_budget,
+                normal_tolerance_deg: 25.0,
+                cell_depth,
+                lambda_split: 16.0,
+                cell_quadrature: 3,
+                seed: 1,
+                aa,
+                refine_spread_deg: spread,
+            }
         };
     Some(match name {
-        "draft" => q(16, 2, 16, 4, 0.08, 2, 20_000, 0, 1),
-        "default" => q(64, 4, 64, 16, 0.02, 3, 100_000, 1, 2),
-        "high" => q(128, 4, 64, 16, 0.01, 3, 400_000, 2, 3),
-        "ultra" => q(256, 4, 128, 32, 0.01, 4, 1_600_000, 3, 4),
+        "draft" => q(16, 2, 16, 4, 0.08, 2, 20_000, 0, 1, 180.0),
+        "default" => q(64, 4, 64, 16, 0.02, 3, 100_000, 1, 2, 180.0),
+        "high" => q(128, 4, 64, 16, 0.01, 3, 400_000, 2, 3, 5.0),
+        "ultra" => q(256, 4, 128, 32, 0.01, 4, 1_600_000, 3, 4, 5.0),
         _ => return None,
     })
 }
@@ -101,7 +112,8 @@ pub fn resolve(scene: &Scene, preset_name: Option<&str>) -> Option<Quality> {
         cell_depth,
         lambda_split,
         cell_quadrature,
-        seed
+        seed,
+        refine_spread_deg
     );
     if let Some(aa) = scene.render.aa {
         q.aa = aa;

@@ -150,7 +150,7 @@ fn cpu_and_gpu_interpolation_agree() {
         panic!("unexpected artifact kinds")
     };
     for depth in [0, 1, 2] {
-        let p = InterpolationParams { aa: 2, normal_tolerance_deg: 25.0, cell_depth: depth };
+        let p = InterpolationParams { aa: 2, normal_tolerance_deg: 25.0, cell_depth: depth, refine_spread_deg: 180.0 };
         let cpu = interpolate(s, c, set, d, &p);
         let gpu = gpu::interpolate(g, s, c, set, d, &p).unwrap();
         assert_eq!(cpu.points.len(), gpu.points.len());
@@ -192,39 +192,50 @@ fn cpu_and_gpu_interpolation_agree() {
     }
 }
 
-/// Shading points per pixel: one where the sub-samples share a surface,
-/// aa² at edges, and (aa + 2)² inside a glossy object (α < 1/6) whose
-/// normals spread past 30°·α (a highlight that varies within the pixel).
-/// Every pixel's weights sum to at most 1 (less where sub-samples miss
-/// every object), and a refined pixel's to exactly 1.
+/// Shading points per pixel: one where the sub-samples share a surface;
+/// (aa + 2)² on a silhouette, inside a glossy object (α < 1/6) whose
+/// normals spread past 30°·α (a highlight that varies within the pixel),
+/// and where normals spread past `refine_spread_deg`; aa² elsewhere.
+/// Each pixel's points come from one grid (weights all 1, 1/aa² or
+/// 1/(aa + 2)²) and sum to at most 1 (less where sub-samples miss every
+/// object); a pixel refined inside one object sums to exactly 1.
 #[test]
 fn highlight_pixels_are_sampled_finer_and_weights_cover_the_pixel() {
-    use avis_stages::interpolation::points::shading_points;
+    use avis_stages::interpolation::points::{Sampling, shading_points};
     use std::collections::BTreeMap;
-    let count = |path: &str| {
+    // (refined inside one object, refined with misses, at aa², well formed)
+    let count = |path: &str, refine_spread_deg: f32| {
         let mut s = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join(path)).unwrap();
         s.render.width = 64;
         s.render.height = 48;
         let posed = avis_pipeline::scene::pose::pose(&s.asset, 0.0);
         let ts = TraceScene::build(&posed);
-        let pts = shading_points(&posed, &ts, &s.camera_at(0), 2);
-        let mut per: BTreeMap<u32, (usize, f32)> = BTreeMap::new();
+        let pts = shading_points(&posed, &ts, &s.camera_at(0), Sampling { aa: 2, refine_spread_deg });
+        // Per pixel: point count, weight sum, weights, objects.
+        let mut per: BTreeMap<u32, (usize, f32, Vec<f32>, Vec<u32>)> = BTreeMap::new();
         for p in &pts {
             let e = per.entry(p.pixel).or_default();
             e.0 += 1;
             e.1 += p.weight;
+            e.2.push(p.weight);
+            e.3.push(p.object);
         }
-        for (px, (_, w)) in &per {
-            assert!(*w <= 1.0 + 1e-5, "pixel {px}: weights {w}");
-        }
-        let fine = per.values().filter(|(n, w)| *n == 16 && (w - 1.0).abs() < 1e-5).count();
-        let split = per.values().filter(|(n, _)| *n > 1 && *n <= 4).count();
-        (fine, split, per.values().all(|(n, _)| [1, 2, 3, 4, 16].contains(n)))
+        let one_grid = per.values().all(|(_, w, ws, _)| {
+            *w <= 1.0 + 1e-5 && [1.0, 0.25, 1.0 / 16.0].iter().any(|&g| ws.iter().all(|&x| x == g))
+        });
+        let one_object = |objs: &[u32]| objs.iter().all(|&o| o == objs[0]);
+        let fine = per.values().filter(|(n, w, _, o)| *n == 16 && (w - 1.0).abs() < 1e-5 && one_object(o)).count();
+        let edge = per.values().filter(|(_, w, ws, o)| ws[0] == 1.0 / 16.0 && (*w < 1.0 || !one_object(o))).count();
+        let split = per.values().filter(|(n, _, ws, _)| *n > 1 && ws[0] == 0.25).count();
+        (fine, edge, split, one_grid)
     };
     // glossy_park: the bunny is α = 0.1 under a sun.
-    let (fine, _, shapes) = count("scenes/glossy_park.toml");
-    assert!(fine > 10 && shapes, "{fine}");
-    // glossy_studio: Suzanne is α = 0.3, split at the 5° limit but never refined.
-    let (fine, split, shapes) = count("scenes/glossy_studio.toml");
-    assert!(fine == 0 && split > 10 && shapes, "{fine} {split}");
+    let (fine, edge, _, ok) = count("scenes/glossy_park.toml", 180.0);
+    assert!(fine > 10 && edge > 10 && ok, "{fine} {edge}");
+    // glossy_studio: Suzanne is α = 0.3, split at the 5° limit and refined
+    // inside only once its spread passes refine_spread_deg.
+    let (fine, edge, split, ok) = count("scenes/glossy_studio.toml", 180.0);
+    assert!(fine == 0 && edge > 10 && split > 10 && ok, "{fine} {edge} {split}");
+    let (fine5, _, split5, ok) = count("scenes/glossy_studio.toml", 5.0);
+    assert!(fine5 > 10 && split5 < split && ok, "{fine5} {split5}");
 }

@@ -398,3 +398,55 @@ fn cpu_and_gpu_shading_agree() {
         assert!(rel < 1e-5 && worst < 1e-3, "{name}: rel {rel}, worst {worst}");
     }
 }
+
+/// Refined pixels keep the box filter whole: in a white furnace (ρd = 1 on
+/// Suzanne and a box, a lobe so wide it is constant to 1e-4, the map
+/// itself constant 1) every pixel is 1 whatever covers it, so a pixel
+/// whose points weigh 1/(aa + 2)² must read its misses on the same finer
+/// grid. Silhouettes, the box–Suzanne borders and (at 5°) Suzanne's
+/// creases are refined, and the spread rule adds points to the edge rule.
+#[test]
+fn refined_pixels_keep_the_box_filter_whole() {
+    use avis_stages::interpolation::points::refined_aa;
+    use avis_stages::shading::cpu::unshadowed_points;
+    let scene = avis_tests::scene_with(
+        "[materials.w]\ndiffuse = 1.0\n[[objects]]\nmesh = \"SUZANNE\"\nmaterial = \"w\"\n[[objects]]\nmesh = \"BOX\"\nmaterial = \"w\"\ntranslate = [0.6, -0.3, -0.5]\nscale = 0.5\n",
+    );
+    let bytes = std::fs::read(avis_tests::fixtures().join("conventions/env/constant_16x8.exr")).unwrap();
+    let environment = avis_pipeline::scene::load_environment(&bytes, "constant_16x8.exr").unwrap();
+    let lighting = LightingSg {
+        lobes: vec![SgLobe { axis: Vec3::Y, sharpness: 1e-4, amplitude: [1.0; 3] }],
+        source_width: 16,
+        source_height: 8,
+        rel_l2_error: 0.0,
+        rel_l2_error_cosine: 0.0,
+        rel_l2_error_gloss: 0.0,
+    };
+    let camera = Camera::look_at(Vec3::new(0.3, 0.4, 2.6), Vec3::new(0.1, 0.0, 0.0), Vec3::Y, 40.0, 48, 36).unwrap();
+    let inp = FrameInputs {
+        scene: &scene,
+        camera: &camera,
+        environment: &environment,
+        lighting: &lighting,
+        brdf: None,
+        visibility: None,
+    };
+    let ts = avis_stages::visibility_maps::geometry::TraceScene::build(&scene);
+    let fine = refined_aa(2) as f32;
+    let mut counts = vec![];
+    for spread in [180.0, 5.0] {
+        let p = ShadingParams { aa: 2, refine_spread_deg: spread, ..ShadingParams::default() };
+        let pts = unshadowed_points(&inp, &ts, p.sampling());
+        let refined = pts.points.iter().filter(|q| (q.weight - 1.0 / (fine * fine)).abs() < 1e-7).count();
+        let (img, _) = shade(&inp, &p);
+        let worst = img.pixels.iter().flatten().map(|&v| (v as f64 - 1.0).abs()).fold(0.0, f64::max);
+        println!(
+            "refine_spread_deg {spread}: {} points, {refined} in refined pixels, worst |pixel − 1| {worst:.2e}",
+            pts.points.len()
+        );
+        assert!(refined > 100, "{refined}");
+        assert!(worst < 1e-3, "{worst}");
+        counts.push((pts.points.len(), refined));
+    }
+    assert!(counts[1].1 > counts[0].1, "{counts:?}");
+}

@@ -91,6 +91,8 @@ pub struct QualityOverrides {
     pub lambda_split: Option<f32>,
     /// Gauss–Legendre nodes per axis of an occluded cell (1 to 8).
     pub cell_quadrature: Option<u32>,
+    /// Normal spread (degrees, 0 to 180) within a pixel past which it is traced again at (aa + 2)².
+    pub refine_spread_deg: Option<f32>,
     /// Seed of every random choice.
     pub seed: Option<u64>,
 }

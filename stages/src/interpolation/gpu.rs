@@ -89,7 +89,7 @@ pub fn interpolate(
         });
     }
     let ts = TraceScene::build(scene);
-    let pts = points::shading_points(scene, &ts, camera, p.aa);
+    let pts = points::shading_points(scene, &ts, camera, p.sampling());
     let index = blend::SampleIndex::new(samples);
     let beta = p.normal_tolerance_deg.to_radians();
     // Each point's maps: (sample, weight) pairs, or its own map.

@@ -5,9 +5,11 @@
 //!    stratum centres; when they all hit one object with normals within 5°
 //!    the pixel has one shading point (the pixel-centre hit: the mean of the
 //!    hits would lie inside a convex surface), otherwise each hit is a
-//!    point weighted 1/aa² (DESIGN §3, shading rate). Inside one object of
-//!    α < 1/6 whose normals spread past 30°·α, a highlight varies within
-//!    the pixel: it is traced again at (aa + 2)² sub-samples.
+//!    point weighted 1/aa² (DESIGN §3, shading rate). A pixel whose value
+//!    varies within it — on a silhouette or between two objects, with
+//!    normals spread past `refine_spread_deg`, or inside one object of
+//!    α < 1/6 whose normals spread past 30°·α (a glint) — is traced again
+//!    at (aa + 2)² sub-samples, each hit a point of weight 1/(aa + 2)².
 //! 2. **Blending** ([`blend`]): samples found through a spatial hash that lie
 //!    on the same object, within twice their own spacing of the point and
 //!    with normals within β, and that see the point (no triangle between
@@ -53,6 +55,16 @@ pub struct InterpolationParams {
     pub normal_tolerance_deg: f32,
     /// Most 2 × 2 splits of a base cell.
     pub cell_depth: u32,
+    /// Normal spread (degrees) past which a pixel is traced again at
+    /// (aa + 2)² sub-samples ([`points::Sampling`]).
+    pub refine_spread_deg: f32,
+}
+
+impl InterpolationParams {
+    /// How the pixels are sampled.
+    pub fn sampling(&self) -> points::Sampling {
+        points::Sampling { aa: self.aa, refine_spread_deg: self.refine_spread_deg }
+    }
 }
 
 /// The stage.
@@ -67,7 +79,8 @@ impl Stage for Interpolation {
     // 7: highlight pixels (one object, normals past the tolerance) sampled at aa + 2.
     // 8: linear-precision (moving least squares) blend weights.
     // 9: polynomial atan2 in the map lookups (error ≤ 4e-7 rad).
-    const VERSION: u32 = 9;
+    // 10: silhouettes, object borders and spreads past `refine_spread_deg` refined at (aa + 2)².
+    const VERSION: u32 = 10;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
@@ -122,10 +135,14 @@ fn checked<'a>(
             message: format!("{} SSDF maps for {} samples", ssdf.map_count, samples.samples.len()),
         });
     }
-    if !(1..=16).contains(&p.aa) || p.cell_depth > 8 {
+    let spread_ok = p.refine_spread_deg.is_finite() && (0.0..=180.0).contains(&p.refine_spread_deg);
+    if !(1..=16).contains(&p.aa) || p.cell_depth > 8 || !spread_ok {
         return Err(StageError::Params {
             stage: Interpolation::NAME,
-            message: format!("aa {} must be 1..=16 and cell_depth {} ≤ 8", p.aa, p.cell_depth),
+            message: format!(
+                "aa {} must be 1..=16, cell_depth {} ≤ 8 and refine_spread_deg {} in 0..=180",
+                p.aa, p.cell_depth, p.refine_spread_deg
+            ),
         });
     }
     Ok((scene, camera, samples, ssdf))
@@ -141,7 +158,7 @@ pub fn interpolate(
 ) -> ShadingVisibility {
     use rayon::prelude::*;
     let ts = crate::visibility_maps::geometry::TraceScene::build(scene);
-    let pts = points::shading_points(scene, &ts, camera, p.aa);
+    let pts = points::shading_points(scene, &ts, camera, p.sampling());
     let index = blend::SampleIndex::new(samples);
     let beta = p.normal_tolerance_deg.to_radians();
     let per_point: Vec<(bool, Vec<avis_pipeline::artifact::Cell>)> = pts

@@ -44,8 +44,9 @@ impl ShadingPointIn {
 /// One primary hit: object, position, shading normal, geometric normal, uv.
 type PrimaryHit = (u32, Vec3, Vec3, Vec3, [f32; 2]);
 
-/// Sub-samples whose normals differ by more than this make a pixel an edge pixel.
-pub const SHARE_COS: f32 = 0.996_194_7; // cos 5°
+/// Below this roughness a material's tolerance (30°·α, [`share_cos`]) is
+/// narrower than 5°: a pixel it splits holds a glint and is refined.
+pub const GLINT_ALPHA: f32 = 1.0 / 6.0;
 
 /// The cosine of the largest normal spread a pixel of a material of
 /// roughness α may have and still be shaded once: 5°, narrowed to 30°·α
@@ -81,9 +82,32 @@ pub fn hit_point(scene: &PosedScene, ts: &TraceScene, o: Vec3, d: Vec3) -> Optio
     Some((h.object, o + d * h.t, n, g, uv))
 }
 
-/// Most sub-samples per side of a pixel refined for a highlight (see
-/// [`shading_points`]).
-pub const MAX_GLINT_AA: u32 = 8;
+/// How a frame's pixels are sampled (the interpolation's and, without
+/// one, the shading's knobs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sampling {
+    /// aa × aa primary rays per pixel.
+    pub aa: u32,
+    /// A pixel whose sub-samples' normals spread past this (degrees) is
+    /// traced again at [`refined_aa`]² sub-samples; so is every pixel on a
+    /// silhouette or between two objects (180: those alone).
+    pub refine_spread_deg: f32,
+}
+
+/// Most sub-samples per side of a refined pixel (see [`shading_points`]).
+pub const MAX_REFINED_AA: u32 = 8;
+
+/// Sub-samples per side of a pixel whose aa² sub-samples do not share one
+/// surface: aa + 2, at most [`MAX_REFINED_AA`] (and aa itself past it).
+pub fn refined_aa(aa: u32) -> u32 {
+    (aa + 2).min(MAX_REFINED_AA).max(aa)
+}
+
+/// Sub-samples per side of the grid a pixel's points came from: 1/√weight
+/// (a shared pixel's one point weighs 1, a refined pixel's each 1/n²).
+pub fn grid_of_weight(weight: f32) -> u32 {
+    (1.0 / weight.max(1e-6).sqrt()).round() as u32
+}
 
 /// One point per hit of an `n` × `n` sub-sample grid, each weighing 1/n².
 fn points_of(pixel: u32, hits: impl Iterator<Item = Option<PrimaryHit>>, n: u32) -> Vec<ShadingPointIn> {
@@ -102,13 +126,16 @@ fn points_of(pixel: u32, hits: impl Iterator<Item = Option<PrimaryHit>>, n: u32)
 }
 
 /// The shading points of an image (pixels in row order): one per pixel
-/// whose aa² sub-samples share a surface, one per sub-sample otherwise, and
-/// (aa + 2)² (at most [`MAX_GLINT_AA`]²) for a pixel inside one object of
-/// α < 1/6 whose normals spread past that material's tolerance 30°·α
-/// ([`share_cos`]): a sun glint on a glossy curve, which aa = 2
-/// undersampled (glossy_park, α = 0.1: 6.7 % at aa 2, 3.6 % with this).
-pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, aa: u32) -> Vec<ShadingPointIn> {
+/// whose aa² sub-samples share a surface (one object, normals within the
+/// material's tolerance, [`share_cos`]), otherwise one per hit of a finer
+/// grid of [`refined_aa`]² sub-samples. The finer grid is where a pixel's
+/// value varies within it: a silhouette, a contact, a sun glint on a glossy
+/// curve (glossy_park, α = 0.1: 6.7 % at aa 2, 3.6 % refined), Suzanne's
+/// ears and eyes under studio.hdr (glossy_studio at 96 × 72: 7.6 → 6.8 %).
+pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, s: Sampling) -> Vec<ShadingPointIn> {
     let (w, h) = (camera.width, camera.height);
+    let aa = s.aa;
+    let refine_cos = s.refine_spread_deg.to_radians().cos();
     (0..w * h)
         .into_par_iter()
         .map(|pixel| {
@@ -120,19 +147,19 @@ pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, aa: 
                     hit_point(scene, ts, camera.origin, d)
                 })
                 .collect();
-            let first = hits.iter().flatten().next().copied();
-            let share_cos = first.map_or(SHARE_COS, |f| {
-                let obj = &scene.objects[f.0 as usize];
-                share_cos(scene.materials[obj.material as usize].eval(f.4, &scene.textures).alpha)
-            });
-            let shared = first
-                .is_some_and(|f| hits.iter().all(|hh| hh.is_some_and(|q| q.0 == f.0 && q.2.dot(f.2) >= share_cos)));
+            let Some(first) = hits.iter().flatten().next().copied() else {
+                return vec![]; // The environment alone (`shading::cpu::resolve`).
+            };
+            let obj = &scene.objects[first.0 as usize];
+            let alpha = scene.materials[obj.material as usize].eval(first.4, &scene.textures).alpha;
+            let share_cos = share_cos(alpha);
+            let shared = hits.iter().all(|hh| hh.is_some_and(|q| q.0 == first.0 && q.2.dot(first.2) >= share_cos));
             if shared {
                 // The point must lie on the surface: the mean of the sub-samples' hits lies
                 // inside a convex surface (and a ray from there is blocked by the surface
                 // itself). The pixel-centre ray's hit is used, or, should it land on another
                 // object, the sub-sample hit nearest the mean.
-                let obj = first.map(|f| f.0).unwrap_or(0);
+                let obj = first.0;
                 let n = hits.len() as f32;
                 let mean = hits.iter().flatten().fold(Vec3::ZERO, |a, q| a + q.1) / n;
                 let centre =
@@ -154,31 +181,32 @@ pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, aa: 
                     uv: at.4,
                 }]
             } else {
-                // A pixel inside one object whose normals spread past its
-                // material's tolerance holds a highlight that varies within
-                // the pixel: sampled with two more sub-samples per side. Kept
-                // only where every finer ray hits that object too, so the
-                // weights still cover the pixel (an edge keeps its aa² points).
-                // Only where the material's own tolerance (30°·α) is what
-                // split the pixel, that is α < 1/6: rougher materials split
-                // at the 5° geometric limit, and their highlights are wider
-                // than the spread.
-                let one_object = first.is_some_and(|f| hits.iter().all(|hh| hh.is_some_and(|q| q.0 == f.0)));
-                let fine = (aa + 2).min(MAX_GLINT_AA);
-                if one_object && share_cos > SHARE_COS && fine > aa {
-                    let obj = first.map(|f| f.0).unwrap_or(0);
-                    let finer: Option<Vec<PrimaryHit>> = (0..fine * fine)
-                        .map(|s| {
-                            let (sx, sy) = ((s % fine) as f32 + 0.5, (s / fine) as f32 + 0.5);
-                            let d = camera.ray_direction(x + sx / fine as f32, y + sy / fine as f32);
-                            hit_point(scene, ts, camera.origin, d).filter(|q| q.0 == obj)
-                        })
-                        .collect();
-                    if let Some(finer) = finer {
-                        return points_of(pixel, finer.into_iter().map(Some), fine);
-                    }
+                // The sub-samples disagree. Where the pixel straddles a
+                // silhouette or two objects, where its normals spread past
+                // `refine_spread_deg`, or where a glossy material's own
+                // tolerance split it (α < 1/6: a glint), its value varies
+                // within it and its aa² stratum centres estimate the box
+                // integral with an error of up to a quarter of the contrast
+                // at aa = 2: it is traced again at (aa + 2)² sub-samples,
+                // each hit a point of weight 1/(aa + 2)², the misses seeing
+                // the environment on the same grid (`shading::cpu::resolve`).
+                // Otherwise (a gentle curve past 5°) each sub-sample is a point.
+                let glint = alpha < GLINT_ALPHA;
+                let spread = hits.iter().any(|hh| hh.is_none_or(|q| q.0 != first.0 || q.2.dot(first.2) < refine_cos));
+                let fine = refined_aa(aa);
+                if !(glint || spread) || fine == aa {
+                    return points_of(pixel, hits.into_iter(), aa);
                 }
-                points_of(pixel, hits.into_iter(), aa)
+                let finer = (0..fine * fine).map(|s| {
+                    let (sx, sy) = ((s % fine) as f32 + 0.5, (s / fine) as f32 + 0.5);
+                    hit_point(
+                        scene,
+                        ts,
+                        camera.origin,
+                        camera.ray_direction(x + sx / fine as f32, y + sy / fine as f32),
+                    )
+                });
+                points_of(pixel, finer, fine)
             }
         })
         .flatten()

@@ -3,7 +3,7 @@
 use super::cells::{CellSet, PointFrame, occluded_integral};
 use super::lobes::{WideLightMap, WorldLight, hemisphere_cosine_row, hemisphere_flat, world_lights};
 use super::{ShadingParams, ShadingStats};
-use crate::interpolation::points::{hit_point, shading_points};
+use crate::interpolation::points::{Sampling, grid_of_weight, hit_point, shading_points};
 use crate::sg::Sg;
 use crate::sg::hemisphere::LambdaRow;
 use crate::svbrdf_sg_fit::BrdfLookup;
@@ -175,8 +175,8 @@ impl Shader<'_> {
     }
 }
 
-/// The environment along every missed sub-sample of pixel `pixel`
-/// (box-filtered: each sub-sample weighs 1/aa²).
+/// The environment along every missed sub-sample of pixel `pixel` on its
+/// aa × aa grid (box-filtered: each sub-sample weighs 1/aa²).
 fn background(inp: &FrameInputs<'_>, ts: &TraceScene, pixel: u32, aa: u32, trace: bool) -> [f64; 3] {
     let cam = inp.camera;
     let (x, y) = ((pixel % cam.width) as f32, (pixel / cam.width) as f32);
@@ -198,10 +198,14 @@ fn background(inp: &FrameInputs<'_>, ts: &TraceScene, pixel: u32, aa: u32, trace
 
 /// The frame's shading points: the interpolation's, or (no `visibility`
 /// input) the stage's own, with no cells.
-pub fn frame_points<'a>(inp: &FrameInputs<'a>, ts: &TraceScene, aa: u32) -> std::borrow::Cow<'a, ShadingVisibility> {
+pub fn frame_points<'a>(
+    inp: &FrameInputs<'a>,
+    ts: &TraceScene,
+    sampling: Sampling,
+) -> std::borrow::Cow<'a, ShadingVisibility> {
     match inp.visibility {
         Some(v) => std::borrow::Cow::Borrowed(v),
-        None => std::borrow::Cow::Owned(unshadowed_points(inp, ts, aa)),
+        None => std::borrow::Cow::Owned(unshadowed_points(inp, ts, sampling)),
     }
 }
 
@@ -217,6 +221,11 @@ pub fn resolve(
     let (w, h) = (inp.camera.width, inp.camera.height);
     let mut acc = vec![[0.0f64; 3]; (w * h) as usize];
     let mut weight = vec![0.0f64; (w * h) as usize];
+    // Each pixel's sub-sample grid: aa, or the finer one its points came from.
+    let mut grid = vec![aa; (w * h) as usize];
+    for sp in &vis.points {
+        grid[sp.pixel as usize] = grid_of_weight(sp.weight);
+    }
     for (sp, l) in vis.points.iter().zip(radiance) {
         let px = sp.pixel as usize;
         for k in 0..3 {
@@ -228,7 +237,7 @@ pub fn resolve(
         .into_par_iter()
         .map(|px| {
             let (a, wt) = (acc[px as usize], weight[px as usize]);
-            let bg = if wt >= 1.0 - 1e-4 { [0.0; 3] } else { background(inp, ts, px, aa, wt > 0.0) };
+            let bg = if wt >= 1.0 - 1e-4 { [0.0; 3] } else { background(inp, ts, px, grid[px as usize], wt > 0.0) };
             std::array::from_fn(|c| (a[c] + bg[c]) as f32)
         })
         .collect();
@@ -244,7 +253,7 @@ pub fn cosine_rows(lights: &[WorldLight]) -> Vec<LambdaRow> {
 pub fn shade(inp: &FrameInputs<'_>, p: &ShadingParams) -> (Image, ShadingStats) {
     crate::sg::hemisphere::warm_tables();
     let ts = TraceScene::build(inp.scene);
-    let vis = frame_points(inp, &ts, p.aa);
+    let vis = frame_points(inp, &ts, p.sampling());
     let lights = world_lights(inp.lighting, &inp.scene.environment);
     let shader = Shader {
         scene: inp.scene,
@@ -271,8 +280,8 @@ pub fn shade(inp: &FrameInputs<'_>, p: &ShadingParams) -> (Image, ShadingStats) 
 }
 
 /// Shading points with no cells, for scenes shaded without shadows.
-pub fn unshadowed_points(inp: &FrameInputs<'_>, ts: &TraceScene, aa: u32) -> ShadingVisibility {
-    let pts = shading_points(inp.scene, ts, inp.camera, aa);
+pub fn unshadowed_points(inp: &FrameInputs<'_>, ts: &TraceScene, sampling: Sampling) -> ShadingVisibility {
+    let pts = shading_points(inp.scene, ts, inp.camera, sampling);
     ShadingVisibility {
         width: inp.camera.width,
         height: inp.camera.height,

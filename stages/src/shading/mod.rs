@@ -44,11 +44,21 @@ pub struct ShadingParams {
     pub lambda_split: f32,
     /// Gauss–Legendre nodes per axis of a cell (1 to 8).
     pub quadrature: u32,
+    /// The interpolation's `refine_spread_deg`, for the shading points the
+    /// stage makes itself when it has no `visibility` input.
+    pub refine_spread_deg: f32,
+}
+
+impl ShadingParams {
+    /// How the stage's own shading points sample the pixels.
+    pub fn sampling(&self) -> crate::interpolation::points::Sampling {
+        crate::interpolation::points::Sampling { aa: self.aa, refine_spread_deg: self.refine_spread_deg }
+    }
 }
 
 impl Default for ShadingParams {
     fn default() -> Self {
-        ShadingParams { aa: 2, lambda_split: 16.0, quadrature: 3 }
+        ShadingParams { aa: 2, lambda_split: 16.0, quadrature: 3, refine_spread_deg: 180.0 }
     }
 }
 
@@ -76,7 +86,8 @@ impl Stage for Shading {
     const NAME: &'static str = "shading";
     // 4: a sharp lobe's edge distance also from the cut cells near its axis.
     // 5: the diffuse H₁ of each light from its λ row (`sg::hemisphere::LambdaRow`).
-    const VERSION: u32 = 5;
+    // 6: refined pixels: the environment on each pixel's own sub-sample grid.
+    const VERSION: u32 = 6;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
@@ -116,16 +127,19 @@ fn frame_inputs<'a>(p: &ShadingParams, inputs: &Inputs<'a>) -> Result<cpu::Frame
     let valid = (1..=16).contains(&p.aa)
         && (1..=quadrature::MAX_NODES as u32).contains(&p.quadrature)
         && p.lambda_split.is_finite()
-        && p.lambda_split >= 0.0;
+        && p.lambda_split >= 0.0
+        && p.refine_spread_deg.is_finite()
+        && (0.0..=180.0).contains(&p.refine_spread_deg);
     if !valid {
         return Err(StageError::Params {
             stage: Shading::NAME,
             message: format!(
-                "aa {} must be 1..=16, quadrature {} 1..={}, lambda_split {} finite and ≥ 0",
+                "aa {} must be 1..=16, quadrature {} 1..={}, lambda_split {} finite and ≥ 0, refine_spread_deg {} in 0..=180",
                 p.aa,
                 p.quadrature,
                 quadrature::MAX_NODES,
-                p.lambda_split
+                p.lambda_split,
+                p.refine_spread_deg
             ),
         });
     }

@@ -136,6 +136,7 @@ fn sweeps() -> Vec<(&'static str, Vec<&'static str>)> {
         ("cell_depth", vec!["0", "2"]),
         ("aa", vec!["1", "3"]),
         ("lambda_split", vec!["4", "64"]),
+        ("refine_spread_deg", vec!["5", "20"]),
     ]
 }
 
@@ -155,6 +156,7 @@ fn with_knob(scene: &Scene, knob: &str, value: &str) -> Scene {
         "base_spacing" => q.base_spacing = Some(f()),
         "cell_depth" => q.cell_depth = Some(u()),
         "lambda_split" => q.lambda_split = Some(f()),
+        "refine_spread_deg" => q.refine_spread_deg = Some(f()),
         "aa" => s.render.aa = Some(u()),
         _ => unreachable!("unknown sweep {knob}"),
     }
