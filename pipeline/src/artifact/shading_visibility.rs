@@ -39,12 +39,15 @@ pub struct Cell {
     pub boundary: CellBoundary,
 }
 
-/// One shading point (one per pixel, or per sub-sample at edges).
+/// One shading point (one per pixel, or one per hit of the pixel's aa × aa
+/// or finer sub-sample grid where its sub-samples disagree).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ShadingPoint {
     /// Pixel index y·W + x.
     pub pixel: u32,
-    /// Weight in the pixel's box filter (1 when the pixel shares one point).
+    /// Weight in the pixel's box filter: 1 when the pixel shares one point,
+    /// else 1/n² for the pixel's n × n sub-sample grid (the misses of that
+    /// grid see the environment).
     pub weight: f32,
     /// Object index.
     pub object: u32,
@@ -52,7 +55,7 @@ pub struct ShadingPoint {
     pub position: Vec3,
     /// World unit shading normal (flipped toward the viewer where two-sided).
     pub normal: Vec3,
-    /// Texture coordinates (the mean of the sub-samples' when they share the point).
+    /// Texture coordinates (the pixel-centre hit's when the pixel shares one point).
     pub uv: [f32; 2],
     /// First cell in [`ShadingVisibility::cells`].
     pub first_cell: u32,
