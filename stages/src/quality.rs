@@ -15,7 +15,7 @@
 //! silhouettes and object borders at (aa + 2)²; `high` and `ultra` also
 //! every pixel whose normals spread past 5° (`refine_spread_deg`): at
 //! 96 × 72 that took glossy_studio's `high` from 5.06 % to 4.67 %, where
-//! in `default` it would cost the default scene 2.1 × in shading time.
+//! in `default` it would cost the default scene 1.7–1.9 × in warm time.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};
