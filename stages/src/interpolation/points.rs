@@ -192,9 +192,10 @@ pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, s: S
                 // the environment on the same grid (`shading::cpu::resolve`).
                 // Otherwise (a gentle curve past 5°) each sub-sample is a point.
                 let glint = alpha < GLINT_ALPHA;
-                let spread = hits.iter().any(|hh| hh.is_none_or(|q| q.0 != first.0 || q.2.dot(first.2) < refine_cos));
+                let edge_or_spread =
+                    hits.iter().any(|hh| hh.is_none_or(|q| q.0 != first.0 || q.2.dot(first.2) < refine_cos));
                 let fine = refined_aa(aa);
-                if !(glint || spread) || fine == aa {
+                if !(glint || edge_or_spread) || fine == aa {
                     return points_of(pixel, hits.into_iter(), aa);
                 }
                 let finer = (0..fine * fine).map(|s| {
