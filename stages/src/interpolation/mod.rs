@@ -135,8 +135,7 @@ fn checked<'a>(
             message: format!("{} SSDF maps for {} samples", ssdf.map_count, samples.samples.len()),
         });
     }
-    let spread_ok = p.refine_spread_deg.is_finite() && (0.0..=180.0).contains(&p.refine_spread_deg);
-    if !(1..=16).contains(&p.aa) || p.cell_depth > 8 || !spread_ok {
+    if !p.sampling().is_valid() || p.cell_depth > 8 {
         return Err(StageError::Params {
             stage: Interpolation::NAME,
             message: format!(

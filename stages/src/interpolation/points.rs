@@ -94,6 +94,23 @@ pub struct Sampling {
     pub refine_spread_deg: f32,
 }
 
+impl Sampling {
+    /// Whether the knobs are in range: aa 1..=16, the spread 0..=180°.
+    pub fn is_valid(&self) -> bool {
+        (1..=16).contains(&self.aa) && (0.0..=180.0).contains(&self.refine_spread_deg)
+    }
+}
+
+/// The primary ray direction through sub-sample `s` of pixel (x, y)'s
+/// n × n grid of stratum centres (the shading points and the shading's
+/// environment reads share it, so a refined pixel's hits and misses
+/// partition one grid).
+pub fn sub_sample_direction(camera: &Camera, pixel: u32, s: u32, n: u32) -> Vec3 {
+    let (x, y) = ((pixel % camera.width) as f32, (pixel / camera.width) as f32);
+    let (sx, sy) = ((s % n) as f32 + 0.5, (s / n) as f32 + 0.5);
+    camera.ray_direction(x + sx / n as f32, y + sy / n as f32)
+}
+
 /// Most sub-samples per side of a refined pixel (see [`shading_points`]).
 pub const MAX_REFINED_AA: u32 = 8;
 
@@ -139,14 +156,10 @@ pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, s: S
     (0..w * h)
         .into_par_iter()
         .map(|pixel| {
-            let (x, y) = ((pixel % w) as f32, (pixel / w) as f32);
-            let hits: Vec<Option<PrimaryHit>> = (0..aa * aa)
-                .map(|s| {
-                    let (sx, sy) = ((s % aa) as f32 + 0.5, (s / aa) as f32 + 0.5);
-                    let d = camera.ray_direction(x + sx / aa as f32, y + sy / aa as f32);
-                    hit_point(scene, ts, camera.origin, d)
-                })
-                .collect();
+            let grid = |n: u32| {
+                (0..n * n).map(move |s| hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, s, n)))
+            };
+            let hits: Vec<Option<PrimaryHit>> = grid(aa).collect();
             let Some(first) = hits.iter().flatten().next().copied() else {
                 return vec![]; // The environment alone (`shading::cpu::resolve`).
             };
@@ -162,8 +175,8 @@ pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, s: S
                 let obj = first.0;
                 let n = hits.len() as f32;
                 let mean = hits.iter().flatten().fold(Vec3::ZERO, |a, q| a + q.1) / n;
-                let centre =
-                    hit_point(scene, ts, camera.origin, camera.ray_direction(x + 0.5, y + 0.5)).filter(|c| c.0 == obj);
+                let centre = hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, 0, 1))
+                    .filter(|c| c.0 == obj);
                 let at = centre.unwrap_or_else(|| {
                     *hits
                         .iter()
@@ -198,16 +211,7 @@ pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, s: S
                 if !(glint || edge_or_spread) || fine == aa {
                     return points_of(pixel, hits.into_iter(), aa);
                 }
-                let finer = (0..fine * fine).map(|s| {
-                    let (sx, sy) = ((s % fine) as f32 + 0.5, (s / fine) as f32 + 0.5);
-                    hit_point(
-                        scene,
-                        ts,
-                        camera.origin,
-                        camera.ray_direction(x + sx / fine as f32, y + sy / fine as f32),
-                    )
-                });
-                points_of(pixel, finer, fine)
+                points_of(pixel, grid(fine), fine)
             }
         })
         .flatten()

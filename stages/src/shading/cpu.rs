@@ -3,7 +3,7 @@
 use super::cells::{CellSet, PointFrame, occluded_integral};
 use super::lobes::{WideLightMap, WorldLight, hemisphere_cosine_row, hemisphere_flat, world_lights};
 use super::{ShadingParams, ShadingStats};
-use crate::interpolation::points::{Sampling, grid_of_weight, hit_point, shading_points};
+use crate::interpolation::points::{Sampling, grid_of_weight, hit_point, shading_points, sub_sample_direction};
 use crate::sg::Sg;
 use crate::sg::hemisphere::LambdaRow;
 use crate::svbrdf_sg_fit::BrdfLookup;
@@ -179,12 +179,10 @@ impl Shader<'_> {
 /// aa × aa grid (box-filtered: each sub-sample weighs 1/aa²).
 fn background(inp: &FrameInputs<'_>, ts: &TraceScene, pixel: u32, aa: u32, trace: bool) -> [f64; 3] {
     let cam = inp.camera;
-    let (x, y) = ((pixel % cam.width) as f32, (pixel / cam.width) as f32);
     let w = 1.0 / (aa * aa) as f64;
     let mut out = [0.0; 3];
     for s in 0..aa * aa {
-        let (sx, sy) = ((s % aa) as f32 + 0.5, (s / aa) as f32 + 0.5);
-        let d = cam.ray_direction(x + sx / aa as f32, y + sy / aa as f32);
+        let d = sub_sample_direction(cam, pixel, s, aa);
         if trace && hit_point(inp.scene, ts, cam.origin, d).is_some() {
             continue;
         }

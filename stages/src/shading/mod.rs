@@ -124,12 +124,10 @@ fn record(ctx: &RunContext, stats: &ShadingStats) {
 
 /// The checked params and inputs of one frame.
 fn frame_inputs<'a>(p: &ShadingParams, inputs: &Inputs<'a>) -> Result<cpu::FrameInputs<'a>, StageError> {
-    let valid = (1..=16).contains(&p.aa)
+    let valid = p.sampling().is_valid()
         && (1..=quadrature::MAX_NODES as u32).contains(&p.quadrature)
         && p.lambda_split.is_finite()
-        && p.lambda_split >= 0.0
-        && p.refine_spread_deg.is_finite()
-        && (0.0..=180.0).contains(&p.refine_spread_deg);
+        && p.lambda_split >= 0.0;
     if !valid {
         return Err(StageError::Params {
             stage: Shading::NAME,
