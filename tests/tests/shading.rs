@@ -83,9 +83,9 @@ fn cell_quadrature_is_within_its_stated_bound() {
         // Lobes from nearly constant to λₛ, their axes in or near the cell.
         let lambda = (1e-4f64.ln() + u() * (lambda_split.ln() - 1e-4f64.ln())).exp();
         let p = frame.dir(phi[0] as f64 + u() * size, (theta[0] as f64 + (u() - 0.25) * th).max(0.0));
-        let got = occluded_integral(&cell, ShadingParams::default().quadrature as usize, |ph, t| {
-            let w = frame.dir(ph, t);
-            [(-0.5 * lambda * (w - p).length_squared()).exp() * t.cos(); 3]
+        let got = occluded_integral(&cell, ShadingParams::default().quadrature as usize, |node| {
+            let w = frame.node_dir(node);
+            [(-0.5 * lambda * (w - p).length_squared()).exp() * node.cos_theta(); 3]
         })[0];
         let want = cell_exact(&cell, &frame, p, lambda);
         let err = (got - want).abs() / avis_stages::sg::sphere_integral(lambda);

@@ -78,10 +78,10 @@ fn interpolated_field(cx: &mut ViewCtx<'_>, p: &avis_pipeline::artifact::Shading
 /// What cell `c` blocks of ∫ L_sg (n·ω) dω at a point with normal `n`.
 fn blocked(c: &Cell, n: glam::Vec3, lobes: &[avis_pipeline::artifact::SgLobe]) -> f64 {
     let frame = PointFrame::new(n);
-    occluded_integral(c, 3, |phi, theta| {
-        let w = frame.dir(phi, theta).as_vec3();
+    occluded_integral(c, 3, |node| {
+        let w = frame.node_dir(node).as_vec3();
         let l: f32 = lobes.iter().map(|g| avis_pipeline::artifact::image::luminance(g.eval(w)) as f32).sum();
-        [l as f64 * theta.cos(), 0.0, 0.0]
+        [l as f64 * node.cos_theta(), 0.0, 0.0]
     })[0]
 }
 

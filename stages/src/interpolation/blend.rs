@@ -57,6 +57,13 @@ impl SampleIndex {
     /// is among them), ascending.
     pub fn near(&self, p: Vec3, object: u32) -> Vec<u32> {
         let mut out = Vec::new();
+        self.near_into(p, object, &mut out);
+        out
+    }
+
+    /// [`SampleIndex::near`] into `out` (cleared first), so a thread reuses one buffer.
+    pub fn near_into(&self, p: Vec3, object: u32, out: &mut Vec<u32>) {
+        out.clear();
         for grid in self.objects.get(&object).into_iter().flatten() {
             let (x, y, z) = key(p, grid.size);
             for dx in -1..=1 {
@@ -70,7 +77,6 @@ impl SampleIndex {
             }
         }
         out.sort_unstable();
-        out
     }
 }
 
@@ -251,6 +257,15 @@ fn sees(ts: &TraceScene, p: &ShadingPointIn, s: &Sample) -> bool {
 /// Most samples blended into one point's field.
 pub const MAX_BLEND: usize = 4;
 
+/// Buffers one thread reuses from point to point (a fresh `Vec` per point
+/// and query made the two threads contend for the allocator's lock: a
+/// fifth of the stage's time went to `malloc`, `free` and futex wake-ups).
+#[derive(Default)]
+pub struct Scratch {
+    near: Vec<u32>,
+    candidates: Vec<(u32, f32, f32)>,
+}
+
 /// The field of point `p`.
 pub fn field<'a>(
     index: &SampleIndex,
@@ -260,10 +275,25 @@ pub fn field<'a>(
     p: &ShadingPointIn,
     beta: f32,
 ) -> Field<'a> {
+    field_with(&mut Scratch::default(), index, samples, ssdf, ts, p, beta)
+}
+
+/// [`field`] with a thread's reused buffers.
+pub fn field_with<'a>(
+    scratch: &mut Scratch,
+    index: &SampleIndex,
+    samples: &'a SampleSet,
+    ssdf: &'a Ssdf,
+    ts: &TraceScene,
+    p: &ShadingPointIn,
+    beta: f32,
+) -> Field<'a> {
     let cos_beta = beta.cos();
     // Candidates: same object, normal within β, within twice their own spacing.
-    let mut near = Vec::new();
-    for i in index.near(p.position, p.object) {
+    let Scratch { near: found, candidates: near } = scratch;
+    index.near_into(p.position, p.object, found);
+    near.clear();
+    for &i in found.iter() {
         let s = &samples.samples[i as usize];
         if s.object != p.object {
             continue;
@@ -284,8 +314,8 @@ pub fn field<'a>(
     // twice the local spacing is not blended (it would outweigh the fine ones).
     let local = near.iter().map(|&(i, _, _)| samples.samples[i as usize].spacing).fold(f32::INFINITY, f32::min);
     let r = 2.0 * local;
-    let mut maps = Vec::new();
-    for (i, d, agreement) in near {
+    let mut maps = Vec::with_capacity(2 * MAX_BLEND);
+    for &(i, d, agreement) in near.iter() {
         let s = &samples.samples[i as usize];
         if d > r || !sees(ts, p, s) {
             continue;

@@ -38,7 +38,7 @@ struct Memo<'a, 'f> {
     /// The finest steps' reciprocals.
     inv_dphi: f32,
     inv_dtheta: f32,
-    values: Vec<f32>,
+    values: &'a mut Vec<f32>,
 }
 
 /// sin and cos of every node angle of the [`Grid`] of one depth, computed
@@ -64,16 +64,19 @@ fn node_trig(depth: u32) -> &'static NodeTrig {
 }
 
 impl<'a, 'f> Memo<'a, 'f> {
-    fn new(field: &'a Field<'f>, frame: Frame, depth: u32) -> Self {
+    /// The memo of `field`, its node values in `values` (reused: cleared and refilled with NaN).
+    fn new(field: &'a Field<'f>, frame: Frame, depth: u32, values: &'a mut Vec<f32>) -> Self {
         let trig = node_trig(depth);
         let (n_phi, n_theta) = (trig.phi.len(), trig.theta.len());
+        values.clear();
+        values.resize(n_phi * n_theta, f32::NAN);
         Memo {
             field,
             frame,
             trig,
             inv_dphi: (n_phi - 1) as f32 / TAU,
             inv_dtheta: (n_theta - 1) as f32 / FRAC_PI_2,
-            values: vec![f32::NAN; n_phi * n_theta],
+            values,
         }
     }
 }
@@ -209,38 +212,51 @@ fn split(m: &mut dyn DSource, phi: [f32; 2], theta: [f32; 2], depth: u32, out: &
             split(m, p, t, depth - 1, out);
         }
     } else {
-        out.push(leaf(m, phi, theta));
+        // Only occluded and cut cells are kept: the rest of the hemisphere is visible.
+        let cell = leaf(m, phi, theta);
+        if cell.boundary != CellBoundary::Visible {
+            out.push(cell);
+        }
     }
 }
 
 /// The occluded and cut cells of the hemisphere about `normal` (φ, θ in the
 /// Duff ONB of `normal`); every direction outside them is visible.
 pub fn build(field: &Field<'_>, normal: Vec3, depth: u32) -> Vec<Cell> {
+    let mut out = Vec::new();
+    build_into(field, normal, depth, &mut Vec::new(), &mut out);
+    out
+}
+
+/// [`build`], appending the cells to `out`, with `memo` a buffer the
+/// caller reuses from point to point.
+pub fn build_into(field: &Field<'_>, normal: Vec3, depth: u32, memo: &mut Vec<f32>, out: &mut Vec<Cell>) {
     let n = normal.normalize_or(Vec3::Y);
     let (t, b) = onb(n);
-    let mut memo = Memo::new(field, Frame { t, b, n }, depth);
-    cells_from(&mut memo, depth)
+    let mut memo = Memo::new(field, Frame { t, b, n }, depth, memo);
+    cells_from(&mut memo, depth, out);
 }
 
 /// The same cells from D at every node of `grid` (`values[j·Nφ + i]`,
 /// `grid` built for `depth`).
 pub fn build_from_grid(grid: &Grid, values: &[f32], depth: u32) -> Vec<Cell> {
-    cells_from(&mut GridSource { grid, values }, depth)
+    let mut out = Vec::new();
+    cells_from(&mut GridSource { grid, values }, depth, &mut out);
+    out
 }
 
-fn cells_from(m: &mut dyn DSource, depth: u32) -> Vec<Cell> {
-    let mut out = Vec::new();
+/// Appends the occluded and cut leaves to `out`, base cell by base cell
+/// (row-major in (θ, φ)), each base cell's leaves together: the order
+/// shading's [`crate::shading::cells::CellSet`] buckets them by.
+fn cells_from(m: &mut dyn DSource, depth: u32, out: &mut Vec<Cell>) {
     let (np, nt) = BASE;
     for j in 0..nt {
         for i in 0..np {
             let phi = [i as f32 * TAU / np as f32, (i + 1) as f32 * TAU / np as f32];
             let theta = [j as f32 * FRAC_PI_2 / nt as f32, (j + 1) as f32 * FRAC_PI_2 / nt as f32];
-            split(m, phi, theta, depth, &mut out);
+            split(m, phi, theta, depth, out);
         }
     }
-    // Only occluded and cut cells are kept: the rest of the hemisphere is visible.
-    out.retain(|c| c.boundary != CellBoundary::Visible);
-    out
 }
 
 /// Solid angle of a cell's rectangle.

@@ -160,23 +160,45 @@ pub fn interpolate(
     let pts = points::shading_points(scene, &ts, camera, p.sampling());
     let index = blend::SampleIndex::new(samples);
     let beta = p.normal_tolerance_deg.to_radians();
-    let per_point: Vec<(bool, Vec<avis_pipeline::artifact::Cell>)> = pts
-        .par_iter()
-        .map(|sp| {
-            let field = blend::field(&index, samples, ssdf, &ts, sp, beta);
-            let own = field.own_map();
-            (own, cells::build(&field, sp.normal, p.cell_depth))
-        })
+    // Chunks of points, each thread reusing its buffers and each chunk
+    // appending to one cell list (no allocation per point).
+    let chunks: Vec<(Vec<(bool, u32)>, Vec<avis_pipeline::artifact::Cell>)> = pts
+        .par_chunks(POINTS_PER_CHUNK)
+        .map_init(
+            || (blend::Scratch::default(), Vec::new()),
+            |(scratch, memo), chunk| {
+                let mut cells = Vec::new();
+                let counts = chunk
+                    .iter()
+                    .map(|sp| {
+                        let field = blend::field_with(scratch, &index, samples, ssdf, &ts, sp, beta);
+                        let before = cells.len();
+                        cells::build_into(&field, sp.normal, p.cell_depth, memo, &mut cells);
+                        (field.own_map(), (cells.len() - before) as u32)
+                    })
+                    .collect();
+                (counts, cells)
+            },
+        )
         .collect();
     let mut out = ShadingVisibility {
         width: camera.width,
         height: camera.height,
         points: Vec::with_capacity(pts.len()),
-        cells: Vec::new(),
+        cells: Vec::with_capacity(chunks.iter().map(|(_, c)| c.len()).sum()),
     };
-    for (sp, (own, cells)) in pts.iter().zip(per_point) {
-        out.points.push(sp.to_point(out.cells.len() as u32, cells.len() as u32, own));
+    let mut sp = pts.iter();
+    for (counts, cells) in chunks {
+        let mut first = out.cells.len() as u32;
+        for (own, n) in counts {
+            let point = sp.next().expect("one count per point");
+            out.points.push(point.to_point(first, n, own));
+            first += n;
+        }
         out.cells.extend(cells);
     }
     out
 }
+
+/// Points per parallel work item of [`interpolate`].
+const POINTS_PER_CHUNK: usize = 64;

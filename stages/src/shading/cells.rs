@@ -21,6 +21,7 @@
 //!   occluded cell) within 3σ, so a penumbra runs on past cell borders.
 
 use super::quadrature::gauss_legendre;
+use crate::interpolation::cells::BASE;
 use avis_pipeline::artifact::{Cell, CellBoundary};
 use glam::DVec3;
 use std::f64::consts::{FRAC_PI_2, TAU};
@@ -145,6 +146,13 @@ fn segment_distance2(c: &Cell, phi: f64, theta: f64, s: f64) -> Option<f64> {
 /// was then *less* accurate). Below the horizon the hemisphere integral
 /// has already cut the lobe: 1.
 pub fn visibility_at(cells: &[Cell], phi: f64, theta: f64, lambda: f64) -> f64 {
+    visibility_in(&[cells], phi, theta, lambda)
+}
+
+/// [`visibility_at`] over the cells of `groups`, which must hold every
+/// cell within [`EDGE_REACH_SIGMAS`] σ of the axis (and the cell under it,
+/// if stored); the answer is then the same as over all the point's cells.
+fn visibility_in(groups: &[&[Cell]], phi: f64, theta: f64, lambda: f64) -> f64 {
     if theta > FRAC_PI_2 {
         return 1.0;
     }
@@ -152,7 +160,7 @@ pub fn visibility_at(cells: &[Cell], phi: f64, theta: f64, lambda: f64) -> f64 {
     let sqrt_l = lambda.sqrt();
     // Whether the cell under the axis is all occluded (else visible, stored or not).
     let mut occluded = false;
-    for c in cells {
+    'under: for c in groups.iter().flat_map(|g| g.iter()) {
         let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
         let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
         if phi < p0 || phi >= p1 || theta < t0 || theta >= t1 {
@@ -172,12 +180,12 @@ pub fn visibility_at(cells: &[Cell], phi: f64, theta: f64, lambda: f64) -> f64 {
             CellBoundary::Occluded => occluded = true,
             CellBoundary::Visible => {}
         }
-        break;
+        break 'under;
     }
     let reach = EDGE_REACH_SIGMAS / sqrt_l;
     // Squared distances from here on (no square root per cell).
     let mut nearest2 = reach * reach;
-    for c in cells {
+    for c in groups.iter().flat_map(|g| g.iter()) {
         // Cheap reject first: the θ gap alone (most cells are far in θ or φ).
         let dy = (c.theta[0] as f64 - theta).max(theta - c.theta[1] as f64).max(0.0);
         if dy * dy >= nearest2 {
@@ -221,6 +229,31 @@ pub struct CellSet<'a> {
     cells: &'a [Cell],
     /// Smallest θ₀ and largest θ₁ of the cells (f64 of their f32 bounds).
     theta: (f64, f64),
+    /// Where the cells of each base cell (row-major, `j·12 + i`) start in
+    /// `cells`, and the end: the interpolation stores them base cell by
+    /// base cell. None when they are not so grouped (then every lookup
+    /// scans them all).
+    starts: Option<[u32; BASE_CELLS + 1]>,
+}
+
+const BASE_CELLS: usize = (BASE.0 * BASE.1) as usize;
+/// A base cell's width in φ and height in θ.
+const BASE_DPHI: f64 = TAU / BASE.0 as f64;
+const BASE_DTHETA: f64 = FRAC_PI_2 / BASE.1 as f64;
+
+/// The base cell (row-major index) that holds `c`, if it lies within one.
+fn base_cell_of(c: &Cell) -> Option<usize> {
+    let (pm, tm) = (0.5 * (c.phi[0] + c.phi[1]) as f64, 0.5 * (c.theta[0] + c.theta[1]) as f64);
+    let (i, j) = ((pm / BASE_DPHI).floor(), (tm / BASE_DTHETA).floor());
+    if !(0.0..BASE.0 as f64).contains(&i) || !(0.0..BASE.1 as f64).contains(&j) {
+        return None;
+    }
+    let tol = 1e-5;
+    let inside = c.phi[0] as f64 >= i * BASE_DPHI - tol
+        && c.phi[1] as f64 <= (i + 1.0) * BASE_DPHI + tol
+        && c.theta[0] as f64 >= j * BASE_DTHETA - tol
+        && c.theta[1] as f64 <= (j + 1.0) * BASE_DTHETA + tol;
+    inside.then_some(j as usize * BASE.0 as usize + i as usize)
 }
 
 impl<'a> CellSet<'a> {
@@ -229,33 +262,115 @@ impl<'a> CellSet<'a> {
         let theta = cells.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| {
             (lo.min(c.theta[0] as f64), hi.max(c.theta[1] as f64))
         });
-        CellSet { cells, theta }
+        CellSet { cells, theta, starts: Self::group(cells) }
     }
 
-    /// [`visibility_at`] of these cells.
+    /// The start of each base cell's run of cells, if the cells come base
+    /// cell by base cell, each inside its base cell.
+    fn group(cells: &[Cell]) -> Option<[u32; BASE_CELLS + 1]> {
+        let mut counts = [0u32; BASE_CELLS];
+        let mut last = 0;
+        for c in cells {
+            let k = base_cell_of(c)?;
+            if k < last {
+                return None;
+            }
+            last = k;
+            counts[k] += 1;
+        }
+        let mut starts = [0u32; BASE_CELLS + 1];
+        for k in 0..BASE_CELLS {
+            starts[k + 1] = starts[k] + counts[k];
+        }
+        Some(starts)
+    }
+
+    /// [`visibility_at`] of these cells. Only the base cells within
+    /// [`EDGE_REACH_SIGMAS`] σ of the axis are scanned (the rows the reach
+    /// spans in θ, the columns it spans in φ at the axis's sin θ), which
+    /// hold every cell that can answer; a sharp lobe on Suzanne scanned all
+    /// of a point's 45 cells twice before.
     pub fn visibility_at(&self, phi: f64, theta: f64, lambda: f64) -> f64 {
         let reach = EDGE_REACH_SIGMAS / lambda.sqrt();
         if theta + reach <= self.theta.0 || theta - reach >= self.theta.1 {
             return 1.0;
         }
-        visibility_at(self.cells, phi, theta, lambda)
+        let Some(starts) = &self.starts else {
+            return visibility_at(self.cells, phi, theta, lambda);
+        };
+        if theta > FRAC_PI_2 {
+            return 1.0;
+        }
+        // A margin far above the f32 rounding of the stored bounds.
+        let margin = 1e-6;
+        let run = |from: usize, to: usize| &self.cells[starts[from] as usize..starts[to] as usize];
+        let (cols, rows) = (BASE.0 as i64, BASE.1 as i64);
+        let row_of = |t: f64| ((t / BASE_DTHETA).floor() as i64).clamp(0, rows - 1) as usize;
+        let (j_lo, j_hi) = (row_of(theta - reach - margin), row_of(theta + reach + margin));
+        let half = reach / theta.sin().max(1e-6) + margin;
+        let (c_lo, c_hi) = (((phi - half) / BASE_DPHI).floor() as i64, ((phi + half) / BASE_DPHI).floor() as i64);
+        let mut groups: [&[Cell]; 2 * BASE.1 as usize] = [&[]; 2 * BASE.1 as usize];
+        let mut n = 0;
+        for j in j_lo..=j_hi {
+            let row = j * cols as usize;
+            if c_hi - c_lo + 1 >= cols {
+                groups[n] = run(row, row + cols as usize);
+                n += 1;
+            } else {
+                // One or two runs of columns (the range may wrap past 2π or below 0).
+                let (a, b) = (c_lo.rem_euclid(cols) as usize, c_hi.rem_euclid(cols) as usize);
+                if a <= b {
+                    groups[n] = run(row + a, row + b + 1);
+                    n += 1;
+                } else {
+                    groups[n] = run(row + a, row + cols as usize);
+                    groups[n + 1] = run(row, row + b + 1);
+                    n += 2;
+                }
+            }
+        }
+        visibility_in(&groups[..n], phi, theta, lambda)
+    }
+}
+
+/// One node of a cell's quadrature: its angles and their sines and
+/// cosines, computed once per φ node and once per (φ, θ) node, so the
+/// integrand builds its direction and cosine without more trigonometry
+/// (four `sin`/`cos` per node were 9 % of the default scene's shading).
+#[derive(Clone, Copy, Debug)]
+pub struct Node {
+    /// φ (radians).
+    pub phi: f64,
+    /// θ (radians).
+    pub theta: f64,
+    /// (sin φ, cos φ).
+    pub sc_phi: (f64, f64),
+    /// (sin θ, cos θ).
+    pub sc_theta: (f64, f64),
+}
+
+impl Node {
+    /// cos θ: the node's n·ω.
+    pub fn cos_theta(&self) -> f64 {
+        self.sc_theta.1
+    }
+}
+
+impl PointFrame {
+    /// World direction of a quadrature node (the same as [`PointFrame::dir`] of its angles).
+    pub fn node_dir(&self, node: &Node) -> DVec3 {
+        let ((sp, cp), (st, ct)) = (node.sc_phi, node.sc_theta);
+        self.t * (st * cp) + self.b * (st * sp) + self.n * ct
     }
 }
 
 /// ∫ f(ω) sin θ dφ dθ over the occluded part of cell `c` by an n × n
-/// Gauss–Legendre rule, where `f(φ, θ)` accumulates into an RGB sum.
-pub fn occluded_integral(c: &Cell, n: usize, mut f: impl FnMut(f64, f64) -> [f64; 3]) -> [f64; 3] {
+/// Gauss–Legendre rule, where `f(node)` gives an RGB value.
+pub fn occluded_integral(c: &Cell, n: usize, mut f: impl FnMut(&Node) -> [f64; 3]) -> [f64; 3] {
     let rule = gauss_legendre(n);
     let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
     let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
     let mut out = [0.0; 3];
-    let mut add = |phi: f64, theta: f64, w: f64, out: &mut [f64; 3]| {
-        let v = f(phi, theta);
-        let w = w * theta.sin();
-        for k in 0..3 {
-            out[k] += v[k] * w;
-        }
-    };
     let mut rect = |pa: f64, pb: f64, theta_of: &dyn Fn(f64) -> (f64, f64), out: &mut [f64; 3]| {
         let (hp, mp) = (0.5 * (pb - pa), 0.5 * (pa + pb));
         if hp <= 0.0 {
@@ -268,8 +383,15 @@ pub fn occluded_integral(c: &Cell, n: usize, mut f: impl FnMut(f64, f64) -> [f64
             if ht <= 0.0 {
                 continue;
             }
+            let sc_phi = phi.sin_cos();
             for &(xt, wt) in rule {
-                add(phi, mt + ht * xt, wp * hp * wt * ht, out);
+                let theta = mt + ht * xt;
+                let node = Node { phi, theta, sc_phi, sc_theta: theta.sin_cos() };
+                let v = f(&node);
+                let w = wp * hp * wt * ht * node.sc_theta.0;
+                for k in 0..3 {
+                    out[k] += v[k] * w;
+                }
             }
         }
     };
@@ -391,10 +513,68 @@ mod tests {
         assert!(shortcut > 1000 && scanned > 1000, "{shortcut} / {scanned}");
     }
 
+    /// The base-cell buckets of [`CellSet`] give the same bits as the scan
+    /// over all of a point's cells: cells built as the interpolation builds
+    /// them (from D at the grid nodes of depth 1 and 2: a random sum of
+    /// occluder caps, so the cells are cut, occluded and split), random
+    /// axes (near the pole and the horizon too) and sharpness.
+    #[test]
+    fn base_cell_buckets_answer_as_the_full_scan() {
+        use crate::interpolation::cells::{Grid, build_from_grid};
+        let mut s = 5u64;
+        let mut u = || {
+            s = crate::random::splitmix64(s);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut lookups, mut fractional) = (0, 0);
+        for point in 0..300 {
+            let depth = 1 + point % 2;
+            let grid = Grid::new(depth);
+            // Occluders: caps of random centre and radius; D = the largest
+            // (radius − angle to centre) taken negative, clamped to ±π/8.
+            let caps: Vec<(DVec3, f64)> = (0..1 + (u() * 4.0) as usize)
+                .map(|_| {
+                    let (p, t) = (u() * TAU, u() * FRAC_PI_2);
+                    (DVec3::new(t.sin() * p.cos(), t.sin() * p.sin(), t.cos()), 0.1 + 0.5 * u())
+                })
+                .collect();
+            let values: Vec<f32> = (0..grid.len())
+                .map(|k| {
+                    let (p, t) = (grid.phi[k % grid.phi.len()] as f64, grid.theta[k / grid.phi.len()] as f64);
+                    let w = DVec3::new(t.sin() * p.cos(), t.sin() * p.sin(), t.cos());
+                    let inside =
+                        caps.iter().map(|(c, r)| r - w.dot(*c).clamp(-1.0, 1.0).acos()).fold(f64::MIN, f64::max);
+                    (-inside).clamp(-0.39, 0.39) as f32
+                })
+                .collect();
+            let cells = build_from_grid(&grid, &values, depth);
+            let set = CellSet::new(&cells);
+            assert!(set.starts.is_some(), "the interpolation's cells come base cell by base cell");
+            for _ in 0..200 {
+                let theta = match (u() * 4.0) as u32 {
+                    0 => u() * 0.05,
+                    1 => FRAC_PI_2 - u() * 0.05,
+                    _ => u() * FRAC_PI_2,
+                };
+                let (phi, lambda) = (u() * TAU, 17.0 * 10f64.powf(4.0 * u()));
+                let (a, b) = (set.visibility_at(phi, theta, lambda), visibility_at(&cells, phi, theta, lambda));
+                let reach = EDGE_REACH_SIGMAS / lambda.sqrt();
+                if theta + reach <= set.theta.0 || theta - reach >= set.theta.1 {
+                    continue; // the θ band's shortcut, tested above
+                }
+                assert_eq!(a.to_bits(), b.to_bits(), "φ {phi} θ {theta} λ {lambda}: {a} vs {b}");
+                lookups += 1;
+                fractional += usize::from(a > 0.0 && a < 1.0);
+            }
+        }
+        println!("{lookups} bucketed lookups, {fractional} in a penumbra");
+        assert!(lookups > 20_000 && fractional > 2_000, "{lookups} / {fractional}");
+    }
+
     #[test]
     fn an_occluded_cell_integrates_its_solid_angle() {
         let cell = Cell { phi: [0.2, 0.9], theta: [0.1, 0.6], boundary: CellBoundary::Occluded };
-        let got = occluded_integral(&cell, 4, |_, _| [1.0; 3])[0];
+        let got = occluded_integral(&cell, 4, |_| [1.0; 3])[0];
         let f = |x: f32| x as f64;
         let want = (f(cell.phi[1]) - f(cell.phi[0])) * (f(cell.theta[0]).cos() - f(cell.theta[1]).cos());
         assert!((got - want).abs() < 1e-9, "{got} vs {want}");

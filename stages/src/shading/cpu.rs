@@ -153,10 +153,10 @@ impl Shader<'_> {
         if occluded && self.wide_map.any {
             let wide_brdf: Vec<&(Sg, [f64; 3])> = brdf.iter().filter(|(m, _)| m.lambda <= self.lambda_split).collect();
             for cell in cells {
-                let blocked = occluded_integral(cell, self.nodes, |phi, theta| {
+                let blocked = occluded_integral(cell, self.nodes, |node| {
                     counts.nodes += 1;
-                    let w = frame.dir(phi, theta);
-                    let mut f = kd.map(|k| k * theta.cos());
+                    let w = frame.node_dir(node);
+                    let mut f = kd.map(|k| k * node.cos_theta());
                     for (m, s) in &wide_brdf {
                         let g = m.eval(w);
                         for c in 0..3 {
