@@ -162,7 +162,7 @@ pub fn interpolate(
     let beta = p.normal_tolerance_deg.to_radians();
     // Chunks of points, each thread reusing its buffers and each chunk
     // appending to one cell list (no allocation per point).
-    let chunks: Vec<(Vec<(bool, u32)>, Vec<avis_pipeline::artifact::Cell>)> = pts
+    let chunks: Vec<ChunkCells> = pts
         .par_chunks(POINTS_PER_CHUNK)
         .map_init(
             || (blend::Scratch::default(), Vec::new()),
@@ -199,6 +199,9 @@ pub fn interpolate(
     }
     out
 }
+
+/// One chunk's points as (traced its own map, cell count), and its cells.
+type ChunkCells = (Vec<(bool, u32)>, Vec<avis_pipeline::artifact::Cell>);
 
 /// Points per parallel work item of [`interpolate`].
 const POINTS_PER_CHUNK: usize = 64;
