@@ -195,24 +195,44 @@ fn model_energy(params: &[f64], layout: Layout) -> f64 {
 /// subtract light (f·cos stays ≥ −1 % of its peak; `tests/tests/brdf_fit.rs`).
 const NEGATIVE_WEIGHT: f64 = 10.0;
 
+/// The model at the quadrature points for one parameter vector: each
+/// lobe's Gaussian factor exp(−λ|ω − p|²/2) per point (lobe-major), and
+/// the model's value per point. The Jacobian at accepted parameters reuses
+/// them: recomputing them there was two thirds of the fit's `exp` calls.
+struct Evaluation {
+    /// `gauss[k · points + i]`.
+    gauss: Vec<f64>,
+    /// Σₖ aₖ gₖ per point.
+    model: Vec<f64>,
+    /// The residuals ([`residuals`]).
+    r: Vec<f64>,
+}
+
 /// Residuals at the points (a negative model value weighs 1 +
 /// [`NEGATIVE_WEIGHT`] times), then the energy residual: a least-squares fit
 /// alone loses 5–15 % of the energy at grazing θo (it trades the GGX tail for
 /// the peak), and scaling that back afterwards doubled the shape error.
-fn residuals(q: &Quadrature, params: &[f64]) -> Vec<f64> {
+fn residuals(q: &Quadrature, params: &[f64]) -> Evaluation {
     let lobes = decode_all(params, q.layout);
-    let mut r: Vec<f64> = q
-        .dirs
+    let points = q.dirs.len();
+    let mut gauss = vec![0.0; lobes.len() * points];
+    let mut model = vec![0.0; points];
+    for (k, l) in lobes.iter().enumerate() {
+        for (i, d) in q.dirs.iter().enumerate() {
+            // The same bits as `model`'s factor (halving is exact).
+            let g = (-0.5 * l.lambda * (*d - l.axis).length_squared()).exp();
+            gauss[k * points + i] = g;
+            model[i] += l.amplitude * g;
+        }
+    }
+    let mut r: Vec<f64> = model
         .iter()
         .zip(&q.sqrt_weights)
         .zip(&q.target)
-        .map(|((d, w), t)| {
-            let m = model(&lobes, *d);
-            w * (m - t + NEGATIVE_WEIGHT * m.min(0.0))
-        })
+        .map(|((&m, w), t)| w * (m - t + NEGATIVE_WEIGHT * m.min(0.0)))
         .collect();
     r.push(q.energy_scale * (model_energy(params, q.layout) - q.energy));
-    r
+    Evaluation { gauss, model, r }
 }
 
 /// Analytic Jacobian of the point residuals: with g = exp(λ (p·ω − 1)),
@@ -220,22 +240,24 @@ fn residuals(q: &Quadrature, params: &[f64]) -> Vec<f64> {
 /// term nonzero for the horizon lobe only), ∂S/∂β = a g λ (∂p/∂β · ω),
 /// ∂p/∂β = (cos β, 0, −sin β), each times the hinge's slope; zero where a
 /// parameter sits on its clamp. The energy row by central differences (the
-/// hemisphere integral is tabulated).
-fn jacobian(q: &Quadrature, params: &[f64]) -> Vec<Vec<f64>> {
+/// hemisphere integral is tabulated). `eval` is [`residuals`] at `params`.
+fn jacobian(q: &Quadrature, params: &[f64], eval: &Evaluation) -> Vec<Vec<f64>> {
     let n = params.len();
-    let mut jac = vec![vec![0.0; q.dirs.len() + 1]; n];
+    let points = q.dirs.len();
+    let mut jac = vec![vec![0.0; points + 1]; n];
     let lobes = decode_all(params, q.layout);
     // The hinge's slope per point: 1, or 1 + NEGATIVE_WEIGHT where the model is negative.
-    let slope: Vec<f64> = q
-        .dirs
+    let slope: Vec<f64> = eval
+        .model
         .iter()
         .zip(&q.sqrt_weights)
-        .map(|(d, w)| w * if model(&lobes, *d) < 0.0 { 1.0 + NEGATIVE_WEIGHT } else { 1.0 })
+        .map(|(&m, w)| w * if m < 0.0 { 1.0 + NEGATIVE_WEIGHT } else { 1.0 })
         .collect();
     for (m, l) in lobes.iter().enumerate() {
-        for (i, (d, w)) in q.dirs.iter().zip(&slope).enumerate() {
+        let gauss = &eval.gauss[m * points..(m + 1) * points];
+        for (i, ((d, w), g)) in q.dirs.iter().zip(&slope).zip(gauss).enumerate() {
             let x = 0.5 * (*d - l.axis).length_squared();
-            let ag = w * l.amplitude * (-l.lambda * x).exp();
+            let ag = w * l.amplitude * g;
             if l.beta_free {
                 jac[3 * m][i] = ag * l.lambda * l.d_axis.dot(*d);
             }
@@ -300,23 +322,38 @@ fn solve(mut a: Vec<f64>, mut b: Vec<f64>, n: usize) -> Option<Vec<f64>> {
     Some(x)
 }
 
+/// Σ aᵢbᵢ in four interleaved partial sums (one sequential sum is a chain
+/// of dependent adds the CPU cannot overlap: the normal equations of the
+/// 15-parameter fit over ~1300 points were a quarter of the fit's time).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
 /// The parameters and their cost.
 fn levenberg_marquardt(q: &Quadrature, mut p: Vec<f64>, iterations: usize) -> (Vec<f64>, f64) {
     let n = p.len();
-    let mut r = residuals(q, &p);
-    let mut c = cost(&r);
+    let mut eval = residuals(q, &p);
+    let mut c = cost(&eval.r);
     let mut mu = 1e-3;
     for _ in 0..iterations {
-        let jac = jacobian(q, &p);
+        let jac = jacobian(q, &p, &eval);
         let mut jtj = vec![0.0; n * n];
         let mut jtr = vec![0.0; n];
         for i in 0..n {
             for j in 0..=i {
-                let v: f64 = jac[i].iter().zip(&jac[j]).map(|(a, b)| a * b).sum();
+                let v = dot(&jac[i], &jac[j]);
                 jtj[i * n + j] = v;
                 jtj[j * n + i] = v;
             }
-            jtr[i] = -jac[i].iter().zip(&r).map(|(a, b)| a * b).sum::<f64>();
+            jtr[i] = -dot(&jac[i], &eval.r);
         }
         let mut improved = false;
         // Marquardt's scaling, floored so a parameter the residuals barely
@@ -329,11 +366,11 @@ fn levenberg_marquardt(q: &Quadrature, mut p: Vec<f64>, iterations: usize) -> (V
             }
             let Some(step) = solve(a, jtr.clone(), n) else { break };
             let trial: Vec<f64> = p.iter().zip(&step).map(|(x, s)| x + s).collect();
-            let rt = residuals(q, &trial);
-            let ct = cost(&rt);
+            let et = residuals(q, &trial);
+            let ct = cost(&et.r);
             if ct.is_finite() && ct < c {
                 p = trial;
-                r = rt;
+                eval = et;
                 improved = c - ct > 1e-10 * c;
                 c = ct;
                 mu = (mu * 0.3).max(1e-9);

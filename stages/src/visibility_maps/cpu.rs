@@ -1,7 +1,7 @@
 //! The CPU twin: obvhs any-hit traversal with the shared watertight test,
 //! rayon over samples.
 
-use super::geometry::{TraceScene, hits, prepare};
+use super::geometry::{TraceScene, hits, prepare, with_traversal_stack};
 use super::{frames, local_directions, world_direction};
 use avis_pipeline::artifact::{MapLayout, PosedScene, Sample, VisibilityMaps};
 use obvhs::ray::{Ray, RayHit};
@@ -16,15 +16,16 @@ pub fn occluded(scene: &TraceScene, origin: [f32; 3], dir: [f32; 3]) -> bool {
     let ray = Ray::new(glam::Vec3A::from(origin), glam::Vec3A::from(dir), 0.0, f32::INFINITY);
     let mut found = false;
     let mut hit = RayHit::none();
-    let mut stack = Vec::with_capacity(64);
-    scene.bvh.ray_traverse_dynamic(&mut stack, ray, &mut hit, |node, _ray, _hit| {
-        for p in node.first_index..node.first_index + node.prim_count {
-            if hits(&pre, &scene.triangles[p as usize]) {
-                found = true;
-                return false;
+    with_traversal_stack(|stack| {
+        scene.bvh.ray_traverse_dynamic(stack, ray, &mut hit, |node, _ray, _hit| {
+            for p in node.first_index..node.first_index + node.prim_count {
+                if hits(&pre, &scene.triangles[p as usize]) {
+                    found = true;
+                    return false;
+                }
             }
-        }
-        true
+            true
+        })
     });
     found
 }

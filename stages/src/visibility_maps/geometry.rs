@@ -107,33 +107,54 @@ impl TraceScene {
         let ray = obvhs::ray::Ray::new(Vec3A::from(origin), Vec3A::from(dir), 0.0, f32::INFINITY);
         let mut best: Option<Hit> = None;
         let mut hit = obvhs::ray::RayHit::none();
-        let mut stack = Vec::with_capacity(64);
-        self.bvh.ray_traverse_dynamic(&mut stack, ray, &mut hit, |node, r, _| {
-            for p in node.first_index..node.first_index + node.prim_count {
-                let t = &self.triangles[p as usize];
-                let v = |k: usize| Vec3::new(t[k][0], t[k][1], t[k][2]);
-                let (e1, e2) = (v(1) - v(0), v(2) - v(0));
-                let pv = dir.cross(e2);
-                let det = e1.dot(pv);
-                if det.abs() < 1e-20 {
-                    continue;
+        with_traversal_stack(|stack| {
+            self.bvh.ray_traverse_dynamic(stack, ray, &mut hit, |node, r, _| {
+                for p in node.first_index..node.first_index + node.prim_count {
+                    let t = &self.triangles[p as usize];
+                    let v = |k: usize| Vec3::new(t[k][0], t[k][1], t[k][2]);
+                    let (e1, e2) = (v(1) - v(0), v(2) - v(0));
+                    let pv = dir.cross(e2);
+                    let det = e1.dot(pv);
+                    if det.abs() < 1e-20 {
+                        continue;
+                    }
+                    let inv = 1.0 / det;
+                    let tv = origin - v(0);
+                    let u = tv.dot(pv) * inv;
+                    let qv = tv.cross(e1);
+                    let w = dir.dot(qv) * inv;
+                    let d = e2.dot(qv) * inv;
+                    if u >= 0.0 && w >= 0.0 && u + w <= 1.0 && d > 0.0 && d < r.tmax {
+                        r.tmax = d;
+                        let (object, triangle) = self.prim_ids[p as usize];
+                        best = Some(Hit { t: d, object, triangle, uv: (u, w) });
+                    }
                 }
-                let inv = 1.0 / det;
-                let tv = origin - v(0);
-                let u = tv.dot(pv) * inv;
-                let qv = tv.cross(e1);
-                let w = dir.dot(qv) * inv;
-                let d = e2.dot(qv) * inv;
-                if u >= 0.0 && w >= 0.0 && u + w <= 1.0 && d > 0.0 && d < r.tmax {
-                    r.tmax = d;
-                    let (object, triangle) = self.prim_ids[p as usize];
-                    best = Some(Hit { t: d, object, triangle, uv: (u, w) });
-                }
-            }
-            true
+                true
+            })
         });
         best
     }
+}
+
+thread_local! {
+    /// Each thread's BVH traversal stack, reused from ray to ray.
+    static TRAVERSAL_STACK: std::cell::RefCell<Vec<u32>> = std::cell::RefCell::new(Vec::with_capacity(64));
+}
+
+/// Runs `f` with this thread's traversal stack, emptied (a traversal that
+/// stops at its first hit leaves nodes on it). A `Vec` per ray made the
+/// threads contend for the allocator's lock: 13.7 M rays in the default
+/// scene's maps, one `malloc` and `free` each.
+pub fn with_traversal_stack<R>(f: impl FnOnce(&mut Vec<u32>) -> R) -> R {
+    TRAVERSAL_STACK.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut stack) => {
+            stack.clear();
+            f(&mut stack)
+        }
+        // A traversal inside another's callback: a stack of its own.
+        Err(_) => f(&mut Vec::with_capacity(64)),
+    })
 }
 
 fn tree_depth(nodes: &[GpuNode]) -> usize {
