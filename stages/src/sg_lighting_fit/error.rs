@@ -40,6 +40,107 @@ fn rel_l2(pairs: &[([f64; 3], [f64; 3], f64)]) -> f64 {
     if den > 0.0 { (num / den).sqrt() } else { 0.0 }
 }
 
+/// The probe normals of the prefiltered errors: 32 × 16 texel centres.
+const PROBE: (u32, u32) = (32, 16);
+
+/// A normal's cosine- and gloss-prefiltered radiance.
+type Prefiltered = ([f64; 3], [f64; 3]);
+
+/// The two prefilters of `map` at every probe normal, summed directly
+/// over its texels (any map size): per normal, the clamped cosine is zero
+/// behind it and the gloss kernel exp(λg (n·ω − 1)) is below e^−30 of its
+/// peak where n·ω < 1 − 30/λg, so those texels are skipped (an absolute
+/// error under 1e-13 of the kernel's peak).
+fn prefiltered_direct(map: &EnvironmentMap, normals: &[(DVec3, f64)]) -> Vec<Prefiltered> {
+    let samples = downsample(map, map.width);
+    let gloss_cut = 1.0 - 30.0 / GLOSS_LAMBDA;
+    normals
+        .par_iter()
+        .map(|&(n, _)| {
+            let (mut cos, mut gloss) = ([0.0; 3], [0.0; 3]);
+            for ((d, o), v) in samples.dirs.iter().zip(&samples.omega).zip(&samples.values) {
+                let dot = n.dot(*d);
+                if dot > 0.0 {
+                    for c in 0..3 {
+                        cos[c] += v[c] * dot * o;
+                    }
+                }
+                if dot > gloss_cut {
+                    let k = (-0.5 * GLOSS_LAMBDA * (n - *d).length_squared()).exp() * o;
+                    for c in 0..3 {
+                        gloss[c] += v[c] * k;
+                    }
+                }
+            }
+            (cos, gloss)
+        })
+        .collect()
+}
+
+/// The same sums for a 2:1 map whose width is a multiple of the probe's,
+/// by rows: for a probe row (θn) and a texel row (θd), n·ω = cos θn cos θd
+/// + sin θn sin θd cos Δφ, and Δφ between texel i and probe column k
+/// depends on i − k·W/32 alone, so both kernels of the row pair are one
+/// table over Δφ shared by the 32 normals of the probe row (W `exp` per
+/// row pair instead of one per texel and normal: the direct sum was 60 %
+/// of the stage for a 1024 × 512 map). Equal to the direct sum up to the
+/// rounding of the f32 texel directions it uses (≈ 1e-7 in n·ω). None for
+/// other sizes.
+fn prefiltered_by_rows(map: &EnvironmentMap) -> Option<Vec<Prefiltered>> {
+    let (w, h) = (map.width as usize, map.height as usize);
+    let (pw, ph) = (PROBE.0 as usize, PROBE.1 as usize);
+    if h != w / 2 || h < 2 || w % pw != 0 {
+        return None;
+    }
+    let shift = w / pw;
+    let gloss_cut = 1.0 - 30.0 / GLOSS_LAMBDA;
+    // Δφ of table entry m: texel i = k·shift + m against probe column k,
+    // 2π((i + ½)/W − (k + ½)/32).
+    let cos_dphi: Vec<f64> =
+        (0..w).map(|m| (std::f64::consts::TAU * (m as f64 + 0.5 - 0.5 * shift as f64) / w as f64).cos()).collect();
+    // Rows at θ = π j/(H − 1) (the map's and the probe's texel_direction).
+    let theta = |j: usize, rows: usize| std::f64::consts::PI * j as f64 / (rows - 1) as f64;
+    let rows: Vec<Vec<Prefiltered>> = (0..ph)
+        .into_par_iter()
+        .map(|jn| {
+            let (sn, cn) = theta(jn, ph).sin_cos();
+            let mut out = vec![([0.0; 3], [0.0; 3]); pw];
+            // (m, cosine weight, gloss weight) of the table entries that are not zero.
+            let mut table: Vec<(usize, f64, f64)> = Vec::with_capacity(w);
+            for jd in 0..h {
+                let (sd, cd) = theta(jd, h).sin_cos();
+                let (a, b) = (cn * cd, sn * sd);
+                if a + b <= 0.0 {
+                    continue;
+                }
+                let o = map.texel_solid_angle(jd as u32);
+                table.clear();
+                for (m, &c) in cos_dphi.iter().enumerate() {
+                    let dot = a + b * c;
+                    if dot > 0.0 {
+                        let g = if dot > gloss_cut { (GLOSS_LAMBDA * (dot - 1.0)).exp() * o } else { 0.0 };
+                        table.push((m, dot * o, g));
+                    }
+                }
+                let row = &map.texels[jd * w..(jd + 1) * w];
+                for (k, (cos, gloss)) in out.iter_mut().enumerate() {
+                    let base = k * shift;
+                    for &(m, kc, kg) in &table {
+                        let i = if base + m >= w { base + m - w } else { base + m };
+                        let v = row[i];
+                        for c in 0..3 {
+                            cos[c] += v[c] as f64 * kc;
+                            gloss[c] += v[c] as f64 * kg;
+                        }
+                    }
+                }
+            }
+            out
+        })
+        .collect();
+    Some(rows.into_iter().flatten().collect())
+}
+
 /// Evaluates the three errors of `lobes` against `map`.
 pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
     crate::sg::hemisphere::warm_tables();
@@ -81,42 +182,16 @@ pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
     // The prefiltered maps of the source are summed over its full-resolution
     // texels: at 128 × 64 a sun's energy would sit up to half a texel (1.4°)
     // from where it is, and a 10° gloss kernel changes by ~40 % over that.
-    let samples = downsample(map, map.width);
-    let probe = EnvironmentMap { width: 32, height: 16, texels: vec![], source: String::new(), clamped_texels: 0 };
-    let normals: Vec<(DVec3, f64)> = (0..16u32)
-        .flat_map(|j| (0..32u32).map(move |i| (i, j)))
+    let probe =
+        EnvironmentMap { width: PROBE.0, height: PROBE.1, texels: vec![], source: String::new(), clamped_texels: 0 };
+    let normals: Vec<(DVec3, f64)> = (0..PROBE.1)
+        .flat_map(|j| (0..PROBE.0).map(move |i| (i, j)))
         .map(|(i, j)| {
             let d = probe.texel_direction(i, j);
             (DVec3::new(d.x as f64, d.y as f64, d.z as f64), probe.texel_solid_angle(j))
         })
         .collect();
-    // Both prefilters of the map in one pass over its texels, per normal:
-    // the clamped cosine is zero behind the normal, and the gloss kernel
-    // exp(λg (n·ω − 1)) is below e^−30 of its peak where n·ω < 1 − 30/λg,
-    // so those texels are skipped (an absolute error under 1e-13 of the kernel's peak).
-    let gloss_cut = 1.0 - 30.0 / GLOSS_LAMBDA;
-    type Prefiltered = ([f64; 3], [f64; 3]);
-    let maps: Vec<Prefiltered> = normals
-        .par_iter()
-        .map(|&(n, _)| {
-            let (mut cos, mut gloss) = ([0.0; 3], [0.0; 3]);
-            for ((d, o), v) in samples.dirs.iter().zip(&samples.omega).zip(&samples.values) {
-                let dot = n.dot(*d);
-                if dot > 0.0 {
-                    for c in 0..3 {
-                        cos[c] += v[c] * dot * o;
-                    }
-                }
-                if dot > gloss_cut {
-                    let k = (-0.5 * GLOSS_LAMBDA * (n - *d).length_squared()).exp() * o;
-                    for c in 0..3 {
-                        gloss[c] += v[c] * k;
-                    }
-                }
-            }
-            (cos, gloss)
-        })
-        .collect();
+    let maps = prefiltered_by_rows(map).unwrap_or_else(|| prefiltered_direct(map, &normals));
     let sg_cosine = |n: DVec3| {
         let mut s = [0.0; 3];
         for (p, l, mu) in &lobes {
@@ -145,4 +220,52 @@ pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
     let cosine = rel_l2(&pairs(&sg_cosine, |m| m.0));
     let gloss = rel_l2(&pairs(&sg_gloss, |m| m.1));
     FitErrors { raw, cosine, gloss }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The row-table sums equal the direct sums over every texel: a 64 × 32
+    /// map of random radiance with a one-texel sun, at all 512 probe normals.
+    #[test]
+    fn prefilters_by_rows_match_the_direct_sums() {
+        let (w, h) = (64u32, 32u32);
+        let mut s = 3u64;
+        let texels: Vec<[f32; 3]> = (0..w * h)
+            .map(|k| {
+                if k == 9 * w + 17 {
+                    return [5e4, 4e4, 3e4];
+                }
+                std::array::from_fn(|_| {
+                    s = crate::random::splitmix64(s);
+                    (s >> 40) as f32 / (1u64 << 24) as f32
+                })
+            })
+            .collect();
+        let map = EnvironmentMap { width: w, height: h, texels, source: String::new(), clamped_texels: 0 };
+        let probe = EnvironmentMap {
+            width: PROBE.0,
+            height: PROBE.1,
+            texels: vec![],
+            source: String::new(),
+            clamped_texels: 0,
+        };
+        let normals: Vec<(DVec3, f64)> = (0..PROBE.1)
+            .flat_map(|j| (0..PROBE.0).map(move |i| (i, j)))
+            .map(|(i, j)| (probe.texel_direction(i, j).as_dvec3(), 0.0))
+            .collect();
+        let rows = prefiltered_by_rows(&map).expect("a 2:1 map, width a multiple of 32");
+        let direct = prefiltered_direct(&map, &normals);
+        let peak = direct.iter().flat_map(|(c, g)| c.iter().chain(g)).fold(0.0f64, |m, v| m.max(*v));
+        let mut worst = 0.0f64;
+        for ((rc, rg), (dc, dg)) in rows.iter().zip(&direct) {
+            for c in 0..3 {
+                worst = worst.max((rc[c] - dc[c]).abs()).max((rg[c] - dg[c]).abs());
+            }
+        }
+        println!("worst difference {:.2e} of the largest prefiltered value", worst / peak);
+        assert!(worst <= 1e-5 * peak, "worst {worst}, peak {peak}");
+        assert!(prefiltered_by_rows(&EnvironmentMap { width: 48, height: 24, ..map.clone() }).is_none());
+    }
 }
