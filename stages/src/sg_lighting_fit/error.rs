@@ -78,8 +78,8 @@ fn prefiltered_direct(map: &EnvironmentMap, normals: &[(DVec3, f64)]) -> Vec<Pre
 }
 
 /// The same sums for a 2:1 map whose width is a multiple of the probe's,
-/// by rows: for a probe row (θn) and a texel row (θd), n·ω = cos θn cos θd
-/// + sin θn sin θd cos Δφ, and Δφ between texel i and probe column k
+/// by rows: for a probe row (θn) and a texel row (θd),
+/// n·ω = cos θn cos θd + sin θn sin θd cos Δφ, and Δφ between texel i and probe column k
 /// depends on i − k·W/32 alone, so both kernels of the row pair are one
 /// table over Δφ shared by the 32 normals of the probe row (W `exp` per
 /// row pair instead of one per texel and normal: the direct sum was 60 %
