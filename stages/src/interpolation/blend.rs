@@ -251,7 +251,7 @@ fn sees(ts: &TraceScene, p: &ShadingPointIn, s: &Sample) -> bool {
     if len <= 0.0 || dir == Vec3::ZERO {
         return true;
     }
-    ts.closest(a, dir).is_none_or(|h| h.t >= len)
+    !ts.blocked_within(a, dir, len)
 }
 
 /// Most samples blended into one point's field.

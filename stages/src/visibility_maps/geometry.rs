@@ -101,11 +101,42 @@ impl TraceScene {
     /// The closest hit along a unit-direction ray (Möller–Trumbore for t and
     /// barycentrics; primary rays need no watertightness guarantee).
     pub fn closest(&self, origin: Vec3, dir: Vec3) -> Option<Hit> {
-        if self.bvh.nodes.is_empty() {
-            return None;
-        }
-        let ray = obvhs::ray::Ray::new(Vec3A::from(origin), Vec3A::from(dir), 0.0, f32::INFINITY);
         let mut best: Option<Hit> = None;
+        self.traverse(origin, dir, f32::INFINITY, |p, d, u, w, r| {
+            r.tmax = d;
+            let (object, triangle) = self.prim_ids[p];
+            best = Some(Hit { t: d, object, triangle, uv: (u, w) });
+            true
+        });
+        best
+    }
+
+    /// Whether some triangle meets the ray at 0 < t < `len`: the same
+    /// answer as [`TraceScene::closest`]'s hit lying before `len`, from a
+    /// traversal clipped at `len` that stops at its first hit.
+    pub fn blocked_within(&self, origin: Vec3, dir: Vec3, len: f32) -> bool {
+        let mut blocked = false;
+        self.traverse(origin, dir, len, |_, _, _, _, _| {
+            blocked = true;
+            false
+        });
+        blocked
+    }
+
+    /// Traverses the BVH along the ray up to `tmax`, calling `on_hit(prim,
+    /// t, u, w, ray)` for each triangle met at 0 < t < the ray's current
+    /// tmax; `on_hit` may shorten the ray and returns whether to go on.
+    fn traverse(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        tmax: f32,
+        mut on_hit: impl FnMut(usize, f32, f32, f32, &mut obvhs::ray::Ray) -> bool,
+    ) {
+        if self.bvh.nodes.is_empty() {
+            return;
+        }
+        let ray = obvhs::ray::Ray::new(Vec3A::from(origin), Vec3A::from(dir), 0.0, tmax);
         let mut hit = obvhs::ray::RayHit::none();
         with_traversal_stack(|stack| {
             self.bvh.ray_traverse_dynamic(stack, ray, &mut hit, |node, r, _| {
@@ -124,16 +155,14 @@ impl TraceScene {
                     let qv = tv.cross(e1);
                     let w = dir.dot(qv) * inv;
                     let d = e2.dot(qv) * inv;
-                    if u >= 0.0 && w >= 0.0 && u + w <= 1.0 && d > 0.0 && d < r.tmax {
-                        r.tmax = d;
-                        let (object, triangle) = self.prim_ids[p as usize];
-                        best = Some(Hit { t: d, object, triangle, uv: (u, w) });
+                    if u >= 0.0 && w >= 0.0 && u + w <= 1.0 && d > 0.0 && d < r.tmax && !on_hit(p as usize, d, u, w, r)
+                    {
+                        return false;
                     }
                 }
                 true
             })
         });
-        best
     }
 }
 
