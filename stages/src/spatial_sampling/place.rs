@@ -3,6 +3,7 @@
 use super::SamplingParams;
 use avis_pipeline::artifact::{NO_PARENT, PosedScene, Sample, SampleSet, VisibilityMaps};
 use glam::{Mat3, Vec3};
+use rayon::prelude::*;
 use std::collections::HashMap;
 
 use crate::random::splitmix64 as hash;
@@ -153,32 +154,42 @@ pub fn neighbours(set: &mut SampleSet, beta_deg: f32) {
         grid.entry(cell(s.position, size)).or_default().push(i as u32);
     }
     let cos_beta = beta_deg.to_radians().cos();
-    let mut offsets = vec![0u32];
-    let mut list = Vec::new();
-    for (i, s) in set.samples.iter().enumerate() {
-        let (cx, cy, cz) = cell(s.position, size);
-        let mut found = Vec::new();
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    if let Some(v) = grid.get(&(cx + dx, cy + dy, cz + dz)) {
-                        for &j in v {
-                            let o = &set.samples[j as usize];
-                            let r = 2.0 * s.spacing.max(o.spacing);
-                            if j as usize != i
-                                && o.object == s.object
-                                && o.normal.dot(s.normal) >= cos_beta
-                                && (o.position - s.position).length() <= r
-                            {
-                                found.push(j);
+    // Each sample's list in parallel, concatenated in sample order.
+    let found: Vec<Vec<u32>> = set
+        .samples
+        .par_iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let (cx, cy, cz) = cell(s.position, size);
+            let mut found = Vec::new();
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        if let Some(v) = grid.get(&(cx + dx, cy + dy, cz + dz)) {
+                            for &j in v {
+                                let o = &set.samples[j as usize];
+                                let r = 2.0 * s.spacing.max(o.spacing);
+                                if j as usize != i
+                                    && o.object == s.object
+                                    && o.normal.dot(s.normal) >= cos_beta
+                                    && (o.position - s.position).length() <= r
+                                {
+                                    found.push(j);
+                                }
                             }
                         }
                     }
                 }
             }
-        }
-        found.sort_unstable();
-        list.extend(found);
+            found.sort_unstable();
+            found
+        })
+        .collect();
+    let mut offsets = Vec::with_capacity(found.len() + 1);
+    offsets.push(0u32);
+    let mut list = Vec::with_capacity(found.iter().map(Vec::len).sum());
+    for f in found {
+        list.extend(f);
         offsets.push(list.len() as u32);
     }
     set.neighbour_offsets = offsets;
@@ -254,45 +265,53 @@ pub fn refine(scene: &PosedScene, prev: &SampleSet, maps: &VisibilityMaps, p: &S
         grid.entry(cell(s.position, size)).or_default().push(i as u32);
     }
     // Regions: (centre, radius, parent) for each pair that asks for more
-    // samples, in sample order.
-    let mut regions: Vec<(Vec3, f32, u32, usize)> = Vec::new();
-    for (i, s) in prev.samples.iter().enumerate() {
-        if s.level != parent_level {
-            continue;
-        }
-        let (cx, cy, cz) = cell(s.position, size);
-        let mut near: Vec<u32> = (-1..=1)
-            .flat_map(|dx| (-1..=1).flat_map(move |dy| (-1..=1).map(move |dz| (cx + dx, cy + dy, cz + dz))))
-            .filter_map(|k| grid.get(&k))
-            .flatten()
-            .copied()
-            .collect();
-        near.sort_unstable();
-        for j in near {
-            let o = &prev.samples[j as usize];
-            if j as usize == i || o.object != s.object || ((j as usize) < i && o.level == parent_level) {
-                continue;
+    // samples, in sample order (each sample's pairs in parallel: the map
+    // comparisons, world-direction ones for curved pairs, were most of the
+    // stage, on one core).
+    let regions: Vec<(Vec3, f32, u32, usize)> = prev
+        .samples
+        .par_iter()
+        .enumerate()
+        .flat_map_iter(|(i, s)| {
+            let mut out = Vec::new();
+            if s.level != parent_level {
+                return out;
             }
-            let spacing = s.spacing.max(o.spacing);
-            if (o.position - s.position).length() > 2.0 * spacing {
-                continue;
+            let (cx, cy, cz) = cell(s.position, size);
+            let mut near: Vec<u32> = (-1..=1)
+                .flat_map(|dx| (-1..=1).flat_map(move |dy| (-1..=1).map(move |dz| (cx + dx, cy + dy, cz + dz))))
+                .filter_map(|k| grid.get(&k))
+                .flatten()
+                .copied()
+                .collect();
+            near.sort_unstable();
+            for j in near {
+                let o = &prev.samples[j as usize];
+                if j as usize == i || o.object != s.object || ((j as usize) < i && o.level == parent_level) {
+                    continue;
+                }
+                let spacing = s.spacing.max(o.spacing);
+                if (o.position - s.position).length() > 2.0 * spacing {
+                    continue;
+                }
+                let c = o.normal.dot(s.normal);
+                let split = if c >= cos_match {
+                    disagreement(maps, i, j as usize) > p.refine_threshold
+                } else if c >= cos_beta {
+                    disagreement_world(maps, &dirs, (i, s), (j as usize, o)) > p.refine_threshold
+                } else {
+                    // Normals further apart than β: no point between them can
+                    // blend either, so the surface between is unresolved — unless
+                    // it folds (a crease or the two sides of a thin part).
+                    c >= cos_fold
+                };
+                if split {
+                    out.push(((s.position + o.position) * 0.5, spacing, i as u32, s.object as usize));
+                }
             }
-            let c = o.normal.dot(s.normal);
-            let split = if c >= cos_match {
-                disagreement(maps, i, j as usize) > p.refine_threshold
-            } else if c >= cos_beta {
-                disagreement_world(maps, &dirs, (i, s), (j as usize, o)) > p.refine_threshold
-            } else {
-                // Normals further apart than β: no point between them can
-                // blend either, so the surface between is unresolved — unless
-                // it folds (a crease or the two sides of a thin part).
-                c >= cos_fold
-            };
-            if split {
-                regions.push(((s.position + o.position) * 0.5, spacing, i as u32, s.object as usize));
-            }
-        }
-    }
+            out
+        })
+        .collect();
     let mut set = prev.clone();
     if regions.is_empty() || set.samples.len() >= p.sample_budget as usize {
         return set;
