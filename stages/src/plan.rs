@@ -468,7 +468,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         stage: "shading",
         decision: if !per_frame && frame_count > 1 { Decision::Reuse } else { Decision::Run },
         reason: format!(
-            "{} lobe pairs per point{}, wide lobes (λ ≤ {}) by {}² Gauss–Legendre nodes per occluded cell{}",
+            "{} lobe pairs per point{}, wide lobes (λ ≤ {}) by {}² Gauss–Legendre nodes per occluded base cell (one fewer per axis per split){}",
             if all_diffuse {
                 "diffuse only: L".to_string()
             } else {

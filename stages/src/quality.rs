@@ -48,7 +48,7 @@ pub struct Quality {
     pub cell_depth: u32,
     /// λₛ of the shading (see [`crate::shading::ShadingParams::lambda_split`]).
     pub lambda_split: f32,
-    /// Gauss–Legendre nodes per axis of an occluded cell.
+    /// Gauss–Legendre nodes per axis of an occluded base cell (one fewer per split).
     pub cell_quadrature: u32,
     /// Seed.
     pub seed: u64,

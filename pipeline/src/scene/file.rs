@@ -89,7 +89,7 @@ pub struct QualityOverrides {
     pub cell_depth: Option<u32>,
     /// λₛ: lobes sharper than this are shadowed by the cell under their axis, wider ones by quadrature.
     pub lambda_split: Option<f32>,
-    /// Gauss–Legendre nodes per axis of an occluded cell (1 to 8).
+    /// Gauss–Legendre nodes per axis of an occluded base cell (1 to 8; one fewer per split, at least 1).
     pub cell_quadrature: Option<u32>,
     /// Normal spread (degrees, 0 to 180) within a pixel past which it is traced again at (aa + 2)².
     pub refine_spread_deg: Option<f32>,

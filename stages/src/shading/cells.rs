@@ -59,11 +59,28 @@ impl PointFrame {
     }
 }
 
-/// Bound on the error of [`occluded_integral`] with the default 3 × 3 rule
-/// for one lobe of sharpness λ ≤ λₛ = 16 times the cosine, over a base or
-/// once-split cell, relative to the lobe's sphere integral (measured by
-/// `tests/tests/shading.rs` on 400 random cells and lobes: 4.9e-4, so 1e-3).
-pub const CELL_QUADRATURE_MAX_ERROR: f64 = 1e-3;
+/// Bound on the error of [`occluded_integral`] with the default rule (3 × 3
+/// nodes on a base cell, 2 × 2 once split, 1 twice split) for one lobe of
+/// sharpness λ ≤ λₛ = 16 times the cosine, over a cell of any of those
+/// sizes, relative to the lobe's sphere integral. Measured by
+/// `tests/tests/shading.rs` over 600 random cells and lobes per depth:
+/// 2.4e-3 on base cells (the worst; a sample of 200 had shown 4.9e-4 and
+/// the bound had been stated as 1e-3), 1.2e-3 once split with 2 × 2 nodes
+/// (4.9e-4 with 3 × 3), 1.2e-3 twice split with one node.
+pub const CELL_QUADRATURE_MAX_ERROR: f64 = 2.5e-3;
+
+/// Gauss–Legendre nodes per axis for cell `c` under a rule of `n` per axis
+/// of a base cell: one fewer per split (at least one), so a node covers
+/// about the same angle in every cell. A split cell is a quarter of its
+/// parent and the integrand (λ ≤ λₛ) is as smooth across it, so fewer
+/// nodes reach the base cell's error: 2 × 2 on a 15° cell errs about as a
+/// 3 × 3 on a 30° one ([`CELL_QUADRATURE_MAX_ERROR`]), and the default
+/// scene's points have two thirds of their cells split.
+pub fn nodes_for(c: &Cell, n: usize) -> usize {
+    let width = (c.phi[1] - c.phi[0]) as f64;
+    let splits = if width > 0.0 { (BASE_DPHI / width).log2().round().max(0.0) as usize } else { 0 };
+    n.saturating_sub(splits).max(1)
+}
 
 /// Standard normal CDF.
 fn phi_cdf(x: f64) -> f64 {
@@ -364,10 +381,11 @@ impl PointFrame {
     }
 }
 
-/// ∫ f(ω) sin θ dφ dθ over the occluded part of cell `c` by an n × n
-/// Gauss–Legendre rule, where `f(node)` gives an RGB value.
+/// ∫ f(ω) sin θ dφ dθ over the occluded part of cell `c` by a
+/// Gauss–Legendre rule of [`nodes_for`]`(c, n)` nodes per axis (`n` for a
+/// base cell), where `f(node)` gives an RGB value.
 pub fn occluded_integral(c: &Cell, n: usize, mut f: impl FnMut(&Node) -> [f64; 3]) -> [f64; 3] {
-    let rule = gauss_legendre(n);
+    let rule = gauss_legendre(nodes_for(c, n));
     let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
     let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
     let mut out = [0.0; 3];

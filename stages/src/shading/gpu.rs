@@ -44,8 +44,14 @@ struct Config {
     map_any: u32,
     _pad0: u32,
     _pad: u32,
-    rule: [[f32; 4]; 8],
+    /// The Gauss–Legendre rules of 1 to 8 nodes, the k-node one at
+    /// k(k − 1)/2 (a cell split d times takes `nodes − d`, at least 1:
+    /// [`super::cells::nodes_for`]).
+    rules: [[f32; 4]; RULE_SLOTS],
 }
+
+/// (node, weight) slots of the rules of 1 to 8 nodes, packed.
+const RULE_SLOTS: usize = 36;
 
 /// Lighting lobes per invocation. One invocation per point ran hundreds of
 /// thousands of loop iterations at `ultra` (256 lobes, cells split three
@@ -113,9 +119,11 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
         tables.extend([row.k as f32, row.sinh_k as f32, row.sphere as f32, 0.0]);
         tables.extend(row.ratio.iter().map(|&r| r as f32));
     }
-    let mut rule = [[0.0f32; 4]; 8];
-    for (slot, (x, w)) in rule.iter_mut().zip(gauss_legendre(p.quadrature as usize)) {
-        *slot = [*x as f32, *w as f32, 0.0, 0.0];
+    let mut rules = [[0.0f32; 4]; RULE_SLOTS];
+    for k in 1..=8 {
+        for (a, (x, w)) in gauss_legendre(k).iter().enumerate() {
+            rules[k * (k - 1) / 2 + a] = [*x as f32, *w as f32, 0.0, 0.0];
+        }
     }
     let eye = inp.camera.origin;
     let brdf = inp.brdf.map(crate::svbrdf_sg_fit::BrdfLookup::new);
@@ -185,7 +193,7 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
             map_any: u32::from(wide_map.any),
             _pad0: 0,
             _pad: 0,
-            rule,
+            rules,
         };
         let out = vec![[0.0f32; 4]; points.len() * chunks];
         let counts = vec![[0u32; 4]; points.len() * chunks];

@@ -42,7 +42,8 @@ pub struct ShadingParams {
     /// quadrature, sharper ones (and products with them) read the edges near
     /// their axis.
     pub lambda_split: f32,
-    /// Gauss–Legendre nodes per axis of a cell (1 to 8).
+    /// Gauss–Legendre nodes per axis of a base cell (1 to 8); a cell split d
+    /// times takes d fewer, at least one ([`cells::nodes_for`]).
     pub quadrature: u32,
     /// The interpolation's `refine_spread_deg`, for the shading points the
     /// stage makes itself when it has no `visibility` input.
@@ -87,7 +88,8 @@ impl Stage for Shading {
     // 4: a sharp lobe's edge distance also from the cut cells near its axis.
     // 5: the diffuse H₁ of each light from its λ row (`sg::hemisphere::LambdaRow`).
     // 6: refined pixels: the environment on each pixel's own sub-sample grid.
-    const VERSION: u32 = 6;
+    // 7: one quadrature node fewer per axis per cell split.
+    const VERSION: u32 = 7;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -7,7 +7,8 @@
 // 2. Specular: Σ_m Σ_l s_m μ_l μ_m e^(log scale) H₀(λ_lm, n·p_lm) over the
 //    lobe products, culled below e^(cull_log_scale), sharp ones shadowed the
 //    same way.
-// 3. Wide lobes: minus the n × n Gauss–Legendre integral over each cell's
+// 3. Wide lobes: minus the k × k Gauss–Legendre integral (k = n less one per
+//    split, at least 1) over each cell's
 //    occluded part of L_wide(ω) (B_wide(ω) + ρd/π cos θ), L_wide read from
 //    the frame's wide-light map, in one chunk only.
 //
@@ -34,8 +35,9 @@ struct Config {
     map_any: u32,
     pad0: u32,
     pad: u32,
-    // Gauss–Legendre (node, weight) in .xy.
-    rule: array<vec4<f32>, 8>,
+    // Gauss–Legendre (node, weight) in .xy: the rules of 1 to 8 nodes, the
+    // k-node one from k(k − 1)/2.
+    rules: array<vec4<f32>, 36>,
 }
 
 struct Point {
@@ -539,8 +541,16 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
                 if hp <= 0.0 {
                     continue;
                 }
-                for (var a = 0u; a < cfg.nodes; a = a + 1u) {
-                    let phi = mp + hp * cfg.rule[a].x;
+                // One node fewer per axis per split (`shading::cells::nodes_for`).
+                let width = c.bounds.y - c.bounds.x;
+                var splits = 0u;
+                if width > 0.0 {
+                    splits = u32(max(round(log2(TAU / 12.0 / width)), 0.0));
+                }
+                let k = max(select(0u, cfg.nodes - splits, cfg.nodes > splits), 1u);
+                let off = k * (k - 1u) / 2u;
+                for (var a = 0u; a < k; a = a + 1u) {
+                    let phi = mp + hp * cfg.rules[off + a].x;
                     var ta = c.bounds.z;
                     var tb = c.bounds.w;
                     if kind == 2u {
@@ -556,11 +566,11 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
                     if ht <= 0.0 {
                         continue;
                     }
-                    let wp = cfg.rule[a].y * hp;
-                    for (var b = 0u; b < cfg.nodes; b = b + 1u) {
-                        let theta = mt + ht * cfg.rule[b].x;
+                    let wp = cfg.rules[off + a].y * hp;
+                    for (var b = 0u; b < k; b = b + 1u) {
+                        let theta = mt + ht * cfg.rules[off + b].x;
                         nodes_used = nodes_used + 1u;
-                        out = out - wide_integrand(p, phi, theta) * (wp * cfg.rule[b].y * ht * sin(theta));
+                        out = out - wide_integrand(p, phi, theta) * (wp * cfg.rules[off + b].y * ht * sin(theta));
                     }
                 }
             }
