@@ -24,6 +24,71 @@ pub fn facing_normal(ns: Vec3, ng: Vec3, to_viewer: Vec3) -> Vec3 {
     if ns.dot(to_viewer) <= 0.0 && ng.dot(to_viewer) > 0.0 { ng } else { ns }
 }
 
+/// Whether the points of a [`SharedFrames`] frame share its work (the
+/// stages' way) or each point does its own: the same values either way,
+/// which the tests check with the second as the reference.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FrameReuse {
+    /// Per-frame work once per shared frame and thread.
+    Shared,
+    /// Every point on its own.
+    PerPoint,
+}
+
+/// The normals (by their bits) that many points share, numbered: a flat
+/// face's points (its triangles' vertex normals are equal, and
+/// [`crate::interpolation::points::hit_point`] keeps their bits) have one
+/// frame, and the interpolation and the shading do per-frame work once per
+/// such frame instead of once per point. Points whose normals have the
+/// same bits have the same frame, so the reuse changes no value.
+pub struct SharedFrames {
+    ids: std::collections::HashMap<[u32; 3], u32>,
+}
+
+impl SharedFrames {
+    /// Points at least this many of which share a normal share their frame's work.
+    pub const MIN_POINTS: usize = 16;
+
+    /// The shared frames among `normals` (none under [`FrameReuse::PerPoint`]).
+    pub fn new(normals: impl IntoIterator<Item = Vec3>, reuse: FrameReuse) -> Self {
+        if reuse == FrameReuse::PerPoint {
+            return SharedFrames { ids: Default::default() };
+        }
+        let mut count: std::collections::HashMap<[u32; 3], usize> = std::collections::HashMap::new();
+        for n in normals {
+            *count.entry(bits(n)).or_default() += 1;
+        }
+        let mut shared: Vec<[u32; 3]> =
+            count.into_iter().filter(|&(_, c)| c >= Self::MIN_POINTS).map(|(k, _)| k).collect();
+        shared.sort_unstable();
+        SharedFrames { ids: shared.into_iter().enumerate().map(|(i, k)| (k, i as u32)).collect() }
+    }
+
+    /// The number of `n`'s frame, if it is shared.
+    pub fn id(&self, n: Vec3) -> Option<u32> {
+        self.ids.get(&bits(n)).copied()
+    }
+
+    /// How many frames are shared.
+    pub fn len(&self) -> usize {
+        self.ids.len()
+    }
+
+    /// Whether no frame is shared.
+    pub fn is_empty(&self) -> bool {
+        self.ids.is_empty()
+    }
+
+    /// How many of `normals` lie in a shared frame.
+    pub fn count_in(&self, normals: impl IntoIterator<Item = Vec3>) -> usize {
+        normals.into_iter().filter(|&n| self.id(n).is_some()).count()
+    }
+}
+
+fn bits(n: Vec3) -> [u32; 3] {
+    [n.x.to_bits(), n.y.to_bits(), n.z.to_bits()]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

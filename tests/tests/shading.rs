@@ -458,3 +458,65 @@ fn refined_pixels_keep_the_box_filter_whole() {
     }
     assert!(counts[1].1 > counts[0].1, "{counts:?}");
 }
+
+/// The work a flat face's points share (the interpolation's per-map node
+/// values, the shading's per-light angles and integrals and its occluded
+/// cells' nodes) changes no bit: the default scene (a floor and a box's
+/// faces, most of its points) interpolated and shaded with the frames
+/// shared and with every point on its own gives the same cells and the
+/// same image.
+#[test]
+fn shared_frame_work_changes_no_bit() {
+    use avis_pipeline::AnyArtifact as A;
+    use avis_stages::frame::{FrameReuse, SharedFrames};
+    use avis_stages::interpolation::{InterpolationParams, interpolate_with};
+    use avis_stages::shading::cpu::shade_with;
+    let scene = small_scene("default", 96, 72);
+    let mut exec = Executor::new(BackendChoice::Cpu);
+    let r = render_frame(&scene, &frame_options(0, Some("default")), &mut exec, &mut |_| {}).unwrap();
+    let art = |n: &str| r.run.outputs[r.plan.dag.find(n).unwrap()].clone();
+    let last = r.plan.dag.nodes().iter().rposition(|n| n.stage_name() == "spatial_sampling").unwrap();
+    let (s, c, e, l, b, d, set) = (
+        art("pose_scene"),
+        art("camera"),
+        art("environment"),
+        art("sg_lighting_fit"),
+        art("svbrdf_sg_fit"),
+        art("distance_transform"),
+        r.run.outputs[last].clone(),
+    );
+    let (
+        A::PosedScene(s),
+        A::Camera(c),
+        A::EnvironmentMap(e),
+        A::LightingSg(l),
+        A::BrdfSgTable(b),
+        A::Ssdf(d),
+        A::SampleSet(set),
+    ) = (s.as_ref(), c.as_ref(), e.as_ref(), l.as_ref(), b.as_ref(), d.as_ref(), set.as_ref())
+    else {
+        panic!("unexpected artifact kinds")
+    };
+    let p = InterpolationParams { aa: 2, normal_tolerance_deg: 25.0, cell_depth: 1, refine_spread_deg: 180.0 };
+    let shared = interpolate_with(s, c, set, d, &p, FrameReuse::Shared);
+    let alone = interpolate_with(s, c, set, d, &p, FrameReuse::PerPoint);
+    let frames = SharedFrames::new(shared.points.iter().map(|sp| sp.normal), FrameReuse::Shared);
+    let in_shared = frames.count_in(shared.points.iter().map(|sp| sp.normal));
+    println!(
+        "{} of {} points in {} shared frames; {} cells",
+        in_shared,
+        shared.points.len(),
+        frames.len(),
+        shared.cells.len()
+    );
+    assert!(2 * in_shared > shared.points.len() && frames.len() >= 3, "{in_shared} points, {} frames", frames.len());
+    assert!(shared == alone, "the interpolation's output depends on the node values' reuse");
+    let inp =
+        FrameInputs { scene: s, camera: c, environment: e, lighting: l, brdf: Some(b), visibility: Some(&shared) };
+    let sp = ShadingParams::default();
+    let (a, sa) = shade_with(&inp, &sp, FrameReuse::Shared);
+    let (b, sb) = shade_with(&inp, &sp, FrameReuse::PerPoint);
+    assert_eq!(sa, sb);
+    let differing = a.pixels.iter().zip(&b.pixels).filter(|(x, y)| x.map(f32::to_bits) != y.map(f32::to_bits)).count();
+    assert_eq!(differing, 0, "pixels differ with the shading's frame terms shared");
+}

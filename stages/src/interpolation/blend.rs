@@ -179,6 +179,70 @@ impl Field<'_> {
     }
 }
 
+/// Each blended map's D at the cell-grid nodes of one point frame, for
+/// the frames that many points share (a flat floor, a box's faces): a
+/// neighbouring point on the same face blends mostly the same samples in
+/// the same directions, so a map's value at a node is read once per
+/// (frame, sample) instead of once per point. Blocks of
+/// `node_count` values (NaN: not read yet), filled as the points ask; the
+/// values are the bits [`Field::d`] would compute, so a point's field is
+/// unchanged. A thread keeps one; past [`NodeCache::MAX_BLOCKS`] it starts
+/// afresh (between points).
+pub struct NodeCache {
+    node_count: usize,
+    blocks: FastMap<(u32, u32), usize>,
+    values: Vec<f32>,
+}
+
+impl NodeCache {
+    /// Most (frame, sample) blocks kept: 4 096 × 637 nodes (depth 1) is 10 MB.
+    pub const MAX_BLOCKS: usize = 4096;
+
+    /// A cache for a grid of `node_count` nodes.
+    pub fn new(node_count: usize) -> Self {
+        NodeCache { node_count, blocks: FastMap::default(), values: Vec::new() }
+    }
+
+    /// The block of each of `field`'s maps in frame `frame`, added where
+    /// new; None for a point that traced its own map.
+    pub fn blocks_for(&mut self, field: &Field<'_>, frame: u32) -> Option<[usize; MAX_BLEND]> {
+        if field.own.is_some() || field.maps.is_empty() {
+            return None;
+        }
+        if self.blocks.len() + MAX_BLEND > Self::MAX_BLOCKS {
+            self.blocks.clear();
+            self.values.clear();
+        }
+        let mut out = [usize::MAX; MAX_BLEND];
+        for (k, (m, _)) in field.maps.iter().enumerate() {
+            let next = self.blocks.len();
+            let b = *self.blocks.entry((frame, m.sample)).or_insert(next);
+            if b == next {
+                self.values.resize((next + 1) * self.node_count, f32::NAN);
+            }
+            out[k] = b * self.node_count;
+        }
+        Some(out)
+    }
+
+    /// D(ω) of `field` at grid node `node` (world direction `w`), its maps'
+    /// values read from (or stored in) `blocks`: the same bits as `field.d(w)`.
+    pub fn d(&mut self, field: &Field<'_>, blocks: &[usize; MAX_BLEND], node: usize, w: Vec3) -> f32 {
+        let mut value = |k: usize, m: &MapRef<'_>| {
+            let slot = &mut self.values[blocks[k] + node];
+            if slot.is_nan() {
+                *slot = m.lookup(w);
+            }
+            *slot
+        };
+        let total: f32 = field.maps.iter().map(|(_, wt)| wt).sum();
+        if field.maps.len() == 1 {
+            return value(0, &field.maps[0].0) * field.maps[0].1 / total;
+        }
+        field.maps.iter().enumerate().map(|(k, (m, wt))| value(k, m) * wt).sum::<f32>() / total
+    }
+}
+
 /// Turns the Shepard weights `w` into moving-least-squares weights with
 /// linear precision: the blend is the value at the point of the weighted
 /// least-squares plane a + b·u through the samples' fields (u: a sample's

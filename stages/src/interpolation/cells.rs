@@ -1,6 +1,6 @@
 //! Cells of a shading point's hemisphere (paper Eq. 5).
 
-use super::blend::Field;
+use super::blend::{Field, MAX_BLEND, NodeCache};
 use crate::visibility_maps::onb;
 use avis_pipeline::artifact::{Cell, CellBoundary};
 use glam::Vec3;
@@ -39,6 +39,9 @@ struct Memo<'a, 'f> {
     inv_dphi: f32,
     inv_dtheta: f32,
     values: &'a mut Vec<f32>,
+    /// The thread's per-map node values and this point's blocks in it,
+    /// where the point's frame is one many points share.
+    shared: Option<(&'a mut NodeCache, [usize; MAX_BLEND])>,
 }
 
 /// sin and cos of every node angle of the [`Grid`] of one depth, computed
@@ -77,6 +80,7 @@ impl<'a, 'f> Memo<'a, 'f> {
             inv_dphi: (n_phi - 1) as f32 / TAU,
             inv_dtheta: (n_theta - 1) as f32 / FRAC_PI_2,
             values,
+            shared: None,
         }
     }
 }
@@ -90,7 +94,11 @@ impl DSource for Memo<'_, '_> {
         if slot.is_nan() {
             let ((sp, cp), (st, ct)) = (self.trig.phi[i], self.trig.theta[j]);
             let f = &self.frame;
-            *slot = self.field.d(f.t * (st * cp) + f.b * (st * sp) + f.n * ct);
+            let w = f.t * (st * cp) + f.b * (st * sp) + f.n * ct;
+            *slot = match &mut self.shared {
+                Some((cache, blocks)) => cache.d(self.field, blocks, j * self.trig.phi.len() + i, w),
+                None => self.field.d(w),
+            };
         }
         *slot
     }
@@ -231,10 +239,35 @@ pub fn build(field: &Field<'_>, normal: Vec3, depth: u32) -> Vec<Cell> {
 /// [`build`], appending the cells to `out`, with `memo` a buffer the
 /// caller reuses from point to point.
 pub fn build_into(field: &Field<'_>, normal: Vec3, depth: u32, memo: &mut Vec<f32>, out: &mut Vec<Cell>) {
+    build_shared(field, normal, depth, memo, None, out);
+}
+
+/// [`build_into`] for a point whose frame (`normal`, by its bits) is one
+/// that many points share, numbered `frame`: the blended maps' values at
+/// the nodes come from (and go to) the thread's `cache`. The same cells.
+pub fn build_shared(
+    field: &Field<'_>,
+    normal: Vec3,
+    depth: u32,
+    memo: &mut Vec<f32>,
+    shared: Option<(&mut NodeCache, u32)>,
+    out: &mut Vec<Cell>,
+) {
     let n = normal.normalize_or(Vec3::Y);
     let (t, b) = onb(n);
     let mut memo = Memo::new(field, Frame { t, b, n }, depth, memo);
+    if let Some((cache, frame)) = shared
+        && let Some(blocks) = cache.blocks_for(field, frame)
+    {
+        memo.shared = Some((cache, blocks));
+    }
     cells_from(&mut memo, depth, out);
+}
+
+/// Nodes of the [`Grid`] of `depth` (what a [`NodeCache`] block holds).
+pub fn node_count(depth: u32) -> usize {
+    let trig = node_trig(depth);
+    trig.phi.len() * trig.theta.len()
 }
 
 /// The same cells from D at every node of `grid` (`values[j·Nφ + i]`,

@@ -80,7 +80,8 @@ impl Stage for Interpolation {
     // 8: linear-precision (moving least squares) blend weights.
     // 9: polynomial atan2 in the map lookups (error ≤ 4e-7 rad).
     // 10: silhouettes, object borders and spreads past `refine_spread_deg` refined at (aa + 2)².
-    const VERSION: u32 = 10;
+    // 11: a flat-shaded triangle's hits keep its vertex normal's bits.
+    const VERSION: u32 = 11;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
@@ -155,25 +156,40 @@ pub fn interpolate(
     ssdf: &Ssdf,
     p: &InterpolationParams,
 ) -> ShadingVisibility {
+    interpolate_with(scene, camera, samples, ssdf, p, crate::frame::FrameReuse::Shared)
+}
+
+/// [`interpolate`], the maps' node values shared within a flat face's frame
+/// or not ([`crate::frame::FrameReuse`]): the same output.
+pub fn interpolate_with(
+    scene: &PosedScene,
+    camera: &Camera,
+    samples: &SampleSet,
+    ssdf: &Ssdf,
+    p: &InterpolationParams,
+    reuse: crate::frame::FrameReuse,
+) -> ShadingVisibility {
     use rayon::prelude::*;
     let ts = crate::visibility_maps::geometry::TraceScene::build(scene);
     let pts = points::shading_points(scene, &ts, camera, p.sampling());
     let index = blend::SampleIndex::new(samples);
     let beta = p.normal_tolerance_deg.to_radians();
+    let frames = crate::frame::SharedFrames::new(pts.iter().map(|sp| sp.normal), reuse);
     // Chunks of points, each thread reusing its buffers and each chunk
     // appending to one cell list (no allocation per point).
     let chunks: Vec<ChunkCells> = pts
         .par_chunks(POINTS_PER_CHUNK)
         .map_init(
-            || (blend::Scratch::default(), Vec::new()),
-            |(scratch, memo), chunk| {
+            || (blend::Scratch::default(), Vec::new(), blend::NodeCache::new(cells::node_count(p.cell_depth))),
+            |(scratch, memo, cache), chunk| {
                 let mut cells = Vec::new();
                 let counts = chunk
                     .iter()
                     .map(|sp| {
                         let field = blend::field_with(scratch, &index, samples, ssdf, &ts, sp, beta);
                         let before = cells.len();
-                        cells::build_into(&field, sp.normal, p.cell_depth, memo, &mut cells);
+                        let shared = frames.id(sp.normal).map(|f| (&mut *cache, f));
+                        cells::build_shared(&field, sp.normal, p.cell_depth, memo, shared, &mut cells);
                         (field.own_map(), (cells.len() - before) as u32)
                     })
                     .collect();

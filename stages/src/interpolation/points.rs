@@ -63,8 +63,12 @@ pub fn hit_point(scene: &PosedScene, ts: &TraceScene, o: Vec3, d: Vec3) -> Optio
     let obj = &scene.objects[h.object as usize];
     let [a, b, c] = obj.indices[h.triangle as usize];
     let (u, v) = h.uv;
-    let n = (obj.normals[a as usize] * (1.0 - u - v) + obj.normals[b as usize] * u + obj.normals[c as usize] * v)
-        .normalize_or(Vec3::Y);
+    let [na, nb, nc] = [a, b, c].map(|i| obj.normals[i as usize]);
+    // A flat-shaded triangle (equal vertex normals) keeps that normal's
+    // bits: the blend of three equal vectors varies in its last bits from
+    // point to point, and a face whose points share one normal shares its
+    // frame (the interpolation and shading reuse per-frame work).
+    let n = if na == nb && nb == nc { na } else { na * (1.0 - u - v) + nb * u + nc * v }.normalize_or(Vec3::Y);
     let [pa, pb, pc] = [a, b, c].map(|i| obj.positions[i as usize]);
     let g = (pb - pa).cross(pc - pa).normalize_or(n);
     let (mut n, mut g) = (n, g);

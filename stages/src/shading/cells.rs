@@ -78,8 +78,25 @@ pub const CELL_QUADRATURE_MAX_ERROR: f64 = 2.5e-3;
 /// scene's points have two thirds of their cells split.
 pub fn nodes_for(c: &Cell, n: usize) -> usize {
     let width = (c.phi[1] - c.phi[0]) as f64;
-    let splits = if width > 0.0 { (BASE_DPHI / width).log2().round().max(0.0) as usize } else { 0 };
+    // round(log₂(base / width)), the widths being the base's over powers of
+    // two: halve the ratio while it is at least √2 (no `log2` call per cell).
+    let mut splits = 0;
+    if width > 0.0 {
+        let mut r = BASE_DPHI / width;
+        while r >= std::f64::consts::SQRT_2 && splits < 64 {
+            r *= 0.5;
+            splits += 1;
+        }
+    }
     n.saturating_sub(splits).max(1)
+}
+
+/// ⌊x⌋ for |x| < 2⁶³ (NaN gives 0), without libm's `floor`: baseline
+/// x86-64 has no rounding instruction, and the floors of the edge search
+/// were 2.5 % of a floor point's shading.
+fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) > x { i - 1 } else { i }
 }
 
 /// Standard normal CDF.
@@ -261,7 +278,7 @@ const BASE_DTHETA: f64 = FRAC_PI_2 / BASE.1 as f64;
 /// The base cell (row-major index) that holds `c`, if it lies within one.
 fn base_cell_of(c: &Cell) -> Option<usize> {
     let (pm, tm) = (0.5 * (c.phi[0] + c.phi[1]) as f64, 0.5 * (c.theta[0] + c.theta[1]) as f64);
-    let (i, j) = ((pm / BASE_DPHI).floor(), (tm / BASE_DTHETA).floor());
+    let (i, j) = (floor_i64(pm / BASE_DPHI) as f64, floor_i64(tm / BASE_DTHETA) as f64);
     if !(0.0..BASE.0 as f64).contains(&i) || !(0.0..BASE.1 as f64).contains(&j) {
         return None;
     }
@@ -274,6 +291,25 @@ fn base_cell_of(c: &Cell) -> Option<usize> {
 }
 
 impl<'a> CellSet<'a> {
+    /// Whether an axis at `theta` lies more than the reach of a lobe of
+    /// sharpness `lambda` above or below every cell (then it is visible).
+    fn outside_band(&self, theta: f64, lambda: f64) -> bool {
+        let reach = EDGE_REACH_SIGMAS / lambda.sqrt();
+        theta + reach <= self.theta.0 || theta - reach >= self.theta.1
+    }
+
+    /// [`CellSet::visibility_at`] of the unit world direction `axis` in
+    /// `frame`: θ first, and φ (an `atan2`) only when the θ band does not
+    /// already answer. The same value as from [`PointFrame::angles`].
+    pub fn visibility_of(&self, frame: &PointFrame, axis: DVec3, lambda: f64) -> f64 {
+        let theta = axis.dot(frame.n).clamp(-1.0, 1.0).acos();
+        if self.outside_band(theta, lambda) {
+            return 1.0;
+        }
+        let (phi, theta) = frame.angles(axis);
+        self.visibility_at(phi, theta, lambda)
+    }
+
     /// The set of `cells` (of one point).
     pub fn new(cells: &'a [Cell]) -> Self {
         let theta = cells.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| {
@@ -308,10 +344,10 @@ impl<'a> CellSet<'a> {
     /// hold every cell that can answer; a sharp lobe on Suzanne scanned all
     /// of a point's 45 cells twice before.
     pub fn visibility_at(&self, phi: f64, theta: f64, lambda: f64) -> f64 {
-        let reach = EDGE_REACH_SIGMAS / lambda.sqrt();
-        if theta + reach <= self.theta.0 || theta - reach >= self.theta.1 {
+        if self.outside_band(theta, lambda) {
             return 1.0;
         }
+        let reach = EDGE_REACH_SIGMAS / lambda.sqrt();
         let Some(starts) = &self.starts else {
             return visibility_at(self.cells, phi, theta, lambda);
         };
@@ -322,10 +358,10 @@ impl<'a> CellSet<'a> {
         let margin = 1e-6;
         let run = |from: usize, to: usize| &self.cells[starts[from] as usize..starts[to] as usize];
         let (cols, rows) = (BASE.0 as i64, BASE.1 as i64);
-        let row_of = |t: f64| ((t / BASE_DTHETA).floor() as i64).clamp(0, rows - 1) as usize;
+        let row_of = |t: f64| floor_i64(t / BASE_DTHETA).clamp(0, rows - 1) as usize;
         let (j_lo, j_hi) = (row_of(theta - reach - margin), row_of(theta + reach + margin));
         let half = reach / theta.sin().max(1e-6) + margin;
-        let (c_lo, c_hi) = (((phi - half) / BASE_DPHI).floor() as i64, ((phi + half) / BASE_DPHI).floor() as i64);
+        let (c_lo, c_hi) = (floor_i64((phi - half) / BASE_DPHI), floor_i64((phi + half) / BASE_DPHI));
         let mut groups: [&[Cell]; 2 * BASE.1 as usize] = [&[]; 2 * BASE.1 as usize];
         let mut n = 0;
         for j in j_lo..=j_hi {
@@ -385,11 +421,24 @@ impl PointFrame {
 /// Gauss–Legendre rule of [`nodes_for`]`(c, n)` nodes per axis (`n` for a
 /// base cell), where `f(node)` gives an RGB value.
 pub fn occluded_integral(c: &Cell, n: usize, mut f: impl FnMut(&Node) -> [f64; 3]) -> [f64; 3] {
+    let mut out = [0.0; 3];
+    occluded_nodes(c, n, |node, w| {
+        let v = f(node);
+        for k in 0..3 {
+            out[k] += v[k] * w;
+        }
+    });
+    out
+}
+
+/// The nodes of [`occluded_integral`]'s rule over the occluded part of
+/// cell `c`, in its order, each with its weight (the Gauss–Legendre
+/// weights times the half-widths times sin θ): `f(node, weight)`.
+pub fn occluded_nodes(c: &Cell, n: usize, mut f: impl FnMut(&Node, f64)) {
     let rule = gauss_legendre(nodes_for(c, n));
     let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
     let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
-    let mut out = [0.0; 3];
-    let mut rect = |pa: f64, pb: f64, theta_of: &dyn Fn(f64) -> (f64, f64), out: &mut [f64; 3]| {
+    let mut rect = |pa: f64, pb: f64, theta_of: &dyn Fn(f64) -> (f64, f64)| {
         let (hp, mp) = (0.5 * (pb - pa), 0.5 * (pa + pb));
         if hp <= 0.0 {
             return;
@@ -405,36 +454,27 @@ pub fn occluded_integral(c: &Cell, n: usize, mut f: impl FnMut(&Node) -> [f64; 3
             for &(xt, wt) in rule {
                 let theta = mt + ht * xt;
                 let node = Node { phi, theta, sc_phi, sc_theta: theta.sin_cos() };
-                let v = f(&node);
                 let w = wp * hp * wt * ht * node.sc_theta.0;
-                for k in 0..3 {
-                    out[k] += v[k] * w;
-                }
+                f(&node, w);
             }
         }
     };
     match c.boundary {
         CellBoundary::Visible => {}
-        CellBoundary::Occluded => rect(p0, p1, &|_| (t0, t1), &mut out),
+        CellBoundary::Occluded => rect(p0, p1, &|_| (t0, t1)),
         CellBoundary::Meridian { c: m, visible_left } => {
             let m = (m as f64).clamp(p0, p1);
             let (a, b) = if visible_left { (m, p1) } else { (p0, m) };
-            rect(a, b, &|_| (t0, t1), &mut out);
+            rect(a, b, &|_| (t0, t1));
         }
         CellBoundary::Line { k, b, visible_below } => {
             let (k, b) = (k as f64, b as f64);
-            rect(
-                p0,
-                p1,
-                &|phi| {
-                    let edge = (k * phi + b).clamp(t0, t1);
-                    if visible_below { (edge, t1) } else { (t0, edge) }
-                },
-                &mut out,
-            );
+            rect(p0, p1, &|phi| {
+                let edge = (k * phi + b).clamp(t0, t1);
+                if visible_below { (edge, t1) } else { (t0, edge) }
+            });
         }
     }
-    out
 }
 
 #[cfg(test)]

@@ -1,6 +1,6 @@
 //! The CPU twin: every shading point in parallel (rayon), then the pixels.
 
-use super::cells::{CellSet, PointFrame, occluded_integral};
+use super::cells::{CellSet, Node, PointFrame, occluded_integral, occluded_nodes};
 use super::lobes::{WideLightMap, WorldLight, hemisphere_cosine_row, hemisphere_flat, world_lights};
 use super::{ShadingParams, ShadingStats};
 use crate::interpolation::points::{Sampling, grid_of_weight, hit_point, shading_points, sub_sample_direction};
@@ -8,11 +8,13 @@ use crate::sg::Sg;
 use crate::sg::hemisphere::LambdaRow;
 use crate::svbrdf_sg_fit::BrdfLookup;
 use crate::visibility_maps::geometry::TraceScene;
+use avis_pipeline::artifact::CellBoundary;
 use avis_pipeline::artifact::{
     BrdfSgTable, Camera, Cell, EnvironmentMap, Image, LightingSg, PosedScene, ShadingPoint, ShadingVisibility,
 };
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
+use std::collections::HashMap;
 use std::f64::consts::PI;
 
 /// Lobe pairs whose product scale e^(−λ1λ2|p1−p2|²/(λm+λ1+λ2)) is below
@@ -46,6 +48,26 @@ struct Shader<'a> {
     lambda_split: f64,
     nodes: usize,
 }
+
+/// What a point's shading needs that depends on its frame alone, kept by
+/// a thread for the frames that many points share
+/// ([`crate::frame::SharedFrames`]: a flat floor, a box's faces). The
+/// values are the ones each point would compute, so the image is unchanged.
+struct FrameTerms {
+    /// Per light: its axis's (φ, θ) in the frame.
+    angles: Vec<(f64, f64)>,
+    /// Per light: H₁ of its cosine lobe about the normal.
+    diffuse: Vec<f64>,
+    /// Per occluded cell (by its bounds' bits): its quadrature nodes, each
+    /// with its weight and the wide lighting there.
+    occluded: HashMap<[u32; 4], Vec<WeightedNode>, foldhash::fast::FixedState>,
+}
+
+/// A quadrature node, its weight and the wide lighting in its direction.
+type WeightedNode = (Node, f64, [f64; 3]);
+
+/// A thread's [`FrameTerms`], by shared-frame number.
+type FrameCache = HashMap<u32, FrameTerms, foldhash::fast::FixedState>;
 
 /// Per-point counters, summed into [`ShadingStats`].
 #[derive(Default, Clone, Copy)]
@@ -102,26 +124,52 @@ pub fn point_setup(
 }
 
 impl Shader<'_> {
-    /// Outgoing radiance toward the camera at one point.
-    fn shade(&self, sp: &ShadingPoint, cells: &[Cell], eye: Vec3) -> ([f64; 3], Counts) {
+    /// The terms of frame `n` (with tangents `frame`).
+    fn frame_terms(&self, n: DVec3, frame: &PointFrame) -> FrameTerms {
+        FrameTerms {
+            angles: self.lights.iter().map(|l| frame.angles(l.axis)).collect(),
+            diffuse: self
+                .lights
+                .iter()
+                .zip(&self.rows)
+                .map(|(l, row)| hemisphere_cosine_row(row, n.dot(l.axis)))
+                .collect(),
+            occluded: HashMap::default(),
+        }
+    }
+
+    /// Outgoing radiance toward the camera at one point; `shared` is the
+    /// thread's cache and the point's frame number where its frame is shared.
+    fn shade(
+        &self,
+        sp: &ShadingPoint,
+        cells: &[Cell],
+        eye: Vec3,
+        shared: Option<(&mut FrameCache, u32)>,
+    ) -> ([f64; 3], Counts) {
         let mut counts = Counts::default();
         let Some(PointSetup { n, kd, brdf }) = point_setup(self.scene, self.table.as_ref(), sp, eye) else {
             return ([0.0; 3], counts);
         };
         let occluded = !cells.is_empty();
         let frame = PointFrame::new(sp.normal.normalize_or(Vec3::Y));
+        let mut terms = shared.map(|(cache, f)| &mut *cache.entry(f).or_insert_with(|| self.frame_terms(n, &frame)));
         let set = CellSet::new(cells);
-        let vis = |axis: DVec3, lambda: f64| {
-            let (phi, theta) = frame.angles(axis);
-            set.visibility_at(phi, theta, lambda)
-        };
+        let vis_at = |(phi, theta): (f64, f64), lambda: f64| set.visibility_at(phi, theta, lambda);
+        let vis = |axis: DVec3, lambda: f64| set.visibility_of(&frame, axis, lambda);
         let mut out = [0.0f64; 3];
         // Diffuse: ρd/π Σ_l ∫_H G_l (n·ω) dω, sharp lights shadowed at their axis.
         if kd.iter().any(|&k| k > 0.0) {
-            for (l, row) in self.lights.iter().zip(&self.rows) {
-                let mut h = hemisphere_cosine_row(row, n.dot(l.axis));
+            for (i, (l, row)) in self.lights.iter().zip(&self.rows).enumerate() {
+                let mut h = match &terms {
+                    Some(t) => t.diffuse[i],
+                    None => hemisphere_cosine_row(row, n.dot(l.axis)),
+                };
                 if occluded && l.lambda > self.lambda_split && h != 0.0 {
-                    h *= vis(l.axis, l.lambda);
+                    h *= match &terms {
+                        Some(t) => vis_at(t.angles[i], l.lambda),
+                        None => vis(l.axis, l.lambda),
+                    };
                     counts.sharp += 1;
                 }
                 for c in 0..3 {
@@ -152,20 +200,45 @@ impl Shader<'_> {
         // L_wide(ω) (B_wide(ω) + ρd/π cos θ), L_wide from the frame's map.
         if occluded && self.wide_map.any {
             let wide_brdf: Vec<&(Sg, [f64; 3])> = brdf.iter().filter(|(m, _)| m.lambda <= self.lambda_split).collect();
-            for cell in cells {
-                let blocked = occluded_integral(cell, self.nodes, |node| {
-                    counts.nodes += 1;
-                    let w = frame.node_dir(node);
-                    let mut f = kd.map(|k| k * node.cos_theta());
-                    for (m, s) in &wide_brdf {
-                        let g = m.eval(w);
-                        for c in 0..3 {
-                            f[c] += s[c] * g;
-                        }
+            // The integrand at a node whose direction is `w` and wide lighting `light`.
+            let integrand = |node: &Node, w: DVec3, light: [f64; 3]| -> [f64; 3] {
+                let mut f = kd.map(|k| k * node.cos_theta());
+                for (m, s) in &wide_brdf {
+                    let g = m.eval(w);
+                    for c in 0..3 {
+                        f[c] += s[c] * g;
                     }
-                    let light = self.wide_map.lookup(w);
-                    std::array::from_fn(|c| light[c] * f[c])
-                });
+                }
+                std::array::from_fn(|c| light[c] * f[c])
+            };
+            for cell in cells {
+                let blocked = match terms.as_mut() {
+                    // A shared frame's occluded cell: its nodes and their lighting once per frame.
+                    Some(t) if cell.boundary == CellBoundary::Occluded => {
+                        let key = [cell.phi[0], cell.phi[1], cell.theta[0], cell.theta[1]].map(f32::to_bits);
+                        let nodes = t.occluded.entry(key).or_insert_with(|| {
+                            let mut v = Vec::new();
+                            occluded_nodes(cell, self.nodes, |node, wt| {
+                                v.push((*node, wt, self.wide_map.lookup(frame.node_dir(node))));
+                            });
+                            v
+                        });
+                        let mut sum = [0.0; 3];
+                        for (node, wt, light) in nodes.iter() {
+                            counts.nodes += 1;
+                            let v = integrand(node, frame.node_dir(node), *light);
+                            for k in 0..3 {
+                                sum[k] += v[k] * wt;
+                            }
+                        }
+                        sum
+                    }
+                    _ => occluded_integral(cell, self.nodes, |node| {
+                        counts.nodes += 1;
+                        let w = frame.node_dir(node);
+                        integrand(node, w, self.wide_map.lookup(w))
+                    }),
+                };
                 for c in 0..3 {
                     out[c] -= blocked[c];
                 }
@@ -249,6 +322,12 @@ pub fn cosine_rows(lights: &[WorldLight]) -> Vec<LambdaRow> {
 
 /// Shades a frame on the CPU.
 pub fn shade(inp: &FrameInputs<'_>, p: &ShadingParams) -> (Image, ShadingStats) {
+    shade_with(inp, p, crate::frame::FrameReuse::Shared)
+}
+
+/// [`shade`], the per-frame terms shared within a flat face's frame or not
+/// ([`crate::frame::FrameReuse`]): the same image.
+pub fn shade_with(inp: &FrameInputs<'_>, p: &ShadingParams, reuse: crate::frame::FrameReuse) -> (Image, ShadingStats) {
     crate::sg::hemisphere::warm_tables();
     let ts = TraceScene::build(inp.scene);
     let vis = frame_points(inp, &ts, p.sampling());
@@ -263,8 +342,15 @@ pub fn shade(inp: &FrameInputs<'_>, p: &ShadingParams) -> (Image, ShadingStats) 
         nodes: p.quadrature as usize,
     };
     let eye = inp.camera.origin;
-    let shaded: Vec<([f64; 3], Counts)> =
-        (0..vis.points.len()).into_par_iter().map(|i| shader.shade(&vis.points[i], vis.cells_of(i), eye)).collect();
+    let frames = crate::frame::SharedFrames::new(vis.points.iter().map(|sp| sp.normal), reuse);
+    let shaded: Vec<([f64; 3], Counts)> = (0..vis.points.len())
+        .into_par_iter()
+        .map_init(FrameCache::default, |cache, i| {
+            let sp = &vis.points[i];
+            let shared = frames.id(sp.normal).map(|f| (&mut *cache, f));
+            shader.shade(sp, vis.cells_of(i), eye, shared)
+        })
+        .collect();
     let total = shaded.iter().fold(Counts::default(), |t, (_, c)| t.add(*c));
     let radiance: Vec<[f64; 3]> = shaded.iter().map(|(l, _)| *l).collect();
     let stats = ShadingStats {

@@ -89,7 +89,8 @@ impl Stage for Shading {
     // 5: the diffuse H₁ of each light from its λ row (`sg::hemisphere::LambdaRow`).
     // 6: refined pixels: the environment on each pixel's own sub-sample grid.
     // 7: one quadrature node fewer per axis per cell split.
-    const VERSION: u32 = 7;
+    // 8: its own points (no `visibility` input) keep a flat triangle's normal bits.
+    const VERSION: u32 = 8;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
