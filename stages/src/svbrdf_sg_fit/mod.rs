@@ -19,6 +19,7 @@
 //! last, and fitted by continuation in θo, so neighbouring entries' lobes
 //! correspond.
 
+pub mod embedded;
 pub mod fit;
 
 use crate::sg::{Sg, Weight, hemisphere_integral};
@@ -76,9 +77,11 @@ impl Stage for SvbrdfSgFit {
                 message: format!("lobes {} must be 1..=4, n_alpha and n_theta ≥ 2, samples ≥ 8", p.lobes),
             });
         }
-        let table = fit::fit_table(p);
+        let (table, shipped) = embedded::table_for(p);
         ctx.record("entries", table.entries.len() as f64);
-        Ok(table)
+        // 1: the table shipped with the binary for these params ([`embedded`]), 0: fitted now.
+        ctx.record("embedded", f64::from(u8::from(shipped)));
+        Ok(table.into_owned())
     }
 }
 
