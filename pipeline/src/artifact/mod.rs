@@ -112,6 +112,13 @@ macro_rules! artifact_set {
                     $(AnyArtifact::$ty(v) => serde_json::to_value(v).unwrap_or(serde_json::Value::Null),)*
                 }
             }
+
+            /// The inner value through a serde serializer (the comparisons' flat walk).
+            pub(crate) fn serialize_with<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                match self {
+                    $(AnyArtifact::$ty(v) => serde::Serialize::serialize(v, s),)*
+                }
+            }
         }
 
         $(impl Artifact for $ty {
