@@ -233,18 +233,6 @@ impl serde::Serializer for &mut Flat {
     }
 }
 
-impl serde::ser::SerializeSeq for &mut Flat {
-    type Ok = ();
-    type Error = FlatError;
-    fn serialize_element<T: ?Sized + serde::Serialize>(&mut self, v: &T) -> Result<(), FlatError> {
-        v.serialize(&mut **self)
-    }
-    fn end(self) -> Result<(), FlatError> {
-        self.tag(b']', &[]);
-        Ok(())
-    }
-}
-
 macro_rules! compound {
     ($($tr:ident :: $m:ident),*) => {
         $(impl serde::ser::$tr for &mut Flat {
@@ -262,6 +250,7 @@ macro_rules! compound {
 }
 
 compound!(
+    SerializeSeq::serialize_element,
     SerializeTuple::serialize_element,
     SerializeTupleStruct::serialize_field,
     SerializeTupleVariant::serialize_field
