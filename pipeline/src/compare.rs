@@ -223,13 +223,12 @@ impl serde::Serializer for &mut Flat {
     }
     fn serialize_struct_variant(
         self,
-        _: &'static str,
-        _: u32,
+        name: &'static str,
+        index: u32,
         variant: &'static str,
-        _: usize,
+        len: usize,
     ) -> Result<Self, FlatError> {
-        self.tag(b'V', variant.as_bytes());
-        Ok(self)
+        self.serialize_tuple_variant(name, index, variant, len)
     }
 }
 
