@@ -161,9 +161,8 @@ impl Field<'_> {
         if let Some((values, m)) = &self.own {
             return MapRef { values, ..*m }.lookup(w);
         }
-        let total: f32 = self.maps.iter().map(|(_, wt)| wt).sum();
         if self.maps.len() == 1 {
-            return self.maps[0].0.lookup(w) * self.maps[0].1 / total;
+            return self.blended(|_, m| m.lookup(w));
         }
         // Up to four maps' angles at once (the same bits as `lookup`'s),
         // then each map's bilinear read.
@@ -175,7 +174,18 @@ impl Field<'_> {
         let phi = crate::atan::atan2_4(y, x);
         let phi = glam::Vec4::select(phi.cmplt(glam::Vec4::ZERO), phi + std::f32::consts::TAU, phi).to_array();
         let theta = crate::atan::atan2_4((x * x + y * y).sqrt(), z).to_array();
-        self.maps.iter().enumerate().map(|(k, (m, wt))| m.bilinear(phi[k], theta[k]) * wt).sum::<f32>() / total
+        self.blended(|k, m| m.bilinear(phi[k], theta[k]))
+    }
+
+    /// The weighted blend of the maps' values, `value(k, map)` being map
+    /// k's D in the direction asked (one expression for every path, so
+    /// each gives the same bits).
+    fn blended(&self, mut value: impl FnMut(usize, &MapRef<'_>) -> f32) -> f32 {
+        let total: f32 = self.maps.iter().map(|(_, wt)| wt).sum();
+        if self.maps.len() == 1 {
+            return value(0, &self.maps[0].0) * self.maps[0].1 / total;
+        }
+        self.maps.iter().enumerate().map(|(k, (m, wt))| value(k, m) * wt).sum::<f32>() / total
     }
 }
 
@@ -228,18 +238,13 @@ impl NodeCache {
     /// D(ω) of `field` at grid node `node` (world direction `w`), its maps'
     /// values read from (or stored in) `blocks`: the same bits as `field.d(w)`.
     pub fn d(&mut self, field: &Field<'_>, blocks: &[usize; MAX_BLEND], node: usize, w: Vec3) -> f32 {
-        let mut value = |k: usize, m: &MapRef<'_>| {
+        field.blended(|k, m| {
             let slot = &mut self.values[blocks[k] + node];
             if slot.is_nan() {
                 *slot = m.lookup(w);
             }
             *slot
-        };
-        let total: f32 = field.maps.iter().map(|(_, wt)| wt).sum();
-        if field.maps.len() == 1 {
-            return value(0, &field.maps[0].0) * field.maps[0].1 / total;
-        }
-        field.maps.iter().enumerate().map(|(k, (m, wt))| value(k, m) * wt).sum::<f32>() / total
+        })
     }
 }
 

@@ -59,12 +59,12 @@ struct FrameTerms {
     /// Per light: H₁ of its cosine lobe about the normal.
     diffuse: Vec<f64>,
     /// Per occluded cell (by its bounds' bits): its quadrature nodes, each
-    /// with its weight and the wide lighting there.
+    /// with its direction, weight and the wide lighting there.
     occluded: HashMap<[u32; 4], Vec<WeightedNode>, foldhash::fast::FixedState>,
 }
 
-/// A quadrature node, its weight and the wide lighting in its direction.
-type WeightedNode = (Node, f64, [f64; 3]);
+/// A quadrature node, its world direction, its weight and the wide lighting there.
+type WeightedNode = (Node, DVec3, f64, [f64; 3]);
 
 /// A thread's [`FrameTerms`], by shared-frame number.
 type FrameCache = HashMap<u32, FrameTerms, foldhash::fast::FixedState>;
@@ -219,14 +219,15 @@ impl Shader<'_> {
                         let nodes = t.occluded.entry(key).or_insert_with(|| {
                             let mut v = Vec::new();
                             occluded_nodes(cell, self.nodes, |node, wt| {
-                                v.push((*node, wt, self.wide_map.lookup(frame.node_dir(node))));
+                                let w = frame.node_dir(node);
+                                v.push((*node, w, wt, self.wide_map.lookup(w)));
                             });
                             v
                         });
                         let mut sum = [0.0; 3];
-                        for (node, wt, light) in nodes.iter() {
+                        for (node, w, wt, light) in nodes.iter() {
                             counts.nodes += 1;
-                            let v = integrand(node, frame.node_dir(node), *light);
+                            let v = integrand(node, *w, *light);
                             for k in 0..3 {
                                 sum[k] += v[k] * wt;
                             }
