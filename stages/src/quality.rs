@@ -16,6 +16,11 @@
 //! every pixel whose normals spread past 5° (`refine_spread_deg`): at
 //! 96 × 72 that took glossy_studio's `high` from 5.06 % to 4.67 %, where
 //! in `default` it would cost the default scene 1.7–1.9 × in warm time.
+//! The cell quadrature's nodes per axis of a base cell (`cell_quadrature`)
+//! moved no error in the study (default scene 2.28 / 2.29 / 2.30 % with 3,
+//! 2 and 1 at 160 × 120; glossy_studio unchanged to four digits), so
+//! `draft` and `default` take 2, a third of the nodes and 0.6 s of the
+//! default scene's shading at 512 × 384; `high` and `ultra` keep 3.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};
@@ -62,32 +67,41 @@ pub struct Quality {
 
 /// The preset's knobs.
 pub fn preset(name: &str) -> Option<Quality> {
-    let q =
-        |sg_lobes, brdf_lobes, map_phi, map_theta, base_spacing, max_level, sample_budget, cell_depth, aa, spread| {
-            Quality {
-                preset: name.to_string(),
-                sg_lobes,
-                brdf_lobes,
-                map_phi,
-                map_theta,
-                base_spacing,
-                refine_threshold: 0.1,
-                max_level,
-                sample_budget,
-                normal_tolerance_deg: 25.0,
-                cell_depth,
-                lambda_split: 16.0,
-                cell_quadrature: 3,
-                seed: 1,
-                aa,
-                refine_spread_deg: spread,
-            }
-        };
+    let q = |sg_lobes,
+             brdf_lobes,
+             map_phi,
+             map_theta,
+             base_spacing,
+             max_level,
+             sample_budget,
+             cell_depth,
+             quadrature,
+             aa,
+             spread| {
+        Quality {
+            preset: name.to_string(),
+            sg_lobes,
+            brdf_lobes,
+            map_phi,
+            map_theta,
+            base_spacing,
+            refine_threshold: 0.1,
+            max_level,
+            sample_budget,
+            normal_tolerance_deg: 25.0,
+            cell_depth,
+            lambda_split: 16.0,
+            cell_quadrature: quadrature,
+            seed: 1,
+            aa,
+            refine_spread_deg: spread,
+        }
+    };
     Some(match name {
-        "draft" => q(16, 2, 16, 4, 0.08, 2, 20_000, 0, 1, 180.0),
-        "default" => q(64, 4, 64, 16, 0.02, 3, 100_000, 1, 2, 180.0),
-        "high" => q(128, 4, 64, 16, 0.01, 3, 400_000, 2, 3, 5.0),
-        "ultra" => q(256, 4, 128, 32, 0.01, 4, 1_600_000, 3, 4, 5.0),
+        "draft" => q(16, 2, 16, 4, 0.08, 2, 20_000, 0, 2, 1, 180.0),
+        "default" => q(64, 4, 64, 16, 0.02, 3, 100_000, 1, 2, 2, 180.0),
+        "high" => q(128, 4, 64, 16, 0.01, 3, 400_000, 2, 3, 3, 5.0),
+        "ultra" => q(256, 4, 128, 32, 0.01, 4, 1_600_000, 3, 3, 4, 5.0),
         _ => return None,
     })
 }

@@ -11,7 +11,7 @@ use avis_pipeline::scene::load_scene;
 use avis_pipeline::{BackendChoice, Executor};
 use avis_stages::sg::integrate;
 use avis_stages::shading::ShadingParams;
-use avis_stages::shading::cells::{CELL_QUADRATURE_MAX_ERROR, PointFrame, nodes_for, occluded_integral};
+use avis_stages::shading::cells::{PointFrame, cell_quadrature_max_error, nodes_for, occluded_integral};
 use avis_stages::shading::cpu::{FrameInputs, shade};
 use avis_stages::study::{ReferenceRequest, Switches, frame_options, geometry_mask, reference_frame, render_frame};
 use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_table};
@@ -56,53 +56,57 @@ fn cell_exact(c: &Cell, frame: &PointFrame, p: DVec3, lambda: f64) -> f64 {
     }
 }
 
-/// The default rule (3 × 3 nodes on a base cell, one fewer per axis per
-/// split) within [`CELL_QUADRATURE_MAX_ERROR`] on cells of depth 0, 1 and 2
-/// against a nested adaptive f64 quadrature: 600 random cells and lobes per
-/// depth (200 had missed the base cells' worst case, 2.4e-3 against a
+/// The presets' rules (n × n nodes on a base cell, n = 2 and 3, one fewer
+/// per axis per split) within their stated bounds
+/// ([`cell_quadrature_max_error`]) on cells of depth 0, 1 and 2 against a
+/// nested adaptive f64 quadrature: 600 random cells and lobes per depth
+/// and rule (200 had missed the base cells' worst case, 2.4e-3 against a
 /// stated 1e-3).
 #[test]
 fn cell_quadrature_is_within_its_stated_bound() {
-    let mut u = uniforms(7);
     let frame = PointFrame::new(Vec3::Y);
     let lambda_split = ShadingParams::default().lambda_split as f64;
-    let mut worst = [0.0f64; 3];
-    for trial in 0..1800 {
-        // Base cells (30°), once-split (15°) and twice-split (7.5°) cells, anywhere on the hemisphere.
-        let depth = trial % 3;
-        let scale = (1u32 << depth) as f64;
-        let (size, th) = (TAU / 12.0 / scale, FRAC_PI_2 / 3.0 / scale);
-        let phi0 = (u() * (TAU - size)) as f32;
-        let theta0 = (u() * (FRAC_PI_2 - th)) as f32;
-        let (phi, theta) = ([phi0, phi0 + size as f32], [theta0, theta0 + th as f32]);
-        let boundary = match (trial / 3) % 3 {
-            0 => CellBoundary::Occluded,
-            1 => {
-                let k = (u() - 0.5) * 2.0;
-                let mid = (phi[0] + phi[1]) as f64 * 0.5;
-                let b = (theta[0] as f64 + u() * th) - k * mid;
-                CellBoundary::Line { k: k as f32, b: b as f32, visible_below: u() < 0.5 }
-            }
-            _ => CellBoundary::Meridian { c: phi[0] + (u() * size) as f32, visible_left: u() < 0.5 },
-        };
-        let cell = Cell { phi, theta, boundary };
-        assert_eq!(nodes_for(&cell, 3), 3 - depth, "depth {depth}");
-        // Lobes from nearly constant to λₛ, their axes in or near the cell.
-        let lambda = (1e-4f64.ln() + u() * (lambda_split.ln() - 1e-4f64.ln())).exp();
-        let p = frame.dir(phi[0] as f64 + u() * size, (theta[0] as f64 + (u() - 0.25) * th).max(0.0));
-        let got = occluded_integral(&cell, ShadingParams::default().quadrature as usize, |node| {
-            let w = frame.node_dir(node);
-            [(-0.5 * lambda * (w - p).length_squared()).exp() * node.cos_theta(); 3]
-        })[0];
-        let want = cell_exact(&cell, &frame, p, lambda);
-        let err = (got - want).abs() / avis_stages::sg::sphere_integral(lambda);
-        worst[depth] = worst[depth].max(err);
+    for n in [2usize, 3] {
+        let mut u = uniforms(7);
+        let mut worst = [0.0f64; 3];
+        for trial in 0..1800 {
+            // Base cells (30°), once-split (15°) and twice-split (7.5°) cells, anywhere on the hemisphere.
+            let depth = trial % 3;
+            let scale = (1u32 << depth) as f64;
+            let (size, th) = (TAU / 12.0 / scale, FRAC_PI_2 / 3.0 / scale);
+            let phi0 = (u() * (TAU - size)) as f32;
+            let theta0 = (u() * (FRAC_PI_2 - th)) as f32;
+            let (phi, theta) = ([phi0, phi0 + size as f32], [theta0, theta0 + th as f32]);
+            let boundary = match (trial / 3) % 3 {
+                0 => CellBoundary::Occluded,
+                1 => {
+                    let k = (u() - 0.5) * 2.0;
+                    let mid = (phi[0] + phi[1]) as f64 * 0.5;
+                    let b = (theta[0] as f64 + u() * th) - k * mid;
+                    CellBoundary::Line { k: k as f32, b: b as f32, visible_below: u() < 0.5 }
+                }
+                _ => CellBoundary::Meridian { c: phi[0] + (u() * size) as f32, visible_left: u() < 0.5 },
+            };
+            let cell = Cell { phi, theta, boundary };
+            assert_eq!(nodes_for(&cell, n), (n - depth).max(1), "depth {depth}");
+            // Lobes from nearly constant to λₛ, their axes in or near the cell.
+            let lambda = (1e-4f64.ln() + u() * (lambda_split.ln() - 1e-4f64.ln())).exp();
+            let p = frame.dir(phi[0] as f64 + u() * size, (theta[0] as f64 + (u() - 0.25) * th).max(0.0));
+            let got = occluded_integral(&cell, n, |node| {
+                let w = frame.node_dir(node);
+                [(-0.5 * lambda * (w - p).length_squared()).exp() * node.cos_theta(); 3]
+            })[0];
+            let want = cell_exact(&cell, &frame, p, lambda);
+            let err = (got - want).abs() / avis_stages::sg::sphere_integral(lambda);
+            worst[depth] = worst[depth].max(err);
+        }
+        let bound = cell_quadrature_max_error(n).expect("a stated bound for the presets' rules");
+        println!(
+            "{n} × {n} rule: worst cell quadrature error by depth 0 / 1 / 2: {:.3e} / {:.3e} / {:.3e} of the lobe's sphere integral (bound {bound:.1e})",
+            worst[0], worst[1], worst[2]
+        );
+        assert!(worst.iter().all(|&w| w <= bound), "{n} nodes: {worst:?}");
     }
-    println!(
-        "worst cell quadrature error by depth 0 / 1 / 2: {:.3e} / {:.3e} / {:.3e} of the lobe's sphere integral (bound {CELL_QUADRATURE_MAX_ERROR:.1e})",
-        worst[0], worst[1], worst[2]
-    );
-    assert!(worst.iter().all(|&w| w <= CELL_QUADRATURE_MAX_ERROR), "{worst:?}");
 }
 
 fn glossy_plane() -> PosedScene {

@@ -59,22 +59,33 @@ impl PointFrame {
     }
 }
 
-/// Bound on the error of [`occluded_integral`] with the default rule (3 × 3
-/// nodes on a base cell, 2 × 2 once split, 1 twice split) for one lobe of
-/// sharpness λ ≤ λₛ = 16 times the cosine, over a cell of any of those
-/// sizes, relative to the lobe's sphere integral. Measured by
-/// `tests/tests/shading.rs` over 600 random cells and lobes per depth:
-/// 2.4e-3 on base cells (the worst; a sample of 200 had shown 4.9e-4 and
-/// the bound had been stated as 1e-3), 1.2e-3 once split with 2 × 2 nodes
-/// (4.9e-4 with 3 × 3), 1.2e-3 twice split with one node.
-pub const CELL_QUADRATURE_MAX_ERROR: f64 = 2.5e-3;
+/// Bound on the error of [`occluded_integral`] under a rule of `n` × `n`
+/// nodes on a base cell (one fewer per axis per split) for one lobe of
+/// sharpness λ ≤ λₛ = 16 times the cosine, over a base, once- or
+/// twice-split cell, relative to the lobe's sphere integral; None for the
+/// rules no preset uses. Measured by `tests/tests/shading.rs` over 600
+/// random cells and lobes per depth (base / once / twice split):
+/// n = 3 (`high`, `ultra`) 1.4e-3 / 4.6e-4 / 9.6e-4, stated 2.5e-3 (an
+/// earlier rule with a 3 × 3 on every depth had shown 2.4e-3 on base
+/// cells); n = 2 (`draft`, `default`) 3.8e-3 / 5.4e-3 / 9.6e-4, stated
+/// 6e-3. The image does not see the difference: on the default scene at
+/// 160 × 120 the default preset reads 2.28 % (n = 3) and 2.29 % (n = 2)
+/// against its 1024-spp reference, and glossy_studio at 96 × 72 the same
+/// 7.69 % with n = 1, 2, 3 and 5; n = 2 takes a third of the nodes.
+pub fn cell_quadrature_max_error(n: usize) -> Option<f64> {
+    match n {
+        2 => Some(6e-3),
+        3 => Some(2.5e-3),
+        _ => None,
+    }
+}
 
 /// Gauss–Legendre nodes per axis for cell `c` under a rule of `n` per axis
 /// of a base cell: one fewer per split (at least one), so a node covers
 /// about the same angle in every cell. A split cell is a quarter of its
 /// parent and the integrand (λ ≤ λₛ) is as smooth across it, so fewer
 /// nodes reach the base cell's error: 2 × 2 on a 15° cell errs about as a
-/// 3 × 3 on a 30° one ([`CELL_QUADRATURE_MAX_ERROR`]), and the default
+/// 3 × 3 on a 30° one ([`cell_quadrature_max_error`]), and the default
 /// scene's points have two thirds of their cells split.
 pub fn nodes_for(c: &Cell, n: usize) -> usize {
     let width = (c.phi[1] - c.phi[0]) as f64;

@@ -131,9 +131,10 @@ fn sweeps() -> Vec<(&'static str, Vec<&'static str>)> {
     vec![
         ("sg_lobes", vec!["16", "32", "128", "256"]),
         ("brdf_lobes", vec!["1", "2", "3"]),
-        ("map", vec!["16x4", "64x16"]),
-        ("base_spacing", vec!["0.08", "0.02"]),
+        ("map", vec!["16x4", "128x32"]),
+        ("base_spacing", vec!["0.08", "0.01"]),
         ("cell_depth", vec!["0", "2"]),
+        ("cell_quadrature", vec!["1", "3"]),
         ("aa", vec!["1", "3"]),
         ("lambda_split", vec!["4", "64"]),
         ("refine_spread_deg", vec!["5", "20"]),
@@ -155,6 +156,7 @@ fn with_knob(scene: &Scene, knob: &str, value: &str) -> Scene {
         }
         "base_spacing" => q.base_spacing = Some(f()),
         "cell_depth" => q.cell_depth = Some(u()),
+        "cell_quadrature" => q.cell_quadrature = Some(u()),
         "lambda_split" => q.lambda_split = Some(f()),
         "refine_spread_deg" => q.refine_spread_deg = Some(f()),
         "aa" => s.render.aa = Some(u()),
