@@ -10,6 +10,11 @@ use rayon::prelude::*;
 /// a GGX α ≈ 0.25 lobe.
 pub const GLOSS_LAMBDA: f64 = 32.0;
 
+/// The gloss prefilter's kernel is skipped where it is below e^−GLOSS_CUT
+/// of its peak (2e-9): a cut at e^−30 summed 1.6 × the texels for no
+/// digit of the reported error.
+pub const GLOSS_CUT: f64 = 20.0;
+
 /// The three relative L2 errors.
 #[derive(Clone, Copy, Debug)]
 pub struct FitErrors {
@@ -48,12 +53,12 @@ type Prefiltered = ([f64; 3], [f64; 3]);
 
 /// The two prefilters of `map` at every probe normal, summed directly
 /// over its texels (any map size): per normal, the clamped cosine is zero
-/// behind it and the gloss kernel exp(λg (n·ω − 1)) is below e^−30 of its
-/// peak where n·ω < 1 − 30/λg, so those texels are skipped (an absolute
-/// error under 1e-13 of the kernel's peak).
+/// behind it and the gloss kernel exp(λg (n·ω − 1)) is below e^−20 of its
+/// peak where n·ω < 1 − 20/λg ([`GLOSS_CUT`]), so those texels are
+/// skipped (an absolute error under 2e-9 of the kernel's peak).
 fn prefiltered_direct(map: &EnvironmentMap, normals: &[(DVec3, f64)]) -> Vec<Prefiltered> {
     let samples = downsample(map, map.width);
-    let gloss_cut = 1.0 - 30.0 / GLOSS_LAMBDA;
+    let gloss_cut = 1.0 - GLOSS_CUT / GLOSS_LAMBDA;
     normals
         .par_iter()
         .map(|&(n, _)| {
@@ -79,12 +84,22 @@ fn prefiltered_direct(map: &EnvironmentMap, normals: &[(DVec3, f64)]) -> Vec<Pre
 
 /// The same sums for a 2:1 map whose width is a multiple of the probe's,
 /// by rows: for a probe row (θn) and a texel row (θd),
-/// n·ω = cos θn cos θd + sin θn sin θd cos Δφ, and Δφ between texel i and probe column k
-/// depends on i − k·W/32 alone, so both kernels of the row pair are one
-/// table over Δφ shared by the 32 normals of the probe row (W `exp` per
-/// row pair instead of one per texel and normal: the direct sum was 60 %
-/// of the stage for a 1024 × 512 map). Equal to the direct sum up to the
-/// rounding of the f32 texel directions it uses (≈ 1e-7 in n·ω). None for
+/// n·ω = cos θn cos θd + sin θn sin θd cos Δφ = a + b cos Δφ, and Δφ
+/// between texel i and probe column k depends on i − k·W/32 alone.
+///
+/// - The gloss kernel of the row pair is one table over the Δφ window
+///   where it passes [`GLOSS_CUT`], shared by the 32 normals of the probe
+///   row (one `exp` per entry instead of one per texel and normal: the
+///   direct sum was 60 % of the stage for a 1024 × 512 map).
+/// - The clamped cosine needs no table: over the run of texels in front of
+///   the normal (a contiguous Δφ window, a + b cos Δφ > 0) its sum is
+///   a Σ L + b (cos φk Σ L cos φi + sin φk Σ L sin φi), three running sums
+///   of the texel row read at the window's ends: O(W + 32) per row pair
+///   instead of O(32 W). With the tighter gloss cut, the prefilters of
+///   city.hdr (1024 × 512) take 0.26 s instead of 0.36 s.
+///
+/// Equal to the direct sum up to rounding (the f32 texel directions it
+/// uses, ≈ 1e-7 in n·ω, and the running sums' differences). None for
 /// other sizes.
 fn prefiltered_by_rows(map: &EnvironmentMap) -> Option<Vec<Prefiltered>> {
     let (w, h) = (map.width as usize, map.height as usize);
@@ -93,44 +108,98 @@ fn prefiltered_by_rows(map: &EnvironmentMap) -> Option<Vec<Prefiltered>> {
         return None;
     }
     let shift = w / pw;
-    let gloss_cut = 1.0 - 30.0 / GLOSS_LAMBDA;
+    let gloss_cut = 1.0 - GLOSS_CUT / GLOSS_LAMBDA;
     // Δφ of table entry m: texel i = k·shift + m against probe column k,
     // 2π((i + ½)/W − (k + ½)/32).
     let cos_dphi: Vec<f64> =
         (0..w).map(|m| (std::f64::consts::TAU * (m as f64 + 0.5 - 0.5 * shift as f64) / w as f64).cos()).collect();
+    // φ of texel i and of probe column k on the same scale (only differences matter).
+    let texel_sc: Vec<(f64, f64)> =
+        (0..w).map(|i| (std::f64::consts::TAU * (i as f64 + 0.5) / w as f64).sin_cos()).collect();
+    let probe_sc: Vec<(f64, f64)> =
+        (0..pw).map(|k| (std::f64::consts::TAU * (k as f64 + 0.5) / pw as f64).sin_cos()).collect();
     // Rows at θ = π j/(H − 1) (the map's and the probe's texel_direction).
     let theta = |j: usize, rows: usize| std::f64::consts::PI * j as f64 / (rows - 1) as f64;
-    let rows: Vec<Vec<Prefiltered>> = (0..ph)
-        .into_par_iter()
-        .map(|jn| {
-            let (sn, cn) = theta(jn, ph).sin_cos();
-            let mut out = vec![([0.0; 3], [0.0; 3]); pw];
-            // (m, cosine weight, gloss weight) of the table entries that are not zero.
-            let mut table: Vec<(usize, f64, f64)> = Vec::with_capacity(w);
-            for jd in 0..h {
+    let probe_rows: Vec<(f64, f64)> = (0..ph).map(|jn| theta(jn, ph).sin_cos()).collect();
+    // The entries m = m′ − W, m′ in lo..hi, where `keep(cos Δφ)` holds: a
+    // run about the largest cosine (m = shift/2 and shift/2 − 1), which
+    // may wrap past 0.
+    let window = |keep: &dyn Fn(f64) -> bool| -> (usize, usize) {
+        let at = |m: usize| keep(cos_dphi[m % w]);
+        if (0..w).all(at) {
+            return (w, 2 * w);
+        }
+        let (mut lo, mut hi) = (shift / 2 + w, shift / 2 + w);
+        while at(lo - 1) {
+            lo -= 1;
+        }
+        while at(hi) {
+            hi += 1;
+        }
+        (lo, hi)
+    };
+    // Texel rows in chunks, each chunk's sums into all probe normals; the
+    // chunks are added in order (deterministic whatever the thread count).
+    let texel_rows: Vec<usize> = (0..h).collect();
+    let partials: Vec<Vec<Prefiltered>> = texel_rows
+        .par_chunks(16)
+        .map(|chunk| {
+            let mut out = vec![([0.0; 3], [0.0; 3]); pw * ph];
+            // Running sums over the row: Σ L, Σ L cos φ, Σ L sin φ per channel.
+            let mut sums = vec![[[0.0f64; 3]; 3]; w + 1];
+            let mut gloss_table: Vec<(usize, f64)> = Vec::with_capacity(w);
+            for &jd in chunk {
                 let (sd, cd) = theta(jd, h).sin_cos();
-                let (a, b) = (cn * cd, sn * sd);
-                if a + b <= 0.0 {
-                    continue;
-                }
                 let o = map.texel_solid_angle(jd as u32);
-                table.clear();
-                for (m, &c) in cos_dphi.iter().enumerate() {
-                    let dot = a + b * c;
-                    if dot > 0.0 {
-                        let g = if dot > gloss_cut { (GLOSS_LAMBDA * (dot - 1.0)).exp() * o } else { 0.0 };
-                        table.push((m, dot * o, g));
-                    }
-                }
                 let row = &map.texels[jd * w..(jd + 1) * w];
-                for (k, (cos, gloss)) in out.iter_mut().enumerate() {
-                    let base = k * shift;
-                    for &(m, kc, kg) in &table {
-                        let i = if base + m >= w { base + m - w } else { base + m };
-                        let v = row[i];
-                        for c in 0..3 {
-                            cos[c] += v[c] as f64 * kc;
-                            gloss[c] += v[c] as f64 * kg;
+                for i in 0..w {
+                    let (v, (sp, cp)) = (row[i], texel_sc[i]);
+                    let mut next = sums[i];
+                    for c in 0..3 {
+                        let x = v[c] as f64;
+                        next[0][c] += x;
+                        next[1][c] += x * cp;
+                        next[2][c] += x * sp;
+                    }
+                    sums[i + 1] = next;
+                }
+                // The sums over i′ in i0..i1, i′ read mod W.
+                let range = |i0: usize, i1: usize, s: usize, c: usize| {
+                    let periods = (i1 / w - i0 / w) as f64;
+                    periods * sums[w][s][c] + sums[i1 % w][s][c] - sums[i0 % w][s][c]
+                };
+                for (jn, &(sn, cn)) in probe_rows.iter().enumerate() {
+                    let (a, b) = (cn * cd, sn * sd);
+                    if a + b <= 0.0 {
+                        continue;
+                    }
+                    let out_row = &mut out[jn * pw..(jn + 1) * pw];
+                    let (lo, hi) = window(&|c| a + b * c > 0.0);
+                    if lo < hi {
+                        for (k, (cos, _)) in out_row.iter_mut().enumerate() {
+                            // Texel k·shift + m is i′ = k·shift + m′ (mod W).
+                            let (i0, i1) = (k * shift + lo, k * shift + hi);
+                            let (spk, cpk) = probe_sc[k];
+                            for c in 0..3 {
+                                let (s0, sc, ss) = (range(i0, i1, 0, c), range(i0, i1, 1, c), range(i0, i1, 2, c));
+                                cos[c] += o * (a * s0 + b * (cpk * sc + spk * ss));
+                            }
+                        }
+                    }
+                    let (lo, hi) = window(&|c| a + b * c > gloss_cut);
+                    gloss_table.clear();
+                    gloss_table.extend((lo..hi).map(|m| {
+                        let m = m % w;
+                        (m, (GLOSS_LAMBDA * (a + b * cos_dphi[m] - 1.0)).exp() * o)
+                    }));
+                    for (k, (_, gloss)) in out_row.iter_mut().enumerate() {
+                        let base = k * shift;
+                        for &(m, kg) in &gloss_table {
+                            let i = if base + m >= w { base + m - w } else { base + m };
+                            let v = row[i];
+                            for c in 0..3 {
+                                gloss[c] += v[c] as f64 * kg;
+                            }
                         }
                     }
                 }
@@ -138,7 +207,16 @@ fn prefiltered_by_rows(map: &EnvironmentMap) -> Option<Vec<Prefiltered>> {
             out
         })
         .collect();
-    Some(rows.into_iter().flatten().collect())
+    let mut total = vec![([0.0; 3], [0.0; 3]); pw * ph];
+    for p in partials {
+        for (t, (pc, pg)) in total.iter_mut().zip(p) {
+            for c in 0..3 {
+                t.0[c] += pc[c];
+                t.1[c] += pg[c];
+            }
+        }
+    }
+    Some(total)
 }
 
 /// Evaluates the three errors of `lobes` against `map`.
