@@ -50,6 +50,49 @@ pub fn downsample(map: &EnvironmentMap, width: u32) -> Samples {
     s
 }
 
+/// [`downsample`], then each row's texels merged in runs of g, the largest
+/// power of two dividing W with g ≤ 1 / sin θ (the whole row on a pole):
+/// an equirectangular row near a pole holds W texels over a band of small
+/// solid angle, and merged its texels are about as wide as they are tall.
+/// Energy and solid angle add; a run's direction is its centre's. At
+/// 128 × 64 the fit sees 6 258 texels instead of 8 192 at the same angular
+/// resolution: city.hdr's fit 1.11 → 0.95 s, its errors (raw, cosine,
+/// gloss) 0.1933 / 0.0081 / 0.0146 → 0.1934 / 0.0082 / 0.0147, park's and
+/// studio's the same to four digits. (Runs of ⌈W sin θ⌉ texels, not
+/// powers of two, cut 37 % but moved city's gloss error to 0.0160.)
+pub fn downsample_equal_area(map: &EnvironmentMap, width: u32) -> Samples {
+    let w = width.min(map.width) as usize;
+    let h = (w / 2).max(2);
+    let full = downsample(map, width);
+    if full.dirs.len() != w * h {
+        // A texel with no source (a map narrower than asked for): as is.
+        return full;
+    }
+    let mut s = Samples { dirs: vec![], omega: vec![], values: vec![] };
+    for j in 0..h {
+        let v = j as f32 / (h - 1) as f32;
+        let sin = (std::f64::consts::PI * j as f64 / (h - 1) as f64).sin();
+        let mut g = 1usize;
+        while 2 * g <= w && w.is_multiple_of(2 * g) && (2 * g) as f64 * sin <= 1.0 {
+            g *= 2;
+        }
+        for i0 in (0..w).step_by(g) {
+            let (mut sum, mut om) = ([0.0f64; 3], 0.0f64);
+            for k in j * w + i0..j * w + i0 + g {
+                for c in 0..3 {
+                    sum[c] += full.values[k][c] * full.omega[k];
+                }
+                om += full.omega[k];
+            }
+            let d = avis_pipeline::artifact::direction_of_uv((i0 as f32 + 0.5 * g as f32) / w as f32, v);
+            s.dirs.push(DVec3::new(d.x as f64, d.y as f64, d.z as f64));
+            s.omega.push(om);
+            s.values.push(sum.map(|x| x / om));
+        }
+    }
+    s
+}
+
 #[derive(Clone, Copy)]
 struct Lobe {
     axis: DVec3,
@@ -228,14 +271,14 @@ fn optimise(s: &Samples, lobes: &mut [Lobe], iterations: u32) {
 /// Fits `n` lobes to `map`: a quarter of the iterations at a quarter of
 /// `width`, then the rest at `width`.
 pub fn fit_smooth(map: &EnvironmentMap, n: usize, width: u32, iterations: u32) -> Vec<SgLobe> {
-    let coarse = downsample(map, (width / 4).max(16));
+    let coarse = downsample_equal_area(map, (width / 4).max(16));
     let total_omega: f64 = coarse.omega.iter().sum();
     let mean: [f64; 3] = std::array::from_fn(|c| {
         coarse.values.iter().zip(&coarse.omega).map(|(v, o)| v[c] * o).sum::<f64>() / total_omega
     });
     let mut lobes = initial(n, mean);
     optimise(&coarse, &mut lobes, iterations / 4);
-    let fine = downsample(map, width);
+    let fine = downsample_equal_area(map, width);
     optimise(&fine, &mut lobes, iterations);
     lobes
         .iter()

@@ -12,7 +12,9 @@
 //! 2. **The rest** ([`fit`]): the remaining L′ lobes start on a Fibonacci
 //!    sphere and are fitted by solid-angle weighted least squares on a
 //!    box-downsampled copy of the map (first at a quarter of the working
-//!    width, then at it): Adam on (axis, ln λ, ln μ) — positivity by
+//!    width, then at it; near the poles a row's texels merged in runs so
+//!    that none is much wider than tall, [`fit::downsample_equal_area`]):
+//!    Adam on (axis, ln λ, ln μ) — positivity by
 //!    parameterisation — alternating with non-negative least squares for
 //!    the RGB amplitudes. Sums are reduced in a fixed chunk order, so the
 //!    fit is deterministic whatever the thread count.
@@ -62,7 +64,9 @@ impl Stage for SgLightingFit {
     type Params = LightingFitParams;
     type Output = LightingSg;
     const NAME: &'static str = "sg_lighting_fit";
-    const VERSION: u32 = 1;
+    // 2: the working map's polar rows merged (`fit::downsample_equal_area`);
+    //    the gloss error's kernel cut at e^−20.
+    const VERSION: u32 = 2;
     const INPUTS: &'static [Slot] = &[Slot::required("environment", ArtifactKind::EnvironmentMap)];
 
     fn run_cpu(p: &LightingFitParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<LightingSg, StageError> {
