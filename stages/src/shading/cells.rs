@@ -54,8 +54,18 @@ impl PointFrame {
 
     /// (φ ∈ [0, 2π), θ ∈ [0, π]) of a unit world direction.
     pub fn angles(&self, w: DVec3) -> (f64, f64) {
+        (self.phi_of(w), self.theta_of(w))
+    }
+
+    /// φ ∈ [0, 2π) of a unit world direction.
+    pub fn phi_of(&self, w: DVec3) -> f64 {
         let phi = w.dot(self.b).atan2(w.dot(self.t));
-        (if phi < 0.0 { phi + TAU } else { phi }, w.dot(self.n).clamp(-1.0, 1.0).acos())
+        if phi < 0.0 { phi + TAU } else { phi }
+    }
+
+    /// θ ∈ [0, π] of a unit world direction.
+    pub fn theta_of(&self, w: DVec3) -> f64 {
+        w.dot(self.n).clamp(-1.0, 1.0).acos()
     }
 }
 
@@ -191,17 +201,22 @@ fn segment_distance2(c: &Cell, phi: f64, theta: f64, s: f64) -> Option<f64> {
 /// was then *less* accurate). Below the horizon the hemisphere integral
 /// has already cut the lobe: 1.
 pub fn visibility_at(cells: &[Cell], phi: f64, theta: f64, lambda: f64) -> f64 {
-    visibility_in(&[cells], phi, theta, lambda)
+    visibility_in(&[cells], phi, theta, sin_of(theta), lambda)
+}
+
+/// sin θ of an axis, kept off zero (the local metric divides by it).
+fn sin_of(theta: f64) -> f64 {
+    theta.sin().max(1e-6)
 }
 
 /// [`visibility_at`] over the cells of `groups`, which must hold every
 /// cell within [`EDGE_REACH_SIGMAS`] σ of the axis (and the cell under it,
 /// if stored); the answer is then the same as over all the point's cells.
-fn visibility_in(groups: &[&[Cell]], phi: f64, theta: f64, lambda: f64) -> f64 {
+/// `s` is [`sin_of`] θ.
+fn visibility_in(groups: &[&[Cell]], phi: f64, theta: f64, s: f64, lambda: f64) -> f64 {
     if theta > FRAC_PI_2 {
         return 1.0;
     }
-    let s = theta.sin().max(1e-6);
     let sqrt_l = lambda.sqrt();
     // Whether the cell under the axis is all occluded (else visible, stored or not).
     let mut occluded = false;
@@ -313,12 +328,11 @@ impl<'a> CellSet<'a> {
     /// `frame`: θ first, and φ (an `atan2`) only when the θ band does not
     /// already answer. The same value as from [`PointFrame::angles`].
     pub fn visibility_of(&self, frame: &PointFrame, axis: DVec3, lambda: f64) -> f64 {
-        let theta = axis.dot(frame.n).clamp(-1.0, 1.0).acos();
+        let theta = frame.theta_of(axis);
         if self.outside_band(theta, lambda) {
             return 1.0;
         }
-        let (phi, theta) = frame.angles(axis);
-        self.visibility_at(phi, theta, lambda)
+        self.visibility_at(frame.phi_of(axis), theta, lambda)
     }
 
     /// The set of `cells` (of one point).
@@ -365,13 +379,14 @@ impl<'a> CellSet<'a> {
         if theta > FRAC_PI_2 {
             return 1.0;
         }
+        let s = sin_of(theta);
         // A margin far above the f32 rounding of the stored bounds.
         let margin = 1e-6;
         let run = |from: usize, to: usize| &self.cells[starts[from] as usize..starts[to] as usize];
         let (cols, rows) = (BASE.0 as i64, BASE.1 as i64);
         let row_of = |t: f64| floor_i64(t / BASE_DTHETA).clamp(0, rows - 1) as usize;
         let (j_lo, j_hi) = (row_of(theta - reach - margin), row_of(theta + reach + margin));
-        let half = reach / theta.sin().max(1e-6) + margin;
+        let half = reach / s + margin;
         let (c_lo, c_hi) = (floor_i64((phi - half) / BASE_DPHI), floor_i64((phi + half) / BASE_DPHI));
         let mut groups: [&[Cell]; 2 * BASE.1 as usize] = [&[]; 2 * BASE.1 as usize];
         let mut n = 0;
@@ -393,7 +408,7 @@ impl<'a> CellSet<'a> {
                 }
             }
         }
-        visibility_in(&groups[..n], phi, theta, lambda)
+        visibility_in(&groups[..n], phi, theta, s, lambda)
     }
 }
 
