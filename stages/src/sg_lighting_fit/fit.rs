@@ -124,6 +124,11 @@ fn initial(n: usize, mean: [f64; 3]) -> Vec<Lobe> {
 
 /// Lobe values below this exponent are skipped (e^−30 ≈ 1e-13).
 const CULL: f64 = 30.0;
+/// The gradient's cut: a lobe adds nothing to a texel's model or gradient
+/// past e^−16 (1e-7) of its peak. At e^−30 (as [`CULL`]) the Adam steps
+/// took city.hdr's fit 0.96 s instead of 0.80 s, with the same errors to
+/// four digits on city, park and studio; at e^−12 the fourth digit moves.
+const GRAD_CULL: f64 = 16.0;
 const CHUNK: usize = 256;
 
 /// Non-negative least squares for the amplitudes (axes and λ fixed), per
@@ -192,7 +197,7 @@ fn gradient(s: &Samples, lobes: &[Lobe]) -> Vec<(DVec3, f64, [f64; 3])> {
                 for (k, lobe) in lobes.iter().enumerate() {
                     let x = 0.5 * (d - lobe.axis).length_squared();
                     let lx = x * lambdas[k];
-                    vals[k] = if lx < CULL { (-lx).exp() } else { 0.0 };
+                    vals[k] = if lx < GRAD_CULL { (-lx).exp() } else { 0.0 };
                     for c in 0..3 {
                         model[c] += mus[k][c] * vals[k];
                     }

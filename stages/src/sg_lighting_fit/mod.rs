@@ -66,7 +66,8 @@ impl Stage for SgLightingFit {
     const NAME: &'static str = "sg_lighting_fit";
     // 2: the working map's polar rows merged (`fit::downsample_equal_area`);
     //    the gloss error's kernel cut at e^−20.
-    const VERSION: u32 = 2;
+    // 3: the gradient's lobes cut at e^−16 (`fit::GRAD_CULL`).
+    const VERSION: u32 = 3;
     const INPUTS: &'static [Slot] = &[Slot::required("environment", ArtifactKind::EnvironmentMap)];
 
     fn run_cpu(p: &LightingFitParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<LightingSg, StageError> {
