@@ -19,7 +19,7 @@
 //! The cell quadrature's nodes per axis of a base cell (`cell_quadrature`)
 //! moved no error in the study (default scene 2.28 / 2.29 / 2.30 % with 3,
 //! 2 and 1 at 160 × 120; glossy_studio unchanged to four digits), so
-//! `draft` and `default` take 2, a third of the nodes and 0.6 s of the
+//! `draft` and `default` take 2, a third of the nodes and 0.9 s of the
 //! default scene's shading at 512 × 384; `high` and `ultra` keep 3.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};

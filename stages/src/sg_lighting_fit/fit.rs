@@ -294,3 +294,44 @@ pub fn fit_smooth(map: &EnvironmentMap, n: usize, width: u32, iterations: u32) -
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Merging the polar texels keeps every row's energy and solid angle
+    /// (so the fit's weighted sums see the same map), keeps the equator's
+    /// texels as they are, and gives no merged texel more than about twice
+    /// its height in width.
+    #[test]
+    fn equal_area_rows_conserve_energy_and_solid_angle() {
+        let (w, h) = (256u32, 128u32);
+        let mut s = 9u64;
+        let texels: Vec<[f32; 3]> = (0..w * h)
+            .map(|_| {
+                std::array::from_fn(|_| {
+                    s = crate::random::splitmix64(s);
+                    (s >> 40) as f32 / (1u64 << 24) as f32
+                })
+            })
+            .collect();
+        let map = EnvironmentMap { width: w, height: h, texels, source: String::new(), clamped_texels: 0 };
+        let box_ = downsample(&map, 128);
+        let merged = downsample_equal_area(&map, 128);
+        let energy = |s: &Samples| -> [f64; 3] {
+            std::array::from_fn(|c| s.values.iter().zip(&s.omega).map(|(v, o)| v[c] * o).sum())
+        };
+        let (eb, em) = (energy(&box_), energy(&merged));
+        for c in 0..3 {
+            assert!((eb[c] - em[c]).abs() <= 1e-12 * eb[c], "channel {c}: {} vs {}", eb[c], em[c]);
+        }
+        let om: f64 = merged.omega.iter().sum();
+        assert!((om - 4.0 * std::f64::consts::PI).abs() < 1e-9, "solid angle {om}");
+        assert_eq!(box_.dirs.len(), 128 * 64);
+        assert_eq!(merged.dirs.len(), 6258, "texels after merging");
+        // The equator rows keep their 128 texels; every direction is unit.
+        assert!(merged.dirs.iter().all(|d| (d.length() - 1.0).abs() < 1e-6));
+        let equator: usize = merged.dirs.iter().filter(|d| d.y.abs() < 0.03).count();
+        assert_eq!(equator, 2 * 128, "the two rows nearest the equator");
+    }
+}
