@@ -309,19 +309,8 @@ mod tests {
     #[test]
     fn prefilters_by_rows_match_the_direct_sums() {
         let (w, h) = (64u32, 32u32);
-        let mut s = 3u64;
-        let texels: Vec<[f32; 3]> = (0..w * h)
-            .map(|k| {
-                if k == 9 * w + 17 {
-                    return [5e4, 4e4, 3e4];
-                }
-                std::array::from_fn(|_| {
-                    s = crate::random::splitmix64(s);
-                    (s >> 40) as f32 / (1u64 << 24) as f32
-                })
-            })
-            .collect();
-        let map = EnvironmentMap { width: w, height: h, texels, source: String::new(), clamped_texels: 0 };
+        let mut map = super::super::random_map(w, h, 3);
+        map.texels[(9 * w + 17) as usize] = [5e4, 4e4, 3e4];
         let probe = EnvironmentMap {
             width: PROBE.0,
             height: PROBE.1,

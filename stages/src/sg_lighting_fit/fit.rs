@@ -301,21 +301,10 @@ mod tests {
 
     /// Merging the polar texels keeps every row's energy and solid angle
     /// (so the fit's weighted sums see the same map), keeps the equator's
-    /// texels as they are, and gives no merged texel more than about twice
-    /// its height in width.
+    /// texels as they are and takes 128 × 64 texels to 6 258.
     #[test]
     fn equal_area_rows_conserve_energy_and_solid_angle() {
-        let (w, h) = (256u32, 128u32);
-        let mut s = 9u64;
-        let texels: Vec<[f32; 3]> = (0..w * h)
-            .map(|_| {
-                std::array::from_fn(|_| {
-                    s = crate::random::splitmix64(s);
-                    (s >> 40) as f32 / (1u64 << 24) as f32
-                })
-            })
-            .collect();
-        let map = EnvironmentMap { width: w, height: h, texels, source: String::new(), clamped_texels: 0 };
+        let map = super::super::random_map(256, 128, 9);
         let box_ = downsample(&map, 128);
         let merged = downsample_equal_area(&map, 128);
         let energy = |s: &Samples| -> [f64; 3] {

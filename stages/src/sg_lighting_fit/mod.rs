@@ -114,3 +114,18 @@ pub fn with_errors(map: &EnvironmentMap, lobes: Vec<SgLobe>) -> LightingSg {
 pub fn fit_environment(map: &EnvironmentMap, p: &LightingFitParams) -> LightingSg {
     with_errors(map, fit_lobes(map, p))
 }
+
+/// A `w` × `h` map of uniform random radiance in [0, 1) (the tests' input).
+#[cfg(test)]
+fn random_map(w: u32, h: u32, seed: u64) -> EnvironmentMap {
+    let mut s = seed;
+    let texels: Vec<[f32; 3]> = (0..w * h)
+        .map(|_| {
+            std::array::from_fn(|_| {
+                s = crate::random::splitmix64(s);
+                (s >> 40) as f32 / (1u64 << 24) as f32
+            })
+        })
+        .collect();
+    EnvironmentMap { width: w, height: h, texels, source: String::new(), clamped_texels: 0 }
+}
