@@ -145,14 +145,49 @@ fn cell(p: Vec3, size: f32) -> (i64, i64, i64) {
     ((p.x / size).floor() as i64, (p.y / size).floor() as i64, (p.z / size).floor() as i64)
 }
 
+/// Samples bucketed per object in cells of twice that object's largest
+/// spacing: every pair the stage forms (same object, within twice the
+/// larger spacing) lies in neighbouring cells. One grid at the scene's
+/// largest spacing (the floor's) put all of Suzanne's samples in a few
+/// cells, so each of them scanned and sorted all the others.
+struct ObjectGrid {
+    /// Per object: its cell size.
+    size: Vec<f32>,
+    cells: HashMap<(u32, i64, i64, i64), Vec<u32>>,
+}
+
+impl ObjectGrid {
+    fn new(samples: &[Sample]) -> Self {
+        let objects = samples.iter().map(|s| s.object as usize + 1).max().unwrap_or(0);
+        let mut size = vec![1e-9f32; objects];
+        for s in samples {
+            size[s.object as usize] = size[s.object as usize].max(2.0 * s.spacing);
+        }
+        let mut cells: HashMap<(u32, i64, i64, i64), Vec<u32>> = HashMap::new();
+        for (i, s) in samples.iter().enumerate() {
+            let (x, y, z) = cell(s.position, size[s.object as usize]);
+            cells.entry((s.object, x, y, z)).or_default().push(i as u32);
+        }
+        ObjectGrid { size, cells }
+    }
+
+    /// The samples of `s`'s object in the 27 cells around it, ascending.
+    fn near(&self, s: &Sample) -> Vec<u32> {
+        let (cx, cy, cz) = cell(s.position, self.size[s.object as usize]);
+        let mut near: Vec<u32> = (-1..=1)
+            .flat_map(|dx| (-1..=1).flat_map(move |dy| (-1..=1).map(move |dz| (cx + dx, cy + dy, cz + dz))))
+            .filter_map(|(x, y, z)| self.cells.get(&(s.object, x, y, z)))
+            .flatten()
+            .copied()
+            .collect();
+        near.sort_unstable();
+        near
+    }
+}
+
 /// Neighbour lists (CSR): same object, within twice the larger spacing, normals within β.
 pub fn neighbours(set: &mut SampleSet, beta_deg: f32) {
-    let max_spacing = set.samples.iter().map(|s| s.spacing).fold(0.0f32, f32::max).max(1e-9);
-    let size = 2.0 * max_spacing;
-    let mut grid: HashMap<(i64, i64, i64), Vec<u32>> = HashMap::new();
-    for (i, s) in set.samples.iter().enumerate() {
-        grid.entry(cell(s.position, size)).or_default().push(i as u32);
-    }
+    let grid = ObjectGrid::new(&set.samples);
     let cos_beta = beta_deg.to_radians().cos();
     // Each sample's list in parallel, concatenated in sample order.
     let found: Vec<Vec<u32>> = set
@@ -160,28 +195,15 @@ pub fn neighbours(set: &mut SampleSet, beta_deg: f32) {
         .par_iter()
         .enumerate()
         .map(|(i, s)| {
-            let (cx, cy, cz) = cell(s.position, size);
-            let mut found = Vec::new();
-            for dx in -1..=1 {
-                for dy in -1..=1 {
-                    for dz in -1..=1 {
-                        if let Some(v) = grid.get(&(cx + dx, cy + dy, cz + dz)) {
-                            for &j in v {
-                                let o = &set.samples[j as usize];
-                                let r = 2.0 * s.spacing.max(o.spacing);
-                                if j as usize != i
-                                    && o.object == s.object
-                                    && o.normal.dot(s.normal) >= cos_beta
-                                    && (o.position - s.position).length() <= r
-                                {
-                                    found.push(j);
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-            found.sort_unstable();
+            let mut found = grid.near(s);
+            found.retain(|&j| {
+                let o = &set.samples[j as usize];
+                let r = 2.0 * s.spacing.max(o.spacing);
+                j as usize != i
+                    && o.object == s.object
+                    && o.normal.dot(s.normal) >= cos_beta
+                    && (o.position - s.position).length() <= r
+            });
             found
         })
         .collect();
@@ -258,12 +280,7 @@ pub fn refine(scene: &PosedScene, prev: &SampleSet, maps: &VisibilityMaps, p: &S
     let cos_beta = p.normal_tolerance_deg.to_radians().cos();
     let cos_fold = CURVATURE_LIMIT_DEG.to_radians().cos();
     let dirs = crate::visibility_maps::local_directions(&maps.layout);
-    let max_spacing = prev.samples.iter().map(|s| s.spacing).fold(0.0f32, f32::max).max(1e-9);
-    let size = 2.0 * max_spacing;
-    let mut grid: HashMap<(i64, i64, i64), Vec<u32>> = HashMap::new();
-    for (i, s) in prev.samples.iter().enumerate() {
-        grid.entry(cell(s.position, size)).or_default().push(i as u32);
-    }
+    let grid = ObjectGrid::new(&prev.samples);
     // Regions: (centre, radius, parent) for each pair that asks for more
     // samples, in sample order (each sample's pairs in parallel: the map
     // comparisons, world-direction ones for curved pairs, were most of the
@@ -277,15 +294,7 @@ pub fn refine(scene: &PosedScene, prev: &SampleSet, maps: &VisibilityMaps, p: &S
             if s.level != parent_level {
                 return out;
             }
-            let (cx, cy, cz) = cell(s.position, size);
-            let mut near: Vec<u32> = (-1..=1)
-                .flat_map(|dx| (-1..=1).flat_map(move |dy| (-1..=1).map(move |dz| (cx + dx, cy + dy, cz + dz))))
-                .filter_map(|k| grid.get(&k))
-                .flatten()
-                .copied()
-                .collect();
-            near.sort_unstable();
-            for j in near {
+            for j in grid.near(s) {
                 let o = &prev.samples[j as usize];
                 if j as usize == i || o.object != s.object || ((j as usize) < i && o.level == parent_level) {
                     continue;
