@@ -65,6 +65,11 @@ pub fn decode_png(bytes: &[u8], srgb: bool) -> Result<RgbaF32, String> {
 }
 
 /// Writes an RGB float image as OpenEXR (channels R, G, B as f32), atomically.
+///
+/// The blocks go to the file in increasing order: with exr's default
+/// (line order "unspecified") they were written as the compression
+/// threads finished them, so the same image gave different bytes from
+/// run to run.
 pub fn write_exr(
     path: &Path,
     width: u32,
@@ -76,7 +81,8 @@ pub fn write_exr(
         let p = pixel(pos.x(), pos.y());
         (p[0], p[1], p[2])
     });
-    let image = exr::prelude::Image::from_channels((width as usize, height as usize), channels);
+    let encoding = Encoding { line_order: LineOrder::Increasing, ..Encoding::FAST_LOSSLESS };
+    let image = exr::prelude::Image::from_encoded_channels((width as usize, height as usize), encoding, channels);
     let mut bytes = Vec::new();
     image
         .write()
@@ -112,4 +118,34 @@ pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Resul
         .write_image(rgb, width, height, image::ExtendedColorType::Rgb8)
         .map_err(|e| format!("{}: cannot encode PNG: {e}", path.display()))?;
     crate::fsutil::write_atomic(path, &bytes).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The same image gives the same bytes however the compression threads
+    /// finish, and reads back bit for bit.
+    #[test]
+    fn exr_files_are_deterministic_and_exact() {
+        let dir = std::env::temp_dir().join(format!("avis-exr-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let (w, h) = (300u32, 200u32);
+        let image = Image {
+            width: w,
+            height: h,
+            pixels: (0..w * h).map(|k| [k as f32 * 0.37, (k % 97) as f32, 1.0 / (k + 1) as f32]).collect(),
+        };
+        let files: Vec<Vec<u8>> = (0..4)
+            .map(|i| {
+                let path = dir.join(format!("{i}.exr"));
+                write_image_exr(&path, &image).expect("write");
+                std::fs::read(&path).expect("read")
+            })
+            .collect();
+        assert!(files.windows(2).all(|f| f[0] == f[1]), "the same image wrote different bytes");
+        let back = read_image_exr(&dir.join("0.exr")).expect("read back");
+        assert_eq!(back, image);
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
