@@ -67,41 +67,62 @@ pub struct Quality {
 
 /// The preset's knobs.
 pub fn preset(name: &str) -> Option<Quality> {
-    let q = |sg_lobes,
-             brdf_lobes,
-             map_phi,
-             map_theta,
-             base_spacing,
-             max_level,
-             sample_budget,
-             cell_depth,
-             quadrature,
-             aa,
-             spread| {
-        Quality {
-            preset: name.to_string(),
-            sg_lobes,
-            brdf_lobes,
-            map_phi,
-            map_theta,
-            base_spacing,
-            refine_threshold: 0.1,
-            max_level,
-            sample_budget,
-            normal_tolerance_deg: 25.0,
-            cell_depth,
-            lambda_split: 16.0,
-            cell_quadrature: quadrature,
-            seed: 1,
-            aa,
-            refine_spread_deg: spread,
-        }
+    // What every preset shares; each preset below names what it changes.
+    let base = Quality {
+        preset: name.to_string(),
+        sg_lobes: 64,
+        brdf_lobes: 4,
+        map_phi: 64,
+        map_theta: 16,
+        base_spacing: 0.02,
+        refine_threshold: 0.1,
+        max_level: 3,
+        sample_budget: 100_000,
+        normal_tolerance_deg: 25.0,
+        cell_depth: 1,
+        lambda_split: 16.0,
+        cell_quadrature: 2,
+        seed: 1,
+        aa: 2,
+        refine_spread_deg: 180.0,
     };
     Some(match name {
-        "draft" => q(16, 2, 16, 4, 0.08, 2, 20_000, 0, 2, 1, 180.0),
-        "default" => q(64, 4, 64, 16, 0.02, 3, 100_000, 1, 2, 2, 180.0),
-        "high" => q(128, 4, 64, 16, 0.01, 3, 400_000, 2, 3, 3, 5.0),
-        "ultra" => q(256, 4, 128, 32, 0.01, 4, 1_600_000, 3, 3, 4, 5.0),
+        "draft" => Quality {
+            sg_lobes: 16,
+            brdf_lobes: 2,
+            map_phi: 16,
+            map_theta: 4,
+            base_spacing: 0.08,
+            max_level: 2,
+            sample_budget: 20_000,
+            cell_depth: 0,
+            aa: 1,
+            ..base
+        },
+        "default" => base,
+        "high" => Quality {
+            sg_lobes: 128,
+            base_spacing: 0.01,
+            sample_budget: 400_000,
+            cell_depth: 2,
+            cell_quadrature: 3,
+            aa: 3,
+            refine_spread_deg: 5.0,
+            ..base
+        },
+        "ultra" => Quality {
+            sg_lobes: 256,
+            map_phi: 128,
+            map_theta: 32,
+            base_spacing: 0.01,
+            max_level: 4,
+            sample_budget: 1_600_000,
+            cell_depth: 3,
+            cell_quadrature: 3,
+            aa: 4,
+            refine_spread_deg: 5.0,
+            ..base
+        },
         _ => return None,
     })
 }

@@ -66,7 +66,15 @@ fn cell_exact(c: &Cell, frame: &PointFrame, p: DVec3, lambda: f64) -> f64 {
 fn cell_quadrature_is_within_its_stated_bound() {
     let frame = PointFrame::new(Vec3::Y);
     let lambda_split = ShadingParams::default().lambda_split as f64;
-    for n in [2usize, 3] {
+    // Every preset's rule, each once.
+    let mut rules: Vec<usize> = ["draft", "default", "high", "ultra"]
+        .iter()
+        .map(|name| avis_stages::quality::preset(name).expect("a preset").cell_quadrature as usize)
+        .collect();
+    rules.sort_unstable();
+    rules.dedup();
+    assert_eq!(rules, [2, 3], "the presets' rules (a new one needs its bound stated and measured)");
+    for n in rules {
         let mut u = uniforms(7);
         let mut worst = [0.0f64; 3];
         for trial in 0..1800 {
@@ -100,7 +108,7 @@ fn cell_quadrature_is_within_its_stated_bound() {
             let err = (got - want).abs() / avis_stages::sg::sphere_integral(lambda);
             worst[depth] = worst[depth].max(err);
         }
-        let bound = cell_quadrature_max_error(n).expect("a stated bound for the presets' rules");
+        let bound = cell_quadrature_max_error(n).expect("every preset's rule has a stated bound");
         println!(
             "{n} × {n} rule: worst cell quadrature error by depth 0 / 1 / 2: {:.3e} / {:.3e} / {:.3e} of the lobe's sphere integral (bound {bound:.1e})",
             worst[0], worst[1], worst[2]

@@ -171,7 +171,8 @@ impl ObjectGrid {
         ObjectGrid { size, cells }
     }
 
-    /// The samples of `s`'s object in the 27 cells around it, ascending.
+    /// The samples of `s`'s object (and no other's) in the 27 cells around
+    /// it, ascending.
     fn near(&self, s: &Sample) -> Vec<u32> {
         let (cx, cy, cz) = cell(s.position, self.size[s.object as usize]);
         let mut near: Vec<u32> = (-1..=1)
@@ -199,10 +200,7 @@ pub fn neighbours(set: &mut SampleSet, beta_deg: f32) {
             found.retain(|&j| {
                 let o = &set.samples[j as usize];
                 let r = 2.0 * s.spacing.max(o.spacing);
-                j as usize != i
-                    && o.object == s.object
-                    && o.normal.dot(s.normal) >= cos_beta
-                    && (o.position - s.position).length() <= r
+                j as usize != i && o.normal.dot(s.normal) >= cos_beta && (o.position - s.position).length() <= r
             });
             found
         })
@@ -296,7 +294,7 @@ pub fn refine(scene: &PosedScene, prev: &SampleSet, maps: &VisibilityMaps, p: &S
             }
             for j in grid.near(s) {
                 let o = &prev.samples[j as usize];
-                if j as usize == i || o.object != s.object || ((j as usize) < i && o.level == parent_level) {
+                if j as usize == i || ((j as usize) < i && o.level == parent_level) {
                     continue;
                 }
                 let spacing = s.spacing.max(o.spacing);
