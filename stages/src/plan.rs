@@ -441,6 +441,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         lambda_split: quality.lambda_split,
         quadrature: quality.cell_quadrature,
         refine_spread_deg: quality.refine_spread_deg,
+        lookup_tolerance: quality.lookup_tolerance,
     };
     let mut shading_names = Vec::new();
     let mut image_of: Vec<(NodeId, NodeId)> = Vec::new();
@@ -468,7 +469,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         stage: "shading",
         decision: if !per_frame && frame_count > 1 { Decision::Reuse } else { Decision::Run },
         reason: format!(
-            "{} lobe pairs per point{}, wide lobes (λ ≤ {}) by {}² Gauss–Legendre nodes per occluded base cell (one fewer per axis per split){}",
+            "{} lobe pairs per point{}, wide lobes (λ ≤ {}) by {}² Gauss–Legendre nodes per occluded base cell (one fewer per axis per split), sharp terms under {} / N of the point's unshadowed radiance unlooked-up{}",
             if all_diffuse {
                 "diffuse only: L".to_string()
             } else {
@@ -477,6 +478,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             if visibility_of.is_empty() { ", unshadowed" } else { "" },
             shading.lambda_split,
             shading.quadrature,
+            shading.lookup_tolerance,
             if !per_frame && frame_count > 1 {
                 format!("; static scene and camera: one image for all {frame_count} frames")
             } else {

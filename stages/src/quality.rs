@@ -55,6 +55,9 @@ pub struct Quality {
     pub lambda_split: f32,
     /// Gauss–Legendre nodes per axis of an occluded base cell (one fewer per split).
     pub cell_quadrature: u32,
+    /// ε of the shading's sharp-lookup budget (see
+    /// [`crate::shading::ShadingParams::lookup_tolerance`]).
+    pub lookup_tolerance: f32,
     /// Seed.
     pub seed: u64,
     /// aa × aa primary rays per pixel.
@@ -82,6 +85,7 @@ pub fn preset(name: &str) -> Option<Quality> {
         cell_depth: 1,
         lambda_split: 16.0,
         cell_quadrature: 2,
+        lookup_tolerance: 1e-2,
         seed: 1,
         aa: 2,
         refine_spread_deg: 180.0,
@@ -106,6 +110,7 @@ pub fn preset(name: &str) -> Option<Quality> {
             sample_budget: 400_000,
             cell_depth: 2,
             cell_quadrature: 3,
+            lookup_tolerance: 1e-3,
             aa: 3,
             refine_spread_deg: 5.0,
             ..base
@@ -119,6 +124,7 @@ pub fn preset(name: &str) -> Option<Quality> {
             sample_budget: 1_600_000,
             cell_depth: 3,
             cell_quadrature: 3,
+            lookup_tolerance: 1e-4,
             aa: 4,
             refine_spread_deg: 5.0,
             ..base
@@ -147,6 +153,7 @@ pub fn resolve(scene: &Scene, preset_name: Option<&str>) -> Option<Quality> {
         cell_depth,
         lambda_split,
         cell_quadrature,
+        lookup_tolerance,
         seed,
         refine_spread_deg
     );

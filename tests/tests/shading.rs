@@ -350,9 +350,69 @@ fn every_fixture_scene_renders_finite() {
     }
 }
 
+/// A fixture scene's shading inputs as the CPU pipeline makes them at
+/// `width` × `height` under `preset` (its lobes, table and cells).
+struct PipelineInputs {
+    scene: PosedScene,
+    camera: Camera,
+    environment: avis_pipeline::artifact::EnvironmentMap,
+    lighting: LightingSg,
+    brdf: Option<avis_pipeline::artifact::BrdfSgTable>,
+    visibility: ShadingVisibility,
+}
+
+impl PipelineInputs {
+    fn of(name: &str, width: u32, height: u32, preset: &str) -> Self {
+        let mut scene = load_scene(&avis_tests::fixtures().join(format!("scenes/{name}.toml"))).unwrap();
+        scene.render.width = width;
+        scene.render.height = height;
+        let mut exec = Executor::new(BackendChoice::Cpu);
+        let r = render_frame(&scene, &frame_options(0, Some(preset)), &mut exec, &mut |_| {}).unwrap();
+        let art = |n: &str| r.run.outputs[r.plan.dag.find(n).unwrap_or_else(|| panic!("{name}: no node {n}"))].clone();
+        use avis_pipeline::AnyArtifact as A;
+        let brdf = r.plan.dag.find("svbrdf_sg_fit").map(|id| match r.run.outputs[id].as_ref() {
+            A::BrdfSgTable(t) => t.clone(),
+            _ => panic!("{name}: svbrdf_sg_fit is not a table"),
+        });
+        match (
+            art("pose_scene").as_ref(),
+            art("camera").as_ref(),
+            art("environment").as_ref(),
+            art("sg_lighting_fit").as_ref(),
+            art("interpolation").as_ref(),
+        ) {
+            (A::PosedScene(s), A::Camera(c), A::EnvironmentMap(e), A::LightingSg(l), A::ShadingVisibility(v)) => {
+                PipelineInputs {
+                    scene: s.clone(),
+                    camera: c.clone(),
+                    environment: e.clone(),
+                    lighting: l.clone(),
+                    brdf,
+                    visibility: v.clone(),
+                }
+            }
+            _ => panic!("{name}: unexpected artifact kinds"),
+        }
+    }
+
+    /// The frame's inputs, with `visibility` in place of the pipeline's cells.
+    fn frame<'a>(&'a self, visibility: &'a ShadingVisibility) -> FrameInputs<'a> {
+        FrameInputs {
+            scene: &self.scene,
+            camera: &self.camera,
+            environment: &self.environment,
+            lighting: &self.lighting,
+            brdf: self.brdf.as_ref(),
+            visibility: Some(visibility),
+        }
+    }
+}
+
 /// The GPU twin against the CPU on the same inputs (the CPU pipeline's
 /// lobes, table and cells): a glossy scene under area lights, the SVBRDF
-/// scene (textures) and the hard cases (a near-mirror under the sun).
+/// scene (textures) and the hard cases (a near-mirror under the sun), with
+/// the default preset's sharp-lookup budget (each twin skips the same
+/// terms, up to the f32 rounding of a term at the threshold).
 #[test]
 fn cpu_and_gpu_shading_agree() {
     let gpu = match avis_pipeline::gpu::GpuContext::shared() {
@@ -362,29 +422,11 @@ fn cpu_and_gpu_shading_agree() {
             return;
         }
     };
+    let tolerance = avis_stages::quality::preset("default").unwrap().lookup_tolerance;
     for name in ["glossy_city", "glossy_studio", "svbrdf", "hard_cases"] {
-        let mut scene = load_scene(&avis_tests::fixtures().join(format!("scenes/{name}.toml"))).unwrap();
-        scene.render.width = 48;
-        scene.render.height = 36;
-        let mut exec = Executor::new(BackendChoice::Cpu);
-        let r = render_frame(&scene, &frame_options(0, Some("default")), &mut exec, &mut |_| {}).unwrap();
-        let art = |n: &str| r.run.outputs[r.plan.dag.find(n).unwrap_or_else(|| panic!("{name}: no node {n}"))].clone();
-        let (scene_a, cam_a, env_a, light_a) =
-            (art("pose_scene"), art("camera"), art("environment"), art("sg_lighting_fit"));
-        let brdf_a = r.plan.dag.find("svbrdf_sg_fit").map(|id| r.run.outputs[id].clone());
-        let vis_a = art("interpolation");
-        use avis_pipeline::AnyArtifact as A;
-        let (A::PosedScene(s), A::Camera(c), A::EnvironmentMap(e), A::LightingSg(l), A::ShadingVisibility(v)) =
-            (scene_a.as_ref(), cam_a.as_ref(), env_a.as_ref(), light_a.as_ref(), vis_a.as_ref())
-        else {
-            panic!("{name}: unexpected artifact kinds")
-        };
-        let brdf = match brdf_a.as_deref() {
-            Some(A::BrdfSgTable(t)) => Some(t),
-            _ => None,
-        };
-        let inp = FrameInputs { scene: s, camera: c, environment: e, lighting: l, brdf, visibility: Some(v) };
-        let p = ShadingParams::default();
+        let inputs = PipelineInputs::of(name, 48, 36, "default");
+        let inp = inputs.frame(&inputs.visibility);
+        let p = ShadingParams { lookup_tolerance: tolerance, ..ShadingParams::default() };
         let (cpu_img, cpu_stats) = shade(&inp, &p);
         let (gpu_img, gpu_stats) = avis_stages::shading::gpu::shade(gpu, &inp, &p).unwrap();
         assert_eq!(gpu_img.non_finite_count(), 0, "{name}");
@@ -404,18 +446,74 @@ fn cpu_and_gpu_shading_agree() {
         let rel = compare(&gpu_img, &cpu_img, None).rel_rmse;
         println!(
             "{name}: GPU vs CPU rel. RMSE {rel:.2e}, worst pixel {worst:.2e} of the mean (pixel {at}: {:?} vs {:?}); \
-             lobe pairs {} / {}, sharp lookups {} / {}, quadrature nodes {} / {}",
+             lobe pairs {} / {}, sharp lookups {} / {}, skipped {} / {}, quadrature nodes {} / {}",
             gpu_img.pixels[at],
             cpu_img.pixels[at],
             gpu_stats.lobe_pairs,
             cpu_stats.lobe_pairs,
             gpu_stats.sharp_lookups,
             cpu_stats.sharp_lookups,
+            gpu_stats.skipped_lookups,
+            cpu_stats.skipped_lookups,
             gpu_stats.quadrature_nodes,
             cpu_stats.quadrature_nodes
         );
         assert_eq!((cpu_stats.shading_points, cpu_stats.lobe_pairs), (gpu_stats.shading_points, gpu_stats.lobe_pairs));
+        let (a, b) = (cpu_stats.skipped_lookups as f64, gpu_stats.skipped_lookups as f64);
+        assert!((a - b).abs() <= 1e-3 * a.max(b) + 2.0, "{name}: skipped {a} on the CPU, {b} on the GPU");
         assert!(rel < 1e-5 && worst < 1e-3, "{name}: rel {rel}, worst {worst}");
+    }
+}
+
+/// The sharp-lookup budget's bound (`shading::cpu::SharpBudget`): the terms
+/// it skips carry at most ε of a point's unshadowed radiance T and take
+/// V = ½, so each pixel moves by at most ε/2 of its unshadowed value
+/// (summed over RGB) against looking every term up. Checked per pixel at
+/// a large ε (0.2, so that many terms are skipped) on the default scene's
+/// glossy Suzanne and the hard cases' near-mirror under the sun; T from
+/// the same points shaded with no cells.
+#[test]
+fn sharp_lookup_budget_stays_within_its_bound() {
+    let eps = 0.2f32;
+    for name in ["default", "hard_cases"] {
+        let inputs = PipelineInputs::of(name, 64, 48, "default");
+        let open = ShadingVisibility {
+            points: inputs
+                .visibility
+                .points
+                .iter()
+                .map(|p| ShadingPoint { first_cell: 0, cell_count: 0, ..*p })
+                .collect(),
+            cells: vec![],
+            ..inputs.visibility.clone()
+        };
+        let exact_p = ShadingParams { lookup_tolerance: 0.0, ..ShadingParams::default() };
+        let (exact, exact_stats) = shade(&inputs.frame(&inputs.visibility), &exact_p);
+        let (skipping, stats) =
+            shade(&inputs.frame(&inputs.visibility), &ShadingParams { lookup_tolerance: eps, ..exact_p.clone() });
+        let (unshadowed, _) = shade(&inputs.frame(&open), &exact_p);
+        assert_eq!(exact_stats.skipped_lookups, 0, "{name}: ε = 0 looks every term up");
+        assert_eq!(stats.sharp_lookups + stats.skipped_lookups, exact_stats.sharp_lookups, "{name}");
+        let mut worst = 0.0f64;
+        for ((a, b), u) in skipping.pixels.iter().zip(&exact.pixels).zip(&unshadowed.pixels) {
+            let moved: f64 = (0..3).map(|c| (a[c] as f64 - b[c] as f64).abs()).sum();
+            let open_sum: f64 = u.iter().map(|&x| x as f64).sum();
+            // f32 pixels: a few ulps of the values themselves on top of the bound.
+            let slack = 1e-6 * (open_sum + b.iter().map(|&x| x as f64).sum::<f64>());
+            assert!(
+                moved <= 0.5 * eps as f64 * open_sum + slack,
+                "{name}: moved {moved}, bound {}",
+                0.5 * eps as f64 * open_sum
+            );
+            if open_sum > 0.0 {
+                worst = worst.max(moved / (0.5 * eps as f64 * open_sum));
+            }
+        }
+        println!(
+            "{name}: {} of {} sharp terms skipped at ε = {eps}; the worst pixel moved {worst:.3} of its bound",
+            stats.skipped_lookups, exact_stats.sharp_lookups
+        );
+        assert!(stats.skipped_lookups > exact_stats.sharp_lookups / 10, "{name}: the budget skipped too few to test");
     }
 }
 

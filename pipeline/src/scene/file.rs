@@ -93,6 +93,9 @@ pub struct QualityOverrides {
     pub cell_quadrature: Option<u32>,
     /// Normal spread (degrees, 0 to 180) within a pixel past which it is traced again at (aa + 2)².
     pub refine_spread_deg: Option<f32>,
+    /// ε (0 to 1): a point's sharp terms each under ε / N of its unshadowed
+    /// radiance skip the cell-edge search (error at most ε / 2 of it).
+    pub lookup_tolerance: Option<f32>,
     /// Seed of every random choice.
     pub seed: Option<u64>,
 }

@@ -289,6 +289,11 @@ fn check_quality(cx: &Ctx<'_>, q: &QualityOverrides) -> Result<(), SceneError> {
     range_f("quality.normal_tolerance_deg", q.normal_tolerance_deg, 0.0, 60.0)?;
     range_f("quality.lambda_split", q.lambda_split, 0.0, 1e5)?;
     range_f("quality.refine_spread_deg", q.refine_spread_deg, 0.0, 180.0)?;
+    if let Some(v) = q.lookup_tolerance
+        && !(0.0..=1.0).contains(&v)
+    {
+        return Err(cx.err("quality.lookup_tolerance", format!("{v} is out of range 0..=1")));
+    }
     Ok(())
 }
 

@@ -319,20 +319,16 @@ fn base_cell_of(c: &Cell) -> Option<usize> {
 impl<'a> CellSet<'a> {
     /// Whether an axis at `theta` lies more than the reach of a lobe of
     /// sharpness `lambda` above or below every cell (then it is visible).
-    fn outside_band(&self, theta: f64, lambda: f64) -> bool {
+    pub fn outside_band(&self, theta: f64, lambda: f64) -> bool {
         let reach = EDGE_REACH_SIGMAS / lambda.sqrt();
         theta + reach <= self.theta.0 || theta - reach >= self.theta.1
     }
 
-    /// [`CellSet::visibility_at`] of the unit world direction `axis` in
-    /// `frame`: θ first, and φ (an `atan2`) only when the θ band does not
-    /// already answer. The same value as from [`PointFrame::angles`].
-    pub fn visibility_of(&self, frame: &PointFrame, axis: DVec3, lambda: f64) -> f64 {
-        let theta = frame.theta_of(axis);
-        if self.outside_band(theta, lambda) {
-            return 1.0;
-        }
-        self.visibility_at(frame.phi_of(axis), theta, lambda)
+    /// Whether a sharp lobe at `theta` sees none of the cells: below the
+    /// horizon (the hemisphere integral has cut it) or outside the θ band;
+    /// [`CellSet::visibility_at`] is then exactly 1.
+    pub fn clear_of_cells(&self, theta: f64, lambda: f64) -> bool {
+        theta > FRAC_PI_2 || self.outside_band(theta, lambda)
     }
 
     /// The set of `cells` (of one point).

@@ -47,6 +47,71 @@ struct Shader<'a> {
     table: Option<BrdfLookup<'a>>,
     lambda_split: f64,
     nodes: usize,
+    lookup_tolerance: f64,
+}
+
+/// One diffuse or specular term of a point: its unshadowed RGB and, for
+/// a sharp one over a point with cells, what its visibility is read at.
+#[derive(Clone, Copy, Debug)]
+pub struct Term {
+    /// The term's radiance with V = 1.
+    pub rgb: [f64; 3],
+    /// Where its visibility comes from.
+    pub lookup: Lookup,
+}
+
+/// Where a term's visibility comes from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Lookup {
+    /// Not sharp (or no cells): V = 1 here, the wide lobes' quadrature subtracts.
+    None,
+    /// Sharp light `i` (a diffuse term): its axis and λ.
+    Light(u32),
+    /// A sharp lobe product: its axis and λ.
+    Pair {
+        /// Unit world axis.
+        axis: DVec3,
+        /// Sharpness.
+        lambda: f64,
+    },
+}
+
+/// The visibility given to a sharp term the budget skips: the middle of
+/// [0, 1], so its error is at most half its size.
+pub const SKIPPED_VISIBILITY: f64 = 0.5;
+
+/// Which of a point's sharp terms are too small to look up: with N sharp
+/// terms and T the point's unshadowed radiance summed over RGB, a sharp
+/// term whose |RGB| sum is at most ε T / N takes
+/// [`SKIPPED_VISIBILITY`] instead of the edge search. The skipped terms
+/// together carry at most ε T, so the point's error from skipping is at
+/// most ε T / 2 (summed over RGB). A per-term rule, not a sort: the GPU
+/// twin decides each term alone from the same T and N. On Suzanne a sharp
+/// BRDF lobe times each of the 64 lights makes ~200 lookups per point, and
+/// most products of it with a dim light far from its axis weigh nothing.
+#[derive(Clone, Copy, Debug)]
+pub struct SharpBudget {
+    /// ε T / N.
+    threshold: f64,
+}
+
+impl SharpBudget {
+    /// The budget of a point's `terms` at tolerance ε.
+    pub fn of(terms: &[Term], tolerance: f64) -> Self {
+        let mut total = 0.0;
+        let mut sharp = 0usize;
+        for t in terms {
+            total += t.rgb[0] + t.rgb[1] + t.rgb[2];
+            sharp += usize::from(t.lookup != Lookup::None);
+        }
+        let threshold = if sharp == 0 { 0.0 } else { tolerance * total.max(0.0) / sharp as f64 };
+        SharpBudget { threshold }
+    }
+
+    /// Whether `term`'s lookup is skipped.
+    pub fn skips(&self, term: &Term) -> bool {
+        term.rgb.iter().map(|x| x.abs()).sum::<f64>() <= self.threshold && self.threshold > 0.0
+    }
 }
 
 /// What a point's shading needs that depends on its frame alone, kept by
@@ -75,6 +140,7 @@ struct Counts {
     pairs: u64,
     culled: u64,
     sharp: u64,
+    skipped: u64,
     nodes: u64,
 }
 
@@ -84,6 +150,7 @@ impl Counts {
             pairs: self.pairs + o.pairs,
             culled: self.culled + o.culled,
             sharp: self.sharp + o.sharp,
+            skipped: self.skipped + o.skipped,
             nodes: self.nodes + o.nodes,
         }
     }
@@ -146,6 +213,7 @@ impl Shader<'_> {
         cells: &[Cell],
         eye: Vec3,
         shared: Option<(&mut FrameCache, u32)>,
+        scratch: &mut Vec<Term>,
     ) -> ([f64; 3], Counts) {
         let mut counts = Counts::default();
         let Some(PointSetup { n, kd, brdf }) = point_setup(self.scene, self.table.as_ref(), sp, eye) else {
@@ -153,28 +221,24 @@ impl Shader<'_> {
         };
         let occluded = !cells.is_empty();
         let frame = PointFrame::new(sp.normal.normalize_or(Vec3::Y));
-        let mut terms = shared.map(|(cache, f)| &mut *cache.entry(f).or_insert_with(|| self.frame_terms(n, &frame)));
+        let mut frame_terms =
+            shared.map(|(cache, f)| &mut *cache.entry(f).or_insert_with(|| self.frame_terms(n, &frame)));
         let set = CellSet::new(cells);
-        let vis_at = |(phi, theta): (f64, f64), lambda: f64| set.visibility_at(phi, theta, lambda);
-        let vis = |axis: DVec3, lambda: f64| set.visibility_of(&frame, axis, lambda);
-        let mut out = [0.0f64; 3];
+        // The diffuse and specular terms unshadowed first, each with its
+        // lookup if it is sharp; then the lookups, but for the sharp terms too
+        // small to matter ([`SharpBudget`]); then the sums in the terms' order.
+        let terms = &mut *scratch;
+        terms.clear();
         // Diffuse: ρd/π Σ_l ∫_H G_l (n·ω) dω, sharp lights shadowed at their axis.
         if kd.iter().any(|&k| k > 0.0) {
             for (i, (l, row)) in self.lights.iter().zip(&self.rows).enumerate() {
-                let mut h = match &terms {
+                let h = match &frame_terms {
                     Some(t) => t.diffuse[i],
                     None => hemisphere_cosine_row(row, n.dot(l.axis)),
                 };
-                if occluded && l.lambda > self.lambda_split && h != 0.0 {
-                    h *= match &terms {
-                        Some(t) => vis_at(t.angles[i], l.lambda),
-                        None => vis(l.axis, l.lambda),
-                    };
-                    counts.sharp += 1;
-                }
-                for c in 0..3 {
-                    out[c] += kd[c] * l.mu[c] * h;
-                }
+                let sharp = occluded && l.lambda > self.lambda_split && h != 0.0;
+                let lookup = if sharp { Lookup::Light(i as u32) } else { Lookup::None };
+                terms.push(Term { rgb: std::array::from_fn(|c| kd[c] * l.mu[c] * h), lookup });
             }
         }
         // Specular: Σ_l Σ_m ∫_H G_l G_m dω (the BRDF lobes carry f·cos).
@@ -186,14 +250,32 @@ impl Shader<'_> {
                     continue;
                 }
                 counts.pairs += 1;
-                let mut h = m.mu * log_scale.exp() * hemisphere_flat(lambda, n.dot(axis));
-                if occluded && (l.lambda > self.lambda_split || m.lambda > self.lambda_split) && h != 0.0 {
-                    h *= vis(axis, lambda);
-                    counts.sharp += 1;
+                let h = m.mu * log_scale.exp() * hemisphere_flat(lambda, n.dot(axis));
+                let sharp = occluded && (l.lambda > self.lambda_split || m.lambda > self.lambda_split) && h != 0.0;
+                let lookup = if sharp { Lookup::Pair { axis, lambda } } else { Lookup::None };
+                terms.push(Term { rgb: std::array::from_fn(|c| s[c] * l.mu[c] * h), lookup });
+            }
+        }
+        let budget = SharpBudget::of(terms, self.lookup_tolerance);
+        let mut out = [0.0f64; 3];
+        for term in terms.iter() {
+            let v = match term.lookup {
+                Lookup::None => 1.0,
+                Lookup::Light(i) => {
+                    let l = &self.lights[i as usize];
+                    // A shared frame has the light's (φ, θ) already.
+                    let cached = frame_terms.as_ref().map(|t| t.angles[i as usize]);
+                    let theta = cached.map_or_else(|| frame.theta_of(l.axis), |a| a.1);
+                    let phi = || cached.map_or_else(|| frame.phi_of(l.axis), |a| a.0);
+                    sharp_visibility(&set, &budget, term, theta, phi, l.lambda, &mut counts)
                 }
-                for c in 0..3 {
-                    out[c] += s[c] * l.mu[c] * h;
+                Lookup::Pair { axis, lambda } => {
+                    let phi = || frame.phi_of(axis);
+                    sharp_visibility(&set, &budget, term, frame.theta_of(axis), phi, lambda, &mut counts)
                 }
+            };
+            for c in 0..3 {
+                out[c] += term.rgb[c] * v;
             }
         }
         // Wide lobes: subtract ∫ over the occluded parts of the cells of
@@ -212,7 +294,7 @@ impl Shader<'_> {
                 std::array::from_fn(|c| light[c] * f[c])
             };
             for cell in cells {
-                let blocked = match terms.as_mut() {
+                let blocked = match frame_terms.as_mut() {
                     // A shared frame's occluded cell: its nodes and their lighting once per frame.
                     Some(t) if cell.boundary == CellBoundary::Occluded => {
                         let key = [cell.phi[0], cell.phi[1], cell.theta[0], cell.theta[1]].map(f32::to_bits);
@@ -247,6 +329,30 @@ impl Shader<'_> {
         }
         (out.map(|v| v.max(0.0)), counts)
     }
+}
+
+/// The visibility of sharp term `term` whose axis is at θ (φ on demand):
+/// exactly 1 where no cell is within its reach, ½ where the budget skips
+/// it, else the edge search ([`CellSet::visibility_at`]).
+fn sharp_visibility(
+    set: &CellSet<'_>,
+    budget: &SharpBudget,
+    term: &Term,
+    theta: f64,
+    phi: impl FnOnce() -> f64,
+    lambda: f64,
+    counts: &mut Counts,
+) -> f64 {
+    if set.clear_of_cells(theta, lambda) {
+        counts.sharp += 1;
+        return 1.0;
+    }
+    if budget.skips(term) {
+        counts.skipped += 1;
+        return SKIPPED_VISIBILITY;
+    }
+    counts.sharp += 1;
+    set.visibility_at(phi(), theta, lambda)
 }
 
 /// The environment along every missed sub-sample of pixel `pixel` on its
@@ -341,16 +447,20 @@ pub fn shade_with(inp: &FrameInputs<'_>, p: &ShadingParams, reuse: crate::frame:
         table: inp.brdf.map(BrdfLookup::new),
         lambda_split: p.lambda_split as f64,
         nodes: p.quadrature as usize,
+        lookup_tolerance: p.lookup_tolerance as f64,
     };
     let eye = inp.camera.origin;
     let frames = crate::frame::SharedFrames::new(vis.points.iter().map(|sp| sp.normal), reuse);
     let shaded: Vec<([f64; 3], Counts)> = (0..vis.points.len())
         .into_par_iter()
-        .map_init(FrameCache::default, |cache, i| {
-            let sp = &vis.points[i];
-            let shared = frames.id(sp.normal).map(|f| (&mut *cache, f));
-            shader.shade(sp, vis.cells_of(i), eye, shared)
-        })
+        .map_init(
+            || (FrameCache::default(), Vec::new()),
+            |(cache, scratch), i| {
+                let sp = &vis.points[i];
+                let shared = frames.id(sp.normal).map(|f| (&mut *cache, f));
+                shader.shade(sp, vis.cells_of(i), eye, shared, scratch)
+            },
+        )
         .collect();
     let total = shaded.iter().fold(Counts::default(), |t, (_, c)| t.add(*c));
     let radiance: Vec<[f64; 3]> = shaded.iter().map(|(l, _)| *l).collect();
@@ -359,6 +469,7 @@ pub fn shade_with(inp: &FrameInputs<'_>, p: &ShadingParams, reuse: crate::frame:
         lobe_pairs: total.pairs,
         culled_pairs: total.culled,
         sharp_lookups: total.sharp,
+        skipped_lookups: total.skipped,
         quadrature_nodes: total.nodes,
     };
     (resolve(inp, &ts, &vis, &radiance, p.aa), stats)

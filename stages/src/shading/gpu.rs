@@ -42,7 +42,7 @@ struct Config {
     node_chunk: u32,
     map_size: u32,
     map_any: u32,
-    _pad0: u32,
+    lookup_tolerance: f32,
     _pad: u32,
     /// The Gauss–Legendre rules of 1 to 8 nodes, the k-node one at
     /// k(k − 1)/2 (a cell split d times takes `nodes − d`, at least 1:
@@ -191,12 +191,12 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
             node_chunk: (first_wide / LIGHTS_PER_INVOCATION) as u32,
             map_size: wide_map.size as u32,
             map_any: u32::from(wide_map.any),
-            _pad0: 0,
+            lookup_tolerance: p.lookup_tolerance,
             _pad: 0,
             rules,
         };
         let out = vec![[0.0f32; 4]; points.len() * chunks];
-        let counts = vec![[0u32; 4]; points.len() * chunks];
+        let counts = vec![[0u32; 4]; 2 * points.len() * chunks];
         let result = gpu.dispatch(
             &KERNEL,
             &[
@@ -214,14 +214,15 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
         )?;
         let got: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&result[0]);
         let got_counts: Vec<[u32; 4]> = bytemuck::pod_collect_to_vec(&result[1]);
-        for (k, (l, c)) in got.chunks(chunks).zip(got_counts.chunks(chunks)).enumerate() {
+        for (k, (l, c)) in got.chunks(chunks).zip(got_counts.chunks(2 * chunks)).enumerate() {
             let sum = l.iter().fold([0.0f64; 3], |a, x| [a[0] + x[0] as f64, a[1] + x[1] as f64, a[2] + x[2] as f64]);
             radiance[start + k] = sum.map(|v| v.max(0.0));
-            for c in c {
-                stats.lobe_pairs += c[0] as u64;
-                stats.culled_pairs += c[1] as u64;
-                stats.sharp_lookups += c[2] as u64;
-                stats.quadrature_nodes += c[3] as u64;
+            for c in c.chunks(2) {
+                stats.lobe_pairs += c[0][0] as u64;
+                stats.culled_pairs += c[0][1] as u64;
+                stats.sharp_lookups += c[0][2] as u64;
+                stats.quadrature_nodes += c[0][3] as u64;
+                stats.skipped_lookups += c[1][0] as u64;
             }
         }
         start = end;

@@ -48,6 +48,12 @@ pub struct ShadingParams {
     /// The interpolation's `refine_spread_deg`, for the shading points the
     /// stage makes itself when it has no `visibility` input.
     pub refine_spread_deg: f32,
+    /// ε of [`cpu::SharpBudget`]: a point's sharp terms each at most ε T / N
+    /// of its unshadowed radiance T (N sharp terms) skip the edge search
+    /// and take V = ½, an error of at most ε T / 2 at the point. 0 looks
+    /// every one up (and is what a manifest written before the knob means).
+    #[serde(default)]
+    pub lookup_tolerance: f32,
 }
 
 impl ShadingParams {
@@ -59,7 +65,7 @@ impl ShadingParams {
 
 impl Default for ShadingParams {
     fn default() -> Self {
-        ShadingParams { aa: 2, lambda_split: 16.0, quadrature: 3, refine_spread_deg: 180.0 }
+        ShadingParams { aa: 2, lambda_split: 16.0, quadrature: 3, refine_spread_deg: 180.0, lookup_tolerance: 0.0 }
     }
 }
 
@@ -74,6 +80,8 @@ pub struct ShadingStats {
     pub culled_pairs: u64,
     /// Sharp lobes shadowed by the cell edges near their axis.
     pub sharp_lookups: u64,
+    /// Sharp lobes too small to look up ([`cpu::SharpBudget`]).
+    pub skipped_lookups: u64,
     /// Quadrature nodes evaluated for wide lobes over occluded cells.
     pub quadrature_nodes: u64,
 }
@@ -122,6 +130,7 @@ fn record(ctx: &RunContext, stats: &ShadingStats) {
     ctx.record("lobe_pairs", stats.lobe_pairs as f64);
     ctx.record("culled_pairs", stats.culled_pairs as f64);
     ctx.record("sharp_lookups", stats.sharp_lookups as f64);
+    ctx.record("skipped_lookups", stats.skipped_lookups as f64);
     ctx.record("quadrature_nodes", stats.quadrature_nodes as f64);
 }
 

@@ -33,7 +33,8 @@ struct Config {
     // The wide-light cube map (`shading::lobes::WideLightMap`): N, whether any lobe is wide.
     map_size: u32,
     map_any: u32,
-    pad0: u32,
+    // ε of the sharp-lookup budget (`shading::cpu::SharpBudget`).
+    lookup_tolerance: f32,
     pad: u32,
     // Gauss–Legendre (node, weight) in .xy: the rules of 1 to 8 nodes, the
     // k-node one from k(k − 1)/2.
@@ -72,7 +73,8 @@ struct GCell {
 // light's H₁ row (`light_cosine`).
 @group(0) @binding(5) var<storage, read> tables: array<f32>;
 @group(0) @binding(6) var<storage, read_write> radiance: array<vec4<f32>>;
-// Per point: lobe pairs, culled pairs, sharp lookups, quadrature nodes.
+// Per point and chunk, two entries: (lobe pairs, culled pairs, sharp
+// lookups, quadrature nodes), (skipped lookups, 0, 0, 0).
 @group(0) @binding(7) var<storage, read_write> counts: array<vec4<u32>>;
 // The wide-light map's RGB texels, row-major.
 @group(0) @binding(8) var<storage, read> wide_map: array<vec4<f32>>;
@@ -80,6 +82,8 @@ struct GCell {
 const TAU: f32 = 6.283185307179586;
 const PI: f32 = 3.141592653589793;
 const EDGE_REACH_SIGMAS: f32 = 3.0;
+// `shading::cpu::SKIPPED_VISIBILITY`.
+const SKIPPED_VISIBILITY: f32 = 0.5;
 const HALF_PI: f32 = 1.5707963267948966;
 const N_LAMBDA: u32 = 129u;
 const N_V: u32 = 257u;
@@ -439,6 +443,86 @@ fn wide_integrand(p: Point, phi: f32, theta: f32) -> vec3<f32> {
     return wide_light(w) * f;
 }
 
+// A lighting × BRDF lobe product integrated over the hemisphere
+// (`sg::product`, then H₀): its unshadowed weight h (of s μ_l), its axis and
+// λ; culled when the product's scale is below e^(cull_log_scale).
+struct Pair {
+    h: f32,
+    axis: vec3<f32>,
+    lambda: f32,
+    culled: bool,
+}
+
+fn pair(n: vec3<f32>, lobe: Lobe, li: Light) -> Pair {
+    let p1 = li.axis_lambda.xyz;
+    let lam1 = li.axis_lambda.w;
+    let p2 = lobe.axis_lambda.xyz;
+    let lam2 = lobe.axis_lambda.w;
+    let v = p1 * lam1 + p2 * lam2;
+    let lm = length(v);
+    var axis = p1;
+    if lm > 0.0 {
+        axis = v / lm;
+    }
+    let denom = lm + lam1 + lam2;
+    var log_scale = 0.0;
+    if denom > 0.0 {
+        let d = p1 - p2;
+        log_scale = -lam1 * lam2 * dot(d, d) / denom;
+    }
+    if log_scale < cfg.cull_log_scale {
+        return Pair(0.0, axis, lm, true);
+    }
+    return Pair(lobe.s_mu.w * exp(log_scale) * hemisphere_flat(lm, dot(n, axis)), axis, lm, false);
+}
+
+// The point's sharp-lookup threshold ε T / N over all its lights (every
+// chunk computes it alike): T its unshadowed radiance summed over RGB, N
+// its sharp terms (`shading::cpu::SharpBudget`); 0 when it has none.
+fn lookup_threshold(p: Point) -> f32 {
+    let n = p.n.xyz;
+    var total = 0.0;
+    var sharp = 0u;
+    if any(p.kd.xyz > vec3<f32>(0.0)) {
+        for (var l = 0u; l < cfg.light_count; l = l + 1u) {
+            let li = lights[l];
+            let lambda = li.axis_lambda.w;
+            let h = light_cosine(l, lambda, dot(n, li.axis_lambda.xyz));
+            let rgb = p.kd.xyz * li.mu.xyz * h;
+            total = total + rgb.x + rgb.y + rgb.z;
+            if lambda > cfg.lambda_split && h != 0.0 {
+                sharp = sharp + 1u;
+            }
+        }
+    }
+    for (var m = 0u; m < p.range.z; m = m + 1u) {
+        let lobe = lobes[p.range.w + m];
+        for (var l = 0u; l < cfg.light_count; l = l + 1u) {
+            let li = lights[l];
+            let q = pair(n, lobe, li);
+            if q.culled {
+                continue;
+            }
+            let rgb = lobe.s_mu.xyz * li.mu.xyz * q.h;
+            total = total + rgb.x + rgb.y + rgb.z;
+            if (li.axis_lambda.w > cfg.lambda_split || lobe.axis_lambda.w > cfg.lambda_split) && q.h != 0.0 {
+                sharp = sharp + 1u;
+            }
+        }
+    }
+    if sharp == 0u {
+        return 0.0;
+    }
+    return cfg.lookup_tolerance * max(total, 0.0) / f32(sharp);
+}
+
+// Whether a sharp lobe at θ sees no cell: below the horizon, or farther
+// than its reach above or below every cell (`CellSet::clear_of_cells`).
+fn clear_of_cells(band: vec2<f32>, theta: f32, lambda: f32) -> bool {
+    let reach = EDGE_REACH_SIGMAS / sqrt(lambda);
+    return theta > HALF_PI || theta + reach <= band.x || theta - reach >= band.y;
+}
+
 @compute @workgroup_size(64)
 fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let idx = gid.x + gid.y * groups.x * 64u;
@@ -451,7 +535,8 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     let l1 = min(l0 + cfg.chunk, cfg.light_count);
     if p.n.w < 0.5 {
         radiance[idx] = vec4<f32>(0.0);
-        counts[idx] = vec4<u32>(0u);
+        counts[2u * idx] = vec4<u32>(0u);
+        counts[2u * idx + 1u] = vec4<u32>(0u);
         return;
     }
     let n = p.n.xyz;
@@ -466,55 +551,62 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     var pairs = 0u;
     var culled = 0u;
     var sharp = 0u;
+    var skipped = 0u;
     var nodes_used = 0u;
+    var threshold = 0.0;
+    if occluded && cfg.lookup_tolerance > 0.0 {
+        threshold = lookup_threshold(p);
+    }
     var out = vec3<f32>(0.0);
     // Diffuse.
     if any(p.kd.xyz > vec3<f32>(0.0)) {
         for (var l = l0; l < l1; l = l + 1u) {
             let li = lights[l];
             let lambda = li.axis_lambda.w;
-            var h = light_cosine(l, lambda, dot(n, li.axis_lambda.xyz));
+            let h = light_cosine(l, lambda, dot(n, li.axis_lambda.xyz));
+            let rgb = p.kd.xyz * li.mu.xyz * h;
+            var v = 1.0;
             if occluded && lambda > cfg.lambda_split && h != 0.0 {
                 let a = angles(p, li.axis_lambda.xyz);
-                h = h * visibility_at(first, count, band, a.x, a.y, lambda);
-                sharp = sharp + 1u;
+                if clear_of_cells(band, a.y, lambda) {
+                    sharp = sharp + 1u;
+                } else if threshold > 0.0 && dot(abs(rgb), vec3<f32>(1.0)) <= threshold {
+                    v = SKIPPED_VISIBILITY;
+                    skipped = skipped + 1u;
+                } else {
+                    v = visibility_at(first, count, band, a.x, a.y, lambda);
+                    sharp = sharp + 1u;
+                }
             }
-            out = out + p.kd.xyz * li.mu.xyz * h;
+            out = out + rgb * v;
         }
     }
     // Specular.
     for (var m = 0u; m < p.range.z; m = m + 1u) {
         let lobe = lobes[p.range.w + m];
-        let p2 = lobe.axis_lambda.xyz;
-        let lam2 = lobe.axis_lambda.w;
         for (var l = l0; l < l1; l = l + 1u) {
             let li = lights[l];
-            let p1 = li.axis_lambda.xyz;
-            let lam1 = li.axis_lambda.w;
-            let v = p1 * lam1 + p2 * lam2;
-            let lm = length(v);
-            var axis = p1;
-            if lm > 0.0 {
-                axis = v / lm;
-            }
-            let denom = lm + lam1 + lam2;
-            var log_scale = 0.0;
-            if denom > 0.0 {
-                let d = p1 - p2;
-                log_scale = -lam1 * lam2 * dot(d, d) / denom;
-            }
-            if log_scale < cfg.cull_log_scale {
+            let q = pair(n, lobe, li);
+            if q.culled {
                 culled = culled + 1u;
                 continue;
             }
             pairs = pairs + 1u;
-            var h = lobe.s_mu.w * exp(log_scale) * hemisphere_flat(lm, dot(n, axis));
-            if occluded && (lam1 > cfg.lambda_split || lam2 > cfg.lambda_split) && h != 0.0 {
-                let a = angles(p, axis);
-                h = h * visibility_at(first, count, band, a.x, a.y, lm);
-                sharp = sharp + 1u;
+            let rgb = lobe.s_mu.xyz * li.mu.xyz * q.h;
+            var v = 1.0;
+            if occluded && (li.axis_lambda.w > cfg.lambda_split || lobe.axis_lambda.w > cfg.lambda_split) && q.h != 0.0 {
+                let a = angles(p, q.axis);
+                if clear_of_cells(band, a.y, q.lambda) {
+                    sharp = sharp + 1u;
+                } else if threshold > 0.0 && dot(abs(rgb), vec3<f32>(1.0)) <= threshold {
+                    v = SKIPPED_VISIBILITY;
+                    skipped = skipped + 1u;
+                } else {
+                    v = visibility_at(first, count, band, a.x, a.y, q.lambda);
+                    sharp = sharp + 1u;
+                }
             }
-            out = out + lobe.s_mu.xyz * li.mu.xyz * h;
+            out = out + rgb * v;
         }
     }
     // Wide lobes over the occluded parts of the cells.
@@ -578,5 +670,6 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     }
     // Unclamped: the chunks are summed (and the sum clamped at 0) on the CPU.
     radiance[idx] = vec4<f32>(out, 0.0);
-    counts[idx] = vec4<u32>(pairs, culled, sharp, nodes_used);
+    counts[2u * idx] = vec4<u32>(pairs, culled, sharp, nodes_used);
+    counts[2u * idx + 1u] = vec4<u32>(skipped, 0u, 0u, 0u);
 }

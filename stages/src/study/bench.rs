@@ -138,6 +138,7 @@ fn sweeps() -> Vec<(&'static str, Vec<&'static str>)> {
         ("aa", vec!["1", "3"]),
         ("lambda_split", vec!["4", "64"]),
         ("refine_spread_deg", vec!["5", "20"]),
+        ("lookup_tolerance", vec!["0", "0.1"]),
     ]
 }
 
@@ -159,6 +160,7 @@ fn with_knob(scene: &Scene, knob: &str, value: &str) -> Scene {
         "cell_quadrature" => q.cell_quadrature = Some(u()),
         "lambda_split" => q.lambda_split = Some(f()),
         "refine_spread_deg" => q.refine_spread_deg = Some(f()),
+        "lookup_tolerance" => q.lookup_tolerance = Some(f()),
         "aa" => s.render.aa = Some(u()),
         _ => unreachable!("unknown sweep {knob}"),
     }
