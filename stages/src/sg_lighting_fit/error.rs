@@ -1,6 +1,6 @@
 //! Errors of a lighting fit: raw, cosine-prefiltered, gloss-prefiltered.
 
-use super::fit::downsample;
+use super::fit::{AxisAngles, Row, downsample};
 use crate::sg::{Weight, hemisphere_integral, product, sphere_integral};
 use avis_pipeline::artifact::{EnvironmentMap, SgLobe};
 use glam::DVec3;
@@ -14,6 +14,9 @@ pub const GLOSS_LAMBDA: f64 = 32.0;
 /// of its peak (2e-9): a cut at e^−30 summed 1.6 × the texels for no
 /// digit of the reported error.
 pub const GLOSS_CUT: f64 = 20.0;
+
+/// The raw error's cut: a lobe is summed where it is above e^−30 of its peak.
+const RAW_CUT: f64 = 30.0;
 
 /// The three relative L2 errors.
 #[derive(Clone, Copy, Debug)]
@@ -224,28 +227,37 @@ pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
     crate::sg::hemisphere::warm_tables();
     let lobes: Vec<_> = lobes.iter().map(lobe_f64).collect();
     let (w, h) = (map.width as usize, map.height as usize);
-    // Raw: texel centres of the full map, reduced row by row in order.
+    // Raw: texel centres of the full map, reduced row by row in order. Below
+    // e^−30 of its peak a lobe adds under 1e-13 of its amplitude: skipped
+    // (most of a sharp lobe's sphere), and each lobe visits only the texels
+    // of its window in the row ([`Row::window`]), adding to each texel's
+    // sum in lobe order: the same sums as every lobe at every texel.
+    let angles: Vec<AxisAngles> = lobes.iter().map(|(p, _, _)| AxisAngles::of(*p)).collect();
     let rows: Vec<(f64, f64)> = (0..h)
         .into_par_iter()
         .map(|j| {
             let om = map.texel_solid_angle(j as u32);
-            let (mut num, mut den) = (0.0, 0.0);
-            for i in 0..w {
-                let d = map.texel_direction(i as u32, j as u32);
-                let d = DVec3::new(d.x as f64, d.y as f64, d.z as f64);
-                let mut s = [0.0; 3];
-                for (p, l, mu) in &lobes {
-                    // Below e^−30 of its peak a lobe adds under 1e-13 of its
-                    // amplitude: skipped (most of a sharp lobe's sphere).
-                    let x = 0.5 * l * (d - *p).length_squared();
-                    if x < 30.0 {
+            let dirs: Vec<DVec3> = (0..w)
+                .map(|i| {
+                    let d = map.texel_direction(i as u32, j as u32);
+                    DVec3::new(d.x as f64, d.y as f64, d.z as f64)
+                })
+                .collect();
+            let row = Row::of_map(0, w, 1, j as f32 / (h - 1) as f32);
+            let mut sums = vec![[0.0f64; 3]; w];
+            for ((p, l, mu), a) in lobes.iter().zip(&angles) {
+                for i in row.window(a, *l, RAW_CUT).into_iter().flatten() {
+                    let x = 0.5 * l * (dirs[i] - *p).length_squared();
+                    if x < RAW_CUT {
                         let e = (-x).exp();
                         for c in 0..3 {
-                            s[c] += mu[c] * e;
+                            sums[i][c] += mu[c] * e;
                         }
                     }
                 }
-                let t = map.texels[j * w + i];
+            }
+            let (mut num, mut den) = (0.0, 0.0);
+            for (s, t) in sums.iter().zip(&map.texels[j * w..(j + 1) * w]) {
                 for c in 0..3 {
                     num += om * (s[c] - t[c] as f64).powi(2);
                     den += om * (t[c] as f64).powi(2);
@@ -334,5 +346,58 @@ mod tests {
         println!("worst difference {:.2e} of the largest prefiltered value", worst / peak);
         assert!(worst <= 1e-5 * peak, "worst {worst}, peak {peak}");
         assert!(prefiltered_by_rows(&EnvironmentMap { width: 48, height: 24, ..map.clone() }).is_none());
+    }
+
+    /// The raw error with each lobe's row windows is the scan of every lobe
+    /// at every texel, bit for bit: a 256 × 128 map of random radiance and
+    /// 48 random lobes of λ from 0.5 to 2e4 (a pole-hugging one too).
+    #[test]
+    fn windowed_raw_error_is_the_full_scan() {
+        let (w, h) = (256u32, 128u32);
+        let map = super::super::random_map(w, h, 5);
+        let mut s = 17u64;
+        let mut u = || {
+            s = crate::random::splitmix64(s);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut lobes: Vec<SgLobe> = (0..48)
+            .map(|_| {
+                let (z, phi) = (2.0 * u() - 1.0, std::f64::consts::TAU * u());
+                let r = (1.0 - z * z).sqrt();
+                SgLobe {
+                    axis: glam::Vec3::new((r * phi.cos()) as f32, z as f32, (r * phi.sin()) as f32),
+                    sharpness: (0.5 * 4e4f64.powf(u())) as f32,
+                    amplitude: [u() as f32, u() as f32, u() as f32],
+                }
+            })
+            .collect();
+        lobes[0].axis = glam::Vec3::new(1e-4, 1.0, 0.0).normalize();
+        let windowed = fit_errors(&map, &lobes).raw;
+        let (mut num, mut den) = (0.0, 0.0);
+        for j in 0..h as usize {
+            let om = map.texel_solid_angle(j as u32);
+            let (mut rn, mut rd) = (0.0, 0.0);
+            for i in 0..w as usize {
+                let d = map.texel_direction(i as u32, j as u32).as_dvec3();
+                let mut sum = [0.0; 3];
+                for (p, l, mu) in lobes.iter().map(lobe_f64) {
+                    let x = 0.5 * l * (d - p).length_squared();
+                    if x < RAW_CUT {
+                        let e = (-x).exp();
+                        for c in 0..3 {
+                            sum[c] += mu[c] * e;
+                        }
+                    }
+                }
+                let t = map.texels[j * w as usize + i];
+                for c in 0..3 {
+                    rn += om * (sum[c] - t[c] as f64).powi(2);
+                    rd += om * (t[c] as f64).powi(2);
+                }
+            }
+            num += rn;
+            den += rd;
+        }
+        assert_eq!(windowed.to_bits(), (num / den).sqrt().to_bits(), "{windowed} vs {}", (num / den).sqrt());
     }
 }

@@ -13,6 +13,97 @@ pub struct Samples {
     pub omega: Vec<f64>,
     /// Texel radiance.
     pub values: Vec<[f64; 3]>,
+    /// The texels row by row, in order.
+    pub rows: Vec<Row>,
+}
+
+/// One row of texels of equal θ, contiguous in [`Samples`]: `len` texels
+/// from `start`, their centres at φ = φ₀ + i Δφ (the map's φ, atan2(x, −z)).
+/// A row whose texels are not so spaced (a texel without a source) has
+/// `regular` false and every window covers it whole.
+#[derive(Clone, Copy, Debug)]
+pub struct Row {
+    /// First texel.
+    pub start: usize,
+    /// Texels in the row.
+    pub len: usize,
+    /// The row's (sin θ, cos θ).
+    pub sc_theta: (f64, f64),
+    /// φ of the first texel's centre.
+    pub phi0: f64,
+    /// φ step between texel centres.
+    pub dphi: f64,
+    /// Whether the centres are φ₀ + i Δφ.
+    pub regular: bool,
+}
+
+/// A lobe axis's (sin θ, cos θ) and φ in the map's angles, for [`Row::window`].
+#[derive(Clone, Copy, Debug)]
+pub struct AxisAngles {
+    sc_theta: (f64, f64),
+    phi: f64,
+}
+
+impl AxisAngles {
+    /// The angles of unit direction `a`.
+    pub fn of(a: DVec3) -> Self {
+        let ct = a.y.clamp(-1.0, 1.0);
+        AxisAngles { sc_theta: ((1.0 - ct * ct).max(0.0).sqrt(), ct), phi: a.x.atan2(-a.z) }
+    }
+}
+
+/// Slack of [`Row::window`] in φ (radians): far above the f32 rounding of
+/// the texel directions (~1e-7) and far below a texel (2π/1024 = 6e-3).
+const WINDOW_PAD: f64 = 1e-4;
+
+impl Row {
+    /// The row of the map's texels `i` = 0..`w` at θ = π v, as
+    /// [`avis_pipeline::artifact::direction_of_uv`] places them at
+    /// u = (i + ½)/w, in runs of `g` texels (centre u = (i₀ + g/2)/w).
+    pub fn of_map(start: usize, w: usize, g: usize, v: f32) -> Self {
+        let theta = std::f64::consts::PI * v as f64;
+        let dphi = std::f64::consts::TAU * g as f64 / w as f64;
+        Row { start, len: w / g, sc_theta: theta.sin_cos(), phi0: 0.5 * dphi, dphi, regular: true }
+    }
+
+    /// The texels (indices within the row, at most two runs) whose centres
+    /// can lie where a lobe of sharpness λ about `axis` is within e^−cut of
+    /// its peak, λ (1 − cos γ) < cut: a superset (the caller applies the
+    /// exact per-texel test, so the sums see the same texels as a scan of
+    /// the whole row). With cos γ = cos θ cos θₐ + sin θ sin θₐ cos Δφ, the
+    /// row's texels within |Δφ| < acos((1 − cut/λ − cos θ cos θₐ)/(sin θ sin θₐ)).
+    pub fn window(&self, axis: &AxisAngles, lambda: f64, cut: f64) -> [std::ops::Range<usize>; 2] {
+        let all = [0..self.len, 0..0];
+        let none = [0..0, 0..0];
+        let c = 1.0 - cut / lambda;
+        if !self.regular || c <= -1.0 {
+            return all;
+        }
+        let a = self.sc_theta.1 * axis.sc_theta.1;
+        let b = self.sc_theta.0 * axis.sc_theta.0;
+        if a + b < c - 1e-9 {
+            return none;
+        }
+        if b < 1e-9 {
+            return all;
+        }
+        let q = (c - a) / b;
+        if q <= -1.0 {
+            return all;
+        }
+        let half = q.min(1.0).acos() + WINDOW_PAD;
+        let lo = ((axis.phi - half - self.phi0) / self.dphi).ceil() as i64;
+        let hi = ((axis.phi + half - self.phi0) / self.dphi).floor() as i64;
+        let n = self.len as i64;
+        if hi - lo + 1 >= n {
+            return all;
+        }
+        if hi < lo {
+            return none;
+        }
+        let (l, h) = (lo.rem_euclid(n) as usize, hi.rem_euclid(n) as usize);
+        if l <= h { [l..h + 1, 0..0] } else { [l..self.len, 0..h + 1] }
+    }
 }
 
 /// Box-downsamples `map` to `width` × `width/2` (never up), preserving energy:
@@ -38,14 +129,22 @@ pub fn downsample(map: &EnvironmentMap, width: u32) -> Samples {
     }
     let probe =
         EnvironmentMap { width: w as u32, height: h as u32, texels: vec![], source: String::new(), clamped_texels: 0 };
-    let mut s = Samples { dirs: vec![], omega: vec![], values: vec![] };
-    for (k, (sum, om)) in acc.into_iter().enumerate() {
-        if om > 0.0 {
-            let d = probe.texel_direction((k % w) as u32, (k / w) as u32);
-            s.dirs.push(DVec3::new(d.x as f64, d.y as f64, d.z as f64));
-            s.omega.push(om);
-            s.values.push(sum.map(|x| x / om));
+    let mut s = Samples { dirs: vec![], omega: vec![], values: vec![], rows: vec![] };
+    for j in 0..h {
+        let start = s.dirs.len();
+        for i in 0..w {
+            let (sum, om) = acc[j * w + i];
+            if om > 0.0 {
+                let d = probe.texel_direction(i as u32, j as u32);
+                s.dirs.push(DVec3::new(d.x as f64, d.y as f64, d.z as f64));
+                s.omega.push(om);
+                s.values.push(sum.map(|x| x / om));
+            }
         }
+        let mut row = Row::of_map(start, w, 1, j as f32 / (h - 1) as f32);
+        row.regular = s.dirs.len() - start == w;
+        row.len = s.dirs.len() - start;
+        s.rows.push(row);
     }
     s
 }
@@ -68,7 +167,7 @@ pub fn downsample_equal_area(map: &EnvironmentMap, width: u32) -> Samples {
         // A texel with no source (a map narrower than asked for): as is.
         return full;
     }
-    let mut s = Samples { dirs: vec![], omega: vec![], values: vec![] };
+    let mut s = Samples { dirs: vec![], omega: vec![], values: vec![], rows: vec![] };
     for j in 0..h {
         let v = j as f32 / (h - 1) as f32;
         let sin = (std::f64::consts::PI * j as f64 / (h - 1) as f64).sin();
@@ -76,6 +175,7 @@ pub fn downsample_equal_area(map: &EnvironmentMap, width: u32) -> Samples {
         while 2 * g <= w && w.is_multiple_of(2 * g) && (2 * g) as f64 * sin <= 1.0 {
             g *= 2;
         }
+        s.rows.push(Row::of_map(s.dirs.len(), w, g, v));
         for i0 in (0..w).step_by(g) {
             let (mut sum, mut om) = ([0.0f64; 3], 0.0f64);
             for k in j * w + i0..j * w + i0 + g {
@@ -129,7 +229,6 @@ const CULL: f64 = 30.0;
 /// took city.hdr's fit 0.96 s instead of 0.80 s, with the same errors to
 /// four digits on city, park and studio; at e^−12 the fourth digit moves.
 const GRAD_CULL: f64 = 16.0;
-const CHUNK: usize = 256;
 
 /// Non-negative least squares for the amplitudes (axes and λ fixed), per
 /// channel, by projected Gauss–Seidel on the analytic Gram matrix
@@ -149,12 +248,15 @@ fn solve_amplitudes(s: &Samples, lobes: &mut [Lobe]) {
         .map(|lobe| {
             let mut acc = [0.0; 3];
             let lambda = lobe.lambda();
-            for ((d, om), v) in s.dirs.iter().zip(&s.omega).zip(&s.values) {
-                let x = 0.5 * (*d - lobe.axis).length_squared() * lambda;
-                if x < CULL {
-                    let g = (-x).exp() * om;
-                    for c in 0..3 {
-                        acc[c] += g * v[c];
+            let angles = AxisAngles::of(lobe.axis);
+            for row in &s.rows {
+                for t in row.window(&angles, lambda, CULL).into_iter().flatten().map(|i| row.start + i) {
+                    let x = 0.5 * (s.dirs[t] - lobe.axis).length_squared() * lambda;
+                    if x < CULL {
+                        let g = (-x).exp() * s.omega[t];
+                        for c in 0..3 {
+                            acc[c] += g * s.values[t][c];
+                        }
                     }
                 }
             }
@@ -178,48 +280,59 @@ fn solve_amplitudes(s: &Samples, lobes: &mut [Lobe]) {
     }
 }
 
-/// Gradient of Σ ω (model − L)² with respect to (axis, ln λ, ln μ), reduced in chunk order.
+/// Gradient of Σ ω (model − L)² with respect to (axis, ln λ, ln μ), reduced
+/// in row order. Each lobe visits only the texels of each row within its
+/// [`GRAD_CULL`] window ([`Row::window`]): with city.hdr's λ (6 to 243,
+/// median 30) a lobe reaches about a quarter of the sphere, and testing
+/// every lobe at every texel was most of the fit.
 fn gradient(s: &Samples, lobes: &[Lobe]) -> Vec<(DVec3, f64, [f64; 3])> {
     let n = lobes.len();
-    // λ and μ of every lobe, once (the same values the texel loop used to
-    // recompute for every texel).
+    // λ, μ and the axis angles of every lobe, once.
     let lambdas: Vec<f64> = lobes.iter().map(Lobe::lambda).collect();
     let mus: Vec<[f64; 3]> = lobes.iter().map(|l| l.ln_mu.map(f64::exp)).collect();
-    let idx: Vec<usize> = (0..s.dirs.len()).collect();
-    let partials: Vec<Vec<(DVec3, f64, [f64; 3])>> = idx
-        .par_chunks(CHUNK)
-        .map(|chunk| {
-            let mut g = vec![(DVec3::ZERO, 0.0, [0.0; 3]); n];
-            let mut vals = vec![0.0f64; n];
-            for &t in chunk {
-                let d = s.dirs[t];
-                let mut model = [0.0f64; 3];
+    let angles: Vec<AxisAngles> = lobes.iter().map(|l| AxisAngles::of(l.axis)).collect();
+    let partials: Vec<Vec<(DVec3, f64, [f64; 3])>> = s
+        .rows
+        .par_iter()
+        .map_init(
+            || (Vec::new(), Vec::new()),
+            |(residual, hits): &mut (Vec<[f64; 3]>, Vec<(u32, u32, f64, f64)>), row| {
+                // The model at each texel of the row, its lobes added in lobe order.
+                residual.clear();
+                residual.resize(row.len, [0.0; 3]);
+                hits.clear();
                 for (k, lobe) in lobes.iter().enumerate() {
-                    let x = 0.5 * (d - lobe.axis).length_squared();
-                    let lx = x * lambdas[k];
-                    vals[k] = if lx < GRAD_CULL { (-lx).exp() } else { 0.0 };
-                    for c in 0..3 {
-                        model[c] += mus[k][c] * vals[k];
+                    for i in row.window(&angles[k], lambdas[k], GRAD_CULL).into_iter().flatten() {
+                        let x = 0.5 * (s.dirs[row.start + i] - lobe.axis).length_squared();
+                        let lx = x * lambdas[k];
+                        if lx < GRAD_CULL {
+                            let e = (-lx).exp();
+                            for c in 0..3 {
+                                residual[i][c] += mus[k][c] * e;
+                            }
+                            hits.push((k as u32, i as u32, x, e));
+                        }
                     }
                 }
-                let r: [f64; 3] = std::array::from_fn(|c| 2.0 * s.omega[t] * (model[c] - s.values[t][c]));
-                for (k, lobe) in lobes.iter().enumerate() {
-                    if vals[k] == 0.0 {
-                        continue;
-                    }
+                for (i, r) in residual.iter_mut().enumerate() {
+                    let t = row.start + i;
+                    *r = std::array::from_fn(|c| 2.0 * s.omega[t] * (r[c] - s.values[t][c]));
+                }
+                let mut g = vec![(DVec3::ZERO, 0.0, [0.0; 3]); n];
+                for &(k, i, x, e) in hits.iter() {
+                    let (k, r) = (k as usize, residual[i as usize]);
                     let mu = mus[k];
-                    let rmu: f64 = (0..3).map(|c| r[c] * mu[c]).sum::<f64>() * vals[k];
+                    let rmu: f64 = (0..3).map(|c| r[c] * mu[c]).sum::<f64>() * e;
                     let lambda = lambdas[k];
-                    let x = 0.5 * (d - lobe.axis).length_squared();
-                    g[k].0 += d * (rmu * lambda);
+                    g[k].0 += s.dirs[row.start + i as usize] * (rmu * lambda);
                     g[k].1 += -rmu * lambda * x;
                     for c in 0..3 {
-                        g[k].2[c] += r[c] * mu[c] * vals[k];
+                        g[k].2[c] += r[c] * mu[c] * e;
                     }
                 }
-            }
-            g
-        })
+                g
+            },
+        )
         .collect();
     let mut total = vec![(DVec3::ZERO, 0.0, [0.0; 3]); n];
     for p in partials {
@@ -322,5 +435,48 @@ mod tests {
         assert!(merged.dirs.iter().all(|d| (d.length() - 1.0).abs() < 1e-6));
         let equator: usize = merged.dirs.iter().filter(|d| d.y.abs() < 0.03).count();
         assert_eq!(equator, 2 * 128, "the two rows nearest the equator");
+    }
+
+    /// A row's window holds every texel where the lobe passes the cut
+    /// (and, for the test to mean something, often few of the others):
+    /// random lobes of λ from 0.3 to 3e4 against every row of a 128 × 64
+    /// map with polar runs, cuts e^−16 and e^−30.
+    #[test]
+    fn row_windows_hold_every_texel_the_lobe_reaches() {
+        let map = super::super::random_map(256, 128, 4);
+        let samples = downsample_equal_area(&map, 128);
+        let mut s = 23u64;
+        let mut u = || {
+            s = crate::random::splitmix64(s);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut inside, mut visited, mut total) = (0usize, 0usize, 0usize);
+        for _ in 0..300 {
+            let (z, phi) = (2.0 * u() - 1.0, std::f64::consts::TAU * u());
+            let r = (1.0 - z * z).sqrt();
+            let axis = DVec3::new(r * phi.cos(), z, r * phi.sin());
+            let lambda = 0.3 * 1e5f64.powf(u());
+            let angles = AxisAngles::of(axis);
+            for cut in [GRAD_CULL, CULL] {
+                for row in &samples.rows {
+                    let window: Vec<usize> = row.window(&angles, lambda, cut).into_iter().flatten().collect();
+                    visited += window.len();
+                    total += row.len;
+                    for i in 0..row.len {
+                        let x = 0.5 * (samples.dirs[row.start + i] - axis).length_squared() * lambda;
+                        if x < cut {
+                            inside += 1;
+                            assert!(
+                                window.contains(&i),
+                                "λ {lambda}, cut {cut}, row θ {:?}: texel {i} left out",
+                                row.sc_theta
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        println!("windows visited {visited} of {total} texels for {inside} within the cut");
+        assert!(visited < total / 2, "the windows cut little: {visited} of {total}");
     }
 }

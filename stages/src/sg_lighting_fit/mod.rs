@@ -67,7 +67,9 @@ impl Stage for SgLightingFit {
     // 2: the working map's polar rows merged (`fit::downsample_equal_area`);
     //    the gloss error's kernel cut at e^−20.
     // 3: the gradient's lobes cut at e^−16 (`fit::GRAD_CULL`).
-    const VERSION: u32 = 3;
+    // 4: each lobe's texels by row windows (`fit::Row::window`), the
+    //    gradient reduced in row order.
+    const VERSION: u32 = 4;
     const INPUTS: &'static [Slot] = &[Slot::required("environment", ArtifactKind::EnvironmentMap)];
 
     fn run_cpu(p: &LightingFitParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<LightingSg, StageError> {
