@@ -280,6 +280,10 @@ fn solve_amplitudes(s: &Samples, lobes: &mut [Lobe]) {
     }
 }
 
+/// A lobe within the gradient's cut at a texel of a row: (lobe, texel in
+/// the row, ½|d − p|², e^(−λ x)).
+type Hit = (u32, u32, f64, f64);
+
 /// Gradient of Σ ω (model − L)² with respect to (axis, ln λ, ln μ), reduced
 /// in row order. Each lobe visits only the texels of each row within its
 /// [`GRAD_CULL`] window ([`Row::window`]): with city.hdr's λ (6 to 243,
@@ -296,7 +300,7 @@ fn gradient(s: &Samples, lobes: &[Lobe]) -> Vec<(DVec3, f64, [f64; 3])> {
         .par_iter()
         .map_init(
             || (Vec::new(), Vec::new()),
-            |(residual, hits): &mut (Vec<[f64; 3]>, Vec<(u32, u32, f64, f64)>), row| {
+            |(residual, hits): &mut (Vec<[f64; 3]>, Vec<Hit>), row| {
                 // The model at each texel of the row, its lobes added in lobe order.
                 residual.clear();
                 residual.resize(row.len, [0.0; 3]);
