@@ -7,8 +7,57 @@ use avis_pipeline::artifact::{MapLayout, PosedScene, Sample, VisibilityMaps};
 use obvhs::ray::{Ray, RayHit};
 use rayon::prelude::*;
 
-/// Whether the ray from `origin` along `dir` meets any triangle.
+/// Whether the ray from `origin` along `dir` meets any triangle (the
+/// watertight test, over the scene's CWBVH).
 pub fn occluded(scene: &TraceScene, origin: [f32; 3], dir: [f32; 3]) -> bool {
+    occluded_from(scene, origin, dir, &mut None)
+}
+
+/// How far behind its origin a shadow ray enters the CWBVH: twice the 1e-4
+/// below which obvhs's node test ignores a box.
+const WIDE_BACKOFF: f32 = 2e-4;
+
+/// [`occluded`], trying first the triangle that blocked the caller's last
+/// ray (`last`, updated): a map's neighbouring texels are mostly blocked
+/// by the same triangle, and one watertight test then answers for a whole
+/// traversal. Any blocking triangle gives the same answer, so the maps
+/// are those of [`occluded`] bit for bit.
+pub fn occluded_from(scene: &TraceScene, origin: [f32; 3], dir: [f32; 3], last: &mut Option<usize>) -> bool {
+    if scene.wide.nodes.is_empty() {
+        return false;
+    }
+    let pre = prepare(origin, dir);
+    if let Some(p) = *last
+        && hits(&pre, &scene.wide_triangles[p])
+    {
+        return true;
+    }
+    // obvhs's CWBVH box test clamps its entry distance to 1e-4 whatever the
+    // ray's tmin, so a triangle closer than that along the ray (a sample on
+    // a box's underside 8e-5 above the floor, looking down) would be missed.
+    // The boxes are walked from a point WIDE_BACKOFF behind the origin, where
+    // every t ≥ 0 of the ray lies past that clamp; the watertight test still
+    // takes the ray from its own origin.
+    let d = glam::Vec3A::from(dir);
+    let ray = Ray::new(glam::Vec3A::from(origin) - d * WIDE_BACKOFF, d, 0.0, f32::INFINITY);
+    let mut found = None;
+    scene.wide.ray_traverse_miss(ray, |_, p| {
+        if hits(&pre, &scene.wide_triangles[p]) {
+            found = Some(p);
+            0.0
+        } else {
+            f32::INFINITY
+        }
+    });
+    if found.is_some() {
+        *last = found;
+    }
+    found.is_some()
+}
+
+/// [`occluded`] over the binary BVH (the tree the GPU twin walks), for
+/// tests that the two trees answer alike.
+pub fn occluded_binary(scene: &TraceScene, origin: [f32; 3], dir: [f32; 3]) -> bool {
     if scene.bvh.nodes.is_empty() {
         return false;
     }
@@ -43,8 +92,9 @@ pub fn trace_with(ts: &TraceScene, samples: &[Sample], layout: &MapLayout) -> Vi
     let mut maps = VisibilityMaps::new(*layout, samples.len() as u32);
     maps.bits.par_chunks_mut(words.max(1)).zip(fr.par_iter()).for_each(|(out, f)| {
         let origin = [f.origin[0], f.origin[1], f.origin[2]];
+        let mut last = None;
         for (t, l) in dirs.iter().enumerate() {
-            if !occluded(ts, origin, world_direction(f, l)) {
+            if !occluded_from(ts, origin, world_direction(f, l), &mut last) {
                 out[t / 32] |= 1 << (t % 32);
             }
         }
@@ -182,8 +232,9 @@ pub fn trace_incremental(
         .for_each(|((out, (tr, kp)), f)| {
             let origin = [f.origin[0], f.origin[1], f.origin[2]];
             out.copy_from_slice(kp);
+            let mut last = None;
             for (t, l) in dirs.iter().enumerate() {
-                if tr[t / 32] >> (t % 32) & 1 == 1 && !occluded(&ts, origin, world_direction(f, l)) {
+                if tr[t / 32] >> (t % 32) & 1 == 1 && !occluded_from(&ts, origin, world_direction(f, l), &mut last) {
                     out[t / 32] |= 1 << (t % 32);
                 }
             }

@@ -34,6 +34,13 @@ pub struct TraceScene {
     pub depth: usize,
     /// (object, triangle) of each entry of `triangles`.
     pub prim_ids: Vec<(u32, u32)>,
+    /// The same BVH as an 8-wide compressed one (obvhs's CWBVH: quantized
+    /// child boxes, conservative, tested four at a time), for the CPU's
+    /// shadow rays: the watertight test decides each hit, so the answer is
+    /// the binary tree's, found with fewer node visits.
+    pub wide: obvhs::cwbvh::CwBvh,
+    /// Triangle vertices in `wide`'s primitive order.
+    pub wide_triangles: Vec<[[f32; 4]; 3]>,
 }
 
 /// The closest hit of a primary ray.
@@ -93,7 +100,24 @@ impl TraceScene {
             .collect();
         let depth = tree_depth(&nodes);
         let prim_ids = bvh.primitive_indices.iter().map(|&i| ids[i as usize]).collect();
-        TraceScene { triangles, bvh, nodes, depth, prim_ids }
+        let wide = if tris.is_empty() {
+            obvhs::cwbvh::CwBvh::default()
+        } else {
+            obvhs::cwbvh::builder::build_cwbvh_from_tris(
+                &tris,
+                obvhs::BvhBuildParams::medium_build(),
+                &mut Default::default(),
+            )
+        };
+        let wide_triangles = wide
+            .primitive_indices
+            .iter()
+            .map(|&i| {
+                let t = &tris[i as usize];
+                [t.v0, t.v1, t.v2].map(|v| [v.x, v.y, v.z, 0.0])
+            })
+            .collect();
+        TraceScene { triangles, bvh, nodes, depth, prim_ids, wide, wide_triangles }
     }
 }
 
