@@ -126,3 +126,50 @@ fn cpu_and_gpu_are_bit_identical() {
     }
     println!("bit-identical on {}", gpu_ctx.describe());
 }
+
+/// Pass 2 stops once the rows left are farther than the best distance at
+/// Δφ = 0; the values are the scan of every row's, bit for bit: random
+/// maps (blobs and noise) in each layout, D_max from π/32 to π.
+#[test]
+fn the_row_walk_stops_without_changing_a_bit() {
+    use avis_stages::distance_transform::{DtConfig, angle_table};
+    let mut s = 3u64;
+    let mut u = move || {
+        s = avis_stages::random::splitmix64(s);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut compared = 0;
+    for layout in layouts() {
+        let (cx, cy, r, noise) = (u() * layout.n_phi as f64, u() * layout.n_theta as f64, 1.0 + 6.0 * u(), u() * 0.3);
+        let blob: Box<dyn Fn(u32, u32) -> bool> = Box::new(move |i, j| {
+            let (dx, dy) = (i as f64 - cx, j as f64 - cy);
+            let h = ((i as u64).wrapping_mul(0x9E37_79B9) ^ (j as u64).wrapping_mul(0x85EB_CA6B)) % 1000;
+            (dx * dx + dy * dy > r * r) ^ ((h as f64) < noise * 1000.0)
+        });
+        let maps = maps_from(layout, &[blob]);
+        for d_max in [std::f32::consts::PI / 32.0, DEFAULT_D_MAX, 1.0, std::f32::consts::PI] {
+            let got = cpu::transform(&maps, d_max);
+            let c = DtConfig::new(&layout, maps.map_count, d_max);
+            let table = angle_table(&layout);
+            let (n, nt) = (layout.n_phi as usize, layout.n_theta as usize);
+            for m in 0..maps.map_count as usize {
+                let mut dist = vec![0u32; nt * n * 2];
+                for k in 0..nt {
+                    cpu::row_distances(&c, &maps.bits, m, k, &mut dist[k * n * 2..(k + 1) * n * 2]);
+                }
+                for j in 0..nt {
+                    for i in 0..n {
+                        let want = cpu::texel_value_scan(&c, &table, &maps.bits, &dist, m, j, i);
+                        assert_eq!(
+                            got.map(m)[j * n + i].to_bits(),
+                            want.to_bits(),
+                            "map {m} texel ({i}, {j}) D_max {d_max}"
+                        );
+                        compared += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(compared > 1000, "{compared}");
+}

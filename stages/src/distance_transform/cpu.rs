@@ -47,7 +47,46 @@ pub fn row_distances(c: &DtConfig, bits: &[u32], m: usize, k: usize, out: &mut [
 
 /// Pass 2 for texel (i, j) of map `m`: the signed, clamped distance;
 /// `dist` holds pass 1's output for this map's rows, `[(k·Nφ + i)·2 + class]`.
+///
+/// The rows are visited outward from j (j, j − 1, j + 1, j − 2, …) and the
+/// walk stops once both sides' rows are at least the best distance away at
+/// Δφ = 0: a row's nearest entry A[j][k][0] = |θj − θk| grows with |j − k|
+/// and each row's entries grow with Δ (weakly, after rounding to f32), so
+/// no skipped entry is below the minimum and the value is the full scan's,
+/// bit for bit, as the GPU twin's. With D clamped at π/8 and 16 rows of
+/// 5.6°, a texel far from every boundary reads at most 9 rows instead of
+/// 16, one near a boundary a few.
 pub fn texel_value(c: &DtConfig, table: &[f32], bits: &[u32], dist: &[u32], m: usize, j: usize, i: usize) -> f32 {
+    let (n, nt) = (c.n_phi as usize, c.n_theta as usize);
+    let stride = c.table_stride as usize;
+    let visible = bit(bits, c, m, j * n + i);
+    let opposite = 1 - visible as usize;
+    let mut best = c.d_max;
+    // Row k's entry at Δ, if the row holds a texel of the other class.
+    let read = |k: usize, best: &mut f32| {
+        let base = (j * nt + k) * stride;
+        if table[base] >= *best {
+            return false;
+        }
+        let d = dist[(k * n + i) * 2 + opposite];
+        if d != NONE {
+            *best = best.min(table[base + d as usize]);
+        }
+        true
+    };
+    read(j, &mut best);
+    for r in 1..nt {
+        let below = j >= r && read(j - r, &mut best);
+        let above = j + r < nt && read(j + r, &mut best);
+        if !below && !above {
+            break;
+        }
+    }
+    if visible == 1 { best } else { -best }
+}
+
+/// Pass 2 by scanning every row (the GPU twin's loop), for tests.
+pub fn texel_value_scan(c: &DtConfig, table: &[f32], bits: &[u32], dist: &[u32], m: usize, j: usize, i: usize) -> f32 {
     let (n, nt) = (c.n_phi as usize, c.n_theta as usize);
     let visible = bit(bits, c, m, j * n + i);
     let opposite = 1 - visible as usize;
