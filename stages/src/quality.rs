@@ -21,6 +21,12 @@
 //! 2 and 1 at 160 × 120; glossy_studio unchanged to four digits), so
 //! `draft` and `default` take 2, a third of the nodes and 0.9 s of the
 //! default scene's shading at 512 × 384; `high` and `ultra` keep 3.
+//! The sharp-lookup budget (`lookup_tolerance` ε: a point's sharp terms
+//! each under ε/N of its unshadowed radiance skip the cell-edge search, an
+//! error of at most ε/2 of that radiance) is 1e-2 in `draft` and `default`
+//! (2.2 M of the default scene's 11.3 M lookups skipped, the image 9e-5
+//! from ε = 0, every preset's error on every fixture scene unchanged to
+//! three digits), 1e-3 in `high` and 1e-4 in `ultra`.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};
