@@ -59,6 +59,17 @@ pub struct Hit {
 /// Deepest traversal stack the WGSL twin supports.
 pub const MAX_STACK: usize = 128;
 
+/// The triangles' vertices in a tree's primitive order, padded to vec4.
+fn in_order(tris: &[obvhs::triangle::Triangle], order: &[u32]) -> Vec<[[f32; 4]; 3]> {
+    order
+        .iter()
+        .map(|&i| {
+            let t = &tris[i as usize];
+            [t.v0, t.v1, t.v2].map(|v| [v.x, v.y, v.z, 0.0])
+        })
+        .collect()
+}
+
 impl TraceScene {
     /// Gathers every object's world triangles and builds the BVH.
     pub fn build(scene: &PosedScene) -> TraceScene {
@@ -80,14 +91,7 @@ impl TraceScene {
                 &mut Default::default(),
             )
         };
-        let triangles = bvh
-            .primitive_indices
-            .iter()
-            .map(|&i| {
-                let t = &tris[i as usize];
-                [t.v0, t.v1, t.v2].map(|v| [v.x, v.y, v.z, 0.0])
-            })
-            .collect();
+        let triangles = in_order(&tris, &bvh.primitive_indices);
         let nodes: Vec<GpuNode> = bvh
             .nodes
             .iter()
@@ -109,14 +113,7 @@ impl TraceScene {
                 &mut Default::default(),
             )
         };
-        let wide_triangles = wide
-            .primitive_indices
-            .iter()
-            .map(|&i| {
-                let t = &tris[i as usize];
-                [t.v0, t.v1, t.v2].map(|v| [v.x, v.y, v.z, 0.0])
-            })
-            .collect();
+        let wide_triangles = in_order(&tris, &wide.primitive_indices);
         TraceScene { triangles, bvh, nodes, depth, prim_ids, wide, wide_triangles }
     }
 }
