@@ -56,6 +56,12 @@ impl AxisAngles {
 /// the texel directions (~1e-7) and far below a texel (2π/1024 = 6e-3).
 const WINDOW_PAD: f64 = 1e-4;
 
+/// Slack of [`Row::window`] in cos γ: above the f32 rounding of the texel
+/// directions' components (~6e-8). Where a lobe's cut only grazes a row
+/// the window's half-width is ~√(2 × slack), so the φ pad alone would not
+/// cover a rounding there.
+const COS_PAD: f64 = 1e-6;
+
 impl Row {
     /// The row of the map's texels `i` = 0..`w` at θ = π v, as
     /// [`avis_pipeline::artifact::direction_of_uv`] places them at
@@ -75,13 +81,13 @@ impl Row {
     pub fn window(&self, axis: &AxisAngles, lambda: f64, cut: f64) -> [std::ops::Range<usize>; 2] {
         let all = [0..self.len, 0..0];
         let none = [0..0, 0..0];
-        let c = 1.0 - cut / lambda;
+        let c = 1.0 - cut / lambda - COS_PAD;
         if !self.regular || c <= -1.0 {
             return all;
         }
         let a = self.sc_theta.1 * axis.sc_theta.1;
         let b = self.sc_theta.0 * axis.sc_theta.0;
-        if a + b < c - 1e-9 {
+        if a + b < c {
             return none;
         }
         if b < 1e-9 {

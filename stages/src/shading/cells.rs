@@ -319,7 +319,7 @@ fn base_cell_of(c: &Cell) -> Option<usize> {
 impl<'a> CellSet<'a> {
     /// Whether an axis at `theta` lies more than the reach of a lobe of
     /// sharpness `lambda` above or below every cell (then it is visible).
-    pub fn outside_band(&self, theta: f64, lambda: f64) -> bool {
+    fn outside_band(&self, theta: f64, lambda: f64) -> bool {
         let reach = EDGE_REACH_SIGMAS / lambda.sqrt();
         theta + reach <= self.theta.0 || theta - reach >= self.theta.1
     }

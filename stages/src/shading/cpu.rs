@@ -65,7 +65,7 @@ pub struct Term {
 pub enum Lookup {
     /// Not sharp (or no cells): V = 1 here, the wide lobes' quadrature subtracts.
     None,
-    /// Sharp light `i` (a diffuse term): its axis and λ.
+    /// Sharp light `i` (a diffuse term), whose axis and λ are the light's.
     Light(u32),
     /// A sharp lobe product: its axis and λ.
     Pair {
@@ -110,7 +110,7 @@ impl SharpBudget {
 
     /// Whether `term`'s lookup is skipped.
     pub fn skips(&self, term: &Term) -> bool {
-        term.rgb.iter().map(|x| x.abs()).sum::<f64>() <= self.threshold && self.threshold > 0.0
+        self.threshold > 0.0 && term.rgb.iter().map(|x| x.abs()).sum::<f64>() <= self.threshold
     }
 }
 
