@@ -418,19 +418,27 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
 
 /// `avis fit-brdf`.
 pub fn fit_brdf(lobes: &[u32], entries: bool) -> Result<ExitCode> {
-    use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_table};
+    use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_table, fit::midway_errors};
     println!(
-        "| M | fit time (s) | max rel. L2, α ≥ 0.05, θo ≤ 60° | max rel. L2, α ≥ 0.05, all θo | max rel. L2, α < 0.05 | max \\|energy error\\| |"
+        "| M | fit time (s) | max rel. L2, α ≥ 0.05, θo ≤ 60° | same, midway between entries | max rel. L2, α ≥ 0.05, all θo | max rel. L2, α < 0.05 | max \\|energy error\\| |"
     );
-    println!("|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|");
     let mut tables = Vec::new();
     for &m in lobes {
         if !(1..=4).contains(&m) {
             bail!("--lobes {m}: use 1 to 4");
         }
         let start = std::time::Instant::now();
-        let t = fit_table(&BrdfFitParams { lobes: m, ..Default::default() });
+        let params = BrdfFitParams { lobes: m, ..Default::default() };
+        let t = fit_table(&params);
         let secs = start.elapsed().as_secs_f64();
+        // What a lookup between entries gives (the blend of four entries' lobes).
+        let midway = midway_errors(&t, &params);
+        let midway_worst = midway
+            .iter()
+            .filter(|(a, th, _)| *a >= 0.0499 && th.to_degrees() <= 60.01)
+            .map(|e| e.2)
+            .fold(0.0f64, f64::max);
         let max_where = |f: &dyn Fn(f32, f32) -> bool| {
             let mut worst = 0.0f32;
             for (a, &alpha) in t.alphas.iter().enumerate() {
@@ -444,15 +452,15 @@ pub fn fit_brdf(lobes: &[u32], entries: bool) -> Result<ExitCode> {
         };
         let energy = t.entries.iter().map(|e| e.energy_error.abs()).fold(0.0f32, f32::max);
         println!(
-            "| {m} | {secs:.2} | {:.3} | {:.3} | {:.3} | {energy:.1e} |",
+            "| {m} | {secs:.2} | {:.3} | {midway_worst:.3} | {:.3} | {:.3} | {energy:.1e} |",
             max_where(&|a, th| a >= 0.0499 && th <= 60.01),
             max_where(&|a, _| a >= 0.0499),
             max_where(&|a, _| a < 0.0499)
         );
-        tables.push(t);
+        tables.push((t, midway));
     }
     if entries {
-        for t in &tables {
+        for (t, midway) in &tables {
             println!("\nM = {} and the horizon lobe: relative L2 error of f·cos per (α, θo)\n", t.lobes_per_entry - 1);
             let head: Vec<String> = t.theta_o.iter().map(|th| format!("{:.0}°", th.to_degrees())).collect();
             println!("| α \\ θo | {} |", head.join(" | "));
@@ -461,6 +469,15 @@ pub fn fit_brdf(lobes: &[u32], entries: bool) -> Result<ExitCode> {
                 let row: Vec<String> =
                     (0..t.theta_o.len()).map(|k| format!("{:.3}", t.entry(a, k).rel_l2_error)).collect();
                 println!("| {alpha:.4} | {} |", row.join(" | "));
+            }
+            println!("\nThe lookup midway between entries (ln α and θo halfway): relative L2 error of f·cos\n");
+            let n_mid = t.theta_o.len() - 1;
+            let head: Vec<String> = midway[..n_mid].iter().map(|e| format!("{:.0}°", e.1.to_degrees())).collect();
+            println!("| α \\ θo | {} |", head.join(" | "));
+            println!("|---|{}", "---|".repeat(head.len()));
+            for row in midway.chunks(n_mid) {
+                let cells: Vec<String> = row.iter().map(|e| format!("{:.3}", e.2)).collect();
+                println!("| {:.4} | {} |", row[0].0, cells.join(" | "));
             }
         }
     }

@@ -180,3 +180,52 @@ fn default_table_is_within_ten_percent_for_alpha_from_005_and_theta_to_60() {
     }
     println!("worst relative L2 error for α ≥ 0.05, θo ≤ 60°: {worst:.4}");
 }
+
+/// What a shading point between entries sees: the lookup's blend of four
+/// entries' lobes, at the centre (ln α, θo halfway) of every grid cell with
+/// α ≥ 0.05 and θo ≤ 60°, against the adaptive quadrature of the exact
+/// lobe. A blend of lobes that are not the same lobes in the four entries
+/// is no fit (before the table kept its lobes in their slots it erred by up
+/// to 0.53 there); the bound is the entries' 10 % plus the blend's 2 %.
+/// `fit::lobes_error` (what `avis fit-brdf` prints) must agree, and at an
+/// entry give the entry's own error.
+#[test]
+fn lookups_between_entries_stay_within_twelve_percent() {
+    use avis_stages::svbrdf_sg_fit::fit::{lobes_error, midway_errors};
+    let p = BrdfFitParams::default();
+    let table = fit_table(&p);
+    for (a, &alpha) in table.alphas.iter().enumerate().step_by(5) {
+        for (t, &theta) in table.theta_o.iter().enumerate().step_by(3) {
+            let e = table.entry(a, t);
+            let again = lobes_error(&e.lobes, alpha as f64, theta as f64, p.samples, p.horizon_lobe);
+            assert!(
+                (again - e.rel_l2_error as f64).abs() < 1e-4 * again + 1e-6,
+                "entry ({a}, {t}): {again} vs {}",
+                e.rel_l2_error
+            );
+        }
+    }
+    let look = BrdfLookup::new(&table);
+    let mut worst = 0.0f64;
+    for (alpha, theta, reported) in midway_errors(&table, &p) {
+        if alpha < 0.0499 || theta > 60f64.to_radians() {
+            continue;
+        }
+        let lobes = look.lobes_at(alpha, theta);
+        let wo = DVec3::new(theta.sin(), 0.0, theta.cos());
+        let exact = |wi: DVec3| specular_cos(wi, wo, alpha);
+        let peak = exact(DVec3::new(-theta.sin(), 0.0, theta.cos()));
+        let tol = 1e-9 * peak * peak;
+        let den = hemisphere(alpha, theta, tol, &|wi| exact(wi).powi(2));
+        let num = hemisphere(alpha, theta, tol, &|wi| (fitted(&lobes, wi) - exact(wi)).powi(2));
+        let rel = (num / den).sqrt();
+        worst = worst.max(rel);
+        let deg = theta.to_degrees();
+        assert!(rel < 0.12, "α {alpha:.3} θo {deg:.0}°: the lookup's rel. L2 {rel:.4}");
+        assert!(
+            (rel - reported).abs() < 0.1 * rel + 2e-3,
+            "α {alpha:.3} θo {deg:.0}°: lobes_error says {reported:.4}, the quadrature {rel:.4}"
+        );
+    }
+    println!("worst relative L2 error midway between entries, α ≥ 0.05, θo ≤ 60°: {worst:.4}");
+}

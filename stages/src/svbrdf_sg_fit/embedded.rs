@@ -6,7 +6,7 @@
 //! are fitted once, stored here as ordinary artifact files
 //! (`table_m2.avis`, `table_m4.avis`: `avis export` and `avis inspect`
 //! read them) and decoded at the first lookup, the way a real-time
-//! renderer ships its BRDF tables. A fresh fit of M = 4 is 1.1–1.3 s of
+//! renderer ships its BRDF tables. A fresh fit of M = 4 is 2.2–2.8 s of
 //! every cold render on the 2-core machine; other params are fitted as
 //! before. `embedded_tables_are_a_fresh_fit` checks every bit against a
 //! fresh fit and rewrites the files when run with `AVIS_WRITE_TABLES=1`

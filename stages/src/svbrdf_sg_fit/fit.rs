@@ -17,10 +17,11 @@
 //! lobe keeps its sign. Levenberg–Marquardt on the weighted squared error
 //! (negative model values weighted 1 + `NEGATIVE_WEIGHT`) plus the energy
 //! residual, with the analytic Jacobian (the energy row by differences of the
-//! tabulated hemisphere integral), from two starts per entry, keeping the
-//! better: Wang 2009's warped NDF lobe (λ = 1/(2α² cos θo), at the mirror
-//! direction) with a horizon lobe at −n, and the previous θo's solution
-//! moved with the mirror direction (continuation).
+//! tabulated hemisphere integral), from up to three starts per entry: Wang
+//! 2009's warped NDF lobe (λ = 1/(2α² cos θo), at the mirror direction)
+//! with a horizon lobe at −n, the previous θo's solution moved with the
+//! mirror direction and the previous α's rescaled, a continued one kept
+//! where it is nearly the best ([`fit_table`]).
 
 use super::{BrdfFitParams, THETA_O_MAX};
 use crate::brdf::{ggx_d, specular_cos};
@@ -440,10 +441,7 @@ fn entry(q: &Quadrature, params: &[f64]) -> BrdfFitEntry {
             l.amplitude *= s;
         }
     }
-    // Positive lobes sharpest first, the horizon lobe (if any) last.
-    let positive = lobes.len() - usize::from(q.layout.horizon);
-    // Ties (lobes on the λ cap) by amplitude, so that neighbouring entries' slots correspond.
-    lobes[..positive].sort_by(|a, b| b.sharpness.total_cmp(&a.sharpness).then(b.amplitude.total_cmp(&a.amplitude)));
+    // The lobes stay in their slots (the horizon lobe, if any, last): see [`fit_table`].
     let flat = encode(&lobes, q.layout);
     let decoded = decode_all(&flat, q.layout);
     let (mut num, mut den) = (0.0, 0.0);
@@ -500,31 +498,106 @@ pub fn grids(p: &BrdfFitParams) -> (Vec<f32>, Vec<f32>) {
     (alphas, thetas)
 }
 
-/// Fits the whole table: α values in parallel, θo by continuation within each.
+/// A continued start whose fit costs at most this × the best start's is
+/// taken over the best, so that neighbouring entries keep one solution
+/// branch (1.1 / 1.2 / 1.5 measured 0.137 / 0.110 / 0.103 worst error midway
+/// between M = 4 entries; 1.0 gave 0.440).
+pub const CONTINUITY_SLACK: f64 = 1.2;
+
+/// Fits the whole table, α rows from the sharpest up and θo by continuation
+/// within each. Every entry tries Wang's start, the previous θo's solution
+/// moved with the mirror direction and the previous α's solution at the
+/// same θo with its lobes rescaled ([`continued_in_alpha`]); the previous
+/// α's is kept where its cost is within [`CONTINUITY_SLACK`] of the best,
+/// else the previous θo's, else the best; and the lobes keep their slots
+/// (never re-sorted). A lookup blends the four entries around (α, θo) slot by
+/// slot, which is a fit only where the entries' slots hold the same lobes:
+/// with rows fitted independently, the best start taken and the positive
+/// lobes sorted by λ, the lookup midway between M = 4 entries erred by up
+/// to 0.53 (mean 0.057 for α ≥ 0.05, θo ≤ 60°) where the entries themselves
+/// err at most 0.078; kept on one branch, 0.110 (mean 0.031). Sequential
+/// (each entry's starts in parallel): 2.3 s against 1.3 s for M = 4, once,
+/// since the presets' tables ship ([`super::embedded`]).
 pub fn fit_table(p: &BrdfFitParams) -> BrdfSgTable {
     let (alphas, thetas) = grids(p);
     let m = p.lobes as usize;
     crate::sg::hemisphere::warm_tables();
-    let rows: Vec<Vec<BrdfFitEntry>> = alphas
-        .par_iter()
-        .map(|&alpha| {
-            let alpha = alpha as f64;
-            let mut prev: Option<(Vec<f64>, f64)> = None;
-            thetas
-                .iter()
-                .map(|&t| {
-                    let t = t as f64;
-                    let q = quadrature(alpha, t, p.samples, p.horizon_lobe);
-                    let s = starts(m, &q, alpha, t, prev.as_ref().map(|(x, tp)| (x.as_slice(), *tp)));
-                    let params = best_fit(&q, s, 30);
-                    prev = Some((params.clone(), t));
-                    entry(&q, &params)
-                })
-                .collect()
+    let mut entries = Vec::with_capacity(alphas.len() * thetas.len());
+    let mut prev_row: Option<Vec<Vec<f64>>> = None;
+    for (i, &alpha) in alphas.iter().enumerate() {
+        let alpha = alpha as f64;
+        let mut row: Vec<Vec<f64>> = Vec::with_capacity(thetas.len());
+        for (j, &t) in thetas.iter().enumerate() {
+            let t = t as f64;
+            let q = quadrature(alpha, t, p.samples, p.horizon_lobe);
+            let prev_theta = j.checked_sub(1).map(|k| (row[k].as_slice(), thetas[k] as f64));
+            let mut s = starts(m, &q, alpha, t, prev_theta);
+            if let Some(pr) = &prev_row {
+                s.push(continued_in_alpha(&pr[j], m, alphas[i - 1] as f64, alpha));
+            }
+            let fits: Vec<(Vec<f64>, f64)> = s.into_par_iter().map(|s0| levenberg_marquardt(&q, s0, 30)).collect();
+            let best = fits.iter().map(|f| f.1).fold(f64::INFINITY, f64::min);
+            let pick = (1..fits.len()).rev().find(|&k| fits[k].1 <= CONTINUITY_SLACK * best).unwrap_or_else(|| {
+                fits.iter().enumerate().min_by(|a, b| a.1.1.total_cmp(&b.1.1)).map(|(k, _)| k).expect("one start")
+            });
+            let params = fits[pick].0.clone();
+            entries.push(entry(&q, &params));
+            row.push(params);
+        }
+        prev_row = Some(row);
+    }
+    let lobes_per_entry = p.lobes + u32::from(p.horizon_lobe);
+    BrdfSgTable { lobes_per_entry, alphas, theta_o: thetas, entries }
+}
+
+/// An α entry's solution as the start of the next α at the same θo: the
+/// positive lobes' λ and amplitudes scaled by (α_prev / α)² (a GGX peak's
+/// sharpness and height both go as 1/α²), the horizon lobe as it was.
+fn continued_in_alpha(x: &[f64], m: usize, alpha_prev: f64, alpha: f64) -> Vec<f64> {
+    let shift = 2.0 * (alpha_prev / alpha).ln();
+    x.chunks_exact(3)
+        .enumerate()
+        .flat_map(
+            |(k, l)| if k < m { [l[0], (l[1] + shift).min(LAMBDA_MAX.ln()), l[2] + shift] } else { [l[0], l[1], l[2]] },
+        )
+        .collect()
+}
+
+/// Relative L2 error of stored `lobes` (local frame, ρs = S = 1) against
+/// f·cos at (α, θo), on the fit's own quadrature of `samples` per axis:
+/// at a table entry its lobes give the entry's `rel_l2_error`; between
+/// entries, [`crate::svbrdf_sg_fit::BrdfLookup::lobes_at`]'s blend gives
+/// the error a shading point there sees.
+pub fn lobes_error(lobes: &[BrdfLobe], alpha: f64, theta_o: f64, samples: u32, horizon: bool) -> f64 {
+    let q = quadrature(alpha, theta_o, samples, horizon);
+    let (mut num, mut den) = (0.0, 0.0);
+    for ((d, w), t) in q.dirs.iter().zip(&q.weights).zip(&q.target) {
+        let g: f64 = lobes
+            .iter()
+            .map(|l| l.amplitude as f64 * (-0.5 * l.sharpness as f64 * (*d - l.axis.as_dvec3()).length_squared()).exp())
+            .sum();
+        num += w * (g - t).powi(2);
+        den += w * t * t;
+    }
+    if den > 0.0 { (num / den).sqrt() } else { 0.0 }
+}
+
+/// The lookup's error midway between entries: at the centre (ln α and θo
+/// halfway) of every cell of the grid of `table` (fitted with `p`), `(α, θo, error)`.
+pub fn midway_errors(table: &BrdfSgTable, p: &BrdfFitParams) -> Vec<(f64, f64, f64)> {
+    let look = crate::svbrdf_sg_fit::BrdfLookup::new(table);
+    let cells: Vec<(f64, f64)> = table
+        .alphas
+        .windows(2)
+        .flat_map(|a| {
+            let alpha = (a[0] as f64 * a[1] as f64).sqrt();
+            table.theta_o.windows(2).map(move |t| (alpha, 0.5 * (t[0] + t[1]) as f64))
         })
         .collect();
-    let lobes_per_entry = p.lobes + u32::from(p.horizon_lobe);
-    BrdfSgTable { lobes_per_entry, alphas, theta_o: thetas, entries: rows.into_iter().flatten().collect() }
+    cells
+        .into_par_iter()
+        .map(|(a, t)| (a, t, lobes_error(&look.lobes_at(a, t), a, t, p.samples, p.horizon_lobe)))
+        .collect()
 }
 
 /// Fits one (α, θo) entry on its own (for studies and tests).

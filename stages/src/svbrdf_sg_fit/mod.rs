@@ -15,9 +15,11 @@
 //!
 //! Lookup interpolates each lobe's (axis angle, ln λ, ln |amplitude|)
 //! bilinearly in (ln α, θo) and keeps the blended energy of the four
-//! entries; positive lobes are stored sharpest first, the horizon lobe
-//! last, and fitted by continuation in θo, so neighbouring entries' lobes
-//! correspond.
+//! entries. That blend is a fit only where a slot holds the same lobe in
+//! all four entries, so the table is fitted by continuation in α and θo and
+//! the lobes keep their slots ([`fit::fit_table`]; the horizon lobe last):
+//! `avis fit-brdf` reports the error midway between entries beside the
+//! entries' own.
 
 pub mod embedded;
 pub mod fit;
@@ -67,7 +69,8 @@ impl Stage for SvbrdfSgFit {
     type Params = BrdfFitParams;
     type Output = BrdfSgTable;
     const NAME: &'static str = "svbrdf_sg_fit";
-    const VERSION: u32 = 2;
+    // 3: continuation in α and θo, lobes kept in their slots (lookups between entries).
+    const VERSION: u32 = 3;
     const INPUTS: &'static [Slot] = &[];
 
     fn run_cpu(p: &BrdfFitParams, _inputs: &Inputs<'_>, ctx: &RunContext) -> Result<BrdfSgTable, StageError> {
@@ -213,7 +216,10 @@ impl<'a> BrdfLookup<'a> {
                 if mass(l) < 1e-5 * positive_mass {
                     continue;
                 }
-                out.last().map_or(p.rho_s.map(|r| r as f64), |(_, s)| *s)
+                // Slots are not ordered by λ: the broadest positive lobe by search.
+                out.iter()
+                    .min_by(|a, b| a.0.lambda.total_cmp(&b.0.lambda))
+                    .map_or(p.rho_s.map(|r| r as f64), |(_, s)| *s)
             } else {
                 std::array::from_fn(|c| match p.fresnel {
                     Fresnel::None => p.rho_s[c] as f64,
