@@ -72,6 +72,18 @@ fn fitted_energy(lobes: &[avis_pipeline::artifact::BrdfLobe]) -> f64 {
         .sum()
 }
 
+/// Relative L2 error of `lobes` against the exact f·cos at (α, θo) by the
+/// adaptive quadrature, and the exact lobe's peak (at the mirror direction).
+fn rel_l2_against_exact(lobes: &[avis_pipeline::artifact::BrdfLobe], alpha: f64, theta: f64) -> (f64, f64) {
+    let wo = DVec3::new(theta.sin(), 0.0, theta.cos());
+    let exact = |wi: DVec3| specular_cos(wi, wo, alpha);
+    let peak = exact(DVec3::new(-theta.sin(), 0.0, theta.cos()));
+    let tol = 1e-9 * peak * peak;
+    let den = hemisphere(alpha, theta, tol, &|wi| exact(wi).powi(2));
+    let num = hemisphere(alpha, theta, tol, &|wi| (fitted(lobes, wi) - exact(wi)).powi(2));
+    ((num / den).sqrt(), peak)
+}
+
 #[test]
 fn lobe_energy_is_right_within_three_percent() {
     for alpha in [0.05, 0.1, 0.25, 0.5, 1.0] {
@@ -156,13 +168,7 @@ fn default_table_is_within_ten_percent_for_alpha_from_005_and_theta_to_60() {
                 continue;
             }
             let e = table.entry(a, t);
-            let wo = DVec3::new(theta.sin(), 0.0, theta.cos());
-            let exact = |wi: DVec3| specular_cos(wi, wo, alpha);
-            let peak = exact(DVec3::new(-theta.sin(), 0.0, theta.cos()));
-            let tol = 1e-9 * peak * peak;
-            let den = hemisphere(alpha, theta, tol, &|wi| exact(wi).powi(2));
-            let num = hemisphere(alpha, theta, tol, &|wi| (fitted(&e.lobes, wi) - exact(wi)).powi(2));
-            let rel = (num / den).sqrt();
+            let (rel, peak) = rel_l2_against_exact(&e.lobes, alpha, theta);
             worst = worst.max(rel);
             let deg = theta.to_degrees();
             assert!(rel < 0.10, "α {alpha:.3} θo {deg:.0}°: rel. L2 {rel:.4}");
@@ -211,14 +217,7 @@ fn lookups_between_entries_stay_within_twelve_percent() {
         if alpha < 0.0499 || theta > 60f64.to_radians() {
             continue;
         }
-        let lobes = look.lobes_at(alpha, theta);
-        let wo = DVec3::new(theta.sin(), 0.0, theta.cos());
-        let exact = |wi: DVec3| specular_cos(wi, wo, alpha);
-        let peak = exact(DVec3::new(-theta.sin(), 0.0, theta.cos()));
-        let tol = 1e-9 * peak * peak;
-        let den = hemisphere(alpha, theta, tol, &|wi| exact(wi).powi(2));
-        let num = hemisphere(alpha, theta, tol, &|wi| (fitted(&lobes, wi) - exact(wi)).powi(2));
-        let rel = (num / den).sqrt();
+        let (rel, _) = rel_l2_against_exact(&look.lobes_at(alpha, theta), alpha, theta);
         worst = worst.max(rel);
         let deg = theta.to_degrees();
         assert!(rel < 0.12, "α {alpha:.3} θo {deg:.0}°: the lookup's rel. L2 {rel:.4}");
