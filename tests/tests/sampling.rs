@@ -91,3 +91,30 @@ fn refinement_concentrates_in_the_contact_shadow() {
     );
     assert!(density_near > 3.0 * density_far.max(0.01), "near {density_near} vs far {density_far}");
 }
+
+/// Levels 1 to 3 of `scene` (32 × 8 maps for each level's refinement).
+fn three_levels(scene: &PosedScene, seed: u64) -> SampleSet {
+    let layout = VisibilityParams { n_phi: 32, n_theta: 8, normal_tolerance_deg: 25.0 }.layout();
+    let l2 = two_levels(scene, seed);
+    let maps = cpu::trace(scene, &l2.samples, &layout);
+    refine(scene, &l2, &maps, &params(3, seed))
+}
+
+/// Each level halves its parent level's spacing and stays by the pair it
+/// refines: a level-3 sample lies within twice its level-2 parent's
+/// spacing of it (the pair's midpoint, at most one spacing from each, and
+/// the region's radius, one spacing). Level 3 once paired level-2 samples
+/// with level-1 ones, took the coarser spacing and sampled at level 2's.
+#[test]
+fn each_level_halves_its_parents_spacing() {
+    let s = box_on_plane();
+    let set = three_levels(&s, 1);
+    let counts = set.count_per_level();
+    assert!(counts.get(3).copied().unwrap_or(0) > 20, "{counts:?}");
+    for (i, x) in set.samples.iter().enumerate().filter(|(_, x)| x.level >= 2) {
+        let parent = &set.samples[x.parent as usize];
+        assert_eq!(x.spacing, 0.5 * parent.spacing, "sample {i} (level {}): its spacing", x.level);
+        let d = (x.position - parent.position).length();
+        assert!(d <= 2.0 * parent.spacing * (1.0 + 1e-5), "sample {i} (level {}): {d} from its parent", x.level);
+    }
+}

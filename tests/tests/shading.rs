@@ -294,9 +294,11 @@ fn glossy_scenes_error_falls_across_the_presets() {
     // with linear-precision blending and the sharp lobes' edge distance from neighbouring cells
     // (draft / default / high, reference noise): glossy_city 9.66 / 3.17 / 2.03 % (1.17 %),
     // glossy_park 45.3 / 3.13 / 2.09 % (1.09 %), glossy_studio 39.6 / 7.59 / 5.06 % (1.57 %);
-    // before them 3.64 / 2.48, 3.13 / 2.10 and 8.46 / 6.87 %.
+    // before them 3.64 / 2.48, 3.13 / 2.10 and 8.46 / 6.87 %. 2026-12-17, with the BRDF table's
+    // slot continuity and level 3 at half level 2's spacing: 9.66 / 2.18 / 1.73 %, 45.3 / 2.94 /
+    // 2.13 % and 39.9 / 6.82 / 4.35 %.
     for (name, default_bound, high_bound) in
-        [("glossy_city", 0.04, 0.025), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.085, 0.06)]
+        [("glossy_city", 0.04, 0.025), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.075, 0.05)]
     {
         let (noise, errors) = preset_errors(name, 96, 72, 2048);
         assert!(noise <= default_bound / 3.0, "{name}: the reference's own noise {noise:.4}");
@@ -324,7 +326,8 @@ fn high_is_within_two_percent_on_city_and_park_against_a_quiet_reference() {
         let error = preset_error(&scene, "high", &reference, &mask);
         println!("{name}: reference (8192 spp) noise {noise:.4}; high geometry rel. RMSE {error:.4}");
         assert!(noise <= 0.02 / 3.0, "{name}: the reference's own noise {noise:.4}");
-        // Measured 2026-12-13: city 1.78 %, park 1.72 % (1.67 % against one 8192-spp render).
+        // Measured 2026-12-13: city 1.78 %, park 1.72 % (1.67 % against one 8192-spp render);
+        // 2026-12-17: city 1.42 %, park 1.54 %.
         assert!(error <= 0.02, "{name}: high {error:.4}");
     }
 }

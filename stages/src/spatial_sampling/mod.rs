@@ -23,8 +23,12 @@
 //! - the normals are within β and the fraction of differing directions,
 //!   compared in world directions above both horizons, exceeds it;
 //! - the normals are further apart than β but less than
-//!   [`CURVATURE_LIMIT_DEG`]: the surface curves faster than the
-//!   spacing resolves (a fold — a crease, a box edge — is left alone).
+//!   [`CURVATURE_LIMIT_DEG`]: at level 2, the surface curves faster than
+//!   the spacing resolves (a fold — a crease, a box edge — is left alone);
+//!   past level 2, when the world-direction comparison exceeds it.
+//!
+//! Only pairs of two level k−1 samples: a pair with a coarser sample
+//! would take its spacing, and half of that is level k−1's again.
 //!
 //! New points are kept at least half their spacing from every sample, up
 //! to `sample_budget` in all.
@@ -66,7 +70,8 @@ impl Stage for SpatialSampling {
     const NAME: &'static str = "spatial_sampling";
     // 2: per-object level-1 spacing; refinement compares curved neighbours in world directions.
     // 3: the world-direction comparison reads about 256 directions.
-    const VERSION: u32 = 3;
+    // 4: level k pairs only level k−1 samples (level 3 sampled at level 2's spacing), the curvature rule at level 2.
+    const VERSION: u32 = 4;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::optional("samples", ArtifactKind::SampleSet),

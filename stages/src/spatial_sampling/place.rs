@@ -269,9 +269,15 @@ pub fn disagreement_world(maps: &VisibilityMaps, dirs: &[[f32; 4]], a: (usize, &
 /// a box edge, the two sides of an ear), not unresolved curvature.
 pub const CURVATURE_LIMIT_DEG: f32 = 60.0;
 
-/// Level k = `p.level`: refines around the pairs of level k − 1 (with any
-/// sample near them) whose maps disagree, and where the surface curves
-/// faster than the spacing resolves.
+/// Level k = `p.level`: refines around the pairs of level k − 1 samples
+/// whose maps disagree, at half their spacing, and (at level 2) where the
+/// surface curves faster than the spacing resolves.
+///
+/// Only pairs of two level k − 1 samples: a level-2 sample paired with a
+/// level-1 one has the coarser spacing, and half of it is level 2's again,
+/// so level 3 sampled at level 2's spacing (it widened level 2's regions
+/// instead of refining them: 8 115 samples and 7.22 % on glossy_studio at
+/// 96 × 72, against 8 265 samples and 6.82 % now).
 pub fn refine(scene: &PosedScene, prev: &SampleSet, maps: &VisibilityMaps, p: &SamplingParams) -> SampleSet {
     let parent_level = p.level - 1;
     let cos_match = 2f32.to_radians().cos();
@@ -294,7 +300,7 @@ pub fn refine(scene: &PosedScene, prev: &SampleSet, maps: &VisibilityMaps, p: &S
             }
             for j in grid.near(s) {
                 let o = &prev.samples[j as usize];
-                if j as usize == i || ((j as usize) < i && o.level == parent_level) {
+                if j as usize <= i || o.level != parent_level {
                     continue;
                 }
                 let spacing = s.spacing.max(o.spacing);
@@ -306,11 +312,19 @@ pub fn refine(scene: &PosedScene, prev: &SampleSet, maps: &VisibilityMaps, p: &S
                     disagreement(maps, i, j as usize) > p.refine_threshold
                 } else if c >= cos_beta {
                     disagreement_world(maps, &dirs, (i, s), (j as usize, o)) > p.refine_threshold
-                } else {
+                } else if c < cos_fold {
+                    // A fold (a crease or the two sides of a thin part): no
+                    // spacing resolves it.
+                    false
+                } else if p.level == 2 {
                     // Normals further apart than β: no point between them can
-                    // blend either, so the surface between is unresolved — unless
-                    // it folds (a crease or the two sides of a thin part).
-                    c >= cos_fold
+                    // blend either, so the surface between is unresolved.
+                    true
+                } else {
+                    // Past level 2 a curved pair refines for its visibility
+                    // alone: on Suzanne the curvature rule at level 3 added
+                    // 3 600 samples to the default scene for no error.
+                    disagreement_world(maps, &dirs, (i, s), (j as usize, o)) > p.refine_threshold
                 };
                 if split {
                     out.push(((s.position + o.position) * 0.5, spacing, i as u32, s.object as usize));
