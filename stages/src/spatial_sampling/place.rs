@@ -310,20 +310,18 @@ pub fn refine(scene: &PosedScene, prev: &SampleSet, maps: &VisibilityMaps, p: &S
                 let c = o.normal.dot(s.normal);
                 let split = if c >= cos_match {
                     disagreement(maps, i, j as usize) > p.refine_threshold
-                } else if c >= cos_beta {
-                    disagreement_world(maps, &dirs, (i, s), (j as usize, o)) > p.refine_threshold
-                } else if c < cos_fold {
+                } else if c < cos_beta && c < cos_fold {
                     // A fold (a crease or the two sides of a thin part): no
                     // spacing resolves it.
                     false
-                } else if p.level == 2 {
+                } else if c < cos_beta && p.level == 2 {
                     // Normals further apart than β: no point between them can
                     // blend either, so the surface between is unresolved.
+                    // Past level 2 such a pair refines for its visibility
+                    // alone (below): on Suzanne the curvature rule at level 3
+                    // added 3 600 samples to the default scene for no error.
                     true
                 } else {
-                    // Past level 2 a curved pair refines for its visibility
-                    // alone: on Suzanne the curvature rule at level 3 added
-                    // 3 600 samples to the default scene for no error.
                     disagreement_world(maps, &dirs, (i, s), (j as usize, o)) > p.refine_threshold
                 };
                 if split {

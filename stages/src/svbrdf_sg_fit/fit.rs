@@ -444,13 +444,19 @@ fn entry(q: &Quadrature, params: &[f64]) -> BrdfFitEntry {
     // The lobes stay in their slots (the horizon lobe, if any, last): see [`fit_table`].
     let flat = encode(&lobes, q.layout);
     let decoded = decode_all(&flat, q.layout);
+    let rel_l2_error = rel_l2(q, |d| model(&decoded, d)) as f32;
+    let energy_error = if exact > 0.0 { ((model_energy(&flat, q.layout) - exact) / exact) as f32 } else { 0.0 };
+    BrdfFitEntry { lobes, rel_l2_error, energy_error }
+}
+
+/// Relative L2 error of `g` against the target f·cos on `q`'s nodes.
+fn rel_l2(q: &Quadrature, g: impl Fn(DVec3) -> f64) -> f64 {
     let (mut num, mut den) = (0.0, 0.0);
     for ((d, w), t) in q.dirs.iter().zip(&q.weights).zip(&q.target) {
-        num += w * (model(&decoded, *d) - t).powi(2);
+        num += w * (g(*d) - t).powi(2);
         den += w * t * t;
     }
-    let energy_error = if exact > 0.0 { ((model_energy(&flat, q.layout) - exact) / exact) as f32 } else { 0.0 };
-    BrdfFitEntry { lobes, rel_l2_error: if den > 0.0 { (num / den).sqrt() as f32 } else { 0.0 }, energy_error }
+    if den > 0.0 { (num / den).sqrt() } else { 0.0 }
 }
 
 /// Fits one entry from several starts and keeps the best.
@@ -570,16 +576,12 @@ fn continued_in_alpha(x: &[f64], m: usize, alpha_prev: f64, alpha: f64) -> Vec<f
 /// the error a shading point there sees.
 pub fn lobes_error(lobes: &[BrdfLobe], alpha: f64, theta_o: f64, samples: u32, horizon: bool) -> f64 {
     let q = quadrature(alpha, theta_o, samples, horizon);
-    let (mut num, mut den) = (0.0, 0.0);
-    for ((d, w), t) in q.dirs.iter().zip(&q.weights).zip(&q.target) {
-        let g: f64 = lobes
+    rel_l2(&q, |d| {
+        lobes
             .iter()
-            .map(|l| l.amplitude as f64 * (-0.5 * l.sharpness as f64 * (*d - l.axis.as_dvec3()).length_squared()).exp())
-            .sum();
-        num += w * (g - t).powi(2);
-        den += w * t * t;
-    }
-    if den > 0.0 { (num / den).sqrt() } else { 0.0 }
+            .map(|l| l.amplitude as f64 * (-0.5 * l.sharpness as f64 * (d - l.axis.as_dvec3()).length_squared()).exp())
+            .sum()
+    })
 }
 
 /// The lookup's error midway between entries: at the centre (ln α and θo
