@@ -3,8 +3,8 @@
 //! products of degenerate axes finite, and no NaN/inf anywhere in range.
 
 use avis_stages::sg::{
-    HEMISPHERE_TABLE_MAX_ERROR, Sg, Weight, hemisphere_integral, hemisphere_integral_exact, integrate, product,
-    sphere_integral,
+    HEMISPHERE_TABLE_MAX_ERROR, Sg, Weight, hemisphere_integral, hemisphere_integral_exact,
+    hemisphere_integral_per_row, integrate, product, sphere_integral,
 };
 use glam::DVec3;
 use proptest::prelude::*;
@@ -116,17 +116,23 @@ fn table_error_is_within_the_stated_bound() {
         let c = if rnd() < 0.5 { 2.0 * rnd() - 1.0 } else { (2.0 * rnd() - 1.0) * 4.0 / l.sqrt().max(1.0) };
         cases.push((l, c.clamp(-1.0, 1.0)));
     }
+    // Both lookups of the table: the shading's (every row at the query's
+    // stretch) and the fits' (each row at its own).
+    let mut worst_per_row: f64 = 0.0;
     for (l, c) in cases {
         for weight in [Weight::Flat, Weight::Cosine] {
-            let err = (hemisphere_integral(l, c, weight) - hemisphere_integral_exact(l, c, weight)).abs()
-                / sphere_integral(l);
+            let exact = hemisphere_integral_exact(l, c, weight);
+            let err = (hemisphere_integral(l, c, weight) - exact).abs() / sphere_integral(l);
+            let err_per_row = (hemisphere_integral_per_row(l, c, weight) - exact).abs() / sphere_integral(l);
             worst = worst.max(err);
+            worst_per_row = worst_per_row.max(err_per_row);
             assert!(
-                err <= HEMISPHERE_TABLE_MAX_ERROR,
-                "λ={l} c={c} {weight:?}: error {err:.2e} of the sphere integral"
+                err.max(err_per_row) <= HEMISPHERE_TABLE_MAX_ERROR,
+                "λ={l} c={c} {weight:?}: error {err:.2e} / {err_per_row:.2e} (per row) of the sphere integral"
             );
         }
     }
+    println!("worst table error per row: {worst_per_row:.3e} of the lobe's sphere integral");
     println!("worst table error: {worst:.3e} of the lobe's sphere integral (bound {HEMISPHERE_TABLE_MAX_ERROR:.0e})");
 }
 

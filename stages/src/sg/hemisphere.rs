@@ -25,7 +25,7 @@
 //! against the exact integral); relative to the full-sphere integral of
 //! the lobe, that is the error of a shaded lobe.
 
-use super::{LAMBDA_MAX, LAMBDA_MIN, integrate, sphere_integral};
+use super::{LAMBDA_MAX, LAMBDA_MIN, catmull_rom_weights, integrate, sphere_integral};
 use std::f64::consts::TAU;
 use std::sync::OnceLock;
 
@@ -111,9 +111,10 @@ const LN_MAX: f64 = 11.512_925_464_970_229; // ln 1e5
 
 struct Table {
     ratio: Vec<f64>, // N_LAMBDA × N_V
-    /// Per row: its stretch k and sinh k (a lookup reads four rows; these
-    /// are the f64 values the stretch of `row_lambda(i)` gives, so
-    /// precomputing them changes no bit and saves four transcendentals per row).
+    /// `ratio` with ghost rows and columns ([`padded`]).
+    padded: Vec<f64>,
+    /// Per row: its stretch k and sinh k, for [`Table::lookup_per_row`]
+    /// (the f64 values the stretch of `row_lambda(i)` gives).
     row_k: Vec<(f64, f64)>,
 }
 
@@ -166,39 +167,59 @@ impl Table {
                 hemisphere_integral_to(lambda, c, weight, TABLE_ENTRY_TOLERANCE) / sphere_integral(lambda)
             })
             .collect();
-        Table { ratio, row_k: row_stretches() }
-    }
-
-    /// Row `i` read at c with stretch `k` (sinh k given): v = asinh(c sinh k)/k,
-    /// the inverse of `c_of_v`.
-    fn row(&self, i: usize, c: f64, stretch: (f64, f64)) -> f64 {
-        let v = v_of_c(c, stretch);
-        // t ≥ 0: truncation is the floor.
-        let t = (v + 1.0) * 0.5 * (N_V - 1) as f64;
-        let j = (t as usize).min(N_V - 2);
-        let f = t - j as f64;
-        // Past either end of the row, ghost points extrapolate linearly:
-        // clamping them would make the end intervals only first-order.
-        let raw = |k: usize| self.ratio[i * N_V + k];
-        let at = |k: isize| match k {
-            -1 => 2.0 * raw(0) - raw(1),
-            k if k >= N_V as isize => 2.0 * raw(N_V - 1) - raw(N_V - 2),
-            k => raw(k as usize),
-        };
-        let (p0, p1, p2, p3) = (at(j as isize - 1), at(j as isize), at(j as isize + 1), at(j as isize + 2));
-        // Catmull–Rom.
-        let r = p1 + 0.5 * f * (p2 - p0 + f * (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3 + f * (3.0 * (p1 - p2) + p3 - p0)));
-        r.clamp(0.0, 1.0)
+        Table::new(ratio)
     }
 
     fn lookup(&self, lambda: f64, c: f64) -> f64 {
         let l = lambda.clamp(LAMBDA_MIN, LAMBDA_MAX);
         let t = (l.ln() - LN_MIN) / (LN_MAX - LN_MIN) * (N_LAMBDA - 1) as f64;
         let i = (t.max(0.0) as usize).min(N_LAMBDA - 2);
+        let fl = (t - i as f64).clamp(0.0, 1.0);
+        // Every row is read at the query's own stretched coordinate: the
+        // stretch makes R a smooth function of (ln λ, v), the table
+        // samples it at (ln λᵢ, vⱼ), and reading the four rows at one v
+        // costs one asinh where a row each in its own stretch cost four.
+        // k = asinh √λ, and sinh k = √λ.
+        let root = lambda.max(LAMBDA_MIN).sqrt();
+        let v = v_of_c(c, (asinh(root), root));
+        // t ≥ 0: truncation is the floor.
+        let t = (v + 1.0) * 0.5 * (N_V - 1) as f64;
+        let j = (t as usize).min(N_V - 2);
+        let (wl, wv) = (catmull_rom_weights(fl), catmull_rom_weights(t - j as f64));
+        // Rows i − 1 … i + 2 and columns j − 1 … j + 2 of the table are rows
+        // i … i + 3 and columns j … j + 3 of the padded one.
+        let mut r = 0.0;
+        for (a, w) in wl.iter().enumerate() {
+            let row = &self.padded[(i + a) * PADDED_V + j..(i + a) * PADDED_V + j + 4];
+            r += w * (row[0] * wv[0] + row[1] * wv[1] + row[2] * wv[2] + row[3] * wv[3]);
+        }
+        r.clamp(0.0, 1.0)
+    }
+
+    /// Row `i` read at c with stretch `k` (sinh k given): v = asinh(c sinh k)/k,
+    /// the inverse of `c_of_v`, Catmull–Rom in v (ghost points past either end).
+    fn row(&self, i: usize, c: f64, stretch: (f64, f64)) -> f64 {
+        let v = v_of_c(c, stretch);
+        let t = (v + 1.0) * 0.5 * (N_V - 1) as f64;
+        let j = (t as usize).min(N_V - 2);
+        let f = t - j as f64;
+        let p = &self.padded[(i + 1) * PADDED_V + j..(i + 1) * PADDED_V + j + 4];
+        let (p0, p1, p2, p3) = (p[0], p[1], p[2], p[3]);
+        let r = p1 + 0.5 * f * (p2 - p0 + f * (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3 + f * (3.0 * (p1 - p2) + p3 - p0)));
+        r.clamp(0.0, 1.0)
+    }
+
+    /// The fits' lookup: each row read at its own stretch, with the query's
+    /// c (past the grid the last row at the query's stretch), Catmull–Rom
+    /// across rows in ln λ, each row clamped. As accurate as
+    /// [`Table::lookup`] and four times the logarithms; the fits keep it
+    /// because the SVBRDF fit's continuation follows the last digits of its
+    /// cost: with the other lookup its midway error went 0.110 → 0.358.
+    fn lookup_per_row(&self, lambda: f64, c: f64) -> f64 {
+        let l = lambda.clamp(LAMBDA_MIN, LAMBDA_MAX);
+        let t = (l.ln() - LN_MIN) / (LN_MAX - LN_MIN) * (N_LAMBDA - 1) as f64;
+        let i = (t.max(0.0) as usize).min(N_LAMBDA - 2);
         let f = (t - i as f64).clamp(0.0, 1.0);
-        // Each row is read at its own stretch, with the query's c; past the
-        // grid the last row is read at the query's stretch (the profile in v
-        // is self-similar for large λ). Catmull–Rom across rows in ln λ.
         let beyond = (lambda > LAMBDA_MAX).then(|| {
             let k = stretch(lambda);
             (k, k.sinh())
@@ -214,6 +235,35 @@ impl Table {
         let r = p1 + 0.5 * f * (p2 - p0 + f * (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3 + f * (3.0 * (p1 - p2) + p3 - p0)));
         r.clamp(0.0, 1.0)
     }
+
+    /// The table of `ratio` with its padding.
+    fn new(ratio: Vec<f64>) -> Table {
+        Table { padded: padded(&ratio), ratio, row_k: row_stretches() }
+    }
+}
+
+/// Columns of the padded table: one ghost column before and one after.
+const PADDED_V: usize = N_V + 2;
+
+/// The table with one ghost row and column on every side, each
+/// extrapolating linearly (2·first − second): clamping them would make the
+/// end intervals only first-order. With them, a Catmull–Rom read is 16
+/// loads and no branches.
+fn padded(ratio: &[f64]) -> Vec<f64> {
+    let at = |i: usize, j: usize| ratio[i * N_V + j];
+    // Row i of the padded table, i ∈ 0..N_LAMBDA + 2, as a function of the column.
+    let row = |i: usize, j: usize| match i {
+        0 => 2.0 * at(0, j) - at(1, j),
+        i if i == N_LAMBDA + 1 => 2.0 * at(N_LAMBDA - 1, j) - at(N_LAMBDA - 2, j),
+        i => at(i - 1, j),
+    };
+    let mut out = Vec::with_capacity((N_LAMBDA + 2) * PADDED_V);
+    for i in 0..N_LAMBDA + 2 {
+        out.push(2.0 * row(i, 0) - row(i, 1));
+        out.extend((0..N_V).map(|j| row(i, j)));
+        out.push(2.0 * row(i, N_V - 1) - row(i, N_V - 2));
+    }
+    out
 }
 
 static FLAT: OnceLock<Table> = OnceLock::new();
@@ -242,7 +292,7 @@ impl Table {
             .chunks_exact(8)
             .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
             .collect();
-        Some(Table { ratio, row_k: row_stretches() })
+        Some(Table::new(ratio))
     }
 
     fn get(weight: Weight) -> &'static Table {
@@ -267,10 +317,18 @@ pub fn table_f32(weight: Weight) -> Vec<f32> {
     Table::get(weight).ratio.iter().map(|&r| r as f32).collect()
 }
 
-/// H(λ, c) from the table (built once per process, in parallel).
+/// H(λ, c) from the table (built once per process, in parallel): every
+/// row read at the query's stretch, the shading's lookup.
 /// Below λ = 1e-4 the λ = 1e-4 row is used (R changes by O(λ) there).
 pub fn hemisphere_integral(lambda: f64, c: f64, weight: Weight) -> f64 {
     Table::get(weight).lookup(lambda, c.clamp(-1.0, 1.0)) * sphere_integral(lambda)
+}
+
+/// [`hemisphere_integral`] with each row read at its own stretch: the
+/// lookup the SG fits were tuned with (see `Table::lookup_per_row`); within
+/// the same bound [`HEMISPHERE_TABLE_MAX_ERROR`].
+pub fn hemisphere_integral_per_row(lambda: f64, c: f64, weight: Weight) -> f64 {
+    Table::get(weight).lookup_per_row(lambda, c.clamp(-1.0, 1.0)) * sphere_integral(lambda)
 }
 
 /// Entries of a [`LambdaRow`]: linear interpolation over 2049 values of the
@@ -345,9 +403,6 @@ mod tests {
             EMBEDDED == bytes.as_slice(),
             "src/sg/hemisphere_tables.bin is stale: rerun this test with AVIS_WRITE_TABLES=1 and commit the file"
         );
-        for w in [Weight::Flat, Weight::Cosine] {
-            assert_eq!(Table::embedded(w).expect("embedded").row_k, fresh[(w == Weight::Cosine) as usize].row_k);
-        }
     }
 
     #[test]

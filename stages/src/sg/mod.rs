@@ -16,7 +16,9 @@
 pub mod hemisphere;
 mod quadrature;
 
-pub use hemisphere::{HEMISPHERE_TABLE_MAX_ERROR, Weight, hemisphere_integral, hemisphere_integral_exact};
+pub use hemisphere::{
+    HEMISPHERE_TABLE_MAX_ERROR, Weight, hemisphere_integral, hemisphere_integral_exact, hemisphere_integral_per_row,
+};
 pub use quadrature::integrate;
 
 use glam::{DQuat, DVec3};
@@ -75,7 +77,15 @@ impl Sg {
 /// `−expm1(−2λ)/λ` keeps full precision down to tiny λ; below 1e-8 the
 /// two-term series `2 − 2λ` is exact to f64 rounding.
 pub fn sphere_integral(lambda: f64) -> f64 {
-    let ratio = if lambda < 1e-8 { 2.0 - 2.0 * lambda } else { -(-2.0 * lambda).exp_m1() / lambda };
+    // Past λ = 19, e^(−2λ) < 2⁻⁵⁴ and 1 − e^(−2λ) rounds to 1: the same
+    // bits without the `expm1` call (every lobe pair the shading meets).
+    let ratio = if lambda < 1e-8 {
+        2.0 - 2.0 * lambda
+    } else if lambda > 19.0 {
+        1.0 / lambda
+    } else {
+        -(-2.0 * lambda).exp_m1() / lambda
+    };
     std::f64::consts::TAU * ratio
 }
 
@@ -90,6 +100,13 @@ pub fn product(p1: DVec3, l1: f64, p2: DVec3, l2: f64) -> (DVec3, f64, f64) {
     let denom = lm + l1 + l2;
     let s = if denom > 0.0 { -l1 * l2 * (p1 - p2).length_squared() / denom } else { 0.0 };
     (axis, lm, s)
+}
+
+/// The Catmull–Rom weights of the four samples around fraction `f` ∈ [0, 1]
+/// (samples at −1, 0, 1, 2): cubic, interpolating, exact for quadratics.
+pub fn catmull_rom_weights(f: f64) -> [f64; 4] {
+    let (f2, f3) = (f * f, f * f * f);
+    [0.5 * (2.0 * f2 - f - f3), 0.5 * (2.0 - 5.0 * f2 + 3.0 * f3), 0.5 * (f + 4.0 * f2 - 3.0 * f3), 0.5 * (f3 - f2)]
 }
 
 /// Angle between unit vectors, `atan2(|a × b|, a·b)` (never `acos`).

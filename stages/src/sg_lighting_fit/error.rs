@@ -1,7 +1,7 @@
 //! Errors of a lighting fit: raw, cosine-prefiltered, gloss-prefiltered.
 
 use super::fit::{AxisAngles, Row, downsample};
-use crate::sg::{Weight, hemisphere_integral, product, sphere_integral};
+use crate::sg::{Weight, hemisphere_integral_per_row, product, sphere_integral};
 use avis_pipeline::artifact::{EnvironmentMap, SgLobe};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -285,7 +285,7 @@ pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
     let sg_cosine = |n: DVec3| {
         let mut s = [0.0; 3];
         for (p, l, mu) in &lobes {
-            let hi = hemisphere_integral(*l, n.dot(*p), Weight::Cosine);
+            let hi = hemisphere_integral_per_row(*l, n.dot(*p), Weight::Cosine);
             for c in 0..3 {
                 s[c] += mu[c] * hi;
             }

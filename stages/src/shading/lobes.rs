@@ -9,7 +9,7 @@
 //! (~1e-7) of its peak, the hemisphere holds all or none of it.
 
 use crate::sg::hemisphere::LambdaRow;
-use crate::sg::{Weight, hemisphere_integral, sphere_integral};
+use crate::sg::{Weight, catmull_rom_weights, hemisphere_integral, sphere_integral};
 use avis_pipeline::artifact::{EnvTransform, LightingSg};
 use glam::{DVec3, Vec3};
 use std::f64::consts::TAU;
@@ -79,23 +79,27 @@ pub fn hemisphere_cosine_row(row: &LambdaRow, c: f64) -> f64 {
 
 /// The wide lighting lobes (λ ≤ λₛ) summed once per frame on a cube map
 /// of world directions, so that the quadrature over the occluded cells
-/// reads one bilinear lookup per node instead of summing every wide lobe
+/// reads one lookup per node instead of summing every wide lobe
 /// (32 M nodes × ~40 lobes on the default scene).
 ///
 /// Face f = 2a + (d[a] < 0) holds the directions whose largest component is
 /// axis a; its coordinates are u = d[b]/|d[a]|, v = d[c]/|d[a]| with
 /// (b, c) = (a + 1, a + 2) mod 3, on N × N texels of side h = 2/N plus a
-/// one-texel border evaluated past the face's edge (the projection extends
-/// beyond ±1), so bilinear interpolation never needs another face. A lookup
-/// is a division and four reads: an equirectangular map needed two atan2
-/// per node, a third of the stage. Bilinear interpolation of a lobe of
-/// sharpness λ errs by at most about h² (λ + 1.6 √λ) / 4 of its peak (the
-/// second derivative of the lobe along u, with the projection's curvature),
-/// so N is chosen from λₛ to keep that under [`WIDE_MAP_MAX_ERROR`]. The
-/// texels are f32: the GPU twin uploads the same values.
+/// [`BORDER`]-texel border evaluated past the face's edge (the projection
+/// extends beyond ±1), so the 4 × 4 stencil never needs another face. A
+/// lookup is a division and a Catmull–Rom (bicubic) read: an
+/// equirectangular map needed two atan2 per node, a third of the stage.
+/// Catmull–Rom errs by about 0.04 h³ (λ + 1.6 √λ)^1.5 of the lobe's peak
+/// (the lobe's third derivative along u, with the projection's curvature;
+/// measured 2.3–3.3 h³ for λ = 16 at N = 24 … 300), so N is chosen from λₛ
+/// to keep that under [`WIDE_MAP_MAX_ERROR`]: N = 52 for λₛ = 16. The
+/// bilinear map it replaced needed N = 300 for the same bound, 6.5 MB that
+/// no cache held: two thirds of its lookup's time went to the texel loads
+/// (11 % of the default scene's shading); this one is 226 kB. The texels are
+/// f32: the GPU twin uploads the same values and reads them the same way.
 #[derive(Clone, Debug)]
 pub struct WideLightMap {
-    /// Texels per face side, N (each face stores (N + 2)² with the border).
+    /// Texels per face side, N (each face stores (N + 2·[`BORDER`])² with the border).
     pub size: usize,
     /// RGB, face by face, row-major (v rows, u columns).
     pub texels: Vec<[f32; 3]>,
@@ -103,7 +107,11 @@ pub struct WideLightMap {
     pub any: bool,
 }
 
-/// Bound on the map's bilinear error, relative to the peak of the
+/// Texels of border on each side of a face (the Catmull–Rom stencil
+/// reaches one texel before and two after the sample's cell).
+pub const BORDER: usize = 2;
+
+/// Bound on the map's interpolation error, relative to the peak of the
 /// sharpest wide lobe (the quadrature's own bound is 1e-3 of a lobe's
 /// sphere integral; `wide_map_matches_the_lobe_sum` checks this one).
 pub const WIDE_MAP_MAX_ERROR: f64 = 2.5e-4;
@@ -111,13 +119,17 @@ pub const WIDE_MAP_MAX_ERROR: f64 = 2.5e-4;
 impl WideLightMap {
     /// Sums the lobes of `lights` with λ ≤ `lambda_split` on the faces.
     pub fn build(lights: &[WorldLight], lambda_split: f64) -> Self {
+        let sharpest = lights.iter().filter(|l| l.lambda <= lambda_split).map(|l| l.lambda).fold(1.0, f64::max);
+        // 0.04 h³ (λ + 1.6 √λ)^1.5 ≤ bound, h = 2 / N.
+        let h = (WIDE_MAP_MAX_ERROR / (0.04 * (sharpest + 1.6 * sharpest.sqrt()).powf(1.5))).cbrt();
+        Self::build_sized(lights, lambda_split, ((2.0 / h).ceil() as usize).clamp(8, 2048))
+    }
+
+    /// [`WideLightMap::build`] with N = `size` texels per face side.
+    pub fn build_sized(lights: &[WorldLight], lambda_split: f64, size: usize) -> Self {
         use rayon::prelude::*;
         let wide: Vec<&WorldLight> = lights.iter().filter(|l| l.lambda <= lambda_split).collect();
-        let sharpest = wide.iter().map(|l| l.lambda).fold(1.0, f64::max);
-        // h² (λ + 1.6 √λ) / 4 ≤ bound, h = 2 / N.
-        let h = (4.0 * WIDE_MAP_MAX_ERROR / (sharpest + 1.6 * sharpest.sqrt())).sqrt();
-        let size = ((2.0 / h).ceil() as usize).clamp(8, 2048);
-        let side = size + 2;
+        let side = size + 2 * BORDER;
         let texels = if wide.is_empty() {
             vec![[0.0; 3]; 6 * side * side]
         } else {
@@ -140,18 +152,18 @@ impl WideLightMap {
         WideLightMap { size, texels, any: !wide.is_empty() }
     }
 
-    /// The unit direction of texel (i, j) of `face` (border included: i, j ∈ 0..N + 2).
+    /// The unit direction of texel (i, j) of `face` (border included: i, j ∈ 0..N + 2·BORDER).
     fn direction(face: usize, i: usize, j: usize, size: usize) -> DVec3 {
         let h = 2.0 / size as f64;
         let (a, sign) = (face / 2, if face.is_multiple_of(2) { 1.0 } else { -1.0 });
         let mut d = [0.0; 3];
         d[a] = sign;
-        d[(a + 1) % 3] = -1.0 + (i as f64 - 0.5) * h;
-        d[(a + 2) % 3] = -1.0 + (j as f64 - 0.5) * h;
+        d[(a + 1) % 3] = -1.0 + (i as f64 - BORDER as f64 + 0.5) * h;
+        d[(a + 2) % 3] = -1.0 + (j as f64 - BORDER as f64 + 0.5) * h;
         DVec3::from_array(d).normalize()
     }
 
-    /// The wide lighting at unit world direction `d`, bilinearly.
+    /// The wide lighting at unit world direction `d` (Catmull–Rom in u and v).
     pub fn lookup(&self, d: DVec3) -> [f64; 3] {
         let abs = d.abs();
         let a = if abs.x >= abs.y && abs.x >= abs.z {
@@ -165,21 +177,29 @@ impl WideLightMap {
         let face = 2 * a + usize::from(v[a] < 0.0);
         let inv = 1.0 / v[a].abs();
         let scale = self.size as f64 / 2.0;
-        // Texel i sits at u = −1 + (i − ½) h: x = (u + 1)/h + ½ ∈ [½, N + ½].
-        let x = (v[(a + 1) % 3] * inv + 1.0) * scale + 0.5;
-        let y = (v[(a + 2) % 3] * inv + 1.0) * scale + 0.5;
-        let side = self.size + 2;
-        // x, y ≥ ½, so truncation is the floor (and no libm call).
-        let (x0, y0) = ((x as usize).min(self.size), (y as usize).min(self.size));
-        let (fx, fy) = (x - x0 as f64, y - y0 as f64);
-        let base = face * side * side + y0 * side + x0;
-        let t = |k: usize| self.texels[k];
-        let (p, q, r, s) = (t(base), t(base + 1), t(base + side), t(base + side + 1));
-        std::array::from_fn(|k| {
-            let top = p[k] as f64 * (1.0 - fx) + q[k] as f64 * fx;
-            let bottom = r[k] as f64 * (1.0 - fx) + s[k] as f64 * fx;
-            top * (1.0 - fy) + bottom * fy
-        })
+        // Texel i sits at u = −1 + (i − B + ½) h: x = (u + 1)/h + B − ½ ∈ [B − ½, N + B − ½].
+        let x = (v[(a + 1) % 3] * inv + 1.0) * scale + BORDER as f64 - 0.5;
+        let y = (v[(a + 2) % 3] * inv + 1.0) * scale + BORDER as f64 - 0.5;
+        let side = self.size + 2 * BORDER;
+        // x, y > 0, so truncation is the floor (and no libm call); the
+        // stencil's texels x0 − 1 … x0 + 2 stay within the border.
+        let (x0, y0) = ((x as usize).clamp(1, self.size + 1), (y as usize).clamp(1, self.size + 1));
+        let (wx, wy) = (catmull_rom_weights(x - x0 as f64), catmull_rom_weights(y - y0 as f64));
+        let base = face * side * side + (y0 - 1) * side + (x0 - 1);
+        let mut out = [0.0; 3];
+        for (j, wyj) in wy.iter().enumerate() {
+            let row = &self.texels[base + j * side..base + j * side + 4];
+            let mut r = [0.0f64; 3];
+            for (t, wxi) in row.iter().zip(&wx) {
+                for k in 0..3 {
+                    r[k] += t[k] as f64 * wxi;
+                }
+            }
+            for k in 0..3 {
+                out[k] += r[k] * wyj;
+            }
+        }
+        out
     }
 }
 
@@ -230,7 +250,7 @@ mod tests {
             }
         }
         println!(
-            "wide map: worst bilinear error {worst:.2e} of the peak (bound {WIDE_MAP_MAX_ERROR:.1e}), {} texels per face side",
+            "wide map: worst Catmull–Rom error {worst:.2e} of the peak (bound {WIDE_MAP_MAX_ERROR:.1e}), {} texels per face side",
             map.size
         );
         assert!(worst < WIDE_MAP_MAX_ERROR, "worst {worst}");

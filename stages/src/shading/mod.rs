@@ -98,7 +98,8 @@ impl Stage for Shading {
     // 6: refined pixels: the environment on each pixel's own sub-sample grid.
     // 7: one quadrature node fewer per axis per cell split.
     // 8: its own points (no `visibility` input) keep a flat triangle's normal bits.
-    const VERSION: u32 = 8;
+    // 9: hemisphere tables read at the query's stretch; the wide-light map Catmull–Rom at N = 52.
+    const VERSION: u32 = 9;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -120,10 +120,6 @@ fn v_of_c(c: f32, k: f32) -> f32 {
     return asinh(c * sinh(k)) / k;
 }
 
-fn row_lambda(i: u32) -> f32 {
-    return exp(LN_MIN + (LN_MAX - LN_MIN) * f32(i) / f32(N_LAMBDA - 1u));
-}
-
 fn catmull_rom(p0: f32, p1: f32, p2: f32, p3: f32, f: f32) -> f32 {
     return p1 + 0.5 * f * (p2 - p0 + f * (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3 + f * (3.0 * (p1 - p2) + p3 - p0)));
 }
@@ -139,46 +135,40 @@ fn raw(base: u32, i: u32, k: i32) -> f32 {
     return tables[base + i * N_V + u32(k)];
 }
 
-fn table_row(base: u32, i: u32, c: f32, lambda: f32) -> f32 {
-    let v = clamp(v_of_c(c, stretch(lambda)), -1.0, 1.0);
+// Row i of the table at `base` read at the stretched coordinate v (Catmull–Rom in v).
+fn table_row(base: u32, i: u32, v: f32) -> f32 {
     let t = (v + 1.0) * 0.5 * f32(N_V - 1u);
     let j = min(u32(floor(t)), N_V - 2u);
     let f = t - f32(j);
     let ji = i32(j);
-    let r = catmull_rom(raw(base, i, ji - 1), raw(base, i, ji), raw(base, i, ji + 1), raw(base, i, ji + 2), f);
-    return clamp(r, 0.0, 1.0);
+    return catmull_rom(raw(base, i, ji - 1), raw(base, i, ji), raw(base, i, ji + 1), raw(base, i, ji + 2), f);
 }
 
-fn row_value(base: u32, r: u32, c: f32, lambda: f32) -> f32 {
-    var l = row_lambda(r);
-    if lambda > LAMBDA_MAX {
-        l = lambda;
-    }
-    return table_row(base, r, c, l);
-}
-
-fn row_ghost(base: u32, k: i32, c: f32, lambda: f32) -> f32 {
+fn row_ghost(base: u32, k: i32, v: f32) -> f32 {
     if k < 0 {
-        return 2.0 * row_value(base, 0u, c, lambda) - row_value(base, 1u, c, lambda);
+        return 2.0 * table_row(base, 0u, v) - table_row(base, 1u, v);
     }
     if k >= i32(N_LAMBDA) {
-        return 2.0 * row_value(base, N_LAMBDA - 1u, c, lambda) - row_value(base, N_LAMBDA - 2u, c, lambda);
+        return 2.0 * table_row(base, N_LAMBDA - 1u, v) - table_row(base, N_LAMBDA - 2u, v);
     }
-    return row_value(base, u32(k), c, lambda);
+    return table_row(base, u32(k), v);
 }
 
-// R(λ, c) of the table at `base` (0: flat, N_LAMBDA·N_V: cosine).
+// R(λ, c) of the table at `base` (0: flat, N_LAMBDA·N_V: cosine), as
+// `sg::hemisphere`'s lookup: every row read at the query's own stretched
+// coordinate v = asinh(c √λ) / asinh √λ, Catmull–Rom across rows in ln λ.
 fn table_lookup(base: u32, lambda: f32, c: f32) -> f32 {
     let l = clamp(lambda, LAMBDA_MIN, LAMBDA_MAX);
     let t = (log(l) - LN_MIN) / (LN_MAX - LN_MIN) * f32(N_LAMBDA - 1u);
     let i = min(u32(floor(t)), N_LAMBDA - 2u);
     let f = clamp(t - f32(i), 0.0, 1.0);
     let ii = i32(i);
+    let v = clamp(v_of_c(c, stretch(max(lambda, LAMBDA_MIN))), -1.0, 1.0);
     let r = catmull_rom(
-        row_ghost(base, ii - 1, c, lambda),
-        row_ghost(base, ii, c, lambda),
-        row_ghost(base, ii + 1, c, lambda),
-        row_ghost(base, ii + 2, c, lambda),
+        row_ghost(base, ii - 1, v),
+        row_ghost(base, ii, v),
+        row_ghost(base, ii + 1, v),
+        row_ghost(base, ii + 2, v),
         f,
     );
     return clamp(r, 0.0, 1.0);
@@ -398,9 +388,19 @@ fn dir(p: Point, phi: f32, theta: f32) -> vec3<f32> {
     return p.t.xyz * (st * cos(phi)) + p.b.xyz * (st * sin(phi)) + p.n.xyz * cos(theta);
 }
 
-// The wide lighting at unit world direction `d`: bilinear in the cube map,
-// as `WideLightMap::lookup` (face 2a + (d[a] < 0) of the largest component
-// a, u = d[a+1]/|d[a]|, v = d[a+2]/|d[a]|, N × N texels plus a border).
+// Catmull–Rom weights of the four texels around fraction f.
+fn catmull_rom_weights(f: f32) -> vec4<f32> {
+    let f2 = f * f;
+    let f3 = f2 * f;
+    return 0.5 * vec4<f32>(2.0 * f2 - f - f3, 2.0 - 5.0 * f2 + 3.0 * f3, f + 4.0 * f2 - 3.0 * f3, f3 - f2);
+}
+
+// The wide lighting at unit world direction `d`: Catmull–Rom in the cube
+// map, as `WideLightMap::lookup` (face 2a + (d[a] < 0) of the largest
+// component a, u = d[a+1]/|d[a]|, v = d[a+2]/|d[a]|, N × N texels plus a
+// border of WIDE_BORDER).
+const WIDE_BORDER: u32 = 2u;
+
 fn wide_light(d: vec3<f32>) -> vec3<f32> {
     let ad = abs(d);
     var a = 2u;
@@ -416,17 +416,22 @@ fn wide_light(d: vec3<f32>) -> vec3<f32> {
     let inv = 1.0 / abs(d[a]);
     let n = cfg.map_size;
     let scale = f32(n) * 0.5;
-    let x = (d[(a + 1u) % 3u] * inv + 1.0) * scale + 0.5;
-    let y = (d[(a + 2u) % 3u] * inv + 1.0) * scale + 0.5;
-    let side = n + 2u;
-    let x0 = clamp(floor(x), 0.0, f32(n));
-    let y0 = clamp(floor(y), 0.0, f32(n));
-    let fx = x - x0;
-    let fy = y - y0;
-    let base = face * side * side + u32(y0) * side + u32(x0);
-    let top = wide_map[base].xyz * (1.0 - fx) + wide_map[base + 1u].xyz * fx;
-    let bottom = wide_map[base + side].xyz * (1.0 - fx) + wide_map[base + side + 1u].xyz * fx;
-    return top * (1.0 - fy) + bottom * fy;
+    let x = (d[(a + 1u) % 3u] * inv + 1.0) * scale + f32(WIDE_BORDER) - 0.5;
+    let y = (d[(a + 2u) % 3u] * inv + 1.0) * scale + f32(WIDE_BORDER) - 0.5;
+    let side = n + 2u * WIDE_BORDER;
+    let x0 = clamp(floor(x), 1.0, f32(n + 1u));
+    let y0 = clamp(floor(y), 1.0, f32(n + 1u));
+    let wx = catmull_rom_weights(x - x0);
+    let wy = catmull_rom_weights(y - y0);
+    let base = face * side * side + (u32(y0) - 1u) * side + (u32(x0) - 1u);
+    var out = vec3<f32>(0.0);
+    for (var j = 0u; j < 4u; j = j + 1u) {
+        let row = base + j * side;
+        let r = wide_map[row].xyz * wx.x + wide_map[row + 1u].xyz * wx.y + wide_map[row + 2u].xyz * wx.z
+            + wide_map[row + 3u].xyz * wx.w;
+        out = out + r * wy[j];
+    }
+    return out;
 }
 
 // L_wide(ω) (B_wide(ω) + ρd/π cos θ) at (φ, θ) of point `p`.

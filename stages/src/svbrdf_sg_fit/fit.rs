@@ -25,7 +25,7 @@
 
 use super::{BrdfFitParams, THETA_O_MAX};
 use crate::brdf::{ggx_d, specular_cos};
-use crate::sg::{LAMBDA_MAX, Weight, hemisphere_integral};
+use crate::sg::{LAMBDA_MAX, Weight, hemisphere_integral_per_row};
 use avis_pipeline::artifact::{BrdfFitEntry, BrdfLobe, BrdfSgTable};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -188,7 +188,10 @@ fn model(lobes: &[Decoded], w: DVec3) -> f64 {
 
 /// The model's energy over the upper hemisphere, by the closed form the shading uses.
 fn model_energy(params: &[f64], layout: Layout) -> f64 {
-    decode_all(params, layout).iter().map(|l| l.amplitude * hemisphere_integral(l.lambda, l.axis.z, Weight::Flat)).sum()
+    decode_all(params, layout)
+        .iter()
+        .map(|l| l.amplitude * hemisphere_integral_per_row(l.lambda, l.axis.z, Weight::Flat))
+        .sum()
 }
 
 /// How much more a negative model value costs than a positive error of the
@@ -275,7 +278,7 @@ fn jacobian(q: &Quadrature, params: &[f64], eval: &Evaluation) -> Vec<Vec<f64>> 
     let last = q.dirs.len();
     let lobe_energy = |p: &[f64], k: usize| {
         let l = decode(p, k, q.layout);
-        l.amplitude * hemisphere_integral(l.lambda, l.axis.z, Weight::Flat)
+        l.amplitude * hemisphere_integral_per_row(l.lambda, l.axis.z, Weight::Flat)
     };
     for k in 0..n / 3 {
         let h = 1e-6;

@@ -24,7 +24,7 @@
 pub mod embedded;
 pub mod fit;
 
-use crate::sg::{Sg, Weight, hemisphere_integral};
+use crate::sg::{Sg, Weight, hemisphere_integral_per_row};
 use avis_pipeline::artifact::{BrdfLobe, BrdfParams, BrdfSgTable, Fresnel};
 use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
 use glam::DVec3;
@@ -104,7 +104,7 @@ fn bracket(grid: &[f32], x: f64) -> (usize, f64) {
 fn energy(lobes: &[BrdfLobe]) -> f64 {
     lobes
         .iter()
-        .map(|l| l.amplitude as f64 * hemisphere_integral(l.sharpness as f64, l.axis.z as f64, Weight::Flat))
+        .map(|l| l.amplitude as f64 * hemisphere_integral_per_row(l.sharpness as f64, l.axis.z as f64, Weight::Flat))
         .sum()
 }
 
