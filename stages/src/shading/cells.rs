@@ -201,7 +201,7 @@ fn segment_distance2(c: &Cell, phi: f64, theta: f64, s: f64) -> Option<f64> {
 /// was then *less* accurate). Below the horizon the hemisphere integral
 /// has already cut the lobe: 1.
 pub fn visibility_at(cells: &[Cell], phi: f64, theta: f64, lambda: f64) -> f64 {
-    visibility_in(&[cells], phi, theta, sin_of(theta), lambda)
+    visibility_in(&[cells], phi, theta, sin_of(theta), lambda.sqrt())
 }
 
 /// sin θ of an axis, kept off zero (the local metric divides by it).
@@ -212,65 +212,56 @@ fn sin_of(theta: f64) -> f64 {
 /// [`visibility_at`] over the cells of `groups`, which must hold every
 /// cell within [`EDGE_REACH_SIGMAS`] σ of the axis (and the cell under it,
 /// if stored); the answer is then the same as over all the point's cells.
-/// `s` is [`sin_of`] θ.
-fn visibility_in(groups: &[&[Cell]], phi: f64, theta: f64, s: f64, lambda: f64) -> f64 {
+/// `s` is [`sin_of`] θ, `sqrt_l` is √λ.
+fn visibility_in(groups: &[&[Cell]], phi: f64, theta: f64, s: f64, sqrt_l: f64) -> f64 {
     if theta > FRAC_PI_2 {
         return 1.0;
     }
-    let sqrt_l = lambda.sqrt();
-    // Whether the cell under the axis is all occluded (else visible, stored or not).
-    let mut occluded = false;
-    'under: for c in groups.iter().flat_map(|g| g.iter()) {
-        let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
-        let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
-        if phi < p0 || phi >= p1 || theta < t0 || theta >= t1 {
-            continue;
-        }
-        match c.boundary {
-            CellBoundary::Line { k, b, visible_below } => {
-                let (k, b) = (k as f64, b as f64);
-                // g = θ − kφ − b; |∇g| in the metric dθ² + sin²θ dφ².
-                let d = (theta - k * phi - b) / (1.0 + (k / s).powi(2)).sqrt();
-                return phi_cdf(if visible_below { -d } else { d } * sqrt_l);
-            }
-            CellBoundary::Meridian { c: m, visible_left } => {
-                let d = (phi - m as f64) * s;
-                return phi_cdf(if visible_left { -d } else { d } * sqrt_l);
-            }
-            CellBoundary::Occluded => occluded = true,
-            CellBoundary::Visible => {}
-        }
-        break 'under;
-    }
     let reach = EDGE_REACH_SIGMAS / sqrt_l;
-    // Squared distances from here on (no square root per cell).
-    let mut nearest2 = reach * reach;
+    // One pass: the cell under the axis answers at once if it is cut; else
+    // the nearest iso-line segment and the nearest occluded cell, kept apart
+    // (squared distances, no square root per cell) because the occluded
+    // cells count only when the axis's own cell is not occluded. Each is
+    // the minimum over the same cells as two passes would take: the same bits.
+    let mut occluded = false;
+    let (mut segment2, mut occluder2) = (reach * reach, reach * reach);
     for c in groups.iter().flat_map(|g| g.iter()) {
+        let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
+        let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
+        if phi >= p0 && phi < p1 && theta >= t0 && theta < t1 {
+            match c.boundary {
+                CellBoundary::Line { k, b, visible_below } => {
+                    let (k, b) = (k as f64, b as f64);
+                    // g = θ − kφ − b; |∇g| in the metric dθ² + sin²θ dφ².
+                    let d = (theta - k * phi - b) / (1.0 + (k / s).powi(2)).sqrt();
+                    return phi_cdf(if visible_below { -d } else { d } * sqrt_l);
+                }
+                CellBoundary::Meridian { c: m, visible_left } => {
+                    let d = (phi - m as f64) * s;
+                    return phi_cdf(if visible_left { -d } else { d } * sqrt_l);
+                }
+                CellBoundary::Occluded => occluded = true,
+                CellBoundary::Visible => {}
+            }
+            continue;
+        }
         // Cheap reject first: the θ gap alone (most cells are far in θ or φ).
-        let dy = (c.theta[0] as f64 - theta).max(theta - c.theta[1] as f64).max(0.0);
-        if dy * dy >= nearest2 {
-            continue;
-        }
-        let wanted = match c.boundary {
-            CellBoundary::Occluded => !occluded,
-            CellBoundary::Line { .. } | CellBoundary::Meridian { .. } => true,
-            CellBoundary::Visible => false,
-        };
-        if !wanted {
-            continue;
-        }
-        let db2 = box_distance2(c, phi, theta, s);
-        if db2 >= nearest2 {
-            continue;
-        }
-        let d2 = match c.boundary {
-            CellBoundary::Occluded => Some(db2),
-            _ => segment_distance2(c, phi, theta, s),
-        };
-        if let Some(d2) = d2 {
-            nearest2 = nearest2.min(d2);
+        let dy = (t0 - theta).max(theta - t1).max(0.0);
+        match c.boundary {
+            CellBoundary::Occluded if dy * dy < occluder2 => {
+                occluder2 = occluder2.min(box_distance2(c, phi, theta, s));
+            }
+            CellBoundary::Line { .. } | CellBoundary::Meridian { .. } if dy * dy < segment2 => {
+                if box_distance2(c, phi, theta, s) < segment2
+                    && let Some(d2) = segment_distance2(c, phi, theta, s)
+                {
+                    segment2 = segment2.min(d2);
+                }
+            }
+            _ => {}
         }
     }
+    let nearest2 = if occluded { segment2 } else { segment2.min(occluder2) };
     if nearest2 >= reach * reach {
         return if occluded { 0.0 } else { 1.0 };
     }
@@ -319,8 +310,8 @@ fn base_cell_of(c: &Cell) -> Option<usize> {
 impl<'a> CellSet<'a> {
     /// Whether an axis at `theta` lies more than the reach of a lobe of
     /// sharpness `lambda` above or below every cell (then it is visible).
-    fn outside_band(&self, theta: f64, lambda: f64) -> bool {
-        let reach = EDGE_REACH_SIGMAS / lambda.sqrt();
+    fn outside_band(&self, theta: f64, sqrt_l: f64) -> bool {
+        let reach = EDGE_REACH_SIGMAS / sqrt_l;
         theta + reach <= self.theta.0 || theta - reach >= self.theta.1
     }
 
@@ -328,7 +319,12 @@ impl<'a> CellSet<'a> {
     /// horizon (the hemisphere integral has cut it) or outside the θ band;
     /// [`CellSet::visibility_at`] is then exactly 1.
     pub fn clear_of_cells(&self, theta: f64, lambda: f64) -> bool {
-        theta > FRAC_PI_2 || self.outside_band(theta, lambda)
+        self.clear_of_cells_root(theta, lambda.sqrt())
+    }
+
+    /// [`CellSet::clear_of_cells`] given √λ.
+    pub fn clear_of_cells_root(&self, theta: f64, sqrt_l: f64) -> bool {
+        theta > FRAC_PI_2 || self.outside_band(theta, sqrt_l)
     }
 
     /// The set of `cells` (of one point).
@@ -365,12 +361,17 @@ impl<'a> CellSet<'a> {
     /// hold every cell that can answer; a sharp lobe on Suzanne scanned all
     /// of a point's 45 cells twice before.
     pub fn visibility_at(&self, phi: f64, theta: f64, lambda: f64) -> f64 {
-        if self.outside_band(theta, lambda) {
+        self.visibility_at_root(phi, theta, lambda.sqrt())
+    }
+
+    /// [`CellSet::visibility_at`] given √λ.
+    pub fn visibility_at_root(&self, phi: f64, theta: f64, sqrt_l: f64) -> f64 {
+        if self.outside_band(theta, sqrt_l) {
             return 1.0;
         }
-        let reach = EDGE_REACH_SIGMAS / lambda.sqrt();
+        let reach = EDGE_REACH_SIGMAS / sqrt_l;
         let Some(starts) = &self.starts else {
-            return visibility_at(self.cells, phi, theta, lambda);
+            return visibility_in(&[self.cells], phi, theta, sin_of(theta), sqrt_l);
         };
         if theta > FRAC_PI_2 {
             return 1.0;
@@ -404,7 +405,7 @@ impl<'a> CellSet<'a> {
                 }
             }
         }
-        visibility_in(&groups[..n], phi, theta, s, lambda)
+        visibility_in(&groups[..n], phi, theta, s, sqrt_l)
     }
 }
 

@@ -343,7 +343,8 @@ fn sharp_visibility(
     lambda: f64,
     counts: &mut Counts,
 ) -> f64 {
-    if set.clear_of_cells(theta, lambda) {
+    let sqrt_l = lambda.sqrt();
+    if set.clear_of_cells_root(theta, sqrt_l) {
         counts.sharp += 1;
         return 1.0;
     }
@@ -352,7 +353,7 @@ fn sharp_visibility(
         return SKIPPED_VISIBILITY;
     }
     counts.sharp += 1;
-    set.visibility_at(phi(), theta, lambda)
+    set.visibility_at_root(phi(), theta, sqrt_l)
 }
 
 /// The environment along every missed sub-sample of pixel `pixel` on its
