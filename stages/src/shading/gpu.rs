@@ -104,7 +104,7 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
     let world = world_lights(inp.lighting, &inp.scene.environment);
     // The same f32 texels the CPU twin reads.
     let wide_map = WideLightMap::build(&world, p.lambda_split as f64);
-    let map_texels: Vec<[f32; 4]> = wide_map.texels.iter().map(|t| [t[0], t[1], t[2], 0.0]).collect();
+    let map_texels: Vec<[f32; 4]> = wide_map.texels.iter().map(|t| t.to_array()).collect();
     let lights: Vec<GpuLobe> = world
         .iter()
         .map(|l| GpuLobe {

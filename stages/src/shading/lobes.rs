@@ -11,7 +11,7 @@
 use crate::sg::hemisphere::LambdaRow;
 use crate::sg::{Weight, catmull_rom_weights, hemisphere_integral, sphere_integral};
 use avis_pipeline::artifact::{EnvTransform, LightingSg};
-use glam::{DVec3, Vec3};
+use glam::{DVec3, Vec3, Vec4};
 use std::f64::consts::TAU;
 
 /// A lighting lobe in world space.
@@ -101,8 +101,9 @@ pub fn hemisphere_cosine_row(row: &LambdaRow, c: f64) -> f64 {
 pub struct WideLightMap {
     /// Texels per face side, N (each face stores (N + 2·[`BORDER`])² with the border).
     pub size: usize,
-    /// RGB, face by face, row-major (v rows, u columns).
-    pub texels: Vec<[f32; 3]>,
+    /// RGB and a zero, face by face, row-major (v rows, u columns): four
+    /// lanes, so a lookup's 16 texels are 16 four-wide multiply-adds.
+    pub texels: Vec<Vec4>,
     /// Whether any lobe is wide (otherwise the map is all zero and unused).
     pub any: bool,
 }
@@ -131,7 +132,7 @@ impl WideLightMap {
         let wide: Vec<&WorldLight> = lights.iter().filter(|l| l.lambda <= lambda_split).collect();
         let side = size + 2 * BORDER;
         let texels = if wide.is_empty() {
-            vec![[0.0; 3]; 6 * side * side]
+            vec![Vec4::ZERO; 6 * side * side]
         } else {
             (0..6 * side * side)
                 .into_par_iter()
@@ -145,7 +146,7 @@ impl WideLightMap {
                             sum[c] += l.mu[c] * g;
                         }
                     }
-                    sum.map(|v| v as f32)
+                    Vec4::new(sum[0] as f32, sum[1] as f32, sum[2] as f32, 0.0)
                 })
                 .collect()
         };
@@ -184,22 +185,16 @@ impl WideLightMap {
         // x, y > 0, so truncation is the floor (and no libm call); the
         // stencil's texels x0 − 1 … x0 + 2 stay within the border.
         let (x0, y0) = ((x as usize).clamp(1, self.size + 1), (y as usize).clamp(1, self.size + 1));
+        // The weights and the sum in f32 (the texels' precision; the GPU twin's too).
         let (wx, wy) = (catmull_rom_weights(x - x0 as f64), catmull_rom_weights(y - y0 as f64));
         let base = face * side * side + (y0 - 1) * side + (x0 - 1);
-        let mut out = [0.0; 3];
+        let mut out = Vec4::ZERO;
         for (j, wyj) in wy.iter().enumerate() {
             let row = &self.texels[base + j * side..base + j * side + 4];
-            let mut r = [0.0f64; 3];
-            for (t, wxi) in row.iter().zip(&wx) {
-                for k in 0..3 {
-                    r[k] += t[k] as f64 * wxi;
-                }
-            }
-            for k in 0..3 {
-                out[k] += r[k] * wyj;
-            }
+            let r = row[0] * wx[0] as f32 + row[1] * wx[1] as f32 + row[2] * wx[2] as f32 + row[3] * wx[3] as f32;
+            out += r * *wyj as f32;
         }
-        out
+        [out.x as f64, out.y as f64, out.z as f64]
     }
 }
 

@@ -99,7 +99,8 @@ impl Stage for Shading {
     // 7: one quadrature node fewer per axis per cell split.
     // 8: its own points (no `visibility` input) keep a flat triangle's normal bits.
     // 9: hemisphere tables read at the query's stretch; the wide-light map Catmull–Rom at N = 52.
-    const VERSION: u32 = 9;
+    // 10: the wide-light map's lookup in f32, as its texels.
+    const VERSION: u32 = 10;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
