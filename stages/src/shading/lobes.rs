@@ -95,8 +95,9 @@ pub fn hemisphere_cosine_row(row: &LambdaRow, c: f64) -> f64 {
 /// to keep that under [`WIDE_MAP_MAX_ERROR`]: N = 52 for λₛ = 16. The
 /// bilinear map it replaced needed N = 300 for the same bound, 6.5 MB that
 /// no cache held: two thirds of its lookup's time went to the texel loads
-/// (11 % of the default scene's shading); this one is 226 kB. The texels are
-/// f32: the GPU twin uploads the same values and reads them the same way.
+/// (11 % of the default scene's shading); this one is 301 kB (f32 RGB and
+/// a zero lane). The GPU twin uploads the same texels and reads them the
+/// same way, in f32.
 #[derive(Clone, Debug)]
 pub struct WideLightMap {
     /// Texels per face side, N (each face stores (N + 2·[`BORDER`])² with the border).
