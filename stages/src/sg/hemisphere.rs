@@ -170,6 +170,7 @@ impl Table {
         Table::new(ratio)
     }
 
+    /// R(λ, c): bicubic (Catmull–Rom) in (ln λ, v), v in λ's own stretch.
     fn lookup(&self, lambda: f64, c: f64) -> f64 {
         let l = lambda.clamp(LAMBDA_MIN, LAMBDA_MAX);
         let t = (l.ln() - LN_MIN) / (LN_MAX - LN_MIN) * (N_LAMBDA - 1) as f64;
@@ -403,6 +404,9 @@ mod tests {
             EMBEDDED == bytes.as_slice(),
             "src/sg/hemisphere_tables.bin is stale: rerun this test with AVIS_WRITE_TABLES=1 and commit the file"
         );
+        for w in [Weight::Flat, Weight::Cosine] {
+            assert_eq!(Table::embedded(w).expect("embedded").row_k, fresh[(w == Weight::Cosine) as usize].row_k);
+        }
     }
 
     #[test]

@@ -309,21 +309,17 @@ fn base_cell_of(c: &Cell) -> Option<usize> {
 
 impl<'a> CellSet<'a> {
     /// Whether an axis at `theta` lies more than the reach of a lobe of
-    /// sharpness `lambda` above or below every cell (then it is visible).
+    /// sharpness λ (`sqrt_l` = √λ) above or below every cell (then it is visible).
     fn outside_band(&self, theta: f64, sqrt_l: f64) -> bool {
         let reach = EDGE_REACH_SIGMAS / sqrt_l;
         theta + reach <= self.theta.0 || theta - reach >= self.theta.1
     }
 
-    /// Whether a sharp lobe at `theta` sees none of the cells: below the
+    /// Whether a sharp lobe at `theta` of sharpness λ (`sqrt_l` = √λ, which
+    /// the caller has for the lookup too) sees none of the cells: below the
     /// horizon (the hemisphere integral has cut it) or outside the θ band;
     /// [`CellSet::visibility_at`] is then exactly 1.
-    pub fn clear_of_cells(&self, theta: f64, lambda: f64) -> bool {
-        self.clear_of_cells_root(theta, lambda.sqrt())
-    }
-
-    /// [`CellSet::clear_of_cells`] given √λ.
-    pub fn clear_of_cells_root(&self, theta: f64, sqrt_l: f64) -> bool {
+    pub fn clear_of_cells(&self, theta: f64, sqrt_l: f64) -> bool {
         theta > FRAC_PI_2 || self.outside_band(theta, sqrt_l)
     }
 

@@ -344,7 +344,7 @@ fn sharp_visibility(
     counts: &mut Counts,
 ) -> f64 {
     let sqrt_l = lambda.sqrt();
-    if set.clear_of_cells_root(theta, sqrt_l) {
+    if set.clear_of_cells(theta, sqrt_l) {
         counts.sharp += 1;
         return 1.0;
     }
