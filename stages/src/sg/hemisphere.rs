@@ -205,9 +205,7 @@ impl Table {
         let j = (t as usize).min(N_V - 2);
         let f = t - j as f64;
         let p = &self.padded[(i + 1) * PADDED_V + j..(i + 1) * PADDED_V + j + 4];
-        let (p0, p1, p2, p3) = (p[0], p[1], p[2], p[3]);
-        let r = p1 + 0.5 * f * (p2 - p0 + f * (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3 + f * (3.0 * (p1 - p2) + p3 - p0)));
-        r.clamp(0.0, 1.0)
+        catmull_rom([p[0], p[1], p[2], p[3]], f).clamp(0.0, 1.0)
     }
 
     /// The fits' lookup: each row read at its own stretch, with the query's
@@ -232,15 +230,19 @@ impl Table {
             k => row(k as usize),
         };
         let i = i as isize;
-        let (p0, p1, p2, p3) = (at(i - 1), at(i), at(i + 1), at(i + 2));
-        let r = p1 + 0.5 * f * (p2 - p0 + f * (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3 + f * (3.0 * (p1 - p2) + p3 - p0)));
-        r.clamp(0.0, 1.0)
+        catmull_rom([at(i - 1), at(i), at(i + 1), at(i + 2)], f).clamp(0.0, 1.0)
     }
 
     /// The table of `ratio` with its padding.
     fn new(ratio: Vec<f64>) -> Table {
         Table { padded: padded(&ratio), ratio, row_k: row_stretches() }
     }
+}
+
+/// Catmull–Rom through samples `p` at −1, 0, 1, 2, read at `f` (nested
+/// form: the per-row lookup's bits, which the fits were tuned with).
+fn catmull_rom([p0, p1, p2, p3]: [f64; 4], f: f64) -> f64 {
+    p1 + 0.5 * f * (p2 - p0 + f * (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3 + f * (3.0 * (p1 - p2) + p3 - p0)))
 }
 
 /// Columns of the padded table: one ghost column before and one after.

@@ -121,16 +121,12 @@ pub const WIDE_MAP_MAX_ERROR: f64 = 2.5e-4;
 impl WideLightMap {
     /// Sums the lobes of `lights` with λ ≤ `lambda_split` on the faces.
     pub fn build(lights: &[WorldLight], lambda_split: f64) -> Self {
-        let sharpest = lights.iter().filter(|l| l.lambda <= lambda_split).map(|l| l.lambda).fold(1.0, f64::max);
-        // 0.04 h³ (λ + 1.6 √λ)^1.5 ≤ bound, h = 2 / N.
-        let h = (WIDE_MAP_MAX_ERROR / (0.04 * (sharpest + 1.6 * sharpest.sqrt()).powf(1.5))).cbrt();
-        Self::build_sized(lights, lambda_split, ((2.0 / h).ceil() as usize).clamp(8, 2048))
-    }
-
-    /// [`WideLightMap::build`] with N = `size` texels per face side.
-    pub fn build_sized(lights: &[WorldLight], lambda_split: f64, size: usize) -> Self {
         use rayon::prelude::*;
         let wide: Vec<&WorldLight> = lights.iter().filter(|l| l.lambda <= lambda_split).collect();
+        let sharpest = wide.iter().map(|l| l.lambda).fold(1.0, f64::max);
+        // 0.04 h³ (λ + 1.6 √λ)^1.5 ≤ bound, h = 2 / N.
+        let h = (WIDE_MAP_MAX_ERROR / (0.04 * (sharpest + 1.6 * sharpest.sqrt()).powf(1.5))).cbrt();
+        let size = ((2.0 / h).ceil() as usize).clamp(8, 2048);
         let side = size + 2 * BORDER;
         let texels = if wide.is_empty() {
             vec![Vec4::ZERO; 6 * side * side]

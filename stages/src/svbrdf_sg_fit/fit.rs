@@ -186,7 +186,8 @@ fn model(lobes: &[Decoded], w: DVec3) -> f64 {
     lobes.iter().map(|l| l.amplitude * (-0.5 * l.lambda * (w - l.axis).length_squared()).exp()).sum()
 }
 
-/// The model's energy over the upper hemisphere, by the closed form the shading uses.
+/// The model's energy over the upper hemisphere, from the hemisphere table
+/// (its per-row lookup: the shading's reads agree within the table's bound).
 fn model_energy(params: &[f64], layout: Layout) -> f64 {
     decode_all(params, layout)
         .iter()
