@@ -18,14 +18,16 @@
 //! (corruption) and finally the payload decode.
 
 use crate::artifact::{AnyArtifact, Artifact, ArtifactKind};
-use crate::digest::Digest;
+use crate::digest::{BufferedHasher, Digest};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// The file magic.
 pub const MAGIC: [u8; 8] = *b"AVISART\0";
-/// The current file format version.
-pub const FORMAT_VERSION: u32 = 1;
+/// The current file format version. 2: the large arrays (cells, SSDF
+/// values, image pixels, environment texels) packed as byte strings
+/// ([`crate::artifact::packed`]).
+pub const FORMAT_VERSION: u32 = 2;
 /// Largest accepted header.
 pub const MAX_HEADER_BYTES: u32 = 1 << 20;
 /// Default largest accepted payload (4 GiB).
@@ -198,9 +200,21 @@ pub fn payload_of(artifact: &AnyArtifact) -> Result<(Vec<u8>, Digest), CodecErro
     Ok((payload, digest))
 }
 
-/// Content digest of an artifact: blake3 of its payload.
+/// Content digest of an artifact: blake3 of its payload, the payload
+/// streamed through the hasher rather than built. The same digest as
+/// [`payload_of`]'s without its allocation: the executor digests every
+/// stage's output, and the default scene's cells are a 122 MB payload.
 pub fn digest_of(artifact: &AnyArtifact) -> Result<Digest, CodecError> {
-    Ok(payload_of(artifact)?.1)
+    let mut w = BufferedHasher::new();
+    artifact.encode_payload_into(&mut w).map_err(|e| CodecError::Encode(e.to_string()))?;
+    Ok(w.finalize())
+}
+
+impl bincode::enc::write::Writer for BufferedHasher {
+    fn write(&mut self, bytes: &[u8]) -> Result<(), bincode::error::EncodeError> {
+        self.update(bytes);
+        Ok(())
+    }
 }
 
 /// Encodes an artifact with its provenance into file bytes.

@@ -79,15 +79,15 @@ fn number(x: f64, y: f64, abs: f64, rel: f64, d: &mut Diff) {
 /// values widen exactly) and a digest of the rest of its serde form.
 struct Flat {
     numbers: Vec<f64>,
-    structure: blake3::Hasher,
+    structure: crate::digest::BufferedHasher,
 }
 
 impl Flat {
     fn of(a: &AnyArtifact) -> FlatOut {
-        let mut f = Flat { numbers: Vec::new(), structure: blake3::Hasher::new() };
+        let mut f = Flat { numbers: Vec::new(), structure: crate::digest::BufferedHasher::new() };
         // Serializing into a Vec and a hasher cannot fail.
         let _ = a.serialize_with(&mut f);
-        FlatOut { numbers: f.numbers, structure: *f.structure.finalize().as_bytes() }
+        FlatOut { numbers: f.numbers, structure: f.structure.finalize().0 }
     }
 
     fn tag(&mut self, tag: u8, text: &[u8]) {

@@ -52,6 +52,44 @@ impl fmt::Display for Digest {
     }
 }
 
+/// A blake3 hasher fed through a buffer: callers that write a few bytes at
+/// a time (an encoder, a serde walk) would otherwise pay the hasher's
+/// per-call cost on every write; it is fast only on long slices. The
+/// digest is that of the bytes written, in order, however they were split.
+pub(crate) struct BufferedHasher {
+    hasher: blake3::Hasher,
+    buf: Vec<u8>,
+}
+
+impl BufferedHasher {
+    /// Buffer size: 64 blake3 chunks, a slice its SIMD path takes whole.
+    const BUF: usize = 64 << 10;
+
+    /// An empty hasher.
+    pub(crate) fn new() -> Self {
+        BufferedHasher { hasher: blake3::Hasher::new(), buf: Vec::with_capacity(Self::BUF) }
+    }
+
+    /// Appends `bytes`.
+    pub(crate) fn update(&mut self, bytes: &[u8]) {
+        if self.buf.len() + bytes.len() > Self::BUF {
+            self.hasher.update(&self.buf);
+            self.buf.clear();
+        }
+        if bytes.len() >= Self::BUF {
+            self.hasher.update(bytes);
+        } else {
+            self.buf.extend_from_slice(bytes);
+        }
+    }
+
+    /// The digest of everything appended.
+    pub(crate) fn finalize(mut self) -> Digest {
+        self.hasher.update(&self.buf);
+        Digest(*self.hasher.finalize().as_bytes())
+    }
+}
+
 /// Incremental digest of a sequence of labelled fields.
 ///
 /// Each field is length-prefixed, so `("ab", "c")` and `("a", "bc")` differ.

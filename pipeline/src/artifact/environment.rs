@@ -20,7 +20,9 @@ pub struct EnvironmentMap {
     pub width: u32,
     /// Height H in texels.
     pub height: u32,
-    /// `W * H` linear RGB texels, row 0 at v = 0 (the +Y pole).
+    /// `W * H` linear RGB texels, row 0 at v = 0 (the +Y pole; packed in
+    /// binary formats: [`super::packed::floats`]).
+    #[serde(with = "super::packed::floats")]
     pub texels: Vec<[f32; 3]>,
     /// Where the map came from (file name), for messages.
     pub source: String,

@@ -9,7 +9,9 @@ pub struct Image {
     pub width: u32,
     /// Height in pixels.
     pub height: u32,
-    /// `width * height` pixels, row 0 first.
+    /// `width * height` pixels, row 0 first (packed in binary formats:
+    /// [`super::packed::floats`]).
+    #[serde(with = "super::packed::floats")]
     pub pixels: Vec<[f32; 3]>,
 }
 

@@ -13,6 +13,7 @@ mod environment;
 pub mod image;
 mod lighting_sg;
 mod material;
+pub mod packed;
 mod posed_scene;
 mod sample_set;
 mod scene_asset;
@@ -89,6 +90,16 @@ macro_rules! artifact_set {
             pub(crate) fn encode_payload(&self) -> Result<Vec<u8>, bincode::error::EncodeError> {
                 match self {
                     $(AnyArtifact::$ty(v) => bincode::serde::encode_to_vec(v, crate::codec::payload_config()),)*
+                }
+            }
+
+            /// Encodes the inner value, as [`AnyArtifact::encode_payload`] does, into `writer`.
+            pub(crate) fn encode_payload_into<W: bincode::enc::write::Writer>(
+                &self,
+                writer: W,
+            ) -> Result<(), bincode::error::EncodeError> {
+                match self {
+                    $(AnyArtifact::$ty(v) => bincode::serde::encode_into_writer(v, writer, crate::codec::payload_config()),)*
                 }
             }
 

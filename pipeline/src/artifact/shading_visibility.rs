@@ -75,7 +75,8 @@ pub struct ShadingVisibility {
     pub height: u32,
     /// The shading points.
     pub points: Vec<ShadingPoint>,
-    /// All cells, point by point.
+    /// All cells, point by point (packed in binary formats: [`super::packed::cells`]).
+    #[serde(with = "super::packed::cells")]
     pub cells: Vec<Cell>,
 }
 

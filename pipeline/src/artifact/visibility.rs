@@ -81,7 +81,9 @@ pub struct Ssdf {
     pub map_count: u32,
     /// The clamp D_max.
     pub d_max: f32,
-    /// `map_count · texels` values, map-major, texel index j·Nφ + i.
+    /// `map_count · texels` values, map-major, texel index j·Nφ + i
+    /// (packed in binary formats: [`super::packed::floats`]).
+    #[serde(with = "super::packed::floats")]
     pub values: Vec<f32>,
 }
 
