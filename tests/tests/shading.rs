@@ -263,9 +263,48 @@ fn preset_errors(name: &str, w: u32, h: u32, spp: u32) -> (f64, [f64; 3]) {
     let scene = small_scene(name, w, h);
     let (reference, second, mask) = two_references(&scene, spp);
     let noise = compare(&second, &reference, Some(&mask)).rel_rmse / std::f64::consts::SQRT_2;
-    let errors = ["draft", "default", "high"].map(|preset| preset_error(&scene, preset, &reference, &mask));
+    (noise, errors_against(name, &scene, &reference, &mask, noise))
+}
+
+/// The geometry-pixel rel. RMSE of draft, default and high against `reference`.
+fn errors_against(
+    name: &str,
+    scene: &avis_pipeline::scene::Scene,
+    reference: &Image,
+    mask: &[bool],
+    noise: f64,
+) -> [f64; 3] {
+    let errors = ["draft", "default", "high"].map(|preset| preset_error(scene, preset, reference, mask));
     println!("{name}: reference noise {noise:.4}; geometry rel. RMSE draft / default / high: {errors:.4?}");
-    (noise, errors)
+    errors
+}
+
+/// A quiet reference of a glossy scene at 96 × 72: the mean of two
+/// 4096-spp renders with different seeds, whose difference gives the noise
+/// of one (over √2) and so of their mean (over √2 again).
+struct QuietReference {
+    scene: avis_pipeline::scene::Scene,
+    image: Image,
+    mask: Vec<bool>,
+    noise: f64,
+}
+
+/// glossy_city's and glossy_park's quiet references, rendered once for the
+/// two tests that read them (they are most of this file's time).
+fn quiet_reference(name: &str) -> &'static QuietReference {
+    static REFS: [std::sync::OnceLock<QuietReference>; 2] = [const { std::sync::OnceLock::new() }; 2];
+    let names = ["glossy_city", "glossy_park"];
+    let k = names.iter().position(|n| *n == name).expect("a scene with a quiet reference");
+    REFS[k].get_or_init(|| {
+        let scene = small_scene(name, 96, 72);
+        let (a, b, mask) = two_references(&scene, 4096);
+        let noise = compare(&b, &a, Some(&mask)).rel_rmse / 2.0;
+        let mut image = a;
+        for (r, q) in image.pixels.iter_mut().zip(&b.pixels) {
+            *r = std::array::from_fn(|c| 0.5 * (r[c] + q[c]));
+        }
+        QuietReference { scene, image, mask, noise }
+    })
 }
 
 #[test]
@@ -282,25 +321,31 @@ fn presets_error_falls_against_the_exact_reference() {
     assert!(errors[1] <= 0.04 && errors[2] <= 0.04, "{errors:?}");
 }
 
-/// The glossy fixture scenes at the bench's 96 × 72 (references of 2048
-/// spp, so that their noise is under a third of the `default` bound), each
-/// against its measured figures (README "Accuracy vs time"). The issue's
-/// goals, 4 % for `default` and 2 % for `high`: glossy_city's and
-/// glossy_park's `default` meet the first (asserted at 4 %), glossy_studio
-/// does not, and no `high` meets the second.
+/// The glossy fixture scenes at the bench's 96 × 72, each against its
+/// measured figures (README "Accuracy vs time"): glossy_city and
+/// glossy_park against their quiet references (8192 spp), glossy_studio
+/// against one of 2048 spp (its noise under a third of its bounds). The
+/// issue's goals, 4 % for `default` and 2 % for `high`: glossy_city's and
+/// glossy_park's meet both (the `high` one asserted at 2 % below);
+/// glossy_studio meets neither.
 #[test]
 fn glossy_scenes_error_falls_across_the_presets() {
     // (scene, bound for default, bound for high): the measured value and a margin. Measured 2026-12-13
     // with linear-precision blending and the sharp lobes' edge distance from neighbouring cells
-    // (draft / default / high, reference noise): glossy_city 9.66 / 3.17 / 2.03 % (1.17 %),
-    // glossy_park 45.3 / 3.13 / 2.09 % (1.09 %), glossy_studio 39.6 / 7.59 / 5.06 % (1.57 %);
-    // before them 3.64 / 2.48, 3.13 / 2.10 and 8.46 / 6.87 %. 2026-12-17, with the BRDF table's
-    // slot continuity and level 3 at half level 2's spacing: 9.66 / 2.18 / 1.73 %, 45.3 / 2.94 /
-    // 2.13 % and 39.9 / 6.82 / 4.35 %.
+    // (draft / default / high, reference noise, all at 2048 spp): glossy_city 9.66 / 3.17 / 2.03 %
+    // (1.17 %), glossy_park 45.3 / 3.13 / 2.09 % (1.09 %), glossy_studio 39.6 / 7.59 / 5.06 % (1.57 %).
+    // 2026-12-17, with the BRDF table's slot continuity and level 3 at half level 2's spacing:
+    // 9.66 / 2.18 / 1.73 %, 45.3 / 2.94 / 2.13 % and 39.9 / 6.82 / 4.35 %; city and park against their
+    // quiet references (noise 0.57 %, 0.62 %), the same build: 9.68 / 1.90 / 1.42 % and 45.7 / 2.29 / 1.54 %.
     for (name, default_bound, high_bound) in
         [("glossy_city", 0.04, 0.025), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.075, 0.05)]
     {
-        let (noise, errors) = preset_errors(name, 96, 72, 2048);
+        let (noise, errors) = if name == "glossy_studio" {
+            preset_errors(name, 96, 72, 2048)
+        } else {
+            let q = quiet_reference(name);
+            (q.noise, errors_against(name, &q.scene, &q.image, &q.mask, q.noise))
+        };
         assert!(noise <= default_bound / 3.0, "{name}: the reference's own noise {noise:.4}");
         assert!(errors[0] > errors[1] && errors[1] > errors[2], "{name}: {errors:?}");
         assert!(errors[1] <= default_bound && errors[2] <= high_bound, "{name}: {errors:?}");
@@ -310,22 +355,14 @@ fn glossy_scenes_error_falls_across_the_presets() {
 /// The issue's `high` goal, 2 %, measured as it asks: against a reference
 /// whose own noise is at most a third of the bound. At 2048 spp the
 /// references' noise (1.1–1.2 %) is more than half the bound and reads as
-/// error (city 2.03 %, park 2.09 % above); here each reference is the mean of
-/// two 4096-spp renders with different seeds, whose difference gives the
-/// noise of one (over √2) and so of their mean (over √2 again).
+/// error (city 2.03 %, park 2.09 % above); the quiet references' is ~0.6 %.
 #[test]
 fn high_is_within_two_percent_on_city_and_park_against_a_quiet_reference() {
     for name in ["glossy_city", "glossy_park"] {
-        let scene = small_scene(name, 96, 72);
-        let (a, b, mask) = two_references(&scene, 4096);
-        let noise = compare(&b, &a, Some(&mask)).rel_rmse / 2.0;
-        let mut reference = a.clone();
-        for (r, q) in reference.pixels.iter_mut().zip(&b.pixels) {
-            *r = std::array::from_fn(|c| 0.5 * (r[c] + q[c]));
-        }
-        let error = preset_error(&scene, "high", &reference, &mask);
-        println!("{name}: reference (8192 spp) noise {noise:.4}; high geometry rel. RMSE {error:.4}");
-        assert!(noise <= 0.02 / 3.0, "{name}: the reference's own noise {noise:.4}");
+        let q = quiet_reference(name);
+        let error = preset_error(&q.scene, "high", &q.image, &q.mask);
+        println!("{name}: reference (8192 spp) noise {:.4}; high geometry rel. RMSE {error:.4}", q.noise);
+        assert!(q.noise <= 0.02 / 3.0, "{name}: the reference's own noise {:.4}", q.noise);
         // Measured 2026-12-13: city 1.78 %, park 1.72 % (1.67 % against one 8192-spp render);
         // 2026-12-17: city 1.42 %, park 1.54 %.
         assert!(error <= 0.02, "{name}: high {error:.4}");
