@@ -201,19 +201,45 @@ pub fn interpolate_with(
         width: camera.width,
         height: camera.height,
         points: Vec::with_capacity(pts.len()),
-        cells: Vec::with_capacity(chunks.iter().map(|(_, c)| c.len()).sum()),
+        cells: concatenate(&chunks),
     };
     let mut sp = pts.iter();
-    for (counts, cells) in chunks {
-        let mut first = out.cells.len() as u32;
-        for (own, n) in counts {
+    let mut first = 0u32;
+    for (counts, _) in &chunks {
+        for &(own, n) in counts {
             let point = sp.next().expect("one count per point");
             out.points.push(point.to_point(first, n, own));
             first += n;
         }
-        out.cells.extend(cells);
     }
     out
+}
+
+/// The chunks' cells in chunk order, copied on every thread: the default
+/// scene's 4.4 M cells (123 MB) took 0.1 s copied by one.
+fn concatenate(chunks: &[ChunkCells]) -> Vec<avis_pipeline::artifact::Cell> {
+    use rayon::prelude::*;
+    // offsets[c]: the index of chunk c's first cell.
+    let offsets: Vec<usize> = std::iter::once(0)
+        .chain(chunks.iter().scan(0, |end, (_, c)| {
+            *end += c.len();
+            Some(*end)
+        }))
+        .collect();
+    let total = *offsets.last().expect("one offset at least");
+    let mut cells = Vec::with_capacity(total);
+    // Each job copies an ascending run of indices, keeping the chunk it is
+    // in and searching the offsets only when it leaves it.
+    cells.par_extend((0..total).into_par_iter().with_min_len(1 << 14).map_init(
+        || 0usize,
+        |c, k| {
+            if !(offsets[*c] <= k && k < offsets[*c + 1]) {
+                *c = offsets.partition_point(|&o| o <= k) - 1;
+            }
+            chunks[*c].1[k - offsets[*c]]
+        },
+    ));
+    cells
 }
 
 /// One chunk's points as (traced its own map, cell count), and its cells.
@@ -221,3 +247,29 @@ type ChunkCells = (Vec<(bool, u32)>, Vec<avis_pipeline::artifact::Cell>);
 
 /// Points per parallel work item of [`interpolate`].
 const POINTS_PER_CHUNK: usize = 64;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use avis_pipeline::artifact::{Cell, CellBoundary};
+
+    /// The parallel copy is the serial concatenation, empty chunks and
+    /// runs longer than one job included.
+    #[test]
+    fn concatenation_keeps_the_chunks_order() {
+        let cell = |i: usize| Cell { phi: [i as f32, 0.0], theta: [0.0, 1.0], boundary: CellBoundary::Occluded };
+        let mut next = 0;
+        let chunks: Vec<ChunkCells> = [0, 3, 0, 0, 40_000, 1, 0, 17_000, 5]
+            .iter()
+            .map(|&n| {
+                let c: Vec<Cell> = (next..next + n).map(cell).collect();
+                next += n;
+                (vec![], c)
+            })
+            .collect();
+        let got = concatenate(&chunks);
+        assert_eq!(got.len(), next);
+        assert!(got.iter().enumerate().all(|(i, c)| c.phi[0] == i as f32));
+        assert!(concatenate(&[]).is_empty());
+    }
+}
