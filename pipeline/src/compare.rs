@@ -37,6 +37,17 @@ impl Diff {
     }
 }
 
+/// The result of [`diff`] for two values known to be equal (their
+/// payload digests match): the numbers counted, none compared. A replay
+/// of the default scene's interpolation node flattened both outputs' 25 M
+/// numbers to compare them (seconds and 400 MB) after its digest had
+/// already shown them identical.
+pub fn identical(a: &AnyArtifact) -> Diff {
+    let mut f = Flat { numbers: Vec::new(), structure: crate::digest::BufferedHasher::new(), count: 0, keep: false };
+    let _ = a.serialize_with(&mut f);
+    Diff { values: f.count, ..Diff::default() }
+}
+
 /// Compares `a` (e.g. the replayed value) with `b` (e.g. the dumped one).
 pub fn diff(a: &AnyArtifact, b: &AnyArtifact, abs: f64, rel: f64) -> Diff {
     let mut d = Diff::default();
@@ -80,17 +91,23 @@ fn number(x: f64, y: f64, abs: f64, rel: f64, d: &mut Diff) {
 struct Flat {
     numbers: Vec<f64>,
     structure: crate::digest::BufferedHasher,
+    /// Numbers seen; only counted (not kept, no structure hashed) when false.
+    count: usize,
+    keep: bool,
 }
 
 impl Flat {
     fn of(a: &AnyArtifact) -> FlatOut {
-        let mut f = Flat { numbers: Vec::new(), structure: crate::digest::BufferedHasher::new() };
+        let mut f = Flat { numbers: Vec::new(), structure: crate::digest::BufferedHasher::new(), count: 0, keep: true };
         // Serializing into a Vec and a hasher cannot fail.
         let _ = a.serialize_with(&mut f);
         FlatOut { numbers: f.numbers, structure: f.structure.finalize().0 }
     }
 
     fn tag(&mut self, tag: u8, text: &[u8]) {
+        if !self.keep {
+            return;
+        }
         self.structure.update(&[tag]);
         self.structure.update(&(text.len() as u64).to_le_bytes());
         self.structure.update(text);
@@ -124,7 +141,10 @@ impl serde::ser::Error for FlatError {
 macro_rules! numbers {
     ($($f:ident: $t:ty),*) => {
         $(fn $f(self, v: $t) -> Result<(), FlatError> {
-            self.numbers.push(v as f64);
+            self.count += 1;
+            if self.keep {
+                self.numbers.push(v as f64);
+            }
             Ok(())
         })*
     };
@@ -364,6 +384,15 @@ mod tests {
         let same = diff(&nan(f32::NAN), &nan(f32::NAN), 0.0, 0.0);
         assert_eq!((same.values, same.differing), (5, 0), "width, height and three channels");
         assert!(diff(&nan(1.0), &nan(f32::NAN), 1.0, 1.0).beyond_tolerance == 1);
+    }
+
+    /// Two equal values' diff and [`identical`]'s agree: the same count, nothing differing.
+    #[test]
+    fn identical_counts_what_diff_compares() {
+        let a = visibility(CellBoundary::Line { k: 0.25, b: 0.2, visible_below: true }, 1.0);
+        let d = diff(&a, &a, 0.0, 0.0);
+        assert_eq!(identical(&a), d);
+        assert!(d.values > 20 && d.differing == 0, "{d:?}");
     }
 
     /// A structural difference (a flag, a variant, a length) is reported

@@ -132,7 +132,12 @@ pub fn replay(
     let output = stage.run(backend, &inputs, &RunContext::default())?;
     let wall_s = start.elapsed().as_secs_f64();
     let replayed_digest = codec::digest_of(&output)?;
-    let diff = compare::diff(&output, &dumped, tolerance.abs, tolerance.rel);
+    // The same digest is the same payload: nothing to compare number by number.
+    let diff = if replayed_digest == header.payload_digest {
+        compare::identical(&output)
+    } else {
+        compare::diff(&output, &dumped, tolerance.abs, tolerance.rel)
+    };
     Ok(ReplayReport {
         node: name.into(),
         backend,
