@@ -17,8 +17,9 @@ use serde::ser::SerializeSeq;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::fmt;
 
-/// Arrays of f32 (`Vec<f32>`, `Vec<[f32; 3]>`): a byte string of the
-/// values, little-endian, in binary formats. Use as `#[serde(with = "packed::floats")]`.
+/// Arrays of f32 or of fixed arrays of f32 (`Vec<f32>`, `Vec<[f32; 3]>`;
+/// `T` must be made of f32s): a byte string of the values, little-endian,
+/// in binary formats. Use as `#[serde(with = "packed::floats")]`.
 pub mod floats {
     use super::*;
 
@@ -68,8 +69,8 @@ pub mod floats {
     }
 }
 
-/// Cells per blob of [`cells`]: 1.7 MB of records, packed into one reused
-/// buffer while the encoder writes the previous one out.
+/// Cells per blob of [`cells`]: 1.7 MB of records, each blob packed into
+/// one reused buffer and handed to the encoder (no payload-sized copy).
 pub const CELLS_PER_BLOB: usize = 1 << 16;
 
 /// Bytes of one packed cell: φ0, φ1, θ0, θ1 (f32), the boundary's tag (u8:
