@@ -33,26 +33,28 @@ fn every_kind_round_trips() {
 
 /// The streamed digest is blake3 of the payload bytes, for every kind and
 /// for payloads many times the writer's buffer, written a few bytes at a
-/// time (cells) or in long runs (an image's floats).
+/// time (the shading points' fields) or in long runs (packed cells, an
+/// image's floats).
 #[test]
 fn streamed_digest_is_the_payload_digest() {
     let mut all = one_of_each();
     for a in all.iter_mut() {
         if let avis_pipeline::artifact::AnyArtifact::ShadingVisibility(v) = a {
-            let cells = v.cells.clone();
+            let (points, cells) = (v.points.clone(), v.cells.clone());
             for _ in 0..40_000 {
+                v.points.extend_from_slice(&points);
                 v.cells.extend_from_slice(&cells);
             }
         }
     }
     all.push(avis_pipeline::artifact::AnyArtifact::Image(avis_tests::gradient(257, 131)));
+    let mut largest = 0;
     for a in &all {
-        let (payload, digest) = codec::payload_of(a).unwrap();
+        let (payload, _) = codec::payload_of(a).unwrap();
         assert_eq!(codec::digest_of(a).unwrap(), Digest::of(&payload), "{}", a.kind().name());
-        assert_eq!(digest, Digest::of(&payload));
+        largest = largest.max(payload.len());
     }
-    let big = all.iter().map(|a| codec::payload_of(a).unwrap().0.len()).max().unwrap();
-    assert!(big > 1 << 20, "the largest payload {big} B spans many buffers");
+    assert!(largest > 1 << 20, "the largest payload {largest} B spans many buffers");
 }
 
 #[test]

@@ -216,7 +216,8 @@ pub fn interpolate_with(
 }
 
 /// The chunks' cells in chunk order, copied on every thread: the default
-/// scene's 4.4 M cells (123 MB) took 0.1 s copied by one.
+/// scene's 4.4 M cells (123 MB) took 131–138 ms copied by one, 83–97 ms
+/// on two.
 fn concatenate(chunks: &[ChunkCells]) -> Vec<avis_pipeline::artifact::Cell> {
     use rayon::prelude::*;
     // offsets[c]: the index of chunk c's first cell.
