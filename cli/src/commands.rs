@@ -270,6 +270,18 @@ pub fn bench(scene: Option<&Path>, args: &BenchArgs, quiet: bool) -> Result<Exit
     Ok(ExitCode::SUCCESS)
 }
 
+/// `avis bench --replot DIR`: the reports of DIR/bench.json written again
+/// (after a change to the chart or the tables; nothing is run).
+pub fn replot(dir: &Path, quiet: bool) -> Result<ExitCode> {
+    use avis_stages::study::{bench::BenchReport, report};
+    let r: BenchReport = report::read(dir).map_err(|e| anyhow::anyhow!("--replot {}: {e}", dir.display()))?;
+    report::write_all(&r, dir).map_err(anyhow::Error::msg)?;
+    if !quiet {
+        eprintln!("rewrote bench.csv, bench.json, bench.md, bench.png, bench.svg in {}", dir.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 /// `avis inspect`.
 pub fn inspect(dir: &Path, node: Option<&str>) -> Result<ExitCode> {
     let graph =

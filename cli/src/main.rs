@@ -120,7 +120,7 @@ enum Command {
     },
     /// The accuracy-vs-time study: reference once, then every preset and each knob swept; CSV, JSON, Markdown and a chart.
     #[command(
-        after_help = "Example:\n  avis bench fixtures/scenes/default.toml --spp 1024 -o bench/ --cache ~/.cache/avis\nWrites bench.csv, bench.json, bench.md, bench.png and bench.svg into the output directory."
+        after_help = "Examples:\n  avis bench fixtures/scenes/default.toml --spp 1024 -o bench/ --cache ~/.cache/avis\n  avis bench --replot bench/                  redraw the chart and tables from bench/bench.json\nWrites bench.csv, bench.json, bench.md, bench.png and bench.svg into the output directory."
     )]
     Bench {
         /// Scene file (TOML); none: the built-in default scene.
@@ -146,6 +146,9 @@ enum Command {
         /// Runs per configuration; the tables keep each stage's fastest (for a noisy machine).
         #[arg(long, default_value_t = 1)]
         repeat: u32,
+        /// Run nothing: rewrite DIR's CSV, Markdown and chart from its bench.json.
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "spp", "presets_only", "size", "output", "cache", "repeat"])]
+        replot: Option<PathBuf>,
     },
     /// Open the inspector on a dump directory (written by `avis render --dump DIR`).
     #[command(after_help = "Example:\n  avis render --dump dump/ && avis inspect dump/")]
@@ -330,11 +333,14 @@ fn main() -> ExitCode {
             commands::fit_env(&map, &lobes, output.as_deref(), table, cli.quiet)
         }
         Command::FitBrdf { lobes, entries } => commands::fit_brdf(&lobes, entries),
-        Command::Bench { scene, spp, presets_only, size, output, cache, backend, repeat } => commands::bench(
-            scene.as_deref(),
-            &commands::BenchArgs { spp, presets_only, size, output, cache, backend: backend.into(), repeat },
-            cli.quiet,
-        ),
+        Command::Bench { replot: Some(dir), .. } => commands::replot(&dir, cli.quiet),
+        Command::Bench { scene, spp, presets_only, size, output, cache, backend, repeat, replot: None } => {
+            commands::bench(
+                scene.as_deref(),
+                &commands::BenchArgs { spp, presets_only, size, output, cache, backend: backend.into(), repeat },
+                cli.quiet,
+            )
+        }
         Command::Inspect { dir, node } => commands::inspect(&dir, node.as_deref()),
         Command::Compare { image, reference, scene, diff, diff_max } => {
             commands::compare(&image, &reference, scene.as_deref(), diff.as_deref(), diff_max)

@@ -130,6 +130,28 @@ fn bench_writes_its_table_chart_and_data() {
     assert!(spread.is_some_and(|s| s >= 1.0), "{csv}");
     let md = std::fs::read_to_string(dir.path().join("b/bench.md")).unwrap();
     assert!(md.contains("fastest of 2 runs"), "{md}");
+    // --replot rewrites the tables and the chart from bench.json alone: the same CSV and Markdown.
+    for f in ["bench.csv", "bench.md", "bench.png", "bench.svg"] {
+        std::fs::remove_file(dir.path().join("b").join(f)).unwrap();
+    }
+    let o = avis(&["bench", "--replot", "b"], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(std::fs::read_to_string(dir.path().join("b/bench.csv")).unwrap(), csv);
+    assert_eq!(std::fs::read_to_string(dir.path().join("b/bench.md")).unwrap(), md);
+    assert!(dir.path().join("b/bench.png").metadata().unwrap().len() > 100);
+    // A directory without a report, or a report that is not one, is a clear error and writes nothing.
+    std::fs::create_dir(dir.path().join("empty")).unwrap();
+    let o = avis(&["bench", "--replot", "empty"], dir.path());
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("empty/bench.json"), "{}", text(&o));
+    assert_eq!(std::fs::read_dir(dir.path().join("empty")).unwrap().count(), 0);
+    std::fs::write(dir.path().join("empty/bench.json"), "{\"rows\": 3}").unwrap();
+    let o = avis(&["bench", "--replot", "empty"], dir.path());
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("not a bench report"), "{}", text(&o));
+    // --replot runs nothing: a scene beside it is refused.
+    let o = avis(&["bench", scene.to_str().unwrap(), "--replot", "b"], dir.path());
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     let o = avis(&["bench", scene.to_str().unwrap(), "--repeat", "0", "-o", "b0"], dir.path());
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(text(&o).contains("--repeat 0"), "{}", text(&o));

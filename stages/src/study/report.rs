@@ -1,7 +1,7 @@
 //! The study's outputs: CSV, JSON, a Markdown table, and the
 //! error-vs-time chart (PNG and SVG, plotters).
 
-use super::bench::BenchReport;
+use super::bench::{BenchReport, BenchRow};
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -115,11 +115,18 @@ where
         .y_label_area_size(60)
         .build_cartesian_2d((tmin.max(1e-3) * 0.8..tmax * 1.25).log_scale(), 0.0..emax * 1.15)
         .map_err(e)?;
+    // A log axis gets a label and light lines at every 1–9 × 10ᵏ: past a
+    // decade or two the labels ran into one another ("9.010.0"); only
+    // 1, 2 and 5 × 10ᵏ are written.
     chart
         .configure_mesh()
         .x_desc("wall time per frame, cold (s)")
         .y_desc("relative RMSE, geometry pixels")
         .label_style(("sans-serif", 14))
+        .x_labels(40)
+        .x_max_light_lines(1)
+        .y_max_light_lines(1)
+        .x_label_formatter(&one_two_five)
         .draw()
         .map_err(e)?;
     let presets: Vec<(f64, f64)> =
@@ -129,26 +136,53 @@ where
         .map_err(e)?
         .label("presets")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLUE.stroke_width(2)));
+    // Labels are placed presets first, then the knobs farthest from the
+    // default preset first; a label that would overlap one already placed
+    // is left off (its point stays; the CSV and the table name every run).
+    let mut placed = Labels::default();
+    let at: Vec<(i32, i32)> =
+        r.rows.iter().map(|row| chart.backend_coord(&(row.total_s, row.geometry.rel_rmse))).collect();
+    let mut label = vec![String::new(); r.rows.len()];
+    let is_preset = |i: &usize| r.rows[*i].sweep == "preset";
+    for i in (0..r.rows.len()).filter(is_preset) {
+        if placed.try_place(at[i], (7, -14), r.rows[i].value.len(), 14) {
+            label[i] = r.rows[i].value.clone();
+        }
+    }
+    let default = (0..r.rows.len()).find(|i| is_preset(i) && r.rows[*i].value == "default").map(|i| at[i]);
+    let far = |i: &usize| {
+        let (p, d) = (at[*i], default.unwrap_or((0, 0)));
+        (p.0 - d.0).pow(2) + (p.1 - d.1).pow(2)
+    };
+    let mut knobs: Vec<usize> = (0..r.rows.len()).filter(|i| !is_preset(i)).collect();
+    knobs.sort_by_key(|i| std::cmp::Reverse(far(i)));
+    for i in knobs {
+        let text = format!("{}={}", r.rows[i].sweep, r.rows[i].value);
+        if placed.try_place(at[i], (6, 4), text.len(), 11) {
+            label[i] = text;
+        }
+    }
     chart
-        .draw_series(r.rows.iter().filter(|row| row.sweep == "preset").map(|row| {
+        .draw_series(r.rows.iter().zip(&label).filter(|(row, _)| row.sweep == "preset").map(|(row, text)| {
             EmptyElement::at((row.total_s, row.geometry.rel_rmse))
                 + Circle::new((0, 0), 5, BLUE.filled())
-                + Text::new(row.value.clone(), (7, -14), ("sans-serif", 14))
+                + Text::new(text.clone(), (7, -14), ("sans-serif", 14))
         }))
         .map_err(e)?;
-    chart
-        .draw_series(r.rows.iter().filter(|row| row.sweep != "preset").map(|row| {
+    let knob_labels: Vec<(&BenchRow, &String)> =
+        r.rows.iter().zip(&label).filter(|(row, _)| row.sweep != "preset").collect();
+    let swept = !knob_labels.is_empty();
+    let knob_series = chart
+        .draw_series(knob_labels.into_iter().map(|(row, text)| {
             EmptyElement::at((row.total_s, row.geometry.rel_rmse))
                 + Cross::new((0, 0), 4, RED.stroke_width(2))
-                + Text::new(
-                    format!("{}={}", row.sweep, row.value),
-                    (6, 4),
-                    ("sans-serif", 11).into_font().color(&RGBColor(120, 0, 0)),
-                )
+                + Text::new(text.clone(), (6, 4), ("sans-serif", 11).into_font().color(&RGBColor(120, 0, 0)))
         }))
-        .map_err(e)?
-        .label("knob swept from default")
-        .legend(|(x, y)| Cross::new((x + 8, y), 4, RED.stroke_width(2)));
+        .map_err(e)?;
+    // A presets-only study has no knob to name in the legend.
+    if swept {
+        knob_series.label("knob swept from default").legend(|(x, y)| Cross::new((x + 8, y), 4, RED.stroke_width(2)));
+    }
     let noise = r.reference_noise;
     chart
         .draw_series(LineSeries::new(vec![(tmin.max(1e-3) * 0.8, noise), (tmax * 1.25, noise)], BLACK.stroke_width(1)))
@@ -164,6 +198,54 @@ where
         .draw()
         .map_err(e)?;
     root.present().map_err(e)
+}
+
+/// An axis value's label if it is 1, 2 or 5 × 10ᵏ, else none.
+fn one_two_five(x: &f64) -> String {
+    if *x <= 0.0 || !x.is_finite() {
+        return String::new();
+    }
+    let decade = 10f64.powf(x.log10().floor());
+    let m = x / decade;
+    if [1.0, 2.0, 5.0, 10.0].iter().any(|k| (m - k).abs() < 1e-6 * k) {
+        let v = (x * 1e6).round() / 1e6;
+        format!("{v}")
+    } else {
+        String::new()
+    }
+}
+
+/// The chart's label boxes placed so far (pixels), so that a label is
+/// drawn only where it overlaps none of them.
+#[derive(Default)]
+struct Labels {
+    boxes: Vec<(i32, i32, i32, i32)>,
+}
+
+impl Labels {
+    /// Places a label of `chars` characters at `size` px, offset by
+    /// `offset` from the point at `at`, unless it would overlap a placed
+    /// one; says whether it was placed. The width is estimated at 0.6 em a
+    /// character (the sans-serif face's digits and lower case).
+    fn try_place(&mut self, at: (i32, i32), offset: (i32, i32), chars: usize, size: i32) -> bool {
+        let (x0, y0) = (at.0 + offset.0, at.1 + offset.1);
+        let b = (x0, y0, x0 + (chars as i32 * size * 3) / 5, y0 + size);
+        if self.boxes.iter().any(|o| b.0 < o.2 && o.0 < b.2 && b.1 < o.3 && o.1 < b.3) {
+            return false;
+        }
+        self.boxes.push(b);
+        true
+    }
+}
+
+/// The report in `dir/bench.json` (as [`write_all`] wrote it), so that
+/// the tables and the chart can be drawn again without re-running.
+pub fn read(dir: &Path) -> Result<BenchReport, String> {
+    let path = dir.join("bench.json");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| format!("{}: {e} (write one with `avis bench -o {}`)", path.display(), dir.display()))?;
+    serde_json::from_str(&text)
+        .map_err(|e| format!("{}: not a bench report of this avis ({e}); re-run `avis bench`", path.display()))
 }
 
 /// Writes `bench.csv`, `bench.json`, `bench.md`, `bench.png` and `bench.svg` into `dir`.
