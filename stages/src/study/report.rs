@@ -267,3 +267,31 @@ pub fn write_all(r: &BenchReport, dir: &Path) -> Result<(), String> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_log_axis_writes_one_two_and_five_only() {
+        let label = |x: f64| one_two_five(&x);
+        for (x, want) in [(0.5, "0.5"), (1.0, "1"), (2.0, "2"), (5.0, "5"), (10.0, "10"), (20.0, "20"), (0.02, "0.02")]
+        {
+            assert_eq!(label(x), want, "{x}");
+        }
+        for x in [0.3, 3.0, 4.0, 7.0, 9.0, 30.0, 0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert_eq!(label(x), "", "{x}");
+        }
+    }
+
+    #[test]
+    fn a_label_that_would_overlap_a_placed_one_is_left_off() {
+        let mut l = Labels::default();
+        // 10 characters at 10 px: a box 60 × 10 px from the offset point.
+        assert!(l.try_place((100, 100), (0, 0), 10, 10));
+        assert!(!l.try_place((150, 105), (0, 0), 10, 10), "overlaps the first box's right end");
+        assert!(l.try_place((160, 100), (0, 0), 10, 10), "starts where the first ends");
+        assert!(l.try_place((100, 110), (0, 0), 10, 10), "just below the first");
+        assert!(!l.try_place((90, 95), (20, 10), 3, 10), "offset into the box below");
+    }
+}
