@@ -274,8 +274,10 @@ pub fn decode_header(bytes: &[u8]) -> Result<(Header, usize), CodecError> {
     Ok((header, end))
 }
 
-/// Decodes file bytes into an artifact and its header, with a payload size limit.
-pub fn decode_with_limit(bytes: &[u8], max_payload: u64) -> Result<(AnyArtifact, Header), CodecError> {
+/// Checks file bytes without decoding the artifact: the header, the size
+/// limit, the payload's length and its digest. Returns the header and where
+/// the payload starts; [`decode_with_limit`] decodes what this accepts.
+pub fn check_with_limit(bytes: &[u8], max_payload: u64) -> Result<(Header, usize), CodecError> {
     let (header, start) = decode_header(bytes)?;
     if header.payload_len > max_payload {
         return Err(CodecError::PayloadTooLarge { len: header.payload_len, limit: max_payload });
@@ -287,11 +289,17 @@ pub fn decode_with_limit(bytes: &[u8], max_payload: u64) -> Result<(AnyArtifact,
     if present > header.payload_len {
         return Err(CodecError::TrailingBytes(present - header.payload_len));
     }
-    let payload = &bytes[start..];
-    let found = Digest::of(payload);
+    let found = Digest::of(&bytes[start..]);
     if found != header.payload_digest {
         return Err(CodecError::DigestMismatch { expected: header.payload_digest, found });
     }
+    Ok((header, start))
+}
+
+/// Decodes file bytes into an artifact and its header, with a payload size limit.
+pub fn decode_with_limit(bytes: &[u8], max_payload: u64) -> Result<(AnyArtifact, Header), CodecError> {
+    let (header, start) = check_with_limit(bytes, max_payload)?;
+    let payload = &bytes[start..];
     let kind = header.kind();
     let artifact = AnyArtifact::decode_payload(kind, payload)
         .map_err(|e| CodecError::BadPayload { kind: kind.name(), message: e.to_string() })?;
@@ -324,6 +332,16 @@ pub fn write_file(path: &Path, artifact: &AnyArtifact, provenance: &Provenance) 
 /// Reads and decodes an artifact file; errors name the file.
 pub fn read_file(path: &Path) -> Result<(AnyArtifact, Header), CodecError> {
     let in_file = |e: CodecError| CodecError::InFile { path: path.display().to_string(), source: Box::new(e) };
+    let bytes = read_checked(path)?.0;
+    decode(&bytes).map_err(in_file)
+}
+
+/// Reads an artifact file and checks it as [`check_with_limit`] does
+/// (the default limit), without decoding the artifact: its bytes and
+/// header. `avis replay` decodes the dumped output only when the replayed
+/// one's digest differs from the header's. Errors name the file.
+pub fn read_checked(path: &Path) -> Result<(Vec<u8>, Header), CodecError> {
+    let in_file = |e: CodecError| CodecError::InFile { path: path.display().to_string(), source: Box::new(e) };
     let meta = std::fs::metadata(path).map_err(|source| CodecError::Io { path: path.display().to_string(), source })?;
     // The header bounds the payload; checking the file size first avoids
     // reading a huge foreign file into memory.
@@ -331,7 +349,8 @@ pub fn read_file(path: &Path) -> Result<(AnyArtifact, Header), CodecError> {
         return Err(in_file(CodecError::PayloadTooLarge { len: meta.len(), limit: DEFAULT_MAX_PAYLOAD }));
     }
     let bytes = std::fs::read(path).map_err(|source| CodecError::Io { path: path.display().to_string(), source })?;
-    decode(&bytes).map_err(in_file)
+    let (header, _) = check_with_limit(&bytes, DEFAULT_MAX_PAYLOAD).map_err(in_file)?;
+    Ok((bytes, header))
 }
 
 impl CodecError {

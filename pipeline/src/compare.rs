@@ -43,7 +43,7 @@ impl Diff {
 /// numbers to compare them (seconds and 400 MB) after its digest had
 /// already shown them identical.
 pub fn identical(a: &AnyArtifact) -> Diff {
-    let mut f = Flat { numbers: Vec::new(), structure: crate::digest::BufferedHasher::new(), count: 0, keep: false };
+    let mut f = Flat { numbers: Vec::new(), structure: None, count: 0 };
     let _ = a.serialize_with(&mut f);
     Diff { values: f.count, ..Diff::default() }
 }
@@ -90,27 +90,29 @@ fn number(x: f64, y: f64, abs: f64, rel: f64, d: &mut Diff) {
 /// values widen exactly) and a digest of the rest of its serde form.
 struct Flat {
     numbers: Vec<f64>,
-    structure: crate::digest::BufferedHasher,
-    /// Numbers seen; only counted (not kept, no structure hashed) when false.
+    /// The structure's hash; None when the walk only counts the numbers
+    /// (then none is kept and no buffer is allocated).
+    structure: Option<crate::digest::BufferedHasher>,
+    /// Numbers seen.
     count: usize,
-    keep: bool,
 }
 
 impl Flat {
     fn of(a: &AnyArtifact) -> FlatOut {
-        let mut f = Flat { numbers: Vec::new(), structure: crate::digest::BufferedHasher::new(), count: 0, keep: true };
+        let mut f = Flat { numbers: Vec::new(), structure: Some(crate::digest::BufferedHasher::new()), count: 0 };
         // Serializing into a Vec and a hasher cannot fail.
         let _ = a.serialize_with(&mut f);
-        FlatOut { numbers: f.numbers, structure: f.structure.finalize().0 }
+        let structure = f.structure.map(|h| h.finalize().0).unwrap_or_default();
+        FlatOut { numbers: f.numbers, structure }
     }
 
     fn tag(&mut self, tag: u8, text: &[u8]) {
-        if !self.keep {
+        let Some(h) = self.structure.as_mut() else {
             return;
-        }
-        self.structure.update(&[tag]);
-        self.structure.update(&(text.len() as u64).to_le_bytes());
-        self.structure.update(text);
+        };
+        h.update(&[tag]);
+        h.update(&(text.len() as u64).to_le_bytes());
+        h.update(text);
     }
 }
 
@@ -142,7 +144,7 @@ macro_rules! numbers {
     ($($f:ident: $t:ty),*) => {
         $(fn $f(self, v: $t) -> Result<(), FlatError> {
             self.count += 1;
-            if self.keep {
+            if self.structure.is_some() {
                 self.numbers.push(v as f64);
             }
             Ok(())

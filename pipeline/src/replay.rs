@@ -122,7 +122,9 @@ pub fn replay(
         let (a, _) = codec::read_file(&dir.join(file))?;
         values.push((slot.clone(), a));
     }
-    let (dumped, header) = codec::read_file(&dir.join(&node.file))?;
+    // Checked now (header, length, digest), decoded only if it must be compared.
+    let dumped_path = dir.join(&node.file);
+    let (dumped_bytes, header) = codec::read_checked(&dumped_path)?;
     let exec = Executor::new(backend);
     let backend = exec.resolve_backend(stage.has_gpu()).map_err(ReplayError::NoGpu)?;
     let bound: Vec<Option<&AnyArtifact>> =
@@ -136,6 +138,8 @@ pub fn replay(
     let diff = if replayed_digest == header.payload_digest {
         compare::identical(&output)
     } else {
+        let (dumped, _) = codec::decode(&dumped_bytes)
+            .map_err(|e| codec::CodecError::InFile { path: dumped_path.display().to_string(), source: Box::new(e) })?;
         compare::diff(&output, &dumped, tolerance.abs, tolerance.rel)
     };
     Ok(ReplayReport {

@@ -74,6 +74,16 @@ fn tampered_dumps_are_reported() {
     ));
     let e = replay(dir.path(), "nope", BackendChoice::Cpu, &avis_stages::registry(), EXACT).unwrap_err();
     assert!(e.to_string().contains("pose_scene.f0000"), "{e}");
+    // A dumped output with one payload byte flipped: its digest no longer
+    // matches its header, refused before the run (it is checked, not decoded).
+    let output = dir.path().join(&node.file);
+    let good = std::fs::read(&output).unwrap();
+    let mut bad = good.clone();
+    *bad.last_mut().unwrap() ^= 1;
+    std::fs::write(&output, &bad).unwrap();
+    let e = replay(dir.path(), &node.name, BackendChoice::Cpu, &avis_stages::registry(), EXACT).unwrap_err();
+    assert!(matches!(e, ReplayError::Codec(_)) && e.to_string().contains(&node.file), "{e}");
+    std::fs::write(&output, &good).unwrap();
     // A dumped output that no longer matches what the stage computes: not passed.
     let other = manifest.nodes.iter().filter(|n| n.stage == "pose_scene").nth(1).unwrap();
     std::fs::copy(dir.path().join(&other.file), dir.path().join(&node.file)).unwrap();
