@@ -299,11 +299,14 @@ pub fn check_with_limit(bytes: &[u8], max_payload: u64) -> Result<(Header, usize
 /// Decodes file bytes into an artifact and its header, with a payload size limit.
 pub fn decode_with_limit(bytes: &[u8], max_payload: u64) -> Result<(AnyArtifact, Header), CodecError> {
     let (header, start) = check_with_limit(bytes, max_payload)?;
-    let payload = &bytes[start..];
+    Ok((decode_checked(&header, &bytes[start..])?, header))
+}
+
+/// The artifact of a payload that [`check_with_limit`] accepted.
+fn decode_checked(header: &Header, payload: &[u8]) -> Result<AnyArtifact, CodecError> {
     let kind = header.kind();
-    let artifact = AnyArtifact::decode_payload(kind, payload)
-        .map_err(|e| CodecError::BadPayload { kind: kind.name(), message: e.to_string() })?;
-    Ok((artifact, header))
+    AnyArtifact::decode_payload(kind, payload)
+        .map_err(|e| CodecError::BadPayload { kind: kind.name(), message: e.to_string() })
 }
 
 /// Decodes file bytes with the default payload limit.
@@ -331,16 +334,32 @@ pub fn write_file(path: &Path, artifact: &AnyArtifact, provenance: &Provenance) 
 
 /// Reads and decodes an artifact file; errors name the file.
 pub fn read_file(path: &Path) -> Result<(AnyArtifact, Header), CodecError> {
-    let in_file = |e: CodecError| CodecError::InFile { path: path.display().to_string(), source: Box::new(e) };
-    let bytes = read_checked(path)?.0;
-    decode(&bytes).map_err(in_file)
+    let file = read_checked(path)?;
+    Ok((file.decode()?, file.header))
 }
 
-/// Reads an artifact file and checks it as [`check_with_limit`] does
-/// (the default limit), without decoding the artifact: its bytes and
-/// header. `avis replay` decodes the dumped output only when the replayed
-/// one's digest differs from the header's. Errors name the file.
-pub fn read_checked(path: &Path) -> Result<(Vec<u8>, Header), CodecError> {
+/// An artifact file read and checked (header, size limit, payload length
+/// and digest) but not decoded: [`CheckedFile::decode`] decodes it.
+pub struct CheckedFile {
+    /// The file's header.
+    pub header: Header,
+    path: String,
+    bytes: Vec<u8>,
+    start: usize,
+}
+
+impl CheckedFile {
+    /// The artifact; an error names the file. `avis replay` calls it only
+    /// when the replayed output's digest differs from the header's.
+    pub fn decode(&self) -> Result<AnyArtifact, CodecError> {
+        decode_checked(&self.header, &self.bytes[self.start..])
+            .map_err(|e| CodecError::InFile { path: self.path.clone(), source: Box::new(e) })
+    }
+}
+
+/// Reads an artifact file and checks it as [`check_with_limit`] does (the
+/// default limit) without decoding it. Errors name the file.
+pub fn read_checked(path: &Path) -> Result<CheckedFile, CodecError> {
     let in_file = |e: CodecError| CodecError::InFile { path: path.display().to_string(), source: Box::new(e) };
     let meta = std::fs::metadata(path).map_err(|source| CodecError::Io { path: path.display().to_string(), source })?;
     // The header bounds the payload; checking the file size first avoids
@@ -349,8 +368,8 @@ pub fn read_checked(path: &Path) -> Result<(Vec<u8>, Header), CodecError> {
         return Err(in_file(CodecError::PayloadTooLarge { len: meta.len(), limit: DEFAULT_MAX_PAYLOAD }));
     }
     let bytes = std::fs::read(path).map_err(|source| CodecError::Io { path: path.display().to_string(), source })?;
-    let (header, _) = check_with_limit(&bytes, DEFAULT_MAX_PAYLOAD).map_err(in_file)?;
-    Ok((bytes, header))
+    let (header, start) = check_with_limit(&bytes, DEFAULT_MAX_PAYLOAD).map_err(in_file)?;
+    Ok(CheckedFile { header, path: path.display().to_string(), bytes, start })
 }
 
 impl CodecError {

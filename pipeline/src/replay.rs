@@ -123,8 +123,7 @@ pub fn replay(
         values.push((slot.clone(), a));
     }
     // Checked now (header, length, digest), decoded only if it must be compared.
-    let dumped_path = dir.join(&node.file);
-    let (dumped_bytes, header) = codec::read_checked(&dumped_path)?;
+    let dumped = codec::read_checked(&dir.join(&node.file))?;
     let exec = Executor::new(backend);
     let backend = exec.resolve_backend(stage.has_gpu()).map_err(ReplayError::NoGpu)?;
     let bound: Vec<Option<&AnyArtifact>> =
@@ -135,17 +134,15 @@ pub fn replay(
     let wall_s = start.elapsed().as_secs_f64();
     let replayed_digest = codec::digest_of(&output)?;
     // The same digest is the same payload: nothing to compare number by number.
-    let diff = if replayed_digest == header.payload_digest {
+    let diff = if replayed_digest == dumped.header.payload_digest {
         compare::identical(&output)
     } else {
-        let (dumped, _) = codec::decode(&dumped_bytes)
-            .map_err(|e| codec::CodecError::InFile { path: dumped_path.display().to_string(), source: Box::new(e) })?;
-        compare::diff(&output, &dumped, tolerance.abs, tolerance.rel)
+        compare::diff(&output, &dumped.decode()?, tolerance.abs, tolerance.rel)
     };
     Ok(ReplayReport {
         node: name.into(),
         backend,
-        dumped_digest: header.payload_digest,
+        dumped_digest: dumped.header.payload_digest,
         replayed_digest,
         diff,
         wall_s,
