@@ -9,6 +9,7 @@ use avis_pipeline::replay::{Tolerance, replay as replay_node};
 use avis_pipeline::scene::{Scene, load_scene};
 use avis_pipeline::{BackendChoice, Executor, codec, dump, export as exp};
 use avis_stages::plan::{PlanOptions, plan as make_plan};
+use avis_stages::reference::VisibilityMode;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -503,7 +504,7 @@ pub struct Switches {
     /// BRDF.
     pub brdf: crate::SwitchArg,
     /// Visibility.
-    pub visibility: crate::SwitchArg,
+    pub visibility: crate::VisibilityArg,
     /// Preset of the approximations.
     pub quality: Option<String>,
 }
@@ -533,7 +534,11 @@ pub fn reference(
     let switches = avis_stages::study::Switches {
         lighting: sw.lighting == Sg,
         brdf: sw.brdf == Sg,
-        visibility: sw.visibility == Sg,
+        visibility: match sw.visibility {
+            crate::VisibilityArg::Exact => VisibilityMode::Exact,
+            crate::VisibilityArg::Ssdf => VisibilityMode::Ssdf,
+            crate::VisibilityArg::None => VisibilityMode::None,
+        },
     };
     let req = avis_stages::study::ReferenceRequest { frame, quality: sw.quality.as_deref(), spp, seed, switches };
     let (dag, id) = avis_stages::study::run::reference_dag(&scene, &req)?;

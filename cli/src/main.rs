@@ -60,9 +60,20 @@ impl From<BackendArg> for avis_pipeline::BackendChoice {
 pub enum SwitchArg {
     /// The exact term.
     Exact,
-    /// The pipeline's approximation (SG lighting, SG BRDF, SSDF visibility).
-    #[value(alias = "ssdf")]
+    /// The pipeline's approximation (SG lighting, SG BRDF).
     Sg,
+}
+
+/// The reference's visibility switch.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum VisibilityArg {
+    /// Shadow rays.
+    Exact,
+    /// The sign of the pipeline's interpolated SSDF.
+    #[value(alias = "sg")]
+    Ssdf,
+    /// No shadows (V = 1): against `[render] shadows = false`, the shading's own error.
+    None,
 }
 
 /// `avis export --to`.
@@ -209,9 +220,9 @@ enum Command {
         /// BRDF: exact, or the SVBRDF SG table (measures the BRDF fit's error alone).
         #[arg(long, value_enum, default_value = "exact")]
         brdf: SwitchArg,
-        /// Visibility: shadow rays, or the interpolated SSDF (`sg` here means ssdf).
+        /// Visibility: shadow rays, the interpolated SSDF's sign (measures the SSDF's error alone), or none.
         #[arg(long, value_enum, default_value = "exact")]
-        visibility: SwitchArg,
+        visibility: VisibilityArg,
         /// Quality preset for the approximations the switches use.
         #[arg(long)]
         quality: Option<String>,

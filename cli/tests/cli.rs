@@ -159,6 +159,14 @@ fn bench_writes_its_table_chart_and_data() {
     let exr = dir.path().join("ref.exr");
     let o = avis(&["reference", scene.to_str().unwrap(), "--spp", "4", "-o", exr.to_str().unwrap()], dir.path());
     assert!(o.status.success(), "{}", text(&o));
+    // The visibility switch takes none (no shadows) and keeps `sg` as another name for ssdf;
+    // an unknown value is refused by the parser, naming the values it takes.
+    let sc = scene.to_str().unwrap();
+    let o = avis(&["reference", sc, "--spp", "4", "--visibility", "none", "-o", "none.exr"], dir.path());
+    assert!(o.status.success() && dir.path().join("none.exr").exists(), "{}", text(&o));
+    let o = avis(&["reference", sc, "--spp", "4", "--visibility", "shadowless", "-o", "x.exr"], dir.path());
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("exact, ssdf, none") && !dir.path().join("x.exr").exists(), "{}", text(&o));
     let o = avis(&["compare", "ref.exr", "ref.exr", "--diff", "d.png"], dir.path());
     assert!(o.status.success() && text(&o).contains("rel. RMSE 0.0000"), "{}", text(&o));
     let o = avis(&["compare", "ref.exr", "nope.exr"], dir.path());

@@ -86,3 +86,70 @@ fn each_switch_measures_one_stage() {
     let e = stage.run(avis_pipeline::Backend::Cpu, &inputs, &Default::default()).err().unwrap();
     assert!(e.to_string().contains("lighting"), "{e}");
 }
+
+/// A known occluder's shadow, and the `none` switch that removes it. A
+/// diffuse plane (ρd = ½) under the constant map (L = 1) with a 4 × 4 slab
+/// 1.4 above it: a plane point (x, 0, z) is lit by ρd L (1 − F), F the
+/// cosine-weighted view factor of the slab's underside (its silhouette from
+/// below), the sum of the four corner rectangles' closed form
+/// F(A, B) = [A/√(1+A²) atan(B/√(1+A²)) + B/√(1+B²) atan(A/√(1+B²))] / 2π.
+/// Under `visibility = none` the same pixels read ρd L: nothing blocks.
+#[test]
+fn a_slab_overhead_shadows_by_its_view_factor_and_none_removes_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = |f: &str| fixtures().join("meshes").join(f).canonicalize().unwrap().display().to_string();
+    let env = fixtures().join("conventions/env/constant_16x8.exr").canonicalize().unwrap();
+    // A narrow camera under the slab, looking down at the origin: the 8 × 8
+    // pixels see plane points within a few centimetres of it.
+    let text = format!(
+        "[render]\nwidth = 8\nheight = 8\n[camera]\norigin = [0.0, 1.2, 5.0]\ntarget = [0.0, 0.0, 0.0]\nfov_deg = 1.0\n\
+         [environment]\npath = \"{}\"\n[materials.floor]\ndiffuse = 0.5\n\
+         [[objects]]\nmesh = \"{}\"\nmaterial = \"floor\"\n\
+         [[objects]]\nmesh = \"{}\"\nmaterial = \"floor\"\ntranslate = [0.0, 1.5, 0.0]\nscale = [4.0, 0.2, 4.0]\n",
+        env.display(),
+        m("plane.obj"),
+        m("box.obj")
+    );
+    std::fs::write(dir.path().join("s.toml"), text).unwrap();
+    let scene = load_scene(&dir.path().join("s.toml")).unwrap();
+    let posed = pose(&scene.asset, 0.0);
+    let camera = scene.camera_at(0);
+    let corner = |a: f64, b: f64| {
+        let (sa, sb) = ((1.0 + a * a).sqrt(), (1.0 + b * b).sqrt());
+        (a / sa * (b / sa).atan() + b / sb * (a / sb).atan()) / std::f64::consts::TAU
+    };
+    let (half, h) = (2.0f64, 1.4f64);
+    // Each pixel's expected value from its centre ray's plane point.
+    let expected: Vec<f64> = (0..64)
+        .map(|i| {
+            let d = camera.ray_direction((i % 8) as f32 + 0.5, (i / 8) as f32 + 0.5).as_dvec3();
+            let o = camera.origin.as_dvec3();
+            let p = o - d * (o.y / d.y);
+            let f: f64 = [half - p.x, half + p.x]
+                .iter()
+                .flat_map(|&a| [half - p.z, half + p.z].map(|b| corner(a / h, b / h)))
+                .sum();
+            0.5 * (1.0 - f)
+        })
+        .collect();
+    let spp = 1024;
+    let run = |visibility| {
+        let p = ReferenceParams { visibility, ..ReferenceParams::exact(spp, 1) };
+        render(&posed, &camera, &scene.environment, &p, Approximations::default())
+    };
+    let (shadowed, open) = (run(VisibilityMode::Exact), run(VisibilityMode::None));
+    let mean = |img: &Image, f: &dyn Fn(usize) -> f64| {
+        img.pixels.iter().enumerate().map(|(i, px)| px[1] as f64 - f(i)).sum::<f64>() / 64.0
+    };
+    let (bias_shadowed, bias_open) = (mean(&shadowed, &|i| expected[i]), mean(&open, &|_| 0.5));
+    println!(
+        "slab overhead, {spp} spp: shadowed {:.4} (closed form {:.4}), none {:.4} (0.5)",
+        expected[27] + bias_shadowed,
+        expected[27],
+        0.5 + bias_open
+    );
+    // 65 536 paths per image: the means' noise is well under 1e-3.
+    assert!(bias_shadowed.abs() < 2e-3, "shadowed: mean deviation {bias_shadowed}");
+    assert!(bias_open.abs() < 2e-3, "none: mean deviation {bias_open}");
+    assert!(expected.iter().all(|&e| (0.13..0.15).contains(&e)), "{:?}", &expected[..4]);
+}

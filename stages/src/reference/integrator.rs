@@ -107,6 +107,8 @@ struct Ctx<'a> {
     /// The SVBRDF table prepared for lookups, for `brdf = sg`.
     brdf: Option<crate::svbrdf_sg_fit::BrdfLookup<'a>>,
     beta: f32,
+    /// False under `visibility = none`: nothing blocks a direction.
+    shadows: bool,
 }
 
 /// The light's importance sampler: the map's, or the lobes' for `lighting = sg`.
@@ -153,6 +155,9 @@ impl Ctx<'_> {
     }
 
     fn visible(&self, p: Vec3, ng: Vec3, d: DVec3, field: Option<&crate::interpolation::blend::Field<'_>>) -> bool {
+        if !self.shadows {
+            return true;
+        }
         if let Some(f) = field {
             return f.d(Vec3::new(d.x as f32, d.y as f32, d.z as f32)) >= 0.0;
         }
@@ -307,6 +312,7 @@ pub fn render(
         lobes,
         index,
         beta: p.normal_tolerance_deg,
+        shadows: p.visibility != super::VisibilityMode::None,
     };
     let (w, h) = (camera.width, camera.height);
     let k = (p.spp as f64).sqrt().ceil() as u32;

@@ -61,6 +61,11 @@ pub enum VisibilityMode {
     Exact,
     /// The sign of the interpolated SSDF.
     Ssdf,
+    /// None: every direction above the horizon is lit (V = 1). Against the
+    /// pipeline of the same scene with `[render] shadows = false` this
+    /// measures what the shading itself and its pixel sampling err, with
+    /// visibility out of the comparison.
+    None,
 }
 
 /// Params of the reference.
@@ -163,7 +168,7 @@ impl Stage for Reference {
                     inputs.optional("samples")?.ok_or_else(|| need("samples", "visibility = ssdf"))?,
                     inputs.optional("ssdf")?.ok_or_else(|| need("ssdf", "visibility = ssdf"))?,
                 )),
-                VisibilityMode::Exact => None,
+                VisibilityMode::Exact | VisibilityMode::None => None,
             },
         };
         let img = render(scene, camera, env, p, approx);

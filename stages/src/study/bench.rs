@@ -14,6 +14,7 @@
 
 use super::mask::geometry_mask;
 use super::run::{ReferenceRequest, StudyError, Switches, frame_options, reference_frame, render_frame};
+use crate::reference::VisibilityMode;
 use avis_pipeline::artifact::Image;
 use avis_pipeline::metrics::{ErrorMetrics, compare};
 use avis_pipeline::scene::Scene;
@@ -198,7 +199,7 @@ pub fn bench(
     for (stage, sw) in [
         ("lighting", Switches { lighting: true, ..Default::default() }),
         ("brdf", Switches { brdf: true, ..Default::default() }),
-        ("visibility", Switches { visibility: true, ..Default::default() }),
+        ("visibility", Switches { visibility: VisibilityMode::Ssdf, ..Default::default() }),
     ] {
         if stage == "brdf" && !glossy {
             continue;

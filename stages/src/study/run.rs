@@ -39,8 +39,8 @@ pub struct Switches {
     pub lighting: bool,
     /// BRDF from the SVBRDF table.
     pub brdf: bool,
-    /// Visibility from the interpolated SSDF.
-    pub visibility: bool,
+    /// Visibility: shadow rays, the interpolated SSDF's sign, or none.
+    pub visibility: VisibilityMode,
 }
 
 /// Which reference to render.
@@ -110,7 +110,7 @@ pub fn reference_dag(scene: &Scene, req: &ReferenceRequest<'_>) -> Result<(Dag, 
         needed.push(id);
         inputs.push(("brdf", needed.len() - 1));
     }
-    if sw.visibility {
+    if sw.visibility == VisibilityMode::Ssdf {
         let (Some(s), Some(d)) = (last_of("spatial_sampling"), last_of("distance_transform")) else {
             return Err(StudyError::Switch(
                 "--visibility ssdf: the scene has no visibility stages ([render] shadows = false, or one convex object)"
@@ -129,7 +129,7 @@ pub fn reference_dag(scene: &Scene, req: &ReferenceRequest<'_>) -> Result<(Dag, 
         seed: req.seed,
         lighting: if sw.lighting { LightingMode::Sg } else { LightingMode::Exact },
         brdf: if sw.brdf { BrdfMode::Sg } else { BrdfMode::Exact },
-        visibility: if sw.visibility { VisibilityMode::Ssdf } else { VisibilityMode::Exact },
+        visibility: sw.visibility,
         normal_tolerance_deg: plan.quality.normal_tolerance_deg,
     };
     let id = dag.add_stage("reference", configure::<Reference>(params), &wired, Some(frame))?;
