@@ -116,6 +116,30 @@ fn cells_keep_the_maps_visible_solid_angle() {
         (from_cells - from_map).abs() <= boundary_texels * texel_max,
         "cells {from_cells:.4} sr vs map {from_map:.4} sr"
     );
+    // The memoised subdivision (one value for the whole pole row, rounded node indices) against
+    // the field evaluated at every node of the grid, each direction by the same f32 expressions:
+    // the same cells, to the bit, at every depth a preset uses, on a tilted normal too.
+    for normal in [Vec3::Y, Vec3::new(0.3, 0.9, -0.2)] {
+        let n = normal.normalize_or(Vec3::Y);
+        let (t, b) = onb(n);
+        for depth in 0..=3 {
+            let grid = cells::Grid::new(depth);
+            let values: Vec<f32> = grid
+                .theta
+                .iter()
+                .flat_map(|&th| grid.phi.iter().map(move |&ph| (ph, th)))
+                .map(|(ph, th)| {
+                    let ((sp, cp), (st, ct)) = (ph.sin_cos(), th.sin_cos());
+                    field.d(t * (st * cp) + b * (st * sp) + n * ct)
+                })
+                .collect();
+            assert_eq!(
+                cells::build(&field, normal, depth),
+                cells::build_from_grid(&grid, &values, depth),
+                "depth {depth}, normal {normal}"
+            );
+        }
+    }
 }
 
 /// The GPU twin against the CPU on a glossy scene's real samples and SSDF:

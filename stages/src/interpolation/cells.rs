@@ -88,8 +88,12 @@ impl<'a, 'f> Memo<'a, 'f> {
 impl DSource for Memo<'_, '_> {
     fn d(&mut self, phi: f32, theta: f32) -> f32 {
         // Non-negative angles: rounding is truncation of x + ½.
-        let i = (phi * self.inv_dphi + 0.5) as usize;
         let j = (theta * self.inv_dtheta + 0.5) as usize;
+        // Every node of the pole row is the normal itself (sin θ = 0 zeroes
+        // the tangent terms, so the direction has the normal's bits): one
+        // slot for the row, the first. A point's base cells alone ask for
+        // 13 of them (2.2 M of the default scene's 19.6 M node values).
+        let i = if j == 0 { 0 } else { (phi * self.inv_dphi + 0.5) as usize };
         let slot = &mut self.values[j * self.trig.phi.len() + i];
         if slot.is_nan() {
             let ((sp, cp), (st, ct)) = (self.trig.phi[i], self.trig.theta[j]);
