@@ -12,8 +12,15 @@ use std::fmt;
 pub struct Digest(pub [u8; 32]);
 
 impl Digest {
-    /// Digest of a byte string.
+    /// Digest of a byte string (a long one hashed on every thread, the
+    /// same digest: an artifact file's payload check reads 122 MB for the
+    /// default scene's cells).
     pub fn of(bytes: &[u8]) -> Self {
+        if bytes.len() >= BufferedHasher::PARALLEL {
+            let mut h = blake3::Hasher::new();
+            h.update_rayon(bytes);
+            return Digest(*h.finalize().as_bytes());
+        }
         Digest(*blake3::hash(bytes).as_bytes())
     }
 
@@ -64,6 +71,10 @@ pub(crate) struct BufferedHasher {
 impl BufferedHasher {
     /// Buffer size: 64 blake3 chunks, a slice its SIMD path takes whole.
     const BUF: usize = 64 << 10;
+    /// Slices at least this long are hashed on every thread (blake3's
+    /// `update_rayon`; below a few hundred KiB the split costs more than
+    /// it gains).
+    const PARALLEL: usize = 1 << 20;
 
     /// An empty hasher.
     pub(crate) fn new() -> Self {
@@ -76,7 +87,13 @@ impl BufferedHasher {
             self.hasher.update(&self.buf);
             self.buf.clear();
         }
-        if bytes.len() >= Self::BUF {
+        if bytes.len() >= Self::PARALLEL {
+            // blake3 hashes a long slice's subtrees on rayon's threads: the
+            // same digest (the tree is the same); the default scene's cells
+            // (122 MB, the interpolation node's output) took 40–55 ms on
+            // one thread.
+            self.hasher.update_rayon(bytes);
+        } else if bytes.len() >= Self::BUF {
             self.hasher.update(bytes);
         } else {
             self.buf.extend_from_slice(bytes);
@@ -140,6 +157,20 @@ mod tests {
         let d = Digest::of(b"avis");
         assert_eq!(Digest::from_hex(&d.hex()), Some(d));
         assert_eq!(Digest::from_hex("zz"), None);
+    }
+
+    /// The parallel path (long slices, however the buffered hasher receives
+    /// them) is the serial digest: blake3's tree does not depend on threads.
+    #[test]
+    fn long_inputs_hash_as_one_thread_would() {
+        let bytes: Vec<u8> = (0..3 * BufferedHasher::PARALLEL + 12_345).map(|i| (i * 7 % 251) as u8).collect();
+        let serial = Digest(*blake3::hash(&bytes).as_bytes());
+        assert_eq!(Digest::of(&bytes), serial);
+        let mut h = BufferedHasher::new();
+        h.update(&bytes[..100]);
+        h.update(&bytes[100..2 * BufferedHasher::PARALLEL]);
+        h.update(&bytes[2 * BufferedHasher::PARALLEL..]);
+        assert_eq!(h.finalize(), serial);
     }
 
     #[test]
