@@ -27,6 +27,14 @@
 //! (2.2 M of the default scene's 11.3 M lookups skipped, the image 9e-5
 //! from ε = 0, every preset's error on every fixture scene unchanged to
 //! three digits), 1e-3 in `high` and 1e-4 in `ultra`.
+//! `default`'s L is 32 (it was 64) since 2026-12-17, the seventeenth
+//! session: against 64 it cost 0.2 % on the default
+//! scene (2.19 → 2.39 % at 160 × 120) and glossy_city (2.46 → 2.66 % at
+//! 96 × 72), 0.04 % on glossy_park (3.42 → 3.46 %) and nothing on
+//! glossy_studio (6.61 %), for a quarter less shading at 512 × 384 (means
+//! of four interleaved renders: 1.72 → 1.26 s) and a smaller lighting fit
+//! (1.00 → 0.76 s). M = 3 or 2 instead of 4 saved nearly as much on the default
+//! scene (2.21 / 2.24 %) but took glossy_studio to 6.94 / 8.07 %.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};
@@ -79,7 +87,7 @@ pub fn preset(name: &str) -> Option<Quality> {
     // What every preset shares; each preset below names what it changes.
     let base = Quality {
         preset: name.to_string(),
-        sg_lobes: 64,
+        sg_lobes: 32,
         brdf_lobes: 4,
         map_phi: 64,
         map_theta: 16,

@@ -130,7 +130,7 @@ pub fn flip(x: &Image, r: &Image, mask: &[bool]) -> (f64, f64) {
 /// The knobs swept around the default preset, as scene overrides.
 fn sweeps() -> Vec<(&'static str, Vec<&'static str>)> {
     vec![
-        ("sg_lobes", vec!["16", "32", "128", "256"]),
+        ("sg_lobes", vec!["16", "64", "128", "256"]),
         ("brdf_lobes", vec!["1", "2", "3"]),
         ("map", vec!["16x4", "128x32"]),
         ("base_spacing", vec!["0.08", "0.01"]),
