@@ -312,7 +312,7 @@ fn presets_error_falls_against_the_exact_reference() {
     let (noise, errors) = preset_errors("default", 96, 72, 2048);
     assert!(noise <= 0.02, "the reference's own noise {noise:.4}");
     // Measured 2026-12-13 (linear-precision blending, edge distance from neighbouring cells):
-    // 8.02 %, 2.76 %, 2.77 % (reference noise 1.1 %). `high` and `default` are equal here
+    // 8.02 %, 2.76 %, 2.77 % (reference noise 1.1 %); 2026-12-17 with `default` at L = 32: 7.90 / 2.52 / 1.96 %. `high` and `default` are equal here
     // within the reference's noise (at 1024 spp high, high with L = 256, high with 128 × 32
     // maps and ultra all read 2.8–2.95 %): this scene's floor is not a knob of the presets.
     // So the fall is asserted strictly from draft to default, and high may not be worse
@@ -336,7 +336,9 @@ fn glossy_scenes_error_falls_across_the_presets() {
     // (1.17 %), glossy_park 45.3 / 3.13 / 2.09 % (1.09 %), glossy_studio 39.6 / 7.59 / 5.06 % (1.57 %).
     // 2026-12-17, with the BRDF table's slot continuity and level 3 at half level 2's spacing:
     // 9.66 / 2.18 / 1.73 %, 45.3 / 2.94 / 2.13 % and 39.9 / 6.82 / 4.35 %; city and park against their
-    // quiet references (noise 0.57 %, 0.62 %), the same build: 9.68 / 1.90 / 1.42 % and 45.7 / 2.29 / 1.54 %.
+    // quiet references (noise 0.57 %, 0.62 %), the same build: 9.68 / 1.90 / 1.42 % and 45.7 / 2.29 / 1.54 %;
+    // with `default` at L = 32 (2026-12-17, seventeenth session) 9.68 / 2.17 / 1.42 % and 45.7 / 2.33 / 1.54 %,
+    // studio 39.9 / 6.81 / 4.35 %.
     for (name, default_bound, high_bound) in
         [("glossy_city", 0.04, 0.025), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.075, 0.05)]
     {
