@@ -235,13 +235,15 @@ impl NodeCache {
         Some(out)
     }
 
-    /// D(ω) of `field` at grid node `node` (world direction `w`), its maps'
-    /// values read from (or stored in) `blocks`: the same bits as `field.d(w)`.
-    pub fn d(&mut self, field: &Field<'_>, blocks: &[usize; MAX_BLEND], node: usize, w: Vec3) -> f32 {
+    /// D(ω) of `field` at grid node `node` (world direction `w()`, computed
+    /// only if a map's value there is not cached yet), its maps' values read
+    /// from (or stored in) `blocks`: the same bits as `field.d(w())`.
+    pub fn d(&mut self, field: &Field<'_>, blocks: &[usize; MAX_BLEND], node: usize, w: impl Fn() -> Vec3) -> f32 {
+        let mut dir = None;
         field.blended(|k, m| {
             let slot = &mut self.values[blocks[k] + node];
             if slot.is_nan() {
-                *slot = m.lookup(w);
+                *slot = m.lookup(*dir.get_or_insert_with(&w));
             }
             *slot
         })

@@ -98,10 +98,11 @@ impl DSource for Memo<'_, '_> {
         if slot.is_nan() {
             let ((sp, cp), (st, ct)) = (self.trig.phi[i], self.trig.theta[j]);
             let f = &self.frame;
-            let w = f.t * (st * cp) + f.b * (st * sp) + f.n * ct;
+            let w = || f.t * (st * cp) + f.b * (st * sp) + f.n * ct;
             *slot = match &mut self.shared {
+                // The direction only for the maps whose value at this node is not cached yet.
                 Some((cache, blocks)) => cache.d(self.field, blocks, j * self.trig.phi.len() + i, w),
-                None => self.field.d(w),
+                None => self.field.d(w()),
             };
         }
         *slot
