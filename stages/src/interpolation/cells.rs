@@ -172,7 +172,7 @@ impl Grid {
 /// horizon of a flat sample is exactly D = 0 up to f32 rounding.
 pub const ZERO: f32 = 1e-5;
 
-fn leaf(m: &mut dyn DSource, phi: [f32; 2], theta: [f32; 2]) -> Cell {
+fn leaf<S: DSource>(m: &mut S, phi: [f32; 2], theta: [f32; 2]) -> Cell {
     let corners = [(phi[0], theta[0]), (phi[1], theta[0]), (phi[1], theta[1]), (phi[0], theta[1])];
     let d: [f32; 4] = corners.map(|(p, t)| m.d(p, t)).map(|x| if x.abs() < ZERO { 0.0 } else { x });
     if d.iter().all(|&x| x >= 0.0) {
@@ -212,7 +212,7 @@ fn leaf(m: &mut dyn DSource, phi: [f32; 2], theta: [f32; 2]) -> Cell {
     Cell { phi, theta, boundary }
 }
 
-fn split(m: &mut dyn DSource, phi: [f32; 2], theta: [f32; 2], depth: u32, out: &mut Vec<Cell>) {
+fn split<S: DSource>(m: &mut S, phi: [f32; 2], theta: [f32; 2], depth: u32, out: &mut Vec<Cell>) {
     let (pc, tc) = (0.5 * (phi[0] + phi[1]), 0.5 * (theta[0] + theta[1]));
     let radius = 0.5 * (((phi[1] - phi[0]) * tc.sin()).powi(2) + (theta[1] - theta[0]).powi(2)).sqrt();
     if depth > 0 && m.d(pc, tc).abs() < radius {
@@ -286,7 +286,7 @@ pub fn build_from_grid(grid: &Grid, values: &[f32], depth: u32) -> Vec<Cell> {
 /// Appends the occluded and cut leaves to `out`, base cell by base cell
 /// (row-major in (θ, φ)), each base cell's leaves together: the order
 /// shading's [`crate::shading::cells::CellSet`] buckets them by.
-fn cells_from(m: &mut dyn DSource, depth: u32, out: &mut Vec<Cell>) {
+fn cells_from<S: DSource>(m: &mut S, depth: u32, out: &mut Vec<Cell>) {
     let (np, nt) = BASE;
     for j in 0..nt {
         for i in 0..np {
