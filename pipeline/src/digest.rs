@@ -72,8 +72,8 @@ impl BufferedHasher {
     /// Buffer size: 64 blake3 chunks, a slice its SIMD path takes whole.
     const BUF: usize = 64 << 10;
     /// Slices at least this long are hashed on every thread (blake3's
-    /// `update_rayon`; below a few hundred KiB the split costs more than
-    /// it gains).
+    /// `update_rayon`, which its documentation says pays off from about
+    /// 128 KiB; 1 MiB keeps the small artifacts on the calling thread).
     const PARALLEL: usize = 1 << 20;
 
     /// An empty hasher.
@@ -89,9 +89,9 @@ impl BufferedHasher {
         }
         if bytes.len() >= Self::PARALLEL {
             // blake3 hashes a long slice's subtrees on rayon's threads: the
-            // same digest (the tree is the same); the default scene's cells
-            // (122 MB, the interpolation node's output) took 40–55 ms on
-            // one thread.
+            // same digest (the tree is the same); 122 MB, the default
+            // scene's cells (the interpolation node's output), took 59–61 ms
+            // on one thread and 29–36 ms on the 2-core machine's two.
             self.hasher.update_rayon(bytes);
         } else if bytes.len() >= Self::BUF {
             self.hasher.update(bytes);
