@@ -9,7 +9,6 @@ use avis_pipeline::replay::{Tolerance, replay as replay_node};
 use avis_pipeline::scene::{Scene, load_scene};
 use avis_pipeline::{BackendChoice, Executor, codec, dump, export as exp};
 use avis_stages::plan::{PlanOptions, plan as make_plan};
-use avis_stages::reference::VisibilityMode;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -534,11 +533,7 @@ pub fn reference(
     let switches = avis_stages::study::Switches {
         lighting: sw.lighting == Sg,
         brdf: sw.brdf == Sg,
-        visibility: match sw.visibility {
-            crate::VisibilityArg::Exact => VisibilityMode::Exact,
-            crate::VisibilityArg::Ssdf => VisibilityMode::Ssdf,
-            crate::VisibilityArg::None => VisibilityMode::None,
-        },
+        visibility: sw.visibility.into(),
     };
     let req = avis_stages::study::ReferenceRequest { frame, quality: sw.quality.as_deref(), spp, seed, switches };
     let (dag, id) = avis_stages::study::run::reference_dag(&scene, &req)?;

@@ -76,6 +76,16 @@ pub enum VisibilityArg {
     None,
 }
 
+impl From<VisibilityArg> for avis_stages::reference::VisibilityMode {
+    fn from(v: VisibilityArg) -> Self {
+        match v {
+            VisibilityArg::Exact => Self::Exact,
+            VisibilityArg::Ssdf => Self::Ssdf,
+            VisibilityArg::None => Self::None,
+        }
+    }
+}
+
 /// `avis export --to`.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum ExportArg {

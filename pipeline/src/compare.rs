@@ -102,7 +102,7 @@ impl Flat {
         let mut f = Flat { numbers: Vec::new(), structure: Some(crate::digest::BufferedHasher::new()), count: 0 };
         // Serializing into a Vec and a hasher cannot fail.
         let _ = a.serialize_with(&mut f);
-        let structure = f.structure.map(|h| h.finalize().0).unwrap_or_default();
+        let structure = f.structure.expect("this walk hashes the structure").finalize().0;
         FlatOut { numbers: f.numbers, structure }
     }
 

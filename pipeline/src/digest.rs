@@ -16,12 +16,9 @@ impl Digest {
     /// same digest: an artifact file's payload check reads 122 MB for the
     /// default scene's cells).
     pub fn of(bytes: &[u8]) -> Self {
-        if bytes.len() >= BufferedHasher::PARALLEL {
-            let mut h = blake3::Hasher::new();
-            h.update_rayon(bytes);
-            return Digest(*h.finalize().as_bytes());
-        }
-        Digest(*blake3::hash(bytes).as_bytes())
+        let mut h = blake3::Hasher::new();
+        update_long(&mut h, bytes);
+        Digest(*h.finalize().as_bytes())
     }
 
     /// Lower-case hex, 64 characters.
@@ -59,6 +56,23 @@ impl fmt::Display for Digest {
     }
 }
 
+/// Slices at least this long are hashed on every thread (blake3's
+/// `update_rayon`, which its documentation says pays off from about
+/// 128 KiB; 1 MiB keeps the small artifacts on the calling thread).
+const PARALLEL: usize = 1 << 20;
+
+/// Appends `bytes` to `h`, a long slice's subtrees hashed on rayon's
+/// threads: the same digest (blake3's tree does not depend on them). 122 MB,
+/// the default scene's cells (the interpolation node's output), took
+/// 59–61 ms on one thread and 29–36 ms on the 2-core machine's two.
+fn update_long(h: &mut blake3::Hasher, bytes: &[u8]) {
+    if bytes.len() >= PARALLEL {
+        h.update_rayon(bytes);
+    } else {
+        h.update(bytes);
+    }
+}
+
 /// A blake3 hasher fed through a buffer: callers that write a few bytes at
 /// a time (an encoder, a serde walk) would otherwise pay the hasher's
 /// per-call cost on every write; it is fast only on long slices. The
@@ -71,10 +85,6 @@ pub(crate) struct BufferedHasher {
 impl BufferedHasher {
     /// Buffer size: 64 blake3 chunks, a slice its SIMD path takes whole.
     const BUF: usize = 64 << 10;
-    /// Slices at least this long are hashed on every thread (blake3's
-    /// `update_rayon`, which its documentation says pays off from about
-    /// 128 KiB; 1 MiB keeps the small artifacts on the calling thread).
-    const PARALLEL: usize = 1 << 20;
 
     /// An empty hasher.
     pub(crate) fn new() -> Self {
@@ -87,14 +97,8 @@ impl BufferedHasher {
             self.hasher.update(&self.buf);
             self.buf.clear();
         }
-        if bytes.len() >= Self::PARALLEL {
-            // blake3 hashes a long slice's subtrees on rayon's threads: the
-            // same digest (the tree is the same); 122 MB, the default
-            // scene's cells (the interpolation node's output), took 59–61 ms
-            // on one thread and 29–36 ms on the 2-core machine's two.
-            self.hasher.update_rayon(bytes);
-        } else if bytes.len() >= Self::BUF {
-            self.hasher.update(bytes);
+        if bytes.len() >= Self::BUF {
+            update_long(&mut self.hasher, bytes);
         } else {
             self.buf.extend_from_slice(bytes);
         }
@@ -163,13 +167,13 @@ mod tests {
     /// them) is the serial digest: blake3's tree does not depend on threads.
     #[test]
     fn long_inputs_hash_as_one_thread_would() {
-        let bytes: Vec<u8> = (0..3 * BufferedHasher::PARALLEL + 12_345).map(|i| (i * 7 % 251) as u8).collect();
+        let bytes: Vec<u8> = (0..3 * PARALLEL + 12_345).map(|i| (i * 7 % 251) as u8).collect();
         let serial = Digest(*blake3::hash(&bytes).as_bytes());
         assert_eq!(Digest::of(&bytes), serial);
         let mut h = BufferedHasher::new();
         h.update(&bytes[..100]);
-        h.update(&bytes[100..2 * BufferedHasher::PARALLEL]);
-        h.update(&bytes[2 * BufferedHasher::PARALLEL..]);
+        h.update(&bytes[100..2 * PARALLEL]);
+        h.update(&bytes[2 * PARALLEL..]);
         assert_eq!(h.finalize(), serial);
     }
 
