@@ -60,6 +60,80 @@ fn a_point_at_a_sample_reproduces_its_ssdf() {
     assert!(worst < 1e-4, "max |D − Dₛ| = {worst}");
 }
 
+/// The blend's samples against a search over every sample, point by point
+/// along two scan lines (one thread's buffers reused from point to point,
+/// as the stage does): the same object, normals within β, within twice
+/// their own spacing and within twice the finest such spacing, seeing the
+/// point (the segment between them, lifted by half the sample's spacing,
+/// meets no triangle), the four of largest weight. Two spacings (a finer
+/// patch by the box, as level 2 places) and samples under the box, which
+/// the points outside must not blend.
+#[test]
+fn the_blend_takes_the_four_best_weighted_samples_that_see_the_point() {
+    let s = scene("[[objects]]\nmesh = \"PLANE\"\n[[objects]]\nmesh = \"BOX\"\ntranslate = [0.6, 0.5, 0.0]\n");
+    let mut set = grid_samples(0.15);
+    for i in 0..8 {
+        for k in -4..4 {
+            let p = Vec3::new(-0.05 + 0.075 * i as f32 + 0.0375, 0.0, 0.075 * k as f32 + 0.0375);
+            set.samples.push(sample_at(p, Vec3::Y, 0.075));
+        }
+    }
+    set.neighbour_offsets = vec![0; set.samples.len() + 1];
+    let ssdf = dt::transform(&cpu::trace(&s, &set.samples, &PARAMS.layout()), 0.39);
+    let ts = TraceScene::build(&s);
+    let index = blend::SampleIndex::new(&set);
+    let beta = 25f32.to_radians();
+    let mut scratch = blend::Scratch::default();
+    let (mut points, mut blocked) = (0, 0);
+    for z in [0.02f32, 0.31] {
+        for step in 0..240 {
+            let p = point(Vec3::new(-1.1 + 0.01 * step as f32, 0.0, z));
+            // Inside the box's footprint a point is not on the visible floor.
+            if (p.position.x - 0.6).abs() < 0.55 && p.position.z.abs() < 0.55 {
+                continue;
+            }
+            let got: Vec<u32> = {
+                let f = blend::field_with(&mut scratch, &index, &set, &ssdf, &ts, &p, beta);
+                let mut v: Vec<u32> = f.blend().iter().map(|&(i, _)| i).collect();
+                v.sort_unstable();
+                v
+            };
+            let near: Vec<(usize, f32)> = set
+                .samples
+                .iter()
+                .enumerate()
+                .map(|(i, q)| (i, (q.position - p.position).length()))
+                .filter(|&(i, d)| {
+                    set.samples[i].normal.dot(p.geometric) >= beta.cos() && d <= 2.0 * set.samples[i].spacing
+                })
+                .collect();
+            let r = 2.0 * near.iter().map(|&(i, _)| set.samples[i].spacing).fold(f32::INFINITY, f32::min);
+            let mut want: Vec<(usize, f32)> = near
+                .iter()
+                .filter(|&&(i, d)| {
+                    let q = &set.samples[i];
+                    let a = p.position + p.geometric * (0.5 * q.spacing);
+                    let b = q.position + q.normal * (0.5 * q.spacing);
+                    let sees = !ts.blocked_within(a, (b - a).normalize(), (b - a).length());
+                    blocked += usize::from(d <= r && !sees);
+                    d <= r && sees
+                })
+                .map(|&(i, d)| {
+                    let agree = (set.samples[i].normal.dot(p.geometric) - beta.cos()) / (1.0 - beta.cos());
+                    (i, (1.0 - d / r).powi(2) * agree.max(1e-6))
+                })
+                .collect();
+            want.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+            let mut want: Vec<u32> = want.iter().take(blend::MAX_BLEND).map(|&(i, _)| i as u32).collect();
+            want.sort_unstable();
+            assert_eq!(got, want, "point {:?}", p.position);
+            points += 1;
+        }
+    }
+    println!("{points} points, {blocked} samples within reach but behind the box");
+    assert!(points > 200 && blocked > 0, "{points} points, {blocked} blocked: the case is exercised");
+}
+
 #[test]
 fn an_unoccluded_point_is_one_visible_cell() {
     let s = scene("[[objects]]\nmesh = \"PLANE\"\n");

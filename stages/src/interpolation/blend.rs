@@ -64,20 +64,65 @@ impl SampleIndex {
     /// [`SampleIndex::near`] into `out` (cleared first), so a thread reuses one buffer.
     pub fn near_into(&self, p: Vec3, object: u32, out: &mut Vec<u32>) {
         out.clear();
-        for grid in self.objects.get(&object).into_iter().flatten() {
-            let (x, y, z) = key(p, grid.size);
-            for dx in -1..=1 {
-                for dy in -1..=1 {
-                    for dz in -1..=1 {
-                        if let Some(v) = grid.cells.get(&(x + dx, y + dy, z + dz)) {
-                            out.extend_from_slice(v);
-                        }
+        for grid in self.grids(object) {
+            grid.gather(key(p, grid.size), out);
+        }
+        out.sort_unstable();
+    }
+
+    /// [`SampleIndex::near_into`], reusing `near`'s list when `p` falls in
+    /// the same cell of each of the object's grids as the last query did:
+    /// the list depends on those cells alone, and neighbouring pixels'
+    /// points mostly share them (a floor sample's cell spans many pixels),
+    /// so the 27 hash lookups per grid and the sort run once per change of cell.
+    fn near_memo(&self, p: Vec3, object: u32, near: &mut Near) {
+        near.keys_now.clear();
+        near.keys_now.extend(self.grids(object).map(|g| key(p, g.size)));
+        if near.valid && near.object == object && near.keys_now == near.keys {
+            return;
+        }
+        near.found.clear();
+        for (grid, &k) in self.grids(object).zip(&near.keys_now) {
+            grid.gather(k, &mut near.found);
+        }
+        near.found.sort_unstable();
+        std::mem::swap(&mut near.keys, &mut near.keys_now);
+        near.object = object;
+        near.valid = true;
+    }
+
+    fn grids(&self, object: u32) -> impl Iterator<Item = &Grid> {
+        self.objects.get(&object).into_iter().flatten()
+    }
+}
+
+impl Grid {
+    /// Appends the indices in the 27 cells around cell `k`.
+    fn gather(&self, (x, y, z): (i64, i64, i64), out: &mut Vec<u32>) {
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if let Some(v) = self.cells.get(&(x + dx, y + dy, z + dz)) {
+                        out.extend_from_slice(v);
                     }
                 }
             }
         }
-        out.sort_unstable();
     }
+}
+
+/// The last neighbourhood query of a thread ([`SampleIndex::near_memo`]).
+#[derive(Default)]
+struct Near {
+    /// Whether `object`, `keys` and `found` describe a query.
+    valid: bool,
+    object: u32,
+    /// The query point's cell in each of the object's grids.
+    keys: Vec<(i64, i64, i64)>,
+    /// The samples in those cells' neighbourhoods, ascending.
+    found: Vec<u32>,
+    /// The current query's cells (a reused buffer).
+    keys_now: Vec<(i64, i64, i64)>,
 }
 
 /// One SSDF map and the frame it lives in.
@@ -333,8 +378,11 @@ pub const MAX_BLEND: usize = 4;
 /// fifth of the stage's time went to `malloc`, `free` and futex wake-ups).
 #[derive(Default)]
 pub struct Scratch {
-    near: Vec<u32>,
+    near: Near,
+    /// Candidates: (sample, distance, n·nₛ).
     candidates: Vec<(u32, f32, f32)>,
+    /// Those within the blend radius: (sample, weight).
+    weighted: Vec<(u32, f32)>,
 }
 
 /// The field of point `p`.
@@ -361,10 +409,10 @@ pub fn field_with<'a>(
 ) -> Field<'a> {
     let cos_beta = beta.cos();
     // Candidates: same object, normal within β, within twice their own spacing.
-    let Scratch { near: found, candidates: near } = scratch;
-    index.near_into(p.position, p.object, found);
-    near.clear();
-    for &i in found.iter() {
+    let Scratch { near, candidates: near_ok, weighted } = scratch;
+    index.near_memo(p.position, p.object, near);
+    near_ok.clear();
+    for &i in near.found.iter() {
         let s = &samples.samples[i as usize];
         if s.object != p.object {
             continue;
@@ -378,26 +426,35 @@ pub fn field_with<'a>(
             // At a sample: that sample alone, so the point reproduces it exactly.
             return Field { maps: vec![(map_of(ssdf, i as usize, s), 1.0)], own: None };
         }
-        near.push((i, d, agreement));
+        near_ok.push((i, d, agreement));
     }
     // The local spacing is the finest candidate's: level 2 put those samples
     // here because the coarser ones disagree, so a coarse sample farther than
     // twice the local spacing is not blended (it would outweigh the fine ones).
-    let local = near.iter().map(|&(i, _, _)| samples.samples[i as usize].spacing).fold(f32::INFINITY, f32::min);
+    let local = near_ok.iter().map(|&(i, _, _)| samples.samples[i as usize].spacing).fold(f32::INFINITY, f32::min);
     let r = 2.0 * local;
-    let mut maps = Vec::with_capacity(2 * MAX_BLEND);
-    for &(i, d, agreement) in near.iter() {
-        let s = &samples.samples[i as usize];
-        if d > r || !sees(ts, p, s) {
-            continue;
+    weighted.clear();
+    weighted.extend(
+        near_ok.iter().filter(|&&(_, d, _)| d <= r).map(|&(i, d, agreement)| {
+            (i, (1.0 - d / r).powi(2) * ((agreement - cos_beta) / (1.0 - cos_beta)).max(1e-6))
+        }),
+    );
+    // The four best-weighted samples that see the point carry the blend
+    // (ties by index: deterministic). Sorted by weight first (stable, from
+    // index order), the visibility test runs only until four pass: the
+    // same four as testing every candidate and sorting those that pass.
+    weighted.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let mut maps = Vec::with_capacity(MAX_BLEND);
+    for &(i, w) in weighted.iter() {
+        if maps.len() == MAX_BLEND {
+            break;
         }
-        let w = (1.0 - d / r).powi(2) * ((agreement - cos_beta) / (1.0 - cos_beta)).max(1e-6);
-        maps.push((map_of(ssdf, i as usize, s), w));
+        let s = &samples.samples[i as usize];
+        if sees(ts, p, s) {
+            maps.push((map_of(ssdf, i as usize, s), w));
+        }
     }
     if !maps.is_empty() {
-        // The four best-weighted samples carry the blend (ties by index: deterministic).
-        maps.sort_by(|a, b| b.1.total_cmp(&a.1));
-        maps.truncate(MAX_BLEND);
         linear_precision(&mut maps, p, r);
         return Field { maps, own: None };
     }

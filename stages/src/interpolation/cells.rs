@@ -53,6 +53,10 @@ struct NodeTrig {
     phi: Vec<(f32, f32)>,
     /// (sin θⱼ, cos θⱼ).
     theta: Vec<(f32, f32)>,
+    /// sin θⱼ by `f32::sin`, as the subdivision's cell radius takes it.
+    theta_sin: Vec<f32>,
+    /// Nodes per radian of θ.
+    inv_dtheta: f32,
 }
 
 fn node_trig(depth: u32) -> &'static NodeTrig {
@@ -62,6 +66,8 @@ fn node_trig(depth: u32) -> &'static NodeTrig {
         NodeTrig {
             phi: g.phi.iter().map(|p| p.sin_cos()).collect(),
             theta: g.theta.iter().map(|t| t.sin_cos()).collect(),
+            theta_sin: g.theta.iter().map(|t| t.sin()).collect(),
+            inv_dtheta: (g.theta.len() - 1) as f32 / FRAC_PI_2,
         }
     })
 }
@@ -78,7 +84,7 @@ impl<'a, 'f> Memo<'a, 'f> {
             frame,
             trig,
             inv_dphi: (n_phi - 1) as f32 / TAU,
-            inv_dtheta: (n_theta - 1) as f32 / FRAC_PI_2,
+            inv_dtheta: trig.inv_dtheta,
             values,
             shared: None,
         }
@@ -86,6 +92,9 @@ impl<'a, 'f> Memo<'a, 'f> {
 }
 
 impl DSource for Memo<'_, '_> {
+    // The hit (a node already evaluated) inlined into the subdivision; the
+    // evaluation out of line.
+    #[inline]
     fn d(&mut self, phi: f32, theta: f32) -> f32 {
         // Non-negative angles: rounding is truncation of x + ½.
         let j = (theta * self.inv_dtheta + 0.5) as usize;
@@ -94,18 +103,26 @@ impl DSource for Memo<'_, '_> {
         // slot for the row, the first. A point's base cells alone ask for
         // 13 of them (2.2 M of the default scene's 19.6 M node values).
         let i = if j == 0 { 0 } else { (phi * self.inv_dphi + 0.5) as usize };
-        let slot = &mut self.values[j * self.trig.phi.len() + i];
-        if slot.is_nan() {
-            let ((sp, cp), (st, ct)) = (self.trig.phi[i], self.trig.theta[j]);
-            let f = &self.frame;
-            let w = || f.t * (st * cp) + f.b * (st * sp) + f.n * ct;
-            *slot = match &mut self.shared {
-                // The direction only for the maps whose value at this node is not cached yet.
-                Some((cache, blocks)) => cache.d(self.field, blocks, j * self.trig.phi.len() + i, w),
-                None => self.field.d(w()),
-            };
-        }
-        *slot
+        let v = self.values[j * self.trig.phi.len() + i];
+        if v.is_nan() { self.evaluate(i, j) } else { v }
+    }
+}
+
+impl Memo<'_, '_> {
+    /// D at node (i, j), stored in its slot.
+    #[inline(never)]
+    fn evaluate(&mut self, i: usize, j: usize) -> f32 {
+        let node = j * self.trig.phi.len() + i;
+        let ((sp, cp), (st, ct)) = (self.trig.phi[i], self.trig.theta[j]);
+        let f = &self.frame;
+        let w = || f.t * (st * cp) + f.b * (st * sp) + f.n * ct;
+        let v = match &mut self.shared {
+            // The direction only for the maps whose value at this node is not cached yet.
+            Some((cache, blocks)) => cache.d(self.field, blocks, node, w),
+            None => self.field.d(w()),
+        };
+        self.values[node] = v;
+        v
     }
 }
 
@@ -212,17 +229,21 @@ fn leaf<S: DSource>(m: &mut S, phi: [f32; 2], theta: [f32; 2]) -> Cell {
     Cell { phi, theta, boundary }
 }
 
-fn split<S: DSource>(m: &mut S, phi: [f32; 2], theta: [f32; 2], depth: u32, out: &mut Vec<Cell>) {
+fn split<S: DSource>(m: &mut S, trig: &NodeTrig, phi: [f32; 2], theta: [f32; 2], depth: u32, out: &mut Vec<Cell>) {
     let (pc, tc) = (0.5 * (phi[0] + phi[1]), 0.5 * (theta[0] + theta[1]));
-    let radius = 0.5 * (((phi[1] - phi[0]) * tc.sin()).powi(2) + (theta[1] - theta[0]).powi(2)).sqrt();
-    if depth > 0 && m.d(pc, tc).abs() < radius {
+    // A centre is a node of the grid: its sine from the table.
+    let radius = || {
+        let sin_tc = trig.theta_sin[(tc * trig.inv_dtheta + 0.5) as usize];
+        0.5 * (((phi[1] - phi[0]) * sin_tc).powi(2) + (theta[1] - theta[0]).powi(2)).sqrt()
+    };
+    if depth > 0 && m.d(pc, tc).abs() < radius() {
         for (p, t) in [
             ([phi[0], pc], [theta[0], tc]),
             ([pc, phi[1]], [theta[0], tc]),
             ([phi[0], pc], [tc, theta[1]]),
             ([pc, phi[1]], [tc, theta[1]]),
         ] {
-            split(m, p, t, depth - 1, out);
+            split(m, trig, p, t, depth - 1, out);
         }
     } else {
         // Only occluded and cut cells are kept: the rest of the hemisphere is visible.
@@ -287,12 +308,13 @@ pub fn build_from_grid(grid: &Grid, values: &[f32], depth: u32) -> Vec<Cell> {
 /// (row-major in (θ, φ)), each base cell's leaves together: the order
 /// shading's [`crate::shading::cells::CellSet`] buckets them by.
 fn cells_from<S: DSource>(m: &mut S, depth: u32, out: &mut Vec<Cell>) {
+    let trig = node_trig(depth);
     let (np, nt) = BASE;
     for j in 0..nt {
         for i in 0..np {
             let phi = [i as f32 * TAU / np as f32, (i + 1) as f32 * TAU / np as f32];
             let theta = [j as f32 * FRAC_PI_2 / nt as f32, (j + 1) as f32 * FRAC_PI_2 / nt as f32];
-            split(m, phi, theta, depth, out);
+            split(m, trig, phi, theta, depth, out);
         }
     }
 }
