@@ -217,9 +217,44 @@ impl Field<'_> {
         let y = glam::Vec4::new(l0.1, l1.1, l2.1, l3.1);
         let z = glam::Vec4::new(l0.2, l1.2, l2.2, l3.2);
         let phi = crate::atan::atan2_4(y, x);
-        let phi = glam::Vec4::select(phi.cmplt(glam::Vec4::ZERO), phi + std::f32::consts::TAU, phi).to_array();
-        let theta = crate::atan::atan2_4((x * x + y * y).sqrt(), z).to_array();
-        self.blended(|k, m| m.bilinear(phi[k], theta[k]))
+        let phi = glam::Vec4::select(phi.cmplt(glam::Vec4::ZERO), phi + std::f32::consts::TAU, phi);
+        let theta = crate::atan::atan2_4((x * x + y * y).sqrt(), z);
+        let d = self.bilinear_4(phi, theta);
+        self.blended(|k, _| d[k])
+    }
+
+    /// [`MapRef::bilinear`] of up to four maps (lane k: map k, or the last
+    /// map again), each at its own (φ, θ): the maps share one layout, so
+    /// the texel coordinates and the lerps run four lanes at once, the same
+    /// operations in the same order as the scalar read (the same bits).
+    fn bilinear_4(&self, phi: glam::Vec4, theta: glam::Vec4) -> [f32; 4] {
+        use glam::Vec4;
+        let layout = self.maps[0].0.layout;
+        let (np, nt) = (layout.n_phi as usize, layout.n_theta as usize);
+        let fx = phi / Vec4::splat(std::f32::consts::TAU) * Vec4::splat(np as f32) - Vec4::splat(0.5);
+        let i0f = ((fx + Vec4::ONE).as_ivec4() - glam::IVec4::ONE).as_vec4();
+        let ax = fx - i0f;
+        let fy = (theta / Vec4::splat(layout.theta_max) * Vec4::splat(nt as f32) - Vec4::splat(0.5))
+            .max(Vec4::ZERO)
+            .min(Vec4::splat((nt - 1) as f32));
+        let (i0f, fy_a) = (i0f.to_array(), fy.to_array());
+        let mut j0f = [0.0f32; 4];
+        let (mut v00, mut v10, mut v01, mut v11) = ([0.0f32; 4], [0.0f32; 4], [0.0f32; 4], [0.0f32; 4]);
+        for k in 0..4 {
+            let m = &self.maps[k.min(self.maps.len() - 1)].0;
+            let i0 = if i0f[k] < 0.0 { np - 1 } else { (i0f[k] as usize).min(np - 1) };
+            let i1 = if i0 + 1 == np { 0 } else { i0 + 1 };
+            let j0 = (fy_a[k] as usize).min(nt.saturating_sub(2));
+            let j1 = (j0 + 1).min(nt - 1);
+            j0f[k] = j0 as f32;
+            let v = |i: usize, j: usize| m.values[j * np + i];
+            (v00[k], v10[k], v01[k], v11[k]) = (v(i0, j0), v(i1, j0), v(i0, j1), v(i1, j1));
+        }
+        let ay = if nt > 1 { fy - Vec4::from_array(j0f) } else { Vec4::ZERO };
+        let (v00, v10, v01, v11) = (Vec4::from(v00), Vec4::from(v10), Vec4::from(v01), Vec4::from(v11));
+        let top = v00 + (v10 - v00) * ax;
+        let bottom = v01 + (v11 - v01) * ax;
+        (top + (bottom - top) * ay).to_array()
     }
 
     /// The weighted blend of the maps' values, `value(k, map)` being map
@@ -485,6 +520,52 @@ pub fn field_with<'a>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The four-lane read (angles and bilinear lerps in lanes) gives the
+    /// bits of each map's scalar `lookup`, blended the same way, for one to
+    /// four maps in tilted frames and directions all over the sphere
+    /// (the φ wrap, the θ clamp at both ends and the pole included).
+    #[test]
+    fn four_lane_reads_give_the_scalar_bits() {
+        let layout = MapLayout { n_phi: 16, n_theta: 6, theta_max: 1.9 };
+        let mut s = 11u64;
+        let mut next = || {
+            s = crate::random::splitmix64(s);
+            (s >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let values: Vec<Vec<f32>> = (0..4).map(|_| (0..16 * 6).map(|_| next() - 0.5).collect()).collect();
+        let normals: Vec<Vec3> = (0..4).map(|_| Vec3::new(next() - 0.5, 1.0, next() - 0.5).normalize()).collect();
+        let mut checked = 0;
+        for count in 1..=4 {
+            let maps: Vec<(MapRef<'_>, f32)> = (0..count)
+                .map(|k| {
+                    let (t, b) = onb(normals[k]);
+                    let m = MapRef {
+                        values: &values[k],
+                        sample: k as u32,
+                        layout,
+                        origin: Vec3::ZERO,
+                        t,
+                        b,
+                        n: normals[k],
+                    };
+                    (m, 0.1 + next())
+                })
+                .collect();
+            let field = Field { maps, own: None };
+            for i in 0..2000 {
+                let w = if i == 0 {
+                    normals[0]
+                } else {
+                    Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5).normalize_or(Vec3::Y)
+                };
+                let want = field.blended(|_, m| m.lookup(w));
+                assert_eq!(field.d(w).to_bits(), want.to_bits(), "{count} maps, direction {w:?}");
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 8000);
+    }
 
     /// Four samples around a point that is off-centre among them, each map
     /// constant at a value linear in the sample's position: the blend gives
