@@ -3,7 +3,9 @@
 //! serde writes a `Vec<f32>` or a `Vec<Cell>` one field at a time: for the
 //! default scene's 4.4 M cells some 35 M encoder calls, and the digest the
 //! executor takes of every output took 205 ms of the warm frame (60–75 ms
-//! packed, of which hashing the 122 MB is 40–55). In
+//! packed, of which hashing the 122 MB is 40–55; 43–64 ms, mean 52, with
+//! the blobs packed on both threads and hashed by blake3's parallel path,
+//! against 52–85 ms, mean 68, packed on one). In
 //! binary formats (bincode: `is_human_readable()` false) these arrays are
 //! written instead as little-endian byte strings — floats as they lie in
 //! memory, cells as fixed 26-byte records in blobs of [`CELLS_PER_BLOB`] —
@@ -73,6 +75,9 @@ pub mod floats {
 /// one reused buffer and handed to the encoder (no payload-sized copy).
 pub const CELLS_PER_BLOB: usize = 1 << 16;
 
+/// Blobs of [`cells`] packed at once on rayon's threads (8 × 1.7 MB of buffers).
+pub const PACK_WINDOW: usize = 8;
+
 /// Bytes of one packed cell: φ0, φ1, θ0, θ1 (f32), the boundary's tag (u8:
 /// 0 visible, 1 occluded, 2 line, 3 meridian), its two numbers (k, b or
 /// c, 0) and its side flag (u8).
@@ -88,15 +93,25 @@ pub mod cells {
         if s.is_human_readable() {
             return cells.serialize(s);
         }
-        let blobs = cells.chunks(CELLS_PER_BLOB);
+        use rayon::prelude::*;
+        let blobs: Vec<&[Cell]> = cells.chunks(CELLS_PER_BLOB).collect();
         let mut seq = s.serialize_seq(Some(blobs.len()))?;
-        let mut buf = Vec::with_capacity(CELLS_PER_BLOB.min(cells.len()) * CELL_BYTES);
-        for blob in blobs {
-            buf.clear();
-            for c in blob {
-                pack(c, &mut buf);
+        // A window of blobs packed on rayon's threads into reused buffers,
+        // then handed to the encoder in order: the same bytes as packing
+        // one by one. The default scene's 4.4 M cells took 25–50 ms to
+        // pack on one thread, inside the digest of the interpolation's output.
+        let mut bufs: Vec<Vec<u8>> = vec![Vec::new(); PACK_WINDOW.min(blobs.len())];
+        for window in blobs.chunks(PACK_WINDOW) {
+            bufs.par_iter_mut().zip(window.par_iter()).for_each(|(buf, blob)| {
+                buf.clear();
+                buf.reserve(blob.len() * CELL_BYTES);
+                for c in blob.iter() {
+                    pack(c, buf);
+                }
+            });
+            for buf in &bufs[..window.len()] {
+                seq.serialize_element(&Bytes(buf))?;
             }
-            seq.serialize_element(&Bytes(&buf))?;
         }
         seq.end()
     }
@@ -238,10 +253,11 @@ mod tests {
     }
 
     /// Every boundary kind, a denormal, −0 and f32::MAX, across blob
-    /// boundaries: the decoded cells are the encoded ones, bit for bit.
+    /// boundaries and past one window of blobs packed in parallel: the
+    /// decoded cells are the encoded ones, bit for bit, in order.
     #[test]
     fn cells_round_trip_across_blobs() {
-        for n in [0, 1, CELLS_PER_BLOB, CELLS_PER_BLOB + 3] {
+        for n in [0, 1, CELLS_PER_BLOB, CELLS_PER_BLOB + 3, PACK_WINDOW * CELLS_PER_BLOB + 5] {
             let a = visibility(n);
             let bytes = a.encode_payload().unwrap();
             let back = AnyArtifact::decode_payload(a.kind(), &bytes).unwrap();
