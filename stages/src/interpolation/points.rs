@@ -130,20 +130,18 @@ pub fn grid_of_weight(weight: f32) -> u32 {
     (1.0 / weight.max(1e-6).sqrt()).round() as u32
 }
 
-/// One point per hit of an `n` × `n` sub-sample grid, each weighing 1/n².
-fn points_of(pixel: u32, hits: impl Iterator<Item = Option<PrimaryHit>>, n: u32) -> Vec<ShadingPointIn> {
+/// Appends one point per hit of an `n` × `n` sub-sample grid, each weighing 1/n².
+fn points_of(pixel: u32, hits: impl Iterator<Item = Option<PrimaryHit>>, n: u32, out: &mut Vec<ShadingPointIn>) {
     let weight = 1.0 / (n * n) as f32;
-    hits.flatten()
-        .map(|(object, position, normal, geometric, uv)| ShadingPointIn {
-            pixel,
-            weight,
-            object,
-            position,
-            normal,
-            geometric,
-            uv,
-        })
-        .collect()
+    out.extend(hits.flatten().map(|(object, position, normal, geometric, uv)| ShadingPointIn {
+        pixel,
+        weight,
+        object,
+        position,
+        normal,
+        geometric,
+        uv,
+    }));
 }
 
 /// The shading points of an image (pixels in row order): one per pixel
@@ -155,69 +153,91 @@ fn points_of(pixel: u32, hits: impl Iterator<Item = Option<PrimaryHit>>, n: u32)
 /// ears and eyes under studio.hdr (glossy_studio at 96 × 72: 7.6 → 6.8 %).
 pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, s: Sampling) -> Vec<ShadingPointIn> {
     let (w, h) = (camera.width, camera.height);
+    // Row by row on rayon's threads, each row's points appended to one
+    // list and its hits to one reused buffer (a list per pixel made the
+    // two threads contend for the allocator); the rows in order.
+    let rows: Vec<Vec<ShadingPointIn>> = (0..h)
+        .into_par_iter()
+        .map_init(Vec::new, |hits, y| {
+            let mut out = Vec::new();
+            for pixel in y * w..(y + 1) * w {
+                pixel_points(scene, ts, camera, s, pixel, hits, &mut out);
+            }
+            out
+        })
+        .collect();
+    rows.concat()
+}
+
+/// Appends pixel `pixel`'s points to `out` (see [`shading_points`]);
+/// `hits` is a reused buffer.
+fn pixel_points(
+    scene: &PosedScene,
+    ts: &TraceScene,
+    camera: &Camera,
+    s: Sampling,
+    pixel: u32,
+    hits: &mut Vec<Option<PrimaryHit>>,
+    out: &mut Vec<ShadingPointIn>,
+) {
     let aa = s.aa;
     let refine_cos = s.refine_spread_deg.to_radians().cos();
-    (0..w * h)
-        .into_par_iter()
-        .map(|pixel| {
-            let grid = |n: u32| {
-                (0..n * n).map(move |s| hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, s, n)))
-            };
-            let hits: Vec<Option<PrimaryHit>> = grid(aa).collect();
-            let Some(first) = hits.iter().flatten().next().copied() else {
-                return vec![]; // The environment alone (`shading::cpu::resolve`).
-            };
-            let obj = &scene.objects[first.0 as usize];
-            let alpha = scene.materials[obj.material as usize].eval(first.4, &scene.textures).alpha;
-            let share_cos = share_cos(alpha);
-            let shared = hits.iter().all(|hh| hh.is_some_and(|q| q.0 == first.0 && q.2.dot(first.2) >= share_cos));
-            if shared {
-                // The point must lie on the surface: the mean of the sub-samples' hits lies
-                // inside a convex surface (and a ray from there is blocked by the surface
-                // itself). The pixel-centre ray's hit is used, or, should it land on another
-                // object, the sub-sample hit nearest the mean.
-                let obj = first.0;
-                let n = hits.len() as f32;
-                let mean = hits.iter().flatten().fold(Vec3::ZERO, |a, q| a + q.1) / n;
-                let centre = hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, 0, 1))
-                    .filter(|c| c.0 == obj);
-                let at = centre.unwrap_or_else(|| {
-                    *hits
-                        .iter()
-                        .flatten()
-                        .min_by(|a, b| (a.1 - mean).length_squared().total_cmp(&(b.1 - mean).length_squared()))
-                        .expect("shared pixels have hits")
-                });
-                vec![ShadingPointIn {
-                    pixel,
-                    weight: 1.0,
-                    object: obj,
-                    position: at.1,
-                    normal: at.2,
-                    geometric: at.3,
-                    uv: at.4,
-                }]
-            } else {
-                // The sub-samples disagree. Where the pixel straddles a
-                // silhouette or two objects, where its normals spread past
-                // `refine_spread_deg`, or where a glossy material's own
-                // tolerance split it (α < 1/6: a glint), its value varies
-                // within it and its aa² stratum centres estimate the box
-                // integral with an error of up to a quarter of the contrast
-                // at aa = 2: it is traced again at (aa + 2)² sub-samples,
-                // each hit a point of weight 1/(aa + 2)², the misses seeing
-                // the environment on the same grid (`shading::cpu::resolve`).
-                // Otherwise (a gentle curve past 5°) each sub-sample is a point.
-                let glint = alpha < GLINT_ALPHA;
-                let edge_or_spread =
-                    hits.iter().any(|hh| hh.is_none_or(|q| q.0 != first.0 || q.2.dot(first.2) < refine_cos));
-                let fine = refined_aa(aa);
-                if !(glint || edge_or_spread) || fine == aa {
-                    return points_of(pixel, hits.into_iter(), aa);
-                }
-                points_of(pixel, grid(fine), fine)
-            }
-        })
-        .flatten()
-        .collect()
+    let grid = |n: u32| {
+        (0..n * n).map(move |s| hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, s, n)))
+    };
+    hits.clear();
+    hits.extend(grid(aa));
+    let Some(first) = hits.iter().flatten().next().copied() else {
+        return; // The environment alone (`shading::cpu::resolve`).
+    };
+    let obj = &scene.objects[first.0 as usize];
+    let alpha = scene.materials[obj.material as usize].eval(first.4, &scene.textures).alpha;
+    let share_cos = share_cos(alpha);
+    let shared = hits.iter().all(|hh| hh.is_some_and(|q| q.0 == first.0 && q.2.dot(first.2) >= share_cos));
+    if shared {
+        // The point must lie on the surface: the mean of the sub-samples' hits lies
+        // inside a convex surface (and a ray from there is blocked by the surface
+        // itself). The pixel-centre ray's hit is used, or, should it land on another
+        // object, the sub-sample hit nearest the mean.
+        let obj = first.0;
+        let n = hits.len() as f32;
+        let mean = hits.iter().flatten().fold(Vec3::ZERO, |a, q| a + q.1) / n;
+        let centre =
+            hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, 0, 1)).filter(|c| c.0 == obj);
+        let at = centre.unwrap_or_else(|| {
+            *hits
+                .iter()
+                .flatten()
+                .min_by(|a, b| (a.1 - mean).length_squared().total_cmp(&(b.1 - mean).length_squared()))
+                .expect("shared pixels have hits")
+        });
+        out.push(ShadingPointIn {
+            pixel,
+            weight: 1.0,
+            object: obj,
+            position: at.1,
+            normal: at.2,
+            geometric: at.3,
+            uv: at.4,
+        });
+    } else {
+        // The sub-samples disagree. Where the pixel straddles a
+        // silhouette or two objects, where its normals spread past
+        // `refine_spread_deg`, or where a glossy material's own
+        // tolerance split it (α < 1/6: a glint), its value varies
+        // within it and its aa² stratum centres estimate the box
+        // integral with an error of up to a quarter of the contrast
+        // at aa = 2: it is traced again at (aa + 2)² sub-samples,
+        // each hit a point of weight 1/(aa + 2)², the misses seeing
+        // the environment on the same grid (`shading::cpu::resolve`).
+        // Otherwise (a gentle curve past 5°) each sub-sample is a point.
+        let glint = alpha < GLINT_ALPHA;
+        let edge_or_spread = hits.iter().any(|hh| hh.is_none_or(|q| q.0 != first.0 || q.2.dot(first.2) < refine_cos));
+        let fine = refined_aa(aa);
+        if !(glint || edge_or_spread) || fine == aa {
+            points_of(pixel, hits.iter().copied(), aa, out);
+        } else {
+            points_of(pixel, grid(fine), fine, out);
+        }
+    }
 }
