@@ -17,27 +17,23 @@ struct Frame {
     n: Vec3,
 }
 
-/// Where a point's D(φ, θ) comes from: its field, memoised (neighbouring
-/// cells share their corners, computed by the same expressions, so the
-/// same bits, and each D costs a bilinear lookup in up to four maps), or a
-/// grid of values the GPU twin evaluated at every corner the subdivision
-/// can ask for ([`Grid`]).
+/// Where a point's D at a grid node comes from: its field, memoised
+/// (neighbouring cells share their corners, and each D costs a bilinear
+/// lookup in up to four maps), or a grid of values the GPU twin evaluated
+/// at every node the subdivision can ask for ([`Grid`]). Nodes are indexed
+/// (i, j) in the [`Grid`] of the subdivision's depth: the recursion halves
+/// index ranges, and reads a node's angle from the grid, whose values are
+/// the f32 midpoints the recursion on angles computed (the same bits).
 trait DSource {
-    fn d(&mut self, phi: f32, theta: f32) -> f32;
+    fn d(&mut self, i: usize, j: usize) -> f32;
 }
 
-/// The field's D, memoised by grid node: every (φ, θ) the subdivision asks
-/// for is a node of the [`Grid`] of its depth, whose index is the angle
-/// over the finest step, rounded (the f32 midpoints differ from i·step by
-/// a few ULP, a step is 2^−(depth+1) of a base cell). NaN marks a node not
-/// yet evaluated. The nodes' sines and cosines come from [`NodeTrig`].
+/// The field's D, memoised by grid node (NaN: not yet evaluated). The
+/// nodes' sines and cosines come from [`NodeTrig`].
 struct Memo<'a, 'f> {
     field: &'a Field<'f>,
     frame: Frame,
     trig: &'static NodeTrig,
-    /// The finest steps' reciprocals.
-    inv_dphi: f32,
-    inv_dtheta: f32,
     values: &'a mut Vec<f32>,
     /// The thread's per-map node values and this point's blocks in it,
     /// where the point's frame is one many points share.
@@ -55,8 +51,8 @@ struct NodeTrig {
     theta: Vec<(f32, f32)>,
     /// sin θⱼ by `f32::sin`, as the subdivision's cell radius takes it.
     theta_sin: Vec<f32>,
-    /// Nodes per radian of θ.
-    inv_dtheta: f32,
+    /// The node angles.
+    grid: Grid,
 }
 
 fn node_trig(depth: u32) -> &'static NodeTrig {
@@ -67,7 +63,7 @@ fn node_trig(depth: u32) -> &'static NodeTrig {
             phi: g.phi.iter().map(|p| p.sin_cos()).collect(),
             theta: g.theta.iter().map(|t| t.sin_cos()).collect(),
             theta_sin: g.theta.iter().map(|t| t.sin()).collect(),
-            inv_dtheta: (g.theta.len() - 1) as f32 / FRAC_PI_2,
+            grid: g,
         }
     })
 }
@@ -79,15 +75,7 @@ impl<'a, 'f> Memo<'a, 'f> {
         let (n_phi, n_theta) = (trig.phi.len(), trig.theta.len());
         values.clear();
         values.resize(n_phi * n_theta, f32::NAN);
-        Memo {
-            field,
-            frame,
-            trig,
-            inv_dphi: (n_phi - 1) as f32 / TAU,
-            inv_dtheta: trig.inv_dtheta,
-            values,
-            shared: None,
-        }
+        Memo { field, frame, trig, values, shared: None }
     }
 }
 
@@ -95,14 +83,12 @@ impl DSource for Memo<'_, '_> {
     // The hit (a node already evaluated) inlined into the subdivision; the
     // evaluation out of line.
     #[inline]
-    fn d(&mut self, phi: f32, theta: f32) -> f32 {
-        // Non-negative angles: rounding is truncation of x + ½.
-        let j = (theta * self.inv_dtheta + 0.5) as usize;
+    fn d(&mut self, i: usize, j: usize) -> f32 {
         // Every node of the pole row is the normal itself (sin θ = 0 zeroes
         // the tangent terms, so the direction has the normal's bits): one
         // slot for the row, the first. A point's base cells alone ask for
         // 13 of them (2.2 M of the default scene's 19.6 M node values).
-        let i = if j == 0 { 0 } else { (phi * self.inv_dphi + 0.5) as usize };
+        let i = if j == 0 { 0 } else { i };
         let v = self.values[j * self.trig.phi.len() + i];
         if v.is_nan() { self.evaluate(i, j) } else { v }
     }
@@ -126,17 +112,15 @@ impl Memo<'_, '_> {
     }
 }
 
-/// D read from a grid of node values (see [`Grid`]).
+/// D read from a grid of node values (see [`Grid`]), `values[j·Nφ + i]`.
 struct GridSource<'a> {
-    grid: &'a Grid,
+    n_phi: usize,
     values: &'a [f32],
 }
 
 impl DSource for GridSource<'_> {
-    fn d(&mut self, phi: f32, theta: f32) -> f32 {
-        let i = self.grid.phi.binary_search_by(|x| x.total_cmp(&phi)).expect("a grid node's φ");
-        let j = self.grid.theta.binary_search_by(|x| x.total_cmp(&theta)).expect("a grid node's θ");
-        self.values[j * self.grid.phi.len() + i]
+    fn d(&mut self, i: usize, j: usize) -> f32 {
+        self.values[j * self.n_phi + i]
     }
 }
 
@@ -189,9 +173,13 @@ impl Grid {
 /// horizon of a flat sample is exactly D = 0 up to f32 rounding.
 pub const ZERO: f32 = 1e-5;
 
-fn leaf<S: DSource>(m: &mut S, phi: [f32; 2], theta: [f32; 2]) -> Cell {
+/// The leaf over node ranges `i` (φ) and `j` (θ).
+fn leaf<S: DSource>(m: &mut S, trig: &NodeTrig, i: [usize; 2], j: [usize; 2]) -> Cell {
+    let g = &trig.grid;
+    let (phi, theta) = ([g.phi[i[0]], g.phi[i[1]]], [g.theta[j[0]], g.theta[j[1]]]);
+    let nodes = [(i[0], j[0]), (i[1], j[0]), (i[1], j[1]), (i[0], j[1])];
     let corners = [(phi[0], theta[0]), (phi[1], theta[0]), (phi[1], theta[1]), (phi[0], theta[1])];
-    let d: [f32; 4] = corners.map(|(p, t)| m.d(p, t)).map(|x| if x.abs() < ZERO { 0.0 } else { x });
+    let d: [f32; 4] = nodes.map(|(a, b)| m.d(a, b)).map(|x| if x.abs() < ZERO { 0.0 } else { x });
     if d.iter().all(|&x| x >= 0.0) {
         return Cell { phi, theta, boundary: CellBoundary::Visible };
     }
@@ -214,7 +202,7 @@ fn leaf<S: DSource>(m: &mut S, phi: [f32; 2], theta: [f32; 2]) -> Cell {
     let vis_corner = corners[d.iter().position(|&x| x >= 0.0).expect("mixed signs")];
     if count != 2 {
         // A saddle (four crossings): the centre decides.
-        let c = m.d(0.5 * (phi[0] + phi[1]), 0.5 * (theta[0] + theta[1]));
+        let c = m.d((i[0] + i[1]) / 2, (j[0] + j[1]) / 2);
         return Cell { phi, theta, boundary: if c >= 0.0 { CellBoundary::Visible } else { CellBoundary::Occluded } };
     }
     let ((p1, t1), (p2, t2)) = (crossings[0], crossings[1]);
@@ -229,25 +217,25 @@ fn leaf<S: DSource>(m: &mut S, phi: [f32; 2], theta: [f32; 2]) -> Cell {
     Cell { phi, theta, boundary }
 }
 
-fn split<S: DSource>(m: &mut S, trig: &NodeTrig, phi: [f32; 2], theta: [f32; 2], depth: u32, out: &mut Vec<Cell>) {
-    let (pc, tc) = (0.5 * (phi[0] + phi[1]), 0.5 * (theta[0] + theta[1]));
-    // A centre is a node of the grid: its sine from the table.
+/// Splits the cell over node ranges `i` (φ) and `j` (θ) while |D| at its
+/// centre is below its angular radius, `depth` more times at most.
+fn split<S: DSource>(m: &mut S, trig: &NodeTrig, i: [usize; 2], j: [usize; 2], depth: u32, out: &mut Vec<Cell>) {
+    let g = &trig.grid;
+    let (ic, jc) = ((i[0] + i[1]) / 2, (j[0] + j[1]) / 2);
+    // The radius from the cell's angles and its centre's sine (a node's).
     let radius = || {
-        let sin_tc = trig.theta_sin[(tc * trig.inv_dtheta + 0.5) as usize];
-        0.5 * (((phi[1] - phi[0]) * sin_tc).powi(2) + (theta[1] - theta[0]).powi(2)).sqrt()
+        let (dphi, dtheta) = (g.phi[i[1]] - g.phi[i[0]], g.theta[j[1]] - g.theta[j[0]]);
+        0.5 * ((dphi * trig.theta_sin[jc]).powi(2) + dtheta.powi(2)).sqrt()
     };
-    if depth > 0 && m.d(pc, tc).abs() < radius() {
-        for (p, t) in [
-            ([phi[0], pc], [theta[0], tc]),
-            ([pc, phi[1]], [theta[0], tc]),
-            ([phi[0], pc], [tc, theta[1]]),
-            ([pc, phi[1]], [tc, theta[1]]),
-        ] {
-            split(m, trig, p, t, depth - 1, out);
+    if depth > 0 && m.d(ic, jc).abs() < radius() {
+        for (a, b) in
+            [([i[0], ic], [j[0], jc]), ([ic, i[1]], [j[0], jc]), ([i[0], ic], [jc, j[1]]), ([ic, i[1]], [jc, j[1]])]
+        {
+            split(m, trig, a, b, depth - 1, out);
         }
     } else {
         // Only occluded and cut cells are kept: the rest of the hemisphere is visible.
-        let cell = leaf(m, phi, theta);
+        let cell = leaf(m, trig, i, j);
         if cell.boundary != CellBoundary::Visible {
             out.push(cell);
         }
@@ -299,8 +287,9 @@ pub fn node_count(depth: u32) -> usize {
 /// The same cells from D at every node of `grid` (`values[j·Nφ + i]`,
 /// `grid` built for `depth`).
 pub fn build_from_grid(grid: &Grid, values: &[f32], depth: u32) -> Vec<Cell> {
+    assert_eq!(grid.len(), node_count(depth), "the grid of depth {depth}");
     let mut out = Vec::new();
-    cells_from(&mut GridSource { grid, values }, depth, &mut out);
+    cells_from(&mut GridSource { n_phi: grid.phi.len(), values }, depth, &mut out);
     out
 }
 
@@ -309,12 +298,12 @@ pub fn build_from_grid(grid: &Grid, values: &[f32], depth: u32) -> Vec<Cell> {
 /// shading's [`crate::shading::cells::CellSet`] buckets them by.
 fn cells_from<S: DSource>(m: &mut S, depth: u32, out: &mut Vec<Cell>) {
     let trig = node_trig(depth);
+    // A base cell spans 2^(depth + 1) steps of the grid each way.
+    let step = 1usize << (depth + 1);
     let (np, nt) = BASE;
-    for j in 0..nt {
-        for i in 0..np {
-            let phi = [i as f32 * TAU / np as f32, (i + 1) as f32 * TAU / np as f32];
-            let theta = [j as f32 * FRAC_PI_2 / nt as f32, (j + 1) as f32 * FRAC_PI_2 / nt as f32];
-            split(m, trig, phi, theta, depth, out);
+    for j in 0..nt as usize {
+        for i in 0..np as usize {
+            split(m, trig, [i * step, (i + 1) * step], [j * step, (j + 1) * step], depth, out);
         }
     }
 }
