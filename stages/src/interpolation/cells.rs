@@ -126,8 +126,9 @@ impl DSource for GridSource<'_> {
 
 /// Every (φ, θ) the subdivision to `depth` can evaluate: the base grid's
 /// edges halved `depth + 1` times (the last for the centres of the finest
-/// cells), each value computed by the same f32 expressions as the
-/// recursion (`k·2π/12`, then midpoints `½(a + b)`), so its bits match.
+/// cells), each value by the f32 expressions of a recursion on angles
+/// (`k·2π/12`, then midpoints `½(a + b)`). The subdivision halves node
+/// index ranges and reads its cells' bounds here.
 #[derive(Clone, Debug)]
 pub struct Grid {
     /// φ nodes, ascending, 0 to 2π.
