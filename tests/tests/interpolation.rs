@@ -134,6 +134,37 @@ fn the_blend_takes_the_four_best_weighted_samples_that_see_the_point() {
     assert!(points > 200 && blocked > 0, "{points} points, {blocked} blocked: the case is exercised");
 }
 
+/// A thread's buffers reused with another sample set (the same spacing,
+/// so a point falls in the same hash cells, but the samples moved and
+/// renumbered) blend that set's samples, as fresh buffers would.
+#[test]
+fn reused_buffers_serve_a_new_sample_set() {
+    let s = scene("[[objects]]\nmesh = \"PLANE\"\n");
+    let ts = TraceScene::build(&s);
+    let a = grid_samples(0.15);
+    let mut b = grid_samples(0.15);
+    for q in &mut b.samples {
+        q.position.x += 0.01;
+    }
+    b.samples.rotate_left(40);
+    b.neighbour_offsets = vec![0; b.samples.len() + 1];
+    let layout = PARAMS.layout();
+    let (ssdf_a, ssdf_b) = (
+        dt::transform(&cpu::trace(&s, &a.samples, &layout), 0.39),
+        dt::transform(&cpu::trace(&s, &b.samples, &layout), 0.39),
+    );
+    let (index_a, index_b) = (blend::SampleIndex::new(&a), blend::SampleIndex::new(&b));
+    let beta = 25f32.to_radians();
+    let p = point(Vec3::new(0.07, 0.0, 0.05));
+    let mut scratch = blend::Scratch::default();
+    let first = blend::field_with(&mut scratch, &index_a, &a, &ssdf_a, &ts, &p, beta).blend();
+    assert_eq!(first, blend::field(&index_a, &a, &ssdf_a, &ts, &p, beta).blend());
+    let again = blend::field_with(&mut scratch, &index_b, &b, &ssdf_b, &ts, &p, beta).blend();
+    let fresh = blend::field(&index_b, &b, &ssdf_b, &ts, &p, beta).blend();
+    assert_eq!(again, fresh);
+    assert_ne!(again, first, "the two sets blend different samples here");
+}
+
 #[test]
 fn an_unoccluded_point_is_one_visible_cell() {
     let s = scene("[[objects]]\nmesh = \"PLANE\"\n");

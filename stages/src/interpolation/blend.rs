@@ -25,6 +25,9 @@ struct Grid {
 pub struct SampleIndex {
     /// Per object: its grids, one per distinct spacing.
     objects: FastMap<u32, Vec<Grid>>,
+    /// Unique per index built in this process, so a thread's remembered
+    /// query ([`Near`]) is never taken for another index's.
+    id: u64,
 }
 
 fn key(p: Vec3, size: f32) -> (i64, i64, i64) {
@@ -49,7 +52,8 @@ impl SampleIndex {
             let grid = by_spacing.remove(&k).expect("a key just listed");
             objects.entry(k.0).or_default().push(grid);
         }
-        SampleIndex { objects }
+        static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        SampleIndex { objects, id: NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed) }
     }
 
     /// Indices of the samples of `object` in the 27 cells around `p` of
@@ -78,7 +82,7 @@ impl SampleIndex {
     fn near_memo(&self, p: Vec3, object: u32, near: &mut Near) {
         near.keys_now.clear();
         near.keys_now.extend(self.grids(object).map(|g| key(p, g.size)));
-        if near.valid && near.object == object && near.keys_now == near.keys {
+        if near.index == Some(self.id) && near.object == object && near.keys_now == near.keys {
             return;
         }
         near.found.clear();
@@ -88,7 +92,7 @@ impl SampleIndex {
         near.found.sort_unstable();
         std::mem::swap(&mut near.keys, &mut near.keys_now);
         near.object = object;
-        near.valid = true;
+        near.index = Some(self.id);
     }
 
     fn grids(&self, object: u32) -> impl Iterator<Item = &Grid> {
@@ -114,8 +118,9 @@ impl Grid {
 /// The last neighbourhood query of a thread ([`SampleIndex::near_memo`]).
 #[derive(Default)]
 struct Near {
-    /// Whether `object`, `keys` and `found` describe a query.
-    valid: bool,
+    /// The index (its id) whose query `object`, `keys` and `found`
+    /// describe; None before the first.
+    index: Option<u64>,
     object: u32,
     /// The query point's cell in each of the object's grids.
     keys: Vec<(i64, i64, i64)>,
