@@ -92,11 +92,12 @@ pub fn interpolate(
     let pts = points::shading_points(scene, &ts, camera, p.sampling());
     let index = blend::SampleIndex::new(samples);
     let beta = p.normal_tolerance_deg.to_radians();
-    // Each point's maps: (sample, weight) pairs, or its own map.
+    // Each point's maps: (sample, weight) pairs, or its own map (each
+    // thread's buffers reused from point to point, as the CPU twin does).
     let fields: Vec<PointMaps> = pts
         .par_iter()
-        .map(|sp| {
-            let f = blend::field(&index, samples, ssdf, &ts, sp, beta);
+        .map_init(blend::Scratch::default, |scratch, sp| {
+            let f = blend::field_with(scratch, &index, samples, ssdf, &ts, sp, beta);
             (f.blend(), f.own().map(|(v, frame)| (v.to_vec(), frame)))
         })
         .collect();
