@@ -72,7 +72,8 @@ pub mod floats {
 }
 
 /// Cells per blob of [`cells`]: 1.7 MB of records, each blob packed into
-/// one reused buffer and handed to the encoder (no payload-sized copy).
+/// one of [`PACK_WINDOW`] reused buffers and handed to the encoder (no
+/// payload-sized copy).
 pub const CELLS_PER_BLOB: usize = 1 << 16;
 
 /// Blobs of [`cells`] packed at once on rayon's threads (8 × 1.7 MB of buffers).
@@ -98,8 +99,7 @@ pub mod cells {
         let mut seq = s.serialize_seq(Some(blobs.len()))?;
         // A window of blobs packed on rayon's threads into reused buffers,
         // then handed to the encoder in order: the same bytes as packing
-        // one by one. The default scene's 4.4 M cells took 25–50 ms to
-        // pack on one thread, inside the digest of the interpolation's output.
+        // one by one (the interpolation output's digest, module doc above).
         let mut bufs: Vec<Vec<u8>> = vec![Vec::new(); PACK_WINDOW.min(blobs.len())];
         for window in blobs.chunks(PACK_WINDOW) {
             bufs.par_iter_mut().zip(window.par_iter()).for_each(|(buf, blob)| {

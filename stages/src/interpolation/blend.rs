@@ -58,24 +58,8 @@ impl SampleIndex {
 
     /// Indices of the samples of `object` in the 27 cells around `p` of
     /// each of its grids (every sample within twice its own spacing of `p`
-    /// is among them), ascending.
-    pub fn near(&self, p: Vec3, object: u32) -> Vec<u32> {
-        let mut out = Vec::new();
-        self.near_into(p, object, &mut out);
-        out
-    }
-
-    /// [`SampleIndex::near`] into `out` (cleared first), so a thread reuses one buffer.
-    pub fn near_into(&self, p: Vec3, object: u32, out: &mut Vec<u32>) {
-        out.clear();
-        for grid in self.grids(object) {
-            grid.gather(key(p, grid.size), out);
-        }
-        out.sort_unstable();
-    }
-
-    /// [`SampleIndex::near_into`], reusing `near`'s list when `p` falls in
-    /// the same cell of each of the object's grids as the last query did:
+    /// is among them), ascending, into `near.found`; the last query's list
+    /// is kept when `p` falls in the same cell of each grid as it did:
     /// the list depends on those cells alone, and neighbouring pixels'
     /// points mostly share them (a floor sample's cell spans many pixels),
     /// so the 27 hash lookups per grid and the sort run once per change of cell.

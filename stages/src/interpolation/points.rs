@@ -153,6 +153,7 @@ fn points_of(pixel: u32, hits: impl Iterator<Item = Option<PrimaryHit>>, n: u32,
 /// ears and eyes under studio.hdr (glossy_studio at 96 × 72: 7.6 → 6.8 %).
 pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, s: Sampling) -> Vec<ShadingPointIn> {
     let (w, h) = (camera.width, camera.height);
+    let refine_cos = s.refine_spread_deg.to_radians().cos();
     // Row by row on rayon's threads, each row's points appended to one
     // list and its hits to one reused buffer (a list per pixel made the
     // two threads contend for the allocator); the rows in order.
@@ -161,7 +162,7 @@ pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, s: S
         .map_init(Vec::new, |hits, y| {
             let mut out = Vec::new();
             for pixel in y * w..(y + 1) * w {
-                pixel_points(scene, ts, camera, s, pixel, hits, &mut out);
+                pixel_points(scene, ts, camera, (s.aa, refine_cos), pixel, hits, &mut out);
             }
             out
         })
@@ -169,19 +170,17 @@ pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, s: S
     rows.concat()
 }
 
-/// Appends pixel `pixel`'s points to `out` (see [`shading_points`]);
-/// `hits` is a reused buffer.
+/// Appends pixel `pixel`'s points to `out` (see [`shading_points`]): `aa`
+/// and the cosine of [`Sampling::refine_spread_deg`]; `hits` is a reused buffer.
 fn pixel_points(
     scene: &PosedScene,
     ts: &TraceScene,
     camera: &Camera,
-    s: Sampling,
+    (aa, refine_cos): (u32, f32),
     pixel: u32,
     hits: &mut Vec<Option<PrimaryHit>>,
     out: &mut Vec<ShadingPointIn>,
 ) {
-    let aa = s.aa;
-    let refine_cos = s.refine_spread_deg.to_radians().cos();
     let grid = |n: u32| {
         (0..n * n).map(move |s| hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, s, n)))
     };
