@@ -135,18 +135,25 @@ fn interpolation(c: &mut Criterion) {
     let samples = default_samples(&scene);
     let layout = VisibilityParams { n_phi: 64, n_theta: 16, normal_tolerance_deg: 25.0 }.layout();
     let ssdf = distance_transform::cpu::transform(&cpu::trace(&scene, &samples.samples, &layout), 0.39);
-    let p = InterpolationParams { aa: 2, normal_tolerance_deg: 25.0, cell_depth: 1, refine_spread_deg: 180.0 };
-    let points = interpolate(&scene, &camera, &samples, &ssdf, &p).points.len() as u64;
+    let p = InterpolationParams {
+        aa: 2,
+        normal_tolerance_deg: 25.0,
+        cell_depth: 1,
+        refine_spread_deg: 180.0,
+        lighting_split: 0.0,
+        lighting_depth: 0,
+    };
+    let points = interpolate(&scene, &camera, &samples, &ssdf, None, &p).points.len() as u64;
     let mut g = c.benchmark_group("interpolation");
     g.sample_size(10);
     g.throughput(Throughput::Elements(points));
     g.bench_function(format!("cpu, default scene 128×96, aa 2, 64×16 maps, {points} points"), |b| {
-        b.iter(|| interpolate(black_box(&scene), &camera, &samples, &ssdf, &p))
+        b.iter(|| interpolate(black_box(&scene), &camera, &samples, &ssdf, None, &p))
     });
     if let Ok(gpu) = avis_pipeline::gpu::GpuContext::shared() {
         g.bench_function(format!("gpu ({}), same points", gpu.adapter_info.name), |b| {
             b.iter(|| {
-                avis_stages::interpolation::gpu::interpolate(gpu, black_box(&scene), &camera, &samples, &ssdf, &p)
+                avis_stages::interpolation::gpu::interpolate(gpu, black_box(&scene), &camera, &samples, &ssdf, None, &p)
             })
         });
     }

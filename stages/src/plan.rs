@@ -368,13 +368,15 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                 normal_tolerance_deg: quality.normal_tolerance_deg,
                 cell_depth: quality.cell_depth,
                 refine_spread_deg: quality.refine_spread_deg,
+                lighting_split: quality.lighting_split,
+                lighting_depth: quality.lighting_depth,
             };
-            let interp = dag.add_stage(
-                &n,
-                configure::<Interpolation>(ip),
-                &[("scene", fnode.posed), ("camera", fnode.camera), ("samples", samples), ("ssdf", ssdf)],
-                frame,
-            )?;
+            let mut inputs =
+                vec![("scene", fnode.posed), ("camera", fnode.camera), ("samples", samples), ("ssdf", ssdf)];
+            if ip.splits_by_lighting() {
+                inputs.push(("lighting", lighting_node));
+            }
+            let interp = dag.add_stage(&n, configure::<Interpolation>(ip), &inputs, frame)?;
             visibility_of.push((fnode.posed, interp));
             names[3].push(n);
         }
@@ -414,7 +416,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             stage: "interpolation",
             decision: Decision::Run,
             reason: format!(
-                "{}² primary rays per pixel, one shading point where they share a surface, {}² where they straddle an edge{}; cells split up to {} times",
+                "{}² primary rays per pixel, one shading point where they share a surface, {}² where they straddle an edge{}; cells split up to {} times{}",
                 quality.aa,
                 crate::interpolation::points::refined_aa(quality.aa),
                 if quality.refine_spread_deg < 180.0 {
@@ -422,7 +424,15 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                 } else {
                     String::new()
                 },
-                quality.cell_depth
+                quality.cell_depth,
+                if quality.lighting_depth > 0 && quality.lighting_split > 0.0 {
+                    format!(
+                        ", a cut cell {} more where the SG lighting over it can carry {} of the sky's mean irradiance (reads sg_lighting_fit)",
+                        quality.lighting_depth, quality.lighting_split
+                    )
+                } else {
+                    String::new()
+                }
             ),
             nodes: std::mem::take(&mut names[3]),
         });

@@ -35,6 +35,19 @@
 //! of four interleaved renders: 1.72 → 1.26 s) and a smaller lighting fit
 //! (1.00 → 0.76 s). M = 3 or 2 instead of 4 saved nearly as much on the default
 //! scene (2.21 / 2.24 %) but took glossy_studio to 6.94 / 8.07 %.
+//! Since 2026-12-18 (the nineteenth session) `default`, `high` and `ultra`
+//! split a cut cell past `cell_depth` where the SG lighting over it can
+//! carry τ = 0.3 of the sky's mean irradiance (`lighting_split`, up to
+//! `lighting_depth` 2 / 2 / 1 more times; ultra's depth 3 + 1 is the GPU
+//! twin's deepest grid), and refine the sampling where 5 % of the maps'
+//! texels differ (`refine_threshold` 0.05, it was 0.1). At 96 × 72 against
+//! the 16 384-spp reference that took glossy_studio's `default` from 6.61 %
+//! to 4.89 % (the lighting splits alone 5.80 %, 364 k → 390 k cells; at
+//! τ = 1 and 10 the same gain) and `high` from 3.98 % to 3.77 %, glossy_park
+//! 3.46 → 3.25 %, glossy_city 2.66 → 2.59 %; under city.hdr no cell reaches
+//! τ (the default scene's cells are unchanged), and the finer refinement
+//! costs the default scene 0.37 s cold (13 691 → 17 514 samples at 160 ×
+//! 120) and nothing warm.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};
@@ -65,6 +78,11 @@ pub struct Quality {
     pub normal_tolerance_deg: f32,
     /// Cell subdivision depth.
     pub cell_depth: u32,
+    /// τ of the cells' splits past `cell_depth` where the lighting is bright
+    /// (see [`crate::interpolation::importance`]; 0: none).
+    pub lighting_split: f32,
+    /// Most splits past `cell_depth` where the lighting is bright.
+    pub lighting_depth: u32,
     /// λₛ of the shading (see [`crate::shading::ShadingParams::lambda_split`]).
     pub lambda_split: f32,
     /// Gauss–Legendre nodes per axis of an occluded base cell (one fewer per split).
@@ -97,6 +115,8 @@ pub fn preset(name: &str) -> Option<Quality> {
         sample_budget: 100_000,
         normal_tolerance_deg: 25.0,
         cell_depth: 1,
+        lighting_split: 0.0,
+        lighting_depth: 0,
         lambda_split: 16.0,
         cell_quadrature: 2,
         lookup_tolerance: 1e-2,
@@ -117,12 +137,15 @@ pub fn preset(name: &str) -> Option<Quality> {
             aa: 1,
             ..base
         },
-        "default" => base,
+        "default" => Quality { lighting_split: 0.3, lighting_depth: 2, refine_threshold: 0.05, ..base },
         "high" => Quality {
             sg_lobes: 128,
             base_spacing: 0.01,
             sample_budget: 400_000,
             cell_depth: 2,
+            lighting_split: 0.3,
+            lighting_depth: 2,
+            refine_threshold: 0.05,
             cell_quadrature: 3,
             lookup_tolerance: 1e-3,
             aa: 3,
@@ -137,6 +160,9 @@ pub fn preset(name: &str) -> Option<Quality> {
             max_level: 4,
             sample_budget: 1_600_000,
             cell_depth: 3,
+            lighting_split: 0.3,
+            lighting_depth: 1,
+            refine_threshold: 0.05,
             cell_quadrature: 3,
             lookup_tolerance: 1e-4,
             aa: 4,
@@ -165,6 +191,8 @@ pub fn resolve(scene: &Scene, preset_name: Option<&str>) -> Option<Quality> {
         sample_budget,
         normal_tolerance_deg,
         cell_depth,
+        lighting_split,
+        lighting_depth,
         lambda_split,
         cell_quadrature,
         lookup_tolerance,

@@ -2,8 +2,9 @@
 //! point lists no cells; the visible solid angle of the cells matches
 //! the point's own traced map within the texel quantisation.
 
-use avis_pipeline::artifact::{CellBoundary, PosedScene, SampleSet};
+use avis_pipeline::artifact::{CellBoundary, EnvTransform, LightingSg, PosedScene, SampleSet, SgLobe};
 use avis_stages::distance_transform::cpu as dt;
+use avis_stages::interpolation::importance::Importance;
 use avis_stages::interpolation::{blend, cells, points::ShadingPointIn};
 use avis_stages::visibility_maps::{VisibilityParams, cpu, geometry::TraceScene, onb};
 use avis_tests::sample_at;
@@ -240,9 +241,46 @@ fn cells_keep_the_maps_visible_solid_angle() {
                 .collect();
             assert_eq!(
                 cells::build(&field, normal, depth),
-                cells::build_from_grid(&grid, &values, depth),
+                cells::build_from_grid(&grid, &values, (depth, None), normal),
                 "depth {depth}, normal {normal}"
             );
+        }
+        // With the lighting's splits past the ordinary depth: a bright lobe
+        // over the box's top edge (the memo evaluates the deeper nodes on
+        // demand, outside its grid; the GPU twin's grid holds them all).
+        let lobe = SgLobe { axis: Vec3::new(0.34, 0.94, 0.0).normalize(), sharpness: 80.0, amplitude: [40.0; 3] };
+        let sky = SgLobe { axis: Vec3::Y, sharpness: 0.0, amplitude: [0.2; 3] };
+        let lighting = LightingSg {
+            lobes: vec![lobe, sky],
+            source_width: 64,
+            source_height: 32,
+            rel_l2_error: 0.0,
+            rel_l2_error_cosine: 0.0,
+            rel_l2_error_gloss: 0.0,
+        };
+        for (depth, levels) in [(1, 1), (1, 2), (0, 3)] {
+            let imp = Importance::new(&lighting, &EnvTransform::default(), cells::max_radius(depth));
+            let split = cells::LightingSplit { importance: &imp, tau: 0.05, levels };
+            let grid = cells::Grid::new(depth + levels);
+            let values: Vec<f32> = grid
+                .theta
+                .iter()
+                .flat_map(|&th| grid.phi.iter().map(move |&ph| (ph, th)))
+                .map(|(ph, th)| {
+                    let ((sp, cp), (st, ct)) = (ph.sin_cos(), th.sin_cos());
+                    field.d(t * (st * cp) + b * (st * sp) + n * ct)
+                })
+                .collect();
+            let mut memoised = Vec::new();
+            cells::build_shared(&field, normal, (depth, Some(&split)), &mut Vec::new(), None, &mut memoised);
+            assert_eq!(
+                memoised,
+                cells::build_from_grid(&grid, &values, (depth, Some(&split)), normal),
+                "depth {depth} + {levels}, normal {normal}"
+            );
+            if normal == Vec3::Y {
+                assert!(memoised.len() > cells::build(&field, normal, depth).len(), "the lobe splits cells");
+            }
         }
     }
 }
@@ -270,18 +308,32 @@ fn cpu_and_gpu_interpolation_agree() {
     let mut exec = Executor::new(BackendChoice::Cpu);
     let r = render_frame(&scene, &frame_options(0, Some("default")), &mut exec, &mut |_| {}).unwrap();
     let art = |n: &str| r.run.outputs[r.plan.dag.find(n).unwrap()].clone();
-    let (s, c, d) = (art("pose_scene"), art("camera"), art("distance_transform"));
+    let (s, c, d, l) = (art("pose_scene"), art("camera"), art("distance_transform"), art("sg_lighting_fit"));
     let last = r.plan.dag.nodes().iter().rposition(|n| n.stage_name() == "spatial_sampling").unwrap();
     let set = r.run.outputs[last].clone();
-    let (AnyArtifact::PosedScene(s), AnyArtifact::Camera(c), AnyArtifact::SampleSet(set), AnyArtifact::Ssdf(d)) =
-        (s.as_ref(), c.as_ref(), set.as_ref(), d.as_ref())
+    let (
+        AnyArtifact::PosedScene(s),
+        AnyArtifact::Camera(c),
+        AnyArtifact::SampleSet(set),
+        AnyArtifact::Ssdf(d),
+        AnyArtifact::LightingSg(l),
+    ) = (s.as_ref(), c.as_ref(), set.as_ref(), d.as_ref(), l.as_ref())
     else {
         panic!("unexpected artifact kinds")
     };
-    for depth in [0, 1, 2] {
-        let p = InterpolationParams { aa: 2, normal_tolerance_deg: 25.0, cell_depth: depth, refine_spread_deg: 180.0 };
-        let cpu = interpolate(s, c, set, d, &p);
-        let gpu = gpu::interpolate(g, s, c, set, d, &p).unwrap();
+    // Depths 0 to 2, and depth 1 split twice more where the softboxes are.
+    for (depth, lighting_depth) in [(0, 0), (1, 0), (2, 0), (1, 2)] {
+        let p = InterpolationParams {
+            aa: 2,
+            normal_tolerance_deg: 25.0,
+            cell_depth: depth,
+            refine_spread_deg: 180.0,
+            lighting_split: 0.3,
+            lighting_depth,
+        };
+        let cpu = interpolate(s, c, set, d, Some(l), &p);
+        let gpu = gpu::interpolate(g, s, c, set, d, Some(l), &p).unwrap();
+        let depth = format!("{depth} + {lighting_depth}");
         assert_eq!(cpu.points.len(), gpu.points.len());
         assert!(
             cpu.points

@@ -262,3 +262,29 @@ fn turning_the_lobes_instead_of_refitting_holds_its_tolerance() {
     assert!(diff > 0.0, "two fits of differently oriented maps are not identical");
     assert!(diff < 0.01, "{diff}");
 }
+
+/// The interpolation reads the SG lighting only where its cells split by
+/// it: `default` (lighting_depth 2) connects `sg_lighting_fit`, and a scene
+/// that sets lighting_depth = 0 does not (the DAG, and so every digest, as
+/// before the rule); the plan's reason says so.
+#[test]
+fn the_interpolation_reads_the_lighting_only_for_its_splits() {
+    let lit_input = |p: &avis_stages::plan::Plan| {
+        let node = &p.dag.nodes()[p.dag.find("interpolation").expect("one interpolation node")];
+        node.inputs.iter().find(|(slot, _)| *slot == "lighting").map(|(_, id)| p.dag.nodes()[*id].name.clone())
+    };
+    let scene = load_scene(&fixtures().join("scenes/glossy_studio.toml")).unwrap();
+    let p = plan(&scene, &PlanOptions::default()).unwrap();
+    assert_eq!((p.quality.lighting_depth, p.quality.lighting_split), (2, 0.3));
+    assert_eq!(lit_input(&p).as_deref(), Some("sg_lighting_fit"));
+    assert!(
+        entry(&p, "interpolation").reason.contains("reads sg_lighting_fit"),
+        "{}",
+        entry(&p, "interpolation").reason
+    );
+    let mut off = scene.clone();
+    off.quality.lighting_depth = Some(0);
+    let p = plan(&off, &PlanOptions::default()).unwrap();
+    assert_eq!(lit_input(&p), None);
+    assert!(!entry(&p, "interpolation").reason.contains("sg_lighting_fit"));
+}

@@ -87,6 +87,11 @@ pub struct QualityOverrides {
     pub normal_tolerance_deg: Option<f32>,
     /// Cell subdivision depth.
     pub cell_depth: Option<u32>,
+    /// τ (≥ 0) of the cells' splits past `cell_depth` where the lighting's
+    /// bound over a cut cell reaches τ of the sky's mean irradiance (0: none).
+    pub lighting_split: Option<f32>,
+    /// Most splits past `cell_depth` where the lighting is bright (cell_depth + this ≤ 8).
+    pub lighting_depth: Option<u32>,
     /// λₛ: lobes sharper than this are shadowed by the cell under their axis, wider ones by quadrature.
     pub lambda_split: Option<f32>,
     /// Gauss–Legendre nodes per axis of an occluded base cell (1 to 8; one fewer per split, at least 1).

@@ -278,6 +278,12 @@ fn check_quality(cx: &Ctx<'_>, q: &QualityOverrides) -> Result<(), SceneError> {
     range_u("quality.sample_budget", q.sample_budget, 1, 10_000_000)?;
     range_u("quality.cell_depth", q.cell_depth, 0, 8)?;
     range_u("quality.cell_quadrature", q.cell_quadrature, 1, 8)?;
+    range_u("quality.lighting_depth", q.lighting_depth, 0, 8)?;
+    if let (Some(c), Some(l)) = (q.cell_depth, q.lighting_depth)
+        && c + l > 8
+    {
+        return Err(cx.err("quality.lighting_depth", format!("cell_depth {c} + lighting_depth {l} must be at most 8")));
+    }
     let range_f = |key: &str, v: Option<f32>, lo: f32, hi: f32| match v {
         Some(v) if !(v.is_finite() && v > lo && v <= hi) => {
             Err(cx.err(key, format!("{v} is out of range ({lo}, {hi}]")))
@@ -289,6 +295,11 @@ fn check_quality(cx: &Ctx<'_>, q: &QualityOverrides) -> Result<(), SceneError> {
     range_f("quality.normal_tolerance_deg", q.normal_tolerance_deg, 0.0, 60.0)?;
     range_f("quality.lambda_split", q.lambda_split, 0.0, 1e5)?;
     range_f("quality.refine_spread_deg", q.refine_spread_deg, 0.0, 180.0)?;
+    if let Some(v) = q.lighting_split
+        && !(v.is_finite() && (0.0..=1e3).contains(&v))
+    {
+        return Err(cx.err("quality.lighting_split", format!("{v} is out of range 0..=1000 (0: no lighting splits)")));
+    }
     if let Some(v) = q.lookup_tolerance
         && !(0.0..=1.0).contains(&v)
     {

@@ -1,6 +1,7 @@
 //! Cells of a shading point's hemisphere (paper Eq. 5).
 
 use super::blend::{Field, MAX_BLEND, NodeCache};
+use super::importance::Importance;
 use crate::visibility_maps::onb;
 use avis_pipeline::artifact::{Cell, CellBoundary};
 use glam::Vec3;
@@ -28,12 +29,19 @@ trait DSource {
     fn d(&mut self, i: usize, j: usize) -> f32;
 }
 
-/// The field's D, memoised by grid node (NaN: not yet evaluated). The
-/// nodes' sines and cosines come from [`NodeTrig`].
+/// The field's D, memoised by node of the ordinary grid (NaN: not yet
+/// evaluated); the nodes only the lighting's splits reach (few: bright cut
+/// cells) are evaluated as asked, so the memo stays the ordinary grid's
+/// size. The nodes' sines and cosines come from [`NodeTrig`].
 struct Memo<'a, 'f> {
     field: &'a Field<'f>,
     frame: Frame,
     trig: &'static NodeTrig,
+    /// The lighting's levels: node (i, j) of the full grid is node
+    /// (i, j) >> `shift` of the ordinary one where both are multiples of 2^shift.
+    shift: u32,
+    /// φ nodes of the ordinary grid.
+    n_phi: usize,
     values: &'a mut Vec<f32>,
     /// The thread's per-map node values and this point's blocks in it,
     /// where the point's frame is one many points share.
@@ -69,13 +77,15 @@ fn node_trig(depth: u32) -> &'static NodeTrig {
 }
 
 impl<'a, 'f> Memo<'a, 'f> {
-    /// The memo of `field`, its node values in `values` (reused: cleared and refilled with NaN).
-    fn new(field: &'a Field<'f>, frame: Frame, depth: u32, values: &'a mut Vec<f32>) -> Self {
-        let trig = node_trig(depth);
-        let (n_phi, n_theta) = (trig.phi.len(), trig.theta.len());
+    /// The memo of `field` for the grid of `depth` plus `extra` levels, the
+    /// ordinary grid's values in `values` (reused: cleared and refilled with NaN).
+    fn new(field: &'a Field<'f>, frame: Frame, (depth, extra): (u32, u32), values: &'a mut Vec<f32>) -> Self {
+        let trig = node_trig(depth + extra);
+        let ordinary = node_trig(depth);
+        let n_phi = ordinary.phi.len();
         values.clear();
-        values.resize(n_phi * n_theta, f32::NAN);
-        Memo { field, frame, trig, values, shared: None }
+        values.resize(n_phi * ordinary.theta.len(), f32::NAN);
+        Memo { field, frame, trig, shift: extra, n_phi, values, shared: None }
     }
 }
 
@@ -89,19 +99,29 @@ impl DSource for Memo<'_, '_> {
         // slot for the row, the first. A point's base cells alone ask for
         // 13 of them (2.2 M of the default scene's 19.6 M node values).
         let i = if j == 0 { 0 } else { i };
-        let v = self.values[j * self.trig.phi.len() + i];
-        if v.is_nan() { self.evaluate(i, j) } else { v }
+        let mask = (1usize << self.shift) - 1;
+        if (i | j) & mask != 0 {
+            return self.between(i, j);
+        }
+        let node = (j >> self.shift) * self.n_phi + (i >> self.shift);
+        let v = self.values[node];
+        if v.is_nan() { self.evaluate(i, j, node) } else { v }
     }
 }
 
+/// The direction of node (i, j) of `trig`'s grid in `f`.
+#[inline]
+fn direction(trig: &NodeTrig, f: &Frame, i: usize, j: usize) -> Vec3 {
+    let ((sp, cp), (st, ct)) = (trig.phi[i], trig.theta[j]);
+    f.t * (st * cp) + f.b * (st * sp) + f.n * ct
+}
+
 impl Memo<'_, '_> {
-    /// D at node (i, j), stored in its slot.
+    /// D at node (i, j) of the full grid, ordinary node `node`, stored in its slot.
     #[inline(never)]
-    fn evaluate(&mut self, i: usize, j: usize) -> f32 {
-        let node = j * self.trig.phi.len() + i;
-        let ((sp, cp), (st, ct)) = (self.trig.phi[i], self.trig.theta[j]);
-        let f = &self.frame;
-        let w = || f.t * (st * cp) + f.b * (st * sp) + f.n * ct;
+    fn evaluate(&mut self, i: usize, j: usize, node: usize) -> f32 {
+        let (trig, f) = (self.trig, &self.frame);
+        let w = || direction(trig, f, i, j);
         let v = match &mut self.shared {
             // The direction only for the maps whose value at this node is not cached yet.
             Some((cache, blocks)) => cache.d(self.field, blocks, node, w),
@@ -109,6 +129,12 @@ impl Memo<'_, '_> {
         };
         self.values[node] = v;
         v
+    }
+
+    /// D at a node only the lighting's splits reach, not memoised.
+    #[inline(never)]
+    fn between(&self, i: usize, j: usize) -> f32 {
+        self.field.d(direction(self.trig, &self.frame, i, j))
     }
 }
 
@@ -218,9 +244,70 @@ fn leaf<S: DSource>(m: &mut S, trig: &NodeTrig, i: [usize; 2], j: [usize; 2]) ->
     Cell { phi, theta, boundary }
 }
 
+/// Splits past `cell_depth` where the lighting is bright: a cut cell at
+/// the last ordinary level is split up to `levels` more times while the
+/// lighting's bound over it reaches τ of E_ref ([`Importance`]).
+#[derive(Clone, Copy, Debug)]
+pub struct LightingSplit<'a> {
+    /// The bound of the frame's lighting, built for cells of `cell_depth` ([`max_radius`]).
+    pub importance: &'a Importance,
+    /// τ.
+    pub tau: f32,
+    /// Most splits past `cell_depth`.
+    pub levels: u32,
+}
+
+impl LightingSplit<'_> {
+    /// The splits past `depth` a subdivision may take: `levels`, or none without one.
+    pub fn levels_of(split: Option<&Self>) -> u32 {
+        split.map_or(0, |s| s.levels)
+    }
+}
+
+/// The side (radians) of a leaf at `depth`: a base cell's 30° halved `depth` times.
+pub fn leaf_side(depth: u32) -> f32 {
+    (TAU / BASE.0 as f32) / (1u32 << depth) as f32
+}
+
+/// The largest angular radius of a leaf at `depth` (its half-diagonal at
+/// the equator): what an [`Importance`] built for lighting splits past
+/// `depth` must reach.
+pub fn max_radius(depth: u32) -> f32 {
+    0.5 * std::f32::consts::SQRT_2 * leaf_side(depth)
+}
+
+/// What a subdivision splits by besides D: the point's frame, for the
+/// lighting's splits past the ordinary depth.
+struct Rule<'a> {
+    frame: Frame,
+    lighting: Option<&'a LightingSplit<'a>>,
+}
+
+impl Rule<'_> {
+    /// Whether the cell over node ranges `i`, `j` (centre node `ic`, `jc`) may carry τ of E_ref.
+    fn bright(&self, trig: &NodeTrig, i: [usize; 2], j: [usize; 2], (ic, jc): (usize, usize)) -> bool {
+        let Some(l) = self.lighting else { return false };
+        let g = &trig.grid;
+        let w = direction(trig, &self.frame, ic, jc);
+        let omega = (g.phi[i[1]] - g.phi[i[0]]) * (trig.theta[j[0]].1 - trig.theta[j[1]].1);
+        l.importance.worth_splitting(w, omega, trig.theta[j[0]].1, l.tau)
+    }
+}
+
 /// Splits the cell over node ranges `i` (φ) and `j` (θ) while |D| at its
-/// centre is below its angular radius, `depth` more times at most.
-fn split<S: DSource>(m: &mut S, trig: &NodeTrig, i: [usize; 2], j: [usize; 2], depth: u32, out: &mut Vec<Cell>) {
+/// centre is below its angular radius, `depth` more times at most; then a
+/// cut leaf `extra` more times where [`Rule::bright`].
+#[allow(clippy::too_many_arguments)]
+fn split<S: DSource>(
+    m: &mut S,
+    rule: &Rule<'_>,
+    trig: &NodeTrig,
+    i: [usize; 2],
+    j: [usize; 2],
+    depth: u32,
+    extra: u32,
+    out: &mut Vec<Cell>,
+) {
     let g = &trig.grid;
     let (ic, jc) = ((i[0] + i[1]) / 2, (j[0] + j[1]) / 2);
     // The radius from the cell's angles and its centre's sine (a node's).
@@ -229,18 +316,30 @@ fn split<S: DSource>(m: &mut S, trig: &NodeTrig, i: [usize; 2], j: [usize; 2], d
         0.5 * ((dphi * trig.theta_sin[jc]).powi(2) + dtheta.powi(2)).sqrt()
     };
     if depth > 0 && m.d(ic, jc).abs() < radius() {
-        for (a, b) in
-            [([i[0], ic], [j[0], jc]), ([ic, i[1]], [j[0], jc]), ([i[0], ic], [jc, j[1]]), ([ic, i[1]], [jc, j[1]])]
-        {
-            split(m, trig, a, b, depth - 1, out);
+        for (a, b) in quarters(i, j, (ic, jc)) {
+            split(m, rule, trig, a, b, depth - 1, extra, out);
         }
-    } else {
-        // Only occluded and cut cells are kept: the rest of the hemisphere is visible.
-        let cell = leaf(m, trig, i, j);
-        if cell.boundary != CellBoundary::Visible {
-            out.push(cell);
-        }
+        return;
     }
+    // Only occluded and cut cells are kept: the rest of the hemisphere is visible.
+    let cell = leaf(m, trig, i, j);
+    match cell.boundary {
+        CellBoundary::Visible => {}
+        // A cut cell past the ordinary depth: split again where the lighting is bright.
+        CellBoundary::Line { .. } | CellBoundary::Meridian { .. }
+            if depth == 0 && extra > 0 && rule.bright(trig, i, j, (ic, jc)) =>
+        {
+            for (a, b) in quarters(i, j, (ic, jc)) {
+                split(m, rule, trig, a, b, 0, extra - 1, out);
+            }
+        }
+        _ => out.push(cell),
+    }
+}
+
+/// The four quarters of the cell over node ranges `i`, `j` whose centre node is `c`.
+fn quarters(i: [usize; 2], j: [usize; 2], (ic, jc): (usize, usize)) -> [([usize; 2], [usize; 2]); 4] {
+    [([i[0], ic], [j[0], jc]), ([ic, i[1]], [j[0], jc]), ([i[0], ic], [jc, j[1]]), ([ic, i[1]], [jc, j[1]])]
 }
 
 /// The occluded and cut cells of the hemisphere about `normal` (φ, θ in the
@@ -254,29 +353,32 @@ pub fn build(field: &Field<'_>, normal: Vec3, depth: u32) -> Vec<Cell> {
 /// [`build`], appending the cells to `out`, with `memo` a buffer the
 /// caller reuses from point to point.
 pub fn build_into(field: &Field<'_>, normal: Vec3, depth: u32, memo: &mut Vec<f32>, out: &mut Vec<Cell>) {
-    build_shared(field, normal, depth, memo, None, out);
+    build_shared(field, normal, (depth, None), memo, None, out);
 }
 
 /// [`build_into`] for a point whose frame (`normal`, by its bits) is one
 /// that many points share, numbered `frame`: the blended maps' values at
-/// the nodes come from (and go to) the thread's `cache`. The same cells.
+/// the nodes come from (and go to) the thread's `cache`, whose blocks hold
+/// the ordinary grid of `depth`. The same cells.
 pub fn build_shared(
     field: &Field<'_>,
     normal: Vec3,
-    depth: u32,
+    (depth, lighting): (u32, Option<&LightingSplit<'_>>),
     memo: &mut Vec<f32>,
     shared: Option<(&mut NodeCache, u32)>,
     out: &mut Vec<Cell>,
 ) {
     let n = normal.normalize_or(Vec3::Y);
     let (t, b) = onb(n);
-    let mut memo = Memo::new(field, Frame { t, b, n }, depth, memo);
+    let extra = LightingSplit::levels_of(lighting);
+    let mut memo = Memo::new(field, Frame { t, b, n }, (depth, extra), memo);
     if let Some((cache, frame)) = shared
         && let Some(blocks) = cache.blocks_for(field, frame)
     {
         memo.shared = Some((cache, blocks));
     }
-    cells_from(&mut memo, depth, out);
+    let rule = Rule { frame: Frame { t, b, n }, lighting };
+    cells_from(&mut memo, &rule, depth, out);
 }
 
 /// Nodes of the [`Grid`] of `depth` (what a [`NodeCache`] block holds).
@@ -286,25 +388,36 @@ pub fn node_count(depth: u32) -> usize {
 }
 
 /// The same cells from D at every node of `grid` (`values[j·Nφ + i]`,
-/// `grid` built for `depth`).
-pub fn build_from_grid(grid: &Grid, values: &[f32], depth: u32) -> Vec<Cell> {
-    assert_eq!(grid.len(), node_count(depth), "the grid of depth {depth}");
+/// `grid` built for `depth` plus the lighting's levels; `normal` the
+/// point's, for those).
+pub fn build_from_grid(
+    grid: &Grid,
+    values: &[f32],
+    (depth, lighting): (u32, Option<&LightingSplit<'_>>),
+    normal: Vec3,
+) -> Vec<Cell> {
+    let total = depth + LightingSplit::levels_of(lighting);
+    assert_eq!(grid.len(), node_count(total), "the grid of depth {total}");
+    let n = normal.normalize_or(Vec3::Y);
+    let (t, b) = onb(n);
     let mut out = Vec::new();
-    cells_from(&mut GridSource { n_phi: grid.phi.len(), values }, depth, &mut out);
+    let rule = Rule { frame: Frame { t, b, n }, lighting };
+    cells_from(&mut GridSource { n_phi: grid.phi.len(), values }, &rule, depth, &mut out);
     out
 }
 
 /// Appends the occluded and cut leaves to `out`, base cell by base cell
 /// (row-major in (θ, φ)), each base cell's leaves together: the order
 /// shading's [`crate::shading::cells::CellSet`] buckets them by.
-fn cells_from<S: DSource>(m: &mut S, depth: u32, out: &mut Vec<Cell>) {
-    let trig = node_trig(depth);
-    // A base cell spans 2^(depth + 1) steps of the grid each way.
-    let step = 1usize << (depth + 1);
+fn cells_from<S: DSource>(m: &mut S, rule: &Rule<'_>, depth: u32, out: &mut Vec<Cell>) {
+    let extra = LightingSplit::levels_of(rule.lighting);
+    let trig = node_trig(depth + extra);
+    // A base cell spans 2^(depth + extra + 1) steps of the grid each way.
+    let step = 1usize << (depth + extra + 1);
     let (np, nt) = BASE;
     for j in 0..nt as usize {
         for i in 0..np as usize {
-            split(m, trig, [i * step, (i + 1) * step], [j * step, (j + 1) * step], depth, out);
+            split(m, rule, trig, [i * step, (i + 1) * step], [j * step, (j + 1) * step], depth, extra, out);
         }
     }
 }

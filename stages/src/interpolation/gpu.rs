@@ -16,7 +16,7 @@ use super::cells::{Grid, build_from_grid};
 use super::{InterpolationParams, blend, points};
 use crate::distance_transform::gpu::workgroups;
 use crate::visibility_maps::geometry::TraceScene;
-use avis_pipeline::artifact::{Camera, Cell, PosedScene, SampleSet, ShadingVisibility, Ssdf};
+use avis_pipeline::artifact::{Camera, Cell, LightingSg, PosedScene, SampleSet, ShadingVisibility, Ssdf};
 use avis_pipeline::gpu::{Binding, ComputeKernel, GpuContext, GpuError};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -77,14 +77,18 @@ pub fn interpolate(
     camera: &Camera,
     samples: &SampleSet,
     ssdf: &Ssdf,
+    lighting: Option<&LightingSg>,
     p: &InterpolationParams,
 ) -> Result<ShadingVisibility, GpuError> {
-    if p.cell_depth > MAX_GPU_DEPTH {
+    let importance = p.importance(lighting, scene);
+    let split = p.lighting_split(importance.as_ref());
+    let depth = p.cell_depth + super::cells::LightingSplit::levels_of(split.as_ref());
+    if depth > MAX_GPU_DEPTH {
         return Err(GpuError::Dispatch {
             kernel: KERNEL.label.into(),
             message: format!(
-                "cell_depth {} > {MAX_GPU_DEPTH}: the GPU evaluates the full grid of corners; use --backend cpu",
-                p.cell_depth
+                "cell_depth {} + lighting_depth {} > {MAX_GPU_DEPTH}: the GPU evaluates the full grid of corners; use --backend cpu",
+                p.cell_depth, p.lighting_depth
             ),
         });
     }
@@ -101,7 +105,7 @@ pub fn interpolate(
             (f.blend(), f.own().map(|(v, frame)| (v.to_vec(), frame)))
         })
         .collect();
-    let grid = Grid::new(p.cell_depth);
+    let grid = Grid::new(depth);
     let nodes: Vec<[f32; 4]> = grid
         .theta
         .iter()
@@ -122,6 +126,7 @@ pub fn interpolate(
     let mut size = (MAX_VALUES / nodes.len()).max(1);
     while start < pts.len() {
         let end = (start + size).min(pts.len());
+        let normals: Vec<Vec3> = pts[start..end].iter().map(|sp| sp.normal).collect();
         let mut local: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
         let (mut frames, mut values, mut entries, mut batch) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for (sp, (blend, own)) in pts[start..end].iter().zip(&fields[start..end]) {
@@ -185,7 +190,10 @@ pub fn interpolate(
             workgroups(batch.len() * nodes.len()),
         )?;
         let d: Vec<f32> = bytemuck::pod_collect_to_vec(&result[0]);
-        cells_of.par_extend(d.par_chunks(nodes.len()).map(|grid_d| build_from_grid(&grid, grid_d, p.cell_depth)));
+        let rule = (p.cell_depth, split.as_ref());
+        cells_of.par_extend(
+            d.par_chunks(nodes.len()).zip(&normals).map(|(grid_d, &n)| build_from_grid(&grid, grid_d, rule, n)),
+        );
         start = end;
     }
     let mut out = ShadingVisibility {

@@ -31,7 +31,13 @@
 //!    centre is below its angular radius, up to `cell_depth` splits. A leaf
 //!    whose four corners agree is visible or occluded; otherwise the zero
 //!    crossings on its edges give the iso-line θ = kφ + b, or φ = c when
-//!    they lie on one meridian. Only occluded and cut cells are stored: the
+//!    they lie on one meridian. Past `cell_depth` a cut cell is split up to
+//!    `lighting_depth` more times where the SG lighting's bound over it,
+//!    times its solid angle and best cosine, reaches `lighting_split` of the
+//!    sky's mean irradiance ([`importance`]): a straight iso-line misplaces
+//!    a curved boundary by a sliver of the cell, and only under a bright
+//!    lobe does the sliver weigh (glossy_studio's softboxes: 6.61 → 5.80 %
+//!    with 7 % more cells). Only occluded and cut cells are stored: the
 //!    rest of the hemisphere is visible, which is also how shading uses them
 //!    (integrate the unoccluded lobe once, subtract what the cells block).
 //!    At most [`blend::MAX_BLEND`] samples, the best-weighted, are blended.
@@ -39,9 +45,10 @@
 pub mod blend;
 pub mod cells;
 pub mod gpu;
+pub mod importance;
 pub mod points;
 
-use avis_pipeline::artifact::{ArtifactKind, Camera, PosedScene, SampleSet, ShadingVisibility, Ssdf};
+use avis_pipeline::artifact::{ArtifactKind, Camera, LightingSg, PosedScene, SampleSet, ShadingVisibility, Ssdf};
 use avis_pipeline::gpu::GpuContext;
 use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
 use serde::{Deserialize, Serialize};
@@ -58,12 +65,43 @@ pub struct InterpolationParams {
     /// Normal spread (degrees) past which a pixel is traced again at
     /// (aa + 2)² sub-samples ([`points::Sampling`]).
     pub refine_spread_deg: f32,
+    /// τ of the lighting's splits past `cell_depth` ([`importance`]; 0: none).
+    #[serde(default)]
+    pub lighting_split: f32,
+    /// Most splits past `cell_depth` where the lighting is bright (needs the `lighting` input).
+    #[serde(default)]
+    pub lighting_depth: u32,
 }
 
 impl InterpolationParams {
     /// How the pixels are sampled.
     pub fn sampling(&self) -> points::Sampling {
         points::Sampling { aa: self.aa, refine_spread_deg: self.refine_spread_deg }
+    }
+
+    /// Whether the cells split past `cell_depth` where the lighting is bright.
+    pub fn splits_by_lighting(&self) -> bool {
+        self.lighting_depth > 0 && self.lighting_split > 0.0
+    }
+
+    /// The lighting's bound for the splits past `cell_depth`, where they are
+    /// on and some cell can reach τ ([`importance::Importance::can_split`]).
+    pub fn importance(&self, lighting: Option<&LightingSg>, scene: &PosedScene) -> Option<importance::Importance> {
+        let l = lighting.filter(|_| self.splits_by_lighting())?;
+        let imp = importance::Importance::new(l, &scene.environment, cells::max_radius(self.cell_depth));
+        imp.can_split(cells::leaf_side(self.cell_depth), self.lighting_split).then_some(imp)
+    }
+
+    /// The splits past `cell_depth` by `importance` (None: none).
+    pub fn lighting_split<'a>(
+        &self,
+        importance: Option<&'a importance::Importance>,
+    ) -> Option<cells::LightingSplit<'a>> {
+        importance.map(|importance| cells::LightingSplit {
+            importance,
+            tau: self.lighting_split,
+            levels: self.lighting_depth,
+        })
     }
 }
 
@@ -81,12 +119,15 @@ impl Stage for Interpolation {
     // 9: polynomial atan2 in the map lookups (error ≤ 4e-7 rad).
     // 10: silhouettes, object borders and spreads past `refine_spread_deg` refined at (aa + 2)².
     // 11: a flat-shaded triangle's hits keep its vertex normal's bits.
-    const VERSION: u32 = 11;
+    // 12: cut cells split past `cell_depth` where the lighting is bright.
+    const VERSION: u32 = 12;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
         Slot::required("samples", ArtifactKind::SampleSet),
         Slot::required("ssdf", ArtifactKind::Ssdf),
+        // The SG lighting, read by the splits past `cell_depth` alone.
+        Slot::optional("lighting", ArtifactKind::LightingSg),
     ];
     const HAS_GPU: bool = true;
 
@@ -96,7 +137,8 @@ impl Stage for Interpolation {
         ctx: &RunContext,
     ) -> Result<ShadingVisibility, StageError> {
         let (scene, camera, samples, ssdf) = checked(p, inputs)?;
-        let out = interpolate(scene, camera, samples, ssdf, p);
+        let lighting = inputs.optional::<LightingSg>("lighting")?;
+        let out = interpolate(scene, camera, samples, ssdf, lighting, p);
         record(ctx, &out);
         Ok(out)
     }
@@ -108,7 +150,8 @@ impl Stage for Interpolation {
         ctx: &RunContext,
     ) -> Result<ShadingVisibility, StageError> {
         let (scene, camera, samples, ssdf) = checked(p, inputs)?;
-        let out = gpu::interpolate(g, scene, camera, samples, ssdf, p)?;
+        let lighting = inputs.optional::<LightingSg>("lighting")?;
+        let out = gpu::interpolate(g, scene, camera, samples, ssdf, lighting, p)?;
         record(ctx, &out);
         Ok(out)
     }
@@ -136,12 +179,25 @@ fn checked<'a>(
             message: format!("{} SSDF maps for {} samples", ssdf.map_count, samples.samples.len()),
         });
     }
-    if !p.sampling().is_valid() || p.cell_depth > 8 {
+    if !p.sampling().is_valid()
+        || p.cell_depth + p.lighting_depth > 8
+        || !(p.lighting_split.is_finite() && p.lighting_split >= 0.0)
+    {
         return Err(StageError::Params {
             stage: Interpolation::NAME,
             message: format!(
-                "aa {} must be 1..=16, cell_depth {} ≤ 8 and refine_spread_deg {} in 0..=180",
-                p.aa, p.cell_depth, p.refine_spread_deg
+                "aa {} must be 1..=16, cell_depth {} + lighting_depth {} ≤ 8, lighting_split {} ≥ 0 and refine_spread_deg {} in 0..=180",
+                p.aa, p.cell_depth, p.lighting_depth, p.lighting_split, p.refine_spread_deg
+            ),
+        });
+    }
+    if p.splits_by_lighting() && inputs.optional::<LightingSg>("lighting")?.is_none() {
+        return Err(StageError::Input {
+            stage: Interpolation::NAME,
+            slot: "lighting",
+            message: format!(
+                "lighting_depth {} and lighting_split {} split cells by the lighting: connect the SG lighting",
+                p.lighting_depth, p.lighting_split
             ),
         });
     }
@@ -154,9 +210,10 @@ pub fn interpolate(
     camera: &Camera,
     samples: &SampleSet,
     ssdf: &Ssdf,
+    lighting: Option<&LightingSg>,
     p: &InterpolationParams,
 ) -> ShadingVisibility {
-    interpolate_with(scene, camera, samples, ssdf, p, crate::frame::FrameReuse::Shared)
+    interpolate_with(scene, camera, samples, ssdf, lighting, p, crate::frame::FrameReuse::Shared)
 }
 
 /// [`interpolate`], the maps' node values shared within a flat face's frame
@@ -166,6 +223,7 @@ pub fn interpolate_with(
     camera: &Camera,
     samples: &SampleSet,
     ssdf: &Ssdf,
+    lighting: Option<&LightingSg>,
     p: &InterpolationParams,
     reuse: crate::frame::FrameReuse,
 ) -> ShadingVisibility {
@@ -175,12 +233,16 @@ pub fn interpolate_with(
     let index = blend::SampleIndex::new(samples);
     let beta = p.normal_tolerance_deg.to_radians();
     let frames = crate::frame::SharedFrames::new(pts.iter().map(|sp| sp.normal), reuse);
+    let importance = p.importance(lighting, scene);
+    let split = p.lighting_split(importance.as_ref());
+    // The shared frames' caches hold the ordinary grid (see `cells::build_shared`).
+    let nodes = cells::node_count(p.cell_depth);
     // Chunks of points, each thread reusing its buffers and each chunk
     // appending to one cell list (no allocation per point).
     let chunks: Vec<ChunkCells> = pts
         .par_chunks(POINTS_PER_CHUNK)
         .map_init(
-            || (blend::Scratch::default(), Vec::new(), blend::NodeCache::new(cells::node_count(p.cell_depth))),
+            || (blend::Scratch::default(), Vec::new(), blend::NodeCache::new(nodes)),
             |(scratch, memo, cache), chunk| {
                 let mut cells = Vec::new();
                 let counts = chunk
@@ -189,7 +251,8 @@ pub fn interpolate_with(
                         let field = blend::field_with(scratch, &index, samples, ssdf, &ts, sp, beta);
                         let before = cells.len();
                         let shared = frames.id(sp.normal).map(|f| (&mut *cache, f));
-                        cells::build_shared(&field, sp.normal, p.cell_depth, memo, shared, &mut cells);
+                        let depth = (p.cell_depth, split.as_ref());
+                        cells::build_shared(&field, sp.normal, depth, memo, shared, &mut cells);
                         (field.own_map(), (cells.len() - before) as u32)
                     })
                     .collect();

@@ -134,7 +134,9 @@ fn sweeps() -> Vec<(&'static str, Vec<&'static str>)> {
         ("brdf_lobes", vec!["1", "2", "3"]),
         ("map", vec!["16x4", "128x32"]),
         ("base_spacing", vec!["0.08", "0.01"]),
+        ("refine_threshold", vec!["0.1", "0.02"]),
         ("cell_depth", vec!["0", "2"]),
+        ("lighting_depth", vec!["0", "1", "3"]),
         ("cell_quadrature", vec!["1", "3"]),
         ("aa", vec!["1", "3"]),
         ("lambda_split", vec!["4", "64"]),
@@ -157,7 +159,9 @@ fn with_knob(scene: &Scene, knob: &str, value: &str) -> Scene {
             q.map_theta = b.parse().ok();
         }
         "base_spacing" => q.base_spacing = Some(f()),
+        "refine_threshold" => q.refine_threshold = Some(f()),
         "cell_depth" => q.cell_depth = Some(u()),
+        "lighting_depth" => q.lighting_depth = Some(u()),
         "cell_quadrature" => q.cell_quadrature = Some(u()),
         "lambda_split" => q.lambda_split = Some(f()),
         "refine_spread_deg" => q.refine_spread_deg = Some(f()),
