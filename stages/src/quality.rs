@@ -38,16 +38,23 @@
 //! Since 2026-12-18 (the nineteenth session) `default`, `high` and `ultra`
 //! split a cut cell past `cell_depth` where the SG lighting over it can
 //! carry τ = 0.3 of the sky's mean irradiance (`lighting_split`, up to
-//! `lighting_depth` 2 / 2 / 1 more times; ultra's depth 3 + 1 is the GPU
-//! twin's deepest grid), and refine the sampling where 5 % of the maps'
-//! texels differ (`refine_threshold` 0.05, it was 0.1). At 96 × 72 against
-//! the 16 384-spp reference that took glossy_studio's `default` from 6.61 %
-//! to 4.89 % (the lighting splits alone 5.80 %, 364 k → 390 k cells; at
-//! τ = 1 and 10 the same gain) and `high` from 3.98 % to 3.77 %, glossy_park
-//! 3.46 → 3.25 %, glossy_city 2.66 → 2.59 %; under city.hdr no cell reaches
-//! τ (the default scene's cells are unchanged), and the finer refinement
-//! costs the default scene 0.37 s cold (13 691 → 17 514 samples at 160 ×
-//! 120) and nothing warm.
+//! `lighting_depth` more times; ultra's depth 3 + 1 is the GPU twin's
+//! deepest grid), and refine the sampling where 5 % of the maps' texels
+//! differ (`refine_threshold` 0.05, it was 0.1). At 96 × 72 against the
+//! 16 384-spp reference that took glossy_studio's `default` from 6.61 % to
+//! 4.89 % (cell depth 1 and two lighting levels; the lighting splits alone
+//! 5.80 %, 340 k → 390 k cells, and τ = 1 or 10 the same) and `high` from
+//! 3.98 % to 3.77 %. `default` then dropped its ordinary split for a third
+//! lighting level (cell depth 0 + 3): a 30° base cell is large enough for
+//! city.hdr's bright sky to reach τ, so the lighting splits what it must
+//! and leaves the rest whole. Against depth 1 + 2 that reads 2.42 / 2.68 /
+//! 3.33 / 4.92 % on the default scene (160 × 120), glossy_city, glossy_park
+//! and glossy_studio (96 × 72) where 1 + 2 read 2.40 / 2.59 / 3.25 / 4.89 %,
+//! for 40 % fewer cells on the default scene and a warm frame 0.2–0.3 s
+//! shorter at 512 × 384 (three interleaved renders each), which keeps it
+//! under 2 s in the machine's slow windows too. The finer sampling costs
+//! the default scene 0.37 s cold (13 691 → 17 514 samples at 160 × 120) and
+//! nothing warm, and moves its error by under 0.01 %.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};
@@ -137,7 +144,7 @@ pub fn preset(name: &str) -> Option<Quality> {
             aa: 1,
             ..base
         },
-        "default" => Quality { lighting_split: 0.3, lighting_depth: 2, refine_threshold: 0.05, ..base },
+        "default" => Quality { cell_depth: 0, lighting_split: 0.3, lighting_depth: 3, refine_threshold: 0.05, ..base },
         "high" => Quality {
             sg_lobes: 128,
             base_spacing: 0.01,

@@ -264,7 +264,7 @@ fn turning_the_lobes_instead_of_refitting_holds_its_tolerance() {
 }
 
 /// The interpolation reads the SG lighting only where its cells split by
-/// it: `default` (lighting_depth 2) connects `sg_lighting_fit`, and a scene
+/// it: `default` (lighting_depth 3) connects `sg_lighting_fit`, and a scene
 /// that sets lighting_depth = 0 does not (the DAG, and so every digest, as
 /// before the rule); the plan's reason says so.
 #[test]
@@ -275,7 +275,7 @@ fn the_interpolation_reads_the_lighting_only_for_its_splits() {
     };
     let scene = load_scene(&fixtures().join("scenes/glossy_studio.toml")).unwrap();
     let p = plan(&scene, &PlanOptions::default()).unwrap();
-    assert_eq!((p.quality.lighting_depth, p.quality.lighting_split), (2, 0.3));
+    assert_eq!((p.quality.lighting_depth, p.quality.lighting_split), (3, 0.3));
     assert_eq!(lit_input(&p).as_deref(), Some("sg_lighting_fit"));
     assert!(
         entry(&p, "interpolation").reason.contains("reads sg_lighting_fit"),

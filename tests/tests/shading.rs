@@ -338,9 +338,11 @@ fn glossy_scenes_error_falls_across_the_presets() {
     // 9.66 / 2.18 / 1.73 %, 45.3 / 2.94 / 2.13 % and 39.9 / 6.82 / 4.35 %; city and park against their
     // quiet references (noise 0.57 %, 0.62 %), the same build: 9.68 / 1.90 / 1.42 % and 45.7 / 2.29 / 1.54 %;
     // with `default` at L = 32 (2026-12-17, seventeenth session) 9.68 / 2.17 / 1.42 % and 45.7 / 2.33 / 1.54 %,
-    // studio 39.9 / 6.81 / 4.35 %.
+    // studio 39.9 / 6.81 / 4.35 %. 2026-12-18 (nineteenth session), with the cells split where the
+    // lighting is bright and the sampling refined at 0.05 (default at cell depth 0 + 3): city 9.68 /
+    // 2.20 / 1.43 %, park 45.7 / 2.14 / 1.54 %, studio 39.9 / 5.15 / 4.13 %.
     for (name, default_bound, high_bound) in
-        [("glossy_city", 0.04, 0.025), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.075, 0.05)]
+        [("glossy_city", 0.04, 0.025), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.06, 0.045)]
     {
         let (noise, errors) = if name == "glossy_studio" {
             preset_errors(name, 96, 72, 2048)
