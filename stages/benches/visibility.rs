@@ -135,14 +135,7 @@ fn interpolation(c: &mut Criterion) {
     let samples = default_samples(&scene);
     let layout = VisibilityParams { n_phi: 64, n_theta: 16, normal_tolerance_deg: 25.0 }.layout();
     let ssdf = distance_transform::cpu::transform(&cpu::trace(&scene, &samples.samples, &layout), 0.39);
-    let p = InterpolationParams {
-        aa: 2,
-        normal_tolerance_deg: 25.0,
-        cell_depth: 1,
-        refine_spread_deg: 180.0,
-        lighting_split: 0.0,
-        lighting_depth: 0,
-    };
+    let p = InterpolationParams::unlit(2, 1);
     let points = interpolate(&scene, &camera, &samples, &ssdf, None, &p).points.len() as u64;
     let mut g = c.benchmark_group("interpolation");
     g.sample_size(10);

@@ -228,7 +228,8 @@ fn cells_keep_the_maps_visible_solid_angle() {
     for normal in [Vec3::Y, Vec3::new(0.3, 0.9, -0.2)] {
         let n = normal.normalize_or(Vec3::Y);
         let (t, b) = onb(n);
-        for depth in 0..=3 {
+        // D at every node of the grid of `depth`.
+        let grid_values = |depth: u32| {
             let grid = cells::Grid::new(depth);
             let values: Vec<f32> = grid
                 .theta
@@ -239,6 +240,10 @@ fn cells_keep_the_maps_visible_solid_angle() {
                     field.d(t * (st * cp) + b * (st * sp) + n * ct)
                 })
                 .collect();
+            (grid, values)
+        };
+        for depth in 0..=3 {
+            let (grid, values) = grid_values(depth);
             assert_eq!(
                 cells::build(&field, normal, depth),
                 cells::build_from_grid(&grid, &values, (depth, None), normal),
@@ -261,16 +266,7 @@ fn cells_keep_the_maps_visible_solid_angle() {
         for (depth, levels) in [(1, 1), (1, 2), (0, 3)] {
             let imp = Importance::new(&lighting, &EnvTransform::default(), cells::max_radius(depth));
             let split = cells::LightingSplit { importance: &imp, tau: 0.05, levels };
-            let grid = cells::Grid::new(depth + levels);
-            let values: Vec<f32> = grid
-                .theta
-                .iter()
-                .flat_map(|&th| grid.phi.iter().map(move |&ph| (ph, th)))
-                .map(|(ph, th)| {
-                    let ((sp, cp), (st, ct)) = (ph.sin_cos(), th.sin_cos());
-                    field.d(t * (st * cp) + b * (st * sp) + n * ct)
-                })
-                .collect();
+            let (grid, values) = grid_values(depth + levels);
             let mut memoised = Vec::new();
             cells::build_shared(&field, normal, (depth, Some(&split)), &mut Vec::new(), None, &mut memoised);
             assert_eq!(
@@ -323,14 +319,7 @@ fn cpu_and_gpu_interpolation_agree() {
     };
     // Depths 0 to 2, and depth 1 split twice more where the softboxes are.
     for (depth, lighting_depth) in [(0, 0), (1, 0), (2, 0), (1, 2)] {
-        let p = InterpolationParams {
-            aa: 2,
-            normal_tolerance_deg: 25.0,
-            cell_depth: depth,
-            refine_spread_deg: 180.0,
-            lighting_split: 0.3,
-            lighting_depth,
-        };
+        let p = InterpolationParams { lighting_split: 0.3, lighting_depth, ..InterpolationParams::unlit(2, depth) };
         let cpu = interpolate(s, c, set, d, Some(l), &p);
         let gpu = gpu::interpolate(g, s, c, set, d, Some(l), &p).unwrap();
         let depth = format!("{depth} + {lighting_depth}");

@@ -658,14 +658,7 @@ fn shared_frame_work_changes_no_bit() {
     else {
         panic!("unexpected artifact kinds")
     };
-    let p = InterpolationParams {
-        aa: 2,
-        normal_tolerance_deg: 25.0,
-        cell_depth: 1,
-        refine_spread_deg: 180.0,
-        lighting_split: 0.0,
-        lighting_depth: 0,
-    };
+    let p = InterpolationParams::unlit(2, 1);
     let shared = interpolate_with(s, c, set, d, None, &p, FrameReuse::Shared);
     let alone = interpolate_with(s, c, set, d, None, &p, FrameReuse::PerPoint);
     // With the lighting's splits past the ordinary depth (their nodes

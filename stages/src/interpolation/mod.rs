@@ -74,6 +74,20 @@ pub struct InterpolationParams {
 }
 
 impl InterpolationParams {
+    /// aa² rays per pixel and cells of `cell_depth` split by D alone (no
+    /// lighting input), β = 25°, only silhouettes and borders refined: the
+    /// knobs the tests and benchmarks that call the stage directly start from.
+    pub fn unlit(aa: u32, cell_depth: u32) -> Self {
+        InterpolationParams {
+            aa,
+            normal_tolerance_deg: 25.0,
+            cell_depth,
+            refine_spread_deg: 180.0,
+            lighting_split: 0.0,
+            lighting_depth: 0,
+        }
+    }
+
     /// How the pixels are sampled.
     pub fn sampling(&self) -> points::Sampling {
         points::Sampling { aa: self.aa, refine_spread_deg: self.refine_spread_deg }
