@@ -118,6 +118,17 @@ fn bad_values_name_the_key() {
         assert_eq!(e.key.as_deref(), Some(key), "{msg}");
         assert!(e.line.is_some(), "{msg}");
     }
+    // The lighting's splits: τ out of range, and a depth past the subdivision's 8.
+    for (quality, key) in [
+        ("lighting_split = -1.0", "quality.lighting_split"),
+        ("lighting_split = nan", "quality.lighting_split"),
+        ("cell_depth = 6\nlighting_depth = 3", "quality.lighting_depth"),
+        ("lighting_depth = 9", "quality.lighting_depth"),
+    ] {
+        let (e, msg) = load_err(&format!("{}\n[quality]\n{quality}\n", minimal("")));
+        assert_eq!(e.key.as_deref(), Some(key), "{quality}: {msg}");
+        assert!(e.line.is_some(), "{msg}");
+    }
     let (e, msg) = load_err(&minimal("material = \"gold\"\n"));
     assert_eq!(e.key.as_deref(), Some("objects[0].material"), "{msg}");
     assert!(msg.contains("gold"));

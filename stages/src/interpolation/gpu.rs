@@ -87,7 +87,7 @@ pub fn interpolate(
         return Err(GpuError::Dispatch {
             kernel: KERNEL.label.into(),
             message: format!(
-                "cell_depth {} + lighting_depth {} > {MAX_GPU_DEPTH}: the GPU evaluates the full grid of corners; use --backend cpu",
+                "cell_depth {} + lighting_depth {} > {MAX_GPU_DEPTH}: the GPU evaluates the full grid of corners; lower either in [quality], or use --backend cpu",
                 p.cell_depth, p.lighting_depth
             ),
         });

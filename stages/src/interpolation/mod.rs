@@ -193,17 +193,18 @@ fn checked<'a>(
             message: format!("{} SSDF maps for {} samples", ssdf.map_count, samples.samples.len()),
         });
     }
-    if !p.sampling().is_valid()
-        || p.cell_depth + p.lighting_depth > 8
-        || !(p.lighting_split.is_finite() && p.lighting_split >= 0.0)
-    {
-        return Err(StageError::Params {
-            stage: Interpolation::NAME,
-            message: format!(
-                "aa {} must be 1..=16, cell_depth {} + lighting_depth {} ≤ 8, lighting_split {} ≥ 0 and refine_spread_deg {} in 0..=180",
-                p.aa, p.cell_depth, p.lighting_depth, p.lighting_split, p.refine_spread_deg
-            ),
-        });
+    let bad = |message: String| Err(StageError::Params { stage: Interpolation::NAME, message });
+    if !p.sampling().is_valid() {
+        return bad(format!("aa {} must be 1..=16 and refine_spread_deg {} in 0..=180", p.aa, p.refine_spread_deg));
+    }
+    if p.cell_depth + p.lighting_depth > 8 {
+        return bad(format!(
+            "cell_depth {} + lighting_depth {} must be at most 8: lower either in [quality]",
+            p.cell_depth, p.lighting_depth
+        ));
+    }
+    if !(p.lighting_split.is_finite() && p.lighting_split >= 0.0) {
+        return bad(format!("lighting_split {} must be a finite τ ≥ 0 (0: no lighting splits)", p.lighting_split));
     }
     if p.splits_by_lighting() && inputs.optional::<LightingSg>("lighting")?.is_none() {
         return Err(StageError::Input {
