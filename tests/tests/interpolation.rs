@@ -246,13 +246,13 @@ fn cells_keep_the_maps_visible_solid_angle() {
             let (grid, values) = grid_values(depth);
             assert_eq!(
                 cells::build(&field, normal, depth),
-                cells::build_from_grid(&grid, &values, (depth, None), normal),
+                cells::build_from_grid(&grid, &values, depth, normal, None),
                 "depth {depth}, normal {normal}"
             );
         }
         // With the lighting's splits past the ordinary depth: a bright lobe
-        // over the box's top edge (the memo evaluates the deeper nodes on
-        // demand, outside its grid; the GPU twin's grid holds them all).
+        // by the box's top edge (the memo and the grid's reader both evaluate
+        // the deeper nodes from the field, outside their grids).
         let lobe = SgLobe { axis: Vec3::new(0.34, 0.94, 0.0).normalize(), sharpness: 80.0, amplitude: [40.0; 3] };
         let sky = SgLobe { axis: Vec3::Y, sharpness: 0.0, amplitude: [0.2; 3] };
         let lighting = LightingSg {
@@ -266,12 +266,12 @@ fn cells_keep_the_maps_visible_solid_angle() {
         for (depth, levels) in [(1, 1), (1, 2), (0, 3)] {
             let imp = Importance::new(&lighting, &EnvTransform::default(), cells::max_radius(depth));
             let split = cells::LightingSplit { importance: &imp, tau: 0.05, levels };
-            let (grid, values) = grid_values(depth + levels);
+            let (grid, values) = grid_values(depth);
             let mut memoised = Vec::new();
             cells::build_shared(&field, normal, (depth, Some(&split)), &mut Vec::new(), None, &mut memoised);
             assert_eq!(
                 memoised,
-                cells::build_from_grid(&grid, &values, (depth, Some(&split)), normal),
+                cells::build_from_grid(&grid, &values, depth, normal, Some((&split, &field))),
                 "depth {depth} + {levels}, normal {normal}"
             );
             if normal == Vec3::Y {
@@ -317,8 +317,9 @@ fn cpu_and_gpu_interpolation_agree() {
     else {
         panic!("unexpected artifact kinds")
     };
-    // Depths 0 to 2, and depth 1 split twice more where the softboxes are.
-    for (depth, lighting_depth) in [(0, 0), (1, 0), (2, 0), (1, 2)] {
+    // Depths 0 to 2, and split two / three more times where the softboxes
+    // are (`default` is 0 + 3): the deeper corners on the CPU in both twins.
+    for (depth, lighting_depth) in [(0, 0), (1, 0), (2, 0), (1, 2), (0, 3)] {
         let p = InterpolationParams { lighting_split: 0.3, lighting_depth, ..InterpolationParams::unlit(2, depth) };
         let cpu = interpolate(s, c, set, d, Some(l), &p);
         let gpu = gpu::interpolate(g, s, c, set, d, Some(l), &p).unwrap();

@@ -138,15 +138,25 @@ impl Memo<'_, '_> {
     }
 }
 
-/// D read from a grid of node values (see [`Grid`]), `values[j·Nφ + i]`.
-struct GridSource<'a> {
+/// D read from a grid of node values of the ordinary depth (see [`Grid`]),
+/// `values[j·Nφ + i]`; the nodes only the lighting's splits reach from the
+/// point's field, as the memo evaluates them.
+struct GridSource<'a, 'f> {
     n_phi: usize,
     values: &'a [f32],
+    /// The lighting's levels (see [`Memo`]).
+    shift: u32,
+    /// The field, the full grid's angles and the point's frame, for the deeper nodes.
+    deeper: Option<(&'a Field<'f>, &'static NodeTrig, Frame)>,
 }
 
-impl DSource for GridSource<'_> {
+impl DSource for GridSource<'_, '_> {
     fn d(&mut self, i: usize, j: usize) -> f32 {
-        self.values[j * self.n_phi + i]
+        let mask = (1usize << self.shift) - 1;
+        match &self.deeper {
+            Some((field, trig, frame)) if (i | j) & mask != 0 => field.d(direction(trig, frame, i, j)),
+            _ => self.values[(j >> self.shift) * self.n_phi + (i >> self.shift)],
+        }
     }
 }
 
@@ -388,21 +398,26 @@ pub fn node_count(depth: u32) -> usize {
 }
 
 /// The same cells from D at every node of `grid` (`values[j·Nφ + i]`,
-/// `grid` built for `depth` plus the lighting's levels; `normal` the
-/// point's, for those).
+/// `grid` built for `depth`) for the point of normal `normal`; with the
+/// lighting's splits, the nodes past `depth` from the point's `field` (the
+/// GPU twin evaluates the ordinary grid, the CPU the few deeper nodes, as
+/// the CPU twin does).
 pub fn build_from_grid(
     grid: &Grid,
     values: &[f32],
-    (depth, lighting): (u32, Option<&LightingSplit<'_>>),
+    depth: u32,
     normal: Vec3,
+    lighting: Option<(&LightingSplit<'_>, &Field<'_>)>,
 ) -> Vec<Cell> {
-    let total = depth + LightingSplit::levels_of(lighting);
-    assert_eq!(grid.len(), node_count(total), "the grid of depth {total}");
+    assert_eq!(grid.len(), node_count(depth), "the grid of depth {depth}");
     let n = normal.normalize_or(Vec3::Y);
     let (t, b) = onb(n);
+    let split = lighting.map(|(s, _)| s);
+    let shift = LightingSplit::levels_of(split);
+    let deeper = lighting.map(|(_, field)| (field, node_trig(depth + shift), Frame { t, b, n }));
     let mut out = Vec::new();
-    let rule = Rule { frame: Frame { t, b, n }, lighting };
-    cells_from(&mut GridSource { n_phi: grid.phi.len(), values }, &rule, depth, &mut out);
+    let rule = Rule { frame: Frame { t, b, n }, lighting: split };
+    cells_from(&mut GridSource { n_phi: grid.phi.len(), values, shift, deeper }, &rule, depth, &mut out);
     out
 }
 

@@ -8,7 +8,9 @@
 //! [`super::blend::field`]), the own maps of the points no sample
 //! qualifies for (rare), and the subdivision into cells, which reads the
 //! GPU's grid through [`super::cells::build_from_grid`] with the same
-//! decisions as [`super::cells::build`]. f32 `sin`, `cos` and `atan2` on the
+//! decisions as [`super::cells::build`] (and evaluates the few corners
+//! past `cell_depth` that the lighting's splits reach from the same
+//! fields, as the CPU twin does: the grid stays the ordinary depth's). f32 `sin`, `cos` and `atan2` on the
 //! device round differently, so a corner's D can differ in the last bits
 //! and, rarely, a cell's sign with it (the parity test bounds the effect).
 
@@ -82,13 +84,12 @@ pub fn interpolate(
 ) -> Result<ShadingVisibility, GpuError> {
     let importance = p.importance(lighting, scene);
     let split = p.lighting_split(importance.as_ref());
-    let depth = p.cell_depth + super::cells::LightingSplit::levels_of(split.as_ref());
-    if depth > MAX_GPU_DEPTH {
+    if p.cell_depth > MAX_GPU_DEPTH {
         return Err(GpuError::Dispatch {
             kernel: KERNEL.label.into(),
             message: format!(
-                "cell_depth {} + lighting_depth {} > {MAX_GPU_DEPTH}: the GPU evaluates the full grid of corners; lower either in [quality], or use --backend cpu",
-                p.cell_depth, p.lighting_depth
+                "cell_depth {} > {MAX_GPU_DEPTH}: the GPU evaluates the full grid of corners; lower it in [quality], or use --backend cpu",
+                p.cell_depth
             ),
         });
     }
@@ -96,16 +97,19 @@ pub fn interpolate(
     let pts = points::shading_points(scene, &ts, camera, p.sampling());
     let index = blend::SampleIndex::new(samples);
     let beta = p.normal_tolerance_deg.to_radians();
-    // Each point's maps: (sample, weight) pairs, or its own map (each
-    // thread's buffers reused from point to point, as the CPU twin does).
-    let fields: Vec<PointMaps> = pts
+    // Each point's field (each thread's buffers reused from point to point,
+    // as the CPU twin does): the GPU evaluates it at the ordinary grid's
+    // nodes, the CPU at the few nodes the lighting's splits reach past it.
+    let point_fields: Vec<blend::Field<'_>> = pts
         .par_iter()
         .map_init(blend::Scratch::default, |scratch, sp| {
-            let f = blend::field_with(scratch, &index, samples, ssdf, &ts, sp, beta);
-            (f.blend(), f.own().map(|(v, frame)| (v.to_vec(), frame)))
+            blend::field_with(scratch, &index, samples, ssdf, &ts, sp, beta)
         })
         .collect();
-    let grid = Grid::new(depth);
+    // Its maps: (sample, weight) pairs, or its own map.
+    let fields: Vec<PointMaps> =
+        point_fields.iter().map(|f| (f.blend(), f.own().map(|(v, frame)| (v.to_vec(), frame)))).collect();
+    let grid = Grid::new(p.cell_depth);
     let nodes: Vec<[f32; 4]> = grid
         .theta
         .iter()
@@ -126,7 +130,6 @@ pub fn interpolate(
     let mut size = (MAX_VALUES / nodes.len()).max(1);
     while start < pts.len() {
         let end = (start + size).min(pts.len());
-        let normals: Vec<Vec3> = pts[start..end].iter().map(|sp| sp.normal).collect();
         let mut local: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
         let (mut frames, mut values, mut entries, mut batch) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for (sp, (blend, own)) in pts[start..end].iter().zip(&fields[start..end]) {
@@ -190,10 +193,11 @@ pub fn interpolate(
             workgroups(batch.len() * nodes.len()),
         )?;
         let d: Vec<f32> = bytemuck::pod_collect_to_vec(&result[0]);
-        let rule = (p.cell_depth, split.as_ref());
-        cells_of.par_extend(
-            d.par_chunks(nodes.len()).zip(&normals).map(|(grid_d, &n)| build_from_grid(&grid, grid_d, rule, n)),
-        );
+        cells_of.par_extend(d.par_chunks(nodes.len()).zip(&pts[start..end]).zip(&point_fields[start..end]).map(
+            |((grid_d, sp), field)| {
+                build_from_grid(&grid, grid_d, p.cell_depth, sp.normal, split.as_ref().map(|s| (s, field)))
+            },
+        ));
         start = end;
     }
     let mut out = ShadingVisibility {

@@ -624,7 +624,7 @@ mod tests {
                     (-inside).clamp(-0.39, 0.39) as f32
                 })
                 .collect();
-            let cells = build_from_grid(&grid, &values, (depth, None), glam::Vec3::Z);
+            let cells = build_from_grid(&grid, &values, depth, glam::Vec3::Z, None);
             let set = CellSet::new(&cells);
             assert!(set.starts.is_some(), "the interpolation's cells come base cell by base cell");
             for _ in 0..200 {
