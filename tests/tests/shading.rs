@@ -505,12 +505,14 @@ fn cpu_and_gpu_shading_agree() {
         assert_eq!((cpu_stats.shading_points, cpu_stats.lobe_pairs), (gpu_stats.shading_points, gpu_stats.lobe_pairs));
         let (a, b) = (cpu_stats.skipped_lookups as f64, gpu_stats.skipped_lookups as f64);
         assert!((a - b).abs() <= 1e-3 * a.max(b) + 2.0, "{name}: skipped {a} on the CPU, {b} on the GPU");
-        // hard_cases since the lighting's splits (2026-12-18): its sun splits the
-        // cells under it to depth 3, and the near-mirror's sun pixels moved
-        // apart (rel 3.07e-5, worst 4.9e-3 of the mean at a pixel 13.6× the mean,
-        // 3.9e-4 of its own value; 4 of its 914 k quadrature nodes differ). Not
-        // traced to one cause; f32 cell-edge distances and the edge search's
-        // reach (where Φ steps by 1.3e-3) are the suspects. Bounded here, not hidden.
+        // hard_cases since `default` reaches depth 3 (2026-12-18): the near-mirror's
+        // sun pixels move apart (rel 3.07e-5, worst 4.9e-3 of the mean at a pixel
+        // 13.6× the mean, 3.9e-4 of its own value; 4 of its 914 k quadrature nodes
+        // differ). It comes with depth-3 cells, not with the lighting's splits:
+        // cell depth 3 with no lighting levels reads the same 3.07e-5 / 4.9e-3,
+        // depth 1 5.1e-7 / 5.5e-5 (ultra is at depth 3 and was not checked here
+        // before). Not traced to one cause; an `fma` in the GPU's iso-line
+        // distance changed nothing. Bounded here, not hidden.
         let (rel_bound, worst_bound) = if name == "hard_cases" { (5e-5, 6e-3) } else { (1e-5, 1e-3) };
         assert!(rel < rel_bound && worst < worst_bound, "{name}: rel {rel}, worst {worst}");
     }
