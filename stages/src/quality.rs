@@ -51,8 +51,9 @@
 //! 3.33 / 4.92 % on the default scene (160 × 120), glossy_city, glossy_park
 //! and glossy_studio (96 × 72) where 1 + 2 read 2.40 / 2.59 / 3.25 / 4.89 %,
 //! for 40 % fewer cells on the default scene and a warm frame 0.2–0.3 s
-//! shorter at 512 × 384 (three interleaved renders each), which keeps it
-//! under 2 s in the machine's slow windows too. The finer sampling costs
+//! shorter at 512 × 384 (three interleaved renders each): 1.43 s against
+//! 1.68 s at the machine's usual speed, 2.14 s against 2.46 s in its
+//! slowest window of that day (README "Speed"). The finer sampling costs
 //! the default scene 0.37 s cold (13 691 → 17 514 samples at 160 × 120) and
 //! nothing warm, and moves its error by under 0.01 %.
 
