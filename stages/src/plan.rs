@@ -147,6 +147,18 @@ pub enum PlanError {
     Dag(#[from] DagError),
 }
 
+/// The interpolation's knobs from the resolved quality.
+fn interpolation_params(q: &crate::quality::Quality) -> InterpolationParams {
+    InterpolationParams {
+        aa: q.aa,
+        normal_tolerance_deg: q.normal_tolerance_deg,
+        cell_depth: q.cell_depth,
+        refine_spread_deg: q.refine_spread_deg,
+        lighting_split: q.lighting_split,
+        lighting_depth: q.lighting_depth,
+    }
+}
+
 /// Builds the DAG for `scene`.
 pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
     let count = scene.render.frames;
@@ -363,14 +375,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             )?;
             names[2].push(n);
             let n = format!("interpolation{suffix}");
-            let ip = InterpolationParams {
-                aa: quality.aa,
-                normal_tolerance_deg: quality.normal_tolerance_deg,
-                cell_depth: quality.cell_depth,
-                refine_spread_deg: quality.refine_spread_deg,
-                lighting_split: quality.lighting_split,
-                lighting_depth: quality.lighting_depth,
-            };
+            let ip = interpolation_params(&quality);
             let mut inputs =
                 vec![("scene", fnode.posed), ("camera", fnode.camera), ("samples", samples), ("ssdf", ssdf)];
             if ip.splits_by_lighting() {
@@ -425,7 +430,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                     String::new()
                 },
                 quality.cell_depth,
-                if quality.lighting_depth > 0 && quality.lighting_split > 0.0 {
+                if interpolation_params(&quality).splits_by_lighting() {
                     format!(
                         ", a cut cell {} more where the SG lighting over it can carry {} of the sky's mean irradiance (reads sg_lighting_fit)",
                         quality.lighting_depth, quality.lighting_split

@@ -12,6 +12,7 @@ use std::f32::consts::{FRAC_PI_2, TAU};
 /// visible space is proven visible without splitting.
 pub const BASE: (u32, u32) = (12, 3);
 
+#[derive(Clone, Copy)]
 struct Frame {
     t: Vec3,
     b: Vec3,
@@ -380,14 +381,15 @@ pub fn build_shared(
 ) {
     let n = normal.normalize_or(Vec3::Y);
     let (t, b) = onb(n);
+    let frame = Frame { t, b, n };
     let extra = LightingSplit::levels_of(lighting);
-    let mut memo = Memo::new(field, Frame { t, b, n }, (depth, extra), memo);
+    let mut memo = Memo::new(field, frame, (depth, extra), memo);
     if let Some((cache, frame)) = shared
         && let Some(blocks) = cache.blocks_for(field, frame)
     {
         memo.shared = Some((cache, blocks));
     }
-    let rule = Rule { frame: Frame { t, b, n }, lighting };
+    let rule = Rule { frame, lighting };
     cells_from(&mut memo, &rule, depth, out);
 }
 
@@ -414,9 +416,10 @@ pub fn build_from_grid(
     let (t, b) = onb(n);
     let split = lighting.map(|(s, _)| s);
     let shift = LightingSplit::levels_of(split);
-    let deeper = lighting.map(|(_, field)| (field, node_trig(depth + shift), Frame { t, b, n }));
+    let frame = Frame { t, b, n };
+    let deeper = lighting.map(|(_, field)| (field, node_trig(depth + shift), frame));
     let mut out = Vec::new();
-    let rule = Rule { frame: Frame { t, b, n }, lighting: split };
+    let rule = Rule { frame, lighting: split };
     cells_from(&mut GridSource { n_phi: grid.phi.len(), values, shift, deeper }, &rule, depth, &mut out);
     out
 }

@@ -65,9 +65,6 @@ struct GpuFrame {
     n: [f32; 4],
 }
 
-/// A point's maps: (sample, weight) pairs, or its own map and frame.
-type PointMaps = (Vec<(u32, f32)>, Option<(Vec<f32>, [Vec3; 3])>);
-
 fn v4(v: Vec3) -> [f32; 4] {
     [v.x, v.y, v.z, 0.0]
 }
@@ -106,9 +103,6 @@ pub fn interpolate(
             blend::field_with(scratch, &index, samples, ssdf, &ts, sp, beta)
         })
         .collect();
-    // Its maps: (sample, weight) pairs, or its own map.
-    let fields: Vec<PointMaps> =
-        point_fields.iter().map(|f| (f.blend(), f.own().map(|(v, frame)| (v.to_vec(), frame)))).collect();
     let grid = Grid::new(p.cell_depth);
     let nodes: Vec<[f32; 4]> = grid
         .theta
@@ -132,16 +126,17 @@ pub fn interpolate(
         let end = (start + size).min(pts.len());
         let mut local: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
         let (mut frames, mut values, mut entries, mut batch) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        for (sp, (blend, own)) in pts[start..end].iter().zip(&fields[start..end]) {
+        for (sp, field) in pts[start..end].iter().zip(&point_fields[start..end]) {
             let first = entries.len() as u32;
-            match own {
+            // The point's own map and frame, or its (sample, weight) pairs.
+            match field.own() {
                 Some((v, [t, b, n])) => {
                     entries.push([frames.len() as u32, 1f32.to_bits()]);
-                    frames.push(GpuFrame { t: v4(*t), b: v4(*b), n: v4(*n) });
+                    frames.push(GpuFrame { t: v4(t), b: v4(b), n: v4(n) });
                     values.extend_from_slice(v);
                 }
                 None => {
-                    for &(s, w) in blend {
+                    for (s, w) in field.blend() {
                         let m = *local.entry(s).or_insert_with(|| {
                             let [t, b, n] = blend::sample_frame(&samples.samples[s as usize]);
                             frames.push(GpuFrame { t: v4(t), b: v4(b), n: v4(n) });
@@ -206,8 +201,8 @@ pub fn interpolate(
         points: Vec::with_capacity(pts.len()),
         cells: vec![],
     };
-    for ((sp, (_, own)), cells) in pts.iter().zip(&fields).zip(cells_of) {
-        out.points.push(sp.to_point(out.cells.len() as u32, cells.len() as u32, own.is_some()));
+    for ((sp, field), cells) in pts.iter().zip(&point_fields).zip(cells_of) {
+        out.points.push(sp.to_point(out.cells.len() as u32, cells.len() as u32, field.own_map()));
         out.cells.extend(cells);
     }
     Ok(out)
