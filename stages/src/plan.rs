@@ -156,6 +156,8 @@ fn interpolation_params(q: &crate::quality::Quality) -> InterpolationParams {
         refine_spread_deg: q.refine_spread_deg,
         lighting_split: q.lighting_split,
         lighting_depth: q.lighting_depth,
+        highlight_contrast: q.highlight_contrast,
+        bright_pixels: q.bright_pixels,
     }
 }
 
@@ -378,7 +380,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             let ip = interpolation_params(&quality);
             let mut inputs =
                 vec![("scene", fnode.posed), ("camera", fnode.camera), ("samples", samples), ("ssdf", ssdf)];
-            if ip.splits_by_lighting() {
+            if ip.reads_lighting() {
                 inputs.push(("lighting", lighting_node));
             }
             let interp = dag.add_stage(&n, configure::<Interpolation>(ip), &inputs, frame)?;
@@ -428,12 +430,26 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                     format!(" or their normals spread past {}°", quality.refine_spread_deg)
                 } else {
                     String::new()
+                } + &if quality.highlight_contrast > 0.0 {
+                    format!(
+                        " or their highlights differ by over {} of the sky's mean luminance (reads sg_lighting_fit)",
+                        quality.highlight_contrast
+                    )
+                } else {
+                    String::new()
                 },
                 quality.cell_depth,
                 if interpolation_params(&quality).splits_by_lighting() {
                     format!(
                         ", a cut cell {} more where the SG lighting over it can carry {} of the sky's mean irradiance (reads sg_lighting_fit)",
                         quality.lighting_depth, quality.lighting_split
+                    )
+                } else {
+                    String::new()
+                } + &if quality.bright_pixels > 0.0 {
+                    format!(
+                        "; a one-point pixel with a shadow boundary under a light of {} × the sky's mean radiance is shaded at its {}² sub-samples (reads sg_lighting_fit)",
+                        quality.bright_pixels, quality.aa
                     )
                 } else {
                     String::new()
@@ -457,6 +473,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         quadrature: quality.cell_quadrature,
         refine_spread_deg: quality.refine_spread_deg,
         lookup_tolerance: quality.lookup_tolerance,
+        highlight_contrast: quality.highlight_contrast,
     };
     let mut shading_names = Vec::new();
     let mut image_of: Vec<(NodeId, NodeId)> = Vec::new();

@@ -56,6 +56,17 @@
 //! slowest window of that day (README "Speed"). The finer sampling costs
 //! the default scene 0.37 s cold (13 691 → 17 514 samples at 160 × 120) and
 //! nothing warm, and moves its error by under 0.01 %.
+//! Since the twentieth session (2026-12-18) `default`, `high` and `ultra`
+//! refine a spread pixel where its sub-samples' prefiltered highlights
+//! differ by a quarter of the sky's mean luminance (`highlight_contrast`),
+//! shade a one-point pixel at its aa² sub-samples where its point has a
+//! shadow boundary under a light of 100 × the sky's mean radiance
+//! (`bright_pixels`), and refine the sampling at 3 % of differing texels.
+//! On glossy_studio at 96 × 72 (16 384-spp reference) that took `default`
+//! 4.92 → 3.64 % (the sampling alone to 0.03: 4.65 %; the highlight rule
+//! with it 3.97 %) and `high` 3.77 → 3.00 %; the default scene's city.hdr
+//! has no light that bright, so `bright_pixels` changes nothing there, and
+//! the highlight rule adds 548 refined pixels (6.5 k points) at 512 × 384.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};
@@ -91,6 +102,14 @@ pub struct Quality {
     pub lighting_split: f32,
     /// Most splits past `cell_depth` where the lighting is bright.
     pub lighting_depth: u32,
+    /// A spread pixel is refined where its sub-samples' prefiltered
+    /// highlights differ by more than this times the sky's mean luminance
+    /// (see [`crate::interpolation::highlight`]; 0: off).
+    pub highlight_contrast: f32,
+    /// κ: a pixel shaded at one point is shaded at its aa² sub-samples where
+    /// a cut cell of its point lies under a light of κ times the sky's mean
+    /// radiance (see [`crate::interpolation::bright_pixels`]; 0: off).
+    pub bright_pixels: f32,
     /// λₛ of the shading (see [`crate::shading::ShadingParams::lambda_split`]).
     pub lambda_split: f32,
     /// Gauss–Legendre nodes per axis of an occluded base cell (one fewer per split).
@@ -125,6 +144,8 @@ pub fn preset(name: &str) -> Option<Quality> {
         cell_depth: 1,
         lighting_split: 0.0,
         lighting_depth: 0,
+        highlight_contrast: 0.0,
+        bright_pixels: 0.0,
         lambda_split: 16.0,
         cell_quadrature: 2,
         lookup_tolerance: 1e-2,
@@ -145,7 +166,15 @@ pub fn preset(name: &str) -> Option<Quality> {
             aa: 1,
             ..base
         },
-        "default" => Quality { cell_depth: 0, lighting_split: 0.3, lighting_depth: 3, refine_threshold: 0.05, ..base },
+        "default" => Quality {
+            cell_depth: 0,
+            lighting_split: 0.3,
+            lighting_depth: 3,
+            refine_threshold: 0.03,
+            highlight_contrast: 0.25,
+            bright_pixels: 100.0,
+            ..base
+        },
         "high" => Quality {
             sg_lobes: 128,
             base_spacing: 0.01,
@@ -153,7 +182,9 @@ pub fn preset(name: &str) -> Option<Quality> {
             cell_depth: 2,
             lighting_split: 0.3,
             lighting_depth: 2,
-            refine_threshold: 0.05,
+            refine_threshold: 0.03,
+            highlight_contrast: 0.25,
+            bright_pixels: 100.0,
             cell_quadrature: 3,
             lookup_tolerance: 1e-3,
             aa: 3,
@@ -170,7 +201,9 @@ pub fn preset(name: &str) -> Option<Quality> {
             cell_depth: 3,
             lighting_split: 0.3,
             lighting_depth: 1,
-            refine_threshold: 0.05,
+            refine_threshold: 0.03,
+            highlight_contrast: 0.25,
+            bright_pixels: 100.0,
             cell_quadrature: 3,
             lookup_tolerance: 1e-4,
             aa: 4,
@@ -201,6 +234,8 @@ pub fn resolve(scene: &Scene, preset_name: Option<&str>) -> Option<Quality> {
         cell_depth,
         lighting_split,
         lighting_depth,
+        highlight_contrast,
+        bright_pixels,
         lambda_split,
         cell_quadrature,
         lookup_tolerance,

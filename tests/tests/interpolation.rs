@@ -2,7 +2,7 @@
 //! point lists no cells; the visible solid angle of the cells matches
 //! the point's own traced map within the texel quantisation.
 
-use avis_pipeline::artifact::{CellBoundary, EnvTransform, LightingSg, PosedScene, SampleSet, SgLobe};
+use avis_pipeline::artifact::{CellBoundary, EnvTransform, LightingSg, PosedScene, SampleSet, SgLobe, Ssdf};
 use avis_stages::distance_transform::cpu as dt;
 use avis_stages::interpolation::importance::Importance;
 use avis_stages::interpolation::{blend, cells, points::ShadingPointIn};
@@ -281,26 +281,15 @@ fn cells_keep_the_maps_visible_solid_angle() {
     }
 }
 
-/// The GPU twin against the CPU on a glossy scene's real samples and SSDF:
-/// the same points, the same cells (an iso-line may differ in its last
-/// bits, and a corner's D near zero may round across it on one side only)
-/// and the same visible solid angle to rounding.
-#[test]
-fn cpu_and_gpu_interpolation_agree() {
+/// glossy_studio's stage inputs at `w` × `h` under `default`: the posed
+/// scene, camera, last sample set, SSDF and SG lighting of a real render.
+fn studio_inputs(w: u32, h: u32) -> (PosedScene, avis_pipeline::artifact::Camera, SampleSet, Ssdf, LightingSg) {
     use avis_pipeline::{AnyArtifact, BackendChoice, Executor};
-    use avis_stages::interpolation::{InterpolationParams, gpu, interpolate};
     use avis_stages::study::{frame_options, render_frame};
-    let g = match avis_pipeline::gpu::GpuContext::shared() {
-        Ok(g) => g,
-        Err(e) => {
-            println!("skipped: no GPU adapter ({e})");
-            return;
-        }
-    };
     let mut scene =
         avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/glossy_studio.toml")).unwrap();
-    scene.render.width = 48;
-    scene.render.height = 36;
+    scene.render.width = w;
+    scene.render.height = h;
     let mut exec = Executor::new(BackendChoice::Cpu);
     let r = render_frame(&scene, &frame_options(0, Some("default")), &mut exec, &mut |_| {}).unwrap();
     let art = |n: &str| r.run.outputs[r.plan.dag.find(n).unwrap()].clone();
@@ -317,13 +306,41 @@ fn cpu_and_gpu_interpolation_agree() {
     else {
         panic!("unexpected artifact kinds")
     };
+    (s.clone(), c.clone(), set.clone(), d.clone(), l.clone())
+}
+
+/// The GPU twin against the CPU on a glossy scene's real samples and SSDF:
+/// the same points, the same cells (an iso-line may differ in its last
+/// bits, and a corner's D near zero may round across it on one side only)
+/// and the same visible solid angle to rounding.
+#[test]
+fn cpu_and_gpu_interpolation_agree() {
+    use avis_stages::interpolation::{InterpolationParams, gpu, interpolate};
+    let g = match avis_pipeline::gpu::GpuContext::shared() {
+        Ok(g) => g,
+        Err(e) => {
+            println!("skipped: no GPU adapter ({e})");
+            return;
+        }
+    };
+    let (s, c, set, d, l) = studio_inputs(48, 36);
+    let (s, c, set, d, l) = (&s, &c, &set, &d, &l);
     // Depths 0 to 2, and split two / three more times where the softboxes
-    // are (`default` is 0 + 3): the deeper corners on the CPU in both twins.
-    for (depth, lighting_depth) in [(0, 0), (1, 0), (2, 0), (1, 2), (0, 3)] {
-        let p = InterpolationParams { lighting_split: 0.3, lighting_depth, ..InterpolationParams::unlit(2, depth) };
+    // are (`default` is 0 + 3): the deeper corners on the CPU in both twins;
+    // then 0 + 3 with the highlight rule and the bright pixels' second pass.
+    for (depth, lighting_depth, rules) in
+        [(0, 0, false), (1, 0, false), (2, 0, false), (1, 2, false), (0, 3, false), (0, 3, true)]
+    {
+        let p = InterpolationParams {
+            lighting_split: 0.3,
+            lighting_depth,
+            highlight_contrast: if rules { 0.25 } else { 0.0 },
+            bright_pixels: if rules { 220.0 } else { 0.0 },
+            ..InterpolationParams::unlit(2, depth)
+        };
         let cpu = interpolate(s, c, set, d, Some(l), &p);
         let gpu = gpu::interpolate(g, s, c, set, d, Some(l), &p).unwrap();
-        let depth = format!("{depth} + {lighting_depth}");
+        let depth = format!("{depth} + {lighting_depth}{}", if rules { " with the pixel rules" } else { "" });
         assert_eq!(cpu.points.len(), gpu.points.len());
         assert!(
             cpu.points
@@ -381,7 +398,8 @@ fn highlight_pixels_are_sampled_finer_and_weights_cover_the_pixel() {
         s.render.height = 48;
         let posed = avis_pipeline::scene::pose::pose(&s.asset, 0.0);
         let ts = TraceScene::build(&posed);
-        let pts = shading_points(&posed, &ts, &s.camera_at(0), Sampling { aa: 2, refine_spread_deg });
+        let sampling = Sampling { refine_spread_deg, ..Sampling::edges(2) };
+        let pts = shading_points(&posed, &ts, &s.camera_at(0), sampling, None);
         // Per pixel: point count, weight sum, weights, objects.
         let mut per: BTreeMap<u32, (usize, f32, Vec<f32>, Vec<u32>)> = BTreeMap::new();
         for p in &pts {
@@ -409,4 +427,211 @@ fn highlight_pixels_are_sampled_finer_and_weights_cover_the_pixel() {
     assert!(fine == 0 && edge > 10 && split > 10 && ok, "{fine} {edge} {split}");
     let (fine5, _, split5, ok) = count("scenes/glossy_studio.toml", 5.0);
     assert!(fine5 > 10 && split5 < split && ok, "{fine5} {split5}");
+}
+
+/// The highlight rule (`highlight_contrast`): under a constant sky it
+/// refines nothing (the same points, to the bit, as with the rule off);
+/// under a bright lobe that Suzanne (α = 0.3) mirrors toward the camera it
+/// refines spread pixels inside her at (aa + 2)², each such pixel one that
+/// the rule off shades at its aa² sub-samples, and every pixel's weights
+/// still cover it. The stage refuses the rule without the lighting input.
+#[test]
+fn the_highlight_rule_refines_only_where_the_highlight_varies() {
+    use avis_pipeline::artifact::Camera;
+    use avis_pipeline::{AnyArtifact, Inputs, RunContext, Stage, StageError};
+    use avis_stages::interpolation::points::{Sampling, shading_points};
+    use avis_stages::interpolation::{Interpolation, InterpolationParams};
+    use std::collections::BTreeMap;
+    let s = scene(
+        "[[objects]]\nmesh = \"PLANE\"\n[[objects]]\nmesh = \"SUZANNE\"\ntranslate = [0.0, 0.6, 0.0]\nmaterial = \"glossy\"\n[materials.glossy]\ndiffuse = 0.2\nspecular = 0.5\nalpha = 0.3\n",
+    );
+    let eye = Vec3::new(0.0, 1.4, 3.0);
+    let camera = Camera::look_at(eye, Vec3::new(0.0, 0.55, 0.0), Vec3::Y, 40.0, 64, 48).unwrap();
+    let ts = TraceScene::build(&s);
+    let lit = |lobes: Vec<SgLobe>| LightingSg {
+        lobes,
+        source_width: 64,
+        source_height: 32,
+        rel_l2_error: 0.0,
+        rel_l2_error_cosine: 0.0,
+        rel_l2_error_gloss: 0.0,
+    };
+    let sky = SgLobe { axis: Vec3::Y, sharpness: 0.0, amplitude: [1.0; 3] };
+    // A softbox behind and above the camera: Suzanne's face mirrors it.
+    let softbox = SgLobe { axis: (eye - Vec3::new(0.0, 0.6, 0.0)).normalize(), sharpness: 60.0, amplitude: [80.0; 3] };
+    let off = Sampling::edges(2);
+    let on = Sampling { highlight_contrast: 0.25, ..off };
+    let per_pixel = |pts: &[avis_stages::interpolation::points::ShadingPointIn]| {
+        let mut per: BTreeMap<u32, (usize, f32)> = BTreeMap::new();
+        for p in pts {
+            let e = per.entry(p.pixel).or_default();
+            e.0 += 1;
+            e.1 += p.weight;
+        }
+        per
+    };
+    let base = shading_points(&s, &ts, &camera, off, None);
+    let flat = shading_points(&s, &ts, &camera, on, Some(&lit(vec![sky])));
+    let same = |a: &[avis_stages::interpolation::points::ShadingPointIn],
+                b: &[avis_stages::interpolation::points::ShadingPointIn]| {
+        a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.pixel == q.pixel && p.position == q.position)
+    };
+    assert!(same(&base, &flat), "a constant sky changed the points ({} → {})", base.len(), flat.len());
+    let bright = shading_points(&s, &ts, &camera, on, Some(&lit(vec![sky, softbox])));
+    let (before, after) = (per_pixel(&base), per_pixel(&bright));
+    let refined: Vec<u32> = after.iter().filter(|(p, (n, _))| *n == 16 && before[p].0 == 4).map(|(p, _)| *p).collect();
+    assert!(refined.len() > 10, "{} pixels refined by the highlight", refined.len());
+    for (p, &(n, w)) in &after {
+        let (n0, w0) = before[p];
+        // Only 4-point pixels change, to points of the 4 × 4 grid (a sub-sample
+        // of the finer grid may miss by Suzanne's edge); the rest keep their weight.
+        if n != n0 {
+            assert!(n0 == 4 && n > 4 && n <= 16 && w <= 1.0 + 1e-5, "pixel {p}: {n0} → {n} points, weight {w}");
+        } else {
+            assert!((w - w0).abs() < 1e-5, "pixel {p}: weight {w0} → {w}");
+        }
+    }
+
+    // The stage itself, without the lighting it reads.
+    let set = grid_samples(0.15);
+    let ssdf = dt::transform(&cpu::trace(&s, &set.samples, &PARAMS.layout()), 0.39);
+    let arts = [
+        AnyArtifact::PosedScene(s.clone()),
+        AnyArtifact::Camera(camera),
+        AnyArtifact::SampleSet(set),
+        AnyArtifact::Ssdf(ssdf),
+    ];
+    let mut values: Vec<Option<&AnyArtifact>> = arts.iter().map(Some).collect();
+    values.push(None);
+    let inputs = Inputs::new(Interpolation::NAME, Interpolation::INPUTS, values);
+    let p = InterpolationParams { highlight_contrast: 0.25, ..InterpolationParams::unlit(2, 0) };
+    match Interpolation::run_cpu(&p, &inputs, &RunContext::default()) {
+        Err(StageError::Input { slot: "lighting", message, .. }) => {
+            assert!(message.contains("highlight_contrast"), "{message}")
+        }
+        other => panic!("expected a missing-lighting error, got {:?}", other.map(|v| v.points.len())),
+    }
+}
+
+/// A pixel whose aa² stratum centres all miss beside one whose did not is
+/// traced again at (aa + 2)²: on glossy_studio (the floor's far edge,
+/// Suzanne's ears) such pixels get points, and the points' weights (the
+/// pixel's coverage they claim) come closer to its coverage by a 32 × 32
+/// grid of rays than the aa² centres' zero; no pixel far from every hit
+/// gets any.
+#[test]
+fn pixels_whose_centres_all_miss_beside_a_hit_are_refined() {
+    use avis_stages::interpolation::points::{Sampling, hit_point, shading_points, sub_sample_direction};
+    let mut s = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/glossy_studio.toml")).unwrap();
+    s.render.width = 96;
+    s.render.height = 72;
+    let posed = avis_pipeline::scene::pose::pose(&s.asset, 0.0);
+    let ts = TraceScene::build(&posed);
+    let camera = s.camera_at(0);
+    let pts = shading_points(&posed, &ts, &camera, Sampling::edges(2), None);
+    let n = (camera.width * camera.height) as usize;
+    let mut claimed = vec![0.0f32; n];
+    for p in &pts {
+        claimed[p.pixel as usize] += p.weight;
+    }
+    let misses = |pixel: u32, g: u32| {
+        (0..g * g).all(|k| hit_point(&posed, &ts, camera.origin, sub_sample_direction(&camera, pixel, k, g)).is_none())
+    };
+    let missed: Vec<bool> = (0..n as u32).map(|p| misses(p, 2)).collect();
+    let (w, h) = (camera.width as i64, camera.height as i64);
+    let beside_a_hit = |p: usize| {
+        let (x, y) = (p as i64 % w, p as i64 / w);
+        (-1..=1).any(|dy| {
+            (-1..=1).any(|dx| {
+                let (u, v) = (x + dx, y + dy);
+                (0..w).contains(&u) && (0..h).contains(&v) && !missed[(v * w + u) as usize]
+            })
+        })
+    };
+    let (mut refined, mut err_rule, mut err_centres) = (0, 0.0f64, 0.0f64);
+    for p in 0..n {
+        if !missed[p] {
+            continue;
+        }
+        if !beside_a_hit(p) {
+            assert_eq!(claimed[p], 0.0, "pixel {p}, far from every hit, has points");
+            continue;
+        }
+        let covered = (0..32 * 32)
+            .filter(|&k| {
+                hit_point(&posed, &ts, camera.origin, sub_sample_direction(&camera, p as u32, k, 32)).is_some()
+            })
+            .count() as f64
+            / 1024.0;
+        refined += usize::from(claimed[p] > 0.0);
+        err_rule += (claimed[p] as f64 - covered).abs();
+        err_centres += covered;
+    }
+    println!("{refined} pixels refined, coverage error {err_rule:.2} with the rule, {err_centres:.2} without");
+    assert!(
+        refined > 10,
+        "{refined} pixels refined, coverage error {err_rule:.2} with the rule, {err_centres:.2} without"
+    );
+    assert!(err_rule < 0.5 * err_centres, "coverage error {err_rule:.2} with the rule, {err_centres:.2} without");
+}
+
+/// `bright_pixels` on glossy_studio (softboxes over Suzanne's shadow): some
+/// one-point pixels are shaded again at their aa² sub-samples, each of
+/// weight 1/aa², every one of them hitting the pixel's object; every other
+/// pixel keeps its points and cells to the bit; the pass is deterministic;
+/// and a lighting too dim for any leaf to run out of levels flags nothing.
+#[test]
+fn bright_pixels_are_shaded_at_their_sub_samples() {
+    use avis_stages::interpolation::{InterpolationParams, interpolate};
+    use std::collections::BTreeMap;
+    let (s, c, set, d, l) = studio_inputs(48, 36);
+    let off = InterpolationParams { lighting_split: 0.3, lighting_depth: 3, ..InterpolationParams::unlit(2, 0) };
+    let on = InterpolationParams { bright_pixels: 220.0, ..off.clone() };
+    let (a, b) = (interpolate(&s, &c, &set, &d, Some(&l), &off), interpolate(&s, &c, &set, &d, Some(&l), &on));
+    assert_eq!(b, interpolate(&s, &c, &set, &d, Some(&l), &on), "the same output twice");
+    let by_pixel = |v: &avis_pipeline::artifact::ShadingVisibility| {
+        let mut m: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+        for (i, p) in v.points.iter().enumerate() {
+            m.entry(p.pixel).or_default().push(i);
+        }
+        m
+    };
+    let (pa, pb) = (by_pixel(&a), by_pixel(&b));
+    assert_eq!(pa.keys().collect::<Vec<_>>(), pb.keys().collect::<Vec<_>>(), "the same pixels have points");
+    let mut again = 0;
+    for (pixel, ia) in &pa {
+        let ib = &pb[pixel];
+        let same = ia.len() == ib.len()
+            && ia.iter().zip(ib).all(|(&i, &j)| {
+                let (x, y) = (&a.points[i], &b.points[j]);
+                (x.position, x.weight, x.cell_count) == (y.position, y.weight, y.cell_count)
+                    && a.cells_of(i) == b.cells_of(j)
+            });
+        if !same {
+            again += 1;
+            let one = &a.points[ia[0]];
+            assert!(ia.len() == 1 && one.weight == 1.0, "pixel {pixel}: only one-point pixels are shaded again");
+            assert_eq!(ib.len(), 4, "pixel {pixel}: its 2 × 2 sub-samples");
+            assert!(
+                ib.iter().all(|&j| b.points[j].weight == 0.25 && b.points[j].object == one.object),
+                "pixel {pixel}"
+            );
+        }
+    }
+    println!("{again} of {} pixels shaded again at their sub-samples", pa.len());
+    assert!(again > 10, "{again} pixels shaded again");
+    // The same lobes widened to λ ≤ 1: a smooth sky, no leaf bright at the last level.
+    let dim = LightingSg {
+        lobes: l
+            .lobes
+            .iter()
+            .map(|g| avis_pipeline::artifact::SgLobe { sharpness: g.sharpness.min(1.0), ..*g })
+            .collect(),
+        ..l.clone()
+    };
+    assert_eq!(
+        interpolate(&s, &c, &set, &d, Some(&dim), &off),
+        interpolate(&s, &c, &set, &d, Some(&dim), &on),
+        "nothing is bright enough to shade again under a smooth sky"
+    );
 }

@@ -263,12 +263,13 @@ fn turning_the_lobes_instead_of_refitting_holds_its_tolerance() {
     assert!(diff < 0.01, "{diff}");
 }
 
-/// The interpolation reads the SG lighting only where its cells split by
-/// it: `default` (lighting_depth 3) connects `sg_lighting_fit`, and a scene
-/// that sets lighting_depth = 0 does not (the DAG, and so every digest, as
-/// before the rule); the plan's reason says so.
+/// The interpolation reads the SG lighting only where a rule of it asks:
+/// `default` (lighting_depth 3, highlight_contrast 0.25, bright_pixels 100)
+/// connects `sg_lighting_fit`; a scene that turns one rule on alone still
+/// does, and one that turns all three off does not (the DAG, and so every
+/// digest, as before the rules); the plan's reason says so.
 #[test]
-fn the_interpolation_reads_the_lighting_only_for_its_splits() {
+fn the_interpolation_reads_the_lighting_only_for_its_rules() {
     let lit_input = |p: &avis_stages::plan::Plan| {
         let node = &p.dag.nodes()[p.dag.find("interpolation").expect("one interpolation node")];
         node.inputs.iter().find(|(slot, _)| *slot == "lighting").map(|(_, id)| p.dag.nodes()[*id].name.clone())
@@ -276,15 +277,28 @@ fn the_interpolation_reads_the_lighting_only_for_its_splits() {
     let scene = load_scene(&fixtures().join("scenes/glossy_studio.toml")).unwrap();
     let p = plan(&scene, &PlanOptions::default()).unwrap();
     assert_eq!((p.quality.lighting_depth, p.quality.lighting_split), (3, 0.3));
+    assert_eq!((p.quality.highlight_contrast, p.quality.bright_pixels), (0.25, 100.0));
     assert_eq!(lit_input(&p).as_deref(), Some("sg_lighting_fit"));
+    let reason = &entry(&p, "interpolation").reason;
     assert!(
-        entry(&p, "interpolation").reason.contains("reads sg_lighting_fit"),
-        "{}",
-        entry(&p, "interpolation").reason
+        reason.contains("reads sg_lighting_fit") && reason.contains("highlights") && reason.contains("sub-samples"),
+        "{reason}"
     );
-    let mut off = scene.clone();
-    off.quality.lighting_depth = Some(0);
-    let p = plan(&off, &PlanOptions::default()).unwrap();
+    let mut none = scene.clone();
+    none.quality.lighting_depth = Some(0);
+    none.quality.highlight_contrast = Some(0.0);
+    none.quality.bright_pixels = Some(0.0);
+    let p = plan(&none, &PlanOptions::default()).unwrap();
     assert_eq!(lit_input(&p), None);
     assert!(!entry(&p, "interpolation").reason.contains("sg_lighting_fit"));
+    for one in 0..3 {
+        let mut s = none.clone();
+        match one {
+            0 => s.quality.lighting_depth = Some(3),
+            1 => s.quality.highlight_contrast = Some(0.25),
+            _ => s.quality.bright_pixels = Some(100.0),
+        }
+        let p = plan(&s, &PlanOptions::default()).unwrap();
+        assert_eq!(lit_input(&p).as_deref(), Some("sg_lighting_fit"), "rule {one} alone");
+    }
 }

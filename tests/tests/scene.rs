@@ -118,12 +118,17 @@ fn bad_values_name_the_key() {
         assert_eq!(e.key.as_deref(), Some(key), "{msg}");
         assert!(e.line.is_some(), "{msg}");
     }
-    // The lighting's splits: τ out of range, and a depth past the subdivision's 8.
+    // The lighting's splits: τ out of range, and a depth past the subdivision's 8;
+    // the pixel rules' contrast and κ out of range.
     for (quality, key) in [
         ("lighting_split = -1.0", "quality.lighting_split"),
         ("lighting_split = nan", "quality.lighting_split"),
         ("cell_depth = 6\nlighting_depth = 3", "quality.lighting_depth"),
         ("lighting_depth = 9", "quality.lighting_depth"),
+        ("highlight_contrast = -0.5", "quality.highlight_contrast"),
+        ("highlight_contrast = inf", "quality.highlight_contrast"),
+        ("bright_pixels = -1.0", "quality.bright_pixels"),
+        ("bright_pixels = nan", "quality.bright_pixels"),
     ] {
         let (e, msg) = load_err(&format!("{}\n[quality]\n{quality}\n", minimal("")));
         assert_eq!(e.key.as_deref(), Some(key), "{quality}: {msg}");

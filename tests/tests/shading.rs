@@ -289,11 +289,11 @@ struct QuietReference {
     noise: f64,
 }
 
-/// glossy_city's and glossy_park's quiet references, rendered once for the
-/// two tests that read them (they are most of this file's time).
+/// The glossy scenes' quiet references, rendered once for the tests that
+/// read them (they are most of this file's time).
 fn quiet_reference(name: &str) -> &'static QuietReference {
-    static REFS: [std::sync::OnceLock<QuietReference>; 2] = [const { std::sync::OnceLock::new() }; 2];
-    let names = ["glossy_city", "glossy_park"];
+    static REFS: [std::sync::OnceLock<QuietReference>; 3] = [const { std::sync::OnceLock::new() }; 3];
+    let names = ["glossy_city", "glossy_park", "glossy_studio"];
     let k = names.iter().position(|n| *n == name).expect("a scene with a quiet reference");
     REFS[k].get_or_init(|| {
         let scene = small_scene(name, 96, 72);
@@ -322,12 +322,11 @@ fn presets_error_falls_against_the_exact_reference() {
 }
 
 /// The glossy fixture scenes at the bench's 96 × 72, each against its
-/// measured figures (README "Accuracy vs time"): glossy_city and
-/// glossy_park against their quiet references (8192 spp), glossy_studio
-/// against one of 2048 spp (its noise under a third of its bounds). The
-/// issue's goals, 4 % for `default` and 2 % for `high`: glossy_city's and
-/// glossy_park's meet both (the `high` one asserted at 2 % below);
-/// glossy_studio meets neither.
+/// measured figures (README "Accuracy vs time") and its quiet reference
+/// (8192 spp; its noise under a third of the bounds). The goals,
+/// 4 % for `default` and 2 % for `high`: glossy_city's and glossy_park's
+/// meet both (the `high` one asserted at 2 % below); glossy_studio meets
+/// the first and not the second.
 #[test]
 fn glossy_scenes_error_falls_across_the_presets() {
     // (scene, bound for default, bound for high): the measured value and a margin. Measured 2026-12-13
@@ -341,15 +340,13 @@ fn glossy_scenes_error_falls_across_the_presets() {
     // studio 39.9 / 6.81 / 4.35 %. 2026-12-18 (nineteenth session), with the cells split where the
     // lighting is bright and the sampling refined at 0.05 (default at cell depth 0 + 3): city 9.68 /
     // 2.20 / 1.43 %, park 45.7 / 2.14 / 1.54 %, studio 39.9 / 5.15 / 4.13 %.
+    // 2026-12-18 (twentieth session), with the highlight rule, the bright pixels and the sampling
+    // refined at 0.03, every scene against its quiet reference: see the README's table.
     for (name, default_bound, high_bound) in
-        [("glossy_city", 0.04, 0.025), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.06, 0.045)]
+        [("glossy_city", 0.04, 0.025), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.04, 0.035)]
     {
-        let (noise, errors) = if name == "glossy_studio" {
-            preset_errors(name, 96, 72, 2048)
-        } else {
-            let q = quiet_reference(name);
-            (q.noise, errors_against(name, &q.scene, &q.image, &q.mask, q.noise))
-        };
+        let q = quiet_reference(name);
+        let (noise, errors) = (q.noise, errors_against(name, &q.scene, &q.image, &q.mask, q.noise));
         assert!(noise <= default_bound / 3.0, "{name}: the reference's own noise {noise:.4}");
         assert!(errors[0] > errors[1] && errors[1] > errors[2], "{name}: {errors:?}");
         assert!(errors[1] <= default_bound && errors[2] <= high_bound, "{name}: {errors:?}");

@@ -92,6 +92,13 @@ pub struct QualityOverrides {
     pub lighting_split: Option<f32>,
     /// Most splits past `cell_depth` where the lighting is bright (cell_depth + this ≤ 8).
     pub lighting_depth: Option<u32>,
+    /// Contrast (≥ 0, in units of the sky's mean luminance) of a spread
+    /// pixel's sub-samples' prefiltered highlights past which it is traced
+    /// again at (aa + 2)² (0: off).
+    pub highlight_contrast: Option<f32>,
+    /// κ (≥ 0): a one-point pixel is shaded at its aa² sub-samples where a
+    /// cut cell of its point lies under a light of κ times the sky's mean radiance (0: off).
+    pub bright_pixels: Option<f32>,
     /// λₛ: lobes sharper than this are shadowed by the cell under their axis, wider ones by quadrature.
     pub lambda_split: Option<f32>,
     /// Gauss–Legendre nodes per axis of an occluded base cell (1 to 8; one fewer per split, at least 1).

@@ -300,6 +300,22 @@ fn check_quality(cx: &Ctx<'_>, q: &QualityOverrides) -> Result<(), SceneError> {
     {
         return Err(cx.err("quality.lighting_split", format!("{v} is out of range 0..=1000 (0: no lighting splits)")));
     }
+    if let Some(v) = q.bright_pixels
+        && !(v.is_finite() && (0.0..=1e6).contains(&v))
+    {
+        return Err(cx.err(
+            "quality.bright_pixels",
+            format!("{v} is out of range 0..=1000000 (0: no pixels shaded again under bright lights)"),
+        ));
+    }
+    if let Some(v) = q.highlight_contrast
+        && !(v.is_finite() && (0.0..=1e3).contains(&v))
+    {
+        return Err(cx.err(
+            "quality.highlight_contrast",
+            format!("{v} is out of range 0..=1000 (0: no pixels refined by their highlight)"),
+        ));
+    }
     if let Some(v) = q.lookup_tolerance
         && !(0.0..=1.0).contains(&v)
     {

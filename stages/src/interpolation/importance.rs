@@ -37,34 +37,48 @@ pub struct Importance {
     reach: f32,
 }
 
-/// One lobe in world space: unit axis, sharpness and luminance amplitude.
-struct Lobe {
-    axis: Vec3,
-    lambda: f32,
-    amplitude: f32,
+/// One lobe in world space: unit axis, sharpness and luminance amplitude
+/// (the importance bound's and the highlight rule's view of the lighting).
+pub(crate) struct WorldLobe {
+    /// Unit axis, world space.
+    pub axis: Vec3,
+    /// λ (clamped at 0).
+    pub lambda: f32,
+    /// The amplitude's luminance (the mean of its channels), times the environment's scale.
+    pub amplitude: f32,
+}
+
+/// `lighting`'s lobes placed in the world by `t`, as luminance.
+pub(crate) fn world_lobes(lighting: &LightingSg, t: &EnvTransform) -> Vec<WorldLobe> {
+    lighting
+        .lobes
+        .iter()
+        .map(|l| WorldLobe {
+            axis: t.map_to_world(l.axis.normalize_or(Vec3::Y)).normalize_or(Vec3::Y),
+            lambda: l.sharpness.max(0.0),
+            amplitude: t.scale * (l.amplitude[0] + l.amplitude[1] + l.amplitude[2]).max(0.0) / 3.0,
+        })
+        .collect()
+}
+
+/// L̄, the lobes' mean luminance over the sphere: Σ a ∫ e^(λ(μ·ω − 1)) dω / 4π,
+/// the integral 2π(1 − e^(−2λ))/λ (4π at λ → 0).
+pub(crate) fn mean_luminance(lobes: &[WorldLobe]) -> f32 {
+    lobes
+        .iter()
+        .map(|l| {
+            let integral = if l.lambda < 1e-4 { 2.0 * TAU } else { TAU * -(-2.0 * l.lambda).exp_m1() / l.lambda };
+            l.amplitude * integral
+        })
+        .sum::<f32>()
+        / (2.0 * TAU)
 }
 
 impl Importance {
     /// The bound of `lighting` placed by `t`, for cells of angular radius up to `reach`.
     pub fn new(lighting: &LightingSg, t: &EnvTransform, reach: f32) -> Self {
-        let lobes: Vec<Lobe> = lighting
-            .lobes
-            .iter()
-            .map(|l| Lobe {
-                axis: t.map_to_world(l.axis.normalize_or(Vec3::Y)).normalize_or(Vec3::Y),
-                lambda: l.sharpness.max(0.0),
-                amplitude: t.scale * (l.amplitude[0] + l.amplitude[1] + l.amplitude[2]).max(0.0) / 3.0,
-            })
-            .collect();
-        // L̄ = Σ a ∫ e^(λ(μ·ω − 1)) dω / 4π, the integral 2π(1 − e^(−2λ))/λ (4π at λ → 0).
-        let mean: f32 = lobes
-            .iter()
-            .map(|l| {
-                let integral = if l.lambda < 1e-4 { 2.0 * TAU } else { TAU * -(-2.0 * l.lambda).exp_m1() / l.lambda };
-                l.amplitude * integral
-            })
-            .sum::<f32>()
-            / (2.0 * TAU);
+        let lobes = world_lobes(lighting, t);
+        let mean = mean_luminance(&lobes);
         let (dphi, dtheta) = (TAU / N_PHI as f32, PI / N_THETA as f32);
         let mut bound = Vec::with_capacity(N_PHI * N_THETA);
         for j in 0..N_THETA {
@@ -97,8 +111,17 @@ impl Importance {
     /// past `cell_depth` are off for the frame, and the subdivision is the
     /// ordinary one (the default scene's city.hdr at τ = 0.3).
     pub fn can_split(&self, side: f32, tau: f32) -> bool {
-        let max = self.bound.iter().copied().fold(0.0f32, f32::max);
-        max * side * side >= tau * self.e_ref
+        self.max_bound() * side * side >= tau * self.e_ref
+    }
+
+    /// L̄, the sky's mean luminance (E_ref / π).
+    pub fn mean_radiance(&self) -> f32 {
+        self.e_ref / PI
+    }
+
+    /// The largest bound over the sky.
+    pub fn max_bound(&self) -> f32 {
+        self.bound.iter().copied().fold(0.0f32, f32::max)
     }
 
     /// The cone half-angle the bound covers.

@@ -8,8 +8,12 @@
 //!    point weighted 1/aa² (DESIGN §3, shading rate). A pixel whose value
 //!    varies within it — on a silhouette or between two objects, with
 //!    normals spread past `refine_spread_deg`, or inside one object of
-//!    α < 1/6 whose normals spread past 30°·α (a glint) — is traced again
-//!    at (aa + 2)² sub-samples, each hit a point of weight 1/(aa + 2)².
+//!    α < 1/6 whose normals spread past 30°·α (a glint), or whose
+//!    sub-samples' prefiltered highlights differ by more than
+//!    `highlight_contrast` of the sky's mean luminance ([`highlight`]) — is
+//!    traced again at (aa + 2)² sub-samples, each hit a point of weight
+//!    1/(aa + 2)²; so is a pixel whose aa² sub-samples all miss beside one
+//!    whose did not (an edge they stepped over).
 //! 2. **Blending** ([`blend`]): samples found through a spatial hash that lie
 //!    on the same object, within twice their own spacing of the point and
 //!    with normals within β, and that see the point (no triangle between
@@ -41,10 +45,18 @@
 //!    rest of the hemisphere is visible, which is also how shading uses them
 //!    (integrate the unoccluded lobe once, subtract what the cells block).
 //!    At most [`blend::MAX_BLEND`] samples, the best-weighted, are blended.
+//! 4. **Bright pixels** ([`bright_pixels`]): a pixel shaded at one point
+//!    whose cells hold a shadow boundary under a light of `bright_pixels`
+//!    (κ) times the sky's mean radiance is shaded again at its aa²
+//!    sub-samples, each point blended and subdivided as above: where the
+//!    boundary falls within the pixel moves its value (glossy_studio's
+//!    floor by Suzanne's shadow).
 
 pub mod blend;
+pub mod bright_pixels;
 pub mod cells;
 pub mod gpu;
+pub mod highlight;
 pub mod importance;
 pub mod points;
 
@@ -71,6 +83,15 @@ pub struct InterpolationParams {
     /// Most splits past `cell_depth` where the lighting is bright (needs the `lighting` input).
     #[serde(default)]
     pub lighting_depth: u32,
+    /// The highlight rule's contrast ([`points::Sampling::highlight_contrast`];
+    /// 0: off; needs the `lighting` input).
+    #[serde(default)]
+    pub highlight_contrast: f32,
+    /// κ: a pixel of one point is shaded at its aa² sub-samples where one
+    /// of its cut cells lies under a light whose radiance bound reaches κ
+    /// times the sky's mean ([`bright_pixels`]; 0: off; needs the `lighting` input).
+    #[serde(default)]
+    pub bright_pixels: f32,
 }
 
 impl InterpolationParams {
@@ -85,12 +106,24 @@ impl InterpolationParams {
             refine_spread_deg: 180.0,
             lighting_split: 0.0,
             lighting_depth: 0,
+            highlight_contrast: 0.0,
+            bright_pixels: 0.0,
         }
     }
 
     /// How the pixels are sampled.
     pub fn sampling(&self) -> points::Sampling {
-        points::Sampling { aa: self.aa, refine_spread_deg: self.refine_spread_deg }
+        points::Sampling {
+            aa: self.aa,
+            refine_spread_deg: self.refine_spread_deg,
+            highlight_contrast: self.highlight_contrast,
+        }
+    }
+
+    /// Whether the stage reads the SG lighting: for the cells' splits past
+    /// `cell_depth`, the highlight rule of the shading points or the bright pixels.
+    pub fn reads_lighting(&self) -> bool {
+        self.splits_by_lighting() || self.sampling().reads_lighting() || self.bright_pixels > 0.0
     }
 
     /// Whether the cells split past `cell_depth` where the lighting is bright.
@@ -98,24 +131,41 @@ impl InterpolationParams {
         self.lighting_depth > 0 && self.lighting_split > 0.0
     }
 
-    /// The lighting's bound for the splits past `cell_depth`, where they are
-    /// on and some cell can reach τ ([`importance::Importance::can_split`]).
+    /// The lighting's bound, for the splits past `cell_depth` and the bright
+    /// pixels (None where neither is on or no lighting is given).
     pub fn importance(&self, lighting: Option<&LightingSg>, scene: &PosedScene) -> Option<importance::Importance> {
-        let l = lighting.filter(|_| self.splits_by_lighting())?;
-        let imp = importance::Importance::new(l, &scene.environment, cells::max_radius(self.cell_depth));
-        imp.can_split(cells::leaf_side(self.cell_depth), self.lighting_split).then_some(imp)
+        let l = lighting.filter(|_| self.splits_by_lighting() || self.bright_pixels > 0.0)?;
+        Some(importance::Importance::new(l, &scene.environment, cells::max_radius(self.cell_depth)))
     }
 
-    /// The splits past `cell_depth` by `importance` (None: none).
+    /// The splits past `cell_depth` by `importance`: None where they are off
+    /// or no cell can reach τ ([`importance::Importance::can_split`]).
     pub fn lighting_split<'a>(
         &self,
         importance: Option<&'a importance::Importance>,
     ) -> Option<cells::LightingSplit<'a>> {
-        importance.map(|importance| cells::LightingSplit {
-            importance,
-            tau: self.lighting_split,
-            levels: self.lighting_depth,
-        })
+        importance
+            .filter(|imp| {
+                self.splits_by_lighting() && imp.can_split(cells::leaf_side(self.cell_depth), self.lighting_split)
+            })
+            .map(|importance| cells::LightingSplit {
+                importance,
+                tau: self.lighting_split,
+                levels: self.lighting_depth,
+            })
+    }
+
+    /// The points of `pts` to shade again at their sub-samples (see [`bright_pixels`]).
+    pub fn flagged(
+        &self,
+        pts: &[points::ShadingPointIn],
+        first: &bright_pixels::PassCells,
+        importance: Option<&importance::Importance>,
+    ) -> Vec<usize> {
+        match importance {
+            Some(imp) if self.bright_pixels > 0.0 => bright_pixels::flagged(pts, first, imp, self.bright_pixels),
+            _ => Vec::new(),
+        }
     }
 }
 
@@ -140,7 +190,7 @@ impl Stage for Interpolation {
         Slot::required("camera", ArtifactKind::Camera),
         Slot::required("samples", ArtifactKind::SampleSet),
         Slot::required("ssdf", ArtifactKind::Ssdf),
-        // The SG lighting, read by the splits past `cell_depth` alone.
+        // The SG lighting, read by the splits past `cell_depth` and the highlight rule alone.
         Slot::optional("lighting", ArtifactKind::LightingSg),
     ];
     const HAS_GPU: bool = true;
@@ -153,7 +203,7 @@ impl Stage for Interpolation {
         let (scene, camera, samples, ssdf) = checked(p, inputs)?;
         let lighting = inputs.optional::<LightingSg>("lighting")?;
         let out = interpolate(scene, camera, samples, ssdf, lighting, p);
-        record(ctx, &out);
+        record(ctx, &out, p.aa);
         Ok(out)
     }
 
@@ -166,13 +216,33 @@ impl Stage for Interpolation {
         let (scene, camera, samples, ssdf) = checked(p, inputs)?;
         let lighting = inputs.optional::<LightingSg>("lighting")?;
         let out = gpu::interpolate(g, scene, camera, samples, ssdf, lighting, p)?;
-        record(ctx, &out);
+        record(ctx, &out, p.aa);
         Ok(out)
     }
 }
 
-fn record(ctx: &RunContext, out: &ShadingVisibility) {
+fn record(ctx: &RunContext, out: &ShadingVisibility, aa: u32) {
     ctx.record("shading_points", out.points.len() as f64);
+    // The shading rate: pixels shaded at one point, at their aa² sub-samples
+    // and at a refined grid (the grid their points' weights come from).
+    let mut rates = [0u64; 3];
+    let mut last = None;
+    for sp in &out.points {
+        if last != Some(sp.pixel) {
+            last = Some(sp.pixel);
+            let n = points::grid_of_weight(sp.weight);
+            rates[if n == 1 {
+                0
+            } else if n <= aa {
+                1
+            } else {
+                2
+            }] += 1;
+        }
+    }
+    ctx.record("one_point_pixels", rates[0] as f64);
+    ctx.record("sub_sample_pixels", rates[1] as f64);
+    ctx.record("refined_pixels", rates[2] as f64);
     ctx.record("cells", out.cells.len() as f64);
     ctx.record("own_maps", out.own_map_count() as f64);
 }
@@ -195,7 +265,10 @@ fn checked<'a>(
     }
     let bad = |message: String| Err(StageError::Params { stage: Interpolation::NAME, message });
     if !p.sampling().is_valid() {
-        return bad(format!("aa {} must be 1..=16 and refine_spread_deg {} in 0..=180", p.aa, p.refine_spread_deg));
+        return bad(format!(
+            "aa {} must be 1..=16, refine_spread_deg {} in 0..=180 and highlight_contrast {} finite and ≥ 0",
+            p.aa, p.refine_spread_deg, p.highlight_contrast
+        ));
     }
     if p.cell_depth + p.lighting_depth > 8 {
         return bad(format!(
@@ -206,15 +279,24 @@ fn checked<'a>(
     if !(p.lighting_split.is_finite() && p.lighting_split >= 0.0) {
         return bad(format!("lighting_split {} must be a finite τ ≥ 0 (0: no lighting splits)", p.lighting_split));
     }
-    if p.splits_by_lighting() && inputs.optional::<LightingSg>("lighting")?.is_none() {
-        return Err(StageError::Input {
-            stage: Interpolation::NAME,
-            slot: "lighting",
-            message: format!(
+    if !(p.bright_pixels.is_finite() && p.bright_pixels >= 0.0) {
+        return bad(format!("bright_pixels {} must be a finite κ ≥ 0 (0: off)", p.bright_pixels));
+    }
+    if p.reads_lighting() && inputs.optional::<LightingSg>("lighting")?.is_none() {
+        let message = if p.splits_by_lighting() {
+            format!(
                 "lighting_depth {} and lighting_split {} split cells by the lighting: connect the SG lighting",
                 p.lighting_depth, p.lighting_split
-            ),
-        });
+            )
+        } else if p.highlight_contrast > 0.0 {
+            format!(
+                "highlight_contrast {} refines pixels by their highlight: connect the SG lighting",
+                p.highlight_contrast
+            )
+        } else {
+            format!("bright_pixels {} finds pixels under bright lights: connect the SG lighting", p.bright_pixels)
+        };
+        return Err(StageError::Input { stage: Interpolation::NAME, slot: "lighting", message });
     }
     Ok((scene, camera, samples, ssdf))
 }
@@ -244,53 +326,50 @@ pub fn interpolate_with(
 ) -> ShadingVisibility {
     use rayon::prelude::*;
     let ts = crate::visibility_maps::geometry::TraceScene::build(scene);
-    let pts = points::shading_points(scene, &ts, camera, p.sampling());
+    let pts = points::shading_points(scene, &ts, camera, p.sampling(), lighting);
     let index = blend::SampleIndex::new(samples);
     let beta = p.normal_tolerance_deg.to_radians();
-    let frames = crate::frame::SharedFrames::new(pts.iter().map(|sp| sp.normal), reuse);
     let importance = p.importance(lighting, scene);
     let split = p.lighting_split(importance.as_ref());
-    // The shared frames' caches hold the ordinary grid (see `cells::build_shared`).
-    let nodes = cells::node_count(p.cell_depth);
-    // Chunks of points, each thread reusing its buffers and each chunk
-    // appending to one cell list (no allocation per point).
-    let chunks: Vec<ChunkCells> = pts
-        .par_chunks(POINTS_PER_CHUNK)
-        .map_init(
-            || (blend::Scratch::default(), Vec::new(), blend::NodeCache::new(nodes)),
-            |(scratch, memo, cache), chunk| {
-                let mut cells = Vec::new();
-                let counts = chunk
-                    .iter()
-                    .map(|sp| {
-                        let field = blend::field_with(scratch, &index, samples, ssdf, &ts, sp, beta);
-                        let before = cells.len();
-                        let shared = frames.id(sp.normal).map(|f| (&mut *cache, f));
-                        let depth = (p.cell_depth, split.as_ref());
-                        cells::build_shared(&field, sp.normal, depth, memo, shared, &mut cells);
-                        (field.own_map(), (cells.len() - before) as u32)
-                    })
-                    .collect();
-                (counts, cells)
-            },
-        )
-        .collect();
-    let mut out = ShadingVisibility {
-        width: camera.width,
-        height: camera.height,
-        points: Vec::with_capacity(pts.len()),
-        cells: concatenate(&chunks),
-    };
-    let mut sp = pts.iter();
-    let mut first = 0u32;
-    for (counts, _) in &chunks {
-        for &(own, n) in counts {
-            let point = sp.next().expect("one count per point");
-            out.points.push(point.to_point(first, n, own));
-            first += n;
+    let pass = |pts: &[points::ShadingPointIn]| {
+        let frames = crate::frame::SharedFrames::new(pts.iter().map(|sp| sp.normal), reuse);
+        // The shared frames' caches hold the ordinary grid (see `cells::build_shared`).
+        let nodes = cells::node_count(p.cell_depth);
+        // Chunks of points, each thread reusing its buffers and each chunk
+        // appending to one cell list (no allocation per point).
+        let chunks: Vec<ChunkCells> = pts
+            .par_chunks(POINTS_PER_CHUNK)
+            .map_init(
+                || (blend::Scratch::default(), Vec::new(), blend::NodeCache::new(nodes)),
+                |(scratch, memo, cache), chunk| {
+                    let mut cells = Vec::new();
+                    let counts = chunk
+                        .iter()
+                        .map(|sp| {
+                            let field = blend::field_with(scratch, &index, samples, ssdf, &ts, sp, beta);
+                            let before = cells.len();
+                            let shared = frames.id(sp.normal).map(|f| (&mut *cache, f));
+                            let depth = (p.cell_depth, split.as_ref());
+                            cells::build_shared(&field, sp.normal, depth, memo, shared, &mut cells);
+                            (field.own_map(), (cells.len() - before) as u32)
+                        })
+                        .collect();
+                    (counts, cells)
+                },
+            )
+            .collect();
+        let per_point = chunks.iter().flat_map(|(c, _)| c.iter());
+        bright_pixels::PassCells {
+            own: per_point.clone().map(|c| c.0).collect(),
+            counts: per_point.map(|c| c.1).collect(),
+            cells: concatenate(&chunks),
         }
-    }
-    out
+    };
+    let first = pass(&pts);
+    let flagged = p.flagged(&pts, &first, importance.as_ref());
+    let subs = bright_pixels::sub_sample_points(scene, &ts, camera, &pts, &flagged, p.aa);
+    let second = if subs.is_empty() { bright_pixels::PassCells::default() } else { pass(&subs) };
+    bright_pixels::assemble(camera, &pts, first, &flagged, &subs, second)
 }
 
 /// The chunks' cells in chunk order, copied on every thread: the default

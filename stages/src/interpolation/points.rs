@@ -1,7 +1,8 @@
 //! Primary rays to shading points.
 
+use super::highlight::Highlight;
 use crate::visibility_maps::geometry::TraceScene;
-use avis_pipeline::artifact::{Camera, PosedScene, ShadingPoint};
+use avis_pipeline::artifact::{Camera, LightingSg, PosedScene, ShadingPoint};
 use glam::Vec3;
 use rayon::prelude::*;
 
@@ -96,12 +97,37 @@ pub struct Sampling {
     /// traced again at [`refined_aa`]² sub-samples; so is every pixel on a
     /// silhouette or between two objects (180: those alone).
     pub refine_spread_deg: f32,
+    /// A pixel whose normals spread within that but past the material's
+    /// tolerance is traced again at [`refined_aa`]² sub-samples where its
+    /// sub-samples' prefiltered highlights differ by more than this times
+    /// the sky's mean luminance ([`Highlight`]; 0: off). Reads the lighting.
+    pub highlight_contrast: f32,
 }
 
 impl Sampling {
-    /// Whether the knobs are in range: aa 1..=16, the spread 0..=180°.
+    /// aa² rays per pixel, only silhouettes and object borders refined.
+    pub fn edges(aa: u32) -> Self {
+        Sampling { aa, refine_spread_deg: 180.0, highlight_contrast: 0.0 }
+    }
+
+    /// Whether the knobs are in range: aa 1..=16, the spread 0..=180°, the
+    /// contrast finite and ≥ 0.
     pub fn is_valid(&self) -> bool {
-        (1..=16).contains(&self.aa) && (0.0..=180.0).contains(&self.refine_spread_deg)
+        (1..=16).contains(&self.aa)
+            && (0.0..=180.0).contains(&self.refine_spread_deg)
+            && self.highlight_contrast.is_finite()
+            && self.highlight_contrast >= 0.0
+    }
+
+    /// Whether the sampling reads the lighting (the highlight rule is on).
+    pub fn reads_lighting(&self) -> bool {
+        self.highlight_contrast > 0.0
+    }
+
+    /// The highlight rule for the frame's `lighting` placed in `scene`
+    /// (None: off, or no lighting given).
+    pub fn highlight(&self, lighting: Option<&LightingSg>, scene: &PosedScene) -> Option<Highlight> {
+        Highlight::new(lighting?, &scene.environment, self.highlight_contrast)
     }
 }
 
@@ -130,6 +156,20 @@ pub fn grid_of_weight(weight: f32) -> u32 {
     (1.0 / weight.max(1e-6).sqrt()).round() as u32
 }
 
+/// Appends a point for each hit of pixel `pixel`'s `n` × `n` grid of
+/// stratum centres, each weighing 1/n².
+pub fn grid_points(
+    scene: &PosedScene,
+    ts: &TraceScene,
+    camera: &Camera,
+    pixel: u32,
+    n: u32,
+    out: &mut Vec<ShadingPointIn>,
+) {
+    let grid = (0..n * n).map(|k| hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, k, n)));
+    points_of(pixel, grid, n, out);
+}
+
 /// Appends one point per hit of an `n` × `n` sub-sample grid, each weighing 1/n².
 fn points_of(pixel: u32, hits: impl Iterator<Item = Option<PrimaryHit>>, n: u32, out: &mut Vec<ShadingPointIn>) {
     let weight = 1.0 / (n * n) as f32;
@@ -151,43 +191,130 @@ fn points_of(pixel: u32, hits: impl Iterator<Item = Option<PrimaryHit>>, n: u32,
 /// value varies within it: a silhouette, a contact, a sun glint on a glossy
 /// curve (glossy_park, α = 0.1: 6.7 % at aa 2, 3.6 % refined), Suzanne's
 /// ears and eyes under studio.hdr (glossy_studio at 96 × 72: 7.6 → 6.8 %).
-pub fn shading_points(scene: &PosedScene, ts: &TraceScene, camera: &Camera, s: Sampling) -> Vec<ShadingPointIn> {
+/// With [`Sampling::highlight_contrast`] on, `lighting` (the SG fit) also
+/// decides which spread pixels are refined ([`Highlight`]).
+pub fn shading_points(
+    scene: &PosedScene,
+    ts: &TraceScene,
+    camera: &Camera,
+    s: Sampling,
+    lighting: Option<&LightingSg>,
+) -> Vec<ShadingPointIn> {
     let (w, h) = (camera.width, camera.height);
     let refine_cos = s.refine_spread_deg.to_radians().cos();
+    let highlight = s.highlight(lighting, scene);
+    let rule = Rule { aa: s.aa, refine_cos, highlight: highlight.as_ref() };
     // Row by row on rayon's threads, each row's points appended to one
     // list and its hits to one reused buffer (a list per pixel made the
-    // two threads contend for the allocator); the rows in order.
-    let rows: Vec<Vec<ShadingPointIn>> = (0..h)
+    // two threads contend for the allocator); the rows in order, with
+    // which pixels' aa² sub-samples all missed.
+    let rows: Vec<(Vec<ShadingPointIn>, Vec<bool>)> = (0..h)
         .into_par_iter()
         .map_init(Vec::new, |hits, y| {
             let mut out = Vec::new();
-            for pixel in y * w..(y + 1) * w {
-                pixel_points(scene, ts, camera, (s.aa, refine_cos), pixel, hits, &mut out);
-            }
-            out
+            let missed = (y * w..(y + 1) * w)
+                .map(|pixel| !pixel_points(scene, ts, camera, &rule, pixel, hits, &mut out))
+                .collect();
+            (out, missed)
         })
         .collect();
-    rows.concat()
+    let fine = refined_aa(s.aa);
+    if fine == s.aa {
+        return rows.into_iter().flat_map(|(points, _)| points).collect();
+    }
+    // A pixel whose stratum centres all missed beside one whose did not
+    // may still hold an edge they stepped over (the floor's far edge
+    // covering a pixel's lower fifth, a thin ear): it is traced again at
+    // the refined grid, its hits points of weight 1/(aa + 2)² and its
+    // misses the environment on the same grid. glossy_studio at 96 × 72:
+    // a fifth of the squared error over all pixels sat in such pixels.
+    let missed: Vec<bool> = rows.iter().flat_map(|(_, m)| m.iter().copied()).collect();
+    let beside_a_hit = |pixel: u32| {
+        let (x, y) = ((pixel % w) as i64, (pixel / w) as i64);
+        (-1..=1i64).any(|dy| {
+            (-1..=1i64).any(|dx| {
+                let (u, v) = (x + dx, y + dy);
+                (0..w as i64).contains(&u) && (0..h as i64).contains(&v) && !missed[(v * w as i64 + u) as usize]
+            })
+        })
+    };
+    rows.into_par_iter()
+        .enumerate()
+        .map(|(y, (points, _))| {
+            let row = y as u32 * w..(y as u32 + 1) * w;
+            let mut extra = Vec::new();
+            for pixel in row.filter(|&p| missed[p as usize] && beside_a_hit(p)) {
+                grid_points(scene, ts, camera, pixel, fine, &mut extra);
+            }
+            merge_by_pixel(points, extra)
+        })
+        .flatten()
+        .collect()
 }
 
-/// Appends pixel `pixel`'s points to `out` (see [`shading_points`]): `aa`
-/// and the cosine of [`Sampling::refine_spread_deg`]; `hits` is a reused buffer.
+/// Two lists of points, each grouped by ascending pixel, as one (no pixel is in both).
+fn merge_by_pixel(a: Vec<ShadingPointIn>, b: Vec<ShadingPointIn>) -> Vec<ShadingPointIn> {
+    if b.is_empty() {
+        return a;
+    }
+    let mut out = Vec::with_capacity(a.len() + b.len());
+    let (mut a, mut b) = (a.into_iter().peekable(), b.into_iter().peekable());
+    loop {
+        let take_a = match (a.peek(), b.peek()) {
+            (Some(p), Some(q)) => p.pixel < q.pixel,
+            (Some(_), None) => true,
+            (None, Some(_)) => false,
+            (None, None) => return out,
+        };
+        out.push(if take_a { a.next() } else { b.next() }.expect("peeked"));
+    }
+}
+
+/// How [`pixel_points`] decides: aa, the cosine of
+/// [`Sampling::refine_spread_deg`] and the highlight rule (None: off).
+struct Rule<'a> {
+    aa: u32,
+    refine_cos: f32,
+    highlight: Option<&'a Highlight>,
+}
+
+impl Rule<'_> {
+    /// Whether a spread pixel's sub-sample hits (all on one object) see a
+    /// highlight that varies across the pixel, seen from `eye`.
+    fn highlight_varies(&self, scene: &PosedScene, eye: Vec3, hits: &[Option<PrimaryHit>]) -> bool {
+        let Some(h) = self.highlight else { return false };
+        let values = hits.iter().flatten().map(|&(object, position, normal, _, uv)| {
+            let obj = &scene.objects[object as usize];
+            let brdf = scene.materials[obj.material as usize].eval(uv, &scene.textures);
+            let rho_s = (brdf.rho_s[0] + brdf.rho_s[1] + brdf.rho_s[2]) / 3.0;
+            let v = (eye - position).normalize_or(normal);
+            let r = (2.0 * normal.dot(v) * normal - v).normalize_or(normal);
+            rho_s * h.prefiltered(r, brdf.alpha)
+        });
+        h.varies(values)
+    }
+}
+
+/// Appends pixel `pixel`'s points to `out` (see [`shading_points`]) by
+/// `rule`; `hits` is a reused buffer. False when its aa² sub-samples all
+/// missed (the environment alone, unless [`shading_points`] refines it).
 fn pixel_points(
     scene: &PosedScene,
     ts: &TraceScene,
     camera: &Camera,
-    (aa, refine_cos): (u32, f32),
+    rule: &Rule<'_>,
     pixel: u32,
     hits: &mut Vec<Option<PrimaryHit>>,
     out: &mut Vec<ShadingPointIn>,
-) {
+) -> bool {
     let grid = |n: u32| {
         (0..n * n).map(move |s| hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, s, n)))
     };
+    let (aa, refine_cos) = (rule.aa, rule.refine_cos);
     hits.clear();
     hits.extend(grid(aa));
     let Some(first) = hits.iter().flatten().next().copied() else {
-        return; // The environment alone (`shading::cpu::resolve`).
+        return false; // The environment alone (`shading::cpu::resolve`).
     };
     let obj = &scene.objects[first.0 as usize];
     let alpha = scene.materials[obj.material as usize].eval(first.4, &scene.textures).alpha;
@@ -229,14 +356,18 @@ fn pixel_points(
         // at aa = 2: it is traced again at (aa + 2)² sub-samples,
         // each hit a point of weight 1/(aa + 2)², the misses seeing
         // the environment on the same grid (`shading::cpu::resolve`).
+        // So is a gentle curve whose sub-samples see a highlight that
+        // varies across it by more than the highlight rule allows.
         // Otherwise (a gentle curve past 5°) each sub-sample is a point.
         let glint = alpha < GLINT_ALPHA;
         let edge_or_spread = hits.iter().any(|hh| hh.is_none_or(|q| q.0 != first.0 || q.2.dot(first.2) < refine_cos));
         let fine = refined_aa(aa);
-        if !(glint || edge_or_spread) || fine == aa {
+        let refine = glint || edge_or_spread || rule.highlight_varies(scene, camera.origin, hits);
+        if !refine || fine == aa {
             points_of(pixel, hits.iter().copied(), aa, out);
         } else {
             points_of(pixel, grid(fine), fine, out);
         }
     }
+    true
 }

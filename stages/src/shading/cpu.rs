@@ -478,7 +478,7 @@ pub fn shade_with(inp: &FrameInputs<'_>, p: &ShadingParams, reuse: crate::frame:
 
 /// Shading points with no cells, for scenes shaded without shadows.
 pub fn unshadowed_points(inp: &FrameInputs<'_>, ts: &TraceScene, sampling: Sampling) -> ShadingVisibility {
-    let pts = shading_points(inp.scene, ts, inp.camera, sampling);
+    let pts = shading_points(inp.scene, ts, inp.camera, sampling, Some(inp.lighting));
     ShadingVisibility {
         width: inp.camera.width,
         height: inp.camera.height,

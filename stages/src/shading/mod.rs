@@ -54,18 +54,33 @@ pub struct ShadingParams {
     /// every one up (and is what a manifest written before the knob means).
     #[serde(default)]
     pub lookup_tolerance: f32,
+    /// The interpolation's `highlight_contrast`, for the stage's own shading
+    /// points (see [`crate::interpolation::points::Sampling::highlight_contrast`]).
+    #[serde(default)]
+    pub highlight_contrast: f32,
 }
 
 impl ShadingParams {
     /// How the stage's own shading points sample the pixels.
     pub fn sampling(&self) -> crate::interpolation::points::Sampling {
-        crate::interpolation::points::Sampling { aa: self.aa, refine_spread_deg: self.refine_spread_deg }
+        crate::interpolation::points::Sampling {
+            aa: self.aa,
+            refine_spread_deg: self.refine_spread_deg,
+            highlight_contrast: self.highlight_contrast,
+        }
     }
 }
 
 impl Default for ShadingParams {
     fn default() -> Self {
-        ShadingParams { aa: 2, lambda_split: 16.0, quadrature: 3, refine_spread_deg: 180.0, lookup_tolerance: 0.0 }
+        ShadingParams {
+            aa: 2,
+            lambda_split: 16.0,
+            quadrature: 3,
+            refine_spread_deg: 180.0,
+            lookup_tolerance: 0.0,
+            highlight_contrast: 0.0,
+        }
     }
 }
 
@@ -146,12 +161,13 @@ fn frame_inputs<'a>(p: &ShadingParams, inputs: &Inputs<'a>) -> Result<cpu::Frame
         return Err(StageError::Params {
             stage: Shading::NAME,
             message: format!(
-                "aa {} must be 1..=16, quadrature {} 1..={}, lambda_split {} finite and ≥ 0, refine_spread_deg {} in 0..=180",
+                "aa {} must be 1..=16, quadrature {} 1..={}, lambda_split {} finite and ≥ 0, refine_spread_deg {} in 0..=180, highlight_contrast {} finite and ≥ 0",
                 p.aa,
                 p.quadrature,
                 quadrature::MAX_NODES,
                 p.lambda_split,
-                p.refine_spread_deg
+                p.refine_spread_deg,
+                p.highlight_contrast
             ),
         });
     }
