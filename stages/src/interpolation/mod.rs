@@ -184,7 +184,8 @@ impl Stage for Interpolation {
     // 10: silhouettes, object borders and spreads past `refine_spread_deg` refined at (aa + 2)².
     // 11: a flat-shaded triangle's hits keep its vertex normal's bits.
     // 12: cut cells split past `cell_depth` where the lighting is bright.
-    const VERSION: u32 = 12;
+    // 13: pixels whose centres all miss beside a hit refined; the highlight rule; the bright pixels.
+    const VERSION: u32 = 13;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

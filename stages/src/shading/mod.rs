@@ -115,7 +115,8 @@ impl Stage for Shading {
     // 8: its own points (no `visibility` input) keep a flat triangle's normal bits.
     // 9: hemisphere tables read at the query's stretch; the wide-light map Catmull–Rom at N = 52.
     // 10: the wide-light map's lookup in f32, as its texels.
-    const VERSION: u32 = 10;
+    // 11: its own points refine a pixel whose centres all miss beside a hit (and the highlight rule).
+    const VERSION: u32 = 11;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
