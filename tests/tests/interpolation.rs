@@ -255,14 +255,7 @@ fn cells_keep_the_maps_visible_solid_angle() {
         // the deeper nodes from the field, outside their grids).
         let lobe = SgLobe { axis: Vec3::new(0.34, 0.94, 0.0).normalize(), sharpness: 80.0, amplitude: [40.0; 3] };
         let sky = SgLobe { axis: Vec3::Y, sharpness: 0.0, amplitude: [0.2; 3] };
-        let lighting = LightingSg {
-            lobes: vec![lobe, sky],
-            source_width: 64,
-            source_height: 32,
-            rel_l2_error: 0.0,
-            rel_l2_error_cosine: 0.0,
-            rel_l2_error_gloss: 0.0,
-        };
+        let lighting = LightingSg::synthetic(vec![lobe, sky]);
         for (depth, levels) in [(1, 1), (1, 2), (0, 3)] {
             let imp = Importance::new(&lighting, &EnvTransform::default(), cells::max_radius(depth));
             let split = cells::LightingSplit { importance: &imp, tau: 0.05, levels };
@@ -448,14 +441,7 @@ fn the_highlight_rule_refines_only_where_the_highlight_varies() {
     let eye = Vec3::new(0.0, 1.4, 3.0);
     let camera = Camera::look_at(eye, Vec3::new(0.0, 0.55, 0.0), Vec3::Y, 40.0, 64, 48).unwrap();
     let ts = TraceScene::build(&s);
-    let lit = |lobes: Vec<SgLobe>| LightingSg {
-        lobes,
-        source_width: 64,
-        source_height: 32,
-        rel_l2_error: 0.0,
-        rel_l2_error_cosine: 0.0,
-        rel_l2_error_gloss: 0.0,
-    };
+    let lit = LightingSg::synthetic;
     let sky = SgLobe { axis: Vec3::Y, sharpness: 0.0, amplitude: [1.0; 3] };
     // A softbox behind and above the camera: Suzanne's face mirrors it.
     let softbox = SgLobe { axis: (eye - Vec3::new(0.0, 0.6, 0.0)).normalize(), sharpness: 60.0, amplitude: [80.0; 3] };

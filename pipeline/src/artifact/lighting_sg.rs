@@ -43,6 +43,19 @@ pub struct LightingSg {
 }
 
 impl LightingSg {
+    /// Lobes not fitted to a map (a hand-made light for tests and tools):
+    /// the fit's errors zero, a 64 × 32 source.
+    pub fn synthetic(lobes: Vec<SgLobe>) -> Self {
+        LightingSg {
+            lobes,
+            source_width: 64,
+            source_height: 32,
+            rel_l2_error: 0.0,
+            rel_l2_error_cosine: 0.0,
+            rel_l2_error_gloss: 0.0,
+        }
+    }
+
     /// Sum of all lobes in map-space direction `w`.
     pub fn radiance(&self, w: Vec3) -> [f32; 3] {
         self.lobes.iter().fold([0.0; 3], |acc, l| {

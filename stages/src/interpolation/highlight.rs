@@ -84,24 +84,13 @@ mod tests {
     use avis_pipeline::artifact::SgLobe;
     use std::f32::consts::{PI, TAU};
 
-    fn lighting(lobes: Vec<SgLobe>) -> LightingSg {
-        LightingSg {
-            lobes,
-            source_width: 64,
-            source_height: 32,
-            rel_l2_error: 0.0,
-            rel_l2_error_cosine: 0.0,
-            rel_l2_error_gloss: 0.0,
-        }
-    }
-
     /// The closed form against brute-force quadrature over the sphere of
     /// the lobes times the normalised kernel, from a near-mirror to α = 1,
     /// with r at, beside and away from a sharp lobe.
     #[test]
     fn the_closed_form_is_the_kernel_s_integral() {
         let sun = Vec3::new(0.3, 0.8, -0.5).normalize();
-        let sg = lighting(vec![
+        let sg = LightingSg::synthetic(vec![
             SgLobe { axis: sun, sharpness: 400.0, amplitude: [60.0, 50.0, 40.0] },
             SgLobe { axis: Vec3::new(-0.6, 0.3, 0.2).normalize(), sharpness: 8.0, amplitude: [2.0, 1.0, 1.0] },
             SgLobe { axis: Vec3::Y, sharpness: 0.3, amplitude: [0.5, 0.5, 0.5] },
@@ -147,7 +136,7 @@ mod tests {
     /// threshold scales with the contrast.
     #[test]
     fn a_constant_sky_refines_nothing() {
-        let sky = lighting(vec![SgLobe { axis: Vec3::Y, sharpness: 0.0, amplitude: [2.0, 2.0, 2.0] }]);
+        let sky = LightingSg::synthetic(vec![SgLobe { axis: Vec3::Y, sharpness: 0.0, amplitude: [2.0, 2.0, 2.0] }]);
         let h = Highlight::new(&sky, &EnvTransform::default(), 0.01).expect("on");
         let values: Vec<f32> = [Vec3::X, Vec3::Y, -Vec3::Y, Vec3::new(0.6, 0.0, 0.8)]
             .iter()
@@ -159,7 +148,7 @@ mod tests {
 
         let mut lobes = sky.lobes.clone();
         lobes.push(SgLobe { axis: Vec3::Y, sharpness: 200.0, amplitude: [100.0, 100.0, 100.0] });
-        let box_light = lighting(lobes);
+        let box_light = LightingSg::synthetic(lobes);
         let (at, beside) = (Vec3::Y, Vec3::new(0.2, 1.0, 0.0).normalize());
         let h = Highlight::new(&box_light, &EnvTransform::default(), 0.25).expect("on");
         let pair = [h.prefiltered(at, 0.1), h.prefiltered(beside, 0.1)];

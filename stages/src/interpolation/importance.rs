@@ -150,17 +150,6 @@ mod tests {
     use super::*;
     use avis_pipeline::artifact::SgLobe;
 
-    fn lighting(lobes: Vec<SgLobe>) -> LightingSg {
-        LightingSg {
-            lobes,
-            source_width: 64,
-            source_height: 32,
-            rel_l2_error: 0.0,
-            rel_l2_error_cosine: 0.0,
-            rel_l2_error_gloss: 0.0,
-        }
-    }
-
     /// The bound holds: over random directions and cones of the bound's
     /// reach, no direction within the cone has more luminance than the
     /// bound read at the cone's axis (brute force over the lobes).
@@ -171,7 +160,7 @@ mod tests {
             SgLobe { axis: Vec3::new(-0.7, 0.2, 0.1).normalize(), sharpness: 20.0, amplitude: [2.0, 2.0, 2.0] },
             SgLobe { axis: Vec3::Y, sharpness: 0.5, amplitude: [0.3, 0.4, 0.5] },
         ];
-        let sg = lighting(lobes);
+        let sg = LightingSg::synthetic(lobes);
         let t = EnvTransform { scale: 0.5, rotate_y_deg: 30.0 };
         let reach = 0.19;
         let imp = Importance::new(&sg, &t, reach);
@@ -199,7 +188,7 @@ mod tests {
     /// E_ref of a constant sky of radiance L (one λ → 0 lobe) is π L.
     #[test]
     fn a_constant_sky_gives_pi_l() {
-        let sg = lighting(vec![SgLobe { axis: Vec3::Y, sharpness: 0.0, amplitude: [2.0, 2.0, 2.0] }]);
+        let sg = LightingSg::synthetic(vec![SgLobe { axis: Vec3::Y, sharpness: 0.0, amplitude: [2.0, 2.0, 2.0] }]);
         let imp = Importance::new(&sg, &EnvTransform::default(), 0.1);
         assert!((imp.e_ref - 2.0 * PI).abs() < 1e-4, "{}", imp.e_ref);
         // A cell of a hundredth of the hemisphere at the zenith: ω L / (π L) = 0.02 of E_ref.
