@@ -67,6 +67,10 @@
 //! with it 3.97 %) and `high` 3.77 → 3.00 %; the default scene's city.hdr
 //! has no light that bright, so `bright_pixels` changes nothing there, and
 //! the highlight rule adds 548 refined pixels (6.5 k points) at 512 × 384.
+//! `high` then took `ultra`'s 128 × 32 maps: 3.00 → 2.29 % on glossy_studio
+//! (its floor, whose error is the SSDF's visibility, 2.94 → 1.83 %), for
+//! about twice its cold time; aa 4 on top read 2.20 %, L = 256 2.27 %,
+//! `ultra` 2.08 %.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};
@@ -177,6 +181,8 @@ pub fn preset(name: &str) -> Option<Quality> {
         },
         "high" => Quality {
             sg_lobes: 128,
+            map_phi: 128,
+            map_theta: 32,
             base_spacing: 0.01,
             sample_budget: 400_000,
             cell_depth: 2,

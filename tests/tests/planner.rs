@@ -54,7 +54,7 @@ fn quality_overrides_and_shadows_off() {
     std::fs::write(dir.path().join("s.toml"), text).unwrap();
     let scene = load_scene(&dir.path().join("s.toml")).unwrap();
     let p = plan(&scene, &PlanOptions::default()).unwrap();
-    assert_eq!((p.quality.preset.as_str(), p.quality.sg_lobes, p.quality.aa, p.quality.map_phi), ("high", 24, 3, 64));
+    assert_eq!((p.quality.preset.as_str(), p.quality.sg_lobes, p.quality.aa, p.quality.map_phi), ("high", 24, 3, 128));
     for stage in ["spatial_sampling", "visibility_maps", "distance_transform", "interpolation"] {
         assert_eq!(entry(&p, stage).decision, Decision::Skip, "{stage}");
     }

@@ -312,7 +312,8 @@ fn presets_error_falls_against_the_exact_reference() {
     let (noise, errors) = preset_errors("default", 96, 72, 2048);
     assert!(noise <= 0.02, "the reference's own noise {noise:.4}");
     // Measured 2026-12-13 (linear-precision blending, edge distance from neighbouring cells):
-    // 8.02 %, 2.76 %, 2.77 % (reference noise 1.1 %); 2026-12-17 with `default` at L = 32: 7.90 / 2.52 / 1.96 %. `high` and `default` are equal here
+    // 8.02 %, 2.76 %, 2.77 % (reference noise 1.1 %); 2026-12-17 with `default` at L = 32: 7.90 / 2.52 / 1.96 %;
+    // 2026-12-18 with the pixel rules and `high` at 128 × 32 maps: 7.90 / 2.30 / 2.10 %. `high` and `default` are equal here
     // within the reference's noise (at 1024 spp high, high with L = 256, high with 128 × 32
     // maps and ultra all read 2.8–2.95 %): this scene's floor is not a knob of the presets.
     // So the fall is asserted strictly from draft to default, and high may not be worse
@@ -340,10 +341,11 @@ fn glossy_scenes_error_falls_across_the_presets() {
     // studio 39.9 / 6.81 / 4.35 %. 2026-12-18 (nineteenth session), with the cells split where the
     // lighting is bright and the sampling refined at 0.05 (default at cell depth 0 + 3): city 9.68 /
     // 2.20 / 1.43 %, park 45.7 / 2.14 / 1.54 %, studio 39.9 / 5.15 / 4.13 %.
-    // 2026-12-18 (twentieth session), with the highlight rule, the bright pixels and the sampling
-    // refined at 0.03, every scene against its quiet reference: see the README's table.
+    // 2026-12-18 (twentieth session), with the highlight rule, the bright pixels, the sampling
+    // refined at 0.03 and `high` at 128 × 32 maps, every scene against its quiet reference:
+    // city 9.68 / 2.30 / 1.54 %, park 45.7 / 2.01 / 1.53 %, studio 39.9 / 3.69 / 2.37 % (noise 0.81 %).
     for (name, default_bound, high_bound) in
-        [("glossy_city", 0.04, 0.025), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.04, 0.035)]
+        [("glossy_city", 0.04, 0.025), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.04, 0.03)]
     {
         let q = quiet_reference(name);
         let (noise, errors) = (q.noise, errors_against(name, &q.scene, &q.image, &q.mask, q.noise));
