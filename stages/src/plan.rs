@@ -161,6 +161,40 @@ fn interpolation_params(q: &crate::quality::Quality) -> InterpolationParams {
     }
 }
 
+/// Why the interpolation runs as it does: its shading rate, its cells, and
+/// whether its rules read the SG lighting.
+fn interpolation_reason(q: &crate::quality::Quality) -> String {
+    let ip = interpolation_params(q);
+    let mut reason = format!(
+        "{}² primary rays per pixel, one shading point where they share a surface, {}² where they straddle an edge",
+        q.aa,
+        crate::interpolation::points::refined_aa(q.aa)
+    );
+    if q.refine_spread_deg < 180.0 {
+        reason += &format!(" or their normals spread past {}°", q.refine_spread_deg);
+    }
+    if q.highlight_contrast > 0.0 {
+        reason += &format!(" or their highlights differ by over {} of the sky's mean luminance", q.highlight_contrast);
+    }
+    reason += &format!("; cells split up to {} times", q.cell_depth);
+    if ip.splits_by_lighting() {
+        reason += &format!(
+            ", a cut cell {} more where the SG lighting over it can carry {} of the sky's mean irradiance",
+            q.lighting_depth, q.lighting_split
+        );
+    }
+    if q.bright_pixels > 0.0 {
+        reason += &format!(
+            "; a one-point pixel with a shadow boundary under a light of {} × the sky's mean radiance is shaded at its {}² sub-samples",
+            q.bright_pixels, q.aa
+        );
+    }
+    if ip.reads_lighting() {
+        reason += " (reads sg_lighting_fit)";
+    }
+    reason
+}
+
 /// Builds the DAG for `scene`.
 pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
     let count = scene.render.frames;
@@ -422,39 +456,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         entries.push(PlanEntry {
             stage: "interpolation",
             decision: Decision::Run,
-            reason: format!(
-                "{}² primary rays per pixel, one shading point where they share a surface, {}² where they straddle an edge{}; cells split up to {} times{}",
-                quality.aa,
-                crate::interpolation::points::refined_aa(quality.aa),
-                if quality.refine_spread_deg < 180.0 {
-                    format!(" or their normals spread past {}°", quality.refine_spread_deg)
-                } else {
-                    String::new()
-                } + &if quality.highlight_contrast > 0.0 {
-                    format!(
-                        " or their highlights differ by over {} of the sky's mean luminance (reads sg_lighting_fit)",
-                        quality.highlight_contrast
-                    )
-                } else {
-                    String::new()
-                },
-                quality.cell_depth,
-                if interpolation_params(&quality).splits_by_lighting() {
-                    format!(
-                        ", a cut cell {} more where the SG lighting over it can carry {} of the sky's mean irradiance (reads sg_lighting_fit)",
-                        quality.lighting_depth, quality.lighting_split
-                    )
-                } else {
-                    String::new()
-                } + &if quality.bright_pixels > 0.0 {
-                    format!(
-                        "; a one-point pixel with a shadow boundary under a light of {} × the sky's mean radiance is shaded at its {}² sub-samples (reads sg_lighting_fit)",
-                        quality.bright_pixels, quality.aa
-                    )
-                } else {
-                    String::new()
-                }
-            ),
+            reason: interpolation_reason(&quality),
             nodes: std::mem::take(&mut names[3]),
         });
     } else {

@@ -15,8 +15,8 @@
 //! pixel's value. Those pixels are shaded at their aa² stratum centres,
 //! each a point of weight 1/aa² with its own blended SSDF and cells (a
 //! second pass of the interpolation over them alone). A frame whose
-//! lighting's bound nowhere reaches κ L̄ (the default scene's city.hdr at
-//! κ = 220) pays one comparison.
+//! lighting's bound nowhere reaches κ L̄ pays one comparison (the default
+//! scene's city.hdr, whose bound peaks at 15 L̄, at κ = 100).
 
 use super::importance::Importance;
 use super::points::{ShadingPointIn, grid_points};
@@ -95,6 +95,30 @@ pub fn sub_sample_points(
         })
         .flatten()
         .collect()
+}
+
+/// The interpolation of `points` in one or two passes, `pass` computing the
+/// cells of a list of points (each twin its own): the first over every
+/// point, the second over the sub-samples of the pixels `kappa` flags under
+/// `importance` (none when either is off), and the two [`assemble`]d.
+#[allow(clippy::too_many_arguments)]
+pub fn in_passes<E>(
+    scene: &PosedScene,
+    ts: &TraceScene,
+    camera: &Camera,
+    points: &[ShadingPointIn],
+    (aa, kappa): (u32, f32),
+    importance: Option<&Importance>,
+    mut pass: impl FnMut(&[ShadingPointIn]) -> Result<PassCells, E>,
+) -> Result<ShadingVisibility, E> {
+    let first = pass(points)?;
+    let marked = match importance {
+        Some(imp) if kappa > 0.0 => flagged(points, &first, imp, kappa),
+        _ => Vec::new(),
+    };
+    let subs = sub_sample_points(scene, ts, camera, points, &marked, aa);
+    let second = if subs.is_empty() { PassCells::default() } else { pass(&subs)? };
+    Ok(assemble(camera, points, first, &marked, &subs, second))
 }
 
 /// The frame's shading visibility: the first pass's points and cells, each

@@ -97,6 +97,20 @@ pub fn interpolate(
     let pts = points::shading_points(scene, &ts, camera, p.sampling(), lighting);
     let index = blend::SampleIndex::new(samples);
     let beta = p.normal_tolerance_deg.to_radians();
+    // The ordinary grid's corners, the same for both passes.
+    let grid = Grid::new(p.cell_depth);
+    let nodes: Vec<[f32; 4]> = grid
+        .theta
+        .iter()
+        .flat_map(|&theta| {
+            grid.phi.iter().map(move |&phi| {
+                let ((sp, cp), (st, ct)) = (phi.sin_cos(), theta.sin_cos());
+                [cp, sp, ct, st]
+            })
+        })
+        .collect();
+    let layout = ssdf.layout;
+    let limit = gpu.device.limits().max_storage_buffer_binding_size as usize;
     let pass = |pts: &[points::ShadingPointIn]| -> Result<PassCells, GpuError> {
         // Each point's field (each thread's buffers reused from point to point,
         // as the CPU twin does): the GPU evaluates it at the ordinary grid's
@@ -107,19 +121,6 @@ pub fn interpolate(
                 blend::field_with(scratch, &index, samples, ssdf, &ts, sp, beta)
             })
             .collect();
-        let grid = Grid::new(p.cell_depth);
-        let nodes: Vec<[f32; 4]> = grid
-            .theta
-            .iter()
-            .flat_map(|&theta| {
-                grid.phi.iter().map(move |&phi| {
-                    let ((sp, cp), (st, ct)) = (phi.sin_cos(), theta.sin_cos());
-                    [cp, sp, ct, st]
-                })
-            })
-            .collect();
-        let layout = ssdf.layout;
-        let limit = gpu.device.limits().max_storage_buffer_binding_size as usize;
         // Batches of consecutive points (neighbouring pixels share samples);
         // each uploads only the maps its points read, and is halved until they
         // fit one storage binding.
@@ -212,9 +213,5 @@ pub fn interpolate(
         }
         Ok(out)
     };
-    let first = pass(&pts)?;
-    let flagged = p.flagged(&pts, &first, importance.as_ref());
-    let subs = bright_pixels::sub_sample_points(scene, &ts, camera, &pts, &flagged, p.aa);
-    let second = if subs.is_empty() { PassCells::default() } else { pass(&subs)? };
-    Ok(bright_pixels::assemble(camera, &pts, first, &flagged, &subs, second))
+    bright_pixels::in_passes(scene, &ts, camera, &pts, (p.aa, p.bright_pixels), importance.as_ref(), pass)
 }

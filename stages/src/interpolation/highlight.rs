@@ -25,6 +25,7 @@
 //! refined.
 
 use super::importance::{WorldLobe, mean_luminance, world_lobes};
+use crate::sg::{product, sphere_integral};
 use avis_pipeline::artifact::{EnvTransform, LightingSg};
 use glam::Vec3;
 
@@ -49,25 +50,22 @@ impl Highlight {
     }
 
     /// Σ_l ∫ G_l K_r dω for the mirrored view ray `r` (unit) and roughness
-    /// `alpha`: each term a_l λ_b/λ_m (1 − e^(−2λ_m))/(1 − e^(−2λ_b))
-    /// e^(λ_m − λ_l − λ_b), λ_m = |λ_l μ_l + λ_b r|, the exponent written
-    /// 2 λ_l λ_b (μ_l·r − 1)/(λ_m + λ_l + λ_b) so no large terms cancel.
+    /// `alpha`: each term a_l e^s S(λ_m) / S(λ_b), the lobes' product
+    /// (axis, λ_m, s) and the sphere integral S of [`crate::sg`] in their
+    /// stable forms (DESIGN §8), in f64.
     pub fn prefiltered(&self, r: Vec3, alpha: f32) -> f32 {
-        let a = alpha.clamp(1e-3, 1.0);
+        let a = alpha.clamp(1e-3, 1.0) as f64;
         let lb = 1.0 / (2.0 * a * a);
-        // λ_b / (1 − e^(−2λ_b)), λ_b ≥ 0.5 here.
-        let kernel = lb / -(-2.0 * lb).exp_m1();
-        self.lobes
+        let (r, kernel) = (r.as_dvec3(), sphere_integral(lb));
+        let sum: f64 = self
+            .lobes
             .iter()
             .map(|l| {
-                let c = l.axis.dot(r).clamp(-1.0, 1.0);
-                let lm = (l.lambda * l.lambda + lb * lb + 2.0 * l.lambda * lb * c).max(0.0).sqrt();
-                // (1 − e^(−2λ_m))/λ_m, 2 at λ_m → 0.
-                let shell = if lm < 1e-6 { 2.0 } else { -(-2.0 * lm).exp_m1() / lm };
-                let exponent = 2.0 * l.lambda * lb * (c - 1.0) / (lm + l.lambda + lb);
-                l.amplitude * kernel * shell * exponent.exp()
+                let (_, lm, s) = product(l.axis.as_dvec3(), l.lambda as f64, r, lb);
+                l.amplitude as f64 * s.exp() * sphere_integral(lm) / kernel
             })
-            .sum()
+            .sum();
+        sum as f32
     }
 
     /// Whether sub-sample highlights `values` spread by more than the threshold.

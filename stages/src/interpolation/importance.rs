@@ -61,17 +61,11 @@ pub(crate) fn world_lobes(lighting: &LightingSg, t: &EnvTransform) -> Vec<WorldL
         .collect()
 }
 
-/// L̄, the lobes' mean luminance over the sphere: Σ a ∫ e^(λ(μ·ω − 1)) dω / 4π,
-/// the integral 2π(1 − e^(−2λ))/λ (4π at λ → 0).
+/// L̄, the lobes' mean luminance over the sphere: Σ a ∫ e^(λ(μ·ω − 1)) dω / 4π
+/// (the integral [`crate::sg::sphere_integral`]).
 pub(crate) fn mean_luminance(lobes: &[WorldLobe]) -> f32 {
-    lobes
-        .iter()
-        .map(|l| {
-            let integral = if l.lambda < 1e-4 { 2.0 * TAU } else { TAU * -(-2.0 * l.lambda).exp_m1() / l.lambda };
-            l.amplitude * integral
-        })
-        .sum::<f32>()
-        / (2.0 * TAU)
+    let sum: f64 = lobes.iter().map(|l| l.amplitude as f64 * crate::sg::sphere_integral(l.lambda as f64)).sum();
+    (sum / (4.0 * std::f64::consts::PI)) as f32
 }
 
 impl Importance {

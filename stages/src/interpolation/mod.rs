@@ -154,19 +154,6 @@ impl InterpolationParams {
                 levels: self.lighting_depth,
             })
     }
-
-    /// The points of `pts` to shade again at their sub-samples (see [`bright_pixels`]).
-    pub fn flagged(
-        &self,
-        pts: &[points::ShadingPointIn],
-        first: &bright_pixels::PassCells,
-        importance: Option<&importance::Importance>,
-    ) -> Vec<usize> {
-        match importance {
-            Some(imp) if self.bright_pixels > 0.0 => bright_pixels::flagged(pts, first, imp, self.bright_pixels),
-            _ => Vec::new(),
-        }
-    }
 }
 
 /// The stage.
@@ -191,7 +178,7 @@ impl Stage for Interpolation {
         Slot::required("camera", ArtifactKind::Camera),
         Slot::required("samples", ArtifactKind::SampleSet),
         Slot::required("ssdf", ArtifactKind::Ssdf),
-        // The SG lighting, read by the splits past `cell_depth` and the highlight rule alone.
+        // The SG lighting, read by the splits past `cell_depth`, the highlight rule and the bright pixels alone.
         Slot::optional("lighting", ArtifactKind::LightingSg),
     ];
     const HAS_GPU: bool = true;
@@ -332,10 +319,10 @@ pub fn interpolate_with(
     let beta = p.normal_tolerance_deg.to_radians();
     let importance = p.importance(lighting, scene);
     let split = p.lighting_split(importance.as_ref());
+    // The shared frames' caches hold the ordinary grid (see `cells::build_shared`).
+    let nodes = cells::node_count(p.cell_depth);
     let pass = |pts: &[points::ShadingPointIn]| {
         let frames = crate::frame::SharedFrames::new(pts.iter().map(|sp| sp.normal), reuse);
-        // The shared frames' caches hold the ordinary grid (see `cells::build_shared`).
-        let nodes = cells::node_count(p.cell_depth);
         // Chunks of points, each thread reusing its buffers and each chunk
         // appending to one cell list (no allocation per point).
         let chunks: Vec<ChunkCells> = pts
@@ -366,11 +353,14 @@ pub fn interpolate_with(
             cells: concatenate(&chunks),
         }
     };
-    let first = pass(&pts);
-    let flagged = p.flagged(&pts, &first, importance.as_ref());
-    let subs = bright_pixels::sub_sample_points(scene, &ts, camera, &pts, &flagged, p.aa);
-    let second = if subs.is_empty() { bright_pixels::PassCells::default() } else { pass(&subs) };
-    bright_pixels::assemble(camera, &pts, first, &flagged, &subs, second)
+    let rule = (p.aa, p.bright_pixels);
+    let passes = bright_pixels::in_passes(scene, &ts, camera, &pts, rule, importance.as_ref(), |pts| {
+        Ok::<_, std::convert::Infallible>(pass(pts))
+    });
+    match passes {
+        Ok(out) => out,
+        Err(never) => match never {},
+    }
 }
 
 /// The chunks' cells in chunk order, copied on every thread: the default
