@@ -244,8 +244,7 @@ pub fn bench(scene: Option<&Path>, args: &BenchArgs, quiet: bool) -> Result<Exit
     }
     let mut scene = load(scene)?;
     if let Some(s) = &args.size {
-        let parsed = s.split_once(['x', 'X']).and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)));
-        let Some((w, h)) = parsed.filter(|&(w, h)| (1..=16384).contains(&w) && (1..=16384).contains(&h)) else {
+        let Some((w, h)) = pair(s, 1..=16384) else {
             bail!("--size {s}: use WIDTHxHEIGHT, each 1 to 16384 (e.g. 256x192)");
         };
         scene.render.width = w;
@@ -428,8 +427,15 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
     Ok(ExitCode::SUCCESS)
 }
 
-/// `avis fit-brdf`.
-pub fn fit_brdf(lobes: &[u32], entries: bool) -> Result<ExitCode> {
+/// `AxB` (or `AXB`) as two numbers, each within `range`.
+fn pair(s: &str, range: std::ops::RangeInclusive<u32>) -> Option<(u32, u32)> {
+    let (a, b) = s.split_once(['x', 'X'])?;
+    let (a, b) = (a.parse::<u32>().ok()?, b.parse::<u32>().ok()?);
+    (range.contains(&a) && range.contains(&b)).then_some((a, b))
+}
+
+/// `avis fit-brdf`: the tables for `lobes` on a grid of `grid` = `N_ALPHAxN_THETA` entries (the presets' when None).
+pub fn fit_brdf(lobes: &[u32], grid: Option<&str>, entries: bool) -> Result<ExitCode> {
     use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_table, fit::midway_errors};
     println!(
         "| M | fit time (s) | max rel. L2, α ≥ 0.05, θo ≤ 60° | same, midway between entries | max rel. L2, α ≥ 0.05, all θo | max rel. L2, α < 0.05 | max \\|energy error\\| |"
@@ -441,7 +447,13 @@ pub fn fit_brdf(lobes: &[u32], entries: bool) -> Result<ExitCode> {
             bail!("--lobes {m}: use 1 to 4");
         }
         let start = std::time::Instant::now();
-        let params = BrdfFitParams { lobes: m, ..Default::default() };
+        let mut params = BrdfFitParams { lobes: m, ..Default::default() };
+        if let Some(g) = grid {
+            let Some((n_alpha, n_theta)) = pair(g, 2..=256) else {
+                bail!("--grid {g}: use N_ALPHAxN_THETA, each 2 to 256 (e.g. 16x12, the presets' grid)");
+            };
+            (params.n_alpha, params.n_theta) = (n_alpha, n_theta);
+        }
         let t = fit_table(&params);
         let secs = start.elapsed().as_secs_f64();
         // What a lookup between entries gives (the blend of four entries' lobes).

@@ -260,6 +260,9 @@ enum Command {
         /// Lobe counts M, comma-separated.
         #[arg(long, default_value = "2", value_delimiter = ',')]
         lobes: Vec<u32>,
+        /// The table's grid, N_ALPHAxN_THETA entries (default: the presets' 16x12).
+        #[arg(long, value_name = "N_ALPHAxN_THETA")]
+        grid: Option<String>,
         /// Also print every entry of the table for each M.
         #[arg(long)]
         entries: bool,
@@ -353,7 +356,7 @@ fn main() -> ExitCode {
         Command::FitEnv { map, lobes, output, table } => {
             commands::fit_env(&map, &lobes, output.as_deref(), table, cli.quiet)
         }
-        Command::FitBrdf { lobes, entries } => commands::fit_brdf(&lobes, entries),
+        Command::FitBrdf { lobes, grid, entries } => commands::fit_brdf(&lobes, grid.as_deref(), entries),
         Command::Bench { replot: Some(dir), .. } => commands::replot(&dir, cli.quiet),
         Command::Bench { scene, spp, presets_only, size, output, cache, backend, repeat, replot: None } => {
             commands::bench(

@@ -320,7 +320,12 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             nodes: vec![],
         }
     } else {
-        let brdf = BrdfFitParams { lobes: quality.brdf_lobes, ..Default::default() };
+        let brdf = BrdfFitParams {
+            lobes: quality.brdf_lobes,
+            n_alpha: quality.brdf_alpha_entries,
+            n_theta: quality.brdf_theta_entries,
+            ..Default::default()
+        };
         let reason = format!(
             "glossy materials: M = {} lobes tabulated over {} α × {} θo, looked up per point",
             brdf.lobes, brdf.n_alpha, brdf.n_theta

@@ -71,6 +71,21 @@
 //! (its floor, whose error is the SSDF's visibility, 2.94 → 1.83 %), for
 //! about twice its cold time; aa 4 on top read 2.20 %, L = 256 2.27 %,
 //! `ultra` 2.08 %.
+//! In the twenty-first session the reference's switches at `high`'s
+//! settings (1 024 spp, each against the exact render of the same seed, so
+//! that the noise mostly cancels; at 256 spp too, to separate what is left
+//! of it) put glossy_studio's error in the BRDF table (1.17 % at both spp:
+//! Suzanne's 2.06 %, all of it bias), the SSDF (1.56 %) and the lighting
+//! fit (1.25 % at 1 024 spp, 2.32 % at 256: 0.54 % of bias, the rest the
+//! difference's noise; 256 lobes, a 256-wide working map or 640
+//! iterations each moved it under 0.1 %). The table's error is its blend
+//! between entries (0.11 worst midway on 16 × 12, 0.095 on 32 × 24), so
+//! `high` and `ultra` take a 32 × 24 table (`brdf_alpha_entries`,
+//! `brdf_theta_entries`; the BRDF switch 1.17 → 0.90 %, shipped like the
+//! others, `super::svbrdf_sg_fit::embedded`), the sampling refined at 2 %
+//! of differing texels and `high` aa 4: glossy_studio's `high` 2.29 →
+//! 1.85 % (the table alone 2.15 %, with aa 4 2.06 %), `ultra` 2.08 →
+//! 1.68 %, for 23 → 36 s of `high`'s cold render at 96 × 72.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};
@@ -85,6 +100,13 @@ pub struct Quality {
     /// M, positive BRDF lobes per table entry (every table adds the negative
     /// horizon lobe, see [`crate::svbrdf_sg_fit::BrdfFitParams::horizon_lobe`]).
     pub brdf_lobes: u32,
+    /// Entries of the BRDF table in α and in θo
+    /// ([`crate::svbrdf_sg_fit::BrdfFitParams::n_alpha`], `n_theta`): a
+    /// point between entries gets their blend, which errs more than the
+    /// entries do (`avis fit-brdf --grid`).
+    pub brdf_alpha_entries: u32,
+    /// See [`Quality::brdf_alpha_entries`].
+    pub brdf_theta_entries: u32,
     /// Nφ.
     pub map_phi: u32,
     /// Nθ.
@@ -138,6 +160,8 @@ pub fn preset(name: &str) -> Option<Quality> {
         preset: name.to_string(),
         sg_lobes: 32,
         brdf_lobes: 4,
+        brdf_alpha_entries: 16,
+        brdf_theta_entries: 12,
         map_phi: 64,
         map_theta: 16,
         base_spacing: 0.02,
@@ -181,6 +205,8 @@ pub fn preset(name: &str) -> Option<Quality> {
         },
         "high" => Quality {
             sg_lobes: 128,
+            brdf_alpha_entries: 32,
+            brdf_theta_entries: 24,
             map_phi: 128,
             map_theta: 32,
             base_spacing: 0.01,
@@ -188,17 +214,19 @@ pub fn preset(name: &str) -> Option<Quality> {
             cell_depth: 2,
             lighting_split: 0.3,
             lighting_depth: 2,
-            refine_threshold: 0.03,
+            refine_threshold: 0.02,
             highlight_contrast: 0.25,
             bright_pixels: 100.0,
             cell_quadrature: 3,
             lookup_tolerance: 1e-3,
-            aa: 3,
+            aa: 4,
             refine_spread_deg: 5.0,
             ..base
         },
         "ultra" => Quality {
             sg_lobes: 256,
+            brdf_alpha_entries: 32,
+            brdf_theta_entries: 24,
             map_phi: 128,
             map_theta: 32,
             base_spacing: 0.01,
@@ -207,7 +235,7 @@ pub fn preset(name: &str) -> Option<Quality> {
             cell_depth: 3,
             lighting_split: 0.3,
             lighting_depth: 1,
-            refine_threshold: 0.03,
+            refine_threshold: 0.02,
             highlight_contrast: 0.25,
             bright_pixels: 100.0,
             cell_quadrature: 3,
@@ -230,6 +258,8 @@ pub fn resolve(scene: &Scene, preset_name: Option<&str>) -> Option<Quality> {
     over!(
         sg_lobes,
         brdf_lobes,
+        brdf_alpha_entries,
+        brdf_theta_entries,
         map_phi,
         map_theta,
         base_spacing,

@@ -129,6 +129,8 @@ fn bad_values_name_the_key() {
         ("highlight_contrast = inf", "quality.highlight_contrast"),
         ("bright_pixels = -1.0", "quality.bright_pixels"),
         ("bright_pixels = nan", "quality.bright_pixels"),
+        ("brdf_alpha_entries = 1", "quality.brdf_alpha_entries"),
+        ("brdf_theta_entries = 500", "quality.brdf_theta_entries"),
     ] {
         let (e, msg) = load_err(&format!("{}\n[quality]\n{quality}\n", minimal("")));
         assert_eq!(e.key.as_deref(), Some(key), "{quality}: {msg}");

@@ -280,7 +280,8 @@ fn errors_against(
 }
 
 /// A quiet reference of a glossy scene at 96 × 72: the mean of two
-/// 4096-spp renders with different seeds, whose difference gives the noise
+/// renders with different seeds (4096 spp each; glossy_studio's, whose
+/// area lights are the noisiest, 8192), whose difference gives the noise
 /// of one (over √2) and so of their mean (over √2 again).
 struct QuietReference {
     scene: avis_pipeline::scene::Scene,
@@ -297,7 +298,9 @@ fn quiet_reference(name: &str) -> &'static QuietReference {
     let k = names.iter().position(|n| *n == name).expect("a scene with a quiet reference");
     REFS[k].get_or_init(|| {
         let scene = small_scene(name, 96, 72);
-        let (a, b, mask) = two_references(&scene, 4096);
+        // Studio at 2 × 4096 spp read noise 0.81 %, more than a third of `high`'s 2 %.
+        let spp = if name == "glossy_studio" { 8192 } else { 4096 };
+        let (a, b, mask) = two_references(&scene, spp);
         let noise = compare(&b, &a, Some(&mask)).rel_rmse / 2.0;
         let mut image = a;
         for (r, q) in image.pixels.iter_mut().zip(&b.pixels) {
@@ -345,7 +348,7 @@ fn glossy_scenes_error_falls_across_the_presets() {
     // refined at 0.03 and `high` at 128 × 32 maps, every scene against its quiet reference:
     // city 9.68 / 2.30 / 1.54 %, park 45.7 / 2.01 / 1.53 %, studio 39.9 / 3.69 / 2.37 % (noise 0.81 %).
     for (name, default_bound, high_bound) in
-        [("glossy_city", 0.04, 0.025), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.04, 0.03)]
+        [("glossy_city", 0.04, 0.025), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.04, 0.025)]
     {
         let q = quiet_reference(name);
         let (noise, errors) = (q.noise, errors_against(name, &q.scene, &q.image, &q.mask, q.noise));
@@ -357,14 +360,14 @@ fn glossy_scenes_error_falls_across_the_presets() {
 
 /// The issue's `high` goal, 2 %, measured as it asks: against a reference
 /// whose own noise is at most a third of the bound. At 2048 spp the
-/// references' noise (1.1–1.2 %) is more than half the bound and reads as
+/// references' noise (1.1–1.6 %) is more than half the bound and reads as
 /// error (city 2.03 %, park 2.09 % above); the quiet references' is ~0.6 %.
 #[test]
-fn high_is_within_two_percent_on_city_and_park_against_a_quiet_reference() {
-    for name in ["glossy_city", "glossy_park"] {
+fn high_is_within_two_percent_on_every_glossy_scene_against_a_quiet_reference() {
+    for name in ["glossy_city", "glossy_park", "glossy_studio"] {
         let q = quiet_reference(name);
         let error = preset_error(&q.scene, "high", &q.image, &q.mask);
-        println!("{name}: reference (8192 spp) noise {:.4}; high geometry rel. RMSE {error:.4}", q.noise);
+        println!("{name}: quiet reference noise {:.4}; high geometry rel. RMSE {error:.4}", q.noise);
         assert!(q.noise <= 0.02 / 3.0, "{name}: the reference's own noise {:.4}", q.noise);
         // Measured 2026-12-13: city 1.78 %, park 1.72 % (1.67 % against one 8192-spp render);
         // 2026-12-17: city 1.42 %, park 1.54 %.

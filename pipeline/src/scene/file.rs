@@ -71,6 +71,10 @@ pub struct QualityOverrides {
     pub sg_lobes: Option<u32>,
     /// M, BRDF lobes.
     pub brdf_lobes: Option<u32>,
+    /// Entries of the BRDF table in α (log-spaced over [1e-3, 1]).
+    pub brdf_alpha_entries: Option<u32>,
+    /// Entries of the BRDF table in θo (uniform over [0, 87°]).
+    pub brdf_theta_entries: Option<u32>,
     /// Nφ.
     pub map_phi: Option<u32>,
     /// Nθ.

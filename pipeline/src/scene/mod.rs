@@ -272,6 +272,8 @@ fn check_quality(cx: &Ctx<'_>, q: &QualityOverrides) -> Result<(), SceneError> {
     };
     range_u("quality.sg_lobes", q.sg_lobes, 1, 512)?;
     range_u("quality.brdf_lobes", q.brdf_lobes, 1, 4)?;
+    range_u("quality.brdf_alpha_entries", q.brdf_alpha_entries, 2, 128)?;
+    range_u("quality.brdf_theta_entries", q.brdf_theta_entries, 2, 128)?;
     range_u("quality.map_phi", q.map_phi, 4, 512)?;
     range_u("quality.map_theta", q.map_theta, 2, 256)?;
     range_u("quality.max_level", q.max_level, 1, 8)?;

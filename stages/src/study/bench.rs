@@ -132,6 +132,7 @@ fn sweeps() -> Vec<(&'static str, Vec<&'static str>)> {
     vec![
         ("sg_lobes", vec!["16", "64", "128", "256"]),
         ("brdf_lobes", vec!["1", "2", "3"]),
+        ("brdf_table", vec!["8x6", "32x24"]),
         ("map", vec!["16x4", "128x32"]),
         ("base_spacing", vec!["0.08", "0.01"]),
         ("refine_threshold", vec!["0.05", "0.02"]),
@@ -155,6 +156,11 @@ fn with_knob(scene: &Scene, knob: &str, value: &str) -> Scene {
     match knob {
         "sg_lobes" => q.sg_lobes = Some(u()),
         "brdf_lobes" => q.brdf_lobes = Some(u()),
+        "brdf_table" => {
+            let (a, b) = value.split_once('x').expect("brdf_table sweep is NαxNθ");
+            q.brdf_alpha_entries = a.parse().ok();
+            q.brdf_theta_entries = b.parse().ok();
+        }
         "map" => {
             let (a, b) = value.split_once('x').expect("map sweep is NφxNθ");
             q.map_phi = a.parse().ok();

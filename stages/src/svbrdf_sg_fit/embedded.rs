@@ -1,14 +1,14 @@
 //! The SVBRDF SG tables of the presets' params, shipped with the binary.
 //!
 //! The table depends on the BRDF model and the fit's params alone, never on
-//! a scene (the stage has no inputs), so the tables for the lobe counts the
-//! presets use (M = 2 for `draft`, 4 for the others) on the default grid
-//! are fitted once, stored here as ordinary artifact files
-//! (`table_m2.avis`, `table_m4.avis`: `avis export` and `avis inspect`
-//! read them) and decoded at the first lookup, the way a real-time
-//! renderer ships its BRDF tables. A fresh fit of M = 4 is 2.2–2.8 s of
-//! every cold render on the 2-core machine; other params are fitted as
-//! before. `embedded_tables_are_a_fresh_fit` checks every bit against a
+//! a scene (the stage has no inputs), so the tables the presets use (M = 2
+//! for `draft`, 4 for `default` on the 16 × 12 grid, 4 on 32 × 24 for
+//! `high` and `ultra`) are fitted once, stored here as ordinary artifact
+//! files (`table_m2.avis`, `table_m4.avis`, `table_m4_32x24.avis`: `avis
+//! export` and `avis inspect` read them) and decoded at the first lookup,
+//! the way a real-time renderer ships its BRDF tables. A fresh fit of M = 4
+//! is 2.2–2.8 s of every cold render on the 2-core machine (32 × 24: 5.6 s);
+//! other params are fitted as before. `embedded_tables_are_a_fresh_fit` checks every bit against a
 //! fresh fit and rewrites the files when run with `AVIS_WRITE_TABLES=1`
 //! (after a change to the fit).
 
@@ -19,21 +19,32 @@ use avis_pipeline::codec::decode_as;
 use std::borrow::Cow;
 use std::sync::OnceLock;
 
-/// The lobe counts M whose default-grid tables ship.
-pub const EMBEDDED_LOBES: [u32; 2] = [2, 4];
+/// (M, entries in α, entries in θo) of the tables that ship.
+pub const EMBEDDED: [(u32, u32, u32); 3] = [(2, 16, 12), (4, 16, 12), (4, 32, 24)];
 
-const FILES: [&[u8]; 2] = [include_bytes!("table_m2.avis"), include_bytes!("table_m4.avis")];
+const FILES: [&[u8]; 3] =
+    [include_bytes!("table_m2.avis"), include_bytes!("table_m4.avis"), include_bytes!("table_m4_32x24.avis")];
 
-/// The params an embedded table was fitted with: the default grid and M.
-pub fn embedded_params(lobes: u32) -> BrdfFitParams {
-    BrdfFitParams { lobes, ..Default::default() }
+/// The file name of the `k`-th shipped table (what the test writes).
+#[cfg(test)]
+fn file_name(k: usize) -> String {
+    match EMBEDDED[k] {
+        (m, 16, 12) => format!("table_m{m}.avis"),
+        (m, a, t) => format!("table_m{m}_{a}x{t}.avis"),
+    }
+}
+
+/// The params the `k`-th shipped table was fitted with.
+pub fn embedded_params(k: usize) -> BrdfFitParams {
+    let (lobes, n_alpha, n_theta) = EMBEDDED[k];
+    BrdfFitParams { lobes, n_alpha, n_theta, ..Default::default() }
 }
 
 /// The shipped table for `p`, if one was fitted with exactly these params
 /// (None too where the file does not decode, e.g. before it is written).
 pub fn embedded(p: &BrdfFitParams) -> Option<&'static BrdfSgTable> {
-    static TABLES: [OnceLock<Option<BrdfSgTable>>; 2] = [const { OnceLock::new() }; 2];
-    let k = EMBEDDED_LOBES.iter().position(|&m| *p == embedded_params(m))?;
+    static TABLES: [OnceLock<Option<BrdfSgTable>>; 3] = [const { OnceLock::new() }; 3];
+    let k = (0..EMBEDDED.len()).position(|k| *p == embedded_params(k))?;
     TABLES[k].get_or_init(|| decode_as::<BrdfSgTable>(FILES[k]).ok()).as_ref()
 }
 
@@ -58,10 +69,10 @@ mod tests {
     /// the message then says so.)
     #[test]
     fn embedded_tables_are_a_fresh_fit() {
-        for (k, &m) in EMBEDDED_LOBES.iter().enumerate() {
-            let fresh = fit_table(&embedded_params(m));
+        for k in 0..EMBEDDED.len() {
+            let fresh = fit_table(&embedded_params(k));
+            let name = format!("src/svbrdf_sg_fit/{}", file_name(k));
             if std::env::var_os("AVIS_WRITE_TABLES").is_some() {
-                let name = format!("src/svbrdf_sg_fit/table_m{m}.avis");
                 let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(&name);
                 let bytes = encode(&fresh.into_any(), &Provenance::source("svbrdf_sg_fit")).expect("encode");
                 std::fs::write(&path, bytes).expect("write the table");
@@ -71,13 +82,13 @@ mod tests {
             let shipped = decode_as::<BrdfSgTable>(FILES[k]).expect("the shipped table decodes");
             assert!(
                 shipped == fresh,
-                "src/svbrdf_sg_fit/table_m{m}.avis differs from a fresh fit: after a change to the fit, rerun this \
-                 test with AVIS_WRITE_TABLES=1 and commit the files (unchanged fit code: this machine's libm rounds \
+                "{name} differs from a fresh fit: after a change to the fit, rerun this test with \
+                 AVIS_WRITE_TABLES=1 and commit the files (unchanged fit code: this machine's libm rounds \
                  differently from the one that wrote them)"
             );
             assert!(std::ptr::eq(
-                embedded(&embedded_params(m)).expect("embedded"),
-                embedded(&embedded_params(m)).unwrap()
+                embedded(&embedded_params(k)).expect("embedded"),
+                embedded(&embedded_params(k)).unwrap()
             ));
         }
         // Other params are fitted, not looked up.
