@@ -316,7 +316,8 @@ fn presets_error_falls_against_the_exact_reference() {
     assert!(noise <= 0.02, "the reference's own noise {noise:.4}");
     // Measured 2026-12-13 (linear-precision blending, edge distance from neighbouring cells):
     // 8.02 %, 2.76 %, 2.77 % (reference noise 1.1 %); 2026-12-17 with `default` at L = 32: 7.90 / 2.52 / 1.96 %;
-    // 2026-12-18 with the pixel rules and `high` at 128 × 32 maps: 7.90 / 2.30 / 2.10 %. `high` and `default` are equal here
+    // 2026-12-18 with the pixel rules and `high` at 128 × 32 maps: 7.90 / 2.30 / 2.10 %; with `high`'s
+    // 32 × 24 BRDF table, refinement at 0.02 and aa 4 the same 7.90 / 2.30 / 2.10 %. `high` and `default` are equal here
     // within the reference's noise (at 1024 spp high, high with L = 256, high with 128 × 32
     // maps and ultra all read 2.8–2.95 %): this scene's floor is not a knob of the presets.
     // So the fall is asserted strictly from draft to default, and high may not be worse
@@ -328,9 +329,8 @@ fn presets_error_falls_against_the_exact_reference() {
 /// The glossy fixture scenes at the bench's 96 × 72, each against its
 /// measured figures (README "Accuracy vs time") and its quiet reference
 /// (8192 spp; its noise under a third of the bounds). The goals,
-/// 4 % for `default` and 2 % for `high`: glossy_city's and glossy_park's
-/// meet both (the `high` one asserted at 2 % below); glossy_studio meets
-/// the first and not the second.
+/// 4 % for `default` and 2 % for `high`: every glossy scene meets both
+/// (the `high` one asserted at 2 % below).
 #[test]
 fn glossy_scenes_error_falls_across_the_presets() {
     // (scene, bound for default, bound for high): the measured value and a margin. Measured 2026-12-13
@@ -347,6 +347,9 @@ fn glossy_scenes_error_falls_across_the_presets() {
     // 2026-12-18 (twentieth session), with the highlight rule, the bright pixels, the sampling
     // refined at 0.03 and `high` at 128 × 32 maps, every scene against its quiet reference:
     // city 9.68 / 2.30 / 1.54 %, park 45.7 / 2.01 / 1.53 %, studio 39.9 / 3.69 / 2.37 % (noise 0.81 %).
+    // 2026-12-18 (twenty-first session), `high` with the 32 × 24 BRDF table, refinement at 0.02 and
+    // aa 4, studio against 2 × 8192 spp (noise 0.57 %): city 9.68 / 2.30 / 1.51 %, park 45.7 / 2.01 /
+    // 1.33 %, studio 39.9 / 3.64 / 1.84 %.
     for (name, default_bound, high_bound) in
         [("glossy_city", 0.04, 0.025), ("glossy_park", 0.04, 0.025), ("glossy_studio", 0.04, 0.025)]
     {
@@ -370,7 +373,8 @@ fn high_is_within_two_percent_on_every_glossy_scene_against_a_quiet_reference() 
         println!("{name}: quiet reference noise {:.4}; high geometry rel. RMSE {error:.4}", q.noise);
         assert!(q.noise <= 0.02 / 3.0, "{name}: the reference's own noise {:.4}", q.noise);
         // Measured 2026-12-13: city 1.78 %, park 1.72 % (1.67 % against one 8192-spp render);
-        // 2026-12-17: city 1.42 %, park 1.54 %.
+        // 2026-12-17: city 1.42 %, park 1.54 %. 2026-12-18 (twenty-first session): city 1.51 %,
+        // park 1.33 %, studio 1.84 % (noise 0.57 %; 2.37 % before the 32 × 24 BRDF table).
         assert!(error <= 0.02, "{name}: high {error:.4}");
     }
 }
