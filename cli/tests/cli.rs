@@ -158,9 +158,10 @@ fn bench_writes_its_table_chart_and_data() {
     // fit-brdf on a grid of the user's: its entries table has that many rows and columns; a bad grid is refused.
     let o = avis(&["fit-brdf", "--lobes", "1", "--grid", "4x3", "--entries"], dir.path());
     assert!(o.status.success(), "{}", text(&o));
-    let rows: Vec<&str> = text(&o).lines().filter(|l| l.starts_with("| 0.") || l.starts_with("| 1.")).collect();
+    let out = text(&o);
+    let rows: Vec<&str> = out.lines().filter(|l| l.starts_with("| 0.") || l.starts_with("| 1.")).collect();
     // 4 entries in α, then the 3 midway rows; every entry row has 3 θo columns.
-    assert_eq!(rows.len(), 4 + 3, "{}", text(&o));
+    assert_eq!(rows.len(), 4 + 3, "{out}");
     assert!(rows[..4].iter().all(|r| r.matches('|').count() == 5), "{rows:?}");
     for bad in ["1x3", "4by3", "4x999"] {
         let o = avis(&["fit-brdf", "--grid", bad], dir.path());
