@@ -441,19 +441,21 @@ pub fn fit_brdf(lobes: &[u32], grid: Option<&str>, entries: bool) -> Result<Exit
         "| M | fit time (s) | max rel. L2, α ≥ 0.05, θo ≤ 60° | same, midway between entries | max rel. L2, α ≥ 0.05, all θo | max rel. L2, α < 0.05 | max \\|energy error\\| |"
     );
     println!("|---|---|---|---|---|---|---|");
+    let defaults = BrdfFitParams::default();
+    let (n_alpha, n_theta) = match grid {
+        None => (defaults.n_alpha, defaults.n_theta),
+        // The same range as `[quality] brdf_alpha_entries` and `brdf_theta_entries`.
+        Some(g) => pair(g, 2..=128).with_context(|| {
+            format!("--grid {g}: use N_ALPHAxN_THETA, each 2 to 128 (e.g. 16x12, `default`'s grid)")
+        })?,
+    };
     let mut tables = Vec::new();
     for &m in lobes {
         if !(1..=4).contains(&m) {
             bail!("--lobes {m}: use 1 to 4");
         }
         let start = std::time::Instant::now();
-        let mut params = BrdfFitParams { lobes: m, ..Default::default() };
-        if let Some(g) = grid {
-            let Some((n_alpha, n_theta)) = pair(g, 2..=256) else {
-                bail!("--grid {g}: use N_ALPHAxN_THETA, each 2 to 256 (e.g. 16x12, the presets' grid)");
-            };
-            (params.n_alpha, params.n_theta) = (n_alpha, n_theta);
-        }
+        let params = BrdfFitParams { lobes: m, n_alpha, n_theta, ..defaults.clone() };
         let t = fit_table(&params);
         let secs = start.elapsed().as_secs_f64();
         // What a lookup between entries gives (the blend of four entries' lobes).

@@ -163,7 +163,7 @@ fn bench_writes_its_table_chart_and_data() {
     // 4 entries in α, then the 3 midway rows; every entry row has 3 θo columns.
     assert_eq!(rows.len(), 4 + 3, "{out}");
     assert!(rows[..4].iter().all(|r| r.matches('|').count() == 5), "{rows:?}");
-    for bad in ["1x3", "4by3", "4x999"] {
+    for bad in ["1x3", "4by3", "4x200"] {
         let o = avis(&["fit-brdf", "--grid", bad], dir.path());
         assert_eq!(o.status.code(), Some(2), "{}", text(&o));
         assert!(text(&o).contains(&format!("--grid {bad}")), "{}", text(&o));

@@ -8,9 +8,9 @@
 //! export` and `avis inspect` read them) and decoded at the first lookup,
 //! the way a real-time renderer ships its BRDF tables. A fresh fit of M = 4
 //! is 2.2–2.8 s of every cold render on the 2-core machine (32 × 24: 5.6 s);
-//! other params are fitted as before. `embedded_tables_are_a_fresh_fit` checks every bit against a
-//! fresh fit and rewrites the files when run with `AVIS_WRITE_TABLES=1`
-//! (after a change to the fit).
+//! other params are fitted as before. `embedded_tables_are_a_fresh_fit`
+//! checks every bit against a fresh fit and rewrites the files when run
+//! with `AVIS_WRITE_TABLES=1` (after a change to the fit).
 
 use super::BrdfFitParams;
 use super::fit::fit_table;
