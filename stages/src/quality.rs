@@ -85,7 +85,8 @@
 //! others, `super::svbrdf_sg_fit::embedded`), the sampling refined at 2 %
 //! of differing texels and `high` aa 4: glossy_studio's `high` 2.29 →
 //! 1.85 % (the table alone 2.15 %, with aa 4 2.06 %), `ultra` 2.08 →
-//! 1.68 %, for 23 → 36 s of `high`'s cold render at 96 × 72.
+//! 1.68 %, for 22 → 36 s of `high`'s cold render at 96 × 72 (release
+//! build without LTO).
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};

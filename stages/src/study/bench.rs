@@ -153,19 +153,19 @@ fn with_knob(scene: &Scene, knob: &str, value: &str) -> Scene {
     let q = &mut s.quality;
     let u = || value.parse::<u32>().expect("sweep values are numbers");
     let f = || value.parse::<f32>().expect("sweep values are numbers");
+    // `AxB` sweeps (the maps' Nφ × Nθ, the BRDF table's Nα × Nθ).
+    let two = || {
+        let (a, b) = value.split_once('x').expect("an AxB sweep value");
+        (
+            Some(a.parse::<u32>().expect("sweep values are numbers")),
+            Some(b.parse::<u32>().expect("sweep values are numbers")),
+        )
+    };
     match knob {
         "sg_lobes" => q.sg_lobes = Some(u()),
         "brdf_lobes" => q.brdf_lobes = Some(u()),
-        "brdf_table" => {
-            let (a, b) = value.split_once('x').expect("brdf_table sweep is NαxNθ");
-            q.brdf_alpha_entries = a.parse().ok();
-            q.brdf_theta_entries = b.parse().ok();
-        }
-        "map" => {
-            let (a, b) = value.split_once('x').expect("map sweep is NφxNθ");
-            q.map_phi = a.parse().ok();
-            q.map_theta = b.parse().ok();
-        }
+        "brdf_table" => (q.brdf_alpha_entries, q.brdf_theta_entries) = two(),
+        "map" => (q.map_phi, q.map_theta) = two(),
         "base_spacing" => q.base_spacing = Some(f()),
         "refine_threshold" => q.refine_threshold = Some(f()),
         "cell_depth" => q.cell_depth = Some(u()),
@@ -323,4 +323,34 @@ pub fn bench(
         contributions,
         rows,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::quality::resolve;
+
+    /// Every swept value reaches the knob it names: the resolved quality
+    /// differs from `default`'s, in that knob alone (a value that failed to
+    /// parse, or set another key, would leave a row labelled with a change it
+    /// does not make).
+    #[test]
+    fn every_sweep_value_moves_its_knob() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/scenes/default.toml");
+        let scene = avis_pipeline::scene::load_scene(&path).expect("the default fixture scene loads");
+        let base = serde_json::to_value(resolve(&scene, Some("default")).unwrap()).unwrap();
+        for (knob, values) in sweeps() {
+            for v in values {
+                let q = serde_json::to_value(resolve(&with_knob(&scene, knob, v), Some("default")).unwrap()).unwrap();
+                let changed: Vec<&String> =
+                    base.as_object().unwrap().iter().filter(|(k, b)| q[k.as_str()] != **b).map(|(k, _)| k).collect();
+                let expected: &[&str] = match knob {
+                    "map" => &["map_phi", "map_theta"],
+                    "brdf_table" => &["brdf_alpha_entries", "brdf_theta_entries"],
+                    k => &[k],
+                };
+                assert_eq!(changed, expected, "{knob} = {v}");
+            }
+        }
+    }
 }
