@@ -157,6 +157,7 @@ fn interpolation_params(q: &crate::quality::Quality) -> InterpolationParams {
         lighting_split: q.lighting_split,
         lighting_depth: q.lighting_depth,
         highlight_contrast: q.highlight_contrast,
+        share_contrast: q.share_contrast,
         bright_pixels: q.bright_pixels,
     }
 }
@@ -175,6 +176,13 @@ fn interpolation_reason(q: &crate::quality::Quality) -> String {
     }
     if q.highlight_contrast > 0.0 {
         reason += &format!(" or their highlights differ by over {} of the sky's mean luminance", q.highlight_contrast);
+    }
+    if q.share_contrast > 0.0 {
+        reason += &format!(
+            "; one point too where their normals spread within {}° and their highlights differ by at most {}",
+            crate::interpolation::points::SHARE_SPREAD_MAX_DEG,
+            q.share_contrast
+        );
     }
     reason += &format!("; cells split up to {} times", q.cell_depth);
     if ip.splits_by_lighting() {
@@ -481,6 +489,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         refine_spread_deg: quality.refine_spread_deg,
         lookup_tolerance: quality.lookup_tolerance,
         highlight_contrast: quality.highlight_contrast,
+        share_contrast: quality.share_contrast,
     };
     let mut shading_names = Vec::new();
     let mut image_of: Vec<(NodeId, NodeId)> = Vec::new();

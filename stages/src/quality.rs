@@ -87,6 +87,20 @@
 //! 1.85 % (the table alone 2.15 %, with aa 4 2.06 %), `ultra` 2.08 →
 //! 1.68 %, for 22 → 36 s of `high`'s cold render at 96 × 72 (release
 //! build without LTO).
+//! In the twenty-second session `default` took the share rule
+//! (`share_contrast` 0.125, half the highlight rule's contrast): a pixel
+//! whose normals spread past the material's tolerance but within 20° and
+//! whose highlights differ by at most an eighth of the sky's mean luminance
+//! is shaded at one point, not at its aa² sub-samples. On the default
+//! scene at 512 × 384 that is 2 574 of 3 518 such pixels (149 893 →
+//! 142 171 points, nearly all Suzanne's, the costliest to shade) and a warm
+//! frame of 1.67 → 1.45 s (means of four interleaved renders, LTO build),
+//! for 2.34 → 2.37 % at 160 × 120; glossy_studio 3.64 → 3.65 %, glossy_city
+//! and glossy_park unchanged. Sharing every spread pixel the contrast
+//! allows, creases included, read 2.67 % on the default scene (the box's
+//! edges); within 20° at 0.25 (the highlight rule's own contrast: every
+//! spread pixel it does not refine) 2.41 %, glossy_studio 3.69 %. `high`
+//! and `ultra` refine every pixel past 5°, so the rule would not change them.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};
@@ -133,6 +147,11 @@ pub struct Quality {
     /// highlights differ by more than this times the sky's mean luminance
     /// (see [`crate::interpolation::highlight`]; 0: off).
     pub highlight_contrast: f32,
+    /// A pixel whose normals spread past the material's tolerance but within
+    /// 20° shares one shading point where its sub-samples' prefiltered
+    /// highlights differ by at most this times the sky's mean luminance
+    /// (see [`crate::interpolation::points::Sampling::share_contrast`]; 0: off).
+    pub share_contrast: f32,
     /// κ: a pixel shaded at one point is shaded at its aa² sub-samples where
     /// a cut cell of its point lies under a light of κ times the sky's mean
     /// radiance (see [`crate::interpolation::bright_pixels`]; 0: off).
@@ -174,6 +193,7 @@ pub fn preset(name: &str) -> Option<Quality> {
         lighting_split: 0.0,
         lighting_depth: 0,
         highlight_contrast: 0.0,
+        share_contrast: 0.0,
         bright_pixels: 0.0,
         lambda_split: 16.0,
         cell_quadrature: 2,
@@ -201,6 +221,7 @@ pub fn preset(name: &str) -> Option<Quality> {
             lighting_depth: 3,
             refine_threshold: 0.03,
             highlight_contrast: 0.25,
+            share_contrast: 0.125,
             bright_pixels: 100.0,
             ..base
         },
@@ -272,6 +293,7 @@ pub fn resolve(scene: &Scene, preset_name: Option<&str>) -> Option<Quality> {
         lighting_split,
         lighting_depth,
         highlight_contrast,
+        share_contrast,
         bright_pixels,
         lambda_split,
         cell_quadrature,

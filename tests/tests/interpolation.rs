@@ -499,6 +499,105 @@ fn the_highlight_rule_refines_only_where_the_highlight_varies() {
     }
 }
 
+/// The share rule (`share_contrast`): under a constant sky (no highlight
+/// contrast anywhere) every pixel the rule off shades at its aa² points
+/// whose normals spread within [`SHARE_SPREAD_MAX_DEG`] of its first hit's
+/// has one point of weight 1, the pixel-centre hit as a pixel within the
+/// material's tolerance has; a pixel across the box's crease (90°) keeps
+/// its aa² points; every other pixel is unchanged to the bit. Under a
+/// softbox Suzanne mirrors, fewer pixels share (their highlight varies),
+/// and with the highlight rule on too a pixel it refines stays refined.
+/// The stage refuses the rule without the lighting input.
+#[test]
+fn the_share_rule_shades_a_gentle_curve_once_where_its_highlight_agrees() {
+    use avis_pipeline::artifact::Camera;
+    use avis_pipeline::{AnyArtifact, Inputs, RunContext, Stage, StageError};
+    use avis_stages::interpolation::points::{
+        SHARE_SPREAD_MAX_DEG, Sampling, ShadingPointIn, hit_point, shading_points, sub_sample_direction,
+    };
+    use avis_stages::interpolation::{Interpolation, InterpolationParams};
+    use std::collections::BTreeMap;
+    let s = scene(
+        "[[objects]]\nmesh = \"PLANE\"\n[[objects]]\nmesh = \"SUZANNE\"\ntranslate = [-0.5, 0.6, 0.0]\nmaterial = \"glossy\"\n[[objects]]\nmesh = \"BOX\"\ntranslate = [0.7, 0.3, 0.0]\nrotate_deg = [0.0, 30.0, 0.0]\nscale = 0.6\n[materials.glossy]\ndiffuse = 0.2\nspecular = 0.5\nalpha = 0.3\n",
+    );
+    let eye = Vec3::new(0.0, 1.4, 3.0);
+    let camera = Camera::look_at(eye, Vec3::new(0.0, 0.45, 0.0), Vec3::Y, 45.0, 96, 72).unwrap();
+    let ts = TraceScene::build(&s);
+    let lit = LightingSg::synthetic;
+    let sky = SgLobe { axis: Vec3::Y, sharpness: 0.0, amplitude: [1.0; 3] };
+    let softbox = SgLobe { axis: (eye - Vec3::new(-0.5, 0.6, 0.0)).normalize(), sharpness: 60.0, amplitude: [80.0; 3] };
+    let by_pixel = |pts: &[ShadingPointIn]| {
+        let mut per: BTreeMap<u32, Vec<ShadingPointIn>> = BTreeMap::new();
+        for p in pts {
+            per.entry(p.pixel).or_default().push(*p);
+        }
+        per
+    };
+    let off = Sampling::edges(2);
+    let share = Sampling { share_contrast: 0.125, ..off };
+    let before = by_pixel(&shading_points(&s, &ts, &camera, off, None));
+    let after = by_pixel(&shading_points(&s, &ts, &camera, share, Some(&lit(vec![sky]))));
+    assert_eq!(before.keys().collect::<Vec<_>>(), after.keys().collect::<Vec<_>>());
+    let gentle_cos = SHARE_SPREAD_MAX_DEG.to_radians().cos();
+    let (mut shared, mut crease) = (0, 0);
+    for (pixel, was) in &before {
+        let now = &after[pixel];
+        let sub_samples = was.len() == 4 && was.iter().all(|p| p.weight == 0.25 && p.object == was[0].object);
+        let gentle = sub_samples && was.iter().all(|p| p.normal.dot(was[0].normal) >= gentle_cos);
+        if gentle {
+            let centre = hit_point(&s, &ts, camera.origin, sub_sample_direction(&camera, *pixel, 0, 1)).unwrap();
+            assert!(now.len() == 1 && now[0].weight == 1.0, "pixel {pixel}: {} points", now.len());
+            assert!(centre.0 == now[0].object && centre.1 == now[0].position, "pixel {pixel}: not the centre hit");
+            shared += 1;
+        } else {
+            let same = was.len() == now.len()
+                && was.iter().zip(now).all(|(p, q)| p.position == q.position && p.weight == q.weight);
+            assert!(same, "pixel {pixel}: {} → {} points", was.len(), now.len());
+            crease += usize::from(sub_samples && was[0].object == 2);
+        }
+    }
+    println!("{shared} pixels share one point, {crease} on the box's crease keep four");
+    assert!(shared > 20 && crease > 5, "{shared} shared, {crease} on the crease");
+
+    // Under the softbox some of those pixels' highlights differ: fewer share.
+    let bright = lit(vec![sky, softbox]);
+    let shared_under = |sampling: Sampling| {
+        let per = by_pixel(&shading_points(&s, &ts, &camera, sampling, Some(&bright)));
+        let gentle = before.iter().filter(|(_, was)| {
+            was.len() == 4 && was.iter().all(|p| p.weight == 0.25 && p.normal.dot(was[0].normal) >= gentle_cos)
+        });
+        let counts: Vec<usize> = gentle.map(|(px, _)| per[px].len()).collect();
+        (counts.iter().filter(|&&n| n == 1).count(), counts.iter().filter(|&&n| n > 4).count())
+    };
+    let (lit_shared, _) = shared_under(share);
+    assert!(lit_shared + 5 < shared, "{lit_shared} share under the softbox, {shared} under the sky");
+    // The highlight rule takes precedence: what it refines alone stays refined with both.
+    let (_, refined) = shared_under(Sampling { highlight_contrast: 0.25, ..off });
+    let (both_shared, both_refined) = shared_under(Sampling { highlight_contrast: 0.25, ..share });
+    assert!(refined > 5 && both_refined == refined, "refined {refined} alone, {both_refined} with both");
+    assert!(both_shared <= lit_shared, "{both_shared} vs {lit_shared}");
+
+    // The stage itself, without the lighting it reads.
+    let set = grid_samples(0.15);
+    let ssdf = dt::transform(&cpu::trace(&s, &set.samples, &PARAMS.layout()), 0.39);
+    let arts = [
+        AnyArtifact::PosedScene(s.clone()),
+        AnyArtifact::Camera(camera),
+        AnyArtifact::SampleSet(set),
+        AnyArtifact::Ssdf(ssdf),
+    ];
+    let mut values: Vec<Option<&AnyArtifact>> = arts.iter().map(Some).collect();
+    values.push(None);
+    let inputs = Inputs::new(Interpolation::NAME, Interpolation::INPUTS, values);
+    let p = InterpolationParams { share_contrast: 0.125, ..InterpolationParams::unlit(2, 0) };
+    match Interpolation::run_cpu(&p, &inputs, &RunContext::default()) {
+        Err(StageError::Input { slot: "lighting", message, .. }) => {
+            assert!(message.contains("share_contrast"), "{message}")
+        }
+        other => panic!("expected a missing-lighting error, got {:?}", other.map(|v| v.points.len())),
+    }
+}
+
 /// A pixel whose aa² stratum centres all miss beside one whose did not is
 /// traced again at (aa + 2)²: on glossy_studio (the floor's far edge,
 /// Suzanne's ears) such pixels get points, and the points' weights (the

@@ -264,10 +264,10 @@ fn turning_the_lobes_instead_of_refitting_holds_its_tolerance() {
 }
 
 /// The interpolation reads the SG lighting only where a rule of it asks:
-/// `default` (lighting_depth 3, highlight_contrast 0.25, bright_pixels 100)
-/// connects `sg_lighting_fit`; a scene that turns one rule on alone still
-/// does, and one that turns all three off does not (the DAG, and so every
-/// digest, as before the rules); the plan's reason says so.
+/// `default` (lighting_depth 3, highlight_contrast 0.25, share_contrast
+/// 0.125, bright_pixels 100) connects `sg_lighting_fit`; a scene that turns
+/// one rule on alone still does, and one that turns all four off does not
+/// (the DAG, and so every digest, as before the rules); the plan's reason says so.
 #[test]
 fn the_interpolation_reads_the_lighting_only_for_its_rules() {
     let lit_input = |p: &avis_stages::plan::Plan| {
@@ -277,25 +277,30 @@ fn the_interpolation_reads_the_lighting_only_for_its_rules() {
     let scene = load_scene(&fixtures().join("scenes/glossy_studio.toml")).unwrap();
     let p = plan(&scene, &PlanOptions::default()).unwrap();
     assert_eq!((p.quality.lighting_depth, p.quality.lighting_split), (3, 0.3));
-    assert_eq!((p.quality.highlight_contrast, p.quality.bright_pixels), (0.25, 100.0));
+    assert_eq!((p.quality.highlight_contrast, p.quality.share_contrast, p.quality.bright_pixels), (0.25, 0.125, 100.0));
     assert_eq!(lit_input(&p).as_deref(), Some("sg_lighting_fit"));
     let reason = &entry(&p, "interpolation").reason;
     assert!(
-        reason.contains("reads sg_lighting_fit") && reason.contains("highlights") && reason.contains("sub-samples"),
+        reason.contains("reads sg_lighting_fit")
+            && reason.contains("highlights")
+            && reason.contains("within 20°")
+            && reason.contains("sub-samples"),
         "{reason}"
     );
     let mut none = scene.clone();
     none.quality.lighting_depth = Some(0);
     none.quality.highlight_contrast = Some(0.0);
+    none.quality.share_contrast = Some(0.0);
     none.quality.bright_pixels = Some(0.0);
     let p = plan(&none, &PlanOptions::default()).unwrap();
     assert_eq!(lit_input(&p), None);
     assert!(!entry(&p, "interpolation").reason.contains("sg_lighting_fit"));
-    for one in 0..3 {
+    for one in 0..4 {
         let mut s = none.clone();
         match one {
             0 => s.quality.lighting_depth = Some(3),
             1 => s.quality.highlight_contrast = Some(0.25),
+            2 => s.quality.share_contrast = Some(0.125),
             _ => s.quality.bright_pixels = Some(100.0),
         }
         let p = plan(&s, &PlanOptions::default()).unwrap();

@@ -127,6 +127,8 @@ fn bad_values_name_the_key() {
         ("lighting_depth = 9", "quality.lighting_depth"),
         ("highlight_contrast = -0.5", "quality.highlight_contrast"),
         ("highlight_contrast = inf", "quality.highlight_contrast"),
+        ("share_contrast = -0.1", "quality.share_contrast"),
+        ("share_contrast = 2000.0", "quality.share_contrast"),
         ("bright_pixels = -1.0", "quality.bright_pixels"),
         ("bright_pixels = nan", "quality.bright_pixels"),
         ("brdf_alpha_entries = 1", "quality.brdf_alpha_entries"),

@@ -318,6 +318,14 @@ fn check_quality(cx: &Ctx<'_>, q: &QualityOverrides) -> Result<(), SceneError> {
             format!("{v} is out of range 0..=1000 (0: no pixels refined by their highlight)"),
         ));
     }
+    if let Some(v) = q.share_contrast
+        && !(v.is_finite() && (0.0..=1e3).contains(&v))
+    {
+        return Err(cx.err(
+            "quality.share_contrast",
+            format!("{v} is out of range 0..=1000 (0: no spread pixel shaded once by its highlight)"),
+        ));
+    }
     if let Some(v) = q.lookup_tolerance
         && !(0.0..=1.0).contains(&v)
     {

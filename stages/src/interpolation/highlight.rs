@@ -18,35 +18,36 @@
 //! the lighting lobes seen through a normalised SG kernel about the mirrored
 //! view ray r, of sharpness λ_b = 1/(2α²) (GGX's lobe of roughness α in
 //! the reflected direction): the glossy reflection without its Fresnel,
-//! cosine and shadowing. A pixel is refined at (aa + 2)² when its
-//! sub-samples' H spread by more than `highlight_contrast` × L̄, the sky's
-//! mean luminance: the contrast a box filter of aa² stratum centres
-//! misjudges. Under a constant sky H is the same everywhere and nothing is
-//! refined.
+//! cosine and shadowing. The pixel's **contrast** is the spread of its
+//! sub-samples' H in units of L̄, the sky's mean luminance
+//! ([`Highlight::contrast`]). Past `highlight_contrast` the pixel is refined
+//! at (aa + 2)²: the contrast a box filter of aa² stratum centres
+//! misjudges. At most `share_contrast`, and with its normals within
+//! [`super::points::SHARE_SPREAD_MAX_DEG`], it shares one point as a pixel
+//! within the material's tolerance does: its value varies across it too
+//! little for the sub-samples to change it (the default scene's Suzanne
+//! under city.hdr: three in four of its spread pixels). Under a constant
+//! sky H is the same everywhere: the contrast is 0, nothing is refined and
+//! every such pixel shares.
 
 use super::importance::{WorldLobe, mean_luminance, world_lobes};
 use crate::sg::{product, sphere_integral};
 use avis_pipeline::artifact::{EnvTransform, LightingSg};
 use glam::Vec3;
 
-/// The lighting as seen by the rule, and its threshold.
+/// The lighting as seen by the rule, and its mean luminance.
 pub struct Highlight {
     lobes: Vec<WorldLobe>,
-    /// `highlight_contrast` × L̄ (luminance).
-    threshold: f32,
+    /// L̄, the sky's mean luminance.
+    mean: f32,
 }
 
 impl Highlight {
-    /// The rule for `lighting` placed by `t`: a pixel is refined where its
-    /// sub-samples' H spread by more than `contrast` × L̄. None when
-    /// `contrast` is 0 (the rule is off).
-    pub fn new(lighting: &LightingSg, t: &EnvTransform, contrast: f32) -> Option<Self> {
-        if contrast <= 0.0 {
-            return None;
-        }
+    /// The rule's view of `lighting` placed by `t`.
+    pub fn new(lighting: &LightingSg, t: &EnvTransform) -> Self {
         let lobes = world_lobes(lighting, t);
-        let threshold = contrast * mean_luminance(&lobes);
-        Some(Highlight { lobes, threshold })
+        let mean = mean_luminance(&lobes);
+        Highlight { lobes, mean }
     }
 
     /// Σ_l ∫ G_l K_r dω for the mirrored view ray `r` (unit) and roughness
@@ -68,11 +69,16 @@ impl Highlight {
         sum as f32
     }
 
-    /// Whether sub-sample highlights `values` spread by more than the threshold.
-    pub fn varies(&self, values: impl IntoIterator<Item = f32>) -> bool {
+    /// The contrast of sub-sample highlights `values`: their spread over L̄
+    /// (0 for one value or none, or equal ones; ∞ for different ones under a black sky).
+    pub fn contrast(&self, values: impl IntoIterator<Item = f32>) -> f32 {
         let (lo, hi) =
             values.into_iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
-        hi - lo > self.threshold
+        match (hi - lo > 0.0, self.mean > 0.0) {
+            (false, _) => 0.0,
+            (true, true) => (hi - lo) / self.mean,
+            (true, false) => f32::INFINITY,
+        }
     }
 }
 
@@ -94,7 +100,7 @@ mod tests {
             SgLobe { axis: Vec3::Y, sharpness: 0.3, amplitude: [0.5, 0.5, 0.5] },
         ]);
         let t = EnvTransform { scale: 0.7, rotate_y_deg: 40.0 };
-        let h = Highlight::new(&sg, &t, 1.0).expect("on");
+        let h = Highlight::new(&sg, &t);
         let lum = |w: Vec3| t.scale * sg.radiance(t.world_to_map(w)).iter().sum::<f32>() / 3.0;
         let (n_theta, n_phi) = (800, 1600);
         let tangent = sun.cross(Vec3::X).normalize();
@@ -130,29 +136,32 @@ mod tests {
     }
 
     /// A constant sky's highlight is its radiance in every direction and at
-    /// every roughness, so no pixel varies; a sharp lobe's does, and the
-    /// threshold scales with the contrast.
+    /// every roughness, so its contrast is 0 (to the rounding of the closed
+    /// form); a sharp lobe's is its spread over the sky's mean luminance.
     #[test]
-    fn a_constant_sky_refines_nothing() {
+    fn a_constant_sky_has_no_contrast() {
         let sky = LightingSg::synthetic(vec![SgLobe { axis: Vec3::Y, sharpness: 0.0, amplitude: [2.0, 2.0, 2.0] }]);
-        let h = Highlight::new(&sky, &EnvTransform::default(), 0.01).expect("on");
+        let h = Highlight::new(&sky, &EnvTransform::default());
         let values: Vec<f32> = [Vec3::X, Vec3::Y, -Vec3::Y, Vec3::new(0.6, 0.0, 0.8)]
             .iter()
             .flat_map(|&r| [0.02f32, 0.3, 1.0].map(|a| h.prefiltered(r, a)))
             .collect();
         assert!(values.iter().all(|v| (v - 2.0).abs() < 1e-4), "{values:?}");
-        assert!(!h.varies(values));
-        assert!(Highlight::new(&sky, &EnvTransform::default(), 0.0).is_none());
+        assert!(h.contrast(values) < 1e-4);
+        assert_eq!(h.contrast([3.0]), 0.0);
+        assert_eq!(h.contrast([]), 0.0);
 
         let mut lobes = sky.lobes.clone();
         lobes.push(SgLobe { axis: Vec3::Y, sharpness: 200.0, amplitude: [100.0, 100.0, 100.0] });
         let box_light = LightingSg::synthetic(lobes);
         let (at, beside) = (Vec3::Y, Vec3::new(0.2, 1.0, 0.0).normalize());
-        let h = Highlight::new(&box_light, &EnvTransform::default(), 0.25).expect("on");
+        let h = Highlight::new(&box_light, &EnvTransform::default());
         let pair = [h.prefiltered(at, 0.1), h.prefiltered(beside, 0.1)];
-        assert!(h.varies(pair), "{pair:?}");
-        // The same pair under a threshold past its spread.
-        let wide = Highlight::new(&box_light, &EnvTransform::default(), 1e4).expect("on");
-        assert!(!wide.varies(pair));
+        // L̄ = (2 · 4π + 100 · 2π/200) / 4π = 2.25.
+        let want = (pair[0] - pair[1]).abs() / 2.25;
+        assert!(want > 0.25 && (h.contrast(pair) - want).abs() < 1e-4 * want, "{pair:?}: {}", h.contrast(pair));
+        // Under a black sky any spread is infinite and none is 0.
+        let black = Highlight::new(&LightingSg::synthetic(vec![]), &EnvTransform::default());
+        assert_eq!((black.contrast([0.0, 1.0]), black.contrast([0.0, 0.0])), (f32::INFINITY, 0.0));
     }
 }

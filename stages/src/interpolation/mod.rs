@@ -13,7 +13,10 @@
 //!    `highlight_contrast` of the sky's mean luminance ([`highlight`]) — is
 //!    traced again at (aa + 2)² sub-samples, each hit a point of weight
 //!    1/(aa + 2)²; so is a pixel whose aa² sub-samples all miss beside one
-//!    whose did not (an edge they stepped over).
+//!    whose did not (an edge they stepped over). A pixel inside one object
+//!    whose normals spread past its tolerance but within 20° and whose
+//!    highlights differ by at most `share_contrast` shares one point; any
+//!    other spread pixel is a point per sub-sample.
 //! 2. **Blending** ([`blend`]): samples found through a spatial hash that lie
 //!    on the same object, within twice their own spacing of the point and
 //!    with normals within β, and that see the point (no triangle between
@@ -87,6 +90,10 @@ pub struct InterpolationParams {
     /// 0: off; needs the `lighting` input).
     #[serde(default)]
     pub highlight_contrast: f32,
+    /// The share rule's contrast ([`points::Sampling::share_contrast`]; 0:
+    /// off, as a manifest written before the knob means; needs the `lighting` input).
+    #[serde(default)]
+    pub share_contrast: f32,
     /// κ: a pixel of one point is shaded at its aa² sub-samples where one
     /// of its cut cells lies under a light whose radiance bound reaches κ
     /// times the sky's mean ([`bright_pixels`]; 0: off; needs the `lighting` input).
@@ -107,6 +114,7 @@ impl InterpolationParams {
             lighting_split: 0.0,
             lighting_depth: 0,
             highlight_contrast: 0.0,
+            share_contrast: 0.0,
             bright_pixels: 0.0,
         }
     }
@@ -117,6 +125,7 @@ impl InterpolationParams {
             aa: self.aa,
             refine_spread_deg: self.refine_spread_deg,
             highlight_contrast: self.highlight_contrast,
+            share_contrast: self.share_contrast,
         }
     }
 
@@ -172,7 +181,8 @@ impl Stage for Interpolation {
     // 11: a flat-shaded triangle's hits keep its vertex normal's bits.
     // 12: cut cells split past `cell_depth` where the lighting is bright.
     // 13: pixels whose centres all miss beside a hit refined; the highlight rule; the bright pixels.
-    const VERSION: u32 = 13;
+    // 14: the share rule (a gentle curve whose highlight varies little shares one point).
+    const VERSION: u32 = 14;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
@@ -254,8 +264,8 @@ fn checked<'a>(
     let bad = |message: String| Err(StageError::Params { stage: Interpolation::NAME, message });
     if !p.sampling().is_valid() {
         return bad(format!(
-            "aa {} must be 1..=16, refine_spread_deg {} in 0..=180 and highlight_contrast {} finite and ≥ 0",
-            p.aa, p.refine_spread_deg, p.highlight_contrast
+            "aa {} must be 1..=16, refine_spread_deg {} in 0..=180, highlight_contrast {} and share_contrast {} finite and ≥ 0",
+            p.aa, p.refine_spread_deg, p.highlight_contrast, p.share_contrast
         ));
     }
     if p.cell_depth + p.lighting_depth > 8 {
@@ -280,6 +290,11 @@ fn checked<'a>(
             format!(
                 "highlight_contrast {} refines pixels by their highlight: connect the SG lighting",
                 p.highlight_contrast
+            )
+        } else if p.share_contrast > 0.0 {
+            format!(
+                "share_contrast {} shades pixels once by their highlight: connect the SG lighting",
+                p.share_contrast
             )
         } else {
             format!("bright_pixels {} finds pixels under bright lights: connect the SG lighting", p.bright_pixels)

@@ -100,34 +100,51 @@ pub struct Sampling {
     /// A pixel whose normals spread within that but past the material's
     /// tolerance is traced again at [`refined_aa`]² sub-samples where its
     /// sub-samples' prefiltered highlights differ by more than this times
-    /// the sky's mean luminance ([`Highlight`]; 0: off). Reads the lighting.
+    /// the sky's mean luminance ([`Highlight::contrast`]; 0: off). Reads the lighting.
     pub highlight_contrast: f32,
+    /// Such a pixel shares one shading point, as one within the tolerance
+    /// does, where its normals spread at most [`SHARE_SPREAD_MAX_DEG`] and
+    /// its highlights' contrast is at most this (0: off, each of its aa²
+    /// sub-samples is a point). Reads the lighting.
+    pub share_contrast: f32,
 }
+
+/// The widest normal spread (degrees) a pixel past the material's
+/// tolerance may have and share one point by its highlights' contrast
+/// ([`Sampling::share_contrast`]). The highlight sees the glossy lobe
+/// alone; across a crease (a box's edge, 90°) the diffuse shading and the
+/// shadows change too, and such a pixel keeps its aa² points. On the
+/// default scene at 160 × 120, sharing every pixel the contrast allows
+/// took `default` from 2.34 % to 2.67 %, the box's edges being most of it;
+/// within 10°, 20° and 30° it read 2.35, 2.37 and 2.37 %.
+pub const SHARE_SPREAD_MAX_DEG: f32 = 20.0;
 
 impl Sampling {
     /// aa² rays per pixel, only silhouettes and object borders refined.
     pub fn edges(aa: u32) -> Self {
-        Sampling { aa, refine_spread_deg: 180.0, highlight_contrast: 0.0 }
+        Sampling { aa, refine_spread_deg: 180.0, highlight_contrast: 0.0, share_contrast: 0.0 }
     }
 
     /// Whether the knobs are in range: aa 1..=16, the spread 0..=180°, the
-    /// contrast finite and ≥ 0.
+    /// contrasts finite and ≥ 0.
     pub fn is_valid(&self) -> bool {
+        let contrast = |c: f32| c.is_finite() && c >= 0.0;
         (1..=16).contains(&self.aa)
             && (0.0..=180.0).contains(&self.refine_spread_deg)
-            && self.highlight_contrast.is_finite()
-            && self.highlight_contrast >= 0.0
+            && contrast(self.highlight_contrast)
+            && contrast(self.share_contrast)
     }
 
-    /// Whether the sampling reads the lighting (the highlight rule is on).
+    /// Whether the sampling reads the lighting (either highlight rule is on).
     pub fn reads_lighting(&self) -> bool {
-        self.highlight_contrast > 0.0
+        self.highlight_contrast > 0.0 || self.share_contrast > 0.0
     }
 
-    /// The highlight rule for the frame's `lighting` placed in `scene`
-    /// (None: off, or no lighting given).
+    /// The highlights for the frame's `lighting` placed in `scene` (None:
+    /// both rules off, or no lighting given).
     pub fn highlight(&self, lighting: Option<&LightingSg>, scene: &PosedScene) -> Option<Highlight> {
-        Highlight::new(lighting?, &scene.environment, self.highlight_contrast)
+        let lighting = lighting.filter(|_| self.reads_lighting())?;
+        Some(Highlight::new(lighting, &scene.environment))
     }
 }
 
@@ -203,7 +220,13 @@ pub fn shading_points(
     let (w, h) = (camera.width, camera.height);
     let refine_cos = s.refine_spread_deg.to_radians().cos();
     let highlight = s.highlight(lighting, scene);
-    let rule = Rule { aa: s.aa, refine_cos, highlight: highlight.as_ref() };
+    let rule = Rule {
+        aa: s.aa,
+        refine_cos,
+        highlight: highlight.as_ref(),
+        refine_contrast: s.highlight_contrast,
+        share_contrast: s.share_contrast,
+    };
     // Row by row on rayon's threads, each row's points appended to one
     // list and its hits to one reused buffer (a list per pixel made the
     // two threads contend for the allocator); the rows in order, with
@@ -271,18 +294,33 @@ fn merge_by_pixel(a: Vec<ShadingPointIn>, b: Vec<ShadingPointIn>) -> Vec<Shading
 }
 
 /// How [`pixel_points`] decides: aa, the cosine of
-/// [`Sampling::refine_spread_deg`] and the highlight rule (None: off).
+/// [`Sampling::refine_spread_deg`], the highlights (None: both rules off)
+/// and the two rules' contrasts (0: that rule off).
 struct Rule<'a> {
     aa: u32,
     refine_cos: f32,
     highlight: Option<&'a Highlight>,
+    refine_contrast: f32,
+    share_contrast: f32,
+}
+
+/// What a spread pixel's highlights ask for.
+#[derive(Clone, Copy, PartialEq)]
+enum Spread {
+    /// (aa + 2)² sub-samples: the highlight varies past `highlight_contrast`.
+    Refine,
+    /// One point: it varies at most `share_contrast`.
+    Share,
+    /// Its aa² sub-samples.
+    SubSamples,
 }
 
 impl Rule<'_> {
-    /// Whether a spread pixel's sub-sample hits (all on one object) see a
-    /// highlight that varies across the pixel, seen from `eye`.
-    fn highlight_varies(&self, scene: &PosedScene, eye: Vec3, hits: &[Option<PrimaryHit>]) -> bool {
-        let Some(h) = self.highlight else { return false };
+    /// What a spread pixel's sub-sample hits (all on one object, normals
+    /// within `share_spread` of [`SHARE_SPREAD_MAX_DEG`]) ask for by the
+    /// contrast of the highlights they see from `eye`.
+    fn by_highlight(&self, scene: &PosedScene, eye: Vec3, hits: &[Option<PrimaryHit>], share_spread: bool) -> Spread {
+        let Some(h) = self.highlight else { return Spread::SubSamples };
         let values = hits.iter().flatten().map(|&(object, position, normal, _, uv)| {
             let obj = &scene.objects[object as usize];
             let brdf = scene.materials[obj.material as usize].eval(uv, &scene.textures);
@@ -291,8 +329,40 @@ impl Rule<'_> {
             let r = (2.0 * normal.dot(v) * normal - v).normalize_or(normal);
             rho_s * h.prefiltered(r, brdf.alpha)
         });
-        h.varies(values)
+        let contrast = h.contrast(values);
+        if self.refine_contrast > 0.0 && contrast > self.refine_contrast {
+            Spread::Refine
+        } else if share_spread && self.share_contrast > 0.0 && contrast <= self.share_contrast {
+            Spread::Share
+        } else {
+            Spread::SubSamples
+        }
     }
+}
+
+/// The one point of a pixel whose sub-sample `hits` (all on one object)
+/// share a surface. It must lie on the surface: the mean of the hits lies
+/// inside a convex surface (and a ray from there is blocked by the surface
+/// itself). The pixel-centre ray's hit is used, or, should it land on
+/// another object, the sub-sample hit nearest the mean.
+fn one_point(
+    scene: &PosedScene,
+    ts: &TraceScene,
+    camera: &Camera,
+    pixel: u32,
+    hits: &[Option<PrimaryHit>],
+) -> ShadingPointIn {
+    let obj = hits.iter().flatten().next().expect("shared pixels have hits").0;
+    let mean = hits.iter().flatten().fold(Vec3::ZERO, |a, q| a + q.1) / hits.len() as f32;
+    let centre = hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, 0, 1)).filter(|c| c.0 == obj);
+    let at = centre.unwrap_or_else(|| {
+        *hits
+            .iter()
+            .flatten()
+            .min_by(|a, b| (a.1 - mean).length_squared().total_cmp(&(b.1 - mean).length_squared()))
+            .expect("shared pixels have hits")
+    });
+    ShadingPointIn { pixel, weight: 1.0, object: obj, position: at.1, normal: at.2, geometric: at.3, uv: at.4 }
 }
 
 /// Appends pixel `pixel`'s points to `out` (see [`shading_points`]) by
@@ -318,56 +388,36 @@ fn pixel_points(
     };
     let obj = &scene.objects[first.0 as usize];
     let alpha = scene.materials[obj.material as usize].eval(first.4, &scene.textures).alpha;
-    let share_cos = share_cos(alpha);
-    let shared = hits.iter().all(|hh| hh.is_some_and(|q| q.0 == first.0 && q.2.dot(first.2) >= share_cos));
-    if shared {
-        // The point must lie on the surface: the mean of the sub-samples' hits lies
-        // inside a convex surface (and a ray from there is blocked by the surface
-        // itself). The pixel-centre ray's hit is used, or, should it land on another
-        // object, the sub-sample hit nearest the mean.
-        let obj = first.0;
-        let n = hits.len() as f32;
-        let mean = hits.iter().flatten().fold(Vec3::ZERO, |a, q| a + q.1) / n;
-        let centre =
-            hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, 0, 1)).filter(|c| c.0 == obj);
-        let at = centre.unwrap_or_else(|| {
-            *hits
-                .iter()
-                .flatten()
-                .min_by(|a, b| (a.1 - mean).length_squared().total_cmp(&(b.1 - mean).length_squared()))
-                .expect("shared pixels have hits")
-        });
-        out.push(ShadingPointIn {
-            pixel,
-            weight: 1.0,
-            object: obj,
-            position: at.1,
-            normal: at.2,
-            geometric: at.3,
-            uv: at.4,
-        });
+    let within = |cos: f32| hits.iter().all(|hh| hh.is_some_and(|q| q.0 == first.0 && q.2.dot(first.2) >= cos));
+    if within(share_cos(alpha)) {
+        out.push(one_point(scene, ts, camera, pixel, hits));
+        return true;
+    }
+    // The sub-samples disagree. Where the pixel straddles a silhouette or
+    // two objects, where its normals spread past `refine_spread_deg`, or
+    // where a glossy material's own tolerance split it (α < 1/6: a glint),
+    // its value varies within it and its aa² stratum centres estimate the
+    // box integral with an error of up to a quarter of the contrast at
+    // aa = 2: it is traced again at (aa + 2)² sub-samples, each hit a point
+    // of weight 1/(aa + 2)², the misses seeing the environment on the same
+    // grid (`shading::cpu::resolve`). So is a gentle curve whose
+    // sub-samples see a highlight that varies across it by more than the
+    // highlight rule allows. A gentle curve (within SHARE_SPREAD_MAX_DEG)
+    // whose highlight varies by at most the share rule's contrast shares
+    // one point; any other gentle curve past 5° has a point per sub-sample.
+    let glint = alpha < GLINT_ALPHA;
+    let edge_or_spread = hits.iter().any(|hh| hh.is_none_or(|q| q.0 != first.0 || q.2.dot(first.2) < refine_cos));
+    let spread = if glint || edge_or_spread {
+        Spread::Refine
     } else {
-        // The sub-samples disagree. Where the pixel straddles a
-        // silhouette or two objects, where its normals spread past
-        // `refine_spread_deg`, or where a glossy material's own
-        // tolerance split it (α < 1/6: a glint), its value varies
-        // within it and its aa² stratum centres estimate the box
-        // integral with an error of up to a quarter of the contrast
-        // at aa = 2: it is traced again at (aa + 2)² sub-samples,
-        // each hit a point of weight 1/(aa + 2)², the misses seeing
-        // the environment on the same grid (`shading::cpu::resolve`).
-        // So is a gentle curve whose sub-samples see a highlight that
-        // varies across it by more than the highlight rule allows.
-        // Otherwise (a gentle curve past 5°) each sub-sample is a point.
-        let glint = alpha < GLINT_ALPHA;
-        let edge_or_spread = hits.iter().any(|hh| hh.is_none_or(|q| q.0 != first.0 || q.2.dot(first.2) < refine_cos));
-        let fine = refined_aa(aa);
-        let refine = glint || edge_or_spread || rule.highlight_varies(scene, camera.origin, hits);
-        if !refine || fine == aa {
-            points_of(pixel, hits.iter().copied(), aa, out);
-        } else {
-            points_of(pixel, grid(fine), fine, out);
-        }
+        let gentle = within(SHARE_SPREAD_MAX_DEG.to_radians().cos());
+        rule.by_highlight(scene, camera.origin, hits, gentle)
+    };
+    let fine = refined_aa(aa);
+    match spread {
+        Spread::Share => out.push(one_point(scene, ts, camera, pixel, hits)),
+        Spread::Refine if fine != aa => points_of(pixel, grid(fine), fine, out),
+        Spread::Refine | Spread::SubSamples => points_of(pixel, hits.iter().copied(), aa, out),
     }
     true
 }

@@ -58,6 +58,10 @@ pub struct ShadingParams {
     /// points (see [`crate::interpolation::points::Sampling::highlight_contrast`]).
     #[serde(default)]
     pub highlight_contrast: f32,
+    /// The interpolation's `share_contrast`, for the stage's own shading
+    /// points (see [`crate::interpolation::points::Sampling::share_contrast`]).
+    #[serde(default)]
+    pub share_contrast: f32,
 }
 
 impl ShadingParams {
@@ -67,6 +71,7 @@ impl ShadingParams {
             aa: self.aa,
             refine_spread_deg: self.refine_spread_deg,
             highlight_contrast: self.highlight_contrast,
+            share_contrast: self.share_contrast,
         }
     }
 }
@@ -80,6 +85,7 @@ impl Default for ShadingParams {
             refine_spread_deg: 180.0,
             lookup_tolerance: 0.0,
             highlight_contrast: 0.0,
+            share_contrast: 0.0,
         }
     }
 }
@@ -116,7 +122,8 @@ impl Stage for Shading {
     // 9: hemisphere tables read at the query's stretch; the wide-light map Catmull–Rom at N = 52.
     // 10: the wide-light map's lookup in f32, as its texels.
     // 11: its own points refine a pixel whose centres all miss beside a hit (and the highlight rule).
-    const VERSION: u32 = 11;
+    // 12: its own points take the share rule.
+    const VERSION: u32 = 12;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
@@ -162,13 +169,14 @@ fn frame_inputs<'a>(p: &ShadingParams, inputs: &Inputs<'a>) -> Result<cpu::Frame
         return Err(StageError::Params {
             stage: Shading::NAME,
             message: format!(
-                "aa {} must be 1..=16, quadrature {} 1..={}, lambda_split {} finite and ≥ 0, refine_spread_deg {} in 0..=180, highlight_contrast {} finite and ≥ 0",
+                "aa {} must be 1..=16, quadrature {} 1..={}, lambda_split {} finite and ≥ 0, refine_spread_deg {} in 0..=180, highlight_contrast {} and share_contrast {} finite and ≥ 0",
                 p.aa,
                 p.quadrature,
                 quadrature::MAX_NODES,
                 p.lambda_split,
                 p.refine_spread_deg,
-                p.highlight_contrast
+                p.highlight_contrast,
+                p.share_contrast
             ),
         });
     }

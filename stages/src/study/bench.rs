@@ -143,6 +143,7 @@ fn sweeps() -> Vec<(&'static str, Vec<&'static str>)> {
         ("lambda_split", vec!["4", "64"]),
         ("refine_spread_deg", vec!["5", "20"]),
         ("highlight_contrast", vec!["0", "1"]),
+        ("share_contrast", vec!["0", "0.25"]),
         ("bright_pixels", vec!["0", "20"]),
         ("lookup_tolerance", vec!["0", "0.1"]),
     ]
@@ -174,6 +175,7 @@ fn with_knob(scene: &Scene, knob: &str, value: &str) -> Scene {
         "lambda_split" => q.lambda_split = Some(f()),
         "refine_spread_deg" => q.refine_spread_deg = Some(f()),
         "highlight_contrast" => q.highlight_contrast = Some(f()),
+        "share_contrast" => q.share_contrast = Some(f()),
         "bright_pixels" => q.bright_pixels = Some(f()),
         "lookup_tolerance" => q.lookup_tolerance = Some(f()),
         "aa" => s.render.aa = Some(u()),
