@@ -115,7 +115,8 @@ fn the_blend_takes_the_four_best_weighted_samples_that_see_the_point() {
                     let q = &set.samples[i];
                     let a = p.position + p.geometric * (0.5 * q.spacing);
                     let b = q.position + q.normal * (0.5 * q.spacing);
-                    let sees = !ts.blocked_within(a, (b - a).normalize(), (b - a).length());
+                    // Möller–Trumbore's closest hit over the binary tree, not the blend's own test.
+                    let sees = ts.closest(a, (b - a).normalize()).is_none_or(|h| h.t >= (b - a).length());
                     blocked += usize::from(d <= r && !sees);
                     d <= r && sees
                 })

@@ -314,3 +314,48 @@ fn the_wide_tree_and_the_last_blocker_answer_as_the_binary_tree() {
     println!("{blocked} of {total} rays blocked");
     assert!(blocked > total / 10 && blocked < total * 9 / 10, "{blocked} of {total}");
 }
+
+/// The blend's point-to-sample segments (`TraceScene::blocked_within`: the
+/// CWBVH, clipped at the segment's length, the last blocker tried first)
+/// answer as the watertight test over every triangle of the scene with the
+/// same length bound: on the default scene, 100 000 segments from points on
+/// and above the floor (some within 1e-4 of it) of lengths from 1e-4 to
+/// 3, the cache carried from segment to segment; and a segment that ends
+/// just short of a wall is clear where one just past it is blocked.
+#[test]
+fn segments_are_blocked_as_by_every_triangle() {
+    use avis_stages::visibility_maps::geometry::{TraceScene, hits_before, prepare};
+    let file = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/default.toml")).unwrap();
+    let posed = avis_pipeline::scene::pose::pose(&file.asset, 0.0);
+    let ts = TraceScene::build(&posed);
+    let mut rng = 11u64;
+    let mut r = move || {
+        rng = avis_stages::random::splitmix64(rng);
+        (rng >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let (mut blocked, mut total) = (0, 0);
+    for _ in 0..1000 {
+        let height = if r() < 0.3 { 1e-6 + 1e-4 * r() } else { 1e-3 + 1.5 * r() * r() };
+        let origin = Vec3::new(4.0 * r() - 2.0, height, 4.0 * r() - 2.0);
+        let mut last = None;
+        for _ in 0..100 {
+            let (z, phi) = (2.0 * r() - 1.0, std::f32::consts::TAU * r());
+            let s = (1.0 - z * z).sqrt();
+            let dir = Vec3::new(s * phi.cos(), z, s * phi.sin());
+            let len = 1e-4 + 3.0 * r() * r();
+            let pre = prepare(origin.to_array(), dir.to_array());
+            let want = ts.wide_triangles.iter().any(|t| hits_before(&pre, t, len));
+            assert_eq!(ts.blocked_within(origin, dir, len, &mut last), want, "{origin:?} along {dir:?} for {len}");
+            blocked += usize::from(want);
+            total += 1;
+        }
+    }
+    println!("{blocked} of {total} segments blocked");
+    assert!(blocked > total / 20 && blocked < total * 19 / 20, "{blocked} of {total}");
+    // Toward the box from beside it: the first hit's distance, then segments just short of it and past it.
+    let origin = Vec3::new(1.1, 0.3, 1.5);
+    let dir = (Vec3::new(1.1, 0.3, -0.4) - origin).normalize();
+    let hit = ts.closest(origin, dir).expect("the box is in the way").t;
+    assert!(!ts.blocked_within(origin, dir, hit * 0.999, &mut None));
+    assert!(ts.blocked_within(origin, dir, hit * 1.001, &mut None));
+}

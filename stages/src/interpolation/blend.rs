@@ -383,7 +383,8 @@ fn map_of<'a>(ssdf: &'a Ssdf, i: usize, s: &Sample) -> MapRef<'a> {
 /// the chord of a convex surface stays outside it), meets no triangle. A
 /// sample across an occluder (a floor sample under a box, beside a floor
 /// point outside it) has another visibility altogether and is not blended.
-fn sees(ts: &TraceScene, p: &ShadingPointIn, s: &Sample) -> bool {
+/// `last` is the thread's last blocking triangle ([`TraceScene::blocked_within`]).
+fn sees(ts: &TraceScene, p: &ShadingPointIn, s: &Sample, last: &mut Option<usize>) -> bool {
     let lift = 0.5 * s.spacing;
     let a = p.position + p.geometric * lift;
     let b = s.position + s.normal * lift;
@@ -391,7 +392,7 @@ fn sees(ts: &TraceScene, p: &ShadingPointIn, s: &Sample) -> bool {
     if len <= 0.0 || dir == Vec3::ZERO {
         return true;
     }
-    !ts.blocked_within(a, dir, len)
+    !ts.blocked_within(a, dir, len, last)
 }
 
 /// Most samples blended into one point's field.
@@ -407,6 +408,8 @@ pub struct Scratch {
     candidates: Vec<(u32, f32, f32)>,
     /// Those within the blend radius: (sample, weight).
     weighted: Vec<(u32, f32)>,
+    /// The triangle that blocked the last point-to-sample segment.
+    blocker: Option<usize>,
 }
 
 /// The field of point `p`.
@@ -433,7 +436,7 @@ pub fn field_with<'a>(
 ) -> Field<'a> {
     let cos_beta = beta.cos();
     // Candidates: same object, normal within β, within twice their own spacing.
-    let Scratch { near, candidates: near_ok, weighted } = scratch;
+    let Scratch { near, candidates: near_ok, weighted, blocker } = scratch;
     index.near_memo(p.position, p.object, near);
     near_ok.clear();
     for &i in near.found.iter() {
@@ -474,7 +477,7 @@ pub fn field_with<'a>(
             break;
         }
         let s = &samples.samples[i as usize];
-        if sees(ts, p, s) {
+        if sees(ts, p, s, blocker) {
             maps.push((map_of(ssdf, i as usize, s), w));
         }
     }

@@ -181,7 +181,8 @@ impl Stage for Interpolation {
     // 11: a flat-shaded triangle's hits keep its vertex normal's bits.
     // 12: cut cells split past `cell_depth` where the lighting is bright.
     // 13: pixels whose centres all miss beside a hit refined; the highlight rule; the bright pixels.
-    // 14: the share rule (a gentle curve whose highlight varies little shares one point).
+    // 14: the share rule (a gentle curve whose highlight varies little shares one point);
+    //     the point-to-sample segments by the watertight test over the CWBVH.
     const VERSION: u32 = 14;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),

@@ -15,7 +15,7 @@ pub fn occluded(scene: &TraceScene, origin: [f32; 3], dir: [f32; 3]) -> bool {
 
 /// How far behind its origin a shadow ray enters the CWBVH: twice the 1e-4
 /// below which obvhs's node test ignores a box.
-const WIDE_BACKOFF: f32 = 2e-4;
+pub(crate) const WIDE_BACKOFF: f32 = 2e-4;
 
 /// [`occluded`], trying first the triangle that blocked the caller's last
 /// ray (`last`, updated): a map's neighbouring texels are mostly blocked

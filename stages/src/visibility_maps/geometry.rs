@@ -132,16 +132,40 @@ impl TraceScene {
         best
     }
 
-    /// Whether some triangle meets the ray at 0 < t < `len`: the same
-    /// answer as [`TraceScene::closest`]'s hit lying before `len`, from a
-    /// traversal clipped at `len` that stops at its first hit.
-    pub fn blocked_within(&self, origin: Vec3, dir: Vec3, len: f32) -> bool {
-        let mut blocked = false;
-        self.traverse(origin, dir, len, |_, _, _, _, _| {
-            blocked = true;
-            false
+    /// Whether some triangle meets the segment from `origin` along the unit
+    /// `dir` at 0 < t < `len`: the watertight test of the maps' shadow rays
+    /// over the CWBVH ([`crate::visibility_maps::cpu::occluded`]), clipped
+    /// at `len`, trying first the triangle that blocked the caller's last
+    /// segment (`last`, updated; any blocker gives the same answer). Over
+    /// the binary tree with Möller–Trumbore this was a third of the blend's
+    /// time on the default scene (four segments per shading point).
+    pub fn blocked_within(&self, origin: Vec3, dir: Vec3, len: f32, last: &mut Option<usize>) -> bool {
+        if self.wide.nodes.is_empty() {
+            return false;
+        }
+        let pre = prepare(origin.to_array(), dir.to_array());
+        if let Some(p) = *last
+            && hits_before(&pre, &self.wide_triangles[p], len)
+        {
+            return true;
+        }
+        // Walked from WIDE_BACKOFF behind the origin, as the maps' rays are.
+        let backoff = crate::visibility_maps::cpu::WIDE_BACKOFF;
+        let d = Vec3A::from(dir);
+        let ray = obvhs::ray::Ray::new(Vec3A::from(origin) - d * backoff, d, 0.0, len + backoff);
+        let mut found = None;
+        self.wide.ray_traverse_miss(ray, |_, p| {
+            if hits_before(&pre, &self.wide_triangles[p], len) {
+                found = Some(p);
+                0.0
+            } else {
+                f32::INFINITY
+            }
         });
-        blocked
+        if found.is_some() {
+            *last = found;
+        }
+        found.is_some()
     }
 
     /// Traverses the BVH along the ray up to `tmax`, calling `on_hit(prim,
@@ -256,6 +280,23 @@ pub fn prepare(origin: [f32; 3], d: [f32; 3]) -> RayPre {
 /// The paper's double-precision fallback for U = V = W = 0 is left out in
 /// both twins, which keeps them computing the same f32 operations.
 pub fn hits(r: &RayPre, tri: &[[f32; 4]; 3]) -> bool {
+    edge_test(r, tri).is_some_and(|(t, det)| (t > 0.0 && det > 0.0) || (t < 0.0 && det < 0.0))
+}
+
+/// Whether the ray hits the triangle at some 0 < t < `len` ([`hits`]'s
+/// test, its distance compared unscaled: t·det against len·det).
+pub fn hits_before(r: &RayPre, tri: &[[f32; 4]; 3], len: f32) -> bool {
+    edge_test(r, tri).is_some_and(
+        |(t, det)| {
+            if det > 0.0 { t > 0.0 && t < len * det } else { t < 0.0 && t > len * det }
+        },
+    )
+}
+
+/// The watertight test's edge functions: None where the ray misses the
+/// triangle (or meets it edge-on), else its distance times the determinant
+/// and the determinant.
+fn edge_test(r: &RayPre, tri: &[[f32; 4]; 3]) -> Option<(f32, f32)> {
     let [kx, ky, kz] = r.k;
     let sub = |v: &[f32; 4]| [v[0] - r.origin[0], v[1] - r.origin[1], v[2] - r.origin[2]];
     let (a, b, c) = (sub(&tri[0]), sub(&tri[1]), sub(&tri[2]));
@@ -269,14 +310,13 @@ pub fn hits(r: &RayPre, tri: &[[f32; 4]; 3]) -> bool {
     let v = ax * cy - ay * cx;
     let w = bx * ay - by * ax;
     if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
-        return false;
+        return None;
     }
     let det = u + v + w;
     if det == 0.0 {
-        return false;
+        return None;
     }
-    let t = u * (r.s[2] * a[kz]) + v * (r.s[2] * b[kz]) + w * (r.s[2] * c[kz]);
-    (t > 0.0 && det > 0.0) || (t < 0.0 && det < 0.0)
+    Some((u * (r.s[2] * a[kz]) + v * (r.s[2] * b[kz]) + w * (r.s[2] * c[kz]), det))
 }
 
 /// Moves `p` off its surface along the geometric normal `n`, by an amount
