@@ -116,6 +116,10 @@ struct Table {
     /// Per row: its stretch k and sinh k, for [`Table::lookup_per_row`]
     /// (the f64 values the stretch of `row_lambda(i)` gives).
     row_k: Vec<(f64, f64)>,
+    /// The stretch k of rows −1 … N_LAMBDA (a ghost row at each end, at
+    /// the λ the grid's spacing puts there), and k/√λ, for
+    /// [`Table::lookup`]'s Catmull–Rom of k across the rows it reads.
+    padded_k: Vec<(f64, f64)>,
 }
 
 fn stretch(lambda: f64) -> f64 {
@@ -123,7 +127,32 @@ fn stretch(lambda: f64) -> f64 {
 }
 
 fn row_lambda(i: usize) -> f64 {
-    (LN_MIN + (LN_MAX - LN_MIN) * i as f64 / (N_LAMBDA - 1) as f64).exp()
+    row_lambda_at(i as f64)
+}
+
+/// λ at (fractional, possibly negative) row `i` of the grid.
+fn row_lambda_at(i: f64) -> f64 {
+    (LN_MIN + (LN_MAX - LN_MIN) * i / (N_LAMBDA - 1) as f64).exp()
+}
+
+/// Where λ (clamped to the grid) falls among the rows: the row i below it
+/// (0 to N_LAMBDA − 2) and the fraction toward row i + 1.
+fn row_position(lambda: f64) -> (usize, f64) {
+    let l = lambda.clamp(LAMBDA_MIN, LAMBDA_MAX);
+    let t = (l.ln() - LN_MIN) / (LN_MAX - LN_MIN) * (N_LAMBDA - 1) as f64;
+    let i = (t.max(0.0) as usize).min(N_LAMBDA - 2);
+    (i, (t - i as f64).clamp(0.0, 1.0))
+}
+
+/// k and k/√λ of rows −1 … N_LAMBDA.
+fn padded_stretches() -> Vec<(f64, f64)> {
+    (-1..=N_LAMBDA as i64)
+        .map(|i| {
+            let lambda = row_lambda_at(i as f64);
+            let k = stretch(lambda);
+            (k, k / lambda.sqrt())
+        })
+        .collect()
 }
 
 /// Every row's stretch k and sinh k.
@@ -172,21 +201,23 @@ impl Table {
 
     /// R(λ, c): bicubic (Catmull–Rom) in (ln λ, v), v in λ's own stretch.
     fn lookup(&self, lambda: f64, c: f64) -> f64 {
-        let l = lambda.clamp(LAMBDA_MIN, LAMBDA_MAX);
-        let t = (l.ln() - LN_MIN) / (LN_MAX - LN_MIN) * (N_LAMBDA - 1) as f64;
-        let i = (t.max(0.0) as usize).min(N_LAMBDA - 2);
-        let fl = (t - i as f64).clamp(0.0, 1.0);
+        let (i, fl) = row_position(lambda);
         // Every row is read at the query's own stretched coordinate: the
         // stretch makes R a smooth function of (ln λ, v), the table
         // samples it at (ln λᵢ, vⱼ), and reading the four rows at one v
         // costs one asinh where a row each in its own stretch cost four.
-        // k = asinh √λ, and sinh k = √λ.
+        // k = asinh √λ, and sinh k = √λ. On the grid k comes from the four
+        // rows' by the same Catmull–Rom in ln λ ([`Table::stretch_of`]:
+        // relative error under 3e-6, so v moves by under 3e-6 and R by
+        // about as much, a sixtieth of the table's bound): a logarithm
+        // fewer per lookup, the lobe pairs' cost on a glossy point.
+        let wl = catmull_rom_weights(fl);
         let root = lambda.max(LAMBDA_MIN).sqrt();
-        let v = v_of_c(c, (asinh(root), root));
+        let v = v_of_c(c, (self.stretch_of(lambda, i, &wl), root));
         // t ≥ 0: truncation is the floor.
         let t = (v + 1.0) * 0.5 * (N_V - 1) as f64;
         let j = (t as usize).min(N_V - 2);
-        let (wl, wv) = (catmull_rom_weights(fl), catmull_rom_weights(t - j as f64));
+        let wv = catmull_rom_weights(t - j as f64);
         // Rows i − 1 … i + 2 and columns j − 1 … j + 2 of the table are rows
         // i … i + 3 and columns j … j + 3 of the padded one.
         let mut r = 0.0;
@@ -195,6 +226,22 @@ impl Table {
             r += w * (row[0] * wv[0] + row[1] * wv[1] + row[2] * wv[2] + row[3] * wv[3]);
         }
         r.clamp(0.0, 1.0)
+    }
+
+    /// k = asinh √λ (λ at least `LAMBDA_MIN`) for [`Table::lookup`]: past
+    /// the grid exactly; on it the Catmull–Rom `wl` of rows i − 1 … i + 2's
+    /// k for λ ≥ 1, where k is nearly linear in ln λ (½ ln 4λ), and below
+    /// 1 √λ times that of their k/√λ, which is nearly flat there (1 − λ/6).
+    fn stretch_of(&self, lambda: f64, i: usize, wl: &[f64; 4]) -> f64 {
+        if lambda > LAMBDA_MAX {
+            return asinh(lambda.sqrt());
+        }
+        let pk = &self.padded_k[i..i + 4];
+        if lambda >= 1.0 {
+            wl[0] * pk[0].0 + wl[1] * pk[1].0 + wl[2] * pk[2].0 + wl[3] * pk[3].0
+        } else {
+            lambda.max(LAMBDA_MIN).sqrt() * (wl[0] * pk[0].1 + wl[1] * pk[1].1 + wl[2] * pk[2].1 + wl[3] * pk[3].1)
+        }
     }
 
     /// Row `i` read at c with stretch `k` (sinh k given): v = asinh(c sinh k)/k,
@@ -215,10 +262,7 @@ impl Table {
     /// because the SVBRDF fit's continuation follows the last digits of its
     /// cost: with the other lookup its midway error went 0.110 → 0.358.
     fn lookup_per_row(&self, lambda: f64, c: f64) -> f64 {
-        let l = lambda.clamp(LAMBDA_MIN, LAMBDA_MAX);
-        let t = (l.ln() - LN_MIN) / (LN_MAX - LN_MIN) * (N_LAMBDA - 1) as f64;
-        let i = (t.max(0.0) as usize).min(N_LAMBDA - 2);
-        let f = (t - i as f64).clamp(0.0, 1.0);
+        let (i, f) = row_position(lambda);
         let beyond = (lambda > LAMBDA_MAX).then(|| {
             let k = stretch(lambda);
             (k, k.sinh())
@@ -235,7 +279,7 @@ impl Table {
 
     /// The table of `ratio` with its padding.
     fn new(ratio: Vec<f64>) -> Table {
-        Table { padded: padded(&ratio), ratio, row_k: row_stretches() }
+        Table { padded: padded(&ratio), ratio, row_k: row_stretches(), padded_k: padded_stretches() }
     }
 }
 
@@ -409,6 +453,24 @@ mod tests {
         for w in [Weight::Flat, Weight::Cosine] {
             assert_eq!(Table::embedded(w).expect("embedded").row_k, fresh[(w == Weight::Cosine) as usize].row_k);
         }
+    }
+
+    /// The lookup's k from the rows' (Catmull–Rom in ln λ) is asinh √λ to
+    /// 3e-6 relative over the grid (measured 2.2e-6, near λ = 1.4), and
+    /// exactly past it: 4 000 λ from 1e-5 to 1e6, between and on the rows.
+    #[test]
+    fn the_rows_stretch_is_the_query_s() {
+        let table = Table::get(Weight::Flat);
+        let mut worst = 0.0f64;
+        for n in 0..4000 {
+            let lambda = 10f64.powf(-5.0 + 11.0 * n as f64 / 3999.0);
+            let (i, f) = row_position(lambda);
+            let got = table.stretch_of(lambda, i, &catmull_rom_weights(f));
+            let want = stretch(lambda.max(LAMBDA_MIN));
+            worst = worst.max((got - want).abs() / want);
+        }
+        println!("the rows' k: worst relative error {worst:.2e}");
+        assert!(worst < 3e-6, "{worst}");
     }
 
     #[test]

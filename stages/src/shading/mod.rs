@@ -122,7 +122,7 @@ impl Stage for Shading {
     // 9: hemisphere tables read at the query's stretch; the wide-light map Catmull–Rom at N = 52.
     // 10: the wide-light map's lookup in f32, as its texels.
     // 11: its own points refine a pixel whose centres all miss beside a hit (and the highlight rule).
-    // 12: its own points take the share rule.
+    // 12: its own points take the share rule; the hemisphere tables' stretch k from their rows'.
     const VERSION: u32 = 12;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),

@@ -108,14 +108,39 @@ fn energy(lobes: &[BrdfLobe]) -> f64 {
         .sum()
 }
 
-/// A table ready for per-point lookups: the ln α grid and every entry's
-/// energy computed once. A lookup blends four entries' energies; computing
-/// them per call made it 5.6 µs, a tenth of the default scene's shading.
+/// A table ready for per-point lookups: the ln α grid, every entry's
+/// energy and every lobe's blended coordinates computed once. A lookup
+/// blends four entries' energies; computing them per call made it 5.6 µs,
+/// a tenth of the default scene's shading. The coordinates (axis angle,
+/// ln λ, ln |a|) were 40 logarithms and 20 atan2 per glossy point.
 pub struct BrdfLookup<'a> {
     /// The table.
     pub table: &'a BrdfSgTable,
     ln_alphas: Vec<f32>,
     energies: Vec<f64>,
+    /// Per entry, per lobe: what [`BrdfLookup::lobes_at`] blends.
+    coords: Vec<Vec<LobeCoords>>,
+}
+
+/// A stored lobe as [`BrdfLookup::lobes_at`] blends it: its axis angle from
+/// +Z toward +X, ln λ, ln |a| (|a| at least 1e-30) and the sign of a.
+#[derive(Clone, Copy, Debug)]
+struct LobeCoords {
+    beta: f64,
+    ln_lambda: f64,
+    ln_amplitude: f64,
+    negative: bool,
+}
+
+impl LobeCoords {
+    fn of(l: &BrdfLobe) -> Self {
+        LobeCoords {
+            beta: (l.axis.x as f64).atan2(l.axis.z as f64),
+            ln_lambda: (l.sharpness as f64).ln(),
+            ln_amplitude: (l.amplitude.abs() as f64).max(1e-30).ln(),
+            negative: l.amplitude < 0.0,
+        }
+    }
 }
 
 impl<'a> BrdfLookup<'a> {
@@ -125,6 +150,7 @@ impl<'a> BrdfLookup<'a> {
             table,
             ln_alphas: table.alphas.iter().map(|a| a.ln()).collect(),
             energies: table.entries.iter().map(|e| energy(&e.lobes)).collect(),
+            coords: table.entries.iter().map(|e| e.lobes.iter().map(LobeCoords::of).collect()).collect(),
         }
     }
 
@@ -144,28 +170,31 @@ impl<'a> BrdfLookup<'a> {
         let (ia, fa) = bracket(&self.ln_alphas, alpha.max(1e-3).ln());
         let (it, ft) = bracket(&table.theta_o, theta_o);
         let m = table.lobes_per_entry as usize;
-        let angle = |l: &BrdfLobe| (l.axis.x as f64).atan2(l.axis.z as f64);
-        // (lobes, energy, weight) of the corners that count.
-        let corners: Vec<(&[BrdfLobe], f64, f64)> = [(0, 1.0 - fa), (1, fa)]
-            .into_iter()
-            .flat_map(|(da, wa)| [(0, 1.0 - ft), (1, ft)].map(|(dt, wt)| (da, dt, wa * wt)))
-            .filter(|c| c.2 > 0.0)
-            .map(|(da, dt, w)| {
-                let k = (ia + da) * table.theta_o.len() + it + dt;
-                (table.entries[k].lobes.as_slice(), self.energies[k], w)
-            })
-            .collect();
+        // (coordinates of the lobes, energy, weight) of the corners that count (at most four).
+        let mut corners: [(&[LobeCoords], f64, f64); 4] = [(&[], 0.0, 0.0); 4];
+        let mut count = 0;
+        for (da, wa) in [(0, 1.0 - fa), (1, fa)] {
+            for (dt, wt) in [(0, 1.0 - ft), (1, ft)] {
+                let w = wa * wt;
+                if w > 0.0 {
+                    let k = (ia + da) * table.theta_o.len() + it + dt;
+                    corners[count] = (&self.coords[k], self.energies[k], w);
+                    count += 1;
+                }
+            }
+        }
+        let corners = &corners[..count];
         let mut lobes: Vec<BrdfLobe> = (0..m)
             .map(|k| {
                 let first = &corners[0].0[k];
-                let (beta0, sign) = (angle(first), if first.amplitude < 0.0 { -1.0 } else { 1.0 });
+                let (beta0, sign) = (first.beta, if first.negative { -1.0 } else { 1.0 });
                 let (mut beta, mut ln_l, mut ln_a) = (0.0, 0.0, 0.0);
-                for (lobes, _, w) in &corners {
-                    let l = &lobes[k];
-                    let turn = angle(l) - beta0;
+                for (coords, _, w) in corners {
+                    let l = &coords[k];
+                    let turn = l.beta - beta0;
                     beta += w * (beta0 + turn - std::f64::consts::TAU * (turn / std::f64::consts::TAU).round());
-                    ln_l += w * (l.sharpness as f64).ln();
-                    ln_a += w * (l.amplitude.abs() as f64).max(1e-30).ln();
+                    ln_l += w * l.ln_lambda;
+                    ln_a += w * l.ln_amplitude;
                 }
                 BrdfLobe {
                     axis: glam::Vec3::new(beta.sin() as f32, 0.0, beta.cos() as f32),
