@@ -359,3 +359,22 @@ fn segments_are_blocked_as_by_every_triangle() {
     assert!(!ts.blocked_within(origin, dir, hit * 0.999, &mut None));
     assert!(ts.blocked_within(origin, dir, hit * 1.001, &mut None));
 }
+
+/// A frame's stages share one `TraceScene` per posed scene: asked again for
+/// the same world triangles (another pose of the same scene at the same
+/// time) it is the same one; a scene with one vertex moved gets its own,
+/// whose triangles are a fresh build's.
+#[test]
+fn the_shared_trace_scene_follows_the_triangles() {
+    use avis_stages::visibility_maps::geometry::TraceScene;
+    let file = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/default.toml")).unwrap();
+    let a = TraceScene::shared(&avis_pipeline::scene::pose::pose(&file.asset, 0.0));
+    let b = TraceScene::shared(&avis_pipeline::scene::pose::pose(&file.asset, 0.0));
+    assert!(std::sync::Arc::ptr_eq(&a, &b), "the same triangles share one");
+    let mut moved = avis_pipeline::scene::pose::pose(&file.asset, 0.0);
+    moved.objects[1].positions[0].y += 0.25;
+    let c = TraceScene::shared(&moved);
+    assert!(!std::sync::Arc::ptr_eq(&a, &c), "a moved vertex builds another");
+    assert_eq!(c.triangles, TraceScene::build(&moved).triangles);
+    assert_ne!(c.triangles, a.triangles);
+}

@@ -93,7 +93,7 @@ pub fn interpolate(
             ),
         });
     }
-    let ts = TraceScene::build(scene);
+    let ts = TraceScene::shared(scene);
     let pts = points::shading_points(scene, &ts, camera, p.sampling(), lighting);
     let index = blend::SampleIndex::new(samples);
     let beta = p.normal_tolerance_deg.to_radians();

@@ -329,7 +329,7 @@ pub fn interpolate_with(
     reuse: crate::frame::FrameReuse,
 ) -> ShadingVisibility {
     use rayon::prelude::*;
-    let ts = crate::visibility_maps::geometry::TraceScene::build(scene);
+    let ts = crate::visibility_maps::geometry::TraceScene::shared(scene);
     let pts = points::shading_points(scene, &ts, camera, p.sampling(), lighting);
     let index = blend::SampleIndex::new(samples);
     let beta = p.normal_tolerance_deg.to_radians();

@@ -437,7 +437,7 @@ pub fn shade(inp: &FrameInputs<'_>, p: &ShadingParams) -> (Image, ShadingStats) 
 /// ([`crate::frame::FrameReuse`]): the same image.
 pub fn shade_with(inp: &FrameInputs<'_>, p: &ShadingParams, reuse: crate::frame::FrameReuse) -> (Image, ShadingStats) {
     crate::sg::hemisphere::warm_tables();
-    let ts = TraceScene::build(inp.scene);
+    let ts = TraceScene::shared(inp.scene);
     let vis = frame_points(inp, &ts, p.sampling());
     let lights = world_lights(inp.lighting, &inp.scene.environment);
     let shader = Shader {

@@ -99,7 +99,7 @@ fn gpu_cell(c: &avis_pipeline::artifact::Cell) -> GpuCell {
 
 /// Shades a frame on the GPU.
 pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Result<(Image, ShadingStats), GpuError> {
-    let ts = TraceScene::build(inp.scene);
+    let ts = TraceScene::shared(inp.scene);
     let vis = frame_points(inp, &ts, p.sampling());
     let world = world_lights(inp.lighting, &inp.scene.environment);
     // The same f32 texels the CPU twin reads.

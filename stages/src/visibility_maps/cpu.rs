@@ -81,7 +81,7 @@ pub fn occluded_binary(scene: &TraceScene, origin: [f32; 3], dir: [f32; 3]) -> b
 
 /// Traces every texel of every sample.
 pub fn trace(scene: &PosedScene, samples: &[Sample], layout: &MapLayout) -> VisibilityMaps {
-    trace_with(&TraceScene::build(scene), samples, layout)
+    trace_with(&TraceScene::shared(scene), samples, layout)
 }
 
 /// [`trace`] with a prebuilt BVH (for callers that trace many small batches).
@@ -220,7 +220,7 @@ pub fn trace_incremental(
     prev: &PreviousFrame<'_>,
 ) -> VisibilityMaps {
     let plan = retrace_plan(scene, samples, layout, prev);
-    let ts = TraceScene::build(scene);
+    let ts = TraceScene::shared(scene);
     let dirs = local_directions(layout);
     let fr = frames(samples);
     let words = layout.words_per_map();

@@ -118,7 +118,42 @@ impl TraceScene {
     }
 }
 
+/// How many scenes' [`TraceScene`]s [`TraceScene::shared`] keeps.
+const SHARED_SCENES: usize = 2;
+
 impl TraceScene {
+    /// The [`TraceScene`] of `scene`, built once per process for the same
+    /// world triangles and shared: a frame's stages (the three levels'
+    /// maps, the interpolation, the shading) each built the same two BVHs,
+    /// 12–16 ms on the default scene. Keyed by a digest of every object's
+    /// world positions and triangles, in order (what [`TraceScene::build`]
+    /// reads); the last [`SHARED_SCENES`] scenes are kept (an animation's
+    /// frames each pose another).
+    pub fn shared(scene: &PosedScene) -> std::sync::Arc<TraceScene> {
+        use std::sync::{Arc, Mutex};
+        static CACHE: Mutex<Vec<(avis_pipeline::digest::Digest, Arc<TraceScene>)>> = Mutex::new(Vec::new());
+        let mut key = avis_pipeline::digest::DigestBuilder::new("avis.trace-scene.v1");
+        key.u64(scene.objects.len() as u64);
+        for o in &scene.objects {
+            key.u64(o.positions.len() as u64).bytes(bytemuck::cast_slice(&o.positions));
+            key.u64(o.indices.len() as u64).bytes(bytemuck::cast_slice(&o.indices));
+        }
+        let key = key.finish();
+        let found = CACHE.lock().map(|c| c.iter().find(|(k, _)| *k == key).map(|(_, t)| t.clone()));
+        if let Ok(Some(ts)) = found {
+            return ts;
+        }
+        // Built outside the lock (two stages asking at once build it twice, both the same).
+        let ts = Arc::new(TraceScene::build(scene));
+        if let Ok(mut c) = CACHE.lock() {
+            if c.len() >= SHARED_SCENES {
+                c.remove(0);
+            }
+            c.push((key, ts.clone()));
+        }
+        ts
+    }
+
     /// The closest hit along a unit-direction ray (Möller–Trumbore for t and
     /// barycentrics; primary rays need no watertightness guarantee).
     pub fn closest(&self, origin: Vec3, dir: Vec3) -> Option<Hit> {

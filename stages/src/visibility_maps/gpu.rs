@@ -53,7 +53,7 @@ fn trace_planned(
     layout: &MapLayout,
     plan: Option<&cpu::RetracePlan>,
 ) -> Result<VisibilityMaps, GpuError> {
-    let ts = TraceScene::build(scene);
+    let ts = TraceScene::shared(scene);
     // The traversal pushes both children of each inner node: depth + 1 entries at most.
     if ts.depth + 2 > MAX_STACK {
         return Err(GpuError::Dispatch {
