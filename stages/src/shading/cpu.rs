@@ -174,6 +174,30 @@ pub fn point_setup(
     sp: &ShadingPoint,
     eye: Vec3,
 ) -> Option<PointSetup> {
+    let mut buffers = SetupBuffers::default();
+    let (n, kd) = point_setup_into(scene, table, sp, eye, &mut buffers)?;
+    Some(PointSetup { n, kd, brdf: buffers.brdf })
+}
+
+/// Buffers a thread reuses from point to point for [`point_setup_into`].
+#[derive(Default)]
+pub struct SetupBuffers {
+    /// The table's lobes at the point's (α, θo).
+    lobes: Vec<avis_pipeline::artifact::BrdfLobe>,
+    /// [`PointSetup::brdf`].
+    pub brdf: Vec<(Sg, [f64; 3])>,
+}
+
+/// [`point_setup`] with the BRDF lobes in `buffers.brdf`: the normal and
+/// ρd/π, None when the point faces away.
+pub fn point_setup_into(
+    scene: &PosedScene,
+    table: Option<&BrdfLookup<'_>>,
+    sp: &ShadingPoint,
+    eye: Vec3,
+    buffers: &mut SetupBuffers,
+) -> Option<(DVec3, [f64; 3])> {
+    buffers.brdf.clear();
     let n = sp.normal.as_dvec3().normalize();
     let wo = (eye - sp.position).as_dvec3().normalize_or(n);
     if n.dot(wo) <= 0.0 {
@@ -182,12 +206,19 @@ pub fn point_setup(
     let obj = &scene.objects[sp.object as usize];
     let params = scene.materials[obj.material as usize].eval(sp.uv, &scene.textures);
     let kd: [f64; 3] = params.rho_d.map(|r| r as f64 / PI);
-    let glossy = params.rho_s.iter().any(|&s| s > 0.0);
-    let brdf: Vec<(Sg, [f64; 3])> = match (table, glossy) {
-        (Some(t), true) => t.world_lobes(&params, n, wo),
-        _ => vec![],
-    };
-    Some(PointSetup { n, kd, brdf })
+    if let Some(t) = table
+        && params.rho_s.iter().any(|&s| s > 0.0)
+    {
+        t.world_lobes_into(&params, n, wo, &mut buffers.lobes, &mut buffers.brdf);
+    }
+    Some((n, kd))
+}
+
+/// What one thread reuses from point to point: the terms and the setup's buffers.
+#[derive(Default)]
+struct Scratch {
+    terms: Vec<Term>,
+    setup: SetupBuffers,
 }
 
 impl Shader<'_> {
@@ -213,12 +244,14 @@ impl Shader<'_> {
         cells: &[Cell],
         eye: Vec3,
         shared: Option<(&mut FrameCache, u32)>,
-        scratch: &mut Vec<Term>,
+        scratch: &mut Scratch,
     ) -> ([f64; 3], Counts) {
         let mut counts = Counts::default();
-        let Some(PointSetup { n, kd, brdf }) = point_setup(self.scene, self.table.as_ref(), sp, eye) else {
+        let Scratch { terms, setup } = scratch;
+        let Some((n, kd)) = point_setup_into(self.scene, self.table.as_ref(), sp, eye, setup) else {
             return ([0.0; 3], counts);
         };
+        let brdf = &setup.brdf;
         let occluded = !cells.is_empty();
         let frame = PointFrame::new(sp.normal.normalize_or(Vec3::Y));
         let mut frame_terms =
@@ -227,7 +260,6 @@ impl Shader<'_> {
         // The diffuse and specular terms unshadowed first, each with its
         // lookup if it is sharp; then the lookups, but for the sharp terms too
         // small to matter ([`SharpBudget`]); then the sums in the terms' order.
-        let terms = &mut *scratch;
         terms.clear();
         // Diffuse: ρd/π Σ_l ∫_H G_l (n·ω) dω, sharp lights shadowed at their axis.
         if kd.iter().any(|&k| k > 0.0) {
@@ -242,7 +274,7 @@ impl Shader<'_> {
             }
         }
         // Specular: Σ_l Σ_m ∫_H G_l G_m dω (the BRDF lobes carry f·cos).
-        for (m, s) in &brdf {
+        for (m, s) in brdf {
             for l in &self.lights {
                 let (axis, lambda, log_scale) = crate::sg::product(l.axis, l.lambda, m.axis, m.lambda);
                 if log_scale < CULL_LOG_SCALE {
@@ -281,11 +313,11 @@ impl Shader<'_> {
         // Wide lobes: subtract ∫ over the occluded parts of the cells of
         // L_wide(ω) (B_wide(ω) + ρd/π cos θ), L_wide from the frame's map.
         if occluded && self.wide_map.any {
-            let wide_brdf: Vec<&(Sg, [f64; 3])> = brdf.iter().filter(|(m, _)| m.lambda <= self.lambda_split).collect();
+            let wide_brdf = || brdf.iter().filter(|(m, _)| m.lambda <= self.lambda_split);
             // The integrand at a node whose direction is `w` and wide lighting `light`.
             let integrand = |node: &Node, w: DVec3, light: [f64; 3]| -> [f64; 3] {
                 let mut f = kd.map(|k| k * node.cos_theta());
-                for (m, s) in &wide_brdf {
+                for (m, s) in wide_brdf() {
                     let g = m.eval(w);
                     for c in 0..3 {
                         f[c] += s[c] * g;
@@ -455,7 +487,7 @@ pub fn shade_with(inp: &FrameInputs<'_>, p: &ShadingParams, reuse: crate::frame:
     let shaded: Vec<([f64; 3], Counts)> = (0..vis.points.len())
         .into_par_iter()
         .map_init(
-            || (FrameCache::default(), Vec::new()),
+            || (FrameCache::default(), Scratch::default()),
             |(cache, scratch), i| {
                 let sp = &vis.points[i];
                 let shared = frames.id(sp.normal).map(|f| (&mut *cache, f));

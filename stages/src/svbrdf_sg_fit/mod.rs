@@ -166,6 +166,14 @@ impl<'a> BrdfLookup<'a> {
     /// between two entries (at α ≤ 0.0016 several lobes merge on the λ cap),
     /// blending ln |a| of unrelated lobes would otherwise lose energy in between.
     pub fn lobes_at(&self, alpha: f64, theta_o: f64) -> Vec<BrdfLobe> {
+        let mut lobes = Vec::new();
+        self.lobes_into(alpha, theta_o, &mut lobes);
+        lobes
+    }
+
+    /// [`BrdfLookup::lobes_at`] into `lobes` (cleared first), a buffer the
+    /// caller reuses from point to point.
+    pub fn lobes_into(&self, alpha: f64, theta_o: f64, lobes: &mut Vec<BrdfLobe>) {
         let table = self.table;
         let (ia, fa) = bracket(&self.ln_alphas, alpha.max(1e-3).ln());
         let (it, ft) = bracket(&table.theta_o, theta_o);
@@ -184,36 +192,34 @@ impl<'a> BrdfLookup<'a> {
             }
         }
         let corners = &corners[..count];
-        let mut lobes: Vec<BrdfLobe> = (0..m)
-            .map(|k| {
-                let first = &corners[0].0[k];
-                let (beta0, sign) = (first.beta, if first.negative { -1.0 } else { 1.0 });
-                let (mut beta, mut ln_l, mut ln_a) = (0.0, 0.0, 0.0);
-                for (coords, _, w) in corners {
-                    let l = &coords[k];
-                    let turn = l.beta - beta0;
-                    beta += w * (beta0 + turn - std::f64::consts::TAU * (turn / std::f64::consts::TAU).round());
-                    ln_l += w * l.ln_lambda;
-                    ln_a += w * l.ln_amplitude;
-                }
-                BrdfLobe {
-                    axis: glam::Vec3::new(beta.sin() as f32, 0.0, beta.cos() as f32),
-                    sharpness: ln_l.exp() as f32,
-                    amplitude: (sign * ln_a.exp()) as f32,
-                }
-            })
-            .collect();
+        lobes.clear();
+        lobes.extend((0..m).map(|k| {
+            let first = &corners[0].0[k];
+            let (beta0, sign) = (first.beta, if first.negative { -1.0 } else { 1.0 });
+            let (mut beta, mut ln_l, mut ln_a) = (0.0, 0.0, 0.0);
+            for (coords, _, w) in corners {
+                let l = &coords[k];
+                let turn = l.beta - beta0;
+                beta += w * (beta0 + turn - std::f64::consts::TAU * (turn / std::f64::consts::TAU).round());
+                ln_l += w * l.ln_lambda;
+                ln_a += w * l.ln_amplitude;
+            }
+            BrdfLobe {
+                axis: glam::Vec3::new(beta.sin() as f32, 0.0, beta.cos() as f32),
+                sharpness: ln_l.exp() as f32,
+                amplitude: (sign * ln_a.exp()) as f32,
+            }
+        }));
         if corners.len() > 1 {
             let want: f64 = corners.iter().map(|(_, e, w)| w * e).sum();
-            let got = energy(&lobes);
+            let got = energy(lobes);
             if got > 0.0 && want > 0.0 {
                 let s = (want / got) as f32;
-                for l in &mut lobes {
+                for l in lobes.iter_mut() {
                     l.amplitude *= s;
                 }
             }
         }
-        lobes
     }
 
     /// The specular lobes of a point in world space, per channel of ρs:
@@ -221,9 +227,26 @@ impl<'a> BrdfLookup<'a> {
     /// the unit view direction (n·ωo > 0). With Schlick, S is evaluated at the
     /// half vector of the lobe axis and ωo.
     pub fn world_lobes(&self, p: &BrdfParams, n: DVec3, wo: DVec3) -> Vec<(Sg, [f64; 3])> {
+        let mut out = Vec::new();
+        self.world_lobes_into(p, n, wo, &mut Vec::new(), &mut out);
+        out
+    }
+
+    /// [`BrdfLookup::world_lobes`] into `out` (cleared first), with `lobes`
+    /// for the table's own: buffers the caller reuses from point to point
+    /// (two allocations per glossy point in the shading's loop before).
+    pub fn world_lobes_into(
+        &self,
+        p: &BrdfParams,
+        n: DVec3,
+        wo: DVec3,
+        lobes: &mut Vec<BrdfLobe>,
+        out: &mut Vec<(Sg, [f64; 3])>,
+    ) {
+        out.clear();
         let cos_o = n.dot(wo).clamp(-1.0, 1.0);
         if cos_o <= 0.0 {
-            return vec![];
+            return;
         }
         let tangent = wo - n * cos_o;
         let x = if tangent.length_squared() > 1e-20 {
@@ -232,14 +255,13 @@ impl<'a> BrdfLookup<'a> {
             crate::frame::onb(n.as_vec3()).0.as_dvec3()
         };
         let theta_o = tangent.length().atan2(cos_o);
-        let lobes = self.lobes_at(p.alpha as f64, theta_o);
+        self.lobes_into(p.alpha as f64, theta_o, lobes);
         // A horizon lobe carries the Fresnel weight of the broadest positive lobe
         // (the one whose tail it cancels), and is dropped where it is negligible
         // (sharp α: under 1e-5 of the positive lobes' sphere integral).
         let mass = |l: &BrdfLobe| l.amplitude.abs() as f64 * crate::sg::sphere_integral(l.sharpness as f64);
         let positive_mass: f64 = lobes.iter().filter(|l| l.amplitude > 0.0).map(mass).sum();
-        let mut out: Vec<(Sg, [f64; 3])> = Vec::with_capacity(lobes.len());
-        for l in &lobes {
+        for l in lobes.iter() {
             let axis = (x * l.axis.x as f64 + n * l.axis.z as f64).normalize();
             let s: [f64; 3] = if l.amplitude < 0.0 {
                 if mass(l) < 1e-5 * positive_mass {
@@ -260,7 +282,6 @@ impl<'a> BrdfLookup<'a> {
             };
             out.push((Sg { axis, lambda: l.sharpness as f64, mu: l.amplitude as f64 }, s));
         }
-        out
     }
 }
 
