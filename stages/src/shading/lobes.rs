@@ -163,21 +163,23 @@ impl WideLightMap {
 
     /// The wide lighting at unit world direction `d` (Catmull–Rom in u and v).
     pub fn lookup(&self, d: DVec3) -> [f64; 3] {
+        // The major axis a and the components a + 1, a + 2 (mod 3) by
+        // selection: indexing an array of d's components by a went through
+        // the stack, a sixth of the lookup's time.
         let abs = d.abs();
-        let a = if abs.x >= abs.y && abs.x >= abs.z {
-            0
+        let (a, major, du, dv) = if abs.x >= abs.y && abs.x >= abs.z {
+            (0, d.x, d.y, d.z)
         } else if abs.y >= abs.z {
-            1
+            (1, d.y, d.z, d.x)
         } else {
-            2
+            (2, d.z, d.x, d.y)
         };
-        let v = d.to_array();
-        let face = 2 * a + usize::from(v[a] < 0.0);
-        let inv = 1.0 / v[a].abs();
+        let face = 2 * a + usize::from(major < 0.0);
+        let inv = 1.0 / major.abs();
         let scale = self.size as f64 / 2.0;
         // Texel i sits at u = −1 + (i − B + ½) h: x = (u + 1)/h + B − ½ ∈ [B − ½, N + B − ½].
-        let x = (v[(a + 1) % 3] * inv + 1.0) * scale + BORDER as f64 - 0.5;
-        let y = (v[(a + 2) % 3] * inv + 1.0) * scale + BORDER as f64 - 0.5;
+        let x = (du * inv + 1.0) * scale + BORDER as f64 - 0.5;
+        let y = (dv * inv + 1.0) * scale + BORDER as f64 - 0.5;
         let side = self.size + 2 * BORDER;
         // x, y > 0, so truncation is the floor (and no libm call); the
         // stencil's texels x0 − 1 … x0 + 2 stay within the border.
