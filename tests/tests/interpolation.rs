@@ -432,9 +432,8 @@ fn highlight_pixels_are_sampled_finer_and_weights_cover_the_pixel() {
 #[test]
 fn the_highlight_rule_refines_only_where_the_highlight_varies() {
     use avis_pipeline::artifact::Camera;
-    use avis_pipeline::{AnyArtifact, Inputs, RunContext, Stage, StageError};
+    use avis_stages::interpolation::InterpolationParams;
     use avis_stages::interpolation::points::{Sampling, shading_points};
-    use avis_stages::interpolation::{Interpolation, InterpolationParams};
     use std::collections::BTreeMap;
     let s = scene(
         "[[objects]]\nmesh = \"PLANE\"\n[[objects]]\nmesh = \"SUZANNE\"\ntranslate = [0.0, 0.6, 0.0]\nmaterial = \"glossy\"\n[materials.glossy]\ndiffuse = 0.2\nspecular = 0.5\nalpha = 0.3\n",
@@ -480,24 +479,8 @@ fn the_highlight_rule_refines_only_where_the_highlight_varies() {
     }
 
     // The stage itself, without the lighting it reads.
-    let set = grid_samples(0.15);
-    let ssdf = dt::transform(&cpu::trace(&s, &set.samples, &PARAMS.layout()), 0.39);
-    let arts = [
-        AnyArtifact::PosedScene(s.clone()),
-        AnyArtifact::Camera(camera),
-        AnyArtifact::SampleSet(set),
-        AnyArtifact::Ssdf(ssdf),
-    ];
-    let mut values: Vec<Option<&AnyArtifact>> = arts.iter().map(Some).collect();
-    values.push(None);
-    let inputs = Inputs::new(Interpolation::NAME, Interpolation::INPUTS, values);
     let p = InterpolationParams { highlight_contrast: 0.25, ..InterpolationParams::unlit(2, 0) };
-    match Interpolation::run_cpu(&p, &inputs, &RunContext::default()) {
-        Err(StageError::Input { slot: "lighting", message, .. }) => {
-            assert!(message.contains("highlight_contrast"), "{message}")
-        }
-        other => panic!("expected a missing-lighting error, got {:?}", other.map(|v| v.points.len())),
-    }
+    refused_without_the_lighting(&s, camera, &p, "highlight_contrast");
 }
 
 /// The share rule (`share_contrast`): under a constant sky (no highlight
@@ -512,11 +495,10 @@ fn the_highlight_rule_refines_only_where_the_highlight_varies() {
 #[test]
 fn the_share_rule_shades_a_gentle_curve_once_where_its_highlight_agrees() {
     use avis_pipeline::artifact::Camera;
-    use avis_pipeline::{AnyArtifact, Inputs, RunContext, Stage, StageError};
+    use avis_stages::interpolation::InterpolationParams;
     use avis_stages::interpolation::points::{
         SHARE_SPREAD_MAX_DEG, Sampling, ShadingPointIn, hit_point, shading_points, sub_sample_direction,
     };
-    use avis_stages::interpolation::{Interpolation, InterpolationParams};
     use std::collections::BTreeMap;
     let s = scene(
         "[[objects]]\nmesh = \"PLANE\"\n[[objects]]\nmesh = \"SUZANNE\"\ntranslate = [-0.5, 0.6, 0.0]\nmaterial = \"glossy\"\n[[objects]]\nmesh = \"BOX\"\ntranslate = [0.7, 0.3, 0.0]\nrotate_deg = [0.0, 30.0, 0.0]\nscale = 0.6\n[materials.glossy]\ndiffuse = 0.2\nspecular = 0.5\nalpha = 0.3\n",
@@ -579,8 +561,22 @@ fn the_share_rule_shades_a_gentle_curve_once_where_its_highlight_agrees() {
     assert!(both_shared <= lit_shared, "{both_shared} vs {lit_shared}");
 
     // The stage itself, without the lighting it reads.
+    let p = InterpolationParams { share_contrast: 0.125, ..InterpolationParams::unlit(2, 0) };
+    refused_without_the_lighting(&s, camera, &p, "share_contrast");
+}
+
+/// The interpolation run on the CPU with params `p` and no lighting input
+/// is an input error on the `lighting` slot whose message names `knob`.
+fn refused_without_the_lighting(
+    s: &PosedScene,
+    camera: avis_pipeline::artifact::Camera,
+    p: &avis_stages::interpolation::InterpolationParams,
+    knob: &str,
+) {
+    use avis_pipeline::{AnyArtifact, Inputs, RunContext, Stage, StageError};
+    use avis_stages::interpolation::Interpolation;
     let set = grid_samples(0.15);
-    let ssdf = dt::transform(&cpu::trace(&s, &set.samples, &PARAMS.layout()), 0.39);
+    let ssdf = dt::transform(&cpu::trace(s, &set.samples, &PARAMS.layout()), 0.39);
     let arts = [
         AnyArtifact::PosedScene(s.clone()),
         AnyArtifact::Camera(camera),
@@ -590,11 +586,8 @@ fn the_share_rule_shades_a_gentle_curve_once_where_its_highlight_agrees() {
     let mut values: Vec<Option<&AnyArtifact>> = arts.iter().map(Some).collect();
     values.push(None);
     let inputs = Inputs::new(Interpolation::NAME, Interpolation::INPUTS, values);
-    let p = InterpolationParams { share_contrast: 0.125, ..InterpolationParams::unlit(2, 0) };
-    match Interpolation::run_cpu(&p, &inputs, &RunContext::default()) {
-        Err(StageError::Input { slot: "lighting", message, .. }) => {
-            assert!(message.contains("share_contrast"), "{message}")
-        }
+    match Interpolation::run_cpu(p, &inputs, &RunContext::default()) {
+        Err(StageError::Input { slot: "lighting", message, .. }) => assert!(message.contains(knob), "{message}"),
         other => panic!("expected a missing-lighting error, got {:?}", other.map(|v| v.points.len())),
     }
 }

@@ -13,46 +13,13 @@ pub fn occluded(scene: &TraceScene, origin: [f32; 3], dir: [f32; 3]) -> bool {
     occluded_from(scene, origin, dir, &mut None)
 }
 
-/// How far behind its origin a shadow ray enters the CWBVH: twice the 1e-4
-/// below which obvhs's node test ignores a box.
-pub(crate) const WIDE_BACKOFF: f32 = 2e-4;
-
 /// [`occluded`], trying first the triangle that blocked the caller's last
 /// ray (`last`, updated): a map's neighbouring texels are mostly blocked
 /// by the same triangle, and one watertight test then answers for a whole
 /// traversal. Any blocking triangle gives the same answer, so the maps
 /// are those of [`occluded`] bit for bit.
 pub fn occluded_from(scene: &TraceScene, origin: [f32; 3], dir: [f32; 3], last: &mut Option<usize>) -> bool {
-    if scene.wide.nodes.is_empty() {
-        return false;
-    }
-    let pre = prepare(origin, dir);
-    if let Some(p) = *last
-        && hits(&pre, &scene.wide_triangles[p])
-    {
-        return true;
-    }
-    // obvhs's CWBVH box test clamps its entry distance to 1e-4 whatever the
-    // ray's tmin, so a triangle closer than that along the ray (a sample on
-    // a box's underside 8e-5 above the floor, looking down) would be missed.
-    // The boxes are walked from a point WIDE_BACKOFF behind the origin, where
-    // every t ≥ 0 of the ray lies past that clamp; the watertight test still
-    // takes the ray from its own origin.
-    let d = glam::Vec3A::from(dir);
-    let ray = Ray::new(glam::Vec3A::from(origin) - d * WIDE_BACKOFF, d, 0.0, f32::INFINITY);
-    let mut found = None;
-    scene.wide.ray_traverse_miss(ray, |_, p| {
-        if hits(&pre, &scene.wide_triangles[p]) {
-            found = Some(p);
-            0.0
-        } else {
-            f32::INFINITY
-        }
-    });
-    if found.is_some() {
-        *last = found;
-    }
-    found.is_some()
+    scene.any_hit_wide(origin, dir, f32::INFINITY, last, hits)
 }
 
 /// [`occluded`] over the binary BVH (the tree the GPU twin walks), for

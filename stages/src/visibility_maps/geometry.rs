@@ -118,6 +118,10 @@ impl TraceScene {
     }
 }
 
+/// How far behind its origin a shadow ray enters the CWBVH: twice the 1e-4
+/// below which obvhs's node test ignores a box.
+const WIDE_BACKOFF: f32 = 2e-4;
+
 /// How many scenes' [`TraceScene`]s [`TraceScene::shared`] keeps.
 const SHARED_SCENES: usize = 2;
 
@@ -175,22 +179,43 @@ impl TraceScene {
     /// the binary tree with Möller–Trumbore this was a third of the blend's
     /// time on the default scene (four segments per shading point).
     pub fn blocked_within(&self, origin: Vec3, dir: Vec3, len: f32, last: &mut Option<usize>) -> bool {
+        self.any_hit_wide(origin.to_array(), dir.to_array(), len, last, |pre, tri| hits_before(pre, tri, len))
+    }
+
+    /// Whether `test` (a watertight test of the ray prepared from `origin`
+    /// and `dir`) passes for some triangle whose boxes the ray meets within
+    /// `reach`: the CWBVH any-hit walk of the maps' shadow rays
+    /// ([`crate::visibility_maps::cpu::occluded_from`]) and the blend's
+    /// segments. The triangle that passed last (`last`, updated) is tried
+    /// first: any passing triangle gives the same answer.
+    pub(crate) fn any_hit_wide(
+        &self,
+        origin: [f32; 3],
+        dir: [f32; 3],
+        reach: f32,
+        last: &mut Option<usize>,
+        test: impl Fn(&RayPre, &[[f32; 4]; 3]) -> bool,
+    ) -> bool {
         if self.wide.nodes.is_empty() {
             return false;
         }
-        let pre = prepare(origin.to_array(), dir.to_array());
+        let pre = prepare(origin, dir);
         if let Some(p) = *last
-            && hits_before(&pre, &self.wide_triangles[p], len)
+            && test(&pre, &self.wide_triangles[p])
         {
             return true;
         }
-        // Walked from WIDE_BACKOFF behind the origin, as the maps' rays are.
-        let backoff = crate::visibility_maps::cpu::WIDE_BACKOFF;
-        let d = Vec3A::from(dir);
-        let ray = obvhs::ray::Ray::new(Vec3A::from(origin) - d * backoff, d, 0.0, len + backoff);
+        // obvhs's CWBVH box test clamps its entry distance to 1e-4 whatever
+        // the ray's tmin, so a triangle closer than that along the ray (a
+        // sample on a box's underside 8e-5 above the floor, looking down)
+        // would be missed. The boxes are walked from a point WIDE_BACKOFF
+        // behind the origin, where every t ≥ 0 of the ray lies past that
+        // clamp; the watertight test still takes the ray from its own origin.
+        let d = Vec3A::from_array(dir);
+        let ray = obvhs::ray::Ray::new(Vec3A::from_array(origin) - d * WIDE_BACKOFF, d, 0.0, reach + WIDE_BACKOFF);
         let mut found = None;
         self.wide.ray_traverse_miss(ray, |_, p| {
-            if hits_before(&pre, &self.wide_triangles[p], len) {
+            if test(&pre, &self.wide_triangles[p]) {
                 found = Some(p);
                 0.0
             } else {
