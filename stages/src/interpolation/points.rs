@@ -316,9 +316,10 @@ enum Spread {
 }
 
 impl Rule<'_> {
-    /// What a spread pixel's sub-sample hits (all on one object, normals
-    /// within `share_spread` of [`SHARE_SPREAD_MAX_DEG`]) ask for by the
-    /// contrast of the highlights they see from `eye`.
+    /// What a spread pixel's sub-sample hits (all on one object) ask for by
+    /// the contrast of the highlights they see from `eye`; `share_spread`:
+    /// whether their normals spread within [`SHARE_SPREAD_MAX_DEG`] (else
+    /// the pixel cannot share).
     fn by_highlight(&self, scene: &PosedScene, eye: Vec3, hits: &[Option<PrimaryHit>], share_spread: bool) -> Spread {
         let Some(h) = self.highlight else { return Spread::SubSamples };
         let values = hits.iter().flatten().map(|&(object, position, normal, _, uv)| {
