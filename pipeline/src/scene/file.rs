@@ -100,9 +100,10 @@ pub struct QualityOverrides {
     /// pixel's sub-samples' prefiltered highlights past which it is traced
     /// again at (aa + 2)² (0: off).
     pub highlight_contrast: Option<f32>,
-    /// Contrast (≥ 0, in units of the sky's mean luminance) of the
-    /// highlights of a pixel whose normals spread past the material's
-    /// tolerance but within 20° at or below which it shares one shading point (0: off).
+    /// A pixel whose normals spread past the material's tolerance but within
+    /// 20° shares one shading point where its sub-samples' prefiltered
+    /// highlights differ by at most this (≥ 0, in units of the sky's mean
+    /// luminance; 0: off).
     pub share_contrast: Option<f32>,
     /// κ (≥ 0): a one-point pixel is shaded at its aa² sub-samples where a
     /// cut cell of its point lies under a light of κ times the sky's mean radiance (0: off).

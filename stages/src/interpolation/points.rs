@@ -208,8 +208,9 @@ fn points_of(pixel: u32, hits: impl Iterator<Item = Option<PrimaryHit>>, n: u32,
 /// value varies within it: a silhouette, a contact, a sun glint on a glossy
 /// curve (glossy_park, α = 0.1: 6.7 % at aa 2, 3.6 % refined), Suzanne's
 /// ears and eyes under studio.hdr (glossy_studio at 96 × 72: 7.6 → 6.8 %).
-/// With [`Sampling::highlight_contrast`] on, `lighting` (the SG fit) also
-/// decides which spread pixels are refined ([`Highlight`]).
+/// With [`Sampling::highlight_contrast`] or [`Sampling::share_contrast`]
+/// on, `lighting` (the SG fit) also decides which spread pixels are refined
+/// and which share one point ([`Highlight::contrast`]).
 pub fn shading_points(
     scene: &PosedScene,
     ts: &TraceScene,
@@ -226,6 +227,7 @@ pub fn shading_points(
         highlight: highlight.as_ref(),
         refine_contrast: s.highlight_contrast,
         share_contrast: s.share_contrast,
+        share_spread_cos: SHARE_SPREAD_MAX_DEG.to_radians().cos(),
     };
     // Row by row on rayon's threads, each row's points appended to one
     // list and its hits to one reused buffer (a list per pixel made the
@@ -302,6 +304,8 @@ struct Rule<'a> {
     highlight: Option<&'a Highlight>,
     refine_contrast: f32,
     share_contrast: f32,
+    /// cos [`SHARE_SPREAD_MAX_DEG`].
+    share_spread_cos: f32,
 }
 
 /// What a spread pixel's highlights ask for.
@@ -321,7 +325,11 @@ impl Rule<'_> {
     /// whether their normals spread within [`SHARE_SPREAD_MAX_DEG`] (else
     /// the pixel cannot share).
     fn by_highlight(&self, scene: &PosedScene, eye: Vec3, hits: &[Option<PrimaryHit>], share_spread: bool) -> Spread {
-        let Some(h) = self.highlight else { return Spread::SubSamples };
+        // Neither rule can act: no highlight to evaluate.
+        let can_share = share_spread && self.share_contrast > 0.0;
+        let Some(h) = self.highlight.filter(|_| self.refine_contrast > 0.0 || can_share) else {
+            return Spread::SubSamples;
+        };
         let values = hits.iter().flatten().map(|&(object, position, normal, _, uv)| {
             let obj = &scene.objects[object as usize];
             let brdf = scene.materials[obj.material as usize].eval(uv, &scene.textures);
@@ -333,7 +341,7 @@ impl Rule<'_> {
         let contrast = h.contrast(values);
         if self.refine_contrast > 0.0 && contrast > self.refine_contrast {
             Spread::Refine
-        } else if share_spread && self.share_contrast > 0.0 && contrast <= self.share_contrast {
+        } else if can_share && contrast <= self.share_contrast {
             Spread::Share
         } else {
             Spread::SubSamples
@@ -411,7 +419,7 @@ fn pixel_points(
     let spread = if glint || edge_or_spread {
         Spread::Refine
     } else {
-        let gentle = within(SHARE_SPREAD_MAX_DEG.to_radians().cos());
+        let gentle = within(rule.share_spread_cos);
         rule.by_highlight(scene, camera.origin, hits, gentle)
     };
     let fine = refined_aa(aa);
