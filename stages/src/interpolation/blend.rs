@@ -440,13 +440,21 @@ pub fn field_with<'a>(
     index.near_memo(p.position, p.object, near);
     near_ok.clear();
     for &i in near.found.iter() {
+        // The index holds `p.object`'s samples alone. The normal first (no
+        // root), then the distance: a squared distance past (2 spacing)²
+        // by a margin far above the root's rounding is past 2 spacing, and
+        // only the rest take the root (the same decisions, fewer roots).
         let s = &samples.samples[i as usize];
-        if s.object != p.object {
+        let agreement = s.normal.dot(p.geometric);
+        if agreement < cos_beta {
             continue;
         }
-        let agreement = s.normal.dot(p.geometric);
-        let d = (s.position - p.position).length();
-        if agreement < cos_beta || d > 2.0 * s.spacing {
+        let (offset, reach) = (s.position - p.position, 2.0 * s.spacing);
+        if offset.length_squared() > reach * reach * (1.0 + 1e-4) {
+            continue;
+        }
+        let d = offset.length();
+        if d > reach {
             continue;
         }
         if d < 1e-6 {

@@ -38,10 +38,16 @@ pub fn world_lights(sg: &LightingSg, t: &EnvTransform) -> Vec<WorldLight> {
 }
 
 /// e^(λ (√(1 − c²) − 1)) below e^(−16): the lobe does not reach the horizon.
+///
+/// λ (1 − √(1 − c²)) > 16 without the root or a division (every lobe pair
+/// of a glossy point asks, and the two were a sixth of its pairs' own
+/// work): for λ ≤ 16 it never holds (1 − √(1 − c²) ≤ 1); for λ > 16 it is
+/// √(1 − c²) < 1 − 16/λ, both sides in [0, 1), so squared
+/// 1 − c² < (1 − 16/λ)², that is λ² c² > 32 λ − 256. Both forms agree but
+/// within rounding of the boundary, where the two branches it chooses
+/// between differ by e^(−16) of the lobe (`the_horizon_test_is_the_root_form`).
 fn clear_of_horizon(lambda: f64, c: f64) -> bool {
-    let s = (1.0 - c * c).max(0.0).sqrt();
-    // 1 − s computed as c² / (1 + s), without cancellation.
-    lambda * (c * c / (1.0 + s)) > 16.0
+    lambda > 16.0 && lambda * lambda * (c * c).min(1.0) > 32.0 * lambda - 256.0
 }
 
 /// ∫ over the hemisphere about n of exp(λ (p·ω − 1)), c = n·p.
@@ -201,6 +207,44 @@ impl WideLightMap {
 mod tests {
     use super::*;
     use crate::sg::hemisphere_integral_exact;
+
+    /// The root-free horizon test decides as λ (1 − √(1 − c²)) > 16 (the
+    /// form it replaced, with 1 − s as c² / (1 + s)) for every (λ, c) but
+    /// those within 1e-12 of the boundary: random λ over 1e-3 … 1e7 and c over
+    /// [−1, 1], and c on the boundary itself, just inside and outside.
+    #[test]
+    fn the_horizon_test_is_the_root_form() {
+        let root_form = |lambda: f64, c: f64| {
+            let s = (1.0 - c * c).max(0.0).sqrt();
+            lambda * (c * c / (1.0 + s))
+        };
+        let mut s = 3u64;
+        let mut u = || {
+            s = crate::random::splitmix64(s);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut clear, mut checked) = (0, 0);
+        for k in 0..400_000 {
+            let lambda = 10f64.powf(-3.0 + 10.0 * u());
+            let c = if k % 4 == 0 && lambda > 16.0 {
+                // On the boundary: 1 − √(1 − c²) = 16/λ, nudged either way.
+                let q = 1.0 - 16.0 / lambda;
+                let edge = (1.0 - q * q).sqrt() * if u() < 0.5 { 1.0 } else { -1.0 };
+                edge * (1.0 + 1e-6 * (2.0 * u() - 1.0))
+            } else {
+                2.0 * u() - 1.0
+            }
+            .clamp(-1.0, 1.0);
+            let margin = root_form(lambda, c) - 16.0;
+            if margin.abs() <= 1e-12 * 16.0 {
+                continue;
+            }
+            assert_eq!(clear_of_horizon(lambda, c), margin > 0.0, "λ {lambda}, c {c}: margin {margin}");
+            clear += usize::from(margin > 0.0);
+            checked += 1;
+        }
+        assert!(clear > 50_000 && checked - clear > 50_000, "{clear} of {checked} clear");
+    }
 
     #[test]
     fn fast_paths_match_the_exact_integrals() {

@@ -174,10 +174,10 @@ fn table_lookup(base: u32, lambda: f32, c: f32) -> f32 {
     return clamp(r, 0.0, 1.0);
 }
 
-// e^(λ(√(1 − c²) − 1)) below e^(−16): the lobe does not reach the horizon.
+// e^(λ(√(1 − c²) − 1)) below e^(−16): the lobe does not reach the horizon
+// (λ² c² > 32 λ − 256 for λ > 16, the root-free form of `shading::lobes`).
 fn clear_of_horizon(lambda: f32, c: f32) -> bool {
-    let s = sqrt(max(1.0 - c * c, 0.0));
-    return lambda * (c * c / (1.0 + s)) > 16.0;
+    return lambda > 16.0 && lambda * lambda * min(c * c, 1.0) > 32.0 * lambda - 256.0;
 }
 
 // ∫ over the hemisphere of exp(λ (p·ω − 1)), c = n·p.
