@@ -101,6 +101,17 @@
 //! edges); within 20° at 0.25 (the highlight rule's own contrast: every
 //! spread pixel it does not refine) 2.41 %, glossy_studio 3.69 %. `high`
 //! and `ultra` refine every pixel past 5°, so the rule would not change them.
+//! In the twenty-third session `default`'s highlight rule took a contrast
+//! of half the sky's mean luminance (`highlight_contrast` 0.25 → 0.5): on
+//! the default scene at 512 × 384 it refines 314 pixels fewer (142 171 →
+//! 138 403 points, 3.11 → 2.65 M lobe pairs, all on Suzanne), a warm frame
+//! about a sixth shorter, for 2.37 → 2.41 % at 160 × 120 and glossy_studio
+//! 3.67 → 3.74 % (0.35: 2.40 and 3.68 %, a tenth shorter); glossy_city and
+//! glossy_park are unchanged (their glints are refined by the glint rule).
+//! Shading such pixels with their centre's visibility alone (a ratio
+//! estimator: the sub-samples unshadowed, scaled by the centre's shadowed
+//! over unshadowed radiance) saved less (their lobe pairs are what costs,
+//! with or without cells) and read 4.11 % on glossy_studio.
 
 use avis_pipeline::scene::{QualityOverrides, Scene};
 use serde::{Deserialize, Serialize};
@@ -220,7 +231,7 @@ pub fn preset(name: &str) -> Option<Quality> {
             lighting_split: 0.3,
             lighting_depth: 3,
             refine_threshold: 0.03,
-            highlight_contrast: 0.25,
+            highlight_contrast: 0.5,
             share_contrast: 0.125,
             bright_pixels: 100.0,
             ..base

@@ -264,7 +264,7 @@ fn turning_the_lobes_instead_of_refitting_holds_its_tolerance() {
 }
 
 /// The interpolation reads the SG lighting only where a rule of it asks:
-/// `default` (lighting_depth 3, highlight_contrast 0.25, share_contrast
+/// `default` (lighting_depth 3, highlight_contrast 0.5, share_contrast
 /// 0.125, bright_pixels 100) connects `sg_lighting_fit`; a scene that turns
 /// one rule on alone still does, and one that turns all four off does not
 /// (the DAG, and so every digest, as before the rules); the plan's reason says so.
@@ -277,7 +277,7 @@ fn the_interpolation_reads_the_lighting_only_for_its_rules() {
     let scene = load_scene(&fixtures().join("scenes/glossy_studio.toml")).unwrap();
     let p = plan(&scene, &PlanOptions::default()).unwrap();
     assert_eq!((p.quality.lighting_depth, p.quality.lighting_split), (3, 0.3));
-    assert_eq!((p.quality.highlight_contrast, p.quality.share_contrast, p.quality.bright_pixels), (0.25, 0.125, 100.0));
+    assert_eq!((p.quality.highlight_contrast, p.quality.share_contrast, p.quality.bright_pixels), (0.5, 0.125, 100.0));
     assert_eq!(lit_input(&p).as_deref(), Some("sg_lighting_fit"));
     let reason = &entry(&p, "interpolation").reason;
     assert!(

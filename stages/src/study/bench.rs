@@ -142,7 +142,7 @@ fn sweeps() -> Vec<(&'static str, Vec<&'static str>)> {
         ("aa", vec!["1", "3"]),
         ("lambda_split", vec!["4", "64"]),
         ("refine_spread_deg", vec!["5", "20"]),
-        ("highlight_contrast", vec!["0", "1"]),
+        ("highlight_contrast", vec!["0", "0.25", "1"]),
         ("share_contrast", vec!["0", "0.25"]),
         ("bright_pixels", vec!["0", "20"]),
         ("lookup_tolerance", vec!["0", "0.1"]),
