@@ -104,10 +104,13 @@
 //! In the twenty-third session `default`'s highlight rule took a contrast
 //! of half the sky's mean luminance (`highlight_contrast` 0.25 → 0.5): on
 //! the default scene at 512 × 384 it refines 314 pixels fewer (142 171 →
-//! 138 403 points, 3.11 → 2.65 M lobe pairs, all on Suzanne), a warm frame
-//! about a sixth shorter, for 2.37 → 2.41 % at 160 × 120 and glossy_studio
-//! 3.67 → 3.74 % (0.35: 2.40 and 3.68 %, a tenth shorter); glossy_city and
-//! glossy_park are unchanged (their glints are refined by the glint rule).
+//! 138 403 points, 3.11 → 2.65 M lobe pairs, all on Suzanne) and, with two
+//! cheaper per-point tests of the same bits, a warm frame of 1.35 → 1.24 s
+//! (means of six interleaved renders, LTO build, README "Speed"), for
+//! 2.37 → 2.41 % at 160 × 120 (2.39 → 2.54 % at 96 × 72) and glossy_studio
+//! 3.67 → 3.74 % (0.35: 2.40 and 3.68 %, with 8 % fewer lobe pairs where
+//! 0.5 has 15 %); glossy_city and glossy_park are unchanged (their glints
+//! are refined by the glint rule).
 //! Shading such pixels with their centre's visibility alone (a ratio
 //! estimator: the sub-samples unshadowed, scaled by the centre's shadowed
 //! over unshadowed radiance) saved less (their lobe pairs are what costs,
