@@ -40,9 +40,9 @@ pub fn world_lights(sg: &LightingSg, t: &EnvTransform) -> Vec<WorldLight> {
 /// e^(λ (√(1 − c²) − 1)) below e^(−16): the lobe does not reach the horizon.
 ///
 /// λ (1 − √(1 − c²)) > 16 without the root or a division (every lobe pair
-/// of a glossy point asks: the two held a sixth of the samples `perf` took
-/// in the shading's per-point loop over Suzanne's points, waiting on their
-/// latency): for λ ≤ 16 it never holds (1 − √(1 − c²) ≤ 1); for λ > 16 it is
+/// of a glossy point asks: on Suzanne's points `perf` put a sixth of the
+/// per-point loop's own samples, outside the calls it makes, on the two):
+/// for λ ≤ 16 it never holds (1 − √(1 − c²) ≤ 1); for λ > 16 it is
 /// √(1 − c²) < 1 − 16/λ, both sides in [0, 1), so squared
 /// 1 − c² < (1 − 16/λ)², that is λ² c² > 32 λ − 256. Both forms agree but
 /// within rounding of the boundary, where the two branches it chooses
