@@ -171,8 +171,8 @@ pub fn plan(
 ) -> Result<ExitCode> {
     let scene = load(scene)?;
     let plan = make_plan(&scene, &plan_options(frames, quality, no_shortcuts)?)?;
-    println!("scene: {}", scene.file);
-    print!("{}", plan.describe());
+    say!("scene: {}", scene.file)?;
+    say_raw!("{}", plan.describe())?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -188,23 +188,24 @@ pub fn replay(
     let report = replay_node(dir, node, backend, &avis_stages::registry(), Tolerance { abs: tol_abs, rel: tol_rel })?;
     let d = &report.diff;
     if !quiet {
-        println!("node {} replayed on {} in {:.2} ms", report.node, report.backend.as_str(), report.wall_s * 1e3);
-        println!("dumped digest   {}", report.dumped_digest);
-        println!("replayed digest {}", report.replayed_digest);
-        println!(
+        say!("node {} replayed on {} in {:.2} ms", report.node, report.backend.as_str(), report.wall_s * 1e3)?;
+        say!("dumped digest   {}", report.dumped_digest)?;
+        say!("replayed digest {}", report.replayed_digest)?;
+        say!(
             "values {}, differing {}, beyond tolerance {}, max abs {:.3e}, max rel {:.3e}",
-            d.values, d.differing, d.beyond_tolerance, d.max_abs, d.max_rel
-        );
+            d.values,
+            d.differing,
+            d.beyond_tolerance,
+            d.max_abs,
+            d.max_rel
+        )?;
         if let Some(s) = &d.structural {
-            println!("structural difference: {s}");
+            say!("structural difference: {s}")?;
         }
     }
     if report.passed() {
         if !quiet {
-            println!(
-                "{}",
-                if report.dumped_digest == report.replayed_digest { "identical" } else { "within tolerance" }
-            );
+            say!("{}", if report.dumped_digest == report.replayed_digest { "identical" } else { "within tolerance" })?;
         }
         Ok(ExitCode::SUCCESS)
     } else {
@@ -263,7 +264,7 @@ pub fn bench(scene: Option<&Path>, args: &BenchArgs, quiet: bool) -> Result<Exit
     })?;
     report::write_all(&r, output).map_err(anyhow::Error::msg)?;
     if !quiet {
-        println!("{}", report::markdown(&r));
+        say!("{}", report::markdown(&r))?;
         eprintln!("wrote bench.csv, bench.json, bench.md, bench.png, bench.svg to {}", output.display());
     }
     Ok(ExitCode::SUCCESS)
@@ -319,12 +320,16 @@ pub fn compare(
         );
     }
     let print = |what: &str, m: &metrics::ErrorMetrics| {
-        println!(
+        say!(
             "{what:<9} pixels {:>8}  rel. RMSE {:.4}  per-pixel rel. error p50 {:.4} p90 {:.4} p99 {:.4}",
-            m.pixels, m.rel_rmse, m.p50, m.p90, m.p99
-        );
+            m.pixels,
+            m.rel_rmse,
+            m.p50,
+            m.p90,
+            m.p99
+        )
     };
-    print("all", &metrics::compare(&x, &r, None));
+    print("all", &metrics::compare(&x, &r, None))?;
     if let Some(path) = scene {
         let scene = load(Some(path))?;
         let cam = scene.camera_at(0);
@@ -340,7 +345,7 @@ pub fn compare(
         }
         let posed = avis_pipeline::scene::pose::pose(&scene.asset, 0.0);
         let mask = avis_stages::study::geometry_mask(&posed, &cam);
-        print("geometry", &metrics::compare(&x, &r, Some(&mask)));
+        print("geometry", &metrics::compare(&x, &r, Some(&mask)))?;
     }
     if let Some(out) = diff {
         if diff_max.is_nan() || diff_max <= 0.0 {
@@ -349,7 +354,7 @@ pub fn compare(
         let rgb: Vec<u8> =
             metrics::relative_error_map(&x, &r).iter().flat_map(|&e| metrics::false_colour(e, diff_max)).collect();
         avis_pipeline::image_io::write_png_rgb8(out, x.width, x.height, &rgb).map_err(anyhow::Error::msg)?;
-        println!("wrote {} (relative error, white ≥ {diff_max})", out.display());
+        say!("wrote {} (relative error, white ≥ {diff_max})", out.display())?;
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -382,10 +387,10 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
     let bytes = std::fs::read(map).with_context(|| format!("{}", map.display()))?;
     let env = avis_pipeline::scene::load_environment(&bytes, &map.display().to_string())?;
     if table {
-        println!(
+        say!(
             "| map | L | raw rel. L2 | cosine-prefiltered | gloss-prefiltered | λ min | λ max | fit (s) | error evaluation (s) |"
-        );
-        println!("|---|---|---|---|---|---|---|---|---|");
+        )?;
+        say!("|---|---|---|---|---|---|---|---|---|")?;
     }
     for &l in lobes {
         if !(1..=512).contains(&l) {
@@ -400,10 +405,12 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
             fit.lobes.iter().fold((f32::INFINITY, 0.0f32), |(a, b), l| (a.min(l.sharpness), b.max(l.sharpness)));
         let name = map.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         if table {
-            println!(
+            say!(
                 "| {name} | {l} | {:.3} | {:.4} | {:.4} | {lmin:.3} | {lmax:.3e} | {secs:.2} | {err_secs:.2} |",
-                fit.rel_l2_error, fit.rel_l2_error_cosine, fit.rel_l2_error_gloss
-            );
+                fit.rel_l2_error,
+                fit.rel_l2_error_cosine,
+                fit.rel_l2_error_gloss
+            )?;
             continue;
         }
         let stem = match output {
@@ -415,13 +422,15 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
         exp::export(&any, exp::Format::Json, &stem.with_extension("json")).map_err(anyhow::Error::msg)?;
         exp::export(&any, exp::Format::Exr, &stem.with_extension("exr")).map_err(anyhow::Error::msg)?;
         if !quiet {
-            println!("{name}: L = {l}, fitted in {secs:.2} s (errors evaluated in {err_secs:.2} s)");
-            println!(
+            say!("{name}: L = {l}, fitted in {secs:.2} s (errors evaluated in {err_secs:.2} s)")?;
+            say!(
                 "  relative L2 error: raw {:.4}, cosine-prefiltered {:.4}, gloss-prefiltered {:.4}",
-                fit.rel_l2_error, fit.rel_l2_error_cosine, fit.rel_l2_error_gloss
-            );
-            println!("  λ from {lmin:.3} to {lmax:.4e}");
-            println!("  wrote {} and {}", stem.with_extension("json").display(), stem.with_extension("exr").display());
+                fit.rel_l2_error,
+                fit.rel_l2_error_cosine,
+                fit.rel_l2_error_gloss
+            )?;
+            say!("  λ from {lmin:.3} to {lmax:.4e}")?;
+            say!("  wrote {} and {}", stem.with_extension("json").display(), stem.with_extension("exr").display())?;
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -437,10 +446,10 @@ fn pair(s: &str, range: std::ops::RangeInclusive<u32>) -> Option<(u32, u32)> {
 /// `avis fit-brdf`: the tables for `lobes` on a grid of `grid` = `N_ALPHAxN_THETA` entries (the presets' when None).
 pub fn fit_brdf(lobes: &[u32], grid: Option<&str>, entries: bool) -> Result<ExitCode> {
     use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_table, fit::midway_errors};
-    println!(
+    say!(
         "| M | fit time (s) | max rel. L2, α ≥ 0.05, θo ≤ 60° | same, midway between entries | max rel. L2, α ≥ 0.05, all θo | max rel. L2, α < 0.05 | max \\|energy error\\| |"
-    );
-    println!("|---|---|---|---|---|---|---|");
+    )?;
+    say!("|---|---|---|---|---|---|---|")?;
     let defaults = BrdfFitParams::default();
     let (n_alpha, n_theta) = match grid {
         None => (defaults.n_alpha, defaults.n_theta),
@@ -477,33 +486,33 @@ pub fn fit_brdf(lobes: &[u32], grid: Option<&str>, entries: bool) -> Result<Exit
             worst
         };
         let energy = t.entries.iter().map(|e| e.energy_error.abs()).fold(0.0f32, f32::max);
-        println!(
+        say!(
             "| {m} | {secs:.2} | {:.3} | {midway_worst:.3} | {:.3} | {:.3} | {energy:.1e} |",
             max_where(&|a, th| a >= 0.0499 && th <= 60.01),
             max_where(&|a, _| a >= 0.0499),
             max_where(&|a, _| a < 0.0499)
-        );
+        )?;
         tables.push((t, midway));
     }
     if entries {
         for (t, midway) in &tables {
-            println!("\nM = {} and the horizon lobe: relative L2 error of f·cos per (α, θo)\n", t.lobes_per_entry - 1);
+            say!("\nM = {} and the horizon lobe: relative L2 error of f·cos per (α, θo)\n", t.lobes_per_entry - 1)?;
             let head: Vec<String> = t.theta_o.iter().map(|th| format!("{:.0}°", th.to_degrees())).collect();
-            println!("| α \\ θo | {} |", head.join(" | "));
-            println!("|---|{}", "---|".repeat(head.len()));
+            say!("| α \\ θo | {} |", head.join(" | "))?;
+            say!("|---|{}", "---|".repeat(head.len()))?;
             for (a, alpha) in t.alphas.iter().enumerate() {
                 let row: Vec<String> =
                     (0..t.theta_o.len()).map(|k| format!("{:.3}", t.entry(a, k).rel_l2_error)).collect();
-                println!("| {alpha:.4} | {} |", row.join(" | "));
+                say!("| {alpha:.4} | {} |", row.join(" | "))?;
             }
-            println!("\nThe lookup midway between entries (ln α and θo halfway): relative L2 error of f·cos\n");
+            say!("\nThe lookup midway between entries (ln α and θo halfway): relative L2 error of f·cos\n")?;
             let n_mid = t.theta_o.len() - 1;
             let head: Vec<String> = midway[..n_mid].iter().map(|e| format!("{:.0}°", e.1.to_degrees())).collect();
-            println!("| α \\ θo | {} |", head.join(" | "));
-            println!("|---|{}", "---|".repeat(head.len()));
+            say!("| α \\ θo | {} |", head.join(" | "))?;
+            say!("|---|{}", "---|".repeat(head.len()))?;
             for row in midway.chunks(n_mid) {
                 let cells: Vec<String> = row.iter().map(|e| format!("{:.3}", e.2)).collect();
-                println!("| {:.4} | {} |", row[0].0, cells.join(" | "));
+                say!("| {:.4} | {} |", row[0].0, cells.join(" | "))?;
             }
         }
     }

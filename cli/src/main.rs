@@ -1,5 +1,23 @@
 //! `avis`: the command line. It only wires: load, plan, execute, write.
 
+/// `println!` that returns the write's error instead of panicking on it:
+/// a reader that closes the pipe early (`avis plan | head -3`) ends the
+/// command quietly (see [`closed_pipe`]) rather than with a panic.
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($t)*)
+    }};
+}
+
+/// [`say!`] without the newline (`print!`).
+macro_rules! say_raw {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        write!(std::io::stdout().lock(), $($t)*)
+    }};
+}
+
 mod commands;
 mod default_scene;
 mod progress;
@@ -373,11 +391,19 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(code) => code,
+        // Whoever read stdout stopped reading: nothing is wrong with the command.
+        Err(e) if closed_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", error_chain(&e));
             ExitCode::from(2)
         }
     }
+}
+
+/// Whether `e` is stdout's reader having closed the pipe (EPIPE), which
+/// Rust reports as an error where C programs would die of SIGPIPE.
+fn closed_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe))
 }
 
 /// The error and its causes, "outer: inner", leaving out a cause whose text

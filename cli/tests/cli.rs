@@ -198,3 +198,24 @@ fn inspect_refuses_what_is_not_a_dump() {
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains("no_such_node"), "{}", text(&o));
 }
+
+/// A reader that closes stdout early (`avis plan | head -1`) ends the
+/// command quietly with status 0: Rust reports the closed pipe as a write
+/// error, which `println!` would have turned into a panic.
+#[test]
+fn a_closed_stdout_ends_the_command_quietly() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_avis"))
+        .args(["plan"])
+        .current_dir(dir.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the read end before the plan is printed (the scene loads first).
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "status {:?}: {stderr}", o.status);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
