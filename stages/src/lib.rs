@@ -19,6 +19,7 @@ pub mod shading;
 pub mod spatial_sampling;
 pub mod study;
 pub mod svbrdf_sg_fit;
+pub mod trig;
 pub mod visibility_maps;
 
 use avis_pipeline::StageRegistry;

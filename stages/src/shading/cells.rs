@@ -142,11 +142,84 @@ fn wrap(d: f64) -> f64 {
     }
 }
 
+/// A cell as the edge search ([`visibility_in`]) reads it: its bounds in
+/// f64 and, for a cut cell, its boundary and the ends of its iso-line's
+/// segment within the cell, all of which are the same for every lookup of
+/// the point (a cut cell on Suzanne is read by tens of sharp lookups, and
+/// the segment's ends cost two divisions and four clamps each time).
+#[derive(Clone, Copy, Debug)]
+pub struct Edge {
+    phi: [f64; 2],
+    theta: [f64; 2],
+    side: Side,
+}
+
+/// An [`Edge`]'s boundary: the cell's, in f64, with its segment.
+#[derive(Clone, Copy, Debug)]
+enum Side {
+    Visible,
+    Occluded,
+    /// θ = kφ + b; `segment` its part within the cell (None: it misses the cell).
+    Line {
+        k: f64,
+        b: f64,
+        visible_below: bool,
+        segment: Option<[(f64, f64); 2]>,
+    },
+    /// φ = c (`c` as stored; the segment's φ clamped into the cell).
+    Meridian {
+        c: f64,
+        visible_left: bool,
+        segment: [(f64, f64); 2],
+    },
+}
+
+impl Edge {
+    /// The edge search's form of `c`.
+    fn of(c: &Cell) -> Self {
+        let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
+        let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
+        let side = match c.boundary {
+            CellBoundary::Visible => Side::Visible,
+            CellBoundary::Occluded => Side::Occluded,
+            CellBoundary::Meridian { c: m, visible_left } => {
+                let clamped = (m as f64).clamp(p0, p1);
+                Side::Meridian { c: m as f64, visible_left, segment: [(clamped, t0), (clamped, t1)] }
+            }
+            CellBoundary::Line { k, b, visible_below } => {
+                let (k, b) = (k as f64, b as f64);
+                // The φ range where t0 ≤ kφ + b ≤ t1, within the cell.
+                let (mut lo, mut hi) = (p0, p1);
+                if k.abs() > 1e-12 {
+                    let (x0, x1) = ((t0 - b) / k, (t1 - b) / k);
+                    lo = lo.max(x0.min(x1));
+                    hi = hi.min(x0.max(x1));
+                }
+                let segment = (lo <= hi).then(|| [(lo, (k * lo + b).clamp(t0, t1)), (hi, (k * hi + b).clamp(t0, t1))]);
+                Side::Line { k, b, visible_below, segment }
+            }
+        };
+        Edge { phi: [p0, p1], theta: [t0, t1], side }
+    }
+}
+
+/// A thread's buffer for what a [`CellSet`] builds at its first scanning
+/// lookup, reused from point to point: the cells' [`Edge`]s and where each
+/// base cell's run of them starts.
+#[derive(Default)]
+pub struct EdgeBuffer {
+    edges: Vec<Edge>,
+    /// Where the cells of each base cell (row-major, `j·12 + i`) start in
+    /// `edges`, and the end: the interpolation stores them base cell by
+    /// base cell. None when they are not so grouped (then every lookup
+    /// scans them all).
+    starts: Option<[u32; BASE_CELLS + 1]>,
+}
+
 /// Squared distance from the axis (φ₀, θ₀) to cell `c`'s box, in the local
 /// metric (Δφ sin θ₀, Δθ).
-fn box_distance2(c: &Cell, phi: f64, theta: f64, s: f64) -> f64 {
-    let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
-    let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
+fn box_distance2(c: &Edge, phi: f64, theta: f64, s: f64) -> f64 {
+    let ([p0, p1], [t0, t1]) = (c.phi, c.theta);
     let (a, b) = (wrap(p0 - phi), wrap(p1 - phi));
     // Inside the φ range when the wrapped ends straddle 0 (the range is under π wide).
     let dx = if a <= 0.0 && b >= 0.0 { 0.0 } else { a.abs().min(b.abs()) };
@@ -156,29 +229,10 @@ fn box_distance2(c: &Cell, phi: f64, theta: f64, s: f64) -> f64 {
 
 /// Squared distance from the axis to the iso-line segment of cut cell `c`,
 /// in the same local metric; None for a cell without a boundary.
-fn segment_distance2(c: &Cell, phi: f64, theta: f64, s: f64) -> Option<f64> {
-    let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
-    let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
-    let (a, b) = match c.boundary {
-        CellBoundary::Visible | CellBoundary::Occluded => return None,
-        CellBoundary::Meridian { c: m, .. } => {
-            let m = (m as f64).clamp(p0, p1);
-            ((m, t0), (m, t1))
-        }
-        CellBoundary::Line { k, b, .. } => {
-            let (k, b) = (k as f64, b as f64);
-            // The φ range where t0 ≤ kφ + b ≤ t1, within the cell.
-            let (mut lo, mut hi) = (p0, p1);
-            if k.abs() > 1e-12 {
-                let (x0, x1) = ((t0 - b) / k, (t1 - b) / k);
-                lo = lo.max(x0.min(x1));
-                hi = hi.min(x0.max(x1));
-            }
-            if lo > hi {
-                return None;
-            }
-            ((lo, (k * lo + b).clamp(t0, t1)), (hi, (k * hi + b).clamp(t0, t1)))
-        }
+fn segment_distance2(c: &Edge, phi: f64, theta: f64, s: f64) -> Option<f64> {
+    let [a, b] = match c.side {
+        Side::Meridian { segment, .. } | Side::Line { segment: Some(segment), .. } => segment,
+        _ => return None,
     };
     let to_local = |(p, t): (f64, f64)| (wrap(p - phi) * s, t - theta);
     let ((ax, ay), (bx, by)) = (to_local(a), to_local(b));
@@ -201,19 +255,21 @@ fn segment_distance2(c: &Cell, phi: f64, theta: f64, s: f64) -> Option<f64> {
 /// was then *less* accurate). Below the horizon the hemisphere integral
 /// has already cut the lobe: 1.
 pub fn visibility_at(cells: &[Cell], phi: f64, theta: f64, lambda: f64) -> f64 {
-    visibility_in(&[cells], phi, theta, sin_of(theta), lambda.sqrt())
+    let edges: Vec<Edge> = cells.iter().map(Edge::of).collect();
+    visibility_in(&[&edges], phi, theta, sin_of(theta), lambda.sqrt())
 }
 
-/// sin θ of an axis, kept off zero (the local metric divides by it).
+/// sin θ of an axis, kept off zero (the local metric divides by it);
+/// by [`crate::trig::sin_cos`], as the quadrature's nodes.
 fn sin_of(theta: f64) -> f64 {
-    theta.sin().max(1e-6)
+    crate::trig::sin_cos(theta).0.max(1e-6)
 }
 
 /// [`visibility_at`] over the cells of `groups`, which must hold every
 /// cell within [`EDGE_REACH_SIGMAS`] σ of the axis (and the cell under it,
 /// if stored); the answer is then the same as over all the point's cells.
 /// `s` is [`sin_of`] θ, `sqrt_l` is √λ.
-fn visibility_in(groups: &[&[Cell]], phi: f64, theta: f64, s: f64, sqrt_l: f64) -> f64 {
+fn visibility_in(groups: &[&[Edge]], phi: f64, theta: f64, s: f64, sqrt_l: f64) -> f64 {
     if theta > FRAC_PI_2 {
         return 1.0;
     }
@@ -226,32 +282,30 @@ fn visibility_in(groups: &[&[Cell]], phi: f64, theta: f64, s: f64, sqrt_l: f64) 
     let mut occluded = false;
     let (mut segment2, mut occluder2) = (reach * reach, reach * reach);
     for c in groups.iter().flat_map(|g| g.iter()) {
-        let (t0, t1) = (c.theta[0] as f64, c.theta[1] as f64);
-        let (p0, p1) = (c.phi[0] as f64, c.phi[1] as f64);
+        let ([p0, p1], [t0, t1]) = (c.phi, c.theta);
         if phi >= p0 && phi < p1 && theta >= t0 && theta < t1 {
-            match c.boundary {
-                CellBoundary::Line { k, b, visible_below } => {
-                    let (k, b) = (k as f64, b as f64);
+            match c.side {
+                Side::Line { k, b, visible_below, .. } => {
                     // g = θ − kφ − b; |∇g| in the metric dθ² + sin²θ dφ².
                     let d = (theta - k * phi - b) / (1.0 + (k / s).powi(2)).sqrt();
                     return phi_cdf(if visible_below { -d } else { d } * sqrt_l);
                 }
-                CellBoundary::Meridian { c: m, visible_left } => {
-                    let d = (phi - m as f64) * s;
+                Side::Meridian { c: m, visible_left, .. } => {
+                    let d = (phi - m) * s;
                     return phi_cdf(if visible_left { -d } else { d } * sqrt_l);
                 }
-                CellBoundary::Occluded => occluded = true,
-                CellBoundary::Visible => {}
+                Side::Occluded => occluded = true,
+                Side::Visible => {}
             }
             continue;
         }
         // Cheap reject first: the θ gap alone (most cells are far in θ or φ).
         let dy = (t0 - theta).max(theta - t1).max(0.0);
-        match c.boundary {
-            CellBoundary::Occluded if dy * dy < occluder2 => {
+        match c.side {
+            Side::Occluded if dy * dy < occluder2 => {
                 occluder2 = occluder2.min(box_distance2(c, phi, theta, s));
             }
-            CellBoundary::Line { .. } | CellBoundary::Meridian { .. } if dy * dy < segment2 => {
+            Side::Line { .. } | Side::Meridian { .. } if dy * dy < segment2 => {
                 if box_distance2(c, phi, theta, s) < segment2
                     && let Some(d2) = segment_distance2(c, phi, theta, s)
                 {
@@ -280,11 +334,13 @@ pub struct CellSet<'a> {
     cells: &'a [Cell],
     /// Smallest θ₀ and largest θ₁ of the cells (f64 of their f32 bounds).
     theta: (f64, f64),
-    /// Where the cells of each base cell (row-major, `j·12 + i`) start in
-    /// `cells`, and the end: the interpolation stores them base cell by
-    /// base cell. None when they are not so grouped (then every lookup
-    /// scans them all).
-    starts: Option<[u32; BASE_CELLS + 1]>,
+    /// The cells' [`Edge`]s, in their order, and their base-cell runs,
+    /// built by the first lookup that scans (a floor point's lights mostly
+    /// stand above its cells and never need them; building them for every
+    /// point was 4.6 % of the default scene's shading instructions).
+    scan: &'a mut EdgeBuffer,
+    /// Whether `scan` holds this set's cells.
+    built: bool,
 }
 
 const BASE_CELLS: usize = (BASE.0 * BASE.1) as usize;
@@ -323,12 +379,22 @@ impl<'a> CellSet<'a> {
         theta > FRAC_PI_2 || self.outside_band(theta, sqrt_l)
     }
 
-    /// The set of `cells` (of one point).
-    pub fn new(cells: &'a [Cell]) -> Self {
+    /// The set of `cells` (of one point), its edges to be built in `edges`.
+    pub fn new(cells: &'a [Cell], edges: &'a mut EdgeBuffer) -> Self {
         let theta = cells.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| {
             (lo.min(c.theta[0] as f64), hi.max(c.theta[1] as f64))
         });
-        CellSet { cells, theta, starts: Self::group(cells) }
+        CellSet { cells, theta, scan: edges, built: false }
+    }
+
+    /// Fills `scan` with this set's edges and runs, at the first call.
+    fn build(&mut self) {
+        if !self.built {
+            self.scan.edges.clear();
+            self.scan.edges.extend(self.cells.iter().map(Edge::of));
+            self.scan.starts = Self::group(self.cells);
+            self.built = true;
+        }
     }
 
     /// The start of each base cell's run of cells, if the cells come base
@@ -356,18 +422,20 @@ impl<'a> CellSet<'a> {
     /// spans in θ, the columns it spans in φ at the axis's sin θ), which
     /// hold every cell that can answer; a sharp lobe on Suzanne scanned all
     /// of a point's 45 cells twice before.
-    pub fn visibility_at(&self, phi: f64, theta: f64, lambda: f64) -> f64 {
+    pub fn visibility_at(&mut self, phi: f64, theta: f64, lambda: f64) -> f64 {
         self.visibility_at_root(phi, theta, lambda.sqrt())
     }
 
     /// [`CellSet::visibility_at`] given √λ.
-    pub fn visibility_at_root(&self, phi: f64, theta: f64, sqrt_l: f64) -> f64 {
+    pub fn visibility_at_root(&mut self, phi: f64, theta: f64, sqrt_l: f64) -> f64 {
         if self.outside_band(theta, sqrt_l) {
             return 1.0;
         }
         let reach = EDGE_REACH_SIGMAS / sqrt_l;
-        let Some(starts) = &self.starts else {
-            return visibility_in(&[self.cells], phi, theta, sin_of(theta), sqrt_l);
+        self.build();
+        let EdgeBuffer { edges, starts } = &*self.scan;
+        let Some(starts) = starts else {
+            return visibility_in(&[edges], phi, theta, sin_of(theta), sqrt_l);
         };
         if theta > FRAC_PI_2 {
             return 1.0;
@@ -375,13 +443,13 @@ impl<'a> CellSet<'a> {
         let s = sin_of(theta);
         // A margin far above the f32 rounding of the stored bounds.
         let margin = 1e-6;
-        let run = |from: usize, to: usize| &self.cells[starts[from] as usize..starts[to] as usize];
+        let run = |from: usize, to: usize| &edges[starts[from] as usize..starts[to] as usize];
         let (cols, rows) = (BASE.0 as i64, BASE.1 as i64);
         let row_of = |t: f64| floor_i64(t / BASE_DTHETA).clamp(0, rows - 1) as usize;
         let (j_lo, j_hi) = (row_of(theta - reach - margin), row_of(theta + reach + margin));
         let half = reach / s + margin;
         let (c_lo, c_hi) = (floor_i64((phi - half) / BASE_DPHI), floor_i64((phi + half) / BASE_DPHI));
-        let mut groups: [&[Cell]; 2 * BASE.1 as usize] = [&[]; 2 * BASE.1 as usize];
+        let mut groups: [&[Edge]; 2 * BASE.1 as usize] = [&[]; 2 * BASE.1 as usize];
         let mut n = 0;
         for j in j_lo..=j_hi {
             let row = j * cols as usize;
@@ -469,10 +537,10 @@ pub fn occluded_nodes(c: &Cell, n: usize, mut f: impl FnMut(&Node, f64)) {
             if ht <= 0.0 {
                 continue;
             }
-            let sc_phi = phi.sin_cos();
+            let sc_phi = crate::trig::sin_cos(phi);
             for &(xt, wt) in rule {
                 let theta = mt + ht * xt;
-                let node = Node { phi, theta, sc_phi, sc_theta: theta.sin_cos() };
+                let node = Node { phi, theta, sc_phi, sc_theta: crate::trig::sin_cos(theta) };
                 let w = wp * hp * wt * ht * node.sc_theta.0;
                 f(&node, w);
             }
@@ -573,7 +641,8 @@ mod tests {
                     Cell { phi: [p0 as f32, p1], theta: [t0 as f32, t1], boundary }
                 })
                 .collect();
-            let set = CellSet::new(&cells);
+            let mut buffer = EdgeBuffer::default();
+            let mut set = CellSet::new(&cells, &mut buffer);
             for _ in 0..20 {
                 let (phi, theta, lambda) = (u() * TAU, u() * FRAC_PI_2, 17.0 * 10f64.powf(3.0 * u()));
                 let (a, b) = (set.visibility_at(phi, theta, lambda), visibility_at(&cells, phi, theta, lambda));
@@ -625,8 +694,10 @@ mod tests {
                 })
                 .collect();
             let cells = build_from_grid(&grid, &values, depth, glam::Vec3::Z, None);
-            let set = CellSet::new(&cells);
-            assert!(set.starts.is_some(), "the interpolation's cells come base cell by base cell");
+            let mut buffer = EdgeBuffer::default();
+            let mut set = CellSet::new(&cells, &mut buffer);
+            set.build();
+            assert!(set.scan.starts.is_some(), "the interpolation's cells come base cell by base cell");
             for _ in 0..200 {
                 let theta = match (u() * 4.0) as u32 {
                     0 => u() * 0.05,

@@ -1,6 +1,6 @@
 //! The CPU twin: every shading point in parallel (rayon), then the pixels.
 
-use super::cells::{CellSet, Node, PointFrame, occluded_integral, occluded_nodes};
+use super::cells::{CellSet, EdgeBuffer, Node, PointFrame, occluded_integral, occluded_nodes};
 use super::lobes::{WideLightMap, WorldLight, hemisphere_cosine_row, hemisphere_flat, world_lights};
 use super::{ShadingParams, ShadingStats};
 use crate::interpolation::points::{Sampling, grid_of_weight, hit_point, shading_points, sub_sample_direction};
@@ -219,6 +219,7 @@ pub fn point_setup_into(
 struct Scratch {
     terms: Vec<Term>,
     setup: SetupBuffers,
+    edges: EdgeBuffer,
 }
 
 impl Shader<'_> {
@@ -247,7 +248,7 @@ impl Shader<'_> {
         scratch: &mut Scratch,
     ) -> ([f64; 3], Counts) {
         let mut counts = Counts::default();
-        let Scratch { terms, setup } = scratch;
+        let Scratch { terms, setup, edges } = scratch;
         let Some((n, kd)) = point_setup_into(self.scene, self.table.as_ref(), sp, eye, setup) else {
             return ([0.0; 3], counts);
         };
@@ -256,7 +257,7 @@ impl Shader<'_> {
         let frame = PointFrame::new(sp.normal.normalize_or(Vec3::Y));
         let mut frame_terms =
             shared.map(|(cache, f)| &mut *cache.entry(f).or_insert_with(|| self.frame_terms(n, &frame)));
-        let set = CellSet::new(cells);
+        let mut set = CellSet::new(cells, edges);
         // The diffuse and specular terms unshadowed first, each with its
         // lookup if it is sharp; then the lookups, but for the sharp terms too
         // small to matter ([`SharpBudget`]); then the sums in the terms' order.
@@ -299,11 +300,11 @@ impl Shader<'_> {
                     let cached = frame_terms.as_ref().map(|t| t.angles[i as usize]);
                     let theta = cached.map_or_else(|| frame.theta_of(l.axis), |a| a.1);
                     let phi = || cached.map_or_else(|| frame.phi_of(l.axis), |a| a.0);
-                    sharp_visibility(&set, &budget, term, theta, phi, l.lambda, &mut counts)
+                    sharp_visibility(&mut set, &budget, term, theta, phi, l.lambda, &mut counts)
                 }
                 Lookup::Pair { axis, lambda } => {
                     let phi = || frame.phi_of(axis);
-                    sharp_visibility(&set, &budget, term, frame.theta_of(axis), phi, lambda, &mut counts)
+                    sharp_visibility(&mut set, &budget, term, frame.theta_of(axis), phi, lambda, &mut counts)
                 }
             };
             for c in 0..3 {
@@ -367,7 +368,7 @@ impl Shader<'_> {
 /// exactly 1 where no cell is within its reach, ½ where the budget skips
 /// it, else the edge search ([`CellSet::visibility_at`]).
 fn sharp_visibility(
-    set: &CellSet<'_>,
+    set: &mut CellSet<'_>,
     budget: &SharpBudget,
     term: &Term,
     theta: f64,

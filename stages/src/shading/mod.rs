@@ -123,7 +123,8 @@ impl Stage for Shading {
     // 10: the wide-light map's lookup in f32, as its texels.
     // 11: its own points refine a pixel whose centres all miss beside a hit (and the highlight rule).
     // 12: its own points take the share rule; the hemisphere tables' stretch k from their rows'.
-    const VERSION: u32 = 12;
+    // 13: the quadrature nodes' sines and cosines by `trig::sin_cos` (within 3e-14 of libm's).
+    const VERSION: u32 = 13;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
