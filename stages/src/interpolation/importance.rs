@@ -23,6 +23,13 @@ const N_PHI: usize = 64;
 /// Texels in θ over [0, π].
 const N_THETA: usize = 32;
 
+/// How far (radians) past `reach` and a texel's half-diagonal its bound
+/// covers: [`Importance::bound`] finds a direction's texel by angles within
+/// [`crate::atan::ATAN2_MAX_ERROR`] (and f32 rounding) of the true ones, so
+/// a direction that close to a texel's edge may read its neighbour.
+const LOOKUP_SLACK: f32 = 1e-5;
+const _: () = assert!(LOOKUP_SLACK > 10.0 * crate::atan::ATAN2_MAX_ERROR);
+
 /// A bound on the SG lighting's luminance within `reach` of every world
 /// direction, on a 64 × 32 equirectangular grid (θ from +Y, φ = atan2(z, x)),
 /// and the frame's E_ref.
@@ -81,7 +88,7 @@ impl Importance {
             // the centre (its widest row's φ extent).
             let widest = (j as f32 * dtheta).sin().max(((j + 1) as f32 * dtheta).sin());
             let half_diagonal = 0.5 * ((dphi * widest).powi(2) + dtheta.powi(2)).sqrt();
-            let r = reach + half_diagonal;
+            let r = reach + half_diagonal + LOOKUP_SLACK;
             for i in 0..N_PHI {
                 let phi = (i as f32 + 0.5) * dphi - PI;
                 let w = Vec3::new(theta.sin() * phi.cos(), theta.cos(), theta.sin() * phi.sin());
@@ -124,9 +131,14 @@ impl Importance {
     }
 
     /// The bound at world direction `w` (unit), for a cone of up to [`Self::reach`] about it.
+    /// The texel comes from the polynomial [`crate::atan::atan2`] (θ as
+    /// atan2(√(x² + z²), y)): libm's `acosf` and `atan2f` were two thirds
+    /// of the lighting splits' test, 4 % of the interpolation's
+    /// instructions. A direction within its error of a texel's edge may read
+    /// the neighbour, whose cones reach it by [`LOOKUP_SLACK`].
     pub fn bound(&self, w: Vec3) -> f32 {
-        let theta = w.y.clamp(-1.0, 1.0).acos();
-        let phi = w.z.atan2(w.x) + PI;
+        let theta = crate::atan::atan2((w.x * w.x + w.z * w.z).sqrt(), w.y);
+        let phi = crate::atan::atan2(w.z, w.x) + PI;
         let j = ((theta / PI * N_THETA as f32) as usize).min(N_THETA - 1);
         let i = ((phi / TAU * N_PHI as f32) as usize).min(N_PHI - 1);
         self.bound[j * N_PHI + i]

@@ -183,7 +183,8 @@ impl Stage for Interpolation {
     // 13: pixels whose centres all miss beside a hit refined; the highlight rule; the bright pixels.
     // 14: the share rule (a gentle curve whose highlight varies little shares one point);
     //     the point-to-sample segments by the watertight test over the CWBVH.
-    const VERSION: u32 = 14;
+    // 15: the lighting bound's texel by the polynomial atan2 (its cones 1e-5 rad wider).
+    const VERSION: u32 = 15;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
