@@ -256,7 +256,8 @@ fn segment_distance2(c: &Edge, phi: f64, theta: f64, s: f64) -> Option<f64> {
 /// has already cut the lobe: 1.
 pub fn visibility_at(cells: &[Cell], phi: f64, theta: f64, lambda: f64) -> f64 {
     let edges: Vec<Edge> = cells.iter().map(Edge::of).collect();
-    visibility_in(&[&edges], phi, theta, sin_of(theta), lambda.sqrt())
+    let sqrt_l = lambda.sqrt();
+    visibility_in(&[&edges], phi, theta, sin_of(theta), (sqrt_l, EDGE_REACH_SIGMAS / sqrt_l))
 }
 
 /// sin θ of an axis, kept off zero (the local metric divides by it);
@@ -268,12 +269,11 @@ fn sin_of(theta: f64) -> f64 {
 /// [`visibility_at`] over the cells of `groups`, which must hold every
 /// cell within [`EDGE_REACH_SIGMAS`] σ of the axis (and the cell under it,
 /// if stored); the answer is then the same as over all the point's cells.
-/// `s` is [`sin_of`] θ, `sqrt_l` is √λ.
-fn visibility_in(groups: &[&[Edge]], phi: f64, theta: f64, s: f64, sqrt_l: f64) -> f64 {
+/// `s` is [`sin_of`] θ, `sqrt_l` is √λ and `reach` [`EDGE_REACH_SIGMAS`] / √λ.
+fn visibility_in(groups: &[&[Edge]], phi: f64, theta: f64, s: f64, (sqrt_l, reach): (f64, f64)) -> f64 {
     if theta > FRAC_PI_2 {
         return 1.0;
     }
-    let reach = EDGE_REACH_SIGMAS / sqrt_l;
     // One pass: the cell under the axis answers at once if it is cut; else
     // the nearest iso-line segment and the nearest occluded cell, kept apart
     // (squared distances, no square root per cell) because the occluded
@@ -347,11 +347,19 @@ const BASE_CELLS: usize = (BASE.0 * BASE.1) as usize;
 /// A base cell's width in φ and height in θ.
 const BASE_DPHI: f64 = TAU / BASE.0 as f64;
 const BASE_DTHETA: f64 = FRAC_PI_2 / BASE.1 as f64;
+/// Base cells per radian in φ and θ: the lookups' base-cell ranges (and
+/// the cells' base cells) by a multiplication, not a division. Each range
+/// has a margin far past the product's rounding, and a cell's centre lies
+/// half a leaf from its base cell's edges, so the ranges and the runs are
+/// the same as by division (four divisions fewer a lookup: the default
+/// scene's shading 661 → 654 ms, a non-LTO build, four replays each).
+const PER_DPHI: f64 = BASE.0 as f64 / TAU;
+const PER_DTHETA: f64 = BASE.1 as f64 / FRAC_PI_2;
 
 /// The base cell (row-major index) that holds `c`, if it lies within one.
 fn base_cell_of(c: &Cell) -> Option<usize> {
     let (pm, tm) = (0.5 * (c.phi[0] + c.phi[1]) as f64, 0.5 * (c.theta[0] + c.theta[1]) as f64);
-    let (i, j) = (floor_i64(pm / BASE_DPHI) as f64, floor_i64(tm / BASE_DTHETA) as f64);
+    let (i, j) = (floor_i64(pm * PER_DPHI) as f64, floor_i64(tm * PER_DTHETA) as f64);
     if !(0.0..BASE.0 as f64).contains(&i) || !(0.0..BASE.1 as f64).contains(&j) {
         return None;
     }
@@ -366,8 +374,7 @@ fn base_cell_of(c: &Cell) -> Option<usize> {
 impl<'a> CellSet<'a> {
     /// Whether an axis at `theta` lies more than the reach of a lobe of
     /// sharpness λ (`sqrt_l` = √λ) above or below every cell (then it is visible).
-    fn outside_band(&self, theta: f64, sqrt_l: f64) -> bool {
-        let reach = EDGE_REACH_SIGMAS / sqrt_l;
+    fn outside_band(&self, theta: f64, reach: f64) -> bool {
         theta + reach <= self.theta.0 || theta - reach >= self.theta.1
     }
 
@@ -376,7 +383,7 @@ impl<'a> CellSet<'a> {
     /// horizon (the hemisphere integral has cut it) or outside the θ band;
     /// [`CellSet::visibility_at`] is then exactly 1.
     pub fn clear_of_cells(&self, theta: f64, sqrt_l: f64) -> bool {
-        theta > FRAC_PI_2 || self.outside_band(theta, sqrt_l)
+        theta > FRAC_PI_2 || self.outside_band(theta, EDGE_REACH_SIGMAS / sqrt_l)
     }
 
     /// The set of `cells` (of one point), its edges to be built in `edges`.
@@ -428,14 +435,14 @@ impl<'a> CellSet<'a> {
 
     /// [`CellSet::visibility_at`] given √λ.
     pub fn visibility_at_root(&mut self, phi: f64, theta: f64, sqrt_l: f64) -> f64 {
-        if self.outside_band(theta, sqrt_l) {
+        let reach = EDGE_REACH_SIGMAS / sqrt_l;
+        if self.outside_band(theta, reach) {
             return 1.0;
         }
-        let reach = EDGE_REACH_SIGMAS / sqrt_l;
         self.build();
         let EdgeBuffer { edges, starts } = &*self.scan;
         let Some(starts) = starts else {
-            return visibility_in(&[edges], phi, theta, sin_of(theta), sqrt_l);
+            return visibility_in(&[edges], phi, theta, sin_of(theta), (sqrt_l, reach));
         };
         if theta > FRAC_PI_2 {
             return 1.0;
@@ -445,10 +452,10 @@ impl<'a> CellSet<'a> {
         let margin = 1e-6;
         let run = |from: usize, to: usize| &edges[starts[from] as usize..starts[to] as usize];
         let (cols, rows) = (BASE.0 as i64, BASE.1 as i64);
-        let row_of = |t: f64| floor_i64(t / BASE_DTHETA).clamp(0, rows - 1) as usize;
+        let row_of = |t: f64| floor_i64(t * PER_DTHETA).clamp(0, rows - 1) as usize;
         let (j_lo, j_hi) = (row_of(theta - reach - margin), row_of(theta + reach + margin));
         let half = reach / s + margin;
-        let (c_lo, c_hi) = (floor_i64((phi - half) / BASE_DPHI), floor_i64((phi + half) / BASE_DPHI));
+        let (c_lo, c_hi) = (floor_i64((phi - half) * PER_DPHI), floor_i64((phi + half) * PER_DPHI));
         let mut groups: [&[Edge]; 2 * BASE.1 as usize] = [&[]; 2 * BASE.1 as usize];
         let mut n = 0;
         for j in j_lo..=j_hi {
@@ -469,7 +476,7 @@ impl<'a> CellSet<'a> {
                 }
             }
         }
-        visibility_in(&groups[..n], phi, theta, s, sqrt_l)
+        visibility_in(&groups[..n], phi, theta, s, (sqrt_l, reach))
     }
 }
 
