@@ -63,11 +63,7 @@ mod tests {
     /// near the quadrant boundaries where the reduction switches.
     #[test]
     fn sin_cos_matches_libm() {
-        let mut s = 17u64;
-        let mut u = || {
-            s = crate::random::splitmix64(s);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut u = crate::random::uniforms(17);
         let mut worst = 0.0f64;
         for k in 0..400_000 {
             let x = if k % 2 == 0 {

@@ -133,11 +133,7 @@ fn cpu_and_gpu_are_bit_identical() {
 #[test]
 fn the_row_walk_stops_without_changing_a_bit() {
     use avis_stages::distance_transform::{DtConfig, angle_table};
-    let mut s = 3u64;
-    let mut u = move || {
-        s = avis_stages::random::splitmix64(s);
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut u = avis_stages::random::uniforms(3);
     let mut compared = 0;
     for layout in layouts() {
         let (cx, cy, r, noise) = (u() * layout.n_phi as f64, u() * layout.n_theta as f64, 1.0 + 6.0 * u(), u() * 0.3);

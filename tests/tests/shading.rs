@@ -9,6 +9,7 @@ use avis_pipeline::artifact::{
 use avis_pipeline::metrics::compare;
 use avis_pipeline::scene::load_scene;
 use avis_pipeline::{BackendChoice, Executor};
+use avis_stages::random::uniforms;
 use avis_stages::sg::integrate;
 use avis_stages::shading::ShadingParams;
 use avis_stages::shading::cells::{PointFrame, cell_quadrature_max_error, nodes_for, occluded_integral};
@@ -17,15 +18,6 @@ use avis_stages::study::{ReferenceRequest, Switches, frame_options, geometry_mas
 use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_table};
 use glam::{DVec3, Vec3};
 use std::f64::consts::{FRAC_PI_2, TAU};
-
-/// Splitmix-driven uniform numbers (deterministic).
-fn uniforms(seed: u64) -> impl FnMut() -> f64 {
-    let mut s = seed;
-    move || {
-        s = avis_stages::random::splitmix64(s);
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
 
 /// ∫ over the occluded part of a cell of exp(λ(p·ω − 1)) (n·ω) sin θ dφ dθ, nested adaptive f64.
 fn cell_exact(c: &Cell, frame: &PointFrame, p: DVec3, lambda: f64) -> f64 {

@@ -355,11 +355,7 @@ mod tests {
     fn windowed_raw_error_is_the_full_scan() {
         let (w, h) = (256u32, 128u32);
         let map = super::super::random_map(w, h, 5);
-        let mut s = 17u64;
-        let mut u = || {
-            s = crate::random::splitmix64(s);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut u = crate::random::uniforms(17);
         let mut lobes: Vec<SgLobe> = (0..48)
             .map(|_| {
                 let (z, phi) = (2.0 * u() - 1.0, std::f64::consts::TAU * u());

@@ -455,11 +455,7 @@ mod tests {
     fn row_windows_hold_every_texel_the_lobe_reaches() {
         let map = super::super::random_map(256, 128, 4);
         let samples = downsample_equal_area(&map, 128);
-        let mut s = 23u64;
-        let mut u = || {
-            s = crate::random::splitmix64(s);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut u = crate::random::uniforms(23);
         let (mut inside, mut visited, mut total) = (0usize, 0usize, 0usize);
         for _ in 0..300 {
             let (z, phi) = (2.0 * u() - 1.0, std::f64::consts::TAU * u());

@@ -624,11 +624,7 @@ mod tests {
     /// exactly at the reach (Φ(−3)).
     #[test]
     fn a_cell_set_answers_as_the_full_scan() {
-        let mut s = 11u64;
-        let mut u = || {
-            s = crate::random::splitmix64(s);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut u = crate::random::uniforms(11);
         let (mut shortcut, mut scanned) = (0, 0);
         for _ in 0..2000 {
             let band = (0.6 + 0.5 * u(), 0.2 + 0.2 * u());
@@ -674,11 +670,7 @@ mod tests {
     #[test]
     fn base_cell_buckets_answer_as_the_full_scan() {
         use crate::interpolation::cells::{Grid, build_from_grid};
-        let mut s = 5u64;
-        let mut u = || {
-            s = crate::random::splitmix64(s);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut u = crate::random::uniforms(5);
         let (mut lookups, mut fractional) = (0, 0);
         for point in 0..300 {
             let depth = 1 + point % 2;

@@ -222,11 +222,7 @@ mod tests {
             let s = (1.0 - c * c).max(0.0).sqrt();
             lambda * (c * c / (1.0 + s))
         };
-        let mut s = 3u64;
-        let mut u = || {
-            s = crate::random::splitmix64(s);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut u = crate::random::uniforms(3);
         let (mut clear, mut checked) = (0, 0);
         for k in 0..400_000 {
             let lambda = 10f64.powf(-3.0 + 10.0 * u());
