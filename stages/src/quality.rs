@@ -17,10 +17,16 @@
 //! 96 × 72 that took glossy_studio's `high` from 5.06 % to 4.67 %, where
 //! in `default` it would cost the default scene 1.7–1.9 × in warm time.
 //! The cell quadrature's nodes per axis of a base cell (`cell_quadrature`)
-//! moved no error in the study (default scene 2.28 / 2.29 / 2.30 % with 3,
-//! 2 and 1 at 160 × 120; glossy_studio unchanged to four digits), so
-//! `draft` and `default` take 2, a third of the nodes and 0.9 s of the
-//! default scene's shading at 512 × 384; `high` and `ultra` keep 3.
+//! moved little error in the study (default scene 2.28 / 2.29 / 2.30 %
+//! with 3, 2 and 1 at 160 × 120; glossy_studio unchanged to four digits),
+//! so `draft` and `default` take 2, a third of the nodes and 0.9 s of the
+//! default scene's shading at 512 × 384; `high` and `ultra` keep 3. The
+//! midpoint (1) is measured and bounded too (`cell_quadrature_max_error`):
+//! on the twenty-fourth session's tree it read 2.55 % against 2.41 % on
+//! the default scene (glossy_city 2.46 / 2.29 %, glossy_park 2.11 /
+//! 2.09 %, glossy_studio 3.74 % both) for 59 % fewer nodes and a seventh
+//! less shading at 512 × 384: the next step for the warm frame, with the
+//! benches regenerated.
 //! The sharp-lookup budget (`lookup_tolerance` ε: a point's sharp terms
 //! each under ε/N of its unshadowed radiance skip the cell-edge search, an
 //! error of at most ε/2 of that radiance) is 1e-2 in `draft` and `default`

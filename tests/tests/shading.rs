@@ -58,14 +58,12 @@ fn cell_exact(c: &Cell, frame: &PointFrame, p: DVec3, lambda: f64) -> f64 {
 fn cell_quadrature_is_within_its_stated_bound() {
     let frame = PointFrame::new(Vec3::Y);
     let lambda_split = ShadingParams::default().lambda_split as f64;
-    // Every preset's rule, each once.
-    let mut rules: Vec<usize> = ["draft", "default", "high", "ultra"]
-        .iter()
-        .map(|name| avis_stages::quality::preset(name).expect("a preset").cell_quadrature as usize)
-        .collect();
-    rules.sort_unstable();
-    rules.dedup();
-    assert_eq!(rules, [2, 3], "the presets' rules (a new one needs its bound stated and measured)");
+    // Every rule with a stated bound; every preset's rule must be one of them.
+    let rules = [1, 2, 3];
+    for name in ["draft", "default", "high", "ultra"] {
+        let n = avis_stages::quality::preset(name).expect("a preset").cell_quadrature as usize;
+        assert!(rules.contains(&n), "{name}'s rule {n} × {n} needs its bound stated and measured");
+    }
     for n in rules {
         let mut u = uniforms(7);
         let mut worst = [0.0f64; 3];
@@ -88,7 +86,7 @@ fn cell_quadrature_is_within_its_stated_bound() {
                 _ => CellBoundary::Meridian { c: phi[0] + (u() * size) as f32, visible_left: u() < 0.5 },
             };
             let cell = Cell { phi, theta, boundary };
-            assert_eq!(nodes_for(&cell, n), (n - depth).max(1), "depth {depth}");
+            assert_eq!(nodes_for(&cell, n), n.saturating_sub(depth).max(1), "depth {depth}");
             // Lobes from nearly constant to λₛ, their axes in or near the cell.
             let lambda = (1e-4f64.ln() + u() * (lambda_split.ln() - 1e-4f64.ln())).exp();
             let p = frame.dir(phi[0] as f64 + u() * size, (theta[0] as f64 + (u() - 0.25) * th).max(0.0));

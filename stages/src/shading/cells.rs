@@ -72,18 +72,22 @@ impl PointFrame {
 /// Bound on the error of [`occluded_integral`] under a rule of `n` × `n`
 /// nodes on a base cell (one fewer per axis per split) for one lobe of
 /// sharpness λ ≤ λₛ = 16 times the cosine, over a base, once- or
-/// twice-split cell, relative to the lobe's sphere integral; None for the
-/// rules no preset uses. Measured by `tests/tests/shading.rs` over 600
-/// random cells and lobes per depth (base / once / twice split):
+/// twice-split cell, relative to the lobe's sphere integral; None for
+/// rules whose bound was not measured. Measured by `tests/tests/shading.rs`
+/// over 600 random cells and lobes per depth (base / once / twice split):
 /// n = 3 (`high`, `ultra`) 1.4e-3 / 4.6e-4 / 9.6e-4, stated 2.5e-3 (an
 /// earlier rule with a 3 × 3 on every depth had shown 2.4e-3 on base
 /// cells); n = 2 (`draft`, `default`) 3.8e-3 / 5.4e-3 / 9.6e-4, stated
-/// 6e-3. The image does not see the difference: on the default scene at
-/// 160 × 120 the default preset reads 2.28 % (n = 3) and 2.29 % (n = 2)
-/// against its 1024-spp reference, and glossy_studio at 96 × 72 the same
-/// 7.69 % with n = 1, 2, 3 and 5; n = 2 takes a third of the nodes.
+/// 6e-3; n = 1 (the midpoint, no preset's) 6.4e-2 / 5.4e-3 / 9.6e-4,
+/// stated 8e-2 — the worst base cell holds the peak of a λ = 16 lobe, and
+/// a point's image sums many cells whose errors are mostly far smaller:
+/// the default scene at 160 × 120 reads 2.55 % with n = 1 and 2.41 % with
+/// n = 2 against its 1 024-spp reference, glossy_city 2.46 / 2.29 %,
+/// glossy_park 2.11 / 2.09 %, glossy_studio 3.74 % with both (96 × 72),
+/// for 59 % fewer nodes (5.23 → 2.17 M on the default scene at 512 × 384).
 pub fn cell_quadrature_max_error(n: usize) -> Option<f64> {
     match n {
+        1 => Some(8e-2),
         2 => Some(6e-3),
         3 => Some(2.5e-3),
         _ => None,
