@@ -25,7 +25,7 @@
 //! against the exact integral); relative to the full-sphere integral of
 //! the lobe, that is the error of a shaded lobe.
 
-use super::{LAMBDA_MAX, LAMBDA_MIN, catmull_rom_weights, integrate, sphere_integral};
+use super::{LAMBDA_MAX, LAMBDA_MIN, catmull_rom_weights, integrate, sphere_integral, table_index};
 use std::f64::consts::TAU;
 use std::sync::OnceLock;
 
@@ -140,9 +140,7 @@ fn row_lambda_at(i: f64) -> f64 {
 fn row_position(lambda: f64) -> (usize, f64) {
     let l = lambda.clamp(LAMBDA_MIN, LAMBDA_MAX);
     let t = (l.ln() - LN_MIN) / (LN_MAX - LN_MIN) * (N_LAMBDA - 1) as f64;
-    // Through i32 (as the lookups below): baseline x86-64 has no f64 →
-    // unsigned conversion, and `as usize` costs a dozen instructions more.
-    let i = (t as i32).clamp(0, N_LAMBDA as i32 - 2) as usize;
+    let i = table_index(t, 0, N_LAMBDA - 2);
     (i, (t - i as f64).clamp(0.0, 1.0))
 }
 
@@ -218,7 +216,7 @@ impl Table {
         let v = v_of_c(c, (self.stretch_of(lambda, i, &wl), root));
         // t ≥ 0: truncation is the floor.
         let t = (v + 1.0) * 0.5 * (N_V - 1) as f64;
-        let j = (t as i32).clamp(0, N_V as i32 - 2) as usize;
+        let j = table_index(t, 0, N_V - 2);
         let wv = catmull_rom_weights(t - j as f64);
         // Rows i − 1 … i + 2 and columns j − 1 … j + 2 of the table are rows
         // i … i + 3 and columns j … j + 3 of the padded one.
@@ -251,7 +249,7 @@ impl Table {
     fn row(&self, i: usize, c: f64, stretch: (f64, f64)) -> f64 {
         let v = v_of_c(c, stretch);
         let t = (v + 1.0) * 0.5 * (N_V - 1) as f64;
-        let j = (t as i32).clamp(0, N_V as i32 - 2) as usize;
+        let j = table_index(t, 0, N_V - 2);
         let f = t - j as f64;
         let p = &self.padded[(i + 1) * PADDED_V + j..(i + 1) * PADDED_V + j + 4];
         catmull_rom([p[0], p[1], p[2], p[3]], f).clamp(0.0, 1.0)
@@ -425,7 +423,7 @@ impl LambdaRow {
     pub fn eval(&self, c: f64) -> f64 {
         let v = v_of_c(c.clamp(-1.0, 1.0), (self.k, self.sinh_k));
         let t = (v + 1.0) * 0.5 * (ROW_ENTRIES - 1) as f64;
-        let j = (t as i32).clamp(0, ROW_ENTRIES as i32 - 2) as usize;
+        let j = table_index(t, 0, ROW_ENTRIES - 2);
         let f = t - j as f64;
         (self.ratio[j] + (self.ratio[j + 1] - self.ratio[j]) * f) * self.sphere
     }

@@ -102,6 +102,15 @@ pub fn product(p1: DVec3, l1: f64, p2: DVec3, l2: f64) -> (DVec3, f64, f64) {
     (axis, lm, s)
 }
 
+/// The sample a table lookup starts from: ⌊t⌋ (truncation, for t ≥ 0)
+/// clamped to `lo..=hi`. Through i32: baseline x86-64 has no f64 →
+/// unsigned conversion, and `t as usize` costs a dozen instructions more
+/// (31 a lookup of the wide-light map, 11 % of it). `hi` must fit an i32.
+#[inline]
+pub fn table_index(t: f64, lo: usize, hi: usize) -> usize {
+    (t as i32).clamp(lo as i32, hi as i32) as usize
+}
+
 /// The Catmull–Rom weights of the four samples around fraction `f` ∈ [0, 1]
 /// (samples at −1, 0, 1, 2): cubic, interpolating, exact for quadratics.
 pub fn catmull_rom_weights(f: f64) -> [f64; 4] {

@@ -390,12 +390,12 @@ impl<'a> CellSet<'a> {
         theta > FRAC_PI_2 || self.outside_band(theta, EDGE_REACH_SIGMAS / sqrt_l)
     }
 
-    /// The set of `cells` (of one point), its edges to be built in `edges`.
-    pub fn new(cells: &'a [Cell], edges: &'a mut EdgeBuffer) -> Self {
+    /// The set of `cells` (of one point), its edges to be built in `scan`.
+    pub fn new(cells: &'a [Cell], scan: &'a mut EdgeBuffer) -> Self {
         let theta = cells.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| {
             (lo.min(c.theta[0] as f64), hi.max(c.theta[1] as f64))
         });
-        CellSet { cells, theta, scan: edges, built: false }
+        CellSet { cells, theta, scan, built: false }
     }
 
     /// Fills `scan` with this set's edges and runs, at the first call.

@@ -9,7 +9,7 @@
 //! (~1e-7) of its peak, the hemisphere holds all or none of it.
 
 use crate::sg::hemisphere::LambdaRow;
-use crate::sg::{Weight, catmull_rom_weights, hemisphere_integral, sphere_integral};
+use crate::sg::{Weight, catmull_rom_weights, hemisphere_integral, sphere_integral, table_index};
 use avis_pipeline::artifact::{EnvTransform, LightingSg};
 use glam::{DVec3, Vec3, Vec4};
 use std::f64::consts::TAU;
@@ -189,11 +189,8 @@ impl WideLightMap {
         let y = (dv * inv + 1.0) * scale + BORDER as f64 - 0.5;
         let side = self.size + 2 * BORDER;
         // x, y > 0, so truncation is the floor (and no libm call); the
-        // stencil's texels x0 − 1 … x0 + 2 stay within the border. Through
-        // i32: baseline x86-64 has no f64 → unsigned conversion, and Rust's
-        // `as usize` took 31 instructions a lookup (11 % of it).
-        let last = (self.size + 1) as i32;
-        let (x0, y0) = ((x as i32).clamp(1, last) as usize, (y as i32).clamp(1, last) as usize);
+        // stencil's texels x0 − 1 … x0 + 2 stay within the border.
+        let (x0, y0) = (table_index(x, 1, self.size + 1), table_index(y, 1, self.size + 1));
         // The weights and the sum in f32 (the texels' precision; the GPU twin's too).
         let (wx, wy) = (catmull_rom_weights(x - x0 as f64), catmull_rom_weights(y - y0 as f64));
         let base = face * side * side + (y0 - 1) * side + (x0 - 1);
