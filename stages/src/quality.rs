@@ -19,14 +19,15 @@
 //! The cell quadrature's nodes per axis of a base cell (`cell_quadrature`)
 //! moved little error in the study (default scene 2.28 / 2.29 / 2.30 %
 //! with 3, 2 and 1 at 160 × 120; glossy_studio unchanged to four digits),
-//! so `draft` and `default` take 2, a third of the nodes and 0.9 s of the
-//! default scene's shading at 512 × 384; `high` and `ultra` keep 3. The
-//! midpoint (1) is measured and bounded too (`cell_quadrature_max_error`):
-//! on the twenty-fourth session's tree it read 2.55 % against 2.41 % on
-//! the default scene (glossy_city 2.46 / 2.29 %, glossy_park 2.11 /
-//! 2.09 %, glossy_studio 3.74 % both) for 59 % fewer nodes and a seventh
-//! less shading at 512 × 384: the next step for the warm frame, with the
-//! benches regenerated.
+//! so `draft` and `default` took 2, a third of the nodes and 0.9 s of the
+//! default scene's shading at 512 × 384; `high` and `ultra` keep 3. Since
+//! 2026-12-24 (the twenty-fifth session) `draft` and `default` take the
+//! midpoint (1, bounded by `cell_quadrature_max_error` like the others):
+//! measured on the twenty-fourth session's tree it read 2.55 % against
+//! 2.41 % with 2 on the default scene at 160 × 120 (glossy_city 2.46 /
+//! 2.29 %, glossy_park 2.11 / 2.09 %, glossy_studio 3.74 % both, 96 × 72)
+//! for 59 % fewer nodes (5.23 → 2.17 M) and a seventh less shading at
+//! 512 × 384 (warm 1.28 → 1.15 s by turns).
 //! The sharp-lookup budget (`lookup_tolerance` ε: a point's sharp terms
 //! each under ε/N of its unshadowed radiance skip the cell-edge search, an
 //! error of at most ε/2 of that radiance) is 1e-2 in `draft` and `default`
@@ -216,7 +217,7 @@ pub fn preset(name: &str) -> Option<Quality> {
         share_contrast: 0.0,
         bright_pixels: 0.0,
         lambda_split: 16.0,
-        cell_quadrature: 2,
+        cell_quadrature: 1,
         lookup_tolerance: 1e-2,
         seed: 1,
         aa: 2,

@@ -77,8 +77,8 @@ impl PointFrame {
 /// over 600 random cells and lobes per depth (base / once / twice split):
 /// n = 3 (`high`, `ultra`) 1.4e-3 / 4.6e-4 / 9.6e-4, stated 2.5e-3 (an
 /// earlier rule with a 3 × 3 on every depth had shown 2.4e-3 on base
-/// cells); n = 2 (`draft`, `default`) 3.8e-3 / 5.4e-3 / 9.6e-4, stated
-/// 6e-3; n = 1 (the midpoint, no preset's) 6.4e-2 / 5.4e-3 / 9.6e-4,
+/// cells); n = 2 3.8e-3 / 5.4e-3 / 9.6e-4, stated
+/// 6e-3; n = 1 (the midpoint, `draft`'s and `default`'s) 6.4e-2 / 5.4e-3 / 9.6e-4,
 /// stated 8e-2 — the worst base cell holds the peak of a λ = 16 lobe, and
 /// a point's image sums many cells whose errors are mostly far smaller:
 /// the default scene at 160 × 120 reads 2.55 % with n = 1 and 2.41 % with

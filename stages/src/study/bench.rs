@@ -138,7 +138,7 @@ fn sweeps() -> Vec<(&'static str, Vec<&'static str>)> {
         ("refine_threshold", vec!["0.05", "0.02"]),
         ("cell_depth", vec!["1", "2"]),
         ("lighting_depth", vec!["0", "1", "2"]),
-        ("cell_quadrature", vec!["1", "3"]),
+        ("cell_quadrature", vec!["2", "3"]),
         ("aa", vec!["1", "3"]),
         ("lambda_split", vec!["4", "64"]),
         ("refine_spread_deg", vec!["5", "20"]),
