@@ -55,7 +55,8 @@ struct Cli {
 /// `--backend`.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum BackendArg {
-    /// GPU where a stage has a GPU twin and an adapter exists, else CPU.
+    /// GPU where a stage has a GPU twin and a hardware adapter exists, else
+    /// CPU (a software adapter such as lavapipe is slower than the CPU twins).
     Auto,
     /// CPU (rayon) everywhere.
     Cpu,

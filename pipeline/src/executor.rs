@@ -138,7 +138,7 @@ impl Executor {
                 if has_gpu { Backend::Gpu } else { Backend::Cpu }
             }
             BackendChoice::Auto => {
-                if has_gpu && GpuContext::available() {
+                if has_gpu && GpuContext::hardware_available() {
                     Backend::Gpu
                 } else {
                     Backend::Cpu

@@ -56,7 +56,8 @@ impl Backend {
 /// The user's backend request (`--backend auto|cpu|gpu`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum BackendChoice {
-    /// GPU where the stage has a twin and an adapter exists, else CPU.
+    /// GPU where the stage has a twin and a hardware adapter exists, else
+    /// CPU (see [`crate::gpu::GpuContext::hardware_available`]).
     #[default]
     Auto,
     /// CPU everywhere.

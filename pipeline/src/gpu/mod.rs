@@ -60,6 +60,22 @@ impl GpuContext {
         Self::shared().is_ok()
     }
 
+    /// Whether a hardware adapter exists: what `--backend auto` asks before
+    /// it runs a GPU twin. A software adapter (wgpu's device type `Cpu`:
+    /// Mesa's lavapipe, SwiftShader, WARP) runs the twins on the same cores
+    /// as the rayon twins and slower than they do (the default scene at
+    /// 512 × 384 on the 2-core machine: 20.1 s cold on lavapipe against
+    /// 2.8 s on the CPU twins), so `auto` takes the CPU there; `--backend
+    /// gpu` still runs on it, which is how CI tests the twins.
+    pub fn hardware_available() -> bool {
+        Self::shared().is_ok_and(|gpu| !gpu.is_software())
+    }
+
+    /// Whether this context's adapter is a software rasteriser on the CPU.
+    pub fn is_software(&self) -> bool {
+        self.adapter_info.device_type == wgpu::DeviceType::Cpu
+    }
+
     fn create() -> Result<GpuContext, GpuError> {
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
