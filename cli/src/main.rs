@@ -171,7 +171,7 @@ enum Command {
         /// Only the four presets, no knob sweeps.
         #[arg(long)]
         presets_only: bool,
-        /// Image size WxH instead of the scene's [render] width and height (e.g. 256x192).
+        /// Image size WxH instead of the scene's render.width and render.height (e.g. 256x192).
         #[arg(long)]
         size: Option<String>,
         /// Output directory.

@@ -2,7 +2,7 @@
 //!
 //! Both values are walked field by field (through their serde form); every
 //! number is compared, everything else must be equal. This works for every
-//! artifact without per-type code. Each value is first flattened ([`Flat`]):
+//! artifact without per-type code. Each value is first flattened (`Flat`):
 //! its numbers in order, and a digest of everything else (field and
 //! variant names, lengths, strings, flags). Equal digests mean the same
 //! structure, and the numbers are compared pairwise; otherwise a walk of

@@ -19,7 +19,7 @@ pub struct ShadingState {
     pub pixel: Option<(u32, u32)>,
     /// Zoom of the image.
     pub zoom: f32,
-    /// Interpolated SSDFs computed so far, by (node, point): values on [`FIELD_GRID`] and D_max.
+    /// Interpolated SSDFs computed so far, by (node, point): values on `FIELD_GRID` and D_max.
     pub fields: std::collections::HashMap<(usize, usize), (Vec<f32>, f32)>,
 }
 

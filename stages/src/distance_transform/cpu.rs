@@ -50,7 +50,7 @@ pub fn row_distances(c: &DtConfig, bits: &[u32], m: usize, k: usize, out: &mut [
 ///
 /// The rows are visited outward from j (j, j − 1, j + 1, j − 2, …) and the
 /// walk stops once both sides' rows are at least the best distance away at
-/// Δφ = 0: a row's nearest entry A[j][k][0] = |θj − θk| grows with |j − k|
+/// Δφ = 0: a row's nearest entry `A[j][k][0]` = |θj − θk| grows with |j − k|
 /// and each row's entries grow with Δ (weakly, after rounding to f32), so
 /// no skipped entry is below the minimum and the value is the full scan's,
 /// bit for bit, as the GPU twin's. With D clamped at π/8 and 16 rows of

@@ -11,7 +11,7 @@
 //! each class, by two sweeps around the row. Pass 2, per texel: the minimum
 //! over rows k of `A[j][k][Δ]`. O(Nφ·Nθ²) per map, every texel independent.
 //!
-//! **Precision.** The angles come from a table A[j][k][Δ] computed once in
+//! **Precision.** The angles come from a table `A[j][k][Δ]` computed once in
 //! f64 (with the stable `atan2(|a×b|, a·b)`) and rounded to f32: both passes
 //! then only compare integers and take minima of table entries, so the CPU
 //! and GPU twins agree bit for bit, and the result is within f32 rounding
@@ -83,7 +83,7 @@ impl DtConfig {
     }
 }
 
-/// A[j][k][Δ]: the angle between the centres of texel (i, j) and texel
+/// `A[j][k][Δ]`: the angle between the centres of texel (i, j) and texel
 /// (i + Δ, k), in f64 rounded to f32; index (j·Nθ + k)·(Nφ/2 + 1) + Δ.
 pub fn angle_table(layout: &MapLayout) -> Vec<f32> {
     let (np, nt) = (layout.n_phi as usize, layout.n_theta as usize);

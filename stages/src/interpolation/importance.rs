@@ -135,7 +135,7 @@ impl Importance {
     /// atan2(√(x² + z²), y)): libm's `acosf` and `atan2f` were two thirds
     /// of the lighting splits' test, 4 % of the interpolation's
     /// instructions. A direction within its error of a texel's edge may read
-    /// the neighbour, whose cones reach it by [`LOOKUP_SLACK`].
+    /// the neighbour, whose cones reach it by `LOOKUP_SLACK`.
     pub fn bound(&self, w: Vec3) -> f32 {
         let theta = crate::atan::atan2((w.x * w.x + w.z * w.z).sqrt(), w.y);
         let phi = crate::atan::atan2(w.z, w.x) + PI;

@@ -146,7 +146,7 @@ fn wrap(d: f64) -> f64 {
     }
 }
 
-/// A cell as the edge search ([`visibility_in`]) reads it: its bounds in
+/// A cell as the edge search (`visibility_in`) reads it: its bounds in
 /// f64 and, for a cut cell, its boundary and the ends of its iso-line's
 /// segment within the cell, all of which are the same for every lookup of
 /// the point (a cut cell on Suzanne is read by tens of sharp lookups, and

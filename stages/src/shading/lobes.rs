@@ -89,8 +89,8 @@ pub fn hemisphere_cosine_row(row: &LambdaRow, c: f64) -> f64 {
 /// reads one lookup per node instead of summing every wide lobe
 /// (32 M nodes × ~40 lobes on the default scene).
 ///
-/// Face f = 2a + (d[a] < 0) holds the directions whose largest component is
-/// axis a; its coordinates are u = d[b]/|d[a]|, v = d[c]/|d[a]| with
+/// Face f = 2a + (`d[a] < 0`) holds the directions whose largest component is
+/// axis a; its coordinates are `u = d[b]/|d[a]|`, `v = d[c]/|d[a]|` with
 /// (b, c) = (a + 1, a + 2) mod 3, on N × N texels of side h = 2/N plus a
 /// [`BORDER`]-texel border evaluated past the face's edge (the projection
 /// extends beyond ±1), so the 4 × 4 stencil never needs another face. A

@@ -517,7 +517,7 @@ pub const CONTINUITY_SLACK: f64 = 1.2;
 /// Fits the whole table, α rows from the sharpest up and θo by continuation
 /// within each. Every entry tries Wang's start, the previous θo's solution
 /// moved with the mirror direction and the previous α's solution at the
-/// same θo with its lobes rescaled ([`continued_in_alpha`]); the previous
+/// same θo with its lobes rescaled (`continued_in_alpha`); the previous
 /// α's is kept where its cost is within [`CONTINUITY_SLACK`] of the best,
 /// else the previous θo's, else the best; and the lobes keep their slots
 /// (never re-sorted). A lookup blends the four entries around (α, θo) slot by

@@ -131,7 +131,7 @@ impl TraceScene {
     /// maps, the interpolation, the shading) each built the same two BVHs,
     /// 12–16 ms on the default scene. Keyed by a digest of every object's
     /// world positions and triangles, in order (what [`TraceScene::build`]
-    /// reads); the last [`SHARED_SCENES`] scenes are kept (an animation's
+    /// reads); the last `SHARED_SCENES` scenes are kept (an animation's
     /// frames each pose another).
     pub fn shared(scene: &PosedScene) -> std::sync::Arc<TraceScene> {
         use std::sync::{Arc, Mutex};
