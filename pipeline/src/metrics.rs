@@ -1,6 +1,7 @@
 //! Image error metrics of the accuracy study (DESIGN §8, "how we measure"):
-//! global relative RMSE, per-pixel relative error percentiles, over all
-//! pixels or a mask (e.g. the geometry pixels).
+//! global relative RMSE, per-pixel relative error percentiles and the mean
+//! signed difference (whether an approximation darkens or brightens), over
+//! all pixels or a mask (e.g. the geometry pixels).
 
 use crate::artifact::Image;
 use crate::artifact::image::luminance;
@@ -18,6 +19,12 @@ pub struct ErrorMetrics {
     pub p90: f64,
     /// 99th percentile of the same.
     pub p99: f64,
+    /// Σ (x − r) / Σ r over RGB: the mean signed relative difference, > 0
+    /// where the image is brighter than the reference on average. An RMSE
+    /// does not tell a bias from noise; this does (reports written before
+    /// it read 0).
+    #[serde(default)]
+    pub bias: f64,
 }
 
 /// ε in the per-pixel relative error, relative to the mean reference
@@ -35,12 +42,14 @@ pub fn compare(x: &Image, r: &Image, mask: Option<&[bool]>) -> ErrorMetrics {
     if idx.is_empty() {
         return ErrorMetrics::default();
     }
-    let (mut num, mut den) = (0.0f64, 0.0f64);
+    let (mut num, mut den, mut signed, mut sum) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     for &i in &idx {
         for c in 0..3 {
             let (a, b) = (x.pixels[i][c] as f64, r.pixels[i][c] as f64);
             num += (a - b) * (a - b);
             den += b * b;
+            signed += a - b;
+            sum += b;
         }
     }
     let mean_lum = idx.iter().map(|&i| luminance(r.pixels[i])).sum::<f64>() / idx.len() as f64;
@@ -60,6 +69,7 @@ pub fn compare(x: &Image, r: &Image, mask: Option<&[bool]>) -> ErrorMetrics {
         p50: pct(0.5),
         p90: pct(0.9),
         p99: pct(0.99),
+        bias: if sum != 0.0 { signed / sum } else { signed },
     }
 }
 
@@ -98,8 +108,21 @@ mod tests {
         let x = Image { width: 2, height: 2, pixels: vec![[1.1, 2.2, 3.3]; 4] };
         let m = compare(&x, &r, None);
         assert!((m.rel_rmse - 0.1).abs() < 1e-6);
+        assert!((m.bias - 0.1).abs() < 1e-6, "{}", m.bias);
         assert!((m.p50 - 0.1 / 1.01).abs() < 1e-4 && (m.p99 - m.p50).abs() < 1e-12);
         let masked = compare(&x, &r, Some(&[true, false, false, false]));
         assert_eq!(masked.pixels, 1);
+    }
+
+    /// Noise that averages out has an RMSE and no bias; a dimmer image a
+    /// negative bias of its own size.
+    #[test]
+    fn bias_tells_a_shift_from_noise() {
+        let r = Image { width: 4, height: 1, pixels: vec![[1.0, 1.0, 1.0]; 4] };
+        let noisy = Image { width: 4, height: 1, pixels: vec![[1.2; 3], [0.8; 3], [1.2; 3], [0.8; 3]] };
+        let m = compare(&noisy, &r, None);
+        assert!((m.rel_rmse - 0.2).abs() < 1e-6 && m.bias.abs() < 1e-6, "{m:?}");
+        let dim = Image { width: 4, height: 1, pixels: vec![[0.95; 3]; 4] };
+        assert!((compare(&dim, &r, None).bias + 0.05).abs() < 1e-6);
     }
 }
