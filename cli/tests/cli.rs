@@ -125,9 +125,12 @@ fn bench_writes_its_table_chart_and_data() {
         assert!(dir.path().join("b").join(f).metadata().unwrap().len() > 100, "{f}");
     }
     // Two runs per preset: the same image both times (else the bench fails), the spread of
-    // their totals (slowest over fastest) in the last CSV column, the table says so.
-    let spread = csv.lines().nth(1).and_then(|l| l.split(',').nth(15)).and_then(|v| v.parse::<f64>().ok());
-    assert!(spread.is_some_and(|s| s >= 1.0), "{csv}");
+    // their totals (slowest over fastest) in the CSV's `spread` column, the table says so.
+    let column = |name: &str| csv.lines().next().and_then(|h| h.split(',').position(|c| c == name));
+    let value = |name: &str| column(name).and_then(|i| csv.lines().nth(1)?.split(',').nth(i)?.parse::<f64>().ok());
+    assert!(value("spread").is_some_and(|s| s >= 1.0), "{csv}");
+    // Each run carries its bias (its value is tested in `avis_pipeline::metrics`).
+    assert!(value("bias_geometry").is_some_and(f64::is_finite) && value("bias_all").is_some(), "{csv}");
     let md = std::fs::read_to_string(dir.path().join("b/bench.md")).unwrap();
     assert!(md.contains("fastest of 2 runs"), "{md}");
     // --replot rewrites the tables and the chart from bench.json alone: the same CSV and Markdown.

@@ -21,7 +21,8 @@ pub fn csv(r: &BenchReport) -> String {
     stages.sort();
     stages.dedup();
     let mut s = String::from("sweep,value,total_s,warm_s,peak_rss_mib,rel_rmse_all,p50_all,p90_all,p99_all,");
-    s += "rel_rmse_geometry,p50_geometry,p90_geometry,p99_geometry,flip_all,flip_geometry,spread";
+    s +=
+        "rel_rmse_geometry,p50_geometry,p90_geometry,p99_geometry,bias_all,bias_geometry,flip_all,flip_geometry,spread";
     for st in &stages {
         s += &format!(",{st}_s");
     }
@@ -29,7 +30,7 @@ pub fn csv(r: &BenchReport) -> String {
     for row in &r.rows {
         let (a, g) = (&row.all, &row.geometry);
         s += &format!(
-            "{},{},{:.4},{:.4},{:.1},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.3}",
+            "{},{},{:.4},{:.4},{:.1},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.3}",
             row.sweep,
             row.value,
             row.total_s,
@@ -43,6 +44,8 @@ pub fn csv(r: &BenchReport) -> String {
             g.p50,
             g.p90,
             g.p99,
+            a.bias,
+            g.bias,
             row.flip,
             row.flip_geometry,
             row.spread
@@ -67,21 +70,24 @@ pub fn markdown(r: &BenchReport) -> String {
         if r.repeat > 1 { format!("; times are each stage's fastest of {} runs", r.repeat) } else { String::new() }
     );
     if !r.contributions.is_empty() {
-        s += "| approximation alone (default preset) | rel. RMSE, geometry | rel. RMSE, all |\n|---|---|---|\n";
+        s += "| approximation alone (default preset) | rel. RMSE, geometry | bias, geometry | rel. RMSE, all |\n|---|---|---|---|\n";
         for c in &r.contributions {
-            s += &format!("| {} | {:.4} | {:.4} |\n", c.stage, c.geometry.rel_rmse, c.all.rel_rmse);
+            s += &format!(
+                "| {} | {:.4} | {:+.4} | {:.4} |\n",
+                c.stage, c.geometry.rel_rmse, c.geometry.bias, c.all.rel_rmse
+            );
         }
         s.push('\n');
     }
-    s += "| run | total (s) | warm (s) | rel. RMSE, geometry | p50 / p90 / p99 | ꟻLIP, geometry | rel. RMSE, all | peak MiB | slowest stages (s) |\n";
-    s += "|---|---|---|---|---|---|---|---|---|\n";
+    s += "| run | total (s) | warm (s) | rel. RMSE, geometry | p50 / p90 / p99 | bias, geometry | ꟻLIP, geometry | rel. RMSE, all | peak MiB | slowest stages (s) |\n";
+    s += "|---|---|---|---|---|---|---|---|---|---|\n";
     for row in &r.rows {
         let mut st: Vec<(&String, &f64)> = row.stage_s.iter().collect();
         st.sort_by(|a, b| b.1.total_cmp(a.1));
         let top: Vec<String> = st.iter().take(3).map(|(k, v)| format!("{k} {v:.2}")).collect();
         let g = &row.geometry;
         s += &format!(
-            "| {} = {} | {:.2} | {:.2} | {:.4} | {:.3} / {:.3} / {:.3} | {:.4} | {:.4} | {:.0} | {} |\n",
+            "| {} = {} | {:.2} | {:.2} | {:.4} | {:.3} / {:.3} / {:.3} | {:+.4} | {:.4} | {:.4} | {:.0} | {} |\n",
             row.sweep,
             row.value,
             row.total_s,
@@ -90,6 +96,7 @@ pub fn markdown(r: &BenchReport) -> String {
             g.p50,
             g.p90,
             g.p99,
+            g.bias,
             row.flip_geometry,
             row.all.rel_rmse,
             row.peak_rss_mib,
