@@ -21,10 +21,17 @@ pub struct ErrorMetrics {
     pub p99: f64,
     /// Σ (x − r) / Σ r over RGB: the mean signed relative difference, > 0
     /// where the image is brighter than the reference on average. An RMSE
-    /// does not tell a bias from noise; this does (reports written before
-    /// it read 0).
+    /// does not tell a bias from noise; this does. None in reports written
+    /// before it was measured.
     #[serde(default)]
-    pub bias: f64,
+    pub bias: Option<f64>,
+}
+
+impl ErrorMetrics {
+    /// The bias as tables print it: signed, four decimals, "–" where unknown.
+    pub fn bias_text(&self) -> String {
+        self.bias.map_or_else(|| "–".to_string(), |b| format!("{b:+.4}"))
+    }
 }
 
 /// ε in the per-pixel relative error, relative to the mean reference
@@ -69,7 +76,7 @@ pub fn compare(x: &Image, r: &Image, mask: Option<&[bool]>) -> ErrorMetrics {
         p50: pct(0.5),
         p90: pct(0.9),
         p99: pct(0.99),
-        bias: if sum != 0.0 { signed / sum } else { signed },
+        bias: Some(if sum != 0.0 { signed / sum } else { signed }),
     }
 }
 
@@ -108,7 +115,7 @@ mod tests {
         let x = Image { width: 2, height: 2, pixels: vec![[1.1, 2.2, 3.3]; 4] };
         let m = compare(&x, &r, None);
         assert!((m.rel_rmse - 0.1).abs() < 1e-6);
-        assert!((m.bias - 0.1).abs() < 1e-6, "{}", m.bias);
+        assert!(m.bias.is_some_and(|b| (b - 0.1).abs() < 1e-6), "{:?}", m.bias);
         assert!((m.p50 - 0.1 / 1.01).abs() < 1e-4 && (m.p99 - m.p50).abs() < 1e-12);
         let masked = compare(&x, &r, Some(&[true, false, false, false]));
         assert_eq!(masked.pixels, 1);
@@ -121,8 +128,10 @@ mod tests {
         let r = Image { width: 4, height: 1, pixels: vec![[1.0, 1.0, 1.0]; 4] };
         let noisy = Image { width: 4, height: 1, pixels: vec![[1.2; 3], [0.8; 3], [1.2; 3], [0.8; 3]] };
         let m = compare(&noisy, &r, None);
-        assert!((m.rel_rmse - 0.2).abs() < 1e-6 && m.bias.abs() < 1e-6, "{m:?}");
+        assert!((m.rel_rmse - 0.2).abs() < 1e-6 && m.bias.is_some_and(|b| b.abs() < 1e-6), "{m:?}");
         let dim = Image { width: 4, height: 1, pixels: vec![[0.95; 3]; 4] };
-        assert!((compare(&dim, &r, None).bias + 0.05).abs() < 1e-6);
+        assert!(compare(&dim, &r, None).bias.is_some_and(|b| (b + 0.05).abs() < 1e-6));
+        assert_eq!(compare(&dim, &r, None).bias_text(), "-0.0500");
+        assert_eq!(ErrorMetrics::default().bias_text(), "–", "a report from before the bias");
     }
 }

@@ -107,13 +107,13 @@ pub fn show(ui: &mut egui::Ui, img: &Image, st: &mut ImageState, cx: &mut ViewCt
     if let Some((_, o)) = &other {
         let m = compare(img, o, None);
         ui.label(format!(
-            "against {}: rel. RMSE {:.4}, per-pixel rel. error p50 {:.4} p90 {:.4} p99 {:.4}, bias {:+.4}",
+            "against {}: rel. RMSE {:.4}, per-pixel rel. error p50 {:.4} p90 {:.4} p99 {:.4}, bias {}",
             cx.graph.nodes[st.compare_with.unwrap_or(0)].manifest.name,
             m.rel_rmse,
             m.p50,
             m.p90,
             m.p99,
-            m.bias
+            m.bias_text()
         ));
     }
     let key = format!("img:{}:{:.2}:{:?}", cx.node, st.exposure, st.tonemap);

@@ -15,6 +15,11 @@ fn register_font() {
     });
 }
 
+/// A CSV field of five decimals, empty where the value was not measured.
+fn csv_number(v: Option<f64>) -> String {
+    v.map(|v| format!("{v:.5}")).unwrap_or_default()
+}
+
 /// One line per run, stage times as columns.
 pub fn csv(r: &BenchReport) -> String {
     let mut stages: Vec<&String> = r.rows.iter().flat_map(|row| row.stage_s.keys()).collect();
@@ -30,7 +35,7 @@ pub fn csv(r: &BenchReport) -> String {
     for row in &r.rows {
         let (a, g) = (&row.all, &row.geometry);
         s += &format!(
-            "{},{},{:.4},{:.4},{:.1},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.3}",
+            "{},{},{:.4},{:.4},{:.1},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{},{},{:.5},{:.5},{:.3}",
             row.sweep,
             row.value,
             row.total_s,
@@ -44,8 +49,8 @@ pub fn csv(r: &BenchReport) -> String {
             g.p50,
             g.p90,
             g.p99,
-            a.bias,
-            g.bias,
+            csv_number(a.bias),
+            csv_number(g.bias),
             row.flip,
             row.flip_geometry,
             row.spread
@@ -73,8 +78,11 @@ pub fn markdown(r: &BenchReport) -> String {
         s += "| approximation alone (default preset) | rel. RMSE, geometry | bias, geometry | rel. RMSE, all |\n|---|---|---|---|\n";
         for c in &r.contributions {
             s += &format!(
-                "| {} | {:.4} | {:+.4} | {:.4} |\n",
-                c.stage, c.geometry.rel_rmse, c.geometry.bias, c.all.rel_rmse
+                "| {} | {:.4} | {} | {:.4} |\n",
+                c.stage,
+                c.geometry.rel_rmse,
+                c.geometry.bias_text(),
+                c.all.rel_rmse
             );
         }
         s.push('\n');
@@ -87,7 +95,7 @@ pub fn markdown(r: &BenchReport) -> String {
         let top: Vec<String> = st.iter().take(3).map(|(k, v)| format!("{k} {v:.2}")).collect();
         let g = &row.geometry;
         s += &format!(
-            "| {} = {} | {:.2} | {:.2} | {:.4} | {:.3} / {:.3} / {:.3} | {:+.4} | {:.4} | {:.4} | {:.0} | {} |\n",
+            "| {} = {} | {:.2} | {:.2} | {:.4} | {:.3} / {:.3} / {:.3} | {} | {:.4} | {:.4} | {:.0} | {} |\n",
             row.sweep,
             row.value,
             row.total_s,
@@ -96,7 +104,7 @@ pub fn markdown(r: &BenchReport) -> String {
             g.p50,
             g.p90,
             g.p99,
-            g.bias,
+            g.bias_text(),
             row.flip_geometry,
             row.all.rel_rmse,
             row.peak_rss_mib,
