@@ -1,7 +1,8 @@
 //! Shading (stage 7): the cell quadrature within its stated bound, a
 //! fully occluded hemisphere is black, an open point matches an f64
-//! quadrature of the same SG integrand, and end to end the
-//! presets' error against the exact reference falls with quality.
+//! quadrature of the same SG integrand, end to end the presets' error
+//! against the exact reference falls with quality, and the shading keeps
+//! the mean brightness of the Monte Carlo of its own approximations.
 
 use avis_pipeline::artifact::{
     Camera, Cell, CellBoundary, Image, LightingSg, PosedScene, SgLobe, ShadingPoint, ShadingVisibility,
@@ -267,6 +268,38 @@ fn errors_against(
     let errors = ["draft", "default", "high"].map(|preset| preset_error(scene, preset, reference, mask));
     println!("{name}: reference noise {noise:.4}; geometry rel. RMSE draft / default / high: {errors:.4?}");
     errors
+}
+
+/// Against the Monte Carlo of its own approximations (SG lighting, the SG
+/// BRDF table, visibility from the interpolated SSDF's sign: the same
+/// integrand the shading evaluates, sampled instead of integrated over
+/// cells), `default`'s image is neither brighter nor darker on average by
+/// more than 0.6 % on any glossy scene: the hemisphere table, the cell
+/// quadrature, the sharp lookups and the pixel estimate shift no mean.
+/// Measured 2026-12-24: +0.14 / −0.32 / −0.14 % on glossy_city /
+/// glossy_park / glossy_studio at 96 × 72 and 1 024 spp (4 096: the same
+/// to 0.02 %), where against the exact reference they read +1.01 /
+/// −0.91 / +0.47 % (the fits' bias).
+#[test]
+fn default_keeps_the_mean_of_its_own_approximations() {
+    let none = &mut |_: avis_pipeline::executor::Event<'_>| {};
+    for name in ["glossy_city", "glossy_park", "glossy_studio"] {
+        let scene = small_scene(name, 96, 72);
+        let mask = geometry_mask(&avis_pipeline::scene::pose::pose(&scene.asset, 0.0), &scene.camera_at(0));
+        let switches =
+            Switches { lighting: true, brdf: true, visibility: avis_stages::reference::VisibilityMode::Ssdf };
+        let req = ReferenceRequest { frame: 0, quality: None, spp: 1024, seed: 1, switches };
+        let mut exec = Executor::new(BackendChoice::Cpu);
+        let (approximated, _) = reference_frame(&scene, &req, &mut exec, none).unwrap();
+        let image = render_frame(&scene, &frame_options(0, None), &mut exec, none).unwrap().image;
+        let m = compare(&image, &approximated, Some(&mask));
+        let bias = m.bias.expect("compare measures the bias");
+        println!(
+            "{name}: default against the Monte Carlo of its approximations: bias {bias:+.4}, rel. RMSE {:.4}",
+            m.rel_rmse
+        );
+        assert!(bias.abs() <= 6e-3, "{name}: the shading shifts the mean by {bias:+.4}");
+    }
 }
 
 /// A quiet reference of a glossy scene at 96 × 72: the mean of two
