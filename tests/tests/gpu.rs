@@ -44,9 +44,9 @@ fn backend_gpu_without_adapter_is_a_clear_error() {
             // Auto picks the GPU twin on a hardware adapter and the CPU twin on
             // a software one (lavapipe runs the twins slower than rayon does).
             let auto = Executor::new(BackendChoice::Auto).run(&dag, &mut |_| {}).unwrap();
-            let cpu = Executor::new(BackendChoice::Cpu).run(&dag, &mut |_| {}).unwrap();
             if gpu.is_software() {
                 println!("{} is a software adapter: auto runs the CPU twin", gpu.adapter_info.name);
+                let cpu = Executor::new(BackendChoice::Cpu).run(&dag, &mut |_| {}).unwrap();
                 assert_eq!(auto.reports[1].backend, Some(avis_pipeline::Backend::Cpu));
                 assert_eq!(auto.reports[1].digest, cpu.reports[1].digest);
             } else {

@@ -236,8 +236,12 @@ fn two_references(scene: &avis_pipeline::scene::Scene, spp: u32) -> (Image, Imag
     let req = |seed| ReferenceRequest { frame: 0, quality: None, spp, seed, switches: Switches::default() };
     let (a, _) = reference_frame(scene, &req(1), &mut rexec, none).unwrap();
     let (b, _) = reference_frame(scene, &req(2), &mut rexec, none).unwrap();
-    let mask = geometry_mask(&avis_pipeline::scene::pose::pose(&scene.asset, 0.0), &scene.camera_at(0));
-    (a, b, mask)
+    (a, b, geometry_pixels(scene))
+}
+
+/// Which of `scene`'s pixels see an object (frame 0).
+fn geometry_pixels(scene: &avis_pipeline::scene::Scene) -> Vec<bool> {
+    geometry_mask(&avis_pipeline::scene::pose::pose(&scene.asset, 0.0), &scene.camera_at(0))
 }
 
 /// The geometry-pixel rel. RMSE of `scene` under `preset` against `reference` (every pixel finite).
@@ -285,13 +289,13 @@ fn default_keeps_the_mean_of_its_own_approximations() {
     let none = &mut |_: avis_pipeline::executor::Event<'_>| {};
     for name in ["glossy_city", "glossy_park", "glossy_studio"] {
         let scene = small_scene(name, 96, 72);
-        let mask = geometry_mask(&avis_pipeline::scene::pose::pose(&scene.asset, 0.0), &scene.camera_at(0));
+        let mask = geometry_pixels(&scene);
         let switches =
             Switches { lighting: true, brdf: true, visibility: avis_stages::reference::VisibilityMode::Ssdf };
-        let req = ReferenceRequest { frame: 0, quality: None, spp: 1024, seed: 1, switches };
+        let req = ReferenceRequest { frame: 0, quality: Some("default"), spp: 1024, seed: 1, switches };
         let mut exec = Executor::new(BackendChoice::Cpu);
         let (approximated, _) = reference_frame(&scene, &req, &mut exec, none).unwrap();
-        let image = render_frame(&scene, &frame_options(0, None), &mut exec, none).unwrap().image;
+        let image = render_frame(&scene, &frame_options(0, Some("default")), &mut exec, none).unwrap().image;
         let m = compare(&image, &approximated, Some(&mask));
         let bias = m.bias.expect("compare measures the bias");
         println!(

@@ -55,11 +55,6 @@ impl GpuContext {
         SHARED.get_or_init(Self::create).as_ref().map_err(Clone::clone)
     }
 
-    /// Whether an adapter exists (creates the context if needed).
-    pub fn available() -> bool {
-        Self::shared().is_ok()
-    }
-
     /// Whether a hardware adapter exists: what `--backend auto` asks before
     /// it runs a GPU twin. A software adapter (wgpu's device type `Cpu`:
     /// Mesa's lavapipe, SwiftShader, WARP) runs the twins on the same cores
