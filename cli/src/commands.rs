@@ -20,6 +20,18 @@ fn load(scene: Option<&Path>) -> Result<Scene> {
     })
 }
 
+/// `scene` at `--size WxH` (each 1 to 16384), when given.
+fn resize(mut scene: Scene, size: Option<&str>) -> Result<Scene> {
+    if let Some(s) = size {
+        let Some((w, h)) = pair(s, 1..=16384) else {
+            bail!("--size {s}: use WIDTHxHEIGHT, each 1 to 16384 (e.g. 256x192)");
+        };
+        scene.render.width = w;
+        scene.render.height = h;
+    }
+    Ok(scene)
+}
+
 /// Parses `A..B`, `A..=B` or `N` into a half-open range.
 pub fn parse_frames(s: &str) -> Result<Range<u32>> {
     let num = |t: &str| t.trim().parse::<u32>().with_context(|| format!("--frames {s}: `{t}` is not a frame number"));
@@ -61,7 +73,7 @@ fn print_summary(run: &RunOutput) {
 
 /// `avis render`.
 pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
-    let scene = load(args.scene.as_deref())?;
+    let scene = resize(load(args.scene.as_deref())?, args.size.as_deref())?;
     let plan = make_plan(&scene, &plan_options(args.frames.as_deref(), args.quality.clone(), args.no_shortcuts)?)?;
     let mut exec = Executor::new(args.backend.into());
     if let Some(dir) = &args.cache {
@@ -227,36 +239,72 @@ pub struct BenchArgs {
     /// Reference cache.
     pub cache: Option<PathBuf>,
     /// Backend of the pipeline runs.
-    pub backend: BackendChoice,
+    pub backend: crate::BackendArg,
     /// Runs per configuration.
     pub repeat: u32,
+    /// `--against-mitsuba` and its options.
+    pub against_mitsuba: Option<MitsubaArgs>,
+}
+
+/// The options of `avis bench --against-mitsuba`.
+pub struct MitsubaArgs {
+    /// `--mitsuba-python`.
+    pub python: Option<PathBuf>,
+    /// `--mitsuba-max-spp`.
+    pub max_spp: u32,
 }
 
 /// `avis bench`.
-pub fn bench(scene: Option<&Path>, args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
+pub fn bench(scene_arg: Option<&Path>, args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
     use avis_stages::study::{bench, report};
     let (spp, presets_only, output, cache, backend) =
-        (args.spp, args.presets_only, args.output.as_path(), args.cache.as_deref(), args.backend);
+        (args.spp, args.presets_only, args.output.as_path(), args.cache.as_deref(), args.backend.into());
     if spp == 0 {
         bail!("--spp 0: use at least 1 path per pixel");
     }
     if !(1..=100).contains(&args.repeat) {
         bail!("--repeat {}: use 1 to 100 runs per configuration", args.repeat);
     }
-    let mut scene = load(scene)?;
-    if let Some(s) = &args.size {
-        let Some((w, h)) = pair(s, 1..=16384) else {
-            bail!("--size {s}: use WIDTHxHEIGHT, each 1 to 16384 (e.g. 256x192)");
-        };
-        scene.render.width = w;
-        scene.render.height = h;
-    }
+    let scene = resize(load(scene_arg)?, args.size.as_deref())?;
     let mut reference_exec = Executor::new(BackendChoice::Cpu);
     if let Some(dir) = cache {
         reference_exec =
             reference_exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);
     }
-    let opts = bench::BenchOptions { spp, presets_only, backend, repeat: args.repeat };
+    // Mitsuba is looked for before the long run, so that a missing one fails at once.
+    let work = tempfile::Builder::new().prefix("avis-versus-").tempdir().context("creating a scratch directory")?;
+    let against_mitsuba = match &args.against_mitsuba {
+        None => None,
+        Some(m) => {
+            if !(avis_stages::study::versus::MIN_LAST_SPP..=1 << 24).contains(&m.max_spp) {
+                bail!(
+                    "--mitsuba-max-spp {}: use {} to {}",
+                    m.max_spp,
+                    avis_stages::study::versus::MIN_LAST_SPP,
+                    1 << 24
+                );
+            }
+            let mitsuba = avis_pipeline::mitsuba::runner::Mitsuba::find(m.python.as_deref(), "llvm_ad_rgb")?;
+            // Fail before the long run, not after it, on a scene Mitsuba cannot express.
+            avis_pipeline::mitsuba::export(&scene, 0, &work.path().join("check/scene.xml"))?;
+            let backend = match args.backend {
+                crate::BackendArg::Auto => "auto",
+                crate::BackendArg::Cpu => "cpu",
+                crate::BackendArg::Gpu => "gpu",
+            };
+            let opts = avis_stages::study::versus::VersusOptions {
+                avis: std::env::current_exe().context("locating the avis binary to time")?,
+                scene_path: scene_arg.map(Path::to_path_buf),
+                backend: backend.into(),
+                repeat: args.repeat,
+                samplers: vec!["independent".into(), "ldsampler".into()],
+                max_spp: m.max_spp,
+                work: work.path().to_path_buf(),
+            };
+            Some((mitsuba, opts))
+        }
+    };
+    let opts = bench::BenchOptions { spp, presets_only, backend, repeat: args.repeat, against_mitsuba };
     let r = bench::bench(&scene, &opts, &mut reference_exec, &mut |line| {
         if !quiet {
             eprintln!("{line}");
@@ -540,6 +588,7 @@ pub fn reference(
     spp: u32,
     seed: u64,
     frame: u32,
+    size: Option<&str>,
     output: &Path,
     png: bool,
     cache: Option<&Path>,
@@ -550,7 +599,7 @@ pub fn reference(
     if spp == 0 {
         bail!("--spp 0: use at least 1 path per pixel");
     }
-    let scene = load(scene)?;
+    let scene = resize(load(scene)?, size)?;
     if frame >= scene.render.frames {
         bail!("--frame {frame}: the scene has frames 0..{}", scene.render.frames);
     }
@@ -587,6 +636,36 @@ pub fn reference(
             report.wall_s,
             output.display()
         );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `avis export-mitsuba`.
+pub fn export_mitsuba(
+    scene: Option<&Path>,
+    frame: u32,
+    size: Option<&str>,
+    output: &Path,
+    quiet: bool,
+) -> Result<ExitCode> {
+    let scene = resize(load(scene)?, size)?;
+    let ex = avis_pipeline::mitsuba::export(&scene, frame, output)?;
+    if !quiet {
+        eprintln!(
+            "wrote {} ({} shapes, {} textures, the map; assets in {}); scene digest {}",
+            ex.xml.display(),
+            ex.shapes,
+            ex.textures,
+            ex.assets.display(),
+            ex.digest.short()
+        );
+        if ex.alpha_error > 0.0 {
+            eprintln!(
+                "α textures: avis filters α in log α, Mitsuba linearly; sampled at {}× they agree within {:.2e} (relative)",
+                avis_pipeline::mitsuba::ALPHA_UPSAMPLE,
+                ex.alpha_error
+            );
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

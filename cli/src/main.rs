@@ -35,7 +35,8 @@ Examples:
   avis replay dump/ --node pose_scene          rerun one node from its dumped inputs
   avis export dump/environment.avis --to exr   convert an artifact for other tools
   avis fit-env fixtures/env/park.hdr --lobes 64   fit a map with SGs and look before rendering
-  avis reference scene.toml --spp 1024 -o ref.exr  Monte Carlo ground truth";
+  avis reference scene.toml --spp 1024 -o ref.exr  Monte Carlo ground truth
+  avis export-mitsuba scene.toml -o mitsuba/scene.xml   the same scene for Mitsuba 3";
 
 /// avis: all-frequency shadows under environment lighting with spherical
 /// signed distance fields, as a DAG of inspectable stages.
@@ -53,7 +54,7 @@ struct Cli {
 }
 
 /// `--backend`.
-#[derive(Clone, Copy, Debug, ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum BackendArg {
     /// GPU where a stage has a GPU twin and a hardware adapter exists, else
     /// CPU (a software adapter such as lavapipe is slower than the CPU twins).
@@ -186,8 +187,18 @@ enum Command {
         /// Runs per configuration; the tables keep each stage's fastest (for a noisy machine).
         #[arg(long, default_value_t = 1)]
         repeat: u32,
+        /// Also render the exported scene with Mitsuba 3 at increasing spp and report, per preset, the time
+        /// Mitsuba needs for the same error (tools/install-mitsuba.sh installs it).
+        #[arg(long)]
+        against_mitsuba: bool,
+        /// The Python that runs Mitsuba 3 (default: AVIS_MITSUBA_PYTHON, then the install script's venv, then python3).
+        #[arg(long, value_name = "PATH", requires = "against_mitsuba")]
+        mitsuba_python: Option<PathBuf>,
+        /// The most paths per pixel Mitsuba is run at.
+        #[arg(long, default_value_t = 65536, requires = "against_mitsuba")]
+        mitsuba_max_spp: u32,
         /// Run nothing: rewrite DIR's CSV, Markdown and chart from its bench.json.
-        #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "spp", "presets_only", "size", "output", "cache", "repeat"])]
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "spp", "presets_only", "size", "output", "cache", "repeat", "against_mitsuba"])]
         replot: Option<PathBuf>,
     },
     /// Open the inspector on a dump directory (written by `avis render --dump DIR`).
@@ -234,6 +245,9 @@ enum Command {
         /// Frame to render.
         #[arg(long, default_value_t = 0)]
         frame: u32,
+        /// Image size WxH instead of the scene's render.width and render.height.
+        #[arg(long)]
+        size: Option<String>,
         /// Output image (OpenEXR).
         #[arg(short, long, default_value = "ref.exr")]
         output: PathBuf,
@@ -286,6 +300,24 @@ enum Command {
         #[arg(long)]
         entries: bool,
     },
+    /// Write a scene as a Mitsuba 3 scene (XML, PLY meshes, EXR map and textures) that renders what `avis reference` renders.
+    #[command(
+        name = "export-mitsuba",
+        after_help = "Example:\n  avis export-mitsuba fixtures/scenes/glossy_city.toml -o mitsuba/glossy_city.xml\n  mitsuba -m llvm_ad_rgb -D spp=4096 -o city.exr mitsuba/glossy_city.xml\nThe assets go into a folder beside the XML named after its stem (mitsuba/glossy_city/).\nspp (default aa²), resx, resy, sampler and seed are <default> parameters: override them with -D."
+    )]
+    ExportMitsuba {
+        /// Scene file (TOML); none: the built-in default scene.
+        scene: Option<PathBuf>,
+        /// Frame to export (its posed geometry and map rotation).
+        #[arg(long, default_value_t = 0)]
+        frame: u32,
+        /// Image size WxH instead of the scene's render.width and render.height.
+        #[arg(long)]
+        size: Option<String>,
+        /// The Mitsuba scene file to write.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// Convert an artifact file for Python (json, npy), an image viewer (exr) or a point-cloud viewer (ply).
     #[command(after_help = "Example:\n  avis export dump/camera.avis --to json -o camera.json")]
     Export {
@@ -314,6 +346,9 @@ pub struct RenderArgs {
     /// Frames to render, `A..B` (half-open), `A..=B` or `N`.
     #[arg(long)]
     pub frames: Option<String>,
+    /// Image size WxH instead of the scene's render.width and render.height (e.g. 256x192).
+    #[arg(long)]
+    pub size: Option<String>,
     /// Quality preset override (draft, default, high, ultra).
     #[arg(long)]
     pub quality: Option<String>,
@@ -358,13 +393,27 @@ fn main() -> ExitCode {
         Command::Replay { dir, node, backend, tol_abs, tol_rel } => {
             commands::replay(&dir, &node, backend.into(), tol_abs, tol_rel, cli.quiet)
         }
-        Command::Reference { scene, spp, seed, frame, output, png, cache, lighting, brdf, visibility, quality } => {
+        Command::Reference {
+            scene,
+            spp,
+            seed,
+            frame,
+            size,
+            output,
+            png,
+            cache,
+            lighting,
+            brdf,
+            visibility,
+            quality,
+        } => {
             let switches = commands::Switches { lighting, brdf, visibility, quality };
             commands::reference(
                 scene.as_deref(),
                 spp,
                 seed,
                 frame,
+                size.as_deref(),
                 &output,
                 png,
                 cache.as_deref(),
@@ -377,18 +426,42 @@ fn main() -> ExitCode {
         }
         Command::FitBrdf { lobes, grid, entries } => commands::fit_brdf(&lobes, grid.as_deref(), entries),
         Command::Bench { replot: Some(dir), .. } => commands::replot(&dir, cli.quiet),
-        Command::Bench { scene, spp, presets_only, size, output, cache, backend, repeat, replot: None } => {
-            commands::bench(
-                scene.as_deref(),
-                &commands::BenchArgs { spp, presets_only, size, output, cache, backend: backend.into(), repeat },
-                cli.quiet,
-            )
-        }
+        Command::Bench {
+            scene,
+            spp,
+            presets_only,
+            size,
+            output,
+            cache,
+            backend,
+            repeat,
+            against_mitsuba,
+            mitsuba_python,
+            mitsuba_max_spp,
+            replot: None,
+        } => commands::bench(
+            scene.as_deref(),
+            &commands::BenchArgs {
+                spp,
+                presets_only,
+                size,
+                output,
+                cache,
+                backend,
+                repeat,
+                against_mitsuba: against_mitsuba
+                    .then_some(commands::MitsubaArgs { python: mitsuba_python, max_spp: mitsuba_max_spp }),
+            },
+            cli.quiet,
+        ),
         Command::Inspect { dir, node } => commands::inspect(&dir, node.as_deref()),
         Command::Compare { image, reference, scene, diff, diff_max } => {
             commands::compare(&image, &reference, scene.as_deref(), diff.as_deref(), diff_max)
         }
         Command::Export { file, to, output } => commands::export(&file, to, output.as_deref(), cli.quiet),
+        Command::ExportMitsuba { scene, frame, size, output } => {
+            commands::export_mitsuba(scene.as_deref(), frame, size.as_deref(), &output, cli.quiet)
+        }
     };
     match result {
         Ok(code) => code,

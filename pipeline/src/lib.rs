@@ -18,6 +18,7 @@ pub mod fsutil;
 pub mod gpu;
 pub mod image_io;
 pub mod metrics;
+pub mod mitsuba;
 pub mod parity;
 pub mod replay;
 pub mod scene;

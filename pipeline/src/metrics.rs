@@ -1,7 +1,8 @@
 //! Image error metrics of the accuracy study (DESIGN §8, "how we measure"):
-//! global relative RMSE, per-pixel relative error percentiles and the mean
-//! signed difference (whether an approximation darkens or brightens), over
-//! all pixels or a mask (e.g. the geometry pixels).
+//! the global relative RMSE (divided by the reference's mean), per-pixel
+//! relative error percentiles, the bias (whether an approximation darkens
+//! or brightens) and the outlier count, over all pixels or a mask (e.g. the
+//! geometry pixels).
 
 use crate::artifact::Image;
 use crate::artifact::image::luminance;
@@ -11,7 +12,11 @@ use crate::artifact::image::luminance;
 pub struct ErrorMetrics {
     /// Pixels compared.
     pub pixels: usize,
-    /// √(Σ |x − r|²) / √(Σ |r|²) over RGB: the global relative RMSE.
+    /// √(mean (x − r)²) / mean(r) over pixels and RGB channels: the global
+    /// relative RMSE of DESIGN §8. Divided by the reference's mean, not its
+    /// RMS: the RMS form reads about 0.7 × as much on typical scenes (bench
+    /// reports written before this change hold that form; their `metric`
+    /// says so).
     pub rel_rmse: f64,
     /// Median of the per-pixel relative error |x − r|_lum / (r_lum + ε).
     pub p50: f64,
@@ -19,12 +24,19 @@ pub struct ErrorMetrics {
     pub p90: f64,
     /// 99th percentile of the same.
     pub p99: f64,
-    /// Σ (x − r) / Σ r over RGB: the mean signed relative difference, > 0
-    /// where the image is brighter than the reference on average. An RMSE
-    /// does not tell a bias from noise; this does. None in reports written
-    /// before it was measured.
+    /// mean(x) / mean(r) − 1 over RGB: the mean signed relative difference,
+    /// > 0 where the image is brighter than the reference on average. An
+    /// RMSE does not tell a bias from noise; this does. None in reports
+    /// written before it was measured.
     #[serde(default)]
     pub bias: Option<f64>,
+    /// Pixels whose mean over channels is under ½ or over 2 × the
+    /// reference's, counted where the reference's exceeds
+    /// [`OUTLIER_FLOOR`] × its mean (DESIGN §8): isolated black or blown
+    /// pixels that an RMSE averages away. None in reports written before
+    /// it was measured.
+    #[serde(default)]
+    pub outliers: Option<usize>,
 }
 
 impl ErrorMetrics {
@@ -32,7 +44,17 @@ impl ErrorMetrics {
     pub fn bias_text(&self) -> String {
         self.bias.map_or_else(|| "–".to_string(), |b| format!("{b:+.4}"))
     }
+
+    /// The outlier count as tables print it, "–" where unknown.
+    pub fn outliers_text(&self) -> String {
+        self.outliers.map_or_else(|| "–".to_string(), |n| n.to_string())
+    }
 }
+
+/// Which reference pixels can hold an outlier: those whose mean over
+/// channels exceeds this fraction of the reference's mean (DESIGN §8), so
+/// that noise in near-black pixels is not counted.
+pub const OUTLIER_FLOOR: f64 = 0.1;
 
 /// ε in the per-pixel relative error, relative to the mean reference
 /// luminance: dark pixels do not explode the percentiles.
@@ -49,16 +71,26 @@ pub fn compare(x: &Image, r: &Image, mask: Option<&[bool]>) -> ErrorMetrics {
     if idx.is_empty() {
         return ErrorMetrics::default();
     }
-    let (mut num, mut den, mut signed, mut sum) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    let (mut num, mut signed, mut sum) = (0.0f64, 0.0f64, 0.0f64);
     for &i in &idx {
         for c in 0..3 {
             let (a, b) = (x.pixels[i][c] as f64, r.pixels[i][c] as f64);
             num += (a - b) * (a - b);
-            den += b * b;
             signed += a - b;
             sum += b;
         }
     }
+    let values = (3 * idx.len()) as f64;
+    let mean = sum / values;
+    let rmse = (num / values).sqrt();
+    let channel_mean = |p: [f32; 3]| p.iter().map(|&c| c as f64).sum::<f64>() / 3.0;
+    let outliers = idx
+        .iter()
+        .filter(|&&i| {
+            let (a, b) = (channel_mean(x.pixels[i]), channel_mean(r.pixels[i]));
+            b > OUTLIER_FLOOR * mean && !(a >= 0.5 * b && a <= 2.0 * b)
+        })
+        .count();
     let mean_lum = idx.iter().map(|&i| luminance(r.pixels[i])).sum::<f64>() / idx.len() as f64;
     let eps = REL_EPSILON * mean_lum.max(1e-12);
     let mut rel: Vec<f64> = idx
@@ -72,11 +104,13 @@ pub fn compare(x: &Image, r: &Image, mask: Option<&[bool]>) -> ErrorMetrics {
     let pct = |q: f64| rel[((q * (rel.len() - 1) as f64).round() as usize).min(rel.len() - 1)];
     ErrorMetrics {
         pixels: idx.len(),
-        rel_rmse: if den > 0.0 { (num / den).sqrt() } else { num.sqrt() },
+        // A black reference has no relative error: the absolute one stands in.
+        rel_rmse: if mean != 0.0 { rmse / mean.abs() } else { rmse },
         p50: pct(0.5),
         p90: pct(0.9),
         p99: pct(0.99),
         bias: Some(if sum != 0.0 { signed / sum } else { signed }),
+        outliers: Some(outliers),
     }
 }
 
@@ -114,7 +148,8 @@ mod tests {
         let r = Image { width: 2, height: 2, pixels: vec![[1.0, 2.0, 3.0]; 4] };
         let x = Image { width: 2, height: 2, pixels: vec![[1.1, 2.2, 3.3]; 4] };
         let m = compare(&x, &r, None);
-        assert!((m.rel_rmse - 0.1).abs() < 1e-6);
+        // √(mean 0.01·r²) / mean r = 0.1 · √(14/3) / 2.
+        assert!((m.rel_rmse - 0.1 * (14.0f64 / 3.0).sqrt() / 2.0).abs() < 1e-6, "{}", m.rel_rmse);
         assert!(m.bias.is_some_and(|b| (b - 0.1).abs() < 1e-6), "{:?}", m.bias);
         assert!((m.p50 - 0.1 / 1.01).abs() < 1e-4 && (m.p99 - m.p50).abs() < 1e-12);
         let masked = compare(&x, &r, Some(&[true, false, false, false]));
@@ -133,5 +168,33 @@ mod tests {
         assert!(compare(&dim, &r, None).bias.is_some_and(|b| (b + 0.05).abs() < 1e-6));
         assert_eq!(compare(&dim, &r, None).bias_text(), "-0.0500");
         assert_eq!(ErrorMetrics::default().bias_text(), "–", "a report from before the bias");
+    }
+
+    /// DESIGN §8 divides by the reference's mean, not its RMS: on a
+    /// reference of 1 and 3 with an error of 1 on the second pixel, the
+    /// RMSE is √(½), the mean 2 (the RMS form would divide by √5).
+    #[test]
+    fn the_rmse_is_divided_by_the_mean() {
+        let r = Image { width: 2, height: 1, pixels: vec![[1.0; 3], [3.0; 3]] };
+        let x = Image { width: 2, height: 1, pixels: vec![[1.0; 3], [4.0; 3]] };
+        let m = compare(&x, &r, None);
+        assert!((m.rel_rmse - 0.5f64.sqrt() / 2.0).abs() < 1e-9, "{}", m.rel_rmse);
+        assert!((m.bias.unwrap() - 0.25).abs() < 1e-9);
+    }
+
+    /// Outliers: under ½ or over 2 × the reference, only where the
+    /// reference exceeds a tenth of its mean; a pixel exactly at ½ or 2 ×
+    /// is not one.
+    #[test]
+    fn outliers_are_counted_where_the_reference_is_bright_enough() {
+        // Reference mean (10 + 10 + 10 + 10 + 0.1·4)/… : pixel 4 is dark (0.01 < 0.1 × mean).
+        let r = Image { width: 5, height: 1, pixels: vec![[10.0; 3], [10.0; 3], [10.0; 3], [10.0; 3], [0.01; 3]] };
+        let x = Image { width: 5, height: 1, pixels: vec![[4.9; 3], [20.1; 3], [5.0; 3], [20.0; 3], [1.0; 3]] };
+        assert_eq!(compare(&x, &r, None).outliers, Some(2));
+        // Per-channel values average first: [0, 0, 30] against [10; 3] has the same mean, no outlier.
+        let y =
+            Image { width: 5, height: 1, pixels: vec![[0.0, 0.0, 30.0], [10.0; 3], [10.0; 3], [10.0; 3], [0.01; 3]] };
+        assert_eq!(compare(&y, &r, None).outliers, Some(0));
+        assert_eq!(ErrorMetrics::default().outliers_text(), "–");
     }
 }

@@ -136,19 +136,22 @@ fn color(p: &ColorParam, uv: [f32; 2], textures: &[Texture]) -> [f32; 3] {
     }
 }
 
-/// α is filtered in log α (DESIGN §2), so that a checker of 0.01 and 0.5
-/// blends to a geometric, not arithmetic, mean at the edges.
-fn alpha(p: &ScalarParam, uv: [f32; 2], textures: &[Texture]) -> f32 {
-    match *p {
-        ScalarParam::Constant(a) => a,
-        ScalarParam::Texture { texture, channel } => {
-            let c = channel as usize;
-            let ln = textures[texture as usize].sample_with(uv, |t| {
-                let mut o = t;
-                o[c] = t[c].max(ALPHA_RANGE.0).ln();
-                o
-            });
-            ln[c].exp()
+impl ScalarParam {
+    /// α at texture coordinate `uv`, before the clamp to [`ALPHA_RANGE`]:
+    /// a texture is filtered in log α (DESIGN §2), so that a checker of
+    /// 0.01 and 0.5 blends to a geometric, not arithmetic, mean at the edges.
+    pub fn alpha_at(&self, uv: [f32; 2], textures: &[Texture]) -> f32 {
+        match *self {
+            ScalarParam::Constant(a) => a,
+            ScalarParam::Texture { texture, channel } => {
+                let c = channel as usize;
+                let ln = textures[texture as usize].sample_with(uv, |t| {
+                    let mut o = t;
+                    o[c] = t[c].max(ALPHA_RANGE.0).ln();
+                    o
+                });
+                ln[c].exp()
+            }
         }
     }
 }
@@ -165,7 +168,7 @@ impl Material {
     pub fn eval(&self, uv: [f32; 2], textures: &[Texture]) -> BrdfParams {
         let (rho_d, rho_s, a, fresnel) = match self {
             Material::Avis { diffuse, specular, alpha: a, fresnel, .. } => {
-                (color(diffuse, uv, textures), color(specular, uv, textures), alpha(a, uv, textures), *fresnel)
+                (color(diffuse, uv, textures), color(specular, uv, textures), a.alpha_at(uv, textures), *fresnel)
             }
             Material::MetallicRoughness { base_color, base_texture, metallic, roughness, mr_texture, .. } => {
                 let mut base = *base_color;

@@ -25,7 +25,7 @@ pub use camera::Camera;
 pub use environment::{EnvTransform, EnvironmentMap, direction_of_uv, uv_of_direction};
 pub use image::Image;
 pub use lighting_sg::{LightingSg, SgLobe};
-pub use material::{BrdfParams, ColorParam, Fresnel, Material, ScalarParam, Texture};
+pub use material::{ALPHA_RANGE, BrdfParams, ColorParam, Fresnel, Material, ScalarParam, Texture};
 pub use posed_scene::{Aabb, PosedObject, PosedScene};
 pub use sample_set::{NO_PARENT, Sample, SampleSet};
 pub use scene_asset::{Keyframe, Mesh, ObjectDesc, SceneAsset, Trs};

@@ -123,6 +123,23 @@ impl Scene {
             .expect("camera validated on load")
     }
 
+    /// The time of frame `frame` in seconds (frame / fps).
+    pub fn frame_time(&self, frame: u32) -> f32 {
+        frame as f32 / self.render.fps
+    }
+
+    /// The scene posed at frame `frame`: the objects at its time and the
+    /// map at its rotation (what the planner's `pose_scene` node of that
+    /// frame outputs).
+    pub fn posed_at(&self, frame: u32) -> crate::artifact::PosedScene {
+        let t = self.frame_time(frame);
+        let mut posed = pose::pose(&self.asset, t);
+        if self.environment_rotates() {
+            posed.environment.rotate_y_deg = self.environment_rotation_at(t);
+        }
+        posed
+    }
+
     /// Whether any object has keyframes.
     pub fn is_animated(&self) -> bool {
         self.asset.objects.iter().any(|o| !o.keyframes.is_empty())

@@ -37,6 +37,8 @@ pub struct BenchOptions {
     /// as a slower configuration. The image is the first run's; every
     /// repeat must give the same bits (the pipeline is deterministic).
     pub repeat: u32,
+    /// `--against-mitsuba`: the Mitsuba to compare with and how.
+    pub against_mitsuba: Option<(avis_pipeline::mitsuba::runner::Mitsuba, super::versus::VersusOptions)>,
 }
 
 /// One run of the pipeline.
@@ -101,7 +103,22 @@ pub struct BenchReport {
     pub contributions: Vec<Contribution>,
     /// The pipeline runs.
     pub rows: Vec<BenchRow>,
+    /// How `rel_rmse` was normalised: "mean" (DESIGN §8); reports written
+    /// before it was, which divided by the reference's RMS, read "rms".
+    #[serde(default = "rms")]
+    pub metric: String,
+    /// The comparison with Mitsuba 3 (`--against-mitsuba`).
+    #[serde(default)]
+    pub mitsuba: Option<super::versus::Versus>,
 }
+
+/// The normalisation of reports that do not name theirs.
+fn rms() -> String {
+    "rms".into()
+}
+
+/// The normalisation this avis writes.
+pub const METRIC: &str = "mean";
 
 /// Peak RSS (VmHWM) in MiB, and a reset of it (Linux; 0 elsewhere).
 fn peak_rss_mib(reset: bool) -> f64 {
@@ -314,6 +331,22 @@ pub fn bench(
         ));
         rows.push(row);
     }
+    let mitsuba = match &opts.against_mitsuba {
+        Some((m, v)) => {
+            let mut reference_of = |frame: u32| -> Result<(Image, Vec<bool>), super::versus::VersusError> {
+                if frame == 0 {
+                    return Ok((reference.clone(), mask.clone()));
+                }
+                let req = ReferenceRequest { frame, ..req(1, None, Switches::default()) };
+                let (img, _) = reference_frame(scene, &req, reference_exec, none)
+                    .map_err(|e| super::versus::VersusError::Reference { frame, message: e.to_string() })?;
+                let m = geometry_mask(&scene.posed_at(frame), &scene.camera_at(frame));
+                Ok((img, m))
+            };
+            Some(super::versus::against_mitsuba(scene, &mut reference_of, m, v, log)?)
+        }
+        None => None,
+    };
     Ok(BenchReport {
         scene: scene.file.clone(),
         width: camera.width,
@@ -324,6 +357,8 @@ pub fn bench(
         reference_noise,
         contributions,
         rows,
+        metric: METRIC.into(),
+        mitsuba,
     })
 }
 

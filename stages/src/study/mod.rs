@@ -7,6 +7,7 @@ pub mod bench;
 pub mod mask;
 pub mod report;
 pub mod run;
+pub mod versus;
 
 pub use mask::geometry_mask;
 pub use run::{ReferenceRequest, Rendered, StudyError, Switches, frame_options, reference_frame, render_frame};

@@ -66,13 +66,18 @@ pub fn csv(r: &BenchReport) -> String {
 /// The README's table: one row per run.
 pub fn markdown(r: &BenchReport) -> String {
     let mut s = format!(
-        "{} at {}×{}; reference {} spp (own noise {:.4}){}.\n\n",
+        "{} at {}×{}; reference {} spp (own noise {:.4}){}; {}.\n\n",
         r.scene,
         r.width,
         r.height,
         r.reference_spp,
         r.reference_noise,
-        if r.repeat > 1 { format!("; times are each stage's fastest of {} runs", r.repeat) } else { String::new() }
+        if r.repeat > 1 { format!("; times are each stage's fastest of {} runs", r.repeat) } else { String::new() },
+        if r.metric == "rms" {
+            "rel. RMSE divided by the reference's RMS (a report from before DESIGN §8's metric: it reads about 0.7 × §8's)"
+        } else {
+            "rel. RMSE as DESIGN §8 (divided by the reference's mean)"
+        }
     );
     if !r.contributions.is_empty() {
         s += "| approximation alone (default preset) | rel. RMSE, geometry | bias, geometry | rel. RMSE, all |\n|---|---|---|---|\n";
@@ -111,7 +116,115 @@ pub fn markdown(r: &BenchReport) -> String {
             top.join(", ")
         );
     }
+    if let Some(v) = &r.mitsuba {
+        s += "\nAgainst Mitsuba 3: ";
+        s += &super::versus::markdown(v);
+    }
     s
+}
+
+/// Mitsuba's renders, one line each (`mitsuba.csv`).
+fn mitsuba_csv(v: &super::versus::Versus) -> String {
+    let mut s =
+        String::from("frame,sampler,spp,seconds,rel_rmse_all,bias_all,outliers_all,rel_rmse_geometry,bias_geometry\n");
+    for p in &v.points {
+        s += &format!(
+            "{},{},{},{:.4},{:.5},{},{},{:.5},{}\n",
+            p.frame,
+            p.sampler,
+            p.spp,
+            p.seconds,
+            p.all.rel_rmse,
+            csv_number(p.all.bias),
+            p.all.outliers.map(|n| n.to_string()).unwrap_or_default(),
+            p.geometry.rel_rmse,
+            csv_number(p.geometry.bias)
+        );
+    }
+    s
+}
+
+/// The chart of the presets against Mitsuba's curves: time (log) against
+/// error over all pixels (log), both whole processes.
+fn draw_mitsuba<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    r: &BenchReport,
+    v: &super::versus::Versus,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    // An animation's chart shows the first compared frame's curves (the
+    // table has every frame's figures).
+    let first = v.frames.first().copied().unwrap_or(0);
+    let points: Vec<&super::versus::MitsubaPoint> = v.points.iter().filter(|p| p.frame == first).collect();
+    let times = points.iter().map(|p| p.seconds).chain(v.presets.iter().map(|p| p.avis_s));
+    let errors = points.iter().map(|p| p.all.rel_rmse).chain(v.presets.iter().map(|p| p.all.rel_rmse));
+    let (tmin, tmax) = times.fold((f64::INFINITY, 0.0f64), |(a, b), t| (a.min(t), b.max(t)));
+    let (emin, emax) = errors.fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("{}: avis against Mitsuba 3 ({})", r.scene.rsplit('/').next().unwrap_or(&r.scene), v.variant),
+            ("sans-serif", 22),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(
+            (tmin.max(1e-3) * 0.8..tmax * 1.25).log_scale(),
+            (emin.max(1e-5) * 0.8..emax * 1.25).log_scale(),
+        )
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("wall time per image, whole process (s)")
+        .y_desc("relative RMSE, all pixels")
+        .label_style(("sans-serif", 14))
+        .x_labels(40)
+        .y_labels(40)
+        .x_max_light_lines(1)
+        .y_max_light_lines(1)
+        .x_label_formatter(&one_two_five)
+        .y_label_formatter(&one_two_five)
+        .draw()
+        .map_err(e)?;
+    let colours = [RGBColor(0, 140, 60), RGBColor(230, 120, 0), RGBColor(140, 0, 140)];
+    let samplers: Vec<&String> = {
+        let mut s: Vec<&String> = points.iter().map(|p| &p.sampler).collect();
+        s.dedup();
+        s
+    };
+    for (k, sampler) in samplers.iter().enumerate() {
+        let colour = colours[k % colours.len()];
+        let curve: Vec<(f64, f64)> =
+            points.iter().filter(|p| &p.sampler == *sampler).map(|p| (p.seconds, p.all.rel_rmse)).collect();
+        chart
+            .draw_series(LineSeries::new(curve.clone(), colour.stroke_width(2)))
+            .map_err(e)?
+            .label(format!("Mitsuba, {sampler}"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2)));
+        chart.draw_series(curve.into_iter().map(|p| Circle::new(p, 3, colour.filled()))).map_err(e)?;
+    }
+    chart
+        .draw_series(v.presets.iter().map(|p| {
+            EmptyElement::at((p.avis_s, p.all.rel_rmse))
+                + Circle::new((0, 0), 6, BLUE.filled())
+                + Text::new(p.preset.clone(), (8, -14), ("sans-serif", 14))
+        }))
+        .map_err(e)?
+        .label("avis presets")
+        .legend(|(x, y)| Circle::new((x + 8, y), 5, BLUE.filled()));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .draw()
+        .map_err(e)?;
+    root.present().map_err(e)
 }
 
 fn draw<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, r: &BenchReport) -> Result<(), String>
@@ -263,7 +376,9 @@ pub fn read(dir: &Path) -> Result<BenchReport, String> {
         .map_err(|e| format!("{}: not a bench report of this avis ({e}); re-run `avis bench`", path.display()))
 }
 
-/// Writes `bench.csv`, `bench.json`, `bench.md`, `bench.png` and `bench.svg` into `dir`.
+/// Writes `bench.csv`, `bench.json`, `bench.md`, `bench.png` and `bench.svg`
+/// into `dir`, and with a Mitsuba comparison `mitsuba.csv`, `mitsuba.png`
+/// and `mitsuba.svg`.
 pub fn write_all(r: &BenchReport, dir: &Path) -> Result<(), String> {
     register_font();
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -279,6 +394,13 @@ pub fn write_all(r: &BenchReport, dir: &Path) -> Result<(), String> {
         draw(BitMapBackend::new(&png, (960, 600)).into_drawing_area(), r)?;
         let svg = dir.join("bench.svg");
         draw(SVGBackend::new(&svg, (960, 600)).into_drawing_area(), r)?;
+    }
+    if let Some(v) = r.mitsuba.as_ref().filter(|v| !v.points.is_empty()) {
+        put("mitsuba.csv", mitsuba_csv(v).as_bytes())?;
+        let png = dir.join("mitsuba.png");
+        draw_mitsuba(BitMapBackend::new(&png, (960, 600)).into_drawing_area(), r, v)?;
+        let svg = dir.join("mitsuba.svg");
+        draw_mitsuba(SVGBackend::new(&svg, (960, 600)).into_drawing_area(), r, v)?;
     }
     Ok(())
 }

@@ -30,6 +30,9 @@ pub enum StudyError {
     /// pipeline is deterministic, whatever the thread count).
     #[error("bench --repeat: {0} gave another image than the first run; please report this with the scene")]
     Nondeterministic(String),
+    /// `--against-mitsuba`: the export, Mitsuba or an avis run failed.
+    #[error("--against-mitsuba: {0}")]
+    Versus(#[from] super::versus::VersusError),
 }
 
 /// The reference's three switches (false: exact).
