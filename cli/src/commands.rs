@@ -369,13 +369,14 @@ pub fn compare(
     }
     let print = |what: &str, m: &metrics::ErrorMetrics| {
         say!(
-            "{what:<9} pixels {:>8}  rel. RMSE {:.4}  per-pixel rel. error p50 {:.4} p90 {:.4} p99 {:.4}  bias {}",
+            "{what:<9} pixels {:>8}  rel. RMSE {:.4}  per-pixel rel. error p50 {:.4} p90 {:.4} p99 {:.4}  bias {}  outliers {}",
             m.pixels,
             m.rel_rmse,
             m.p50,
             m.p90,
             m.p99,
-            m.bias_text()
+            m.bias_text(),
+            m.outliers_text()
         )
     };
     print("all", &metrics::compare(&x, &r, None))?;

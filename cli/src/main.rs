@@ -210,7 +210,7 @@ enum Command {
         #[arg(long)]
         node: Option<String>,
     },
-    /// Compare an image with a reference: relative RMSE and per-pixel error percentiles.
+    /// Compare an image with a reference: relative RMSE (over the reference's mean), per-pixel error percentiles, bias, outliers.
     #[command(
         after_help = "Example:\n  avis compare out.exr ref.exr --scene fixtures/scenes/default.toml\nWith --scene, the errors over the geometry pixels (centre ray hits an object) are printed too."
     )]

@@ -222,3 +222,81 @@ fn a_closed_stdout_ends_the_command_quietly() {
     assert!(o.status.success(), "status {:?}: {stderr}", o.status);
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+/// `export-mitsuba` writes the XML and its folder; a scene Mitsuba cannot
+/// express, a missing Python and a failing Mitsuba are clear errors with
+/// exit 2, and none leaves anything in the output directory or harms an
+/// earlier export.
+#[test]
+fn mitsuba_bad_input_is_a_clear_error_and_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let city = fixtures().join("scenes/glossy_city.toml");
+    let o = avis(&["export-mitsuba", city.to_str().unwrap(), "--size", "32x24", "-o", "m/city.xml"], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let xml = std::fs::read_to_string(dir.path().join("m/city.xml")).unwrap();
+    assert!(xml.contains("<default name=\"resx\" value=\"32\"/>"), "{xml}");
+    let studio = fixtures().join("scenes/glossy_studio.toml");
+    let o = avis(&["export-mitsuba", studio.to_str().unwrap(), "-o", "m/city.xml"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("schlick") && text(&o).contains("suzanne"), "{}", text(&o));
+    assert_eq!(std::fs::read_to_string(dir.path().join("m/city.xml")).unwrap(), xml, "the earlier export stands");
+    let names: Vec<String> = std::fs::read_dir(dir.path().join("m"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into())
+        .collect();
+    assert_eq!(names.len(), 2, "{names:?}");
+    // No Python at that path: the bench says so before it renders anything.
+    let o = avis(
+        &[
+            "bench",
+            city.to_str().unwrap(),
+            "--size",
+            "8x6",
+            "--presets-only",
+            "--against-mitsuba",
+            "--mitsuba-python",
+            "/no/python",
+            "-o",
+            "b",
+        ],
+        dir.path(),
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("/no/python") && text(&o).contains("install-mitsuba.sh"), "{}", text(&o));
+    assert!(!dir.path().join("b").exists(), "nothing written");
+    // A "Python" that cannot import Mitsuba: the same error, naming it.
+    let fake = dir.path().join("fake-python");
+    std::fs::write(&fake, "#!/bin/sh\necho 'No module named mitsuba' >&2\nexit 1\n").unwrap();
+    let mut perms = std::fs::metadata(&fake).unwrap().permissions();
+    std::os::unix::fs::PermissionsExt::set_mode(&mut perms, 0o755);
+    std::fs::set_permissions(&fake, perms).unwrap();
+    let o = avis(
+        &[
+            "bench",
+            city.to_str().unwrap(),
+            "--size",
+            "8x6",
+            "--presets-only",
+            "--against-mitsuba",
+            "--mitsuba-python",
+            fake.to_str().unwrap(),
+            "-o",
+            "b",
+        ],
+        dir.path(),
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("No module named mitsuba"), "{}", text(&o));
+    // A Mitsuba that fails mid-render.
+    let scene = dir.path().join("m/city.xml");
+    let runner = avis_pipeline::mitsuba::runner::Mitsuba {
+        python: fake.clone(),
+        libllvm: None,
+        version: "fake".into(),
+        variant: "scalar_rgb".into(),
+    };
+    let e = runner.render(&scene, 4, "independent", 0, &dir.path().join("out.exr")).unwrap_err().to_string();
+    assert!(e.contains("Mitsuba failed") && e.contains("No module named mitsuba"), "{e}");
+    assert!(!dir.path().join("out.exr").exists());
+}

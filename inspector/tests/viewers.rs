@@ -235,6 +235,11 @@ fn image_difference_against_another_image_of_the_dump() {
     }
     let (art, header) = avis_pipeline::codec::read_file(&dir.join("shading.avis")).unwrap();
     let avis_pipeline::AnyArtifact::Image(mut img) = art else { panic!("image") };
+    // x = r / 1.1 everywhere: the RMSE is (1 − 1/1.1) · RMS(r), divided by mean(r) (DESIGN §8).
+    let values: Vec<f64> = img.pixels.iter().flatten().map(|&c| 1.1 * c as f64).collect();
+    let mean = values.iter().sum::<f64>() / values.len() as f64;
+    let rms = (values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64).sqrt();
+    let expected = format!("against reference: rel. RMSE {:.4}", (1.0 - 1.0 / 1.1) * rms / mean);
     for p in &mut img.pixels {
         *p = p.map(|c| c * 1.1);
     }
@@ -260,8 +265,7 @@ fn image_difference_against_another_image_of_the_dump() {
     app.states.image.compare_with = Some(reference);
     let mut h = harness(app);
     h.run();
-    // x = r / 1.1 everywhere: relative RMSE 1 − 1/1.1 = 0.0909.
-    h.get_by_label_contains("against reference: rel. RMSE 0.0909");
+    h.get_by_label_contains(&expected);
     h.get_by_label("difference");
     h.snapshot_options("image_difference", &opts());
 }

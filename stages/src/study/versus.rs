@@ -416,6 +416,7 @@ mod tests {
         assert!((t - 8.0).abs() < 1e-9 && !bound, "{t}");
         assert_eq!(time_to_error(&curve, 0.1), Some((1.0, true)), "below the first render: its time, a bound");
         assert_eq!(time_to_error(&curve, 0.01), None, "past the last render: not reached");
-        assert_eq!(time_to_error(&curve, 0.02), Some((16.0, false)));
+        let (t, bound) = time_to_error(&curve, 0.02).unwrap();
+        assert!((t - 16.0).abs() < 1e-9 && !bound, "{t}: a render's own error reads its own time");
     }
 }
