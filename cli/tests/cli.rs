@@ -247,21 +247,11 @@ fn mitsuba_bad_input_is_a_clear_error_and_leaves_nothing() {
         .collect();
     assert_eq!(names.len(), 2, "{names:?}");
     // No Python at that path: the bench says so before it renders anything.
-    let o = avis(
-        &[
-            "bench",
-            city.to_str().unwrap(),
-            "--size",
-            "8x6",
-            "--presets-only",
-            "--against-mitsuba",
-            "--mitsuba-python",
-            "/no/python",
-            "-o",
-            "b",
-        ],
-        dir.path(),
-    );
+    let bench_with = |python: &str| {
+        let args = ["bench", city.to_str().unwrap(), "--size", "8x6", "--presets-only", "--against-mitsuba"];
+        avis(&[&args[..], &["--mitsuba-python", python, "-o", "b"]].concat(), dir.path())
+    };
+    let o = bench_with("/no/python");
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains("/no/python") && text(&o).contains("install-mitsuba.sh"), "{}", text(&o));
     assert!(!dir.path().join("b").exists(), "nothing written");
@@ -271,21 +261,7 @@ fn mitsuba_bad_input_is_a_clear_error_and_leaves_nothing() {
     let mut perms = std::fs::metadata(&fake).unwrap().permissions();
     std::os::unix::fs::PermissionsExt::set_mode(&mut perms, 0o755);
     std::fs::set_permissions(&fake, perms).unwrap();
-    let o = avis(
-        &[
-            "bench",
-            city.to_str().unwrap(),
-            "--size",
-            "8x6",
-            "--presets-only",
-            "--against-mitsuba",
-            "--mitsuba-python",
-            fake.to_str().unwrap(),
-            "-o",
-            "b",
-        ],
-        dir.path(),
-    );
+    let o = bench_with(fake.to_str().unwrap());
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains("No module named mitsuba"), "{}", text(&o));
     // A Mitsuba that fails mid-render.

@@ -25,8 +25,8 @@ pub struct ErrorMetrics {
     /// 99th percentile of the same.
     pub p99: f64,
     /// mean(x) / mean(r) − 1 over RGB: the mean signed relative difference,
-    /// > 0 where the image is brighter than the reference on average. An
-    /// RMSE does not tell a bias from noise; this does. None in reports
+    /// positive where the image is brighter than the reference on average.
+    /// An RMSE does not tell a bias from noise; this does. None in reports
     /// written before it was measured.
     #[serde(default)]
     pub bias: Option<f64>,

@@ -163,6 +163,7 @@ mod tests {
     fn the_blend_gives_back_both_albedos() {
         let tex =
             Texture { name: "t".into(), width: 2, height: 1, texels: vec![[0.1, 0.6, 0.3, 1.0], [0.9, 0.0, 0.2, 1.0]] };
+        let textures = std::slice::from_ref(&tex);
         let cases = [
             (ColorParam::Constant([0.6, 0.45, 0.3]), ColorParam::Constant([0.4; 3])),
             (ColorParam::Texture(0), ColorParam::Constant([0.3, 0.2, 0.1])),
@@ -170,7 +171,7 @@ mod tests {
         ];
         for (d, s) in cases {
             let Bsdf::Blend { weight: w, reflectance, specular, .. } =
-                map(&avis(d, s, Fresnel::None), &[tex.clone()]).expect("expressible")
+                map(&avis(d, s, Fresnel::None), textures).expect("expressible")
             else {
                 panic!("a blend for ρd, ρs > 0")
             };
@@ -178,13 +179,13 @@ mod tests {
             for texel in 0..2 {
                 let want_d = match d {
                     ColorParam::Constant(c) => c,
-                    ColorParam::Texture(_) => value(&Input::Color { texture: 0, factor: 1.0 }, &[tex.clone()], texel),
+                    ColorParam::Texture(_) => value(&Input::Color { texture: 0, factor: 1.0 }, textures, texel),
                 };
                 let want_s = match s {
                     ColorParam::Constant(c) => c,
-                    ColorParam::Texture(_) => value(&Input::Color { texture: 0, factor: 1.0 }, &[tex.clone()], texel),
+                    ColorParam::Texture(_) => value(&Input::Color { texture: 0, factor: 1.0 }, textures, texel),
                 };
-                let (r, sp) = (value(&reflectance, &[tex.clone()], texel), value(&specular, &[tex.clone()], texel));
+                let (r, sp) = (value(&reflectance, textures, texel), value(&specular, textures, texel));
                 for c in 0..3 {
                     assert!(((1.0 - w) * r[c] - want_d[c]).abs() < 1e-6, "{d:?} {s:?}");
                     assert!((w * sp[c] - want_s[c]).abs() < 1e-6, "{d:?} {s:?}");

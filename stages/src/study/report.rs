@@ -160,8 +160,9 @@ where
     // table has every frame's figures).
     let first = v.frames.first().copied().unwrap_or(0);
     let points: Vec<&super::versus::MitsubaPoint> = v.points.iter().filter(|p| p.frame == first).collect();
-    let times = points.iter().map(|p| p.seconds).chain(v.presets.iter().map(|p| p.avis_s));
-    let errors = points.iter().map(|p| p.all.rel_rmse).chain(v.presets.iter().map(|p| p.all.rel_rmse));
+    let ran: Vec<&super::versus::PresetVersus> = v.presets.iter().filter(|p| p.failed.is_none()).collect();
+    let times = points.iter().map(|p| p.seconds).chain(ran.iter().map(|p| p.avis_s));
+    let errors = points.iter().map(|p| p.all.rel_rmse).chain(ran.iter().map(|p| p.all.rel_rmse));
     let (tmin, tmax) = times.fold((f64::INFINITY, 0.0f64), |(a, b), t| (a.min(t), b.max(t)));
     let (emin, emax) = errors.fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
     let mut chart = ChartBuilder::on(&root)
@@ -208,7 +209,7 @@ where
         chart.draw_series(curve.into_iter().map(|p| Circle::new(p, 3, colour.filled()))).map_err(e)?;
     }
     chart
-        .draw_series(v.presets.iter().map(|p| {
+        .draw_series(v.presets.iter().filter(|p| p.failed.is_none()).map(|p| {
             EmptyElement::at((p.avis_s, p.all.rel_rmse))
                 + Circle::new((0, 0), 6, BLUE.filled())
                 + Text::new(p.preset.clone(), (8, -14), ("sans-serif", 14))
@@ -216,14 +217,7 @@ where
         .map_err(e)?
         .label("avis presets")
         .legend(|(x, y)| Circle::new((x + 8, y), 5, BLUE.filled()));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .draw()
-        .map_err(e)?;
+    legend(&mut chart).map_err(e)?;
     root.present().map_err(e)
 }
 
@@ -317,6 +311,17 @@ where
         .map_err(e)?
         .label("reference's own noise")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK));
+    legend(&mut chart).map_err(e)?;
+    root.present().map_err(e)
+}
+
+/// The charts' legend: upper right, on a light box.
+fn legend<'a, DB: DrawingBackend + 'a, X: Ranged, Y: Ranged>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+where
+    DB::ErrorType: 'static,
+{
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
@@ -324,8 +329,6 @@ where
         .border_style(BLACK)
         .label_font(("sans-serif", 13))
         .draw()
-        .map_err(e)?;
-    root.present().map_err(e)
 }
 
 /// An axis value's label if it is 1, 2 or 5 × 10ᵏ, else none.

@@ -105,6 +105,10 @@ pub struct PresetVersus {
     /// Each compared frame: (frame, avis's rel. RMSE, Mitsuba's time to it).
     #[serde(default)]
     pub frames: Vec<(u32, f64, Option<f64>)>,
+    /// Why `avis render` of this preset failed (killed, out of memory, …):
+    /// then it has no figures, and the other presets are still compared.
+    #[serde(default)]
+    pub failed: Option<String>,
 }
 
 /// The comparison.
@@ -193,6 +197,20 @@ pub fn time_to_error(points: &[(f64, f64)], target: f64) -> Option<(f64, bool)> 
     Some(((t0.ln() + s * (t1.ln() - t0.ln())).exp(), false))
 }
 
+/// Whether a process was killed by SIGKILL (with nothing said, the
+/// kernel's out-of-memory killer's way).
+fn killed(status: &std::process::ExitStatus) -> bool {
+    #[cfg(unix)]
+    {
+        std::os::unix::process::ExitStatusExt::signal(status) == Some(9)
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = status;
+        false
+    }
+}
+
 /// Runs `avis render` for `preset` as one process over the whole
 /// sequence; its wall time and the images of `frames`.
 fn avis_render(
@@ -222,9 +240,11 @@ fn avis_render(
     let output = cmd.output().map_err(|e| VersusError::Avis(format!("cannot run {}: {e}", opts.avis.display())))?;
     let secs = start.elapsed().as_secs_f64();
     if !output.status.success() {
+        let killed = killed(&output.status);
         return Err(VersusError::Avis(format!(
-            "avis render --quality {preset} failed ({}): {}",
+            "avis render --quality {preset} failed ({}{}): {}",
             output.status,
+            if killed { ", killed: out of memory?" } else { "" },
             String::from_utf8_lossy(&output.stderr).trim()
         )));
     }
@@ -252,12 +272,37 @@ pub fn against_mitsuba(
     for preset in ["draft", "default", "high", "ultra"] {
         let mut best = f64::INFINITY;
         let mut images = None;
+        let mut failed = None;
         for _ in 0..opts.repeat.max(1) {
-            let (secs, imgs) = avis_render(scene, opts, preset, &frames)?;
-            best = best.min(secs);
-            images.get_or_insert(imgs);
+            match avis_render(scene, opts, preset, &frames) {
+                Ok((secs, imgs)) => {
+                    best = best.min(secs);
+                    images.get_or_insert(imgs);
+                }
+                // A preset the machine cannot run (killed for memory) is reported, not fatal.
+                Err(VersusError::Avis(why)) => {
+                    log(&format!("avis {preset:<8} failed: {why}"));
+                    failed = Some(why);
+                    break;
+                }
+                Err(e) => return Err(e),
+            }
         }
-        let images = images.expect("at least one run");
+        let Some(images) = images.filter(|_| failed.is_none()) else {
+            presets.push(PresetVersus {
+                preset: preset.into(),
+                avis_s: 0.0,
+                all: ErrorMetrics::default(),
+                geometry: ErrorMetrics::default(),
+                mitsuba_s: None,
+                mitsuba_at_most: false,
+                sampler: None,
+                ratio: None,
+                frames: Vec::new(),
+                failed,
+            });
+            continue;
+        };
         let all: Vec<ErrorMetrics> = images.iter().zip(&refs).map(|(x, (r, _))| compare(x, r, None)).collect();
         let geometry: Vec<ErrorMetrics> = images.iter().zip(&refs).map(|(x, (r, m))| compare(x, r, Some(m))).collect();
         let avis_s = best / per_frame;
@@ -273,13 +318,18 @@ pub fn against_mitsuba(
             sampler: None,
             ratio: None,
             frames: frames.iter().zip(&all).map(|(&f, m)| (f, m.rel_rmse, None)).collect(),
+            failed: None,
         });
+    }
+    let ran: Vec<&PresetVersus> = presets.iter().filter(|p| p.failed.is_none()).collect();
+    if ran.is_empty() {
+        return Err(VersusError::Avis("no preset rendered: nothing to compare with".into()));
     }
     let mut points = Vec::new();
     for (k, &frame) in frames.iter().enumerate() {
         let (r, mask) = &refs[k];
         // The best preset's error on this frame: Mitsuba runs past 4096 spp until below it.
-        let target = presets.iter().map(|p| p.frames[k].1).fold(f64::INFINITY, f64::min);
+        let target = ran.iter().map(|p| p.frames[k].1).fold(f64::INFINITY, f64::min);
         let xml = opts.work.join(format!("mitsuba_f{frame:04}")).join("scene.xml");
         avis_pipeline::mitsuba::export(scene, frame, &xml)?;
         for sampler in &opts.samplers {
@@ -309,7 +359,7 @@ pub fn against_mitsuba(
             }
         }
     }
-    for p in &mut presets {
+    for p in presets.iter_mut().filter(|p| p.failed.is_none()) {
         for sampler in &opts.samplers {
             // Every compared frame must reach its error on this sampler.
             let mut times = Vec::new();
@@ -382,6 +432,10 @@ pub fn markdown(v: &Versus) -> String {
     s += "| preset | avis (s, whole process) | rel. RMSE, all | bias | outliers | Mitsuba to the same error (s) | sampler | Mitsuba / avis |\n";
     s += "|---|---|---|---|---|---|---|---|\n";
     for p in &v.presets {
+        if let Some(why) = &p.failed {
+            s += &format!("| {} | failed: {} | | | | | | |\n", p.preset, why.replace('|', "/"));
+            continue;
+        }
         let (t, ratio) = match (p.mitsuba_s, p.ratio) {
             (Some(t), Some(r)) if p.mitsuba_at_most => (format!("≤ {t:.2}"), format!("≤ {r:.2}")),
             (Some(t), Some(r)) => (format!("{t:.2}"), format!("{r:.2}")),
