@@ -1,7 +1,7 @@
 //! The subcommands: each loads what it needs, calls the library, prints a summary.
 
 use crate::progress::NodeProgress;
-use crate::{ExportArg, RenderArgs, default_scene};
+use crate::{BenchArgs, ExportArg, RenderArgs, default_scene};
 use anyhow::{Context, Result, bail};
 use avis_pipeline::cache::DiskCache;
 use avis_pipeline::executor::{CacheStatus, RunOutput};
@@ -226,37 +226,10 @@ pub fn replay(
     }
 }
 
-/// The options of `avis bench`.
-pub struct BenchArgs {
-    /// Reference paths per pixel.
-    pub spp: u32,
-    /// Presets only.
-    pub presets_only: bool,
-    /// `WxH` override.
-    pub size: Option<String>,
-    /// Output directory.
-    pub output: PathBuf,
-    /// Reference cache.
-    pub cache: Option<PathBuf>,
-    /// Backend of the pipeline runs.
-    pub backend: crate::BackendArg,
-    /// Runs per configuration.
-    pub repeat: u32,
-    /// `--against-mitsuba` and its options.
-    pub against_mitsuba: Option<MitsubaArgs>,
-}
-
-/// The options of `avis bench --against-mitsuba`.
-pub struct MitsubaArgs {
-    /// `--mitsuba-python`.
-    pub python: Option<PathBuf>,
-    /// `--mitsuba-max-spp`.
-    pub max_spp: u32,
-}
-
 /// `avis bench`.
-pub fn bench(scene_arg: Option<&Path>, args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
+pub fn bench(args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
     use avis_stages::study::{bench, report};
+    let scene_arg = args.scene.as_deref();
     let (spp, presets_only, output, cache, backend) =
         (args.spp, args.presets_only, args.output.as_path(), args.cache.as_deref(), args.backend.into());
     if spp == 0 {
@@ -272,19 +245,20 @@ pub fn bench(scene_arg: Option<&Path>, args: &BenchArgs, quiet: bool) -> Result<
             reference_exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);
     }
     // Mitsuba is looked for before the long run, so that a missing one fails at once.
-    let work = tempfile::Builder::new().prefix("avis-versus-").tempdir().context("creating a scratch directory")?;
-    let against_mitsuba = match &args.against_mitsuba {
+    let work = match args.against_mitsuba {
+        true => {
+            Some(tempfile::Builder::new().prefix("avis-versus-").tempdir().context("creating a scratch directory")?)
+        }
+        false => None,
+    };
+    let against_mitsuba = match &work {
         None => None,
-        Some(m) => {
-            if !(avis_stages::study::versus::MIN_LAST_SPP..=1 << 24).contains(&m.max_spp) {
-                bail!(
-                    "--mitsuba-max-spp {}: use {} to {}",
-                    m.max_spp,
-                    avis_stages::study::versus::MIN_LAST_SPP,
-                    1 << 24
-                );
+        Some(work) => {
+            let max_spp = args.mitsuba_max_spp;
+            if !(avis_stages::study::versus::MIN_LAST_SPP..=1 << 24).contains(&max_spp) {
+                bail!("--mitsuba-max-spp {}: use {} to {}", max_spp, avis_stages::study::versus::MIN_LAST_SPP, 1 << 24);
             }
-            let mitsuba = avis_pipeline::mitsuba::runner::Mitsuba::find(m.python.as_deref(), "llvm_ad_rgb")?;
+            let mitsuba = avis_pipeline::mitsuba::runner::Mitsuba::find(args.mitsuba_python.as_deref(), "llvm_ad_rgb")?;
             // Fail before the long run, not after it, on a scene Mitsuba cannot express.
             avis_pipeline::mitsuba::export(&scene, 0, &work.path().join("check/scene.xml"))?;
             let backend = match args.backend {
@@ -298,7 +272,7 @@ pub fn bench(scene_arg: Option<&Path>, args: &BenchArgs, quiet: bool) -> Result<
                 backend: backend.into(),
                 repeat: args.repeat,
                 samplers: vec!["independent".into(), "ldsampler".into()],
-                max_spp: m.max_spp,
+                max_spp,
                 work: work.path().to_path_buf(),
             };
             Some((mitsuba, opts))

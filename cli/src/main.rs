@@ -163,44 +163,7 @@ enum Command {
     #[command(
         after_help = "Examples:\n  avis bench fixtures/scenes/default.toml --spp 1024 -o bench/ --cache ~/.cache/avis\n  avis bench --replot bench/                  redraw the chart and tables from bench/bench.json\nWrites bench.csv, bench.json, bench.md, bench.png and bench.svg into the output directory."
     )]
-    Bench {
-        /// Scene file (TOML); none: the built-in default scene.
-        scene: Option<PathBuf>,
-        /// Reference paths per pixel.
-        #[arg(long, default_value_t = 1024)]
-        spp: u32,
-        /// Only the four presets, no knob sweeps.
-        #[arg(long)]
-        presets_only: bool,
-        /// Image size WxH instead of the scene's render.width and render.height (e.g. 256x192).
-        #[arg(long)]
-        size: Option<String>,
-        /// Output directory.
-        #[arg(short, long, default_value = "bench")]
-        output: PathBuf,
-        /// Keep the references across runs (keyed by content digest).
-        #[arg(long)]
-        cache: Option<PathBuf>,
-        /// Backend of the pipeline runs.
-        #[arg(long, value_enum, default_value = "auto")]
-        backend: BackendArg,
-        /// Runs per configuration; the tables keep each stage's fastest (for a noisy machine).
-        #[arg(long, default_value_t = 1)]
-        repeat: u32,
-        /// Also render the exported scene with Mitsuba 3 at increasing spp and report, per preset, the time
-        /// Mitsuba needs for the same error (tools/install-mitsuba.sh installs it).
-        #[arg(long)]
-        against_mitsuba: bool,
-        /// The Python that runs Mitsuba 3 (default: AVIS_MITSUBA_PYTHON, then the install script's venv, then python3).
-        #[arg(long, value_name = "PATH", requires = "against_mitsuba")]
-        mitsuba_python: Option<PathBuf>,
-        /// The most paths per pixel Mitsuba is run at.
-        #[arg(long, default_value_t = 65536, requires = "against_mitsuba")]
-        mitsuba_max_spp: u32,
-        /// Run nothing: rewrite DIR's CSV, Markdown and chart from its bench.json.
-        #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "spp", "presets_only", "size", "output", "cache", "repeat", "against_mitsuba"])]
-        replot: Option<PathBuf>,
-    },
+    Bench(BenchArgs),
     /// Open the inspector on a dump directory (written by `avis render --dump DIR`).
     #[command(after_help = "Example:\n  avis render --dump dump/ && avis inspect dump/")]
     Inspect {
@@ -332,6 +295,47 @@ enum Command {
     },
 }
 
+/// `avis bench` arguments.
+#[derive(clap::Args)]
+pub struct BenchArgs {
+    /// Scene file (TOML); none: the built-in default scene.
+    pub scene: Option<PathBuf>,
+    /// Reference paths per pixel.
+    #[arg(long, default_value_t = 1024)]
+    pub spp: u32,
+    /// Only the four presets, no knob sweeps.
+    #[arg(long)]
+    pub presets_only: bool,
+    /// Image size WxH instead of the scene's render.width and render.height (e.g. 256x192).
+    #[arg(long)]
+    pub size: Option<String>,
+    /// Output directory.
+    #[arg(short, long, default_value = "bench")]
+    pub output: PathBuf,
+    /// Keep the references across runs (keyed by content digest).
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+    /// Backend of the pipeline runs.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub backend: BackendArg,
+    /// Runs per configuration; the tables keep each stage's fastest (for a noisy machine).
+    #[arg(long, default_value_t = 1)]
+    pub repeat: u32,
+    /// Also render the exported scene with Mitsuba 3 at increasing spp and report, per preset, the time
+    /// Mitsuba needs for the same error (tools/install-mitsuba.sh installs it).
+    #[arg(long)]
+    pub against_mitsuba: bool,
+    /// The Python that runs Mitsuba 3 (default: AVIS_MITSUBA_PYTHON, then the install script's venv, then python3).
+    #[arg(long, value_name = "PATH", requires = "against_mitsuba")]
+    pub mitsuba_python: Option<PathBuf>,
+    /// The most paths per pixel Mitsuba is run at.
+    #[arg(long, default_value_t = 65536, requires = "against_mitsuba")]
+    pub mitsuba_max_spp: u32,
+    /// Run nothing: rewrite DIR's CSV, Markdown and chart from its bench.json.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "spp", "presets_only", "size", "output", "cache", "repeat", "against_mitsuba"])]
+    pub replot: Option<PathBuf>,
+}
+
 /// `avis render` arguments.
 #[derive(clap::Args)]
 pub struct RenderArgs {
@@ -425,35 +429,10 @@ fn main() -> ExitCode {
             commands::fit_env(&map, &lobes, output.as_deref(), table, cli.quiet)
         }
         Command::FitBrdf { lobes, grid, entries } => commands::fit_brdf(&lobes, grid.as_deref(), entries),
-        Command::Bench { replot: Some(dir), .. } => commands::replot(&dir, cli.quiet),
-        Command::Bench {
-            scene,
-            spp,
-            presets_only,
-            size,
-            output,
-            cache,
-            backend,
-            repeat,
-            against_mitsuba,
-            mitsuba_python,
-            mitsuba_max_spp,
-            replot: None,
-        } => commands::bench(
-            scene.as_deref(),
-            &commands::BenchArgs {
-                spp,
-                presets_only,
-                size,
-                output,
-                cache,
-                backend,
-                repeat,
-                against_mitsuba: against_mitsuba
-                    .then_some(commands::MitsubaArgs { python: mitsuba_python, max_spp: mitsuba_max_spp }),
-            },
-            cli.quiet,
-        ),
+        Command::Bench(args) => match &args.replot {
+            Some(dir) => commands::replot(dir, cli.quiet),
+            None => commands::bench(&args, cli.quiet),
+        },
         Command::Inspect { dir, node } => commands::inspect(&dir, node.as_deref()),
         Command::Compare { image, reference, scene, diff, diff_max } => {
             commands::compare(&image, &reference, scene.as_deref(), diff.as_deref(), diff_max)
