@@ -235,7 +235,7 @@ enum Command {
     },
     /// Fit an environment map with SG lobes: print the errors, λ range and time; write the lobes (JSON) and the reconstruction (EXR).
     #[command(
-        after_help = "Examples:\n  avis fit-env fixtures/env/park.hdr --lobes 64 -o park64\n  avis fit-env fixtures/env/city.hdr --lobes 8,16,32,64,128 --table   (the README's table)"
+        after_help = "Examples:\n  avis fit-env fixtures/env/park.hdr --lobes 64 -o park64\n  avis fit-env fixtures/env/city.hdr --lobes 8,16,32,64,128 --table   (docs/fits.md's table)"
     )]
     FitEnv {
         /// The map (.hdr or .exr, 2:1).
@@ -250,7 +250,7 @@ enum Command {
         #[arg(long)]
         table: bool,
     },
-    /// Fit the GGX lobe with M SGs over (α, θo) and print the fit errors (the README's BRDF table).
+    /// Fit the GGX lobe with M SGs over (α, θo) and print the fit errors (docs/fits.md's BRDF table).
     #[command(after_help = "Example:\n  avis fit-brdf --lobes 1,2,3,4")]
     FitBrdf {
         /// Lobe counts M, comma-separated.

@@ -2,7 +2,7 @@
 //! scene's `[quality]` keys and `[render] aa` overriding them.
 //!
 //! The values come from the accuracy-vs-time study (`avis bench`; the
-//! README's "Accuracy vs time" tabulates each knob's cost and gain). The
+//! study in docs/accuracy.md tabulates each knob's cost and gain). The
 //! reasons, knob by knob (errors are relative RMSE over geometry pixels,
 //! times the default scene's at 512 × 384; `docs/history/presets.md` has
 //! each session's study with its figures):

@@ -63,7 +63,7 @@ pub fn csv(r: &BenchReport) -> String {
     s
 }
 
-/// The README's table: one row per run.
+/// The Markdown table of docs/accuracy.md: one row per run.
 pub fn markdown(r: &BenchReport) -> String {
     let mut s = format!(
         "{} at {}×{}; reference {} spp (own noise {:.4}){}; {}.\n\n",

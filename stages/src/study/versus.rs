@@ -411,7 +411,7 @@ pub fn against_mitsuba(
     })
 }
 
-/// The comparison's Markdown table (README "Against Mitsuba 3").
+/// The comparison's Markdown table (README and docs/mitsuba.md, "Against Mitsuba 3").
 pub fn markdown(v: &Versus) -> String {
     let mut s = format!(
         "Mitsuba {} ({}, `direct`); Mitsuba at {} spp against avis's reference: rel. RMSE {:.4}, bias {}.{}\n\n",
