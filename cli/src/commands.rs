@@ -260,7 +260,7 @@ pub fn bench(args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
             }
             let mitsuba = avis_pipeline::mitsuba::runner::Mitsuba::find(args.mitsuba_python.as_deref(), "llvm_ad_rgb")?;
             // Fail before the long run, not after it, on a scene Mitsuba cannot express.
-            avis_pipeline::mitsuba::export(&scene, 0, &work.path().join("check/scene.xml"))?;
+            avis_pipeline::mitsuba::export(&scene, 0, default_spp(&scene), &work.path().join("check/scene.xml"))?;
             let backend = match args.backend {
                 crate::BackendArg::Auto => "auto",
                 crate::BackendArg::Cpu => "cpu",
@@ -615,6 +615,13 @@ pub fn reference(
     Ok(ExitCode::SUCCESS)
 }
 
+/// The spp an export defaults to: the scene's aa² (its preset's aa unless
+/// `[render] aa` overrides it).
+fn default_spp(scene: &Scene) -> u32 {
+    // The preset was checked when the scene loaded; 2 × 2 is the default scene's aa.
+    avis_stages::quality::resolve(scene, None).map_or(4, |q| q.aa * q.aa)
+}
+
 /// `avis export-mitsuba`.
 pub fn export_mitsuba(
     scene: Option<&Path>,
@@ -624,7 +631,7 @@ pub fn export_mitsuba(
     quiet: bool,
 ) -> Result<ExitCode> {
     let scene = resize(load(scene)?, size)?;
-    let ex = avis_pipeline::mitsuba::export(&scene, frame, output)?;
+    let ex = avis_pipeline::mitsuba::export(&scene, frame, default_spp(&scene), output)?;
     if !quiet {
         eprintln!(
             "wrote {} ({} shapes, {} textures, the map; assets in {}); scene digest {}",

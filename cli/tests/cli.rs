@@ -235,6 +235,7 @@ fn mitsuba_bad_input_is_a_clear_error_and_leaves_nothing() {
     assert!(o.status.success(), "{}", text(&o));
     let xml = std::fs::read_to_string(dir.path().join("m/city.xml")).unwrap();
     assert!(xml.contains("<default name=\"resx\" value=\"32\"/>"), "{xml}");
+    assert!(xml.contains("<default name=\"spp\" value=\"4\"/>"), "the default preset's aa 2, squared: {xml}");
     let studio = fixtures().join("scenes/glossy_studio.toml");
     let o = avis(&["export-mitsuba", studio.to_str().unwrap(), "-o", "m/city.xml"], dir.path());
     assert_eq!(o.status.code(), Some(2));

@@ -88,7 +88,7 @@ impl Agreement {
 /// and 1) and compares with the avis reference (a, σa).
 fn against(m: &Mitsuba, scene: &Scene, spp: u32, a: &Image, sigma_a: f64, dir: &std::path::Path) -> Agreement {
     let xml = dir.join("scene.xml");
-    let ex = mitsuba::export(scene, 0, &xml).expect("the scene is expressible");
+    let ex = mitsuba::export(scene, 0, 16, &xml).expect("the scene is expressible");
     assert!(ex.shapes >= 1);
     let (b, _) = m.render(&xml, spp, "independent", 0, &dir.join("m0.exr")).expect("Mitsuba renders the export");
     let (b2, _) = m.render(&xml, spp, "independent", 1, &dir.join("m1.exr")).expect("a second seed");
@@ -152,11 +152,11 @@ fn an_inexpressible_material_is_an_error_and_writes_nothing() {
     let scene = load_scene(&fixtures().join("scenes/glossy_studio.toml")).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let xml = dir.path().join("out/studio.xml");
-    let e = mitsuba::export(&scene, 0, &xml).expect_err("Schlick Fresnel has no Mitsuba form").to_string();
+    let e = mitsuba::export(&scene, 0, 16, &xml).expect_err("Schlick Fresnel has no Mitsuba form").to_string();
     assert!(e.contains("suzanne") && e.contains("schlick") && e.contains("glossy_studio"), "{e}");
     let left: Vec<_> = std::fs::read_dir(dir.path().join("out")).map(|d| d.flatten().collect()).unwrap_or_default();
     assert!(left.is_empty(), "{left:?}");
-    let e = mitsuba::export(&scene, 5, &xml).expect_err("frame 5 of a still").to_string();
+    let e = mitsuba::export(&scene, 5, 16, &xml).expect_err("frame 5 of a still").to_string();
     assert!(e.contains("--frame 5"), "{e}");
 }
 
@@ -167,8 +167,8 @@ fn an_export_is_complete_and_names_its_assets() {
     let scene = load_scene(&fixtures().join("scenes/svbrdf.toml")).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let xml = dir.path().join("svbrdf.xml");
-    let first = mitsuba::export(&scene, 0, &xml).unwrap();
-    let again = mitsuba::export(&scene, 0, &xml).unwrap();
+    let first = mitsuba::export(&scene, 0, 16, &xml).unwrap();
+    let again = mitsuba::export(&scene, 0, 16, &xml).unwrap();
     assert_eq!(first.digest, again.digest);
     // alpha_checker.png is 13/255 against 128/255: (Δ ln α)² / 8 on each axis at 15 ×.
     let bound = 2.0 * ((128.0f64 / 13.0).ln() / 15.0).powi(2) / 8.0;
@@ -189,4 +189,25 @@ fn an_export_is_complete_and_names_its_assets() {
         .map(|e| e.file_name().to_string_lossy().into_owned())
         .collect();
     assert_eq!(names.len(), 2, "the XML and its folder, no staging left: {names:?}");
+}
+
+/// Only the materials some object uses are exported: an unused Schlick
+/// material is no error, and a used one is. The `spp` default is the one
+/// given (the CLI passes the preset's aa²).
+#[test]
+fn only_used_materials_are_exported() {
+    use avis_pipeline::scene::{FsResources, load_scene_from};
+    let path = fixtures().join("scenes/glossy_city.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let base = FsResources { base: path.parent().unwrap().to_path_buf() };
+    let unused = format!("{text}\n[materials.shiny]\nspecular = 0.5\nfresnel = \"schlick\"\n");
+    let scene = load_scene_from(&unused, "city+unused.toml", &base).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let ex = mitsuba::export(&scene, 0, 9, &dir.path().join("a.xml")).expect("the Schlick material is unused");
+    let xml = std::fs::read_to_string(&ex.xml).unwrap();
+    assert!(!xml.contains("shiny") && xml.contains("<default name=\"spp\" value=\"9\"/>"), "{xml}");
+    let used = unused.replacen("material = \"teapot\"", "material = \"shiny\"", 1);
+    let scene = load_scene_from(&used, "city+used.toml", &base).unwrap();
+    let e = mitsuba::export(&scene, 0, 9, &dir.path().join("b.xml")).expect_err("now an object uses it");
+    assert!(e.to_string().contains("shiny"), "{e}");
 }

@@ -10,8 +10,11 @@
 //! (DESIGN §2, pinned by `fixtures/conventions/env_one_texel_rot90`), the
 //! camera (`perspective`, `fov_axis = "x"`, box filter), each material
 //! ([`bsdf`]: exact), the `direct` integrator with one emitter and one BSDF
-//! sample per path, and `spp`, `resx`, `resy`, `sampler` and `seed` as
-//! `<default>` parameters, so that `mitsuba -D spp=4096 scene.xml` works.
+//! sample per path, and `spp` (by default the preset's aa², given by the
+//! caller, which resolves presets), `resx`, `resy`, `sampler` and `seed`
+//! as `<default>` parameters, so that `mitsuba -D spp=4096 scene.xml`
+//! works. Only the materials some object uses are written (and must be
+//! expressible).
 //!
 //! One documented approximation: α textures. avis filters α in log α
 //! (DESIGN §2); Mitsuba's bitmap filters linearly. The exported α texture
@@ -99,11 +102,12 @@ pub struct Exported {
 }
 
 /// Writes frame `frame` of `scene` as a Mitsuba 3 scene at `xml` (its
-/// assets in a folder beside it named after the file's stem). Everything
-/// is written into a staging folder first and moved into place at the end,
-/// so that a failure leaves no half-written export (a previous export of
-/// the same name is replaced only when the new one is complete).
-pub fn export(scene: &Scene, frame: u32, xml: &Path) -> Result<Exported, ExportError> {
+/// assets in a folder beside it named after the file's stem), with
+/// `default_spp` as its `spp` default. Everything is written into a
+/// staging folder first and moved into place at the end, so that a
+/// failure leaves no half-written export (a previous export of the same
+/// name is replaced only when the new one is complete).
+pub fn export(scene: &Scene, frame: u32, default_spp: u32, xml: &Path) -> Result<Exported, ExportError> {
     if frame >= scene.render.frames {
         return Err(ExportError::Request(format!(
             "--frame {frame}: {} has frames 0..{}",
@@ -115,14 +119,19 @@ pub fn export(scene: &Scene, frame: u32, xml: &Path) -> Result<Exported, ExportE
             ExportError::Request(format!("-o {}: name the scene file, e.g. out/scene.xml", xml.display()))
         })?;
     let posed = scene.posed_at(frame);
-    // Every material first: an unsupported one fails before anything is written.
+    // Every material an object uses, first: an unsupported one fails before
+    // anything is written; one that no object uses is neither checked nor written.
     let mut bsdfs = Vec::with_capacity(posed.materials.len());
-    for m in &posed.materials {
-        bsdfs.push(bsdf::map(m, &posed.textures).map_err(|u| ExportError::Unsupported {
+    for (k, m) in posed.materials.iter().enumerate() {
+        if !posed.objects.iter().any(|o| o.material as usize == k) {
+            bsdfs.push(None);
+            continue;
+        }
+        bsdfs.push(Some(bsdf::map(m, &posed.textures).map_err(|u| ExportError::Unsupported {
             scene: scene.file.clone(),
             material: u.material,
             feature: u.feature,
-        })?);
+        })?));
     }
     let dir = match xml.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
@@ -130,8 +139,8 @@ pub fn export(scene: &Scene, frame: u32, xml: &Path) -> Result<Exported, ExportE
     };
     std::fs::create_dir_all(&dir).map_err(io(&dir))?;
     let staging = dir.join(format!(".{stem}.export.{}", std::process::id()));
-    let result = write_staged(scene, frame, &posed, &bsdfs, &staging, &stem);
-    let finished = result.and_then(|mut ex| {
+    let result = write_staged(scene, frame, default_spp, &posed, &bsdfs, &staging, &stem);
+    let finished = result.and_then(|w| {
         let assets = dir.join(&stem);
         let old = dir.join(format!(".{stem}.old.{}", std::process::id()));
         if assets.exists() {
@@ -140,9 +149,14 @@ pub fn export(scene: &Scene, frame: u32, xml: &Path) -> Result<Exported, ExportE
         std::fs::rename(staging.join(&stem), &assets).map_err(io(&assets))?;
         std::fs::rename(staging.join("scene.xml"), xml).map_err(io(xml))?;
         let _ = std::fs::remove_dir_all(&old);
-        ex.xml = xml.to_path_buf();
-        ex.assets = assets;
-        Ok(ex)
+        Ok(Exported {
+            xml: xml.to_path_buf(),
+            assets,
+            shapes: w.shapes,
+            textures: w.textures,
+            digest: w.digest,
+            alpha_error: w.alpha_error,
+        })
     });
     let _ = std::fs::remove_dir_all(&staging);
     finished
@@ -159,14 +173,23 @@ fn scene_digest(scene: &Scene, posed: &PosedScene, frame: u32) -> Digest {
         .finish()
 }
 
+/// What [`write_staged`] wrote, before it is moved into place.
+struct Staged {
+    shapes: usize,
+    textures: usize,
+    digest: Digest,
+    alpha_error: f64,
+}
+
 fn write_staged(
     scene: &Scene,
     frame: u32,
+    default_spp: u32,
     posed: &PosedScene,
-    bsdfs: &[bsdf::Bsdf],
+    bsdfs: &[Option<bsdf::Bsdf>],
     staging: &Path,
     stem: &str,
-) -> Result<Exported, ExportError> {
+) -> Result<Staged, ExportError> {
     let assets = staging.join(stem);
     std::fs::create_dir_all(&assets).map_err(io(&assets))?;
     let exr = |path: &Path, w: u32, h: u32, px: &(dyn Fn(usize, usize) -> [f32; 3] + Sync)| {
@@ -179,7 +202,7 @@ fn write_staged(
     // Textures: each (texture, factor) or (texture, channel) once.
     let mut files: Vec<(bsdf::Input, String)> = Vec::new();
     let mut alpha_error = 0.0f64;
-    for b in bsdfs {
+    for b in bsdfs.iter().flatten() {
         for input in inputs(b) {
             if files.iter().any(|(i, _)| i == input) {
                 continue;
@@ -225,9 +248,8 @@ fn write_staged(
         );
     }
     doc.open("scene", &[("version", "3.0.0")]);
-    let aa = scene.render.aa.unwrap_or(2);
     for (name, value) in [
-        ("spp", (aa * aa).to_string()),
+        ("spp", default_spp.to_string()),
         ("resx", cam.width.to_string()),
         ("resy", cam.height.to_string()),
         ("sampler", "independent".to_string()),
@@ -250,7 +272,7 @@ fn write_staged(
     doc.empty("matrix", &[("value", &format!("{c} 0 {s} 0 0 1 0 0 {} 0 {c} 0 0 0 0 1", -s))]);
     doc.close("transform");
     doc.close("emitter");
-    for (k, b) in bsdfs.iter().enumerate() {
+    for (k, b) in bsdfs.iter().enumerate().filter_map(|(k, b)| Some((k, b.as_ref()?))) {
         for two_sided in [false, true] {
             if !posed.objects.iter().any(|o| o.material as usize == k && o.two_sided == two_sided) {
                 continue;
@@ -286,7 +308,7 @@ fn write_staged(
     doc.close("scene");
     let xml_path = staging.join("scene.xml");
     crate::fsutil::write_atomic(&xml_path, doc.text.as_bytes()).map_err(io(&xml_path))?;
-    Ok(Exported { xml: xml_path, assets, shapes, textures: files.len(), digest, alpha_error })
+    Ok(Staged { shapes, textures: files.len(), digest, alpha_error })
 }
 
 /// The inputs of a BSDF that are textures.

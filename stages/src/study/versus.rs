@@ -331,7 +331,8 @@ pub fn against_mitsuba(
         // The best preset's error on this frame: Mitsuba runs past 4096 spp until below it.
         let target = ran.iter().map(|p| p.frames[k].1).fold(f64::INFINITY, f64::min);
         let xml = opts.work.join(format!("mitsuba_f{frame:04}")).join("scene.xml");
-        avis_pipeline::mitsuba::export(scene, frame, &xml)?;
+        // Every render names its spp, so the export's default matters not.
+        avis_pipeline::mitsuba::export(scene, frame, 1, &xml)?;
         for sampler in &opts.samplers {
             let mut spp = FIRST_SPP;
             while spp <= opts.max_spp {
