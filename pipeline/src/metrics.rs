@@ -187,7 +187,7 @@ mod tests {
     /// is not one.
     #[test]
     fn outliers_are_counted_where_the_reference_is_bright_enough() {
-        // Reference mean (10 + 10 + 10 + 10 + 0.1·4)/… : pixel 4 is dark (0.01 < 0.1 × mean).
+        // The reference's mean is (4 · 10 + 0.01) / 5 ≈ 8: pixel 4 (0.01) is under a tenth of it, not counted.
         let r = Image { width: 5, height: 1, pixels: vec![[10.0; 3], [10.0; 3], [10.0; 3], [10.0; 3], [0.01; 3]] };
         let x = Image { width: 5, height: 1, pixels: vec![[4.9; 3], [20.1; 3], [5.0; 3], [20.0; 3], [1.0; 3]] };
         assert_eq!(compare(&x, &r, None).outliers, Some(2));
