@@ -423,7 +423,7 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
         let start = std::time::Instant::now();
         let fitted = fit_lobes(&env, &LightingFitParams::with_lobes(l));
         let secs = start.elapsed().as_secs_f64();
-        let fit = with_errors(&env, fitted);
+        let fit = with_errors(&env, fitted, false);
         let err_secs = start.elapsed().as_secs_f64() - secs;
         let (lmin, lmax) =
             fit.lobes.iter().fold((f32::INFINITY, 0.0f32), |(a, b), l| (a.min(l.sharpness), b.max(l.sharpness)));

@@ -490,6 +490,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         lookup_tolerance: quality.lookup_tolerance,
         highlight_contrast: quality.highlight_contrast,
         share_contrast: quality.share_contrast,
+        residual: true,
     };
     let mut shading_names = Vec::new();
     let mut image_of: Vec<(NodeId, NodeId)> = Vec::new();

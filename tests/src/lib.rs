@@ -69,6 +69,7 @@ pub fn one_of_each() -> Vec<AnyArtifact> {
             rel_l2_error: 0.1,
             rel_l2_error_cosine: 0.01,
             rel_l2_error_gloss: 0.05,
+            residual: None,
         }),
         AnyArtifact::BrdfSgTable(BrdfSgTable {
             lobes_per_entry: 1,

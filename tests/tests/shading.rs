@@ -125,6 +125,7 @@ fn two_lobes() -> LightingSg {
         rel_l2_error: 0.0,
         rel_l2_error_cosine: 0.0,
         rel_l2_error_gloss: 0.0,
+        residual: None,
     }
 }
 
@@ -274,16 +275,13 @@ fn errors_against(
     errors
 }
 
-/// Against the Monte Carlo of its own approximations (SG lighting, the SG
-/// BRDF table, visibility from the interpolated SSDF's sign: the same
-/// integrand the shading evaluates, sampled instead of integrated over
-/// cells), `default`'s image is neither brighter nor darker on average by
-/// more than 0.6 % on any glossy scene: the hemisphere table, the cell
-/// quadrature, the sharp lookups and the pixel estimate shift no mean.
-/// Measured: +0.14 / −0.32 / −0.14 % on glossy_city / glossy_park /
-/// glossy_studio at 96 × 72 and 1 024 spp (4 096: the same to 0.02 %),
-/// where against the exact reference they read +1.01 / −0.91 / +0.47 %
-/// (the fits' bias).
+/// Against the Monte Carlo of its own approximations (the SG BRDF table,
+/// visibility from the interpolated SSDF's sign) under the map itself (the
+/// shading's unshadowed light is the map's: `shading::ratio`),
+/// `default`'s image is neither brighter nor darker on average by more
+/// than 0.6 % on any glossy scene: the hemisphere table, the cell
+/// quadrature, the sharp lookups, the ratio of the lobes' shadowed to
+/// unshadowed light and the pixel estimate shift no mean.
 #[test]
 fn default_keeps_the_mean_of_its_own_approximations() {
     let none = &mut |_: avis_pipeline::executor::Event<'_>| {};
@@ -291,7 +289,7 @@ fn default_keeps_the_mean_of_its_own_approximations() {
         let scene = small_scene(name, 96, 72);
         let mask = geometry_pixels(&scene);
         let switches =
-            Switches { lighting: true, brdf: true, visibility: avis_stages::reference::VisibilityMode::Ssdf };
+            Switches { lighting: false, brdf: true, visibility: avis_stages::reference::VisibilityMode::Ssdf };
         let req = ReferenceRequest { frame: 0, quality: Some("default"), spp: 1024, seed: 1, switches };
         let mut exec = Executor::new(BackendChoice::Cpu);
         let (approximated, _) = reference_frame(&scene, &req, &mut exec, none).unwrap();
@@ -609,6 +607,7 @@ fn refined_pixels_keep_the_box_filter_whole() {
         rel_l2_error: 0.0,
         rel_l2_error_cosine: 0.0,
         rel_l2_error_gloss: 0.0,
+        residual: None,
     };
     let camera = Camera::look_at(Vec3::new(0.3, 0.4, 2.6), Vec3::new(0.1, 0.0, 0.0), Vec3::Y, 40.0, 48, 36).unwrap();
     let inp = FrameInputs {

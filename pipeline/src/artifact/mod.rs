@@ -24,7 +24,7 @@ pub use brdf_sg_table::{BrdfFitEntry, BrdfLobe, BrdfSgTable};
 pub use camera::Camera;
 pub use environment::{EnvTransform, EnvironmentMap, direction_of_uv, uv_of_direction};
 pub use image::Image;
-pub use lighting_sg::{LightingSg, SgLobe};
+pub use lighting_sg::{FitResidual, LightingSg, ResidualLevel, SgLobe};
 pub use material::{ALPHA_RANGE, BrdfParams, ColorParam, Fresnel, Material, ScalarParam, Texture};
 pub use posed_scene::{Aabb, PosedObject, PosedScene};
 pub use sample_set::{NO_PARENT, Sample, SampleSet};

@@ -222,21 +222,21 @@ fn prefiltered_by_rows(map: &EnvironmentMap) -> Option<Vec<Prefiltered>> {
     Some(total)
 }
 
-/// Evaluates the three errors of `lobes` against `map`.
-pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
-    crate::sg::hemisphere::warm_tables();
-    let lobes: Vec<_> = lobes.iter().map(lobe_f64).collect();
+/// Σ_l G_l at every texel centre of `map` (row-major): below e^−30 of its
+/// peak a lobe adds under 1e-13 of its amplitude and is skipped (most of a
+/// sharp lobe's sphere), each lobe visiting only the texels of its window
+/// in the row ([`Row::window`]) and adding to each texel's sum in lobe
+/// order: the same sums as every lobe at every texel.
+pub fn reconstruct(map: &EnvironmentMap, lobes: &[SgLobe]) -> Vec<[f64; 3]> {
+    reconstruct_f64(map, &lobes.iter().map(lobe_f64).collect::<Vec<_>>())
+}
+
+fn reconstruct_f64(map: &EnvironmentMap, lobes: &[(DVec3, f64, [f64; 3])]) -> Vec<[f64; 3]> {
     let (w, h) = (map.width as usize, map.height as usize);
-    // Raw: texel centres of the full map, reduced row by row in order. Below
-    // e^−30 of its peak a lobe adds under 1e-13 of its amplitude: skipped
-    // (most of a sharp lobe's sphere), and each lobe visits only the texels
-    // of its window in the row ([`Row::window`]), adding to each texel's
-    // sum in lobe order: the same sums as every lobe at every texel.
     let angles: Vec<AxisAngles> = lobes.iter().map(|(p, _, _)| AxisAngles::of(*p)).collect();
-    let rows: Vec<(f64, f64)> = (0..h)
+    let rows: Vec<Vec<[f64; 3]>> = (0..h)
         .into_par_iter()
         .map(|j| {
-            let om = map.texel_solid_angle(j as u32);
             let dirs: Vec<DVec3> = (0..w)
                 .map(|i| {
                     let d = map.texel_direction(i as u32, j as u32);
@@ -256,8 +256,25 @@ pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
                     }
                 }
             }
+            sums
+        })
+        .collect();
+    rows.concat()
+}
+
+/// Evaluates the three errors of `lobes` against `map`.
+pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
+    crate::sg::hemisphere::warm_tables();
+    let lobes: Vec<_> = lobes.iter().map(lobe_f64).collect();
+    let (w, h) = (map.width as usize, map.height as usize);
+    // Raw: texel centres of the full map ([`reconstruct`]), reduced row by row in order.
+    let recon = reconstruct_f64(map, &lobes);
+    let rows: Vec<(f64, f64)> = (0..h)
+        .into_par_iter()
+        .map(|j| {
+            let om = map.texel_solid_angle(j as u32);
             let (mut num, mut den) = (0.0, 0.0);
-            for (s, t) in sums.iter().zip(&map.texels[j * w..(j + 1) * w]) {
+            for (s, t) in recon[j * w..(j + 1) * w].iter().zip(&map.texels[j * w..(j + 1) * w]) {
                 for c in 0..3 {
                     num += om * (s[c] - t[c] as f64).powi(2);
                     den += om * (t[c] as f64).powi(2);

@@ -26,6 +26,7 @@
 pub mod bright;
 pub mod error;
 pub mod fit;
+pub mod residual;
 
 use avis_pipeline::artifact::{ArtifactKind, EnvironmentMap, LightingSg, SgLobe};
 use avis_pipeline::{Inputs, RunContext, Slot, Stage, StageError};
@@ -42,12 +43,22 @@ pub struct LightingFitParams {
     pub iterations: u32,
     /// Most lobes given to bright sources.
     pub max_bright_sources: u32,
+    /// Whether the artifact carries the fit's residual, prefiltered
+    /// ([`residual`]), for the shading's unshadowed terms.
+    #[serde(default)]
+    pub residual: bool,
 }
 
 impl LightingFitParams {
     /// Provisional defaults for L lobes (the shading issue's study settles L).
     pub fn with_lobes(lobes: u32) -> Self {
-        LightingFitParams { lobes, fit_width: 128, iterations: 160, max_bright_sources: (lobes / 8).clamp(1, 4) }
+        LightingFitParams {
+            lobes,
+            fit_width: 128,
+            iterations: 160,
+            max_bright_sources: (lobes / 8).clamp(1, 4),
+            residual: true,
+        }
     }
 }
 
@@ -69,7 +80,8 @@ impl Stage for SgLightingFit {
     // 3: the gradient's lobes cut at e^−16 (`fit::GRAD_CULL`).
     // 4: each lobe's texels by row windows (`fit::Row::window`), the
     //    gradient reduced in row order.
-    const VERSION: u32 = 4;
+    // 5: the prefiltered residual (`residual`).
+    const VERSION: u32 = 5;
     const INPUTS: &'static [Slot] = &[Slot::required("environment", ArtifactKind::EnvironmentMap)];
 
     fn run_cpu(p: &LightingFitParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<LightingSg, StageError> {
@@ -99,10 +111,13 @@ pub fn fit_lobes(map: &EnvironmentMap, p: &LightingFitParams) -> Vec<SgLobe> {
     lobes
 }
 
-/// The artifact for given lobes: the lobes and their three errors against `map`.
-pub fn with_errors(map: &EnvironmentMap, lobes: Vec<SgLobe>) -> LightingSg {
+/// The artifact for given lobes: the lobes, their three errors against
+/// `map` and, if asked, their residual prefiltered.
+pub fn with_errors(map: &EnvironmentMap, lobes: Vec<SgLobe>, with_residual: bool) -> LightingSg {
     let errors = error::fit_errors(map, &lobes);
+    let residual = with_residual.then(|| residual::fit_residual(map, &lobes));
     LightingSg {
+        residual,
         lobes,
         source_width: map.width,
         source_height: map.height,
@@ -114,7 +129,7 @@ pub fn with_errors(map: &EnvironmentMap, lobes: Vec<SgLobe>) -> LightingSg {
 
 /// The whole fit (the stage without the DAG plumbing), for `avis fit-env` and benchmarks.
 pub fn fit_environment(map: &EnvironmentMap, p: &LightingFitParams) -> LightingSg {
-    with_errors(map, fit_lobes(map, p))
+    with_errors(map, fit_lobes(map, p), p.residual)
 }
 
 /// A `w` × `h` map of uniform random radiance in [0, 1) (the tests' input).

@@ -1,7 +1,8 @@
 //! The CPU twin: every shading point in parallel (rayon), then the pixels.
 
-use super::cells::{CellSet, EdgeBuffer, Node, PointFrame, occluded_integral, occluded_nodes};
+use super::cells::{CellSet, EdgeBuffer, Node, PointFrame, occluded_nodes};
 use super::lobes::{WideLightMap, WorldLight, hemisphere_cosine_row, hemisphere_flat, world_lights};
+use super::ratio::{TermSums, combine, corrections};
 use super::{ShadingParams, ShadingStats};
 use crate::interpolation::points::{Sampling, grid_of_weight, hit_point, shading_points, sub_sample_direction};
 use crate::sg::Sg;
@@ -10,7 +11,8 @@ use crate::svbrdf_sg_fit::BrdfLookup;
 use crate::visibility_maps::geometry::TraceScene;
 use avis_pipeline::artifact::CellBoundary;
 use avis_pipeline::artifact::{
-    BrdfSgTable, Camera, Cell, EnvironmentMap, Image, LightingSg, PosedScene, ShadingPoint, ShadingVisibility,
+    BrdfSgTable, Camera, Cell, EnvironmentMap, FitResidual, Image, LightingSg, PosedScene, ShadingPoint,
+    ShadingVisibility,
 };
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
@@ -48,6 +50,8 @@ struct Shader<'a> {
     lambda_split: f64,
     nodes: usize,
     lookup_tolerance: f64,
+    /// The lighting's residual, where the unshadowed light comes from the map ([`super::ratio`]).
+    residual: Option<&'a FitResidual>,
 }
 
 /// One diffuse or specular term of a point: its unshadowed RGB and, for
@@ -58,6 +62,8 @@ pub struct Term {
     pub rgb: [f64; 3],
     /// Where its visibility comes from.
     pub lookup: Lookup,
+    /// Which of the point's [`TermSums`] it adds to: 0 the diffuse, 1 + m BRDF lobe m.
+    pub group: u32,
 }
 
 /// Where a term's visibility comes from.
@@ -220,6 +226,8 @@ struct Scratch {
     terms: Vec<Term>,
     setup: SetupBuffers,
     edges: EdgeBuffer,
+    sums: Vec<TermSums>,
+    corrections: Vec<[f64; 3]>,
 }
 
 impl Shader<'_> {
@@ -248,7 +256,7 @@ impl Shader<'_> {
         scratch: &mut Scratch,
     ) -> ([f64; 3], Counts) {
         let mut counts = Counts::default();
-        let Scratch { terms, setup, edges } = scratch;
+        let Scratch { terms, setup, edges, sums, corrections: corr } = scratch;
         let Some((n, kd)) = point_setup_into(self.scene, self.table.as_ref(), sp, eye, setup) else {
             return ([0.0; 3], counts);
         };
@@ -271,11 +279,11 @@ impl Shader<'_> {
                 };
                 let sharp = occluded && l.lambda > self.lambda_split && h != 0.0;
                 let lookup = if sharp { Lookup::Light(i as u32) } else { Lookup::None };
-                terms.push(Term { rgb: std::array::from_fn(|c| kd[c] * l.mu[c] * h), lookup });
+                terms.push(Term { rgb: std::array::from_fn(|c| kd[c] * l.mu[c] * h), lookup, group: 0 });
             }
         }
         // Specular: Σ_l Σ_m ∫_H G_l G_m dω (the BRDF lobes carry f·cos).
-        for (m, s) in brdf {
+        for (k, (m, s)) in brdf.iter().enumerate() {
             for l in &self.lights {
                 let (axis, lambda, log_scale) = crate::sg::product(l.axis, l.lambda, m.axis, m.lambda);
                 if log_scale < CULL_LOG_SCALE {
@@ -286,11 +294,13 @@ impl Shader<'_> {
                 let h = m.mu * log_scale.exp() * hemisphere_flat(lambda, n.dot(axis));
                 let sharp = occluded && (l.lambda > self.lambda_split || m.lambda > self.lambda_split) && h != 0.0;
                 let lookup = if sharp { Lookup::Pair { axis, lambda } } else { Lookup::None };
-                terms.push(Term { rgb: std::array::from_fn(|c| s[c] * l.mu[c] * h), lookup });
+                let group = 1 + k as u32;
+                terms.push(Term { rgb: std::array::from_fn(|c| s[c] * l.mu[c] * h), lookup, group });
             }
         }
         let budget = SharpBudget::of(terms, self.lookup_tolerance);
-        let mut out = [0.0f64; 3];
+        sums.clear();
+        sums.resize(1 + brdf.len(), TermSums::default());
         for term in terms.iter() {
             let v = match term.lookup {
                 Lookup::None => 1.0,
@@ -307,27 +317,27 @@ impl Shader<'_> {
                     sharp_visibility(&mut set, &budget, term, frame.theta_of(axis), phi, lambda, &mut counts)
                 }
             };
-            for c in 0..3 {
-                out[c] += term.rgb[c] * v;
-            }
+            sums[term.group as usize].add(term.rgb, v);
         }
         // Wide lobes: subtract ∫ over the occluded parts of the cells of
-        // L_wide(ω) (B_wide(ω) + ρd/π cos θ), L_wide from the frame's map.
+        // L_wide(ω) (B_wide(ω) + ρd/π cos θ), L_wide from the frame's map,
+        // from each term's shadowed sum.
         if occluded && self.wide_map.any {
-            let wide_brdf = || brdf.iter().filter(|(m, _)| m.lambda <= self.lambda_split);
-            // The integrand at a node whose direction is `w` and wide lighting `light`.
-            let integrand = |node: &Node, w: DVec3, light: [f64; 3]| -> [f64; 3] {
-                let mut f = kd.map(|k| k * node.cos_theta());
-                for (m, s) in wide_brdf() {
-                    let g = m.eval(w);
-                    for c in 0..3 {
-                        f[c] += s[c] * g;
+            let wide = |k: usize| brdf[k].0.lambda <= self.lambda_split;
+            // The integrand at a node whose direction is `w` and wide lighting
+            // `light`, weighted by `wt`, taken from the terms' sums.
+            let block = |sums: &mut [TermSums], node: &Node, w: DVec3, light: [f64; 3], wt: f64| {
+                let cos = node.cos_theta();
+                sums[0].block(std::array::from_fn(|c| light[c] * kd[c] * cos * wt));
+                for (k, (m, s)) in brdf.iter().enumerate() {
+                    if wide(k) {
+                        let g = m.eval(w);
+                        sums[1 + k].block(std::array::from_fn(|c| light[c] * s[c] * g * wt));
                     }
                 }
-                std::array::from_fn(|c| light[c] * f[c])
             };
             for cell in cells {
-                let blocked = match frame_terms.as_mut() {
+                match frame_terms.as_mut() {
                     // A shared frame's occluded cell: its nodes and their lighting once per frame.
                     Some(t) if cell.boundary == CellBoundary::Occluded => {
                         let key = [cell.phi[0], cell.phi[1], cell.theta[0], cell.theta[1]].map(f32::to_bits);
@@ -339,27 +349,26 @@ impl Shader<'_> {
                             });
                             v
                         });
-                        let mut sum = [0.0; 3];
                         for (node, w, wt, light) in nodes.iter() {
                             counts.nodes += 1;
-                            let v = integrand(node, *w, *light);
-                            for k in 0..3 {
-                                sum[k] += v[k] * wt;
-                            }
+                            block(sums, node, *w, *light, *wt);
                         }
-                        sum
                     }
-                    _ => occluded_integral(cell, self.nodes, |node| {
+                    _ => occluded_nodes(cell, self.nodes, |node, wt| {
                         counts.nodes += 1;
                         let w = frame.node_dir(node);
-                        integrand(node, w, self.wide_map.lookup(w))
+                        block(sums, node, w, self.wide_map.lookup(w), wt);
                     }),
                 };
-                for c in 0..3 {
-                    out[c] -= blocked[c];
-                }
             }
         }
+        let out = match self.residual {
+            Some(r) => {
+                corrections(r, &self.scene.environment, n, kd, brdf, corr);
+                combine(sums, Some(corr))
+            }
+            None => combine(sums, None),
+        };
         (out.map(|v| v.max(0.0)), counts)
     }
 }
@@ -482,6 +491,7 @@ pub fn shade_with(inp: &FrameInputs<'_>, p: &ShadingParams, reuse: crate::frame:
         lambda_split: p.lambda_split as f64,
         nodes: p.quadrature as usize,
         lookup_tolerance: p.lookup_tolerance as f64,
+        residual: if p.residual { inp.lighting.residual.as_ref() } else { None },
     };
     let eye = inp.camera.origin;
     let frames = crate::frame::SharedFrames::new(vis.points.iter().map(|sp| sp.normal), reuse);

@@ -7,13 +7,17 @@
 //! lighting lobes in world space, the hemisphere tables and the frame's
 //! wide-light map as f32 — and the GPU does the L × M lobe pairs, the
 //! sharp-lobe cell lookups and the wide lobes' quadrature over the cells
-//! (in the chunk that holds the first wide light). The pixels are box-filtered on the CPU
-//! ([`super::cpu::resolve`]), as are the missed sub-samples' environment.
+//! (in the chunk that holds the first wide light), each of a point's terms
+//! apart. The CPU sums a point's chunks and combines its terms with their
+//! corrections ([`super::ratio`]), as the CPU twin does; the pixels are
+//! box-filtered on the CPU ([`super::cpu::resolve`]), as are the missed
+//! sub-samples' environment.
 //! Points go in batches whose cells fit one storage binding.
 
 use super::cpu::{CULL_LOG_SCALE, FrameInputs, frame_points, point_setup, resolve};
 use super::lobes::{WideLightMap, world_lights};
 use super::quadrature::gauss_legendre;
+use super::ratio::{TermSums, combine, corrections};
 use super::{ShadingParams, ShadingStats};
 use crate::distance_transform::gpu::workgroups;
 use crate::sg::Weight;
@@ -27,6 +31,10 @@ const KERNEL: ComputeKernel = ComputeKernel { label: "shading", source: include_
 const MAX_POINTS: usize = 1 << 20;
 /// Most cell bytes in one batch (well under wgpu's default 128 MiB binding limit).
 const MAX_CELL_BYTES: usize = 64 << 20;
+/// Most bytes of the per-term sums of one batch.
+const MAX_OUT_BYTES: usize = 64 << 20;
+/// Most BRDF lobes of a point (`MAX_BRDF_LOBES` in the kernel: its private arrays).
+pub const MAX_BRDF_LOBES: usize = 8;
 
 /// Mirrors `Config` in `shading.wgsl`.
 #[repr(C)]
@@ -43,7 +51,8 @@ struct Config {
     map_size: u32,
     map_any: u32,
     lookup_tolerance: f32,
-    _pad: u32,
+    /// Terms per point: 1 + the most BRDF lobes a point has.
+    groups: u32,
     /// The Gauss–Legendre rules of 1 to 8 nodes, the k-node one at
     /// k(k − 1)/2 (a cell split d times takes `nodes − d`, at least 1:
     /// [`super::cells::nodes_for`]).
@@ -127,6 +136,19 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
     }
     let eye = inp.camera.origin;
     let brdf = inp.brdf.map(crate::svbrdf_sg_fit::BrdfLookup::new);
+    let max_lobes = inp.brdf.map_or(0, |t| t.lobes_per_entry as usize);
+    if max_lobes > MAX_BRDF_LOBES {
+        return Err(GpuError::Dispatch {
+            kernel: KERNEL.label.into(),
+            message: format!(
+                "the BRDF table has {max_lobes} lobes per entry; the shading kernel takes at most {MAX_BRDF_LOBES}"
+            ),
+        });
+    }
+    let groups = 1 + max_lobes;
+    let chunks = lights.len().div_ceil(LIGHTS_PER_INVOCATION).max(1);
+    let max_points = (MAX_OUT_BYTES / (chunks * groups * 2 * 16)).clamp(1, MAX_POINTS);
+    let residual = if p.residual { inp.lighting.residual.as_ref() } else { None };
     let n_points = vis.points.len();
     let mut radiance = vec![[0.0f64; 3]; n_points];
     let mut stats = ShadingStats { shading_points: n_points as u64, ..Default::default() };
@@ -135,7 +157,7 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
         // A batch: as many points as fit the limits (at least one).
         let mut end = start;
         let first_cell = vis.points[start].first_cell as usize;
-        while end < n_points && end - start < MAX_POINTS {
+        while end < n_points && end - start < max_points {
             let last = (vis.points[end].first_cell + vis.points[end].cell_count) as usize;
             if end > start && (last - first_cell) * std::mem::size_of::<GpuCell>() > MAX_CELL_BYTES {
                 break;
@@ -145,8 +167,10 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
         let mut points = Vec::with_capacity(end - start);
         let mut lobes = Vec::new();
         let mut cells = Vec::new();
+        let mut setups = Vec::with_capacity(end - start);
         for sp in &vis.points[start..end] {
             let setup = point_setup(inp.scene, brdf.as_ref(), sp, eye);
+            debug_assert!(setup.as_ref().is_none_or(|s| s.brdf.len() <= max_lobes));
             let nf = sp.normal.normalize_or(glam::Vec3::Y);
             let (t, b) = crate::frame::onb(nf);
             let c0 = cells.len() as u32;
@@ -170,6 +194,7 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
                 kd: [kd[0], kd[1], kd[2], 0.0],
                 range: [c0, sp.cell_count, lobes.len() as u32 - l0, l0],
             });
+            setups.push(setup);
         }
         // A binding must hold one whole element even where none is read.
         if lobes.is_empty() {
@@ -178,7 +203,6 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
         if cells.is_empty() {
             cells.push(GpuCell { bounds: [0.0; 4], line: [0.0; 4] });
         }
-        let chunks = lights.len().div_ceil(LIGHTS_PER_INVOCATION).max(1);
         let first_wide = lights.iter().position(|l| l.axis_lambda[3] <= p.lambda_split).unwrap_or(0);
         let cfg = Config {
             point_count: points.len() as u32,
@@ -192,10 +216,10 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
             map_size: wide_map.size as u32,
             map_any: u32::from(wide_map.any),
             lookup_tolerance: p.lookup_tolerance,
-            _pad: 0,
+            groups: groups as u32,
             rules,
         };
-        let out = vec![[0.0f32; 4]; points.len() * chunks];
+        let out = vec![[0.0f32; 4]; points.len() * chunks * groups * 2];
         let counts = vec![[0u32; 4]; 2 * points.len() * chunks];
         let result = gpu.dispatch(
             &KERNEL,
@@ -214,9 +238,27 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
         )?;
         let got: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&result[0]);
         let got_counts: Vec<[u32; 4]> = bytemuck::pod_collect_to_vec(&result[1]);
-        for (k, (l, c)) in got.chunks(chunks).zip(got_counts.chunks(2 * chunks)).enumerate() {
-            let sum = l.iter().fold([0.0f64; 3], |a, x| [a[0] + x[0] as f64, a[1] + x[1] as f64, a[2] + x[2] as f64]);
-            radiance[start + k] = sum.map(|v| v.max(0.0));
+        let mut sums = vec![TermSums::default(); groups];
+        let mut corr = Vec::new();
+        for (k, (l, c)) in got.chunks(chunks * groups * 2).zip(got_counts.chunks(2 * chunks)).enumerate() {
+            sums.iter_mut().for_each(|s| *s = TermSums::default());
+            for chunk in l.chunks(groups * 2) {
+                for (g, t) in chunk.chunks(2).zip(sums.iter_mut()) {
+                    for ch in 0..3 {
+                        t.unshadowed[ch] += g[0][ch] as f64;
+                        t.shadowed[ch] += g[1][ch] as f64;
+                    }
+                }
+            }
+            let out = match (residual, &setups[k]) {
+                (Some(r), Some(s)) => {
+                    let terms = &sums[..1 + s.brdf.len()];
+                    corrections(r, &inp.scene.environment, s.n, s.kd, &s.brdf, &mut corr);
+                    combine(terms, Some(&corr))
+                }
+                _ => combine(&sums, None),
+            };
+            radiance[start + k] = out.map(|v| v.max(0.0));
             for c in c.chunks(2) {
                 stats.lobe_pairs += c[0][0] as u64;
                 stats.culled_pairs += c[0][1] as u64;

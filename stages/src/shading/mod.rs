@@ -27,6 +27,7 @@ pub mod cpu;
 pub mod gpu;
 pub mod lobes;
 pub mod quadrature;
+pub mod ratio;
 
 use avis_pipeline::artifact::{ArtifactKind, Image};
 use avis_pipeline::gpu::GpuContext;
@@ -62,6 +63,11 @@ pub struct ShadingParams {
     /// points (see [`crate::interpolation::points::Sampling::share_contrast`]).
     #[serde(default)]
     pub share_contrast: f32,
+    /// Whether the unshadowed light comes from the map where the lighting
+    /// carries its residual ([`ratio`]); false (what a manifest written
+    /// before the knob means): from the lobes alone.
+    #[serde(default)]
+    pub residual: bool,
 }
 
 impl ShadingParams {
@@ -86,6 +92,7 @@ impl Default for ShadingParams {
             lookup_tolerance: 0.0,
             highlight_contrast: 0.0,
             share_contrast: 0.0,
+            residual: true,
         }
     }
 }
@@ -124,7 +131,8 @@ impl Stage for Shading {
     // 11: its own points refine a pixel whose centres all miss beside a hit (and the highlight rule).
     // 12: its own points take the share rule; the hemisphere tables' stretch k from their rows'.
     // 13: the quadrature nodes' sines and cosines by `trig::sin_cos` (within 3e-14 of libm's).
-    const VERSION: u32 = 13;
+    // 14: per-term sums and the ratio estimator (`ratio`).
+    const VERSION: u32 = 14;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -1,6 +1,8 @@
 // The GPU twin of `shading::cpu::Shader::shade`: one invocation per shading
 // point and chunk of lighting lobes, the same three parts in the same order,
-// in f32; the CPU sums a point's chunks.
+// in f32, each term's unshadowed and shadowed sums apart (the diffuse term,
+// then one per BRDF lobe); the CPU sums a point's chunks and combines the
+// terms (`shading::ratio::combine`).
 //
 // 1. Diffuse: Σ_l ρd/π μ_l H₁(λ_l, n·p_l) (H₁ from the light's row), a sharp light scaled by the
 //    visibility at the edges near its axis (`visibility_at`).
@@ -35,7 +37,8 @@ struct Config {
     map_any: u32,
     // ε of the sharp-lookup budget (`shading::cpu::SharpBudget`).
     lookup_tolerance: f32,
-    pad: u32,
+    // Terms per point in `radiance`: 1 + the most BRDF lobes a point has.
+    groups: u32,
     // Gauss–Legendre (node, weight) in .xy: the rules of 1 to 8 nodes, the
     // k-node one from k(k − 1)/2.
     rules: array<vec4<f32>, 36>,
@@ -72,6 +75,7 @@ struct GCell {
 // The flat table, then the cosine table, each N_LAMBDA × N_V, then each
 // light's H₁ row (`light_cosine`).
 @group(0) @binding(5) var<storage, read> tables: array<f32>;
+// Per point and chunk, `groups` terms, each (unshadowed, shadowed) RGB.
 @group(0) @binding(6) var<storage, read_write> radiance: array<vec4<f32>>;
 // Per point and chunk, two entries: (lobe pairs, culled pairs, sharp
 // lookups, quadrature nodes), (skipped lookups, 0, 0, 0).
@@ -92,6 +96,8 @@ const LN_MAX: f32 = 11.512925464970229;
 const LAMBDA_MIN: f32 = 1e-4;
 const LAMBDA_MAX: f32 = 1e5;
 const ROW_ENTRIES: u32 = 2049u;
+// Most BRDF lobes of a point (`shading::gpu::MAX_BRDF_LOBES`).
+const MAX_BRDF_LOBES: u32 = 8u;
 
 // e^x − 1 without cancellation for small |x|.
 fn expm1(x: f32) -> f32 {
@@ -434,20 +440,6 @@ fn wide_light(d: vec3<f32>) -> vec3<f32> {
     return out;
 }
 
-// L_wide(ω) (B_wide(ω) + ρd/π cos θ) at (φ, θ) of point `p`.
-fn wide_integrand(p: Point, phi: f32, theta: f32) -> vec3<f32> {
-    let w = dir(p, phi, theta);
-    var f = p.kd.xyz * cos(theta);
-    for (var m = 0u; m < p.range.z; m = m + 1u) {
-        let lobe = lobes[p.range.w + m];
-        if lobe.axis_lambda.w <= cfg.lambda_split {
-            let d = w - lobe.axis_lambda.xyz;
-            f = f + lobe.s_mu.xyz * (lobe.s_mu.w * exp(-0.5 * lobe.axis_lambda.w * dot(d, d)));
-        }
-    }
-    return wide_light(w) * f;
-}
-
 // A lighting × BRDF lobe product integrated over the hemisphere
 // (`sg::product`, then H₀): its unshadowed weight h (of s μ_l), its axis and
 // λ; culled when the product's scale is below e^(cull_log_scale).
@@ -538,8 +530,11 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     let ch = idx % cfg.chunks;
     let l0 = ch * cfg.chunk;
     let l1 = min(l0 + cfg.chunk, cfg.light_count);
+    let base = idx * cfg.groups * 2u;
     if p.n.w < 0.5 {
-        radiance[idx] = vec4<f32>(0.0);
+        for (var g = 0u; g < 2u * cfg.groups; g = g + 1u) {
+            radiance[base + g] = vec4<f32>(0.0);
+        }
         counts[2u * idx] = vec4<u32>(0u);
         counts[2u * idx + 1u] = vec4<u32>(0u);
         return;
@@ -562,7 +557,10 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     if occluded && cfg.lookup_tolerance > 0.0 {
         threshold = lookup_threshold(p);
     }
-    var out = vec3<f32>(0.0);
+    var du = vec3<f32>(0.0);
+    var ds = vec3<f32>(0.0);
+    var su: array<vec3<f32>, MAX_BRDF_LOBES>;
+    var ss: array<vec3<f32>, MAX_BRDF_LOBES>;
     // Diffuse.
     if any(p.kd.xyz > vec3<f32>(0.0)) {
         for (var l = l0; l < l1; l = l + 1u) {
@@ -583,7 +581,8 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
                     sharp = sharp + 1u;
                 }
             }
-            out = out + rgb * v;
+            du = du + rgb;
+            ds = ds + rgb * v;
         }
     }
     // Specular.
@@ -611,7 +610,8 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
                     sharp = sharp + 1u;
                 }
             }
-            out = out + rgb * v;
+            su[m] = su[m] + rgb;
+            ss[m] = ss[m] + rgb * v;
         }
     }
     // Wide lobes over the occluded parts of the cells.
@@ -667,14 +667,30 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
                     for (var b = 0u; b < k; b = b + 1u) {
                         let theta = mt + ht * cfg.rules[off + b].x;
                         nodes_used = nodes_used + 1u;
-                        out = out - wide_integrand(p, phi, theta) * (wp * cfg.rules[off + b].y * ht * sin(theta));
+                        // L_wide(ω) (B_wide(ω) + ρd/π cos θ), each part from its term.
+                        let wt = wp * cfg.rules[off + b].y * ht * sin(theta);
+                        let w = dir(p, phi, theta);
+                        let light = wide_light(w) * wt;
+                        ds = ds - light * p.kd.xyz * cos(theta);
+                        for (var m = 0u; m < p.range.z; m = m + 1u) {
+                            let lobe = lobes[p.range.w + m];
+                            if lobe.axis_lambda.w <= cfg.lambda_split {
+                                let d = w - lobe.axis_lambda.xyz;
+                                ss[m] = ss[m] - light * lobe.s_mu.xyz * (lobe.s_mu.w * exp(-0.5 * lobe.axis_lambda.w * dot(d, d)));
+                            }
+                        }
                     }
                 }
             }
         }
     }
-    // Unclamped: the chunks are summed (and the sum clamped at 0) on the CPU.
-    radiance[idx] = vec4<f32>(out, 0.0);
+    // Unclamped: the chunks are summed, combined and clamped at 0 on the CPU.
+    radiance[base] = vec4<f32>(du, 0.0);
+    radiance[base + 1u] = vec4<f32>(ds, 0.0);
+    for (var m = 0u; m + 1u < cfg.groups; m = m + 1u) {
+        radiance[base + 2u + 2u * m] = vec4<f32>(su[m], 0.0);
+        radiance[base + 3u + 2u * m] = vec4<f32>(ss[m], 0.0);
+    }
     counts[2u * idx] = vec4<u32>(pairs, culled, sharp, nodes_used);
     counts[2u * idx + 1u] = vec4<u32>(skipped, 0u, 0u, 0u);
 }
