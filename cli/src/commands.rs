@@ -623,6 +623,38 @@ fn default_spp(scene: &Scene) -> u32 {
 }
 
 /// `avis export-mitsuba`.
+/// `avis gen-scene`: the scene of `seed` at `size`, its assets beside it.
+/// Assets already there with the same bytes are left as they are; each
+/// file is written whole or not at all (`fsutil::write_atomic`).
+pub fn gen_scene(seed: u64, size: &str, output: &Path, quiet: bool) -> Result<ExitCode> {
+    let Some((w, h)) = pair(size, 1..=16384) else {
+        bail!("--size {size}: use WIDTHxHEIGHT, each 1 to 16384 (e.g. 256x256)");
+    };
+    if output.extension().and_then(|e| e.to_str()) != Some("toml") {
+        bail!("-o {}: the scene file must end in .toml", output.display());
+    }
+    let dir = output.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let scene = avis_pipeline::scene::generate::generate(seed, "assets/", w, h);
+    for a in &scene.assets {
+        let bytes = crate::corpus_assets::bytes(a)
+            .with_context(|| format!("asset {a} is not compiled into this avis (a build from another checkout?)"))?;
+        let path = dir.join("assets").join(a);
+        if std::fs::read(&path).is_ok_and(|b| b == bytes) {
+            continue;
+        }
+        let parent = path.parent().expect("an asset path has a folder");
+        std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
+        avis_pipeline::fsutil::write_atomic(&path, bytes)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    avis_pipeline::fsutil::write_atomic(output, scene.toml.as_bytes())
+        .with_context(|| format!("cannot write {}", output.display()))?;
+    if !quiet {
+        eprintln!("wrote {} ({} assets under {})", output.display(), scene.assets.len(), dir.join("assets").display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 pub fn export_mitsuba(
     scene: Option<&Path>,
     frame: u32,

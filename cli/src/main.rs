@@ -19,6 +19,7 @@ macro_rules! say_raw {
 }
 
 mod commands;
+mod corpus_assets;
 mod default_scene;
 mod progress;
 
@@ -281,6 +282,21 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Write a seeded corpus scene (a floor, one to three objects, one of twelve maps, a camera from grazing to high) and the assets it reads.
+    #[command(
+        after_help = "Example:\n  avis gen-scene --seed 7 -o corpus/7/scene.toml\nThe maps, meshes and textures it names are written under corpus/7/assets/ (each seed is the same scene on every machine)."
+    )]
+    GenScene {
+        /// The scene's seed.
+        #[arg(long)]
+        seed: u64,
+        /// Image size WxH.
+        #[arg(long, default_value = "256x256")]
+        size: String,
+        /// The scene file to write; its assets go to `assets/` beside it.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// Convert an artifact file for Python (json, npy), an image viewer (exr) or a point-cloud viewer (ply).
     #[command(after_help = "Example:\n  avis export dump/camera.avis --to json -o camera.json")]
     Export {
@@ -438,6 +454,7 @@ fn main() -> ExitCode {
             commands::compare(&image, &reference, scene.as_deref(), diff.as_deref(), diff_max)
         }
         Command::Export { file, to, output } => commands::export(&file, to, output.as_deref(), cli.quiet),
+        Command::GenScene { seed, size, output } => commands::gen_scene(seed, &size, &output, cli.quiet),
         Command::ExportMitsuba { scene, frame, size, output } => {
             commands::export_mitsuba(scene.as_deref(), frame, size.as_deref(), &output, cli.quiet)
         }

@@ -277,3 +277,33 @@ fn mitsuba_bad_input_is_a_clear_error_and_leaves_nothing() {
     assert!(e.contains("Mitsuba failed") && e.contains("No module named mitsuba"), "{e}");
     assert!(!dir.path().join("out.exr").exists());
 }
+
+/// `gen-scene` writes a scene whose assets lie beside it, so that it loads,
+/// renders and exports to Mitsuba from its own folder; the same seed gives
+/// the same bytes; a bad output name is an error that writes nothing.
+#[test]
+fn gen_scene_writes_a_self_contained_corpus_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    for seed in ["0", "5", "11"] {
+        let out = format!("c{seed}/scene.toml");
+        let o = avis(&["gen-scene", "--seed", seed, "--size", "24x16", "-o", &out], dir.path());
+        assert!(o.status.success(), "{}", text(&o));
+        let scene = dir.path().join(&out);
+        let first = std::fs::read(&scene).unwrap();
+        let o = avis(&["gen-scene", "--seed", seed, "--size", "24x16", "-o", &out], dir.path());
+        assert!(o.status.success(), "{}", text(&o));
+        assert_eq!(std::fs::read(&scene).unwrap(), first, "seed {seed} gives the same scene twice");
+        let o = avis(&["export-mitsuba", scene.to_str().unwrap(), "-o", &format!("m{seed}/s.xml"), "-q"], dir.path());
+        assert!(o.status.success(), "seed {seed}: {}", text(&o));
+    }
+    let scene = dir.path().join("c0/scene.toml");
+    let o = avis(
+        &["render", scene.to_str().unwrap(), "--quality", "draft", "--backend", "cpu", "-o", "c0.exr", "-q"],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let o = avis(&["gen-scene", "--seed", "1", "-o", "bad/scene.txt"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains(".toml"), "{}", text(&o));
+    assert!(!dir.path().join("bad").exists(), "nothing written");
+}

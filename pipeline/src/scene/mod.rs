@@ -10,6 +10,7 @@
 mod envmap;
 mod error;
 mod file;
+pub mod generate;
 mod mesh;
 pub mod pose;
 mod resources;
