@@ -211,3 +211,20 @@ fn only_used_materials_are_exported() {
     let e = mitsuba::export(&scene, 0, 9, &dir.path().join("b.xml")).expect_err("now an object uses it");
     assert!(e.to_string().contains("shiny"), "{e}");
 }
+
+/// Every corpus scene (`avis gen-scene`, seeds 0 to 63) loads from the
+/// fixtures and exports to Mitsuba: its materials are expressible there
+/// (ρd + ρs ≤ 1 included), so each can be judged against it.
+#[test]
+fn every_corpus_scene_exports() {
+    use avis_pipeline::scene::{FsResources, generate::generate, load_scene_from};
+    let base = FsResources { base: fixtures() };
+    let dir = tempfile::tempdir().unwrap();
+    for seed in 0..64 {
+        let g = generate(seed, "", 16, 12);
+        let scene = load_scene_from(&g.toml, &format!("corpus seed {seed}"), &base)
+            .unwrap_or_else(|e| panic!("seed {seed}: {e}\n{}", g.toml));
+        mitsuba::export(&scene, 0, 4, &dir.path().join(format!("s{seed}.xml")))
+            .unwrap_or_else(|e| panic!("seed {seed}: {e}\n{}", g.toml));
+    }
+}

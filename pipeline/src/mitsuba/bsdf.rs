@@ -6,7 +6,8 @@
 //! same α (not squared) and uncorrelated Smith terms. `blendbsdf` of the
 //! two with weight w is (1 − w) · diffuse + w · conductor, so R = ρd / (1 − w)
 //! and S = ρs / w give back f exactly, for any w in (0, 1). w = max ρs /
-//! (max ρs + max ρd) (maxima over channels and texels) also makes
+//! (max ρs + max ρd) (maxima over channels and texels) keeps R and S ≤ 1,
+//! as Mitsuba requires, where max ρd + max ρs ≤ 1 (else an error), and makes
 //! Mitsuba's choice between its two lobes when sampling the one avis's
 //! reference makes (its lobe pick is the same ratio), so both renderers'
 //! noise is alike. ρs = 0 everywhere is a plain `diffuse`, ρd = 0 a plain
@@ -125,7 +126,17 @@ pub fn map(material: &Material, textures: &[Texture]) -> Result<Bsdf, Unsupporte
         Bsdf::Diffuse { reflectance: scaled(diffuse, 1.0) }
     } else if md <= 0.0 {
         Bsdf::Conductor { alpha, specular: scaled(specular, 1.0) }
+    } else if ms + md > 1.0 + 1e-6 {
+        // One weight for the whole material: R ≤ 1 and S ≤ 1 need
+        // max ρs ≤ w ≤ 1 − max ρd, and Mitsuba rejects reflectances above 1.
+        return Err(Unsupported {
+            material: name.clone(),
+            feature: format!(
+                "max ρd {md} + max ρs {ms} above 1 (over its channels and texels): Mitsuba's blend of a diffuse and a conductor cannot carry it"
+            ),
+        });
     } else {
+        // ≥ ms and 1 − w ≥ md because ms + md ≤ 1: R, S ≤ 1.
         let w = ms / (ms + md);
         Bsdf::Blend {
             weight: w,
@@ -166,7 +177,7 @@ mod tests {
         let textures = std::slice::from_ref(&tex);
         let cases = [
             (ColorParam::Constant([0.6, 0.45, 0.3]), ColorParam::Constant([0.4; 3])),
-            (ColorParam::Texture(0), ColorParam::Constant([0.3, 0.2, 0.1])),
+            (ColorParam::Texture(0), ColorParam::Constant([0.1, 0.05, 0.02])),
             (ColorParam::Constant([0.1; 3]), ColorParam::Texture(0)),
         ];
         for (d, s) in cases {
@@ -192,6 +203,24 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A material whose maxima of ρd and ρs sum above 1 (at different
+    /// texels or channels) is an error naming it: one blend weight cannot
+    /// keep both of Mitsuba's reflectances within 1.
+    #[test]
+    fn albedos_summing_above_one_are_named() {
+        let tex = Texture { name: "t".into(), width: 1, height: 1, texels: vec![[0.7, 0.2, 0.1, 1.0]] };
+        let m = avis(ColorParam::Texture(0), ColorParam::Constant([0.4; 3]), Fresnel::None);
+        let e = map(&m, std::slice::from_ref(&tex)).unwrap_err();
+        assert!(e.feature.contains("above 1"), "{}", e.feature);
+        let ok = avis(ColorParam::Texture(0), ColorParam::Constant([0.3; 3]), Fresnel::None);
+        let Ok(Bsdf::Blend { reflectance, specular, weight, .. }) = map(&ok, std::slice::from_ref(&tex)) else {
+            panic!("expressible")
+        };
+        let r = value(&reflectance, std::slice::from_ref(&tex), 0);
+        let s = value(&specular, std::slice::from_ref(&tex), 0);
+        assert!(r.iter().chain(&s).all(|&x| x <= 1.0 + 1e-6), "{r:?} {s:?} at w {weight}");
     }
 
     /// The weight is the reference's lobe pick, max ρs / (max ρs + max ρd):

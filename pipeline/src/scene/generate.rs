@@ -46,6 +46,11 @@ const SHAPES: [Shape; 5] = [
     Shape { path: "meshes/suzanne.obj", height: 1.338, min_y: -0.67, radius: 0.8 },
 ];
 
+/// The largest linear texel of [`ALBEDO_TEXTURE`] (sRGB 217 of 255), so
+/// that a textured ρd with ρs keeps ρd + ρs ≤ 1 (the corpus test exports
+/// every scene to Mitsuba, which checks it).
+const ALBEDO_TEXTURE_MAX: f64 = 0.694;
+
 /// The floor meshes and textures.
 const FLOOR: &str = "meshes/plane.obj";
 const FLOOR_UV: &str = "meshes/plane_uv.obj";
@@ -107,11 +112,13 @@ fn rgb(c: [f64; 3]) -> String {
 fn material(r: &mut Rng, name: &str, textured: bool, out: &mut String, assets: &mut Vec<&'static str>, at: &str) {
     let _ = writeln!(out, "\n[materials.{name}]");
     let glossy = r.chance(0.7);
-    let rho_s = if glossy { r.range(0.05, 0.9) } else { 0.0 };
+    let albedo_texture = textured && r.chance(0.5);
+    let max_s = if albedo_texture { 1.0 - ALBEDO_TEXTURE_MAX } else { 0.9 };
+    let rho_s = if glossy { r.range(0.05, max_s) } else { 0.0 };
     let budget = 1.0 - rho_s;
     let tint = [r.range(0.2, 1.0), r.range(0.2, 1.0), r.range(0.2, 1.0)];
     let level = r.range(0.05, 0.8).min(budget);
-    if textured && r.chance(0.5) {
+    if albedo_texture {
         assets.push(ALBEDO_TEXTURE);
         let _ = writeln!(out, "diffuse = \"{at}{ALBEDO_TEXTURE}\"");
     } else {
