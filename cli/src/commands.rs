@@ -407,14 +407,15 @@ pub fn export(file: &Path, to: ExportArg, output: Option<&Path>, quiet: bool) ->
 
 /// `avis fit-env`.
 pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, quiet: bool) -> Result<ExitCode> {
-    use avis_stages::sg_lighting_fit::{LightingFitParams, fit_lobes, with_errors};
+    use avis_pipeline::artifact::LightingSg;
+    use avis_stages::sg_lighting_fit::{LightingFitParams, error::fit_errors_with_residual, fit_lobes, with_errors};
     let bytes = std::fs::read(map).with_context(|| format!("{}", map.display()))?;
     let env = avis_pipeline::scene::load_environment(&bytes, &map.display().to_string())?;
     if table {
         say!(
-            "| map | L | raw rel. L2 | cosine-prefiltered | gloss-prefiltered | λ min | λ max | fit (s) | error evaluation (s) |"
+            "| map | L | raw rel. L2 | cosine-prefiltered | gloss-prefiltered | cosine, with the residual | gloss, with the residual | λ min | λ max | fit (s) | error evaluation (s) |"
         )?;
-        say!("|---|---|---|---|---|---|---|---|---|")?;
+        say!("|---|---|---|---|---|---|---|---|---|---|---|")?;
     }
     for &l in lobes {
         if !(1..=512).contains(&l) {
@@ -423,17 +424,20 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
         let start = std::time::Instant::now();
         let fitted = fit_lobes(&env, &LightingFitParams::with_lobes(l));
         let secs = start.elapsed().as_secs_f64();
-        let fit = with_errors(&env, fitted, false);
+        let fit = with_errors(&env, fitted, true);
         let err_secs = start.elapsed().as_secs_f64() - secs;
+        let corrected = fit_errors_with_residual(&env, &fit.lobes, fit.residual.as_ref().expect("asked for"));
         let (lmin, lmax) =
             fit.lobes.iter().fold((f32::INFINITY, 0.0f32), |(a, b), l| (a.min(l.sharpness), b.max(l.sharpness)));
         let name = map.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         if table {
             say!(
-                "| {name} | {l} | {:.3} | {:.4} | {:.4} | {lmin:.3} | {lmax:.3e} | {secs:.2} | {err_secs:.2} |",
+                "| {name} | {l} | {:.3} | {:.4} | {:.4} | {:.4} | {:.4} | {lmin:.3} | {lmax:.3e} | {secs:.2} | {err_secs:.2} |",
                 fit.rel_l2_error,
                 fit.rel_l2_error_cosine,
-                fit.rel_l2_error_gloss
+                fit.rel_l2_error_gloss,
+                corrected.cosine,
+                corrected.gloss
             )?;
             continue;
         }
@@ -442,7 +446,8 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
             Some(p) => PathBuf::from(format!("{}{l}", p.display())),
             None => PathBuf::from(format!("{}_{l}", map.file_stem().map(|s| s.to_string_lossy()).unwrap_or_default())),
         };
-        let any = avis_pipeline::AnyArtifact::LightingSg(fit.clone());
+        // The lobes and their errors (the residual's tables are the stage's, for the shading).
+        let any = avis_pipeline::AnyArtifact::LightingSg(LightingSg { residual: None, ..fit.clone() });
         exp::export(&any, exp::Format::Json, &stem.with_extension("json")).map_err(anyhow::Error::msg)?;
         exp::export(&any, exp::Format::Exr, &stem.with_extension("exr")).map_err(anyhow::Error::msg)?;
         if !quiet {
@@ -452,6 +457,11 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
                 fit.rel_l2_error,
                 fit.rel_l2_error_cosine,
                 fit.rel_l2_error_gloss
+            )?;
+            say!(
+                "  with the prefiltered residual (what the shading's unshadowed terms see): cosine {:.4}, gloss {:.4}",
+                corrected.cosine,
+                corrected.gloss
             )?;
             say!("  λ from {lmin:.3} to {lmax:.4e}")?;
             say!("  wrote {} and {}", stem.with_extension("json").display(), stem.with_extension("exr").display())?;

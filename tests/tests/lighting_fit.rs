@@ -180,3 +180,35 @@ fn hard_maps_stay_finite() {
     let fit = fit_environment(&map, &LightingFitParams::with_lobes(8));
     assert!(fit.lobes.iter().all(|l| l.amplitude.iter().all(|a| a.is_finite())));
 }
+
+/// With its prefiltered residual (what the shading's unshadowed terms
+/// read), every one of the twelve fixture maps is lit right where the
+/// lobes alone are not: the cosine-prefiltered error under 1 % (the lobes
+/// alone read up to 25 % at L = 16, on sunrise) and the gloss-prefiltered
+/// one under 8 % (measured 7.5 % on sunrise, whose sun at the horizon the
+/// lobes leave in the residual: the gloss kernel's λ = 32 falls between
+/// the residual's levels 15.6 and 64, read by interpolation in ln λ), at
+/// L = 16 where the lobes miss the most.
+#[test]
+fn the_residual_lights_every_map_right() {
+    use avis_stages::sg_lighting_fit::error::fit_errors_with_residual;
+    let mut maps: Vec<std::path::PathBuf> =
+        ["city.hdr", "park.hdr", "studio.hdr"].iter().map(|m| fixtures().join("env").join(m)).collect();
+    let mut corpus: Vec<_> =
+        std::fs::read_dir(fixtures().join("env/corpus")).unwrap().map(|e| e.unwrap().path()).collect();
+    corpus.sort();
+    maps.extend(corpus);
+    assert_eq!(maps.len(), 12, "the twelve maps");
+    for path in maps {
+        let name = path.file_name().unwrap().to_string_lossy().to_string();
+        let map = load_environment(&std::fs::read(&path).unwrap(), &name).unwrap();
+        let fit = fit_environment(&map, &LightingFitParams::with_lobes(16));
+        let with = fit_errors_with_residual(&map, &fit.lobes, fit.residual.as_ref().expect("the default fit has it"));
+        println!(
+            "{name}: cosine {:.4} → {:.4}, gloss {:.4} → {:.4}",
+            fit.rel_l2_error_cosine, with.cosine, fit.rel_l2_error_gloss, with.gloss
+        );
+        assert!(with.cosine < 0.01, "{name}: cosine-prefiltered {} with the residual", with.cosine);
+        assert!(with.gloss < 0.08, "{name}: gloss-prefiltered {} with the residual", with.gloss);
+    }
+}

@@ -264,6 +264,26 @@ fn reconstruct_f64(map: &EnvironmentMap, lobes: &[(DVec3, f64, [f64; 3])]) -> Ve
 
 /// Evaluates the three errors of `lobes` against `map`.
 pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
+    errors(map, lobes, None)
+}
+
+/// The cosine- and gloss-prefiltered errors of the lighting the shading's
+/// unshadowed terms see: the lobes plus their prefiltered `residual`
+/// (E_Δ for the cosine, ∫ G_g · m_Δ for the gloss kernel G_g); the raw
+/// error is the lobes'.
+pub fn fit_errors_with_residual(
+    map: &EnvironmentMap,
+    lobes: &[SgLobe],
+    residual: &avis_pipeline::artifact::FitResidual,
+) -> FitErrors {
+    errors(map, lobes, Some(residual))
+}
+
+fn errors(
+    map: &EnvironmentMap,
+    lobes: &[SgLobe],
+    residual: Option<&avis_pipeline::artifact::FitResidual>,
+) -> FitErrors {
     crate::sg::hemisphere::warm_tables();
     let lobes: Vec<_> = lobes.iter().map(lobe_f64).collect();
     let (w, h) = (map.width as usize, map.height as usize);
@@ -300,7 +320,10 @@ pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
         .collect();
     let maps = prefiltered_by_rows(map).unwrap_or_else(|| prefiltered_direct(map, &normals));
     let sg_cosine = |n: DVec3| {
-        let mut s = [0.0; 3];
+        let mut s = match residual {
+            Some(r) => r.irradiance(n.as_vec3()).map(|x| x as f64),
+            None => [0.0; 3],
+        };
         for (p, l, mu) in &lobes {
             let hi = hemisphere_integral_per_row(*l, n.dot(*p), Weight::Cosine);
             for c in 0..3 {
@@ -310,7 +333,10 @@ pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
         s
     };
     let sg_gloss = |n: DVec3| {
-        let mut s = [0.0; 3];
+        let mut s = match residual {
+            Some(r) => r.mean(n.as_vec3(), GLOSS_LAMBDA as f32).map(|x| x as f64 * sphere_integral(GLOSS_LAMBDA)),
+            None => [0.0; 3],
+        };
         for (p, l, mu) in &lobes {
             let (_, lm, e) = product(*p, *l, n, GLOSS_LAMBDA);
             let v = e.exp() * sphere_integral(lm);
