@@ -377,8 +377,9 @@ fn cpu_and_gpu_interpolation_agree() {
 /// Shading points per pixel: one where the sub-samples share a surface;
 /// (aa + 2)² on a silhouette, inside a glossy object (α < 1/6) whose
 /// normals spread past 30°·α (a highlight that varies within the pixel),
-/// and where normals spread past `refine_spread_deg`; aa² elsewhere.
-/// Each pixel's points come from one grid (weights all 1, 1/aa² or
+/// and where normals spread past `refine_spread_deg`; aa² elsewhere
+/// (a pixel refined inside one object because its corners see another is
+/// an edge, not counted as refined inside). Each pixel's points come from one grid (weights all 1, 1/aa² or
 /// 1/(aa + 2)²) and sum to at most 1 (less where sub-samples miss every
 /// object); a pixel refined inside one object sums to exactly 1.
 #[test]
@@ -407,7 +408,20 @@ fn highlight_pixels_are_sampled_finer_and_weights_cover_the_pixel() {
             *w <= 1.0 + 1e-5 && [1.0, 0.25, 1.0 / 16.0].iter().any(|&g| ws.iter().all(|&x| x == g))
         });
         let one_object = |objs: &[u32]| objs.iter().all(|&o| o == objs[0]);
-        let fine = per.values().filter(|(n, w, _, o)| *n == 16 && (w - 1.0).abs() < 1e-5 && one_object(o)).count();
+        // Pixels whose corner rays see another object (or none) are refined as edges.
+        let camera = s.camera_at(0);
+        let corners = avis_stages::interpolation::points::corner_objects(&posed, &ts, &camera);
+        let stride = camera.width + 1;
+        let corner_edge = |pixel: u32, obj: u32| {
+            let (x, y) = (pixel % camera.width, pixel / camera.width);
+            [(x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1)]
+                .iter()
+                .any(|&(cx, cy)| corners[(cy * stride + cx) as usize] != Some(obj))
+        };
+        let fine = per
+            .iter()
+            .filter(|(p, (n, w, _, o))| *n == 16 && (w - 1.0).abs() < 1e-5 && one_object(o) && !corner_edge(**p, o[0]))
+            .count();
         let edge = per.values().filter(|(_, w, ws, o)| ws[0] == 1.0 / 16.0 && (*w < 1.0 || !one_object(o))).count();
         let split = per.values().filter(|(n, _, ws, _)| *n > 1 && ws[0] == 0.25).count();
         (fine, edge, split, one_grid)
@@ -713,4 +727,52 @@ fn bright_pixels_are_shaded_at_their_sub_samples() {
         interpolate(&s, &c, &set, &d, Some(&dim), &on),
         "nothing is bright enough to shade again under a smooth sky"
     );
+}
+
+/// A silhouette that crosses a pixel beyond its aa² stratum centres (the
+/// floor behind the box's edge in diffuse.toml, under a quarter of the
+/// pixel at aa 2) is seen by the rays through the pixel's corners: every
+/// pixel whose centres all hit one object but whose corners see another
+/// (or nothing) is refined, and the share of its points on the centres'
+/// object comes closer to that object's coverage by a 32 × 32 grid of rays
+/// than the centres' 1.
+#[test]
+fn pixels_whose_corners_see_another_object_are_refined() {
+    use avis_stages::interpolation::points::{
+        Sampling, corner_objects, hit_point, shading_points, sub_sample_direction,
+    };
+    let mut s = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/diffuse.toml")).unwrap();
+    s.render.width = 96;
+    s.render.height = 72;
+    let posed = avis_pipeline::scene::pose::pose(&s.asset, 0.0);
+    let ts = TraceScene::build(&posed);
+    let camera = s.camera_at(0);
+    let pts = shading_points(&posed, &ts, &camera, Sampling::edges(2), None);
+    let corners = corner_objects(&posed, &ts, &camera);
+    let stride = camera.width + 1;
+    let hit = |pixel: u32, k: u32, g: u32| {
+        hit_point(&posed, &ts, camera.origin, sub_sample_direction(&camera, pixel, k, g)).map(|q| q.0)
+    };
+    let (mut seen, mut err_rule, mut err_centres) = (0, 0.0f64, 0.0f64);
+    for pixel in 0..camera.width * camera.height {
+        let Some(obj) = hit(pixel, 0, 2) else { continue };
+        if !(0..4).all(|k| hit(pixel, k, 2) == Some(obj)) {
+            continue;
+        }
+        let (x, y) = (pixel % camera.width, pixel / camera.width);
+        let at = |cx: u32, cy: u32| corners[(cy * stride + cx) as usize];
+        if [at(x, y), at(x + 1, y), at(x, y + 1), at(x + 1, y + 1)].iter().all(|&c| c == Some(obj)) {
+            continue;
+        }
+        seen += 1;
+        let mine: Vec<_> = pts.iter().filter(|p| p.pixel == pixel).collect();
+        assert!(mine.iter().all(|p| p.weight == 1.0 / 16.0), "pixel {pixel}: not refined");
+        let claimed: f32 = mine.iter().filter(|p| p.object == obj).map(|p| p.weight).sum();
+        let covered = (0..32 * 32).filter(|&k| hit(pixel, k, 32) == Some(obj)).count() as f64 / 1024.0;
+        err_rule += (claimed as f64 - covered).abs();
+        err_centres += 1.0 - covered;
+    }
+    println!("{seen} pixels; coverage error: refined {err_rule:.2}, centres alone {err_centres:.2}");
+    assert!(seen > 5, "the box's edges cross some pixels beyond their centres");
+    assert!(err_rule < 0.5 * err_centres, "refined {err_rule}, centres {err_centres}");
 }

@@ -184,7 +184,8 @@ impl Stage for Interpolation {
     // 14: the share rule (a gentle curve whose highlight varies little shares one point);
     //     the point-to-sample segments by the watertight test over the CWBVH.
     // 15: the lighting bound's texel by the polynomial atan2 (its cones 1e-5 rad wider).
-    const VERSION: u32 = 15;
+    // 16: a pixel whose corner rays see another object or none is refined.
+    const VERSION: u32 = 16;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -203,7 +203,8 @@ fn points_of(pixel: u32, hits: impl Iterator<Item = Option<PrimaryHit>>, n: u32,
 
 /// The shading points of an image (pixels in row order): one per pixel
 /// whose aa² sub-samples share a surface (one object, normals within the
-/// material's tolerance, [`share_cos`]), otherwise one per hit of a finer
+/// material's tolerance, [`share_cos`]) and whose corners see that object
+/// too ([`corner_objects`]), otherwise one per hit of a finer
 /// grid of [`refined_aa`]² sub-samples. The finer grid is where a pixel's
 /// value varies within it: a silhouette, a contact, a sun glint on a glossy
 /// curve (glossy_park, α = 0.1: 6.7 % at aa 2, 3.6 % refined), Suzanne's
@@ -221,8 +222,10 @@ pub fn shading_points(
     let (w, h) = (camera.width, camera.height);
     let refine_cos = s.refine_spread_deg.to_radians().cos();
     let highlight = s.highlight(lighting, scene);
+    let corners = corner_objects(scene, ts, camera);
     let rule = Rule {
         aa: s.aa,
+        corners: &corners,
         refine_cos,
         highlight: highlight.as_ref(),
         refine_contrast: s.highlight_contrast,
@@ -295,11 +298,27 @@ fn merge_by_pixel(a: Vec<ShadingPointIn>, b: Vec<ShadingPointIn>) -> Vec<Shading
     }
 }
 
+/// The object the ray through each pixel corner hits first (None: a miss),
+/// (W + 1) × (H + 1) corners row by row: one ray per pixel more than the
+/// stratum centres, shared by the four pixels at each corner.
+pub fn corner_objects(scene: &PosedScene, ts: &TraceScene, camera: &Camera) -> Vec<Option<u32>> {
+    let (w, h) = (camera.width + 1, camera.height + 1);
+    (0..w * h)
+        .into_par_iter()
+        .map(|k| {
+            let d = camera.ray_direction((k % w) as f32, (k / w) as f32);
+            hit_point(scene, ts, camera.origin, d).map(|q| q.0)
+        })
+        .collect()
+}
+
 /// How [`pixel_points`] decides: aa, the cosine of
 /// [`Sampling::refine_spread_deg`], the highlights (None: both rules off)
 /// and the two rules' contrasts (0: that rule off).
 struct Rule<'a> {
     aa: u32,
+    /// What the ray through each pixel corner hits first ([`corner_objects`]).
+    corners: &'a [Option<u32>],
     refine_cos: f32,
     highlight: Option<&'a Highlight>,
     refine_contrast: f32,
@@ -398,7 +417,15 @@ fn pixel_points(
     let obj = &scene.objects[first.0 as usize];
     let alpha = scene.materials[obj.material as usize].eval(first.4, &scene.textures).alpha;
     let within = |cos: f32| hits.iter().all(|hh| hh.is_some_and(|q| q.0 == first.0 && q.2.dot(first.2) >= cos));
-    if within(share_cos(alpha)) {
+    // A silhouette can cross a pixel beyond its stratum centres (a sliver of
+    // the floor behind a box's edge, under a quarter of the pixel at aa 2,
+    // read 3 × too dark): the rays through its corners see it.
+    let (x, y) = (pixel % camera.width, pixel / camera.width);
+    let stride = camera.width + 1;
+    let corner_edge = [(x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1)]
+        .iter()
+        .any(|&(cx, cy)| rule.corners[(cy * stride + cx) as usize] != Some(first.0));
+    if !corner_edge && within(share_cos(alpha)) {
         out.push(one_point(scene, ts, camera, pixel, hits));
         return true;
     }
@@ -415,7 +442,8 @@ fn pixel_points(
     // whose highlight varies by at most the share rule's contrast shares
     // one point; any other gentle curve past 5° has a point per sub-sample.
     let glint = alpha < GLINT_ALPHA;
-    let edge_or_spread = hits.iter().any(|hh| hh.is_none_or(|q| q.0 != first.0 || q.2.dot(first.2) < refine_cos));
+    let edge_or_spread =
+        corner_edge || hits.iter().any(|hh| hh.is_none_or(|q| q.0 != first.0 || q.2.dot(first.2) < refine_cos));
     let spread = if glint || edge_or_spread {
         Spread::Refine
     } else {

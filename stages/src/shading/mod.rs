@@ -132,7 +132,8 @@ impl Stage for Shading {
     // 12: its own points take the share rule; the hemisphere tables' stretch k from their rows'.
     // 13: the quadrature nodes' sines and cosines by `trig::sin_cos` (within 3e-14 of libm's).
     // 14: per-term sums and the ratio estimator (`ratio`).
-    const VERSION: u32 = 14;
+    // 15: its own points refine a pixel whose corners see another object.
+    const VERSION: u32 = 15;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
