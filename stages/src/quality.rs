@@ -193,6 +193,13 @@ pub fn preset(name: &str) -> Option<Quality> {
             highlight_contrast: 0.25,
             bright_pixels: 100.0,
             cell_quadrature: 3,
+            // With 3² nodes per base cell, fewer per split, the quadrature
+            // integrates lobes up to λ = 64 where the edge lookup over-
+            // occludes them: at 16, high read a −1.1 % bias against the
+            // exact lighting with the SSDF's visibility (glossy_city, the
+            // default scene), at 64 +0.1 %, and no scene of ten (fixtures,
+            // corpus variants, generated) read worse (docs/shading.md).
+            lambda_split: 64.0,
             lookup_tolerance: 1e-3,
             aa: 4,
             refine_spread_deg: 5.0,
@@ -214,6 +221,8 @@ pub fn preset(name: &str) -> Option<Quality> {
             highlight_contrast: 0.25,
             bright_pixels: 100.0,
             cell_quadrature: 3,
+            // As `high`'s.
+            lambda_split: 64.0,
             lookup_tolerance: 1e-4,
             aa: 4,
             refine_spread_deg: 5.0,

@@ -58,14 +58,18 @@ fn cell_exact(c: &Cell, frame: &PointFrame, p: DVec3, lambda: f64) -> f64 {
 #[test]
 fn cell_quadrature_is_within_its_stated_bound() {
     let frame = PointFrame::new(Vec3::Y);
-    let lambda_split = ShadingParams::default().lambda_split as f64;
-    // Every rule with a stated bound; every preset's rule must be one of them.
-    let rules = [1, 2, 3];
+    // Every rule with a stated bound, at the λₛ it is stated for; every
+    // preset's (rule, λₛ) must be one of them.
+    let rules = [(1, 16.0), (2, 16.0), (3, 16.0), (3, 64.0)];
     for name in ["draft", "default", "high", "ultra"] {
-        let n = avis_stages::quality::preset(name).expect("a preset").cell_quadrature as usize;
-        assert!(rules.contains(&n), "{name}'s rule {n} × {n} needs its bound stated and measured");
+        let q = avis_stages::quality::preset(name).expect("a preset");
+        let (n, split) = (q.cell_quadrature as usize, q.lambda_split as f64);
+        assert!(
+            rules.iter().any(|&(m, l)| m == n && split <= l),
+            "{name}'s rule {n} × {n} at λₛ = {split} needs its bound stated and measured"
+        );
     }
-    for n in rules {
+    for (n, lambda_split) in rules {
         let mut u = uniforms(7);
         let mut worst = [0.0f64; 3];
         for trial in 0..1800 {
@@ -99,9 +103,9 @@ fn cell_quadrature_is_within_its_stated_bound() {
             let err = (got - want).abs() / avis_stages::sg::sphere_integral(lambda);
             worst[depth] = worst[depth].max(err);
         }
-        let bound = cell_quadrature_max_error(n).expect("every preset's rule has a stated bound");
+        let bound = cell_quadrature_max_error(n, lambda_split).expect("every preset's rule has a stated bound");
         println!(
-            "{n} × {n} rule: worst cell quadrature error by depth 0 / 1 / 2: {:.3e} / {:.3e} / {:.3e} of the lobe's sphere integral (bound {bound:.1e})",
+            "{n} × {n} rule, λ ≤ {lambda_split}: worst cell quadrature error by depth 0 / 1 / 2: {:.3e} / {:.3e} / {:.3e} of the lobe's sphere integral (bound {bound:.1e})",
             worst[0], worst[1], worst[2]
         );
         assert!(worst.iter().all(|&w| w <= bound), "{n} nodes: {worst:?}");

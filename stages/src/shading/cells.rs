@@ -71,11 +71,11 @@ impl PointFrame {
 
 /// Bound on the error of [`occluded_integral`] under a rule of `n` × `n`
 /// nodes on a base cell (one fewer per axis per split) for one lobe of
-/// sharpness λ ≤ λₛ = 16 times the cosine, over a base, once- or
+/// sharpness λ ≤ `lambda_split` times the cosine, over a base, once- or
 /// twice-split cell, relative to the lobe's sphere integral; None for
 /// rules whose bound was not measured. Measured by `tests/tests/shading.rs`
 /// over 600 random cells and lobes per depth (base / once / twice split):
-/// n = 3 (`high`, `ultra`) 1.4e-3 / 4.6e-4 / 9.6e-4, stated 2.5e-3 (an
+/// at λₛ = 16, n = 3 1.4e-3 / 4.6e-4 / 9.6e-4, stated 2.5e-3 (an
 /// earlier rule with a 3 × 3 on every depth had shown 2.4e-3 on base
 /// cells); n = 2 3.8e-3 / 5.4e-3 / 9.6e-4, stated
 /// 6e-3; n = 1 (the midpoint, `draft`'s and `default`'s) 6.4e-2 / 5.4e-3 / 9.6e-4,
@@ -85,11 +85,15 @@ impl PointFrame {
 /// n = 2 against its 1 024-spp reference, glossy_city 2.46 / 2.29 %,
 /// glossy_park 2.11 / 2.09 %, glossy_studio 3.74 % with both (96 × 72),
 /// for 59 % fewer nodes (5.23 → 2.17 M on the default scene at 512 × 384).
-pub fn cell_quadrature_max_error(n: usize) -> Option<f64> {
-    match n {
-        1 => Some(8e-2),
-        2 => Some(6e-3),
-        3 => Some(2.5e-3),
+/// These are for lobes up to λ = 16 (λₛ of `draft` and `default`); `high`
+/// and `ultra` integrate lobes up to λₛ = 64 with n = 3: 9.6e-3 / 2.1e-3 /
+/// 4.2e-3, stated 1.2e-2. None for a rule or λₛ not measured.
+pub fn cell_quadrature_max_error(n: usize, lambda_split: f64) -> Option<f64> {
+    match (n, lambda_split) {
+        (1, l) if l <= 16.0 => Some(8e-2),
+        (2, l) if l <= 16.0 => Some(6e-3),
+        (3, l) if l <= 16.0 => Some(2.5e-3),
+        (3, l) if l <= 64.0 => Some(1.2e-2),
         _ => None,
     }
 }
