@@ -358,11 +358,10 @@ fn presets_error_falls_against_the_exact_reference() {
 /// quiet reference (its noise under a third of the bounds): the error falls
 /// from draft to default to high, within bounds stated in DESIGN §8's
 /// metric (divided by the reference's mean). Measured (draft / default /
-/// high, geometry pixels): glossy_city 10.8 / 2.64 / 1.61 %, glossy_park
-/// 78.4 / 3.63 / 2.17 %, glossy_studio 48.1 / 4.50 / 2.22 %. The goals of
-/// 4 % for `default` and 2 % for `high` were met in the RMS-normalised
-/// form these tests used before (studio 3.73 / 1.84 %); in §8's they are
-/// not on every scene, and the bounds below hold what is measured.
+/// high, geometry pixels): glossy_city 8.5 / 2.23 / 1.04 %, glossy_park
+/// 79.1 / 3.59 / 2.17 %, glossy_studio 47.2 / 4.18 / 2.17 %. The goals of
+/// 4 % for `default` and 2 % for `high` are not met on every scene in
+/// §8's metric, and the bounds below hold what is measured.
 #[test]
 fn glossy_scenes_error_falls_across_the_presets() {
     for (name, default_bound, high_bound) in
@@ -378,8 +377,8 @@ fn glossy_scenes_error_falls_across_the_presets() {
 
 /// `high` on every glossy scene against a reference whose own noise is at
 /// most a third of the bound: within 2.5 % in DESIGN §8's metric
-/// (measured 1.61 / 2.17 / 2.22 % on city / park / studio; the 2 % goal,
-/// met in the RMS-normalised form, is not yet in §8's).
+/// (measured 1.04 / 2.17 / 2.17 % on city / park / studio; the 2 % goal
+/// is not yet met on park and studio).
 #[test]
 fn high_is_within_its_bound_on_every_glossy_scene_against_a_quiet_reference() {
     for name in ["glossy_city", "glossy_park", "glossy_studio"] {
