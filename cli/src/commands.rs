@@ -245,12 +245,10 @@ pub fn bench(args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
             reference_exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);
     }
     // Mitsuba is looked for before the long run, so that a missing one fails at once.
-    let work = match args.against_mitsuba {
-        true => {
-            Some(tempfile::Builder::new().prefix("avis-versus-").tempdir().context("creating a scratch directory")?)
-        }
-        false => None,
-    };
+    let work = args
+        .against_mitsuba
+        .then(|| tempfile::Builder::new().prefix("avis-versus-").tempdir().context("creating a scratch directory"))
+        .transpose()?;
     let against_mitsuba = match &work {
         None => None,
         Some(work) => {
@@ -408,12 +406,12 @@ pub fn export(file: &Path, to: ExportArg, output: Option<&Path>, quiet: bool) ->
 /// `avis fit-env`.
 pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, quiet: bool) -> Result<ExitCode> {
     use avis_pipeline::artifact::LightingSg;
-    use avis_stages::sg_lighting_fit::{LightingFitParams, error::fit_errors_with_residual, fit_lobes, with_errors};
+    use avis_stages::sg_lighting_fit::{LightingFitParams, fit_lobes, with_errors};
     let bytes = std::fs::read(map).with_context(|| format!("{}", map.display()))?;
     let env = avis_pipeline::scene::load_environment(&bytes, &map.display().to_string())?;
     if table {
         say!(
-            "| map | L | raw rel. L2 | cosine-prefiltered | gloss-prefiltered | cosine, with the residual | gloss, with the residual | λ min | λ max | fit (s) | error evaluation (s) |"
+            "| map | L | raw rel. L2 | cosine-prefiltered | gloss-prefiltered | cosine, with the residual | gloss, with the residual | λ min | λ max | fit (s) | errors and residual (s) |"
         )?;
         say!("|---|---|---|---|---|---|---|---|---|---|---|")?;
     }
@@ -424,9 +422,9 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
         let start = std::time::Instant::now();
         let fitted = fit_lobes(&env, &LightingFitParams::with_lobes(l));
         let secs = start.elapsed().as_secs_f64();
-        let fit = with_errors(&env, fitted, true);
+        let (fit, corrected) = with_errors(&env, fitted, true);
+        let corrected = corrected.expect("the residual was asked for");
         let err_secs = start.elapsed().as_secs_f64() - secs;
-        let corrected = fit_errors_with_residual(&env, &fit.lobes, fit.residual.as_ref().expect("asked for"));
         let (lmin, lmax) =
             fit.lobes.iter().fold((f32::INFINITY, 0.0f32), |(a, b), l| (a.min(l.sharpness), b.max(l.sharpness)));
         let name = map.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -451,7 +449,7 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
         exp::export(&any, exp::Format::Json, &stem.with_extension("json")).map_err(anyhow::Error::msg)?;
         exp::export(&any, exp::Format::Exr, &stem.with_extension("exr")).map_err(anyhow::Error::msg)?;
         if !quiet {
-            say!("{name}: L = {l}, fitted in {secs:.2} s (errors evaluated in {err_secs:.2} s)")?;
+            say!("{name}: L = {l}, fitted in {secs:.2} s (errors and residual in {err_secs:.2} s)")?;
             say!(
                 "  relative L2 error: raw {:.4}, cosine-prefiltered {:.4}, gloss-prefiltered {:.4}",
                 fit.rel_l2_error,
@@ -632,7 +630,6 @@ fn default_spp(scene: &Scene) -> u32 {
     avis_stages::quality::resolve(scene, None).map_or(4, |q| q.aa * q.aa)
 }
 
-/// `avis export-mitsuba`.
 /// `avis gen-scene`: the scene of `seed` at `size`, its assets beside it.
 /// Assets already there with the same bytes are left as they are; each
 /// file is written whole or not at all (`fsutil::write_atomic`).
@@ -665,6 +662,7 @@ pub fn gen_scene(seed: u64, size: &str, output: &Path, quiet: bool) -> Result<Ex
     Ok(ExitCode::SUCCESS)
 }
 
+/// `avis export-mitsuba`.
 pub fn export_mitsuba(
     scene: Option<&Path>,
     frame: u32,

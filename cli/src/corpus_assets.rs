@@ -40,13 +40,14 @@ pub fn bytes(path: &str) -> Option<&'static [u8]> {
 
 #[cfg(test)]
 mod tests {
-    /// Every asset a generated scene can name is compiled in.
+    /// The assets compiled in are exactly those a generated scene can name
+    /// (`include_bytes!` needs literal paths, so the list is written twice).
     #[test]
     fn every_generated_asset_is_embedded() {
-        for seed in 0..64 {
-            for a in avis_pipeline::scene::generate::generate(seed, "", 8, 8).assets {
-                assert!(super::bytes(a).is_some(), "seed {seed}: {a} is not embedded");
-            }
-        }
+        let mut embedded: Vec<&str> = super::FILES.iter().map(|(p, _)| *p).collect();
+        let mut every = avis_pipeline::scene::generate::every_asset();
+        embedded.sort_unstable();
+        every.sort_unstable();
+        assert_eq!(embedded, every);
     }
 }

@@ -388,13 +388,9 @@ fn highlight_pixels_are_sampled_finer_and_weights_cover_the_pixel() {
     use std::collections::BTreeMap;
     // (refined inside one object, refined with misses, at aa², well formed)
     let count = |path: &str, refine_spread_deg: f32| {
-        let mut s = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join(path)).unwrap();
-        s.render.width = 64;
-        s.render.height = 48;
-        let posed = avis_pipeline::scene::pose::pose(&s.asset, 0.0);
-        let ts = TraceScene::build(&posed);
+        let (posed, ts, camera) = posed_fixture(path, 64, 48);
         let sampling = Sampling { refine_spread_deg, ..Sampling::edges(2) };
-        let pts = shading_points(&posed, &ts, &s.camera_at(0), sampling, None);
+        let pts = shading_points(&posed, &ts, &camera, sampling, None);
         // Per pixel: point count, weight sum, weights, objects.
         let mut per: BTreeMap<u32, (usize, f32, Vec<f32>, Vec<u32>)> = BTreeMap::new();
         for p in &pts {
@@ -409,15 +405,8 @@ fn highlight_pixels_are_sampled_finer_and_weights_cover_the_pixel() {
         });
         let one_object = |objs: &[u32]| objs.iter().all(|&o| o == objs[0]);
         // Pixels whose corner rays see another object (or none) are refined as edges.
-        let camera = s.camera_at(0);
-        let corners = avis_stages::interpolation::points::corner_objects(&posed, &ts, &camera);
-        let stride = camera.width + 1;
-        let corner_edge = |pixel: u32, obj: u32| {
-            let (x, y) = (pixel % camera.width, pixel / camera.width);
-            [(x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1)]
-                .iter()
-                .any(|&(cx, cy)| corners[(cy * stride + cx) as usize] != Some(obj))
-        };
+        let corners = avis_stages::interpolation::points::Corners::trace(&posed, &ts, &camera);
+        let corner_edge = |pixel: u32, obj: u32| !corners.all_see(pixel, obj);
         let fine = per
             .iter()
             .filter(|(p, (n, w, _, o))| *n == 16 && (w - 1.0).abs() < 1e-5 && one_object(o) && !corner_edge(**p, o[0]))
@@ -615,12 +604,7 @@ fn refused_without_the_lighting(
 #[test]
 fn pixels_whose_centres_all_miss_beside_a_hit_are_refined() {
     use avis_stages::interpolation::points::{Sampling, hit_point, shading_points, sub_sample_direction};
-    let mut s = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/glossy_studio.toml")).unwrap();
-    s.render.width = 96;
-    s.render.height = 72;
-    let posed = avis_pipeline::scene::pose::pose(&s.asset, 0.0);
-    let ts = TraceScene::build(&posed);
-    let camera = s.camera_at(0);
+    let (posed, ts, camera) = posed_fixture("scenes/glossy_studio.toml", 96, 72);
     let pts = shading_points(&posed, &ts, &camera, Sampling::edges(2), None);
     let n = (camera.width * camera.height) as usize;
     let mut claimed = vec![0.0f32; n];
@@ -738,18 +722,10 @@ fn bright_pixels_are_shaded_at_their_sub_samples() {
 /// than the centres' 1.
 #[test]
 fn pixels_whose_corners_see_another_object_are_refined() {
-    use avis_stages::interpolation::points::{
-        Sampling, corner_objects, hit_point, shading_points, sub_sample_direction,
-    };
-    let mut s = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/diffuse.toml")).unwrap();
-    s.render.width = 96;
-    s.render.height = 72;
-    let posed = avis_pipeline::scene::pose::pose(&s.asset, 0.0);
-    let ts = TraceScene::build(&posed);
-    let camera = s.camera_at(0);
+    use avis_stages::interpolation::points::{Corners, Sampling, hit_point, shading_points, sub_sample_direction};
+    let (posed, ts, camera) = posed_fixture("scenes/diffuse.toml", 96, 72);
     let pts = shading_points(&posed, &ts, &camera, Sampling::edges(2), None);
-    let corners = corner_objects(&posed, &ts, &camera);
-    let stride = camera.width + 1;
+    let corners = Corners::trace(&posed, &ts, &camera);
     let hit = |pixel: u32, k: u32, g: u32| {
         hit_point(&posed, &ts, camera.origin, sub_sample_direction(&camera, pixel, k, g)).map(|q| q.0)
     };
@@ -759,9 +735,7 @@ fn pixels_whose_corners_see_another_object_are_refined() {
         if !(0..4).all(|k| hit(pixel, k, 2) == Some(obj)) {
             continue;
         }
-        let (x, y) = (pixel % camera.width, pixel / camera.width);
-        let at = |cx: u32, cy: u32| corners[(cy * stride + cx) as usize];
-        if [at(x, y), at(x + 1, y), at(x, y + 1), at(x + 1, y + 1)].iter().all(|&c| c == Some(obj)) {
+        if corners.all_see(pixel, obj) {
             continue;
         }
         seen += 1;
@@ -775,4 +749,19 @@ fn pixels_whose_corners_see_another_object_are_refined() {
     println!("{seen} pixels; coverage error: refined {err_rule:.2}, centres alone {err_centres:.2}");
     assert!(seen > 5, "the box's edges cross some pixels beyond their centres");
     assert!(err_rule < 0.5 * err_centres, "refined {err_rule}, centres {err_centres}");
+}
+
+/// Fixture scene `path` at `width` × `height`: its frame-0 pose, the
+/// trace scene over it and its camera.
+fn posed_fixture(
+    path: &str,
+    width: u32,
+    height: u32,
+) -> (avis_pipeline::artifact::PosedScene, TraceScene, avis_pipeline::artifact::Camera) {
+    let mut s = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join(path)).unwrap();
+    s.render.width = width;
+    s.render.height = height;
+    let posed = avis_pipeline::scene::pose::pose(&s.asset, 0.0);
+    let ts = TraceScene::build(&posed);
+    (posed, ts, s.camera_at(0))
 }

@@ -191,7 +191,7 @@ fn hard_maps_stay_finite() {
 /// L = 16 where the lobes miss the most.
 #[test]
 fn the_residual_lights_every_map_right() {
-    use avis_stages::sg_lighting_fit::error::fit_errors_with_residual;
+    use avis_stages::sg_lighting_fit::{fit_lobes, with_errors};
     let mut maps: Vec<std::path::PathBuf> =
         ["city.hdr", "park.hdr", "studio.hdr"].iter().map(|m| fixtures().join("env").join(m)).collect();
     let mut corpus: Vec<_> =
@@ -202,8 +202,8 @@ fn the_residual_lights_every_map_right() {
     for path in maps {
         let name = path.file_name().unwrap().to_string_lossy().to_string();
         let map = load_environment(&std::fs::read(&path).unwrap(), &name).unwrap();
-        let fit = fit_environment(&map, &LightingFitParams::with_lobes(16));
-        let with = fit_errors_with_residual(&map, &fit.lobes, fit.residual.as_ref().expect("the default fit has it"));
+        let (fit, with) = with_errors(&map, fit_lobes(&map, &LightingFitParams::with_lobes(16)), true);
+        let with = with.expect("the residual was asked for");
         println!(
             "{name}: cosine {:.4} → {:.4}, gloss {:.4} → {:.4}",
             fit.rel_l2_error_cosine, with.cosine, fit.rel_l2_error_gloss, with.gloss

@@ -57,6 +57,15 @@ const FLOOR_UV: &str = "meshes/plane_uv.obj";
 const ALBEDO_TEXTURE: &str = "textures/albedo_gradient.png";
 const ALPHA_TEXTURE: &str = "textures/alpha_checker.png";
 
+/// Every asset a generated scene can name (what a build that ships the
+/// generator must carry: `avis gen-scene` compiles these in).
+pub fn every_asset() -> Vec<&'static str> {
+    let mut all: Vec<&'static str> = MAPS.to_vec();
+    all.extend(SHAPES.iter().map(|s| s.path));
+    all.extend([FLOOR, FLOOR_UV, ALBEDO_TEXTURE, ALPHA_TEXTURE]);
+    all
+}
+
 /// A generated scene: its TOML and the asset files it names (relative to
 /// the assets folder, each once).
 #[derive(Clone, Debug, PartialEq)]
@@ -224,17 +233,16 @@ mod tests {
     use super::*;
 
     /// A seed always gives the same text, different seeds different scenes,
-    /// and over 48 seeds every map and shape appears.
+    /// over 48 seeds every asset is used, and none outside [`every_asset`].
     #[test]
     fn seeds_are_stable_and_cover_the_corpus() {
         assert_eq!(generate(7, "a/", 64, 64), generate(7, "a/", 64, 64));
         assert_ne!(generate(7, "a/", 64, 64).toml, generate(8, "a/", 64, 64).toml);
         let all: Vec<Generated> = (0..48).map(|s| generate(s, "", 64, 64)).collect();
-        for m in MAPS {
-            assert!(all.iter().any(|g| g.assets.contains(&m)), "{m} never used");
+        let every = every_asset();
+        for a in &every {
+            assert!(all.iter().any(|g| g.assets.contains(a)), "{a} never used");
         }
-        for s in &SHAPES {
-            assert!(all.iter().any(|g| g.assets.contains(&s.path)), "{} never used", s.path);
-        }
+        assert!(all.iter().flat_map(|g| &g.assets).all(|a| every.contains(a)));
     }
 }

@@ -204,7 +204,7 @@ fn points_of(pixel: u32, hits: impl Iterator<Item = Option<PrimaryHit>>, n: u32,
 /// The shading points of an image (pixels in row order): one per pixel
 /// whose aa² sub-samples share a surface (one object, normals within the
 /// material's tolerance, [`share_cos`]) and whose corners see that object
-/// too ([`corner_objects`]), otherwise one per hit of a finer
+/// too ([`Corners`]), otherwise one per hit of a finer
 /// grid of [`refined_aa`]² sub-samples. The finer grid is where a pixel's
 /// value varies within it: a silhouette, a contact, a sun glint on a glossy
 /// curve (glossy_park, α = 0.1: 6.7 % at aa 2, 3.6 % refined), Suzanne's
@@ -222,7 +222,7 @@ pub fn shading_points(
     let (w, h) = (camera.width, camera.height);
     let refine_cos = s.refine_spread_deg.to_radians().cos();
     let highlight = s.highlight(lighting, scene);
-    let corners = corner_objects(scene, ts, camera);
+    let corners = Corners::trace(scene, ts, camera);
     let rule = Rule {
         aa: s.aa,
         corners: &corners,
@@ -298,18 +298,38 @@ fn merge_by_pixel(a: Vec<ShadingPointIn>, b: Vec<ShadingPointIn>) -> Vec<Shading
     }
 }
 
-/// The object the ray through each pixel corner hits first (None: a miss),
-/// (W + 1) × (H + 1) corners row by row: one ray per pixel more than the
-/// stratum centres, shared by the four pixels at each corner.
-pub fn corner_objects(scene: &PosedScene, ts: &TraceScene, camera: &Camera) -> Vec<Option<u32>> {
-    let (w, h) = (camera.width + 1, camera.height + 1);
-    (0..w * h)
-        .into_par_iter()
-        .map(|k| {
-            let d = camera.ray_direction((k % w) as f32, (k / w) as f32);
-            hit_point(scene, ts, camera.origin, d).map(|q| q.0)
-        })
-        .collect()
+/// The object the ray through each pixel corner hits first (None: a miss):
+/// one ray per pixel more than the stratum centres, shared by the four
+/// pixels at each corner.
+pub struct Corners {
+    /// Pixels per row (corners per row less one).
+    width: u32,
+    /// (W + 1) × (H + 1) corners, row by row.
+    objects: Vec<Option<u32>>,
+}
+
+impl Corners {
+    /// The corners of `camera`'s image.
+    pub fn trace(scene: &PosedScene, ts: &TraceScene, camera: &Camera) -> Self {
+        let (w, h) = (camera.width + 1, camera.height + 1);
+        let objects = (0..w * h)
+            .into_par_iter()
+            .map(|k| {
+                let d = camera.ray_direction((k % w) as f32, (k / w) as f32);
+                hit_point(scene, ts, camera.origin, d).map(|q| q.0)
+            })
+            .collect();
+        Corners { width: camera.width, objects }
+    }
+
+    /// Whether all four corners of `pixel` see object `obj`.
+    pub fn all_see(&self, pixel: u32, obj: u32) -> bool {
+        let (x, y) = (pixel % self.width, pixel / self.width);
+        let stride = self.width + 1;
+        [(x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1)]
+            .iter()
+            .all(|&(cx, cy)| self.objects[(cy * stride + cx) as usize] == Some(obj))
+    }
 }
 
 /// How [`pixel_points`] decides: aa, the cosine of
@@ -317,8 +337,8 @@ pub fn corner_objects(scene: &PosedScene, ts: &TraceScene, camera: &Camera) -> V
 /// and the two rules' contrasts (0: that rule off).
 struct Rule<'a> {
     aa: u32,
-    /// What the ray through each pixel corner hits first ([`corner_objects`]).
-    corners: &'a [Option<u32>],
+    /// What the ray through each pixel corner hits first.
+    corners: &'a Corners,
     refine_cos: f32,
     highlight: Option<&'a Highlight>,
     refine_contrast: f32,
@@ -420,11 +440,7 @@ fn pixel_points(
     // A silhouette can cross a pixel beyond its stratum centres (a sliver of
     // the floor behind a box's edge, under a quarter of the pixel at aa 2,
     // read 3 × too dark): the rays through its corners see it.
-    let (x, y) = (pixel % camera.width, pixel / camera.width);
-    let stride = camera.width + 1;
-    let corner_edge = [(x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1)]
-        .iter()
-        .any(|&(cx, cy)| rule.corners[(cy * stride + cx) as usize] != Some(first.0));
+    let corner_edge = !rule.corners.all_see(pixel, first.0);
     if !corner_edge && within(share_cos(alpha)) {
         out.push(one_point(scene, ts, camera, pixel, hits));
         return true;

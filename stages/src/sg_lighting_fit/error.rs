@@ -228,10 +228,7 @@ fn prefiltered_by_rows(map: &EnvironmentMap) -> Option<Vec<Prefiltered>> {
 /// in the row ([`Row::window`]) and adding to each texel's sum in lobe
 /// order: the same sums as every lobe at every texel.
 pub fn reconstruct(map: &EnvironmentMap, lobes: &[SgLobe]) -> Vec<[f64; 3]> {
-    reconstruct_f64(map, &lobes.iter().map(lobe_f64).collect::<Vec<_>>())
-}
-
-fn reconstruct_f64(map: &EnvironmentMap, lobes: &[(DVec3, f64, [f64; 3])]) -> Vec<[f64; 3]> {
+    let lobes: Vec<_> = lobes.iter().map(lobe_f64).collect();
     let (w, h) = (map.width as usize, map.height as usize);
     let angles: Vec<AxisAngles> = lobes.iter().map(|(p, _, _)| AxisAngles::of(*p)).collect();
     let rows: Vec<Vec<[f64; 3]>> = (0..h)
@@ -264,31 +261,25 @@ fn reconstruct_f64(map: &EnvironmentMap, lobes: &[(DVec3, f64, [f64; 3])]) -> Ve
 
 /// Evaluates the three errors of `lobes` against `map`.
 pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
-    errors(map, lobes, None)
+    errors(map, lobes, &reconstruct(map, lobes), None).0
 }
 
-/// The cosine- and gloss-prefiltered errors of the lighting the shading's
-/// unshadowed terms see: the lobes plus their prefiltered `residual`
-/// (E_Δ for the cosine, ∫ G_g · m_Δ for the gloss kernel G_g); the raw
-/// error is the lobes'.
-pub fn fit_errors_with_residual(
+/// The three errors of `lobes` against `map` from their reconstruction
+/// `recon` ([`reconstruct`]) and, given their prefiltered `residual`, the
+/// errors of the lighting the shading's unshadowed terms see: the lobes
+/// plus the residual (E_Δ for the cosine, ∫ G_g · m_Δ for the gloss kernel
+/// G_g; the raw error the lobes'). The map's own prefilters are summed once
+/// for both.
+pub fn errors(
     map: &EnvironmentMap,
     lobes: &[SgLobe],
-    residual: &avis_pipeline::artifact::FitResidual,
-) -> FitErrors {
-    errors(map, lobes, Some(residual))
-}
-
-fn errors(
-    map: &EnvironmentMap,
-    lobes: &[SgLobe],
+    recon: &[[f64; 3]],
     residual: Option<&avis_pipeline::artifact::FitResidual>,
-) -> FitErrors {
+) -> (FitErrors, Option<FitErrors>) {
     crate::sg::hemisphere::warm_tables();
     let lobes: Vec<_> = lobes.iter().map(lobe_f64).collect();
     let (w, h) = (map.width as usize, map.height as usize);
     // Raw: texel centres of the full map ([`reconstruct`]), reduced row by row in order.
-    let recon = reconstruct_f64(map, &lobes);
     let rows: Vec<(f64, f64)> = (0..h)
         .into_par_iter()
         .map(|j| {
@@ -319,7 +310,8 @@ fn errors(
         })
         .collect();
     let maps = prefiltered_by_rows(map).unwrap_or_else(|| prefiltered_direct(map, &normals));
-    let sg_cosine = |n: DVec3| {
+    use avis_pipeline::artifact::FitResidual;
+    let sg_cosine = |n: DVec3, residual: Option<&FitResidual>| {
         let mut s = match residual {
             Some(r) => r.irradiance(n.as_vec3()).map(|x| x as f64),
             None => [0.0; 3],
@@ -332,7 +324,7 @@ fn errors(
         }
         s
     };
-    let sg_gloss = |n: DVec3| {
+    let sg_gloss = |n: DVec3, residual: Option<&FitResidual>| {
         let mut s = match residual {
             Some(r) => r.mean(n.as_vec3(), GLOSS_LAMBDA as f32).map(|x| x as f64 * sphere_integral(GLOSS_LAMBDA)),
             None => [0.0; 3],
@@ -346,13 +338,15 @@ fn errors(
         }
         s
     };
-    let pairs =
-        |sg: &dyn Fn(DVec3) -> [f64; 3], pick: fn(&Prefiltered) -> [f64; 3]| -> Vec<([f64; 3], [f64; 3], f64)> {
-            normals.iter().zip(&maps).map(|(&(n, om), m)| (sg(n), pick(m), om)).collect()
-        };
-    let cosine = rel_l2(&pairs(&sg_cosine, |m| m.0));
-    let gloss = rel_l2(&pairs(&sg_gloss, |m| m.1));
-    FitErrors { raw, cosine, gloss }
+    let pairs = |sg: &dyn Fn(DVec3) -> [f64; 3], pick: fn(&Prefiltered) -> [f64; 3]| {
+        rel_l2(&normals.iter().zip(&maps).map(|(&(n, om), m)| (sg(n), pick(m), om)).collect::<Vec<_>>())
+    };
+    let with = |r: Option<&FitResidual>| FitErrors {
+        raw,
+        cosine: pairs(&|n| sg_cosine(n, r), |m| m.0),
+        gloss: pairs(&|n| sg_gloss(n, r), |m| m.1),
+    };
+    (with(None), residual.map(|r| with(Some(r))))
 }
 
 #[cfg(test)]

@@ -112,11 +112,18 @@ pub fn fit_lobes(map: &EnvironmentMap, p: &LightingFitParams) -> Vec<SgLobe> {
 }
 
 /// The artifact for given lobes: the lobes, their three errors against
-/// `map` and, if asked, their residual prefiltered.
-pub fn with_errors(map: &EnvironmentMap, lobes: Vec<SgLobe>, with_residual: bool) -> LightingSg {
-    let errors = error::fit_errors(map, &lobes);
-    let residual = with_residual.then(|| residual::fit_residual(map, &lobes));
-    LightingSg {
+/// `map` and, if asked, their residual prefiltered (with the errors of the
+/// lobes plus it, [`error::errors`]). The lobes are reconstructed at the
+/// map's texels once for both.
+pub fn with_errors(
+    map: &EnvironmentMap,
+    lobes: Vec<SgLobe>,
+    with_residual: bool,
+) -> (LightingSg, Option<error::FitErrors>) {
+    let recon = error::reconstruct(map, &lobes);
+    let residual = with_residual.then(|| residual::fit_residual(map, &recon));
+    let (errors, corrected) = error::errors(map, &lobes, &recon, residual.as_ref());
+    let fit = LightingSg {
         residual,
         lobes,
         source_width: map.width,
@@ -124,12 +131,13 @@ pub fn with_errors(map: &EnvironmentMap, lobes: Vec<SgLobe>, with_residual: bool
         rel_l2_error: errors.raw as f32,
         rel_l2_error_cosine: errors.cosine as f32,
         rel_l2_error_gloss: errors.gloss as f32,
-    }
+    };
+    (fit, corrected)
 }
 
 /// The whole fit (the stage without the DAG plumbing), for `avis fit-env` and benchmarks.
 pub fn fit_environment(map: &EnvironmentMap, p: &LightingFitParams) -> LightingSg {
-    with_errors(map, fit_lobes(map, p), p.residual)
+    with_errors(map, fit_lobes(map, p), p.residual).0
 }
 
 /// A `w` × `h` map of uniform random radiance in [0, 1) (the tests' input).

@@ -26,9 +26,8 @@
 //! before it. Between levels the mean is interpolated linearly in ln λ
 //! ([`avis_pipeline::artifact::FitResidual::mean`]).
 
-use super::error::reconstruct;
 use super::fit::downsample;
-use avis_pipeline::artifact::{EnvironmentMap, FitResidual, ResidualLevel, SgLobe};
+use avis_pipeline::artifact::{EnvironmentMap, FitResidual, ResidualLevel};
 use rayon::prelude::*;
 use std::f64::consts::{PI, TAU};
 
@@ -49,16 +48,16 @@ pub const KERNEL_CUT: f64 = 8.0;
 /// The coarsest level's grid width.
 const MIN_WIDTH: u32 = 32;
 
-/// The residual of `lobes` against `map`, prefiltered.
-pub fn fit_residual(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitResidual {
-    let recon = reconstruct(map, lobes);
+/// The residual of lobes against `map`, prefiltered, from their
+/// reconstruction at its texels (`error::reconstruct`).
+pub fn fit_residual(map: &EnvironmentMap, recon: &[[f64; 3]]) -> FitResidual {
     let delta = EnvironmentMap {
         width: map.width,
         height: map.height,
         texels: map
             .texels
             .iter()
-            .zip(&recon)
+            .zip(recon)
             .map(|(t, r)| std::array::from_fn(|c| (t[c] as f64 - r[c]) as f32))
             .collect(),
         source: format!("{} − lobes", map.source),
@@ -340,8 +339,7 @@ mod tests {
         let mut worst = 0.0f64;
         for level in &ladder[..ladder.len() - 1] {
             let lambda = level.lambda as f64;
-            let before = worst;
-            worst = 0.0;
+            let mut at_level = 0.0f64;
             for _ in 0..60 {
                 let (z, ph) = (2.0 * u() - 1.0, TAU * u());
                 let r = (1.0 - z * z).sqrt();
@@ -357,11 +355,11 @@ mod tests {
                 let got = level.map.lookup_map(p.as_vec3());
                 for c in 0..3 {
                     let exact = num[c] / den;
-                    worst = worst.max((got[c] as f64 - exact).abs() / (mean_radiance + exact.abs()));
+                    at_level = at_level.max((got[c] as f64 - exact).abs() / (mean_radiance + exact.abs()));
                 }
             }
-            println!("λ {lambda:.2}: worst {worst:.3e}");
-            worst = worst.max(before);
+            println!("λ {lambda:.2}: worst {at_level:.3e}");
+            worst = worst.max(at_level);
         }
         println!("SG means at the levels' λ: worst {worst:.3e} of the local mean plus the map's");
         assert!(worst <= 0.03, "worst {worst}");

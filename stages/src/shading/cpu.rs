@@ -2,7 +2,7 @@
 
 use super::cells::{CellSet, EdgeBuffer, Node, PointFrame, occluded_nodes};
 use super::lobes::{WideLightMap, WorldLight, hemisphere_cosine_row, hemisphere_flat, world_lights};
-use super::ratio::{TermSums, combine, corrections};
+use super::ratio::{TermSums, point_radiance, residual_for};
 use super::{ShadingParams, ShadingStats};
 use crate::interpolation::points::{Sampling, grid_of_weight, hit_point, shading_points, sub_sample_direction};
 use crate::sg::Sg;
@@ -362,13 +362,7 @@ impl Shader<'_> {
                 };
             }
         }
-        let out = match self.residual {
-            Some(r) => {
-                corrections(r, &self.scene.environment, n, kd, brdf, corr);
-                combine(sums, Some(corr))
-            }
-            None => combine(sums, None),
-        };
+        let out = point_radiance(self.residual, &self.scene.environment, n, kd, brdf, sums, corr);
         (out.map(|v| v.max(0.0)), counts)
     }
 }
@@ -491,7 +485,7 @@ pub fn shade_with(inp: &FrameInputs<'_>, p: &ShadingParams, reuse: crate::frame:
         lambda_split: p.lambda_split as f64,
         nodes: p.quadrature as usize,
         lookup_tolerance: p.lookup_tolerance as f64,
-        residual: if p.residual { inp.lighting.residual.as_ref() } else { None },
+        residual: residual_for(p, inp.lighting),
     };
     let eye = inp.camera.origin;
     let frames = crate::frame::SharedFrames::new(vis.points.iter().map(|sp| sp.normal), reuse);

@@ -17,7 +17,7 @@
 use super::cpu::{CULL_LOG_SCALE, FrameInputs, frame_points, point_setup, resolve};
 use super::lobes::{WideLightMap, world_lights};
 use super::quadrature::gauss_legendre;
-use super::ratio::{TermSums, combine, corrections};
+use super::ratio::{TermSums, combine, point_radiance, residual_for};
 use super::{ShadingParams, ShadingStats};
 use crate::distance_transform::gpu::workgroups;
 use crate::sg::Weight;
@@ -148,7 +148,7 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
     let groups = 1 + max_lobes;
     let chunks = lights.len().div_ceil(LIGHTS_PER_INVOCATION).max(1);
     let max_points = (MAX_OUT_BYTES / (chunks * groups * 2 * 16)).clamp(1, MAX_POINTS);
-    let residual = if p.residual { inp.lighting.residual.as_ref() } else { None };
+    let residual = residual_for(p, inp.lighting);
     let n_points = vis.points.len();
     let mut radiance = vec![[0.0f64; 3]; n_points];
     let mut stats = ShadingStats { shading_points: n_points as u64, ..Default::default() };
@@ -250,13 +250,10 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
                     }
                 }
             }
-            let out = match (residual, &setups[k]) {
-                (Some(r), Some(s)) => {
-                    let terms = &sums[..1 + s.brdf.len()];
-                    corrections(r, &inp.scene.environment, s.n, s.kd, &s.brdf, &mut corr);
-                    combine(terms, Some(&corr))
-                }
-                _ => combine(&sums, None),
+            let out = match &setups[k] {
+                Some(s) => point_radiance(residual, &inp.scene.environment, s.n, s.kd, &s.brdf, &sums, &mut corr),
+                // Facing away: the kernel wrote nothing but zeros.
+                None => combine(&sums, None),
             };
             radiance[start + k] = out.map(|v| v.max(0.0));
             for c in c.chunks(2) {

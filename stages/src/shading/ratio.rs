@@ -20,9 +20,10 @@
 //! lobes carry almost none of a channel's light ([`RATIO_FLOOR`]) the
 //! term's grey fraction stands in, then the point's, then 1.
 
+use super::ShadingParams;
 use super::lobes::hemisphere_flat;
 use crate::sg::Sg;
-use avis_pipeline::artifact::{EnvTransform, FitResidual};
+use avis_pipeline::artifact::{EnvTransform, FitResidual, LightingSg};
 use glam::DVec3;
 
 /// A channel's S / U is read where |U| is at least this share of |U| + |C|:
@@ -53,6 +54,33 @@ impl TermSums {
         for c in 0..3 {
             self.shadowed[c] -= rgb[c];
         }
+    }
+}
+
+/// The residual the shading reads under `p`: the lighting's, where it has
+/// one and `p.residual` asks for it.
+pub fn residual_for<'a>(p: &ShadingParams, lighting: &'a LightingSg) -> Option<&'a FitResidual> {
+    lighting.residual.as_ref().filter(|_| p.residual)
+}
+
+/// A point's radiance (unclamped) from its terms' `sums`: with `residual`,
+/// each term corrected ([`corrections`], into the reused `corr`) and
+/// scaled by its lobes' S / U ([`combine`]); without, Σ S.
+pub fn point_radiance(
+    residual: Option<&FitResidual>,
+    env: &EnvTransform,
+    n: DVec3,
+    kd: [f64; 3],
+    brdf: &[(Sg, [f64; 3])],
+    sums: &[TermSums],
+    corr: &mut Vec<[f64; 3]>,
+) -> [f64; 3] {
+    match residual {
+        Some(r) => {
+            corrections(r, env, n, kd, brdf, corr);
+            combine(&sums[..1 + brdf.len()], Some(corr))
+        }
+        None => combine(sums, None),
     }
 }
 
