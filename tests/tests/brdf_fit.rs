@@ -115,10 +115,15 @@ fn table_lookup_reproduces_grid_entries_and_stays_finite() {
         for (t, &theta) in table.theta_o.iter().enumerate() {
             let got = lobes_at(&table, alpha as f64, theta as f64);
             let want = &table.entry(a, t).lobes;
-            // Relative to the entry's largest amplitude: a lobe the fit switched off may hold 1e-30.
+            // Relative to the entry's largest amplitude: a lobe the fit switched off may hold 1e-30,
+            // and its shape (what a neighbour's massive lobe in its slot shapes) does not count.
             let scale = want.iter().map(|l| l.amplitude.abs()).fold(0.0f32, f32::max);
+            let mass = |l: &avis_pipeline::artifact::BrdfLobe| l.amplitude.abs() / l.sharpness.max(1e-6);
+            let heaviest = want.iter().map(mass).fold(0.0f32, f32::max);
             for (g, w) in got.iter().zip(want) {
-                assert!((g.sharpness - w.sharpness).abs() <= 1e-3 * w.sharpness, "{g:?} vs {w:?}");
+                if mass(w) > 1e-6 * heaviest {
+                    assert!((g.sharpness - w.sharpness).abs() <= 1e-3 * w.sharpness, "{g:?} vs {w:?}");
+                }
                 assert!((g.amplitude - w.amplitude).abs() <= 1e-3 * scale, "{g:?} vs {w:?}");
             }
         }
@@ -227,4 +232,55 @@ fn lookups_between_entries_stay_within_twelve_percent() {
         );
     }
     println!("worst relative L2 error midway between entries, α ≥ 0.05, θo ≤ 60°: {worst:.4}");
+}
+
+/// Anywhere inside a cell of every shipped table (a 5 × 5 scan inside each
+/// cell, α ≥ 0.05, every θo), the lookup's rel. L2 error of f·cos is at
+/// most the worst of the cell's four entries plus 0.25: what the blend adds
+/// to what the entries err (measured 0.19–0.20, at α ≥ 0.7, where broad
+/// lobes' λ runs toward 0 from one α entry to the next). When a slot's
+/// massless lobe (the horizon lobe at λ = 0 or 1e5, |a| ≈ 1e-3) still shaped
+/// the blend, the 32 × 24 table erred by 3.5 at α 0.2, θo 12°: fireflies
+/// on a smooth sphere at `high`.
+#[test]
+fn lookups_anywhere_in_a_cell_add_little_to_its_entries_error() {
+    use avis_stages::svbrdf_sg_fit::embedded::{EMBEDDED, embedded, embedded_params};
+    use avis_stages::svbrdf_sg_fit::fit::lobes_error;
+    for k in 0..EMBEDDED.len() {
+        let p = embedded_params(k);
+        let table = embedded(&p).expect("a shipped table");
+        let look = BrdfLookup::new(table);
+        let (na, nt) = (table.alphas.len(), table.theta_o.len());
+        let mut worst: (f64, f64, f64, f64) = (0.0, 0.0, 0.0, 0.0);
+        for a in 0..na - 1 {
+            if table.alphas[a] < 0.0499 {
+                continue;
+            }
+            for t in 0..nt - 1 {
+                let corners = [(a, t), (a + 1, t), (a, t + 1), (a + 1, t + 1)];
+                let bound = corners.iter().map(|&(i, j)| table.entry(i, j).rel_l2_error as f64).fold(0.0, f64::max);
+                for i in 1..6 {
+                    for j in 1..6 {
+                        let (fa, ft) = (i as f64 / 6.0, j as f64 / 6.0);
+                        let alpha = (table.alphas[a] as f64).powf(1.0 - fa) * (table.alphas[a + 1] as f64).powf(fa);
+                        let theta = table.theta_o[t] as f64 * (1.0 - ft) + table.theta_o[t + 1] as f64 * ft;
+                        let e = lobes_error(&look.lobes_at(alpha, theta), alpha, theta, p.samples, p.horizon_lobe);
+                        if e - bound > worst.0 {
+                            worst = (e - bound, alpha, theta.to_degrees(), e);
+                        }
+                    }
+                }
+            }
+        }
+        let (excess, alpha, deg, e) = worst;
+        println!(
+            "table {:?}: the lookup's largest excess over its cell's entries {excess:.4} (α {alpha:.3}, θo {deg:.1}°, rel. L2 {e:.4})",
+            EMBEDDED[k]
+        );
+        assert!(
+            excess <= 0.25,
+            "table {:?}: α {alpha:.4} θo {deg:.1}°: rel. L2 {e:.4}, {excess:.4} over its cell's entries",
+            EMBEDDED[k]
+        );
+    }
 }

@@ -129,7 +129,8 @@ impl Stage for Reference {
     // 3: the environment sampler's floor is 1 % of the mean, not 1e-4 of the peak.
     // 4: hits whose interpolated normal faces away from the viewer shade with the geometric one.
     // 5: `lighting = sg` samples the lobes; `visibility = ssdf` blends with linear precision (interpolation v8).
-    const VERSION: u32 = 5;
+    // 6: `brdf = sg` through the lookup that leaves a massless lobe out of its slot's shape (shading v16).
+    const VERSION: u32 = 6;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -133,7 +133,8 @@ impl Stage for Shading {
     // 13: the quadrature nodes' sines and cosines by `trig::sin_cos` (within 3e-14 of libm's).
     // 14: per-term sums and the ratio estimator (`ratio`).
     // 15: its own points refine a pixel whose corners see another object.
-    const VERSION: u32 = 15;
+    // 16: the BRDF lookup leaves a massless lobe out of its slot's shape.
+    const VERSION: u32 = 16;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -88,6 +88,11 @@ impl Stage for SvbrdfSgFit {
     }
 }
 
+/// A lobe whose mass in an entry is under this fraction of the same slot's
+/// largest among the four entries a lookup blends has a proportionally
+/// smaller say in the blended lobe's axis and λ ([`BrdfLookup::lobes_at`]).
+const MASSLESS: f64 = 0.1;
+
 fn bracket(grid: &[f32], x: f64) -> (usize, f64) {
     let n = grid.len();
     if x <= grid[0] as f64 {
@@ -123,22 +128,27 @@ pub struct BrdfLookup<'a> {
 }
 
 /// A stored lobe as [`BrdfLookup::lobes_at`] blends it: its axis angle from
-/// +Z toward +X, ln λ, ln |a| (|a| at least 1e-30) and the sign of a.
+/// +Z toward +X, ln λ (λ at least 1e-6), ln |a| (|a| at least 1e-30), the
+/// sign of a and its mass |a| ∫_S² G dω.
 #[derive(Clone, Copy, Debug)]
 struct LobeCoords {
     beta: f64,
     ln_lambda: f64,
     ln_amplitude: f64,
     negative: bool,
+    mass: f64,
 }
 
 impl LobeCoords {
     fn of(l: &BrdfLobe) -> Self {
+        let lambda = (l.sharpness as f64).max(1e-6);
         LobeCoords {
             beta: (l.axis.x as f64).atan2(l.axis.z as f64),
-            ln_lambda: (l.sharpness as f64).ln(),
+            ln_lambda: lambda.ln(),
             ln_amplitude: (l.amplitude.abs() as f64).max(1e-30).ln(),
             negative: l.amplitude < 0.0,
+            // 2π/λ (1 − e^(−2λ)), written so that it tends to 4π as λ → 0.
+            mass: l.amplitude.abs() as f64 * 2.0 * std::f64::consts::PI * (-(-2.0 * lambda).exp_m1()) / lambda,
         }
     }
 }
@@ -157,7 +167,8 @@ impl<'a> BrdfLookup<'a> {
     /// The table's lobes at (α, θo), in the local frame (n = +Z, ωo in the
     /// x–z plane with x ≥ 0), for ρs = 1 and S = 1.
     ///
-    /// Each slot interpolates its (axis angle, ln λ, ln |a|) bilinearly; a
+    /// Each slot interpolates its (axis angle, ln λ, ln |a|) bilinearly (the
+    /// first two with a massless corner's weight taken away); a
     /// slot's sign is the same in every entry (positive lobes, then the
     /// negative horizon lobe), and its angles are unwrapped against the first
     /// corner's (the horizon lobe sits near β = ±π). The amplitudes are then
@@ -196,12 +207,25 @@ impl<'a> BrdfLookup<'a> {
         lobes.extend((0..m).map(|k| {
             let first = &corners[0].0[k];
             let (beta0, sign) = (first.beta, if first.negative { -1.0 } else { 1.0 });
+            // The lobe's shape (axis, λ) is blended with each corner's weight,
+            // scaled down where its mass there is under [`MASSLESS`] of the
+            // slot's heaviest: a lobe the fit left with no mass in one entry
+            // (its λ and axis then arbitrary: the horizon lobe at λ = 0 or
+            // 1e5 with |a| ≈ 1e-3) has no say in its shape between entries.
+            // Blending that λ once made a broad negative lobe that cancelled
+            // the positive ones' energy, and the rescale below then
+            // multiplied every lobe by hundreds (fireflies on an α = 0.2
+            // sphere with the 32 × 24 table).
+            let heaviest = corners.iter().map(|(c, _, _)| c[k].mass).fold(0.0, f64::max);
+            let say = |l: &LobeCoords| if heaviest > 0.0 { (l.mass / (MASSLESS * heaviest)).min(1.0) } else { 1.0 };
+            let total: f64 = corners.iter().map(|(c, _, w)| w * say(&c[k])).sum();
             let (mut beta, mut ln_l, mut ln_a) = (0.0, 0.0, 0.0);
             for (coords, _, w) in corners {
                 let l = &coords[k];
                 let turn = l.beta - beta0;
-                beta += w * (beta0 + turn - std::f64::consts::TAU * (turn / std::f64::consts::TAU).round());
-                ln_l += w * l.ln_lambda;
+                let u = w * say(l) / total;
+                beta += u * (beta0 + turn - std::f64::consts::TAU * (turn / std::f64::consts::TAU).round());
+                ln_l += u * l.ln_lambda;
                 ln_a += w * l.ln_amplitude;
             }
             BrdfLobe {
