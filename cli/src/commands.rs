@@ -226,24 +226,47 @@ pub fn replay(
     }
 }
 
-/// `avis bench`.
+/// `avis bench`: one scene, or with `--corpus N` the first N generated scenes.
 pub fn bench(args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
-    use avis_stages::study::{bench, report};
-    let scene_arg = args.scene.as_deref();
-    let (spp, presets_only, output, cache, backend) =
-        (args.spp, args.presets_only, args.output.as_path(), args.cache.as_deref(), args.backend.into());
-    if spp == 0 {
+    use avis_stages::study::report;
+    if args.spp == 0 {
         bail!("--spp 0: use at least 1 path per pixel");
     }
     if !(1..=100).contains(&args.repeat) {
         bail!("--repeat {}: use 1 to 100 runs per configuration", args.repeat);
     }
-    let scene = resize(load(scene_arg)?, args.size.as_deref())?;
+    if let Some(bad) = args.presets.iter().find(|p| !avis_pipeline::scene::QUALITY_PRESETS.contains(&p.as_str())) {
+        bail!("--presets {bad}: use some of {}", avis_pipeline::scene::QUALITY_PRESETS.join(", "));
+    }
     let mut reference_exec = Executor::new(BackendChoice::Cpu);
-    if let Some(dir) = cache {
+    if let Some(dir) = args.cache.as_deref() {
         reference_exec =
             reference_exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);
     }
+    if let Some(n) = args.corpus {
+        return bench_corpus(args, n, &mut reference_exec, quiet);
+    }
+    let scene = resize(load(args.scene.as_deref())?, args.size.as_deref())?;
+    let r = bench_scene(&scene, args.scene.as_deref(), args, args.presets_only, &mut reference_exec, quiet)?;
+    report::write_all(&r, &args.output).map_err(anyhow::Error::msg)?;
+    if !quiet {
+        say!("{}", report::markdown(&r))?;
+        eprintln!("wrote bench.csv, bench.json, bench.md, bench.png, bench.svg to {}", args.output.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The bench of one loaded scene (`path`: its file, for `--against-mitsuba`'s
+/// timed `avis render`; None: the built-in default scene).
+fn bench_scene(
+    scene: &Scene,
+    path: Option<&Path>,
+    args: &BenchArgs,
+    presets_only: bool,
+    reference_exec: &mut Executor,
+    quiet: bool,
+) -> Result<avis_stages::study::bench::BenchReport> {
+    use avis_stages::study::bench;
     // Mitsuba is looked for before the long run, so that a missing one fails at once.
     let work = args
         .against_mitsuba
@@ -258,7 +281,7 @@ pub fn bench(args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
             }
             let mitsuba = avis_pipeline::mitsuba::runner::Mitsuba::find(args.mitsuba_python.as_deref(), "llvm_ad_rgb")?;
             // Fail before the long run, not after it, on a scene Mitsuba cannot express.
-            avis_pipeline::mitsuba::export(&scene, 0, default_spp(&scene), &work.path().join("check/scene.xml"))?;
+            avis_pipeline::mitsuba::export(scene, 0, default_spp(scene), &work.path().join("check/scene.xml"))?;
             let backend = match args.backend {
                 crate::BackendArg::Auto => "auto",
                 crate::BackendArg::Cpu => "cpu",
@@ -266,9 +289,10 @@ pub fn bench(args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
             };
             let opts = avis_stages::study::versus::VersusOptions {
                 avis: std::env::current_exe().context("locating the avis binary to time")?,
-                scene_path: scene_arg.map(Path::to_path_buf),
+                scene_path: path.map(Path::to_path_buf),
                 backend: backend.into(),
                 repeat: args.repeat,
+                presets: presets(args),
                 samplers: vec!["independent".into(), "ldsampler".into()],
                 max_spp,
                 work: work.path().to_path_buf(),
@@ -276,19 +300,79 @@ pub fn bench(args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
             Some((mitsuba, opts))
         }
     };
-    let opts = bench::BenchOptions { spp, presets_only, backend, repeat: args.repeat, against_mitsuba };
-    let r = bench::bench(&scene, &opts, &mut reference_exec, &mut |line| {
+    let opts = bench::BenchOptions {
+        spp: args.spp,
+        presets_only,
+        presets: presets(args),
+        contributions: args.corpus.is_none(),
+        backend: args.backend.into(),
+        repeat: args.repeat,
+        against_mitsuba,
+    };
+    Ok(bench::bench(scene, &opts, reference_exec, &mut |line| {
         if !quiet {
             eprintln!("{line}");
         }
-    })?;
-    report::write_all(&r, output).map_err(anyhow::Error::msg)?;
+    })?)
+}
+
+/// `--presets`, or all four.
+fn presets(args: &BenchArgs) -> Vec<String> {
+    if args.presets.is_empty() {
+        avis_pipeline::scene::QUALITY_PRESETS.iter().map(|p| p.to_string()).collect()
+    } else {
+        args.presets.clone()
+    }
+}
+
+/// `avis bench --corpus N`: seeds 0 to N − 1 written under the output
+/// folder (`NN/scene.toml`, the assets once in `assets/`), each benched at
+/// its presets into `NN/`, and after each scene `corpus.json` and
+/// `corpus.md` (every preset's median and worst) rewritten, so that an
+/// interrupted study keeps what it finished.
+fn bench_corpus(args: &BenchArgs, n: u64, reference_exec: &mut Executor, quiet: bool) -> Result<ExitCode> {
+    use avis_stages::study::{corpus, report};
+    if !(1..=1000).contains(&n) {
+        bail!("--corpus {n}: use 1 to 1000 scenes");
+    }
+    let size = args.size.as_deref().unwrap_or(CORPUS_SIZE);
+    let Some((w, h)) = pair(size, 1..=16384) else {
+        bail!("--size {size}: use WIDTHxHEIGHT, each 1 to 16384 (e.g. 256x256)");
+    };
+    let aa = args.aa.unwrap_or(CORPUS_AA);
+    if !(1..=16).contains(&aa) {
+        bail!("--aa {aa}: use 1 to 16 (aa × aa rays per pixel)");
+    }
+    let out = args.output.as_path();
+    write_assets(&out.join("assets"), &avis_pipeline::scene::generate::every_asset())?;
+    let mut study = corpus::CorpusReport { scenes: Vec::new(), aa };
+    for seed in 0..n {
+        let dir = out.join(format!("{seed:02}"));
+        let path = dir.join("scene.toml");
+        let g = avis_pipeline::scene::generate::generate(seed, "../assets/", w, h, Some(aa));
+        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        avis_pipeline::fsutil::write_atomic(&path, g.toml.as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        if !quiet {
+            eprintln!("scene {} of {n}: {}", seed + 1, path.display());
+        }
+        let scene = load_scene(&path)?;
+        let r = bench_scene(&scene, Some(&path), args, true, reference_exec, quiet)
+            .with_context(|| format!("corpus seed {seed} ({})", path.display()))?;
+        report::write_all(&r, &dir).map_err(anyhow::Error::msg)?;
+        study.scenes.push(corpus::CorpusScene { seed, report: r });
+        corpus::write_all(&study, out).map_err(anyhow::Error::msg)?;
+    }
     if !quiet {
-        say!("{}", report::markdown(&r))?;
-        eprintln!("wrote bench.csv, bench.json, bench.md, bench.png, bench.svg to {}", output.display());
+        say!("{}", corpus::markdown(&study))?;
+        eprintln!("wrote corpus.json and corpus.md to {} (each scene's bench in its NN/)", out.display());
     }
     Ok(ExitCode::SUCCESS)
 }
+
+/// `bench --corpus`'s image size and aa unless given (issue 31's judging size).
+const CORPUS_SIZE: &str = "256x256";
+const CORPUS_AA: u32 = 4;
 
 /// `avis bench --replot DIR`: the reports of DIR/bench.json written again
 /// (after a change to the chart or the tables; nothing is run).
@@ -630,22 +714,67 @@ fn default_spp(scene: &Scene) -> u32 {
     avis_stages::quality::resolve(scene, None).map_or(4, |q| q.aa * q.aa)
 }
 
-/// `avis gen-scene`: the scene of `seed` at `size`, its assets beside it.
-/// Assets already there with the same bytes are left as they are; each
-/// file is written whole or not at all (`fsutil::write_atomic`).
-pub fn gen_scene(seed: u64, size: &str, output: &Path, quiet: bool) -> Result<ExitCode> {
+/// `avis gen-scene`: the scene of `seed` at `size` (with `aa` where
+/// given), its assets beside it (or named in `assets`, where each must
+/// already be).
+pub fn gen_scene(
+    seed: u64,
+    size: &str,
+    aa: Option<u32>,
+    output: &Path,
+    assets: Option<&str>,
+    quiet: bool,
+) -> Result<ExitCode> {
     let Some((w, h)) = pair(size, 1..=16384) else {
         bail!("--size {size}: use WIDTHxHEIGHT, each 1 to 16384 (e.g. 256x256)");
     };
+    if let Some(aa) = aa.filter(|aa| !(1..=16).contains(aa)) {
+        bail!("--aa {aa}: use 1 to 16 (aa × aa rays per pixel)");
+    }
     if output.extension().and_then(|e| e.to_str()) != Some("toml") {
         bail!("-o {}: the scene file must end in .toml", output.display());
     }
     let dir = output.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let scene = avis_pipeline::scene::generate::generate(seed, "assets/", w, h);
-    for a in &scene.assets {
+    let prefix = match assets {
+        None => "assets/".to_string(),
+        Some("") => bail!("--assets \"\": name a folder (\".\" for the scene's own)"),
+        Some(a) => format!("{}/", a.trim_end_matches('/')),
+    };
+    let scene = avis_pipeline::scene::generate::generate(seed, &prefix, w, h, aa);
+    if assets.is_some() {
+        // `..` in the prefix needs the scene's folder to exist; one made here
+        // for nothing is removed again.
+        let made = !dir.exists();
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        if let Some(a) = scene.assets.iter().find(|a| !dir.join(&prefix).join(a).is_file()) {
+            if made {
+                let _ = std::fs::remove_dir(dir);
+            }
+            bail!(
+                "--assets {prefix}: {} is not there (the folder, relative to the scene file, must hold avis's fixtures: env/, meshes/, textures/, conventions/meshes/)",
+                dir.join(&prefix).join(a).display()
+            );
+        }
+    } else {
+        write_assets(&dir.join("assets"), &scene.assets)?;
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    avis_pipeline::fsutil::write_atomic(output, scene.toml.as_bytes())
+        .with_context(|| format!("cannot write {}", output.display()))?;
+    if !quiet {
+        eprintln!("wrote {} ({} assets under {})", output.display(), scene.assets.len(), dir.join(&prefix).display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Writes each of `assets` (compiled into this avis) under `root`. One
+/// already there with the same bytes is left as it is; each file is
+/// written whole or not at all (`fsutil::write_atomic`).
+fn write_assets(root: &Path, assets: &[&str]) -> Result<()> {
+    for a in assets {
         let bytes = crate::corpus_assets::bytes(a)
             .with_context(|| format!("asset {a} is not compiled into this avis (a build from another checkout?)"))?;
-        let path = dir.join("assets").join(a);
+        let path = root.join(a);
         if std::fs::read(&path).is_ok_and(|b| b == bytes) {
             continue;
         }
@@ -654,12 +783,7 @@ pub fn gen_scene(seed: u64, size: &str, output: &Path, quiet: bool) -> Result<Ex
         avis_pipeline::fsutil::write_atomic(&path, bytes)
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
-    avis_pipeline::fsutil::write_atomic(output, scene.toml.as_bytes())
-        .with_context(|| format!("cannot write {}", output.display()))?;
-    if !quiet {
-        eprintln!("wrote {} ({} assets under {})", output.display(), scene.assets.len(), dir.join("assets").display());
-    }
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }
 
 /// `avis export-mitsuba`.

@@ -162,7 +162,7 @@ enum Command {
     },
     /// The accuracy-vs-time study: reference once, then every preset and each knob swept; CSV, JSON, Markdown and a chart.
     #[command(
-        after_help = "Examples:\n  avis bench fixtures/scenes/default.toml --spp 1024 -o bench/ --cache ~/.cache/avis\n  avis bench --replot bench/                  redraw the chart and tables from bench/bench.json\nWrites bench.csv, bench.json, bench.md, bench.png and bench.svg into the output directory."
+        after_help = "Examples:\n  avis bench fixtures/scenes/default.toml --spp 1024 -o bench/ --cache ~/.cache/avis\n  avis bench --replot bench/                  redraw the chart and tables from bench/bench.json\n  avis bench --corpus 24 --spp 4096 -o corpus/ --cache ~/.cache/avis   every preset's median and worst over 24 generated scenes\nWrites bench.csv, bench.json, bench.md, bench.png and bench.svg into the output directory."
     )]
     Bench(BenchArgs),
     /// Open the inspector on a dump directory (written by `avis render --dump DIR`).
@@ -284,7 +284,7 @@ enum Command {
     },
     /// Write a seeded corpus scene (a floor, one to three objects, one of twelve maps, a camera from grazing to high) and the assets it reads.
     #[command(
-        after_help = "Example:\n  avis gen-scene --seed 7 -o corpus/7/scene.toml\nThe maps, meshes and textures it names are written under corpus/7/assets/ (each seed is the same scene on every machine)."
+        after_help = "Example:\n  avis gen-scene --seed 7 -o corpus/7/scene.toml\n  avis gen-scene --seed 7 --size 96x72 --assets ../.. -o fixtures/corpus/07/scene.toml\nThe maps, meshes and textures it names are written under corpus/7/assets/, or read from --assets (each seed is the same scene on every machine)."
     )]
     GenScene {
         /// The scene's seed.
@@ -293,9 +293,15 @@ enum Command {
         /// Image size WxH.
         #[arg(long, default_value = "256x256")]
         size: String,
+        /// `[render] aa` of the scene (1 to 16; none: each preset's own).
+        #[arg(long)]
+        aa: Option<u32>,
         /// The scene file to write; its assets go to `assets/` beside it.
         #[arg(short, long)]
         output: PathBuf,
+        /// Name the assets in this folder (relative to the scene file, or absolute) instead of writing them: many scenes share one copy (`fixtures/` holds every asset).
+        #[arg(long)]
+        assets: Option<String>,
     },
     /// Convert an artifact file for Python (json, npy), an image viewer (exr) or a point-cloud viewer (ply).
     #[command(after_help = "Example:\n  avis export dump/camera.avis --to json -o camera.json")]
@@ -315,13 +321,25 @@ enum Command {
 #[derive(clap::Args)]
 pub struct BenchArgs {
     /// Scene file (TOML); none: the built-in default scene.
+    #[arg(conflicts_with = "corpus")]
     pub scene: Option<PathBuf>,
+    /// Bench the presets on the first N generated scenes (`avis gen-scene` seeds 0 to N − 1, at 256x256 and
+    /// aa 4 unless --size and --aa say otherwise): each scene's bench in OUTPUT/NN/, every preset's median
+    /// and worst in OUTPUT/corpus.md and corpus.json.
+    #[arg(long, value_name = "N")]
+    pub corpus: Option<u64>,
+    /// With --corpus: `[render] aa` of every scene (1 to 16).
+    #[arg(long, requires = "corpus")]
+    pub aa: Option<u32>,
     /// Reference paths per pixel.
     #[arg(long, default_value_t = 1024)]
     pub spp: u32,
-    /// Only the four presets, no knob sweeps.
+    /// Only the presets, no knob sweeps.
     #[arg(long)]
     pub presets_only: bool,
+    /// The presets run, comma-separated (default: all four).
+    #[arg(long, value_delimiter = ',', value_name = "LIST")]
+    pub presets: Vec<String>,
     /// Image size WxH instead of the scene's render.width and render.height (e.g. 256x192).
     #[arg(long)]
     pub size: Option<String>,
@@ -348,7 +366,7 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 65536, requires = "against_mitsuba")]
     pub mitsuba_max_spp: u32,
     /// Run nothing: rewrite DIR's CSV, Markdown and chart from its bench.json.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "spp", "presets_only", "size", "output", "cache", "repeat", "against_mitsuba"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "corpus", "spp", "presets_only", "presets", "size", "output", "cache", "repeat", "against_mitsuba"])]
     pub replot: Option<PathBuf>,
 }
 
@@ -454,7 +472,9 @@ fn main() -> ExitCode {
             commands::compare(&image, &reference, scene.as_deref(), diff.as_deref(), diff_max)
         }
         Command::Export { file, to, output } => commands::export(&file, to, output.as_deref(), cli.quiet),
-        Command::GenScene { seed, size, output } => commands::gen_scene(seed, &size, &output, cli.quiet),
+        Command::GenScene { seed, size, aa, output, assets } => {
+            commands::gen_scene(seed, &size, aa, &output, assets.as_deref(), cli.quiet)
+        }
         Command::ExportMitsuba { scene, frame, size, output } => {
             commands::export_mitsuba(scene.as_deref(), frame, size.as_deref(), &output, cli.quiet)
         }

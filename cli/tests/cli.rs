@@ -306,4 +306,69 @@ fn gen_scene_writes_a_self_contained_corpus_scene() {
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains(".toml"), "{}", text(&o));
     assert!(!dir.path().join("bad").exists(), "nothing written");
+    // --assets names a folder of fixtures (here absolute) instead of copying them; --aa goes into [render].
+    let rel = fixtures().canonicalize().unwrap().to_str().unwrap().to_string();
+    let o = avis(&["gen-scene", "--seed", "3", "--aa", "3", "--assets", &rel, "-o", "shared/scene.toml"], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(!dir.path().join("shared/assets").exists(), "nothing copied");
+    let toml = std::fs::read_to_string(dir.path().join("shared/scene.toml")).unwrap();
+    assert!(toml.contains("\naa = 3\n") && toml.contains(&format!("\"{rel}/env/")), "{toml}");
+    let o =
+        avis(&["render", "shared/scene.toml", "--quality", "draft", "--size", "8x6", "-q", "-o", "s.exr"], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    // An --assets folder without the fixtures, or a bad --aa, is an error naming it that writes nothing.
+    let o = avis(&["gen-scene", "--seed", "3", "--assets", "nowhere", "-o", "bad2/scene.toml"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("--assets nowhere/"), "{}", text(&o));
+    assert!(!dir.path().join("bad2").exists(), "nothing written");
+    let o = avis(&["gen-scene", "--seed", "3", "--aa", "0", "-o", "bad3/scene.toml"], dir.path());
+    assert!(o.status.code() == Some(2) && text(&o).contains("--aa 0"), "{}", text(&o));
+    assert!(!dir.path().join("bad3").exists(), "nothing written");
+    // bench --corpus: a count out of range is refused before anything is written; --aa needs
+    // --corpus, and a scene and --corpus exclude each other.
+    let o = avis(
+        &[
+            "bench",
+            "--corpus",
+            "2",
+            "--presets",
+            "draft",
+            "--size",
+            "16x12",
+            "--aa",
+            "1",
+            "--spp",
+            "4",
+            "--backend",
+            "cpu",
+            "-q",
+            "-o",
+            "c",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("c/corpus.json")).unwrap()).unwrap();
+    assert_eq!(report["scenes"].as_array().unwrap().len(), 2);
+    for seed in ["00", "01"] {
+        let scene = std::fs::read_to_string(dir.path().join("c").join(seed).join("scene.toml")).unwrap();
+        assert!(scene.contains("\naa = 1\n") && scene.contains("\"../assets/"), "{scene}");
+        assert!(dir.path().join("c").join(seed).join("bench.json").exists());
+    }
+    let md = std::fs::read_to_string(dir.path().join("c/corpus.md")).unwrap();
+    assert!(md.contains("| draft |") && !md.contains("| default |"), "only the presets asked for: {md}");
+    let o = avis(&["bench", "--corpus", "0", "-o", "none0"], dir.path());
+    assert!(o.status.code() == Some(2) && text(&o).contains("--corpus 0"), "{}", text(&o));
+    assert!(!dir.path().join("none0").exists());
+    let o = avis(&["bench", "--corpus", "2", "--aa", "17", "-o", "c17"], dir.path());
+    assert!(o.status.code() == Some(2) && text(&o).contains("--aa 17"), "{}", text(&o));
+    assert!(!dir.path().join("c17").exists());
+    let o = avis(&["bench", "--corpus", "2", "--presets", "default,fast", "-o", "cf"], dir.path());
+    assert!(o.status.code() == Some(2) && text(&o).contains("--presets fast"), "{}", text(&o));
+    assert!(!dir.path().join("cf").exists());
+    let o = avis(&["bench", "--aa", "2"], dir.path());
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let o = avis(&["bench", "scene.toml", "--corpus", "2"], dir.path());
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
 }

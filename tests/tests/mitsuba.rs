@@ -221,7 +221,7 @@ fn every_corpus_scene_exports() {
     let base = FsResources { base: fixtures() };
     let dir = tempfile::tempdir().unwrap();
     for seed in 0..64 {
-        let g = generate(seed, "", 16, 12);
+        let g = generate(seed, "", 16, 12, None);
         let scene = load_scene_from(&g.toml, &format!("corpus seed {seed}"), &base)
             .unwrap_or_else(|e| panic!("seed {seed}: {e}\n{}", g.toml));
         mitsuba::export(&scene, 0, 4, &dir.path().join(format!("s{seed}.xml")))

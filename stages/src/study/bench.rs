@@ -17,7 +17,7 @@ use super::run::{ReferenceRequest, StudyError, Switches, frame_options, referenc
 use crate::reference::VisibilityMode;
 use avis_pipeline::artifact::Image;
 use avis_pipeline::metrics::{ErrorMetrics, compare};
-use avis_pipeline::scene::Scene;
+use avis_pipeline::scene::{QUALITY_PRESETS, Scene};
 use avis_pipeline::{BackendChoice, Executor};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -29,6 +29,11 @@ pub struct BenchOptions {
     pub spp: u32,
     /// Presets only (no knob sweeps).
     pub presets_only: bool,
+    /// The presets run, in [`QUALITY_PRESETS`]' order (the sweeps are
+    /// around `default` whichever are named).
+    pub presets: Vec<String>,
+    /// Also measure each approximation alone (three more references).
+    pub contributions: bool,
     /// Backend of the pipeline runs.
     pub backend: BackendChoice,
     /// Runs of each configuration (≥ 1): its times are each stage's
@@ -234,7 +239,7 @@ pub fn bench(
         ("brdf", Switches { brdf: true, ..Default::default() }),
         ("visibility", Switches { visibility: VisibilityMode::Ssdf, ..Default::default() }),
     ] {
-        if stage == "brdf" && !glossy {
+        if !opts.contributions || stage == "brdf" && !glossy {
             continue;
         }
         let img = match reference_frame(scene, &req(1, Some("default"), sw), reference_exec, none) {
@@ -252,8 +257,9 @@ pub fn bench(
         contributions.push(c);
     }
 
-    let mut runs: Vec<(String, String, Scene, Option<&str>)> = ["draft", "default", "high", "ultra"]
+    let mut runs: Vec<(String, String, Scene, Option<&str>)> = QUALITY_PRESETS
         .iter()
+        .filter(|p| opts.presets.iter().any(|q| q == *p))
         .map(|p| ("preset".to_string(), p.to_string(), scene.clone(), Some(*p)))
         .collect();
     if !opts.presets_only {

@@ -4,6 +4,7 @@
 //! reference (over all pixels and over the geometry pixels).
 
 pub mod bench;
+pub mod corpus;
 pub mod mask;
 pub mod report;
 pub mod run;

@@ -52,6 +52,8 @@ pub struct VersusOptions {
     pub backend: String,
     /// Timed runs of each preset (the fastest counts).
     pub repeat: u32,
+    /// The presets compared (of [`avis_pipeline::scene::QUALITY_PRESETS`]).
+    pub presets: Vec<String>,
     /// Mitsuba's samplers (`independent`, `ldsampler`).
     pub samplers: Vec<String>,
     /// The most paths per pixel Mitsuba is run at.
@@ -269,7 +271,8 @@ pub fn against_mitsuba(
     let refs = frames.iter().map(|&f| reference(f)).collect::<Result<Vec<_>, _>>()?;
     let per_frame = scene.render.frames.max(1) as f64;
     let mut presets = Vec::new();
-    for preset in ["draft", "default", "high", "ultra"] {
+    for preset in avis_pipeline::scene::QUALITY_PRESETS.iter().copied().filter(|p| opts.presets.iter().any(|q| q == p))
+    {
         let mut best = f64::INFINITY;
         let mut images = None;
         let mut failed = None;
