@@ -643,6 +643,8 @@ pub struct Switches {
     pub brdf: crate::SwitchArg,
     /// Visibility.
     pub visibility: crate::VisibilityArg,
+    /// Primary rays.
+    pub primary: crate::PrimaryArg,
     /// Preset of the approximations.
     pub quality: Option<String>,
 }
@@ -674,6 +676,7 @@ pub fn reference(
         lighting: sw.lighting == Sg,
         brdf: sw.brdf == Sg,
         visibility: sw.visibility.into(),
+        pipeline_primary: sw.primary == crate::PrimaryArg::Pipeline,
     };
     let req = avis_stages::study::ReferenceRequest { frame, quality: sw.quality.as_deref(), spp, seed, switches };
     let (dag, id) = avis_stages::study::run::reference_dag(&scene, &req)?;

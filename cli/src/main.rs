@@ -85,6 +85,15 @@ pub enum SwitchArg {
     Sg,
 }
 
+/// The reference's primary rays.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum PrimaryArg {
+    /// Jittered over the whole pixel (the pixel's integral).
+    Exact,
+    /// The pipeline's own aa × aa stratum centres: the floor no shading at that aa can beat (a sub-pixel glint).
+    Pipeline,
+}
+
 /// The reference's visibility switch.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum VisibilityArg {
@@ -230,6 +239,9 @@ enum Command {
         /// Visibility: shadow rays, the interpolated SSDF's sign (measures the SSDF's error alone), or none.
         #[arg(long, value_enum, default_value = "exact")]
         visibility: VisibilityArg,
+        /// Primary rays: jittered over the pixel, or the pipeline's aa × aa (measures what aa alone costs).
+        #[arg(long, value_enum, default_value = "exact")]
+        primary: PrimaryArg,
         /// Quality preset for the approximations the switches use.
         #[arg(long)]
         quality: Option<String>,
@@ -443,9 +455,10 @@ fn main() -> ExitCode {
             lighting,
             brdf,
             visibility,
+            primary,
             quality,
         } => {
-            let switches = commands::Switches { lighting, brdf, visibility, quality };
+            let switches = commands::Switches { lighting, brdf, visibility, primary, quality };
             commands::reference(
                 scene.as_deref(),
                 spp,

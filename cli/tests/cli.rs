@@ -180,6 +180,8 @@ fn bench_writes_its_table_chart_and_data() {
     let sc = scene.to_str().unwrap();
     let o = avis(&["reference", sc, "--spp", "4", "--visibility", "none", "-o", "none.exr"], dir.path());
     assert!(o.status.success() && dir.path().join("none.exr").exists(), "{}", text(&o));
+    let o = avis(&["reference", sc, "--spp", "4", "--primary", "pipeline", "-o", "floor.exr"], dir.path());
+    assert!(o.status.success() && dir.path().join("floor.exr").exists(), "{}", text(&o));
     let o = avis(&["reference", sc, "--spp", "4", "--visibility", "shadowless", "-o", "x.exr"], dir.path());
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(text(&o).contains("exact, ssdf, none") && !dir.path().join("x.exr").exists(), "{}", text(&o));

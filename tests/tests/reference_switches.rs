@@ -153,3 +153,47 @@ fn a_slab_overhead_shadows_by_its_view_factor_and_none_removes_it() {
     assert!(bias_open.abs() < 2e-3, "none: mean deviation {bias_open}");
     assert!(expected.iter().all(|&e| (0.13..0.15).contains(&e)), "{:?}", &expected[..4]);
 }
+
+/// `primary_aa = n` sends path s through centre s mod n² of the pixel's
+/// n × n strata (the pipeline's own primary rays): over the bare map, where
+/// a path is one lookup, each pixel is exactly the mean of the map at its
+/// n² centre directions, and the jittered reference is not.
+#[test]
+fn pipeline_primary_rays_go_through_the_stratum_centres() {
+    use avis_stages::interpolation::points::sub_sample_direction;
+    let mut scene = load_scene(&fixtures().join("scenes/default.toml")).unwrap();
+    scene.asset.objects.clear();
+    (scene.render.width, scene.render.height) = (32, 24);
+    let posed = pose(&scene.asset, 0.0);
+    let camera = scene.camera_at(0);
+    let transform = scene.asset.environment;
+    for n in [1u32, 2, 3] {
+        let p = ReferenceParams { primary_aa: Some(n), ..ReferenceParams::exact(2 * n * n, 7) };
+        let img = render(&posed, &camera, &scene.environment, &p, Approximations::default());
+        for (pix, got) in img.pixels.iter().enumerate().step_by(37) {
+            let mut want = [0.0f64; 3];
+            for s in 0..n * n {
+                let l = scene.environment.lookup(&transform, sub_sample_direction(&camera, pix as u32, s, n));
+                for c in 0..3 {
+                    want[c] += l[c] as f64 / (n * n) as f64;
+                }
+            }
+            for c in 0..3 {
+                assert!(
+                    (got[c] as f64 - want[c]).abs() <= 1e-5 * want[c].abs().max(1.0),
+                    "n {n}, pixel {pix}: {got:?} vs {want:?}"
+                );
+            }
+        }
+    }
+    let jittered =
+        render(&posed, &camera, &scene.environment, &ReferenceParams::exact(4, 7), Approximations::default());
+    let centred = render(
+        &posed,
+        &camera,
+        &scene.environment,
+        &ReferenceParams { primary_aa: Some(2), ..ReferenceParams::exact(4, 7) },
+        Approximations::default(),
+    );
+    assert!(jittered.pixels != centred.pixels, "jittered rays are not the centres");
+}

@@ -292,8 +292,12 @@ fn default_keeps_the_mean_of_its_own_approximations() {
     for name in ["glossy_city", "glossy_park", "glossy_studio"] {
         let scene = small_scene(name, 96, 72);
         let mask = geometry_pixels(&scene);
-        let switches =
-            Switches { lighting: false, brdf: true, visibility: avis_stages::reference::VisibilityMode::Ssdf };
+        let switches = Switches {
+            lighting: false,
+            brdf: true,
+            visibility: avis_stages::reference::VisibilityMode::Ssdf,
+            pipeline_primary: false,
+        };
         let req = ReferenceRequest { frame: 0, quality: Some("default"), spp: 1024, seed: 1, switches };
         let mut exec = Executor::new(BackendChoice::Cpu);
         let (approximated, _) = reference_frame(&scene, &req, &mut exec, none).unwrap();

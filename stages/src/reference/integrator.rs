@@ -323,11 +323,16 @@ pub fn render(
             let mut acc = [0.0f64; 3];
             for s in 0..p.spp {
                 let mut rng = Rng::new(p.seed, pix as u64, s as u64);
-                // Stratum of the √N × √N grid, jittered.
-                let (sx, sy) = ((s % k) as f64, ((s / k) % k) as f64);
-                let jx = ((sx + rng.next()) / k as f64) as f32;
-                let jy = ((sy + rng.next()) / k as f64) as f32;
-                let d = camera.ray_direction(x + jx, y + jy);
+                let d = match p.primary_aa {
+                    Some(n) => crate::interpolation::points::sub_sample_direction(camera, pix, s % (n * n), n),
+                    None => {
+                        // Stratum of the √N × √N grid, jittered.
+                        let (sx, sy) = ((s % k) as f64, ((s / k) % k) as f64);
+                        let jx = ((sx + rng.next()) / k as f64) as f32;
+                        let jy = ((sy + rng.next()) / k as f64) as f32;
+                        camera.ray_direction(x + jx, y + jy)
+                    }
+                };
                 let l = ctx.path(camera.origin, d, &mut rng);
                 for c in 0..3 {
                     acc[c] += l[c];

@@ -87,6 +87,13 @@ pub struct ReferenceParams {
     /// β for the SSDF blend (degrees), with `visibility = ssdf`.
     #[serde(default = "default_beta")]
     pub normal_tolerance_deg: f32,
+    /// Primary rays through the n × n stratum centres the pipeline shades
+    /// (`interpolation::points::sub_sample_direction`, path s at centre
+    /// s mod n²) instead of jittered over the pixel; None: the pixel's
+    /// integral. Left out of the key when None, so that the references
+    /// before it keep theirs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub primary_aa: Option<u32>,
 }
 
 fn default_beta() -> f32 {
@@ -103,6 +110,7 @@ impl ReferenceParams {
             brdf: BrdfMode::Exact,
             visibility: VisibilityMode::Exact,
             normal_tolerance_deg: 25.0,
+            primary_aa: None,
         }
     }
 }

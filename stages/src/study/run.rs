@@ -44,6 +44,10 @@ pub struct Switches {
     pub brdf: bool,
     /// Visibility: shadow rays, the interpolated SSDF's sign, or none.
     pub visibility: VisibilityMode,
+    /// Primary rays through the pipeline's own aa × aa stratum centres
+    /// instead of jittered over the pixel: with every other switch exact,
+    /// the floor that no shading at that aa can beat.
+    pub pipeline_primary: bool,
 }
 
 /// Which reference to render.
@@ -134,6 +138,7 @@ pub fn reference_dag(scene: &Scene, req: &ReferenceRequest<'_>) -> Result<(Dag, 
         brdf: if sw.brdf { BrdfMode::Sg } else { BrdfMode::Exact },
         visibility: sw.visibility,
         normal_tolerance_deg: plan.quality.normal_tolerance_deg,
+        primary_aa: sw.pipeline_primary.then_some(plan.quality.aa),
     };
     let id = dag.add_stage("reference", configure::<Reference>(params), &wired, Some(frame))?;
     Ok((dag, id))
