@@ -284,3 +284,25 @@ fn lookups_anywhere_in_a_cell_add_little_to_its_entries_error() {
         );
     }
 }
+
+/// Past the table's last θo (87°) a lookup keeps the 87° entry's lobes but
+/// scales their energy to the exact lobe's (`GRAZING_DEG`): against the
+/// adaptive quadrature of the exact GGX f·cos, within 2 % up to 89.9°
+/// (measured ≤ 0.7 %; the 87° entry alone gave up to 5.2 % too little).
+#[test]
+fn lookups_past_the_last_theta_keep_the_exact_energy() {
+    let p = BrdfFitParams::default();
+    let table = avis_stages::svbrdf_sg_fit::embedded::embedded(&p).expect("the shipped table");
+    let look = BrdfLookup::new(table);
+    let last = *table.theta_o.last().unwrap() as f64;
+    for alpha in [0.05, 0.2, 0.5, 1.0] {
+        for deg in [88.0f64, 89.0, 89.5, 89.9] {
+            let theta = deg.to_radians();
+            let exact = exact_energy(alpha, theta);
+            let got = fitted_energy(&look.lobes_at(alpha, theta));
+            let clamped = fitted_energy(&look.lobes_at(alpha, last));
+            println!("α {alpha} θo {deg}°: exact {exact:.5}, lookup {got:.5}, the 87° entry {clamped:.5}");
+            assert!((got / exact - 1.0).abs() < 0.02, "α {alpha} θo {deg}°: lookup {got:.5} vs exact {exact:.5}");
+        }
+    }
+}

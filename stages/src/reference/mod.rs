@@ -138,7 +138,8 @@ impl Stage for Reference {
     // 4: hits whose interpolated normal faces away from the viewer shade with the geometric one.
     // 5: `lighting = sg` samples the lobes; `visibility = ssdf` blends with linear precision (interpolation v8).
     // 6: `brdf = sg` through the lookup that leaves a massless lobe out of its slot's shape (shading v16).
-    const VERSION: u32 = 6;
+    // 7: `brdf = sg` past θo = 87° at the exact energy (shading v17).
+    const VERSION: u32 = 7;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -134,7 +134,8 @@ impl Stage for Shading {
     // 14: per-term sums and the ratio estimator (`ratio`).
     // 15: its own points refine a pixel whose corners see another object.
     // 16: the BRDF lookup leaves a massless lobe out of its slot's shape.
-    const VERSION: u32 = 16;
+    // 17: past θo = 87° the lookup scales the last entry's lobes to the exact energy.
+    const VERSION: u32 = 17;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -606,6 +606,12 @@ pub fn midway_errors(table: &BrdfSgTable, p: &BrdfFitParams) -> Vec<(f64, f64, f
         .collect()
 }
 
+/// ∫ f·cos dω of the exact GGX lobe at (α, θo), on the fit's quadrature of
+/// `samples` per axis (what each entry's energy is made equal to).
+pub fn exact_energy(alpha: f64, theta_o: f64, samples: u32) -> f64 {
+    quadrature(alpha, theta_o, samples, false).energy
+}
+
 /// Fits one (α, θo) entry on its own (for studies and tests).
 pub fn fit_entry(alpha: f64, theta_o: f64, lobes: u32, horizon_lobe: bool, samples: u32) -> BrdfFitEntry {
     let q = quadrature(alpha, theta_o, samples, horizon_lobe);

@@ -59,8 +59,18 @@ impl Default for BrdfFitParams {
     }
 }
 
-/// Largest θo in the table; beyond it the last entry is used.
+/// Largest θo in the table; beyond it the last entry's lobes are used, their
+/// energy scaled to the exact lobe's ([`GRAZING_DEG`]).
 pub const THETA_O_MAX: f64 = 87.0 * std::f64::consts::PI / 180.0;
+
+/// θo (degrees) past [`THETA_O_MAX`] where a lookup knows the exact energy
+/// of each α entry relative to its 87° entry's; between them it
+/// interpolates linearly, and holds the last past it. Without it a view
+/// at 89° got the 87° entry's energy.
+pub const GRAZING_DEG: [f64; 5] = [87.0, 88.0, 89.0, 89.5, 89.8];
+
+/// Quadrature points per axis of those energies (the fit's default).
+const GRAZING_SAMPLES: u32 = 32;
 
 /// The stage (no inputs: the table depends on its params only).
 pub struct SvbrdfSgFit;
@@ -125,6 +135,9 @@ pub struct BrdfLookup<'a> {
     energies: Vec<f64>,
     /// Per entry, per lobe: what [`BrdfLookup::lobes_at`] blends.
     coords: Vec<Vec<LobeCoords>>,
+    /// Per α entry, the exact energy at each of [`GRAZING_DEG`] over its
+    /// energy at the first.
+    grazing: Vec<[f64; GRAZING_DEG.len()]>,
 }
 
 /// A stored lobe as [`BrdfLookup::lobes_at`] blends it: its axis angle from
@@ -161,7 +174,31 @@ impl<'a> BrdfLookup<'a> {
             ln_alphas: table.alphas.iter().map(|a| a.ln()).collect(),
             energies: table.entries.iter().map(|e| energy(&e.lobes)).collect(),
             coords: table.entries.iter().map(|e| e.lobes.iter().map(LobeCoords::of).collect()).collect(),
+            grazing: table
+                .alphas
+                .iter()
+                .map(|&a| {
+                    let e = GRAZING_DEG.map(|d| fit::exact_energy(a as f64, d.to_radians(), GRAZING_SAMPLES));
+                    e.map(|x| if e[0] > 0.0 { x / e[0] } else { 1.0 })
+                })
+                .collect(),
         }
+    }
+
+    /// The exact energy at (α, θo ≥ [`THETA_O_MAX`]) over the last θo entry's.
+    fn grazing_scale(&self, alpha: f64, theta_o: f64) -> f64 {
+        let deg = theta_o.to_degrees();
+        let at = |row: &[f64; GRAZING_DEG.len()]| {
+            let last = GRAZING_DEG.len() - 1;
+            if deg >= GRAZING_DEG[last] {
+                return row[last];
+            }
+            let k = GRAZING_DEG.iter().rposition(|&d| d <= deg).unwrap_or(0);
+            let f = (deg - GRAZING_DEG[k]) / (GRAZING_DEG[k + 1] - GRAZING_DEG[k]);
+            row[k] * (1.0 - f) + row[k + 1] * f
+        };
+        let (ia, fa) = bracket(&self.ln_alphas, alpha.max(1e-3).ln());
+        at(&self.grazing[ia]) * (1.0 - fa) + at(&self.grazing[ia + 1]) * fa
     }
 
     /// The table's lobes at (α, θo), in the local frame (n = +Z, ωo in the
@@ -242,6 +279,12 @@ impl<'a> BrdfLookup<'a> {
                 for l in lobes.iter_mut() {
                     l.amplitude *= s;
                 }
+            }
+        }
+        if theta_o > THETA_O_MAX {
+            let s = self.grazing_scale(alpha, theta_o) as f32;
+            for l in lobes.iter_mut() {
+                l.amplitude *= s;
             }
         }
     }
