@@ -744,11 +744,11 @@ pub fn gen_scene(
         Some(a) => format!("{}/", a.trim_end_matches('/')),
     };
     let scene = avis_pipeline::scene::generate::generate(seed, &prefix, w, h, aa);
+    // `..` in an --assets prefix needs the scene's folder to exist; one made
+    // here for nothing is removed again.
+    let made = !dir.exists();
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     if assets.is_some() {
-        // `..` in the prefix needs the scene's folder to exist; one made here
-        // for nothing is removed again.
-        let made = !dir.exists();
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         if let Some(a) = scene.assets.iter().find(|a| !dir.join(&prefix).join(a).is_file()) {
             if made {
                 let _ = std::fs::remove_dir(dir);
@@ -761,7 +761,6 @@ pub fn gen_scene(
     } else {
         write_assets(&dir.join("assets"), &scene.assets)?;
     }
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     avis_pipeline::fsutil::write_atomic(output, scene.toml.as_bytes())
         .with_context(|| format!("cannot write {}", output.display()))?;
     if !quiet {

@@ -90,7 +90,7 @@ pub enum SwitchArg {
 pub enum PrimaryArg {
     /// Jittered over the whole pixel (the pixel's integral).
     Exact,
-    /// The pipeline's own aa × aa stratum centres: the floor no shading at that aa can beat (a sub-pixel glint).
+    /// The preset's aa × aa stratum centres: the floor of shading at aa × aa without the pipeline's refinement (a sub-pixel glint sets it).
     Pipeline,
 }
 

@@ -98,9 +98,10 @@ const KNOWN: [(&str, f64, f64, &str); 1] = [(
      (36 %, bias −5.6 %)",
 )];
 
-/// The scene's floor: the exact integrand at `default`'s own aa × aa
-/// primary rays (`avis reference --primary pipeline`) against the
-/// reference, what no shading at that aa can beat (a sub-pixel glint).
+/// The scene's floor: the exact integrand at `default`'s aa × aa primary
+/// rays (`avis reference --primary pipeline`) against the reference. A
+/// sub-pixel glint sets it; `default`, which traces edges and bright pixels
+/// at more than aa × aa, can read below it (docs/shading.md).
 fn floor(case: &Case) -> f64 {
     let req = ReferenceRequest {
         frame: 0,

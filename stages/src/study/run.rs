@@ -44,9 +44,10 @@ pub struct Switches {
     pub brdf: bool,
     /// Visibility: shadow rays, the interpolated SSDF's sign, or none.
     pub visibility: VisibilityMode,
-    /// Primary rays through the pipeline's own aa × aa stratum centres
-    /// instead of jittered over the pixel: with every other switch exact,
-    /// the floor that no shading at that aa can beat.
+    /// Primary rays through the preset's aa × aa stratum centres instead of
+    /// jittered over the pixel: with every other switch exact, the floor of
+    /// shading at aa × aa (issue 31's; the pipeline, which traces edges and
+    /// bright pixels at more, can read below it).
     pub pipeline_primary: bool,
 }
 

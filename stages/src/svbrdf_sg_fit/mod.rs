@@ -136,8 +136,11 @@ pub struct BrdfLookup<'a> {
     /// Per entry, per lobe: what [`BrdfLookup::lobes_at`] blends.
     coords: Vec<Vec<LobeCoords>>,
     /// Per α entry, the exact energy at each of [`GRAZING_DEG`] over its
-    /// energy at the first.
-    grazing: Vec<[f64; GRAZING_DEG.len()]>,
+    /// energy at the first: computed at the first lookup past
+    /// [`THETA_O_MAX`] that needs the row (five quadratures), so that a
+    /// lookup made for a few points (the inspector's, per repaint) pays
+    /// nothing for it.
+    grazing: Vec<std::sync::OnceLock<[f64; GRAZING_DEG.len()]>>,
 }
 
 /// A stored lobe as [`BrdfLookup::lobes_at`] blends it: its axis angle from
@@ -174,14 +177,7 @@ impl<'a> BrdfLookup<'a> {
             ln_alphas: table.alphas.iter().map(|a| a.ln()).collect(),
             energies: table.entries.iter().map(|e| energy(&e.lobes)).collect(),
             coords: table.entries.iter().map(|e| e.lobes.iter().map(LobeCoords::of).collect()).collect(),
-            grazing: table
-                .alphas
-                .iter()
-                .map(|&a| {
-                    let e = GRAZING_DEG.map(|d| fit::exact_energy(a as f64, d.to_radians(), GRAZING_SAMPLES));
-                    e.map(|x| if e[0] > 0.0 { x / e[0] } else { 1.0 })
-                })
-                .collect(),
+            grazing: table.alphas.iter().map(|_| std::sync::OnceLock::new()).collect(),
         }
     }
 
@@ -197,8 +193,15 @@ impl<'a> BrdfLookup<'a> {
             let f = (deg - GRAZING_DEG[k]) / (GRAZING_DEG[k + 1] - GRAZING_DEG[k]);
             row[k] * (1.0 - f) + row[k + 1] * f
         };
+        let row = |i: usize| {
+            self.grazing[i].get_or_init(|| {
+                let a = self.table.alphas[i] as f64;
+                let e = GRAZING_DEG.map(|d| fit::exact_energy(a, d.to_radians(), GRAZING_SAMPLES));
+                e.map(|x| if e[0] > 0.0 { x / e[0] } else { 1.0 })
+            })
+        };
         let (ia, fa) = bracket(&self.ln_alphas, alpha.max(1e-3).ln());
-        at(&self.grazing[ia]) * (1.0 - fa) + at(&self.grazing[ia + 1]) * fa
+        at(row(ia)) * (1.0 - fa) + at(row(ia + 1)) * fa
     }
 
     /// The table's lobes at (α, θo), in the local frame (n = +Z, ωo in the
