@@ -163,7 +163,8 @@ fn clicking_a_pixel_shows_its_cells() {
         .points
         .iter()
         .enumerate()
-        .filter(|(_, p)| p.cell_count > 6)
+        // A pixel shaded at one point, so that its panel shows one set of blocks.
+        .filter(|(_, p)| p.cell_count > 6 && v.points.iter().filter(|q| q.pixel == p.pixel).count() == 1)
         .max_by_key(|(_, p)| p.cell_count)
         .expect("occluded points");
     let (x, y) = (v.points[i].pixel % v.width, v.points[i].pixel / v.width);

@@ -223,12 +223,22 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         AnyArtifact::EnvironmentMap(scene.environment.clone()),
         &scene.environment.source,
     )?;
-    let camera = dag.add_source("camera", AnyArtifact::Camera(scene.camera_at(frames.start)), &scene.file)?;
+    // A moving camera is a source per frame; a static one is shared.
+    let moving_camera = scene.camera_moves();
+    let mut cameras = Vec::new();
+    for f in frames.clone() {
+        if moving_camera || cameras.is_empty() {
+            let name = if moving_camera { format!("camera.f{f:04}") } else { "camera".into() };
+            cameras.push(dag.add_source(&name, AnyArtifact::Camera(scene.camera_at(f)), &scene.file)?);
+        }
+    }
+    let camera_of = |f: u32| if moving_camera { cameras[(f - frames.start) as usize] } else { cameras[0] };
 
     let animated = scene.is_animated();
-    // A rotating map changes what each frame is shaded with, not its geometry.
+    // A rotating map changes what each frame is shaded with, not its geometry;
+    // a moving camera what each frame sees.
     let rotates = scene.environment_rotates();
-    let per_frame = animated || rotates;
+    let per_frame = animated || rotates || moving_camera;
     let mut frame_nodes = Vec::new();
     let mut pose_names = Vec::new();
     let mut static_pose: Option<NodeId> = None;
@@ -269,15 +279,15 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         } else {
             posed
         };
-        frame_nodes.push(FrameNodes { frame: f, posed, lit, camera, image: posed });
+        frame_nodes.push(FrameNodes { frame: f, posed, lit, camera: camera_of(f), image: posed });
     }
     let frame_count = frames.len();
     entries.push(PlanEntry {
         stage: "pose_scene",
-        decision: if !per_frame && frame_count > 1 { Decision::Reuse } else { Decision::Run },
+        decision: if !(animated || rotates) && frame_count > 1 { Decision::Reuse } else { Decision::Run },
         reason: if animated {
             format!(
-                "objects have keyframes: posed at t = frame / {} fps for each of {frame_count} frame(s){}",
+                "objects move or deform (keyframes or a glTF clip): posed at t = frame / {} fps for each of {frame_count} frame(s){}",
                 scene.render.fps,
                 if rotates { ", with the environment's rotation at t" } else { "" }
             )
@@ -342,14 +352,29 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         PlanEntry { stage: "svbrdf_sg_fit", decision: Decision::Run, reason, nodes: vec!["svbrdf_sg_fit".into()] }
     });
     // Per posed scene: its interpolation node (when there are shadows).
-    let mut visibility_of: Vec<(NodeId, NodeId)> = Vec::new();
+    let mut visibility_of: Vec<((NodeId, NodeId), NodeId)> = Vec::new();
     let convex = single_convex_object(scene) && !opts.no_shortcuts;
     if scene.render.shadows && !convex {
         let mut names: [Vec<String>; 4] = Default::default();
         let mut posed_done: Vec<NodeId> = Vec::new();
         let mut previous_frame: Option<(NodeId, NodeId, NodeId)> = None;
+        // The visibility of each posed scene (samples and SSDF), made once.
+        let mut field_of: Vec<(NodeId, NodeId, NodeId)> = Vec::new();
         for fnode in &frame_nodes {
-            if posed_done.contains(&fnode.posed) {
+            if let Some(&(_, samples, ssdf)) = field_of.iter().find(|(p, _, _)| *p == fnode.posed) {
+                if !visibility_of.iter().any(|((p, c), _)| *p == fnode.posed && *c == fnode.camera) {
+                    // Same geometry, another camera: only the interpolation is new.
+                    let n = format!("interpolation.f{:04}", fnode.frame);
+                    let ip = interpolation_params(&quality);
+                    let mut inputs =
+                        vec![("scene", fnode.posed), ("camera", fnode.camera), ("samples", samples), ("ssdf", ssdf)];
+                    if ip.reads_lighting() {
+                        inputs.push(("lighting", lighting_node));
+                    }
+                    let interp = dag.add_stage(&n, configure::<Interpolation>(ip), &inputs, Some(fnode.frame))?;
+                    visibility_of.push(((fnode.posed, fnode.camera), interp));
+                    names[3].push(n);
+                }
                 continue;
             }
             posed_done.push(fnode.posed);
@@ -423,15 +448,25 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                 frame,
             )?;
             names[2].push(n);
-            let n = format!("interpolation{suffix}");
+            field_of.push((fnode.posed, samples, ssdf));
+            let n = if moving_camera && !animated {
+                format!("interpolation.f{:04}", fnode.frame)
+            } else {
+                format!("interpolation{suffix}")
+            };
             let ip = interpolation_params(&quality);
             let mut inputs =
                 vec![("scene", fnode.posed), ("camera", fnode.camera), ("samples", samples), ("ssdf", ssdf)];
             if ip.reads_lighting() {
                 inputs.push(("lighting", lighting_node));
             }
-            let interp = dag.add_stage(&n, configure::<Interpolation>(ip), &inputs, frame)?;
-            visibility_of.push((fnode.posed, interp));
+            let interp = dag.add_stage(
+                &n,
+                configure::<Interpolation>(ip),
+                &inputs,
+                frame.or(moving_camera.then_some(fnode.frame)),
+            )?;
+            visibility_of.push(((fnode.posed, fnode.camera), interp));
             names[3].push(n);
         }
         let per = if animated { "for each frame's posed scene (run-time visibility)" } else { "once: static geometry" };
@@ -469,7 +504,11 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         entries.push(PlanEntry {
             stage: "interpolation",
             decision: Decision::Run,
-            reason: interpolation_reason(&quality),
+            reason: if moving_camera {
+                format!("{}; per frame: the camera moves", interpolation_reason(&quality))
+            } else {
+                interpolation_reason(&quality)
+            },
             nodes: std::mem::take(&mut names[3]),
         });
     } else {
@@ -493,9 +532,9 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         residual: true,
     };
     let mut shading_names = Vec::new();
-    let mut image_of: Vec<(NodeId, NodeId)> = Vec::new();
+    let mut image_of: Vec<((NodeId, NodeId), NodeId)> = Vec::new();
     for fnode in &mut frame_nodes {
-        if let Some(&(_, img)) = image_of.iter().find(|(p, _)| *p == fnode.lit) {
+        if let Some(&(_, img)) = image_of.iter().find(|(k, _)| *k == (fnode.lit, fnode.camera)) {
             fnode.image = img;
             continue;
         }
@@ -506,12 +545,12 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         if let Some(b) = brdf_node {
             wiring.push(("brdf", b));
         }
-        if let Some(&(_, v)) = visibility_of.iter().find(|(p, _)| *p == fnode.posed) {
+        if let Some(&(_, v)) = visibility_of.iter().find(|(k, _)| *k == (fnode.posed, fnode.camera)) {
             wiring.push(("visibility", v));
         }
         fnode.image =
             dag.add_stage(&n, configure::<Shading>(shading.clone()), &wiring, per_frame.then_some(fnode.frame))?;
-        image_of.push((fnode.lit, fnode.image));
+        image_of.push(((fnode.lit, fnode.camera), fnode.image));
         shading_names.push(n);
     }
     entries.push(PlanEntry {

@@ -26,6 +26,44 @@ pub fn one_of_each() -> Vec<AnyArtifact> {
         uvs: vec![Vec2::ZERO, Vec2::X, Vec2::Y],
         indices: vec![[0, 1, 2]],
         material: None,
+        deform: Some(Deform {
+            rig: 0,
+            node: 1,
+            skin: Some(0),
+            influences: 4,
+            joints: vec![0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0],
+            weights: vec![1.0, 0.0, 0.0, 0.0, 0.5, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+            morph_positions: vec![vec![Vec3::Z; 3]],
+            morph_normals: vec![vec![]],
+            flat: true,
+        }),
+    };
+    let node = |name: &str, parent: u32| RigNode {
+        name: name.into(),
+        parent,
+        matrix: glam::Mat4::IDENTITY,
+        translation: Vec3::ZERO,
+        rotation: glam::Quat::IDENTITY,
+        scale: Vec3::ONE,
+        weights: vec![0.25],
+    };
+    let rig = Rig {
+        file: "rig.gltf".into(),
+        nodes: vec![node("joint", ROOT), node("mesh", ROOT)],
+        skins: vec![Skin { joints: vec![0], inverse_bind: vec![glam::Mat4::IDENTITY] }],
+        clip: Some(Clip {
+            name: "bend".into(),
+            channels: vec![Channel {
+                node: 0,
+                path: ChannelPath::Translation,
+                interpolation: Interpolation::Linear,
+                times: vec![0.0, 1.0],
+                values: vec![0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+                width: 3,
+            }],
+            duration: 1.0,
+            speed: 1.0,
+        }),
     };
     let material = Material::Avis {
         name: "m".into(),
@@ -48,6 +86,7 @@ pub fn one_of_each() -> Vec<AnyArtifact> {
             two_sided: true,
         }],
         environment: EnvTransform { scale: 2.0, rotate_y_deg: 30.0 },
+        rigs: vec![rig],
     };
     let posed = avis_pipeline::scene::pose::pose(&asset, 0.5);
     let lobe = SgLobe { axis: Vec3::Y, sharpness: 10.0, amplitude: [1.0, 2.0, 3.0] };

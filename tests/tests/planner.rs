@@ -307,3 +307,73 @@ fn the_interpolation_reads_the_lighting_only_for_its_rules() {
         assert_eq!(lit_input(&p).as_deref(), Some("sg_lighting_fit"), "rule {one} alone");
     }
 }
+
+/// The image of frame `k` of `p`'s run.
+fn frame_image<'a>(
+    p: &avis_stages::plan::Plan,
+    run: &'a avis_pipeline::executor::RunOutput,
+    k: usize,
+) -> &'a avis_pipeline::artifact::Image {
+    match run.outputs[p.frames[k].image].as_ref() {
+        avis_pipeline::AnyArtifact::Image(i) => i,
+        _ => unreachable!("shading makes images"),
+    }
+}
+
+#[test]
+fn a_deforming_glb_frame_equals_that_frame_rendered_alone() {
+    // The fox's Walk clip skins it anew each frame; the plane is static.
+    let scene = small("scenes/fox_walk.toml", 32, 24);
+    assert!(scene.is_animated());
+    let opts = |frames| PlanOptions { frames: Some(frames), quality: Some("draft".into()), ..Default::default() };
+    let p = plan(&scene, &opts(0..3)).unwrap();
+    let run = avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu).run(&p.dag, &mut |_| {}).unwrap();
+    let l1 = |f: u32| format!("visibility_maps.l1.f{f:04}");
+    let texels = |name: &str| {
+        let r = run.reports.iter().find(|r| r.name == name).unwrap();
+        r.stats.iter().find(|(n, _)| n == "texels").unwrap().1
+    };
+    // Frame 1 re-traces the fox's samples and the plane's rays toward it, not all.
+    assert!(rays_of(&run, &l1(1)) < texels(&l1(1)), "{} of {}", rays_of(&run, &l1(1)), texels(&l1(1)));
+    let alone_plan = plan(&scene, &opts(2..3)).unwrap();
+    let alone =
+        avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu).run(&alone_plan.dag, &mut |_| {}).unwrap();
+    assert_eq!(frame_image(&p, &run, 2).pixels, frame_image(&alone_plan, &alone, 0).pixels);
+    assert_ne!(frame_image(&p, &run, 0).pixels, frame_image(&p, &run, 2).pixels, "the fox walks");
+}
+
+#[test]
+fn a_moving_camera_reuses_the_visibility_and_reinterpolates_per_frame() {
+    let mut scene = small("scenes/default.toml", 32, 24);
+    scene.render.frames = 3;
+    scene.camera.keys = vec![
+        avis_pipeline::scene::CameraKey {
+            t: 0.0,
+            origin: Some(glam::Vec3::new(0.0, 2.2, 5.5)),
+            target: None,
+            up: None,
+            fov_deg: None,
+        },
+        avis_pipeline::scene::CameraKey {
+            t: 2.0 / scene.render.fps,
+            origin: Some(glam::Vec3::new(3.0, 2.0, 4.0)),
+            target: None,
+            up: None,
+            fov_deg: Some(50.0),
+        },
+    ];
+    assert!(scene.camera_moves());
+    let opts = |frames| PlanOptions { frames: Some(frames), quality: Some("draft".into()), ..Default::default() };
+    let p = plan(&scene, &opts(0..3)).unwrap();
+    let count = |stage: &str| p.dag.nodes().iter().filter(|n| n.stage_name() == stage).count();
+    assert_eq!(count("distance_transform"), 1, "static geometry: one visibility");
+    assert_eq!((count("interpolation"), count("shading")), (3, 3), "one per camera");
+    let run = avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu).run(&p.dag, &mut |_| {}).unwrap();
+    for k in [1u32, 2] {
+        let alone_plan = plan(&scene, &opts(k..k + 1)).unwrap();
+        let alone =
+            avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu).run(&alone_plan.dag, &mut |_| {}).unwrap();
+        assert_eq!(frame_image(&p, &run, k as usize).pixels, frame_image(&alone_plan, &alone, 0).pixels, "frame {k}");
+    }
+    assert_ne!(frame_image(&p, &run, 0).pixels, frame_image(&p, &run, 2).pixels, "the camera moved");
+}

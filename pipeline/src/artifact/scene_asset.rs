@@ -1,7 +1,7 @@
 //! `SceneAsset`: the loaded, un-posed scene (meshes in object space,
 //! materials, textures, transforms and keyframes). The source of every frame.
 
-use super::{EnvTransform, Material, Texture};
+use super::{Deform, EnvTransform, Material, Rig, Texture};
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
@@ -20,6 +20,9 @@ pub struct Mesh {
     pub indices: Vec<[u32; 3]>,
     /// The material the file itself assigns (glTF), as an index into the scene's materials.
     pub material: Option<u32>,
+    /// A glTF mesh that plays a clip: its skin and morph targets, posed
+    /// per frame by its rig (None: a rigid mesh, placed by its object alone).
+    pub deform: Option<Deform>,
 }
 
 /// Translate, rotate (degrees, X then Y then Z) and scale: x_world = T · R · S · x
@@ -83,4 +86,6 @@ pub struct SceneAsset {
     pub objects: Vec<ObjectDesc>,
     /// Placement of the environment map.
     pub environment: EnvTransform,
+    /// The rigs of glTF files whose objects play a clip ([`Mesh::deform`] indexes them).
+    pub rigs: Vec<Rig>,
 }

@@ -386,7 +386,6 @@ fn write_bsdf(doc: &mut xml::Doc, b: &bsdf::Bsdf, id: Option<&str>, files: &[(bs
 
 fn write_sensor(doc: &mut xml::Doc, scene: &Scene, posed: &PosedScene, frame: u32) {
     let cam = scene.camera_at(frame);
-    let c = &scene.camera;
     // Clip planes from the scene's extent: Mitsuba's defaults (0.01, 10⁴)
     // would cut small or huge scenes; avis has no clip planes at all.
     let reach = (posed.bounds.min - cam.origin).length().max((posed.bounds.max - cam.origin).length())
@@ -394,12 +393,15 @@ fn write_sensor(doc: &mut xml::Doc, scene: &Scene, posed: &PosedScene, frame: u3
     let reach = if reach.is_finite() && reach > 0.0 { reach } else { 1.0 };
     doc.open("sensor", &[("type", "perspective")]);
     doc.value("string", "fov_axis", "x");
-    doc.value("float", "fov", &fmt_f(c.fov_deg));
+    doc.value("float", "fov", &fmt_f(cam.fov_deg));
     doc.value("float", "near_clip", &fmt_f(reach * 1e-6));
     doc.value("float", "far_clip", &fmt_f(reach * 10.0));
     doc.open("transform", &[("name", "to_world")]);
     let v = |p: glam::Vec3| format!("{}, {}, {}", fmt_f(p.x), fmt_f(p.y), fmt_f(p.z));
-    doc.empty("lookat", &[("origin", &v(c.origin)), ("target", &v(c.target)), ("up", &v(c.up))]);
+    // The scene's own look-at (the static values as written, a moving camera's at this frame).
+    let (origin, target, up, _) =
+        scene.camera.look_at(scene.frame_time(frame), scene.render.width as f32 / scene.render.height as f32);
+    doc.empty("lookat", &[("origin", &v(origin)), ("target", &v(target)), ("up", &v(up))]);
     doc.close("transform");
     doc.open("sampler", &[("type", "$sampler")]);
     doc.empty("integer", &[("name", "sample_count"), ("value", "$spp")]);

@@ -125,16 +125,43 @@ pub struct QualityOverrides {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSection {
-    /// Eye.
-    pub origin: [f32; 3],
-    /// Look-at point.
-    pub target: [f32; 3],
+    /// Eye (optional with `gltf`, or where every key sets it).
+    pub origin: Option<[f32; 3]>,
+    /// Look-at point (optional as `origin`).
+    pub target: Option<[f32; 3]>,
     /// Up hint.
     #[serde(default = "y_up")]
     pub up: [f32; 3],
     /// Horizontal field of view.
     #[serde(default = "default_fov")]
     pub fov_deg: f32,
+    /// A moving camera: keys of origin, target, up and fov over time.
+    #[serde(default)]
+    pub keyframes: Vec<CameraKeySection>,
+    /// A glTF/GLB file whose camera node is the camera.
+    pub gltf: Option<String>,
+    /// The name of that node.
+    pub node: Option<String>,
+    /// A clip of that file that moves the node (name or index).
+    pub animation: Option<super::gltf::ClipRef>,
+    /// Scene time × this is the clip's time.
+    pub animation_speed: Option<f32>,
+}
+
+/// One key of `[camera] keyframes = [...]`; a key may set any subset.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraKeySection {
+    /// Time in seconds.
+    pub t: f32,
+    /// Eye at `t`.
+    pub origin: Option<[f32; 3]>,
+    /// Look-at point at `t`.
+    pub target: Option<[f32; 3]>,
+    /// Up hint at `t`.
+    pub up: Option<[f32; 3]>,
+    /// Horizontal field of view at `t`.
+    pub fov_deg: Option<f32>,
 }
 
 fn y_up() -> [f32; 3] {
@@ -270,6 +297,10 @@ pub struct ObjectSection {
     /// Animation.
     #[serde(default)]
     pub keyframes: Vec<KeyframeSection>,
+    /// A glTF clip the object plays (name or index).
+    pub animation: Option<super::gltf::ClipRef>,
+    /// Scene time × this is the clip's time (default 1).
+    pub animation_speed: Option<f32>,
 }
 
 /// Line numbers of keys in the source text, for semantic errors.

@@ -1,11 +1,11 @@
-//! Mesh loading: OBJ (`tobj`) and glTF/GLB (`gltf`), plus the normal rules
-//! of DESIGN §2: the file's vertex normals; none → area-weighted smooth
-//! normals (welded by position, so UV seams do not crease); `face_normals`
-//! → flat.
+//! Mesh loading: OBJ (`tobj`; glTF is in [`super::gltf`]), plus the normal
+//! rules of DESIGN §2: the file's vertex normals; none → area-weighted
+//! smooth normals (welded by position, so UV seams do not crease);
+//! `face_normals` → flat.
 
-use crate::artifact::{Material, Mesh};
+use crate::artifact::Mesh;
 use crate::scene::error::SceneError;
-use glam::{Mat3, Mat4, Vec2, Vec3};
+use glam::{Vec2, Vec3};
 use std::collections::HashMap;
 
 /// Checks indices and finiteness; names the file and the first bad face.
@@ -78,6 +78,7 @@ pub fn load_obj(bytes: &[u8], file: &str) -> Result<Mesh, SceneError> {
         uvs: vec![],
         indices: vec![],
         material: None,
+        deform: None,
     };
     let mut all_have_normals = true;
     let mut all_have_uvs = true;
@@ -109,116 +110,6 @@ pub fn load_obj(bytes: &[u8], file: &str) -> Result<Mesh, SceneError> {
         mesh.normals = smooth_normals(&mesh.positions, &mesh.indices);
     }
     Ok(mesh)
-}
-
-/// Loads every triangle primitive of a glTF/GLB's default scene, node
-/// transforms baked in, with its metallic-roughness materials (and their
-/// textures, via `push_texture`). Skins are ignored: the bind pose is used.
-pub fn load_gltf(
-    doc: gltf::Document,
-    buffers: Vec<gltf::buffer::Data>,
-    images: Vec<gltf::image::Data>,
-    file: &str,
-    material_base: u32,
-    push_texture: &mut dyn FnMut(&gltf::image::Data, String, bool) -> Result<u32, SceneError>,
-) -> Result<(Vec<Mesh>, Vec<Material>), SceneError> {
-    let mut materials = Vec::new();
-    let mut texture_ids: HashMap<(usize, bool), u32> = HashMap::new();
-    for (mi, m) in doc.materials().enumerate() {
-        let pbr = m.pbr_metallic_roughness();
-        let mut tex = |index: usize, srgb: bool| -> Result<u32, SceneError> {
-            if let Some(&id) = texture_ids.get(&(index, srgb)) {
-                return Ok(id);
-            }
-            let data = images
-                .get(index)
-                .ok_or_else(|| SceneError::file(file, format!("material {mi}: image {index} is missing")))?;
-            let id = push_texture(data, format!("{file}#image{index}"), srgb)?;
-            texture_ids.insert((index, srgb), id);
-            Ok(id)
-        };
-        let base_texture = match pbr.base_color_texture() {
-            Some(t) => Some(tex(t.texture().source().index(), true)?),
-            None => None,
-        };
-        let mr_texture = match pbr.metallic_roughness_texture() {
-            Some(t) => Some(tex(t.texture().source().index(), false)?),
-            None => None,
-        };
-        let b = pbr.base_color_factor();
-        materials.push(Material::MetallicRoughness {
-            name: m.name().map(str::to_string).unwrap_or_else(|| format!("{file}#material{mi}")),
-            base_color: [b[0], b[1], b[2]],
-            base_texture,
-            metallic: pbr.metallic_factor(),
-            roughness: pbr.roughness_factor(),
-            mr_texture,
-        });
-    }
-    let scene = doc
-        .default_scene()
-        .or_else(|| doc.scenes().next())
-        .ok_or_else(|| SceneError::file(file, "the glTF file has no scene"))?;
-    let mut meshes = Vec::new();
-    let mut stack: Vec<(gltf::Node<'_>, Mat4)> = scene.nodes().map(|n| (n, Mat4::IDENTITY)).collect();
-    while let Some((node, parent)) = stack.pop() {
-        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
-        for child in node.children() {
-            stack.push((child, world));
-        }
-        let Some(gm) = node.mesh() else { continue };
-        // glTF: the transform of a skinned mesh's node is ignored (the joints place it).
-        let xf = if node.skin().is_some() { Mat4::IDENTITY } else { world };
-        let nxf = Mat3::from_mat4(xf).inverse().transpose();
-        for (pi, prim) in gm.primitives().enumerate() {
-            if prim.mode() != gltf::mesh::Mode::Triangles {
-                continue;
-            }
-            let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
-            let name = format!("{file}#mesh{}.{pi}", gm.index());
-            let positions: Vec<Vec3> = reader
-                .read_positions()
-                .ok_or_else(|| SceneError::file(file, format!("{name}: no POSITION attribute")))?
-                .map(|p| xf.transform_point3(Vec3::from(p)))
-                .collect();
-            let indices: Vec<u32> = match reader.read_indices() {
-                Some(i) => i.into_u32().collect(),
-                None => (0..positions.len() as u32).collect(),
-            };
-            if !indices.len().is_multiple_of(3) {
-                return Err(SceneError::file(
-                    file,
-                    format!("{name}: index count {} is not a multiple of 3", indices.len()),
-                ));
-            }
-            let indices: Vec<[u32; 3]> = indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect();
-            let uvs: Vec<Vec2> =
-                reader.read_tex_coords(0).map(|t| t.into_f32().map(Vec2::from).collect()).unwrap_or_default();
-            let normals: Option<Vec<Vec3>> =
-                reader.read_normals().map(|n| n.map(|n| (nxf * Vec3::from(n)).normalize_or(Vec3::Y)).collect());
-            let mut mesh = Mesh {
-                name,
-                positions,
-                normals: vec![],
-                uvs,
-                indices,
-                material: prim.material().index().map(|i| material_base + i as u32),
-            };
-            validate(&mesh, file)?;
-            mesh.normals = match normals {
-                Some(n) if n.len() == mesh.positions.len() => n,
-                _ => smooth_normals(&mesh.positions, &mesh.indices),
-            };
-            if mesh.uvs.len() != mesh.positions.len() {
-                mesh.uvs.clear();
-            }
-            meshes.push(mesh);
-        }
-    }
-    if meshes.is_empty() {
-        return Err(SceneError::file(file, "the glTF file has no triangle meshes"));
-    }
-    Ok((meshes, materials))
 }
 
 #[cfg(test)]

@@ -7,14 +7,17 @@
 //! settings the planner needs. Every error names the file and, for the
 //! scene file, the line and key.
 
+mod camera;
 mod envmap;
 mod error;
 mod file;
 pub mod generate;
+pub mod gltf;
 mod mesh;
 pub mod pose;
 mod resources;
 
+pub use camera::{CameraKey, CameraSettings};
 pub use envmap::load_environment;
 pub use error::SceneError;
 pub use file::{QualityOverrides, SceneFile};
@@ -50,19 +53,6 @@ pub struct RenderSettings {
     pub frames: u32,
     /// Frames per second.
     pub fps: f32,
-}
-
-/// `[camera]` after defaults.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CameraSettings {
-    /// Eye.
-    pub origin: Vec3,
-    /// Target.
-    pub target: Vec3,
-    /// Up hint.
-    pub up: Vec3,
-    /// Horizontal fov.
-    pub fov_deg: f32,
 }
 
 /// A loaded scene.
@@ -117,11 +107,19 @@ impl Scene {
         keys[keys.len() - 1].rotate_y_deg
     }
 
-    /// The camera of frame `frame` (cameras are static in this version).
-    pub fn camera_at(&self, _frame: u32) -> Camera {
-        let c = &self.camera;
-        Camera::look_at(c.origin, c.target, c.up, c.fov_deg, self.render.width, self.render.height)
-            .expect("camera validated on load")
+    /// The camera of frame `frame` (every frame's is checked on load; a
+    /// frame past the scene's falls back to frame 0's).
+    pub fn camera_at(&self, frame: u32) -> Camera {
+        let (w, h) = (self.render.width, self.render.height);
+        self.camera
+            .camera(self.frame_time(frame), w, h)
+            .or_else(|_| self.camera.camera(0.0, w, h))
+            .expect("frame 0's camera is checked on load")
+    }
+
+    /// Whether the camera moves (keyframes, or an animated glTF camera node).
+    pub fn camera_moves(&self) -> bool {
+        self.camera.moves()
     }
 
     /// The time of frame `frame` in seconds (frame / fps).
@@ -141,9 +139,9 @@ impl Scene {
         posed
     }
 
-    /// Whether any object has keyframes.
+    /// Whether any object moves or deforms (keyframes, or a glTF clip).
     pub fn is_animated(&self) -> bool {
-        self.asset.objects.iter().any(|o| !o.keyframes.is_empty())
+        self.asset.objects.iter().any(|o| pose::is_animated(&self.asset, o))
     }
 }
 
@@ -194,7 +192,7 @@ pub fn load_scene_from(text: &str, file: &str, resources: &dyn Resources) -> Res
     let cx = Ctx { file, lines: KeyLines::new(text), res: resources };
     let render = check_render(&cx, &parsed)?;
     check_quality(&cx, &parsed.quality)?;
-    let camera = check_camera(&cx, &parsed)?;
+    let camera = check_camera(&cx, &parsed, &render)?;
 
     let env = &parsed.environment;
     if !(env.scale.is_finite() && env.scale >= 0.0) {
@@ -225,6 +223,7 @@ pub fn load_scene_from(text: &str, file: &str, resources: &dyn Resources) -> Res
         textures: vec![],
         objects: vec![],
         environment: EnvTransform { scale: env.scale, rotate_y_deg: env.rotate_y_deg },
+        rigs: vec![],
     };
     let mut texture_cache: HashMap<(String, bool), u32> = HashMap::new();
     let mut material_ids: HashMap<String, u32> = HashMap::new();
@@ -352,24 +351,111 @@ fn check_quality(cx: &Ctx<'_>, q: &QualityOverrides) -> Result<(), SceneError> {
     Ok(())
 }
 
-fn check_camera(cx: &Ctx<'_>, f: &SceneFile) -> Result<CameraSettings, SceneError> {
+fn check_camera(cx: &Ctx<'_>, f: &SceneFile, render: &RenderSettings) -> Result<CameraSettings, SceneError> {
     let c = &f.camera;
-    let origin = cx.finite3("camera.origin", c.origin)?;
-    let target = cx.finite3("camera.target", c.target)?;
     let up = cx.finite3("camera.up", c.up)?;
-    if !(c.fov_deg.is_finite() && c.fov_deg > 0.0 && c.fov_deg < 180.0) {
-        return Err(cx.err(
-            "camera.fov_deg",
-            format!("{} must be between 0 and 180 degrees (horizontal field of view)", c.fov_deg),
-        ));
+    let check_fov = |key: &str, fov: f32| {
+        if fov.is_finite() && fov > 0.0 && fov < 180.0 {
+            Ok(fov)
+        } else {
+            Err(cx.err(key, format!("{fov} must be between 0 and 180 degrees (horizontal field of view)")))
+        }
+    };
+    let fov_deg = check_fov("camera.fov_deg", c.fov_deg)?;
+    let mut keys: Vec<CameraKey> = Vec::with_capacity(c.keyframes.len());
+    for (k, key) in c.keyframes.iter().enumerate() {
+        let kk = |f: &str| format!("camera.keyframes[{k}].{f}");
+        if !key.t.is_finite() {
+            return Err(cx.err(&kk("t"), "time must be finite"));
+        }
+        if let Some(prev) = keys.last()
+            && key.t <= prev.t
+        {
+            return Err(cx.err(&kk("t"), format!("keyframe times must increase ({} follows {})", key.t, prev.t)));
+        }
+        keys.push(CameraKey {
+            t: key.t,
+            origin: key.origin.map(|v| cx.finite3(&kk("origin"), v)).transpose()?,
+            target: key.target.map(|v| cx.finite3(&kk("target"), v)).transpose()?,
+            up: key.up.map(|v| cx.finite3(&kk("up"), v)).transpose()?,
+            fov_deg: key.fov_deg.map(|v| check_fov(&kk("fov_deg"), v)).transpose()?,
+        });
     }
-    if (target - origin).length() < 1e-6 {
-        return Err(cx.err("camera.target", "target equals origin: the camera has no viewing direction"));
+    let gltf = match (&c.gltf, &c.node) {
+        (Some(file), Some(node)) => {
+            if !keys.is_empty() {
+                return Err(
+                    cx.err("camera.keyframes", "a glTF camera moves with its node: give gltf or keyframes, not both")
+                );
+            }
+            let g = import_gltf(cx, "camera.gltf", file)?;
+            let speed = check_speed(cx, "camera.animation_speed", c.animation.is_some(), c.animation_speed)?;
+            let described = cx.res.describe(file);
+            Some(gltf::load_camera(&g, &described, node, c.animation.as_ref().map(|a| (a, speed)))?)
+        }
+        (Some(_), None) => return Err(cx.err("camera.gltf", "give the camera's node too: node = \"name\"")),
+        (None, Some(_)) => return Err(cx.err("camera.node", "node names a node of camera.gltf, which is not given")),
+        (None, None) => {
+            if c.animation.is_some() || c.animation_speed.is_some() {
+                return Err(cx.err("camera.animation", "animation plays a clip of camera.gltf, which is not given"));
+            }
+            None
+        }
+    };
+    let set_by_keys = |get: &dyn Fn(&CameraKey) -> bool| !keys.is_empty() && keys.iter().any(get);
+    let needed = |key: &str, v: Option<[f32; 3]>, keyed: bool| -> Result<Vec3, SceneError> {
+        match v {
+            Some(v) => cx.finite3(key, v),
+            None if gltf.is_some() || keyed => Ok(Vec3::ZERO),
+            None => Err(cx.err(
+                key,
+                format!("missing: give {key} (or camera keyframes that set it, or a glTF camera: gltf and node)"),
+            )),
+        }
+    };
+    let origin = needed("camera.origin", c.origin, set_by_keys(&|k| k.origin.is_some()))?;
+    let target = needed("camera.target", c.target, set_by_keys(&|k| k.target.is_some()))?;
+    let settings = CameraSettings { origin, target, up, fov_deg, keys, gltf };
+    // Every frame's camera must exist: report the first that does not.
+    for frame in 0..render.frames {
+        let t = frame as f32 / render.fps;
+        if let Err(m) = settings.camera(t, render.width, render.height) {
+            let key = if settings.gltf.is_some() {
+                "camera.node"
+            } else if settings.keys.is_empty() {
+                if m.contains("up") { "camera.up" } else { "camera.target" }
+            } else {
+                "camera.keyframes"
+            };
+            let when = if render.frames > 1 { format!("frame {frame} (t = {t} s): ") } else { String::new() };
+            return Err(cx.err(key, format!("{when}{m}")));
+        }
     }
-    if Camera::look_at(origin, target, up, c.fov_deg, 1, 1).is_none() {
-        return Err(cx.err("camera.up", "up is parallel to the viewing direction (or zero): choose another up vector"));
+    Ok(settings)
+}
+
+/// `animation_speed`, checked: finite, and only with an `animation`.
+fn check_speed(cx: &Ctx<'_>, key: &str, has_clip: bool, speed: Option<f32>) -> Result<f32, SceneError> {
+    match speed {
+        Some(_) if !has_clip => Err(cx.err(key, "animation_speed scales a clip: give animation too")),
+        Some(s) if !s.is_finite() => Err(cx.err(key, format!("{s} must be a finite number (1: the clip's own pace)"))),
+        Some(s) => Ok(s),
+        None => Ok(1.0),
     }
-    Ok(CameraSettings { origin, target, up, fov_deg: c.fov_deg })
+}
+
+/// Decodes the glTF/GLB at `rel` (from its path where it has one, so that
+/// external buffers resolve).
+fn import_gltf(cx: &Ctx<'_>, key: &str, rel: &str) -> Result<gltf::GltfFile, SceneError> {
+    let described = cx.res.describe(rel);
+    match cx.res.path(rel) {
+        Some(p) if p.exists() => {
+            let bytes = std::fs::read(&p).map_err(|e| cx.err(key, format!("{described}: cannot read: {e}")))?;
+            gltf::import(&bytes, Some(&p), &described)
+        }
+        Some(_) => Err(cx.err(key, format!("{described}: file not found (paths are relative to the scene file)"))),
+        None => gltf::import(&cx.read(key, rel)?, None, &described),
+    }
 }
 
 fn load_texture(
@@ -503,30 +589,27 @@ fn load_object(
     };
     let lower = o.mesh.to_ascii_lowercase();
     let described = cx.res.describe(&o.mesh);
+    if o.animation.is_some() && !(lower.ends_with(".gltf") || lower.ends_with(".glb")) {
+        return Err(cx.err(&key("animation"), "animation plays a clip of a glTF file: this mesh is not one"));
+    }
     let meshes = if lower.ends_with(".obj") {
         let bytes = cx.read(&key("mesh"), &o.mesh)?;
         vec![load_obj(&bytes, &described)?]
     } else if lower.ends_with(".gltf") || lower.ends_with(".glb") {
-        let imported = match cx.res.path(&o.mesh) {
-            Some(p) if p.exists() => gltf::import(&p),
-            Some(_) => {
-                return Err(
-                    cx.err(&key("mesh"), format!("{described}: file not found (paths are relative to the scene file)"))
-                );
-            }
-            None => gltf::import_slice(cx.read(&key("mesh"), &o.mesh)?),
-        };
-        let (doc, buffers, images) =
-            imported.map_err(|e| SceneError::file(&described, format!("cannot load glTF: {e}")))?;
+        let g = import_gltf(cx, &key("mesh"), &o.mesh)?;
+        let speed = check_speed(cx, &key("animation_speed"), o.animation.is_some(), o.animation_speed)?;
         let base = asset.materials.len() as u32;
+        let rig_index = asset.rigs.len() as u32;
         let textures = &mut asset.textures;
-        let mut push = |img: &gltf::image::Data, name: String, srgb: bool| -> Result<u32, SceneError> {
+        let mut push = |img: &::gltf::image::Data, name: String, srgb: bool| -> Result<u32, SceneError> {
             textures.push(gltf_texture(img, name, srgb).map_err(|m| SceneError::file(&described, m))?);
             Ok(textures.len() as u32 - 1)
         };
-        let (meshes, materials) = mesh::load_gltf(doc, buffers, images, &described, base, &mut push)?;
-        asset.materials.extend(materials);
-        meshes
+        let clip = o.animation.as_ref().map(|a| (a, speed));
+        let loaded = gltf::load(&g, &described, base, clip, rig_index, &mut push)?;
+        asset.materials.extend(loaded.materials);
+        asset.rigs.extend(loaded.rig);
+        loaded.meshes
     } else {
         return Err(cx.err(&key("mesh"), format!("\"{}\": unsupported mesh format (use .obj, .gltf or .glb)", o.mesh)));
     };
@@ -560,8 +643,8 @@ fn load_object(
     Ok(())
 }
 
-fn gltf_texture(img: &gltf::image::Data, name: String, srgb: bool) -> Result<Texture, String> {
-    use gltf::image::Format;
+fn gltf_texture(img: &::gltf::image::Data, name: String, srgb: bool) -> Result<Texture, String> {
+    use ::gltf::image::Format;
     let channels = match img.format {
         Format::R8 => 1,
         Format::R8G8 => 2,

@@ -6,7 +6,7 @@
 //! outside the first and last key; each channel uses only the keys that set
 //! it, and falls back to the object's static value when none does.
 
-use crate::artifact::{Aabb, Keyframe, ObjectDesc, PosedObject, PosedScene, SceneAsset, Trs};
+use crate::artifact::{Aabb, Keyframe, ObjectDesc, PosedObject, PosedScene, RigPose, SceneAsset, Trs};
 use glam::{EulerRot, Mat3, Mat4, Quat, Vec3};
 
 /// The rotation R = Rz · Ry · Rx of angles in degrees.
@@ -20,13 +20,16 @@ pub fn trs_matrix(translate: Vec3, rotation: Quat, scale: Vec3) -> Mat4 {
     Mat4::from_scale_rotation_translation(scale, rotation, translate)
 }
 
-fn channel<T: Copy>(
-    keys: &[Keyframe],
+/// One channel of keys that each may or may not set it: `get` reads a
+/// key's time and value; `lerp` blends two values. Clamped outside the
+/// first and last key that set it; `None` when no key does.
+pub(crate) fn channel<K, T: Copy>(
+    keys: &[K],
     t: f32,
-    get: impl Fn(&Keyframe) -> Option<T>,
+    get: impl Fn(&K) -> Option<(f32, T)>,
     lerp: impl Fn(T, T, f32) -> T,
 ) -> Option<T> {
-    let set: Vec<(f32, T)> = keys.iter().filter_map(|k| get(k).map(|v| (k.t, v))).collect();
+    let set: Vec<(f32, T)> = keys.iter().filter_map(get).collect();
     let (first, last) = (set.first()?, set.last()?);
     if t <= first.0 {
         return Some(first.1);
@@ -43,10 +46,12 @@ fn channel<T: Copy>(
 
 /// An object's transform at time `t` as (translate, rotation, scale).
 pub fn transform_at(transform: &Trs, keys: &[Keyframe], t: f32) -> (Vec3, Quat, Vec3) {
-    let translate = channel(keys, t, |k| k.translate, |a, b, s| a.lerp(b, s)).unwrap_or(transform.translate);
-    let rot = channel(keys, t, |k| k.rotate_deg.map(rotation), |a, b, s| a.slerp(b, s))
+    let translate = channel(keys, t, |k: &Keyframe| k.translate.map(|v| (k.t, v)), |a, b, s| a.lerp(b, s))
+        .unwrap_or(transform.translate);
+    let rot = channel(keys, t, |k: &Keyframe| k.rotate_deg.map(|v| (k.t, rotation(v))), |a, b, s| a.slerp(b, s))
         .unwrap_or_else(|| rotation(transform.rotate_deg));
-    let scale = channel(keys, t, |k| k.scale, |a, b, s| a.lerp(b, s)).unwrap_or(transform.scale);
+    let scale =
+        channel(keys, t, |k: &Keyframe| k.scale.map(|v| (k.t, v)), |a, b, s| a.lerp(b, s)).unwrap_or(transform.scale);
     (translate, rot, scale)
 }
 
@@ -56,9 +61,22 @@ pub fn object_matrix(object: &ObjectDesc, t: f32) -> Mat4 {
     trs_matrix(tr, r, s)
 }
 
-/// The scene posed at time `t` (seconds).
+/// Whether object `o` moves or deforms over time (keyframes, or a glTF clip).
+pub fn is_animated(asset: &SceneAsset, o: &ObjectDesc) -> bool {
+    !o.keyframes.is_empty() || asset.meshes[o.mesh as usize].deform.is_some()
+}
+
+/// The scene posed at time `t` (seconds): a deforming mesh is posed by
+/// its rig first (skin, morph targets), then every object by its own
+/// translate / rotate / scale (and keyframes).
 pub fn pose(asset: &SceneAsset, t: f32) -> PosedScene {
     let mut bounds = Aabb::EMPTY;
+    let rig_poses: Vec<Option<RigPose>> = (0..asset.rigs.len())
+        .map(|r| {
+            let used = asset.meshes.iter().any(|m| m.deform.as_ref().is_some_and(|d| d.rig as usize == r));
+            used.then(|| asset.rigs[r].pose(t))
+        })
+        .collect();
     let objects = asset
         .objects
         .iter()
@@ -66,8 +84,16 @@ pub fn pose(asset: &SceneAsset, t: f32) -> PosedScene {
             let mesh = &asset.meshes[o.mesh as usize];
             let m = object_matrix(o, t);
             let n = Mat3::from_mat4(m).inverse().transpose();
-            let positions: Vec<Vec3> = mesh.positions.iter().map(|&p| m.transform_point3(p)).collect();
-            let normals = mesh.normals.iter().map(|&v| (n * v).normalize_or(Vec3::Y)).collect();
+            let deformed = mesh.deform.as_ref().and_then(|d| {
+                let rp = rig_poses[d.rig as usize].as_ref()?;
+                Some(d.apply(&asset.rigs[d.rig as usize], rp, &mesh.positions, &mesh.normals, &mesh.indices))
+            });
+            let (src_p, src_n) = match &deformed {
+                Some((p, n)) => (p.as_slice(), n.as_slice()),
+                None => (mesh.positions.as_slice(), mesh.normals.as_slice()),
+            };
+            let positions: Vec<Vec3> = src_p.iter().map(|&p| m.transform_point3(p)).collect();
+            let normals = src_n.iter().map(|&v| (n * v).normalize_or(Vec3::Y)).collect();
             let ob = positions.iter().fold(Aabb::EMPTY, |b, &p| b.grow(p));
             bounds = bounds.union(ob);
             PosedObject {
@@ -78,7 +104,7 @@ pub fn pose(asset: &SceneAsset, t: f32) -> PosedScene {
                 uvs: mesh.uvs.clone(),
                 indices: mesh.indices.clone(),
                 object_to_world: m,
-                animated: !o.keyframes.is_empty(),
+                animated: is_animated(asset, o),
                 two_sided: o.two_sided,
                 bounds: ob,
             }
