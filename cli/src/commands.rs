@@ -4,7 +4,7 @@ use crate::progress::NodeProgress;
 use crate::{BenchArgs, ExportArg, RenderArgs, default_scene};
 use anyhow::{Context, Result, bail};
 use avis_pipeline::cache::DiskCache;
-use avis_pipeline::executor::{CacheStatus, RunOutput};
+use avis_pipeline::executor::CacheStatus;
 use avis_pipeline::replay::{Tolerance, replay as replay_node};
 use avis_pipeline::scene::{Scene, load_scene};
 use avis_pipeline::{BackendChoice, Executor, codec, dump, export as exp};
@@ -49,9 +49,9 @@ fn plan_options(frames: Option<&str>, quality: Option<String>, no_shortcuts: boo
     Ok(PlanOptions { frames: frames.map(parse_frames).transpose()?, quality, no_shortcuts })
 }
 
-fn print_summary(run: &RunOutput) {
+fn print_reports(reports: &[avis_pipeline::executor::NodeReport]) {
     eprintln!("{:<24} {:<18} {:<7} {:<9} {:>10}  digest", "node", "stage", "backend", "cache", "ms");
-    for r in &run.reports {
+    for r in reports {
         let cache = match r.cache {
             CacheStatus::Source => "source",
             CacheStatus::Computed => "computed",
@@ -71,21 +71,117 @@ fn print_summary(run: &RunOutput) {
     }
 }
 
-/// `avis render`.
+/// `avis render`: frames are written as each is done, and (without
+/// `--dump` or `--inspect`) every artifact is dropped once nothing later
+/// reads it.
 pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
     let scene = resize(load(args.scene.as_deref())?, args.size.as_deref())?;
-    let plan = make_plan(&scene, &plan_options(args.frames.as_deref(), args.quality.clone(), args.no_shortcuts)?)?;
+    let count = scene.render.frames;
+    let selected = match args.frames.as_deref() {
+        Some(f) => parse_frames(f)?,
+        None => 0..count,
+    };
+    let shard = crate::shard::resolve(args.shard.as_deref(), args.shards, &|k| std::env::var(k).ok())?;
+    let frames = match shard {
+        Some((i, n)) if selected.start < selected.end && selected.end <= count => {
+            let b = crate::shard::block(selected.clone(), i, n);
+            if b.is_empty() {
+                if !quiet {
+                    eprintln!(
+                        "shard {i}/{n}: no frames ({} frame(s) {}..{} in {n} blocks)",
+                        selected.len(),
+                        selected.start,
+                        selected.end
+                    );
+                }
+                return Ok(ExitCode::SUCCESS);
+            }
+            b
+        }
+        _ => selected.clone(),
+    };
+    let opts = PlanOptions { frames: Some(frames), quality: args.quality.clone(), no_shortcuts: args.no_shortcuts };
+    let plan = make_plan(&scene, &opts)?;
     let mut exec = Executor::new(args.backend.into());
     if let Some(dir) = &args.cache {
         exec = exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);
     }
+    if let Some(dir) = args.output.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("-o {}: cannot create {}", args.output.display(), dir.display()))?;
+    }
+    let keep_all = args.dump.is_some() || args.inspect;
     let progress = NodeProgress::new(quiet);
-    let run = exec.run(&plan.dag, &mut |e| progress.on_event(e));
+    // Per frame: the wall time of its own nodes and its maps' rays, as they finish.
+    let frame_of: Vec<Option<u32>> = plan.dag.nodes().iter().map(|n| n.frame).collect();
+    let tally: std::cell::RefCell<std::collections::HashMap<u32, [f64; 3]>> = Default::default();
+    let shared = std::cell::Cell::new(0.0f64);
+    let targets: Vec<usize> = plan.frames.iter().map(|f| f.image).collect();
+    let names = selected.len();
+    let mut sink = |id: usize, a: &avis_pipeline::AnyArtifact| -> std::result::Result<(), String> {
+        let avis_pipeline::AnyArtifact::Image(img) = a else {
+            return Err("the shading node produced no image".into());
+        };
+        for f in plan.frames.iter().filter(|f| f.image == id) {
+            let path = frame_path(&args.output, f.frame, names);
+            avis_pipeline::image_io::write_image_exr(&path, img)?;
+            if args.png {
+                avis_pipeline::image_io::write_png(&path.with_extension("png"), img, 1.0)?;
+            }
+            let non_finite = img.non_finite_count();
+            if non_finite > 0 {
+                tracing::warn!("frame {}: {non_finite} non-finite pixels", f.frame);
+            }
+            if !quiet {
+                let [own, rays, texels] = tally.borrow().get(&f.frame).copied().unwrap_or_default();
+                progress.println(&if plan.frames.len() > 1 {
+                    let traced =
+                        if texels > 0.0 { format!(", rays {rays:.0} of {texels:.0} texels") } else { String::new() };
+                    format!("frame {:>4}: {:>8.3} s per-frame nodes{traced} → {}", f.frame, own, path.display())
+                } else {
+                    format!("{}×{} in {:.3} s → {}", img.width, img.height, own + shared.get(), path.display())
+                });
+            }
+        }
+        Ok(())
+    };
+    let mut observer = |e: avis_pipeline::executor::Event<'_>| {
+        if let avis_pipeline::executor::Event::Finished(r) = &e {
+            match frame_of[r.id] {
+                Some(f) => {
+                    let mut t = tally.borrow_mut();
+                    let e = t.entry(f).or_default();
+                    e[0] += r.wall_s;
+                    if r.stage == "visibility_maps" {
+                        let stat = |k: &str| r.stats.iter().filter(|(n, _)| n == k).map(|(_, v)| *v).sum::<f64>();
+                        e[1] += stat("rays");
+                        e[2] += stat("texels");
+                    }
+                }
+                None => shared.set(shared.get() + r.wall_s),
+            }
+        }
+        progress.on_event(e)
+    };
+    let streaming = avis_pipeline::Streaming { targets: &targets, keep_all, sink: &mut sink };
+    let run = exec.run_streaming(&plan.dag, streaming, &mut observer);
     progress.finish();
     let run = run?;
     if !quiet {
-        print_summary(&run);
+        print_reports(&run.reports);
+        if plan.frames.len() > 1 {
+            let total: f64 = run.reports.iter().map(|r| r.wall_s).sum();
+            eprintln!(
+                "{} frames: {total:.3} s in all, {:.3} s of it in nodes shared by every frame",
+                plan.frames.len(),
+                shared.get()
+            );
+        }
     }
+    if !keep_all {
+        return Ok(ExitCode::SUCCESS);
+    }
+    let run = run.into_run_output().context("a dump needs every output, and the run kept them")?;
     // --inspect without --dump dumps to a temporary directory that lives until the window closes.
     let temp = if args.inspect && args.dump.is_none() {
         Some(
@@ -104,7 +200,6 @@ pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
             eprintln!("dumped {} artifacts and manifest.json to {}", m.nodes.len(), dir.display());
         }
     }
-    write_frames(args, &plan, &run, quiet)?;
     if args.inspect
         && let Some(dir) = &dump_dir
     {
@@ -121,57 +216,6 @@ pub fn frame_path(output: &Path, frame: u32, count: usize) -> PathBuf {
     let stem = output.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
     let ext = output.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_else(|| "exr".into());
     output.with_file_name(format!("{stem}.{frame:04}.{ext}"))
-}
-
-/// Writes each frame's image (EXR, and PNG with `--png`) and, for an
-/// animation, the per-frame timing summary.
-fn write_frames(args: &RenderArgs, plan: &avis_stages::plan::Plan, run: &RunOutput, quiet: bool) -> Result<()> {
-    if let Some(dir) = args.output.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("-o {}: cannot create {}", args.output.display(), dir.display()))?;
-    }
-    let count = plan.frames.len();
-    let frame_of = |id: usize| plan.dag.nodes()[id].frame;
-    // Nodes shared by every frame (fits, a static pose): counted once.
-    let shared: f64 = run.reports.iter().filter(|r| frame_of(r.id).is_none()).map(|r| r.wall_s).sum();
-    for f in &plan.frames {
-        let avis_pipeline::AnyArtifact::Image(img) = run.outputs[f.image].as_ref() else {
-            bail!("frame {}: the shading node produced no image", f.frame)
-        };
-        let path = frame_path(&args.output, f.frame, count);
-        avis_pipeline::image_io::write_image_exr(&path, img).map_err(anyhow::Error::msg)?;
-        if args.png {
-            avis_pipeline::image_io::write_png(&path.with_extension("png"), img, 1.0).map_err(anyhow::Error::msg)?;
-        }
-        let non_finite = img.non_finite_count();
-        if non_finite > 0 {
-            tracing::warn!("frame {}: {non_finite} non-finite pixels", f.frame);
-        }
-        if !quiet {
-            // Per frame: the wall time of the nodes that belong to it, plus shared nodes in the first frame.
-            let own: f64 = run.reports.iter().filter(|r| frame_of(r.id) == Some(f.frame)).map(|r| r.wall_s).sum();
-            if count > 1 {
-                let stat = |name: &str| -> f64 {
-                    run.reports
-                        .iter()
-                        .filter(|r| frame_of(r.id) == Some(f.frame) && r.stage == "visibility_maps")
-                        .flat_map(|r| r.stats.iter().filter(|(k, _)| k == name).map(|(_, v)| *v))
-                        .sum()
-                };
-                let (rays, texels) = (stat("rays"), stat("texels"));
-                let traced =
-                    if texels > 0.0 { format!(", rays {rays:.0} of {texels:.0} texels") } else { String::new() };
-                eprintln!("frame {:>4}: {:>8.3} s per-frame nodes{traced} → {}", f.frame, own, path.display());
-            } else {
-                eprintln!("{}×{} in {:.3} s → {}", img.width, img.height, own + shared, path.display());
-            }
-        }
-    }
-    if !quiet && count > 1 {
-        let total: f64 = run.reports.iter().map(|r| r.wall_s).sum();
-        eprintln!("{count} frames: {total:.3} s in all, {shared:.3} s of it in nodes shared by every frame");
-    }
-    Ok(())
 }
 
 /// `avis plan`.

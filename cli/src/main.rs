@@ -22,6 +22,7 @@ mod commands;
 mod corpus_assets;
 mod default_scene;
 mod progress;
+mod shard;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
@@ -417,6 +418,15 @@ pub struct RenderArgs {
     /// Dump to a temporary directory (or --dump DIR) and open the inspector on it.
     #[arg(long)]
     pub inspect: bool,
+    /// Render only block I (from 0) of N contiguous blocks of the selected
+    /// frames, named as in the whole run; `auto`: I and N from a Slurm job
+    /// array (SLURM_ARRAY_TASK_ID − SLURM_ARRAY_TASK_MIN, SLURM_ARRAY_TASK_COUNT)
+    /// or a Kubernetes indexed Job (JOB_COMPLETION_INDEX, with --shards N).
+    #[arg(long, value_name = "I/N|auto")]
+    pub shard: Option<String>,
+    /// N for `--shard auto` under a Kubernetes indexed Job (its completions).
+    #[arg(long, value_name = "N")]
+    pub shards: Option<u32>,
 }
 
 fn init_logging(verbose: u8, quiet: bool) {

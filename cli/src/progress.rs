@@ -37,6 +37,15 @@ impl NodeProgress {
         }
     }
 
+    /// Prints a line above the bar (or plainly where the bar is hidden).
+    pub fn println(&self, line: &str) {
+        if self.bar.is_hidden() {
+            eprintln!("{line}");
+        } else {
+            self.bar.println(line);
+        }
+    }
+
     /// Removes the bar.
     pub fn finish(&self) {
         self.bar.finish_and_clear();

@@ -374,3 +374,146 @@ fn gen_scene_writes_a_self_contained_corpus_scene() {
     let o = avis(&["bench", "scene.toml", "--corpus", "2"], dir.path());
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
 }
+
+#[test]
+fn shards_in_separate_processes_sharing_a_cache_add_up_to_the_whole_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = fixtures().join("scenes/fox_walk.toml");
+    let scene = scene.to_str().unwrap();
+    let common =
+        ["render", scene, "--frames", "3..8", "--size", "32x24", "--quality", "draft", "--backend", "cpu", "-q"];
+    let whole = avis(&[&common[..], &["-o", "whole/f.exr"]].concat(), dir.path());
+    assert!(whole.status.success(), "{}", text(&whole));
+    // Three processes at once, one cache directory: they write its shared entries concurrently.
+    let children: Vec<_> = (0..3)
+        .map(|i| {
+            let shard = format!("{i}/3");
+            Command::new(env!("CARGO_BIN_EXE_avis"))
+                .args(common)
+                .args(["-o", "sharded/f.exr", "--cache", "cache", "--shard", &shard])
+                .current_dir(dir.path())
+                .env("XDG_RUNTIME_DIR", dir.path())
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for c in children {
+        let o = c.wait_with_output().unwrap();
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    let list = |d: &str| {
+        let mut v: Vec<String> = std::fs::read_dir(dir.path().join(d))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(list("whole"), ["f.0003.exr", "f.0004.exr", "f.0005.exr", "f.0006.exr", "f.0007.exr"]);
+    assert_eq!(list("sharded"), list("whole"), "the shards name their frames as the whole run does");
+    for f in list("whole") {
+        let a = std::fs::read(dir.path().join("whole").join(&f)).unwrap();
+        let b = std::fs::read(dir.path().join("sharded").join(&f)).unwrap();
+        assert!(a == b, "{f} differs between the sharded and the whole run");
+    }
+    // A block of one frame is still named as in the whole run.
+    let o = avis(&[&common[..], &["-o", "one/f.exr", "--shard", "4/5", "--cache", "cache"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(list("one"), ["f.0007.exr"]);
+    // Out of range, malformed, or auto without a scheduler: clear errors.
+    for (shard, want) in [("3/3", "out of range"), ("1-3", "use I/N"), ("auto", "SLURM_ARRAY_TASK_ID")] {
+        let o = Command::new(env!("CARGO_BIN_EXE_avis"))
+            .args(common)
+            .args(["--shard", shard])
+            .current_dir(dir.path())
+            .env("XDG_RUNTIME_DIR", dir.path())
+            .env_remove("SLURM_ARRAY_TASK_ID")
+            .env_remove("JOB_COMPLETION_INDEX")
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "--shard {shard}: {}", text(&o));
+        assert!(text(&o).contains(want), "--shard {shard}: {}", text(&o));
+    }
+    // A Slurm array task picks its block from the environment.
+    let o = Command::new(env!("CARGO_BIN_EXE_avis"))
+        .args(common)
+        .args(["-o", "slurm/f.exr", "--shard", "auto", "--cache", "cache"])
+        .current_dir(dir.path())
+        .env("XDG_RUNTIME_DIR", dir.path())
+        .env("SLURM_ARRAY_TASK_ID", "11")
+        .env("SLURM_ARRAY_TASK_MIN", "10")
+        .env("SLURM_ARRAY_TASK_COUNT", "2")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(list("slurm"), ["f.0006.exr", "f.0007.exr"]);
+
+    // deploy/slurm.sbatch, run as two array tasks would run it.
+    let deploy = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy");
+    for task in ["0", "1"] {
+        let o = Command::new("bash")
+            .arg(deploy.join("slurm.sbatch"))
+            .current_dir(dir.path())
+            .env("XDG_RUNTIME_DIR", dir.path())
+            .env("AVIS", env!("CARGO_BIN_EXE_avis"))
+            .env("SCENE", scene)
+            .env("OUT", "sbatch/f.exr")
+            .env("FLAGS", "--frames 3..8 --size 32x24 --quality draft --backend cpu -q")
+            .env("SLURM_ARRAY_TASK_ID", task)
+            .env("SLURM_ARRAY_TASK_MIN", "0")
+            .env("SLURM_ARRAY_TASK_COUNT", "2")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "slurm.sbatch task {task}: {}", text(&o));
+    }
+    // deploy/k8s-indexed-job.yaml's command, as its pods run it (paths under a stand-in /work).
+    let yaml = std::fs::read_to_string(deploy.join("k8s-indexed-job.yaml")).unwrap();
+    let completions: u32 = yaml
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("completions:"))
+        .and_then(|v| v.trim().parse().ok())
+        .expect("completions");
+    let command: Vec<String> = yaml
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("command:"))
+        .map(|c| serde_json::from_str(c.trim()).expect("the command is a flow list"))
+        .expect("command");
+    let shards = command.iter().position(|a| a == "--shards").map(|i| command[i + 1].clone());
+    assert_eq!(shards, Some(completions.to_string()), "--shards equals the Job's completions");
+    let work = dir.path().join("work");
+    std::fs::create_dir_all(work.join("scene")).unwrap();
+    std::fs::copy(fixtures().join("scenes/fox_walk.toml"), work.join("scene/fox_walk.toml")).unwrap();
+    for d in ["meshes", "gltf", "env"] {
+        std::os::unix::fs::symlink(fixtures().join(d), work.join(d)).unwrap();
+    }
+    for index in 0..completions {
+        let args: Vec<String> = command[1..].iter().map(|a| a.replace("/work", work.to_str().unwrap())).collect();
+        let o = Command::new(env!("CARGO_BIN_EXE_avis"))
+            .args(&args)
+            .args(["--frames", "3..8", "--size", "32x24", "--quality", "draft", "--backend", "cpu", "-q"])
+            .current_dir(dir.path())
+            .env("XDG_RUNTIME_DIR", dir.path())
+            .env("JOB_COMPLETION_INDEX", index.to_string())
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "pod {index}: {}", text(&o));
+    }
+    let k8s: Vec<String> = {
+        let mut v: Vec<String> = std::fs::read_dir(work.join("frames"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v.into_iter().map(|n| n.replace("fox_walk", "f")).collect()
+    };
+    assert_eq!(list("sbatch"), list("whole"));
+    assert_eq!(k8s, list("whole"));
+    for f in list("whole") {
+        let a = std::fs::read(dir.path().join("whole").join(&f)).unwrap();
+        assert!(a == std::fs::read(dir.path().join("sbatch").join(&f)).unwrap(), "sbatch {f}");
+        let k = work.join("frames").join(f.replace("f.", "fox_walk."));
+        assert!(a == std::fs::read(k).unwrap(), "k8s {f}");
+    }
+}

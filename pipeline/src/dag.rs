@@ -240,4 +240,47 @@ impl Dag {
         }
         (id + 1..self.nodes.len()).filter(|&i| hit[i]).collect()
     }
+
+    /// A topological order that finishes `targets` one after another: each
+    /// target's not yet scheduled ancestors (in id order), then the target,
+    /// then the next; nodes no target needs come last. An animation's
+    /// frames then complete in turn, so each can be written and its
+    /// artifacts dropped before the next frame's are made.
+    pub fn order_for(&self, targets: &[NodeId]) -> Vec<NodeId> {
+        let n = self.nodes.len();
+        let mut scheduled = vec![false; n];
+        let mut order = Vec::with_capacity(n);
+        for &t in targets {
+            // Ancestors of t not yet scheduled; ids are topological, so
+            // increasing id order is a valid order among them.
+            let mut need = vec![false; n];
+            need[t] = !scheduled[t];
+            for i in (0..=t).rev() {
+                if need[i] {
+                    for (_, j) in &self.nodes[i].inputs {
+                        need[*j] |= !scheduled[*j];
+                    }
+                }
+            }
+            for i in 0..=t {
+                if need[i] {
+                    scheduled[i] = true;
+                    order.push(i);
+                }
+            }
+        }
+        order.extend((0..n).filter(|&i| !scheduled[i]));
+        order
+    }
+
+    /// How many nodes read each node's output.
+    pub fn consumer_counts(&self) -> Vec<usize> {
+        let mut count = vec![0; self.nodes.len()];
+        for node in &self.nodes {
+            for (_, j) in &node.inputs {
+                count[*j] += 1;
+            }
+        }
+        count
+    }
 }

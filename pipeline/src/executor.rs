@@ -16,7 +16,7 @@ use crate::digest::{Digest, DigestBuilder};
 use crate::gpu::{GpuContext, GpuError};
 use crate::stage::{Backend, BackendChoice, Inputs, RunContext, StageError};
 use std::collections::HashMap;
-use std::sync::Arc;
+use std::sync::{Arc, Weak};
 use std::time::Instant;
 
 /// How a node's output was obtained.
@@ -85,6 +85,14 @@ pub enum ExecError {
     /// `--backend gpu` without an adapter.
     #[error("--backend gpu: {0}")]
     NoGpu(GpuError),
+    /// The sink of a streamed run refused an output (a frame could not be written).
+    #[error("node `{node}`: {message}")]
+    Sink {
+        /// The node.
+        node: String,
+        /// Why.
+        message: String,
+    },
     /// Encoding an output failed.
     #[error("node `{node}`: {source}")]
     Codec {
@@ -95,9 +103,38 @@ pub enum ExecError {
     },
 }
 
+/// Outputs by node id, `None` where dropped.
+type HeldOutputs = Vec<Option<Arc<AnyArtifact>>>;
+
+/// What [`Executor::run_streaming`] is asked to do.
+pub struct Streaming<'a> {
+    /// The nodes to finish one after another (an animation's images).
+    pub targets: &'a [NodeId],
+    /// Keep every output to the end (a dump needs them all).
+    pub keep_all: bool,
+    /// Receives each target's output as soon as it is made; an error stops the run.
+    pub sink: &'a mut dyn FnMut(NodeId, &AnyArtifact) -> Result<(), String>,
+}
+
+/// The result of [`Executor::run_streaming`].
+pub struct StreamedRun {
+    /// One report per node, by node id.
+    pub reports: Vec<NodeReport>,
+    /// Outputs still held (all of them with `keep_all`), by node id.
+    pub outputs: Vec<Option<Arc<AnyArtifact>>>,
+}
+
+impl StreamedRun {
+    /// As a [`RunOutput`], when every output was kept.
+    pub fn into_run_output(self) -> Option<RunOutput> {
+        let outputs = self.outputs.into_iter().collect::<Option<Vec<_>>>()?;
+        Some(RunOutput { reports: self.reports, outputs })
+    }
+}
+
 /// The outputs of a run.
 pub struct RunOutput {
-    /// One report per node, in run order.
+    /// One report per node, by node id.
     pub reports: Vec<NodeReport>,
     /// One output per node (by node id).
     pub outputs: Vec<Arc<AnyArtifact>>,
@@ -157,25 +194,65 @@ impl Executor {
         b.finish()
     }
 
-    /// Runs every node of `dag` in order.
+    /// Runs every node of `dag` in order, keeping every output (and, in
+    /// this executor's memory, for later runs).
     pub fn run(&mut self, dag: &Dag, observer: &mut dyn FnMut(Event<'_>)) -> Result<RunOutput, ExecError> {
+        let order: Vec<NodeId> = (0..dag.nodes().len()).collect();
+        let (reports, outputs) = self.run_in(dag, &order, true, true, &mut |_, _| Ok(()), observer)?;
+        Ok(RunOutput { reports, outputs: outputs.into_iter().map(|o| o.expect("every output kept")).collect() })
+    }
+
+    /// Runs `dag` so that `s.targets` (an animation's frame images) finish
+    /// one after another ([`Dag::order_for`]): each target's output goes to
+    /// `s.sink` as soon as it is made, and, unless `s.keep_all`, every
+    /// output is dropped once the last node that reads it has run (and a
+    /// target's once the sink has it), so peak memory does not grow with
+    /// the number of frames. Within the run, nodes with equal keys share
+    /// one output while it is alive; nothing is kept in the executor.
+    pub fn run_streaming(
+        &mut self,
+        dag: &Dag,
+        s: Streaming<'_>,
+        observer: &mut dyn FnMut(Event<'_>),
+    ) -> Result<StreamedRun, ExecError> {
+        let order = dag.order_for(s.targets);
+        let mut is_target = vec![false; dag.nodes().len()];
+        for &t in s.targets {
+            is_target[t] = true;
+        }
+        let sink = s.sink;
+        let mut on_output = |id: NodeId, a: &AnyArtifact| if is_target[id] { sink(id, a) } else { Ok(()) };
+        let (reports, outputs) = self.run_in(dag, &order, s.keep_all, false, &mut on_output, observer)?;
+        Ok(StreamedRun { reports, outputs })
+    }
+
+    fn run_in(
+        &mut self,
+        dag: &Dag,
+        order: &[NodeId],
+        keep_all: bool,
+        remember: bool,
+        on_output: &mut dyn FnMut(NodeId, &AnyArtifact) -> Result<(), String>,
+        observer: &mut dyn FnMut(Event<'_>),
+    ) -> Result<(Vec<NodeReport>, HeldOutputs), ExecError> {
         if self.backend == BackendChoice::Gpu {
             GpuContext::shared().map_err(ExecError::NoGpu)?;
         }
         let total = dag.nodes().len();
-        let mut outputs: Vec<Arc<AnyArtifact>> = Vec::with_capacity(total);
-        let mut digests: Vec<Digest> = Vec::with_capacity(total);
+        let mut outputs: Vec<Option<Arc<AnyArtifact>>> = vec![None; total];
+        let mut digests: Vec<Digest> = vec![Digest::default(); total];
+        let mut readers_left = dag.consumer_counts();
+        let mut alive: HashMap<Digest, (Weak<AnyArtifact>, Digest)> = HashMap::new();
         let mut reports = Vec::with_capacity(total);
-        for (id, node) in dag.nodes().iter().enumerate() {
-            observer(Event::Started { name: &node.name, index: id, total });
+        for (index, &id) in order.iter().enumerate() {
+            let node = &dag.nodes()[id];
+            observer(Event::Started { name: &node.name, index, total });
             let start = Instant::now();
             let codec_err = |source| ExecError::Codec { node: node.name.clone(), source };
-            let report = match &node.op {
+            let (report, artifact) = match &node.op {
                 NodeOp::Source { artifact, .. } => {
                     let digest = codec::digest_of(artifact).map_err(codec_err)?;
-                    outputs.push(artifact.clone());
-                    digests.push(digest);
-                    NodeReport {
+                    let report = NodeReport {
                         id,
                         name: node.name.clone(),
                         stage: "source",
@@ -185,7 +262,8 @@ impl Executor {
                         wall_s: start.elapsed().as_secs_f64(),
                         cache: CacheStatus::Source,
                         stats: vec![],
-                    }
+                    };
+                    (report, artifact.clone())
                 }
                 NodeOp::Stage(stage) => {
                     let backend = self.resolve_backend(stage.has_gpu()).map_err(ExecError::NoGpu)?;
@@ -193,39 +271,45 @@ impl Executor {
                         node.inputs.iter().map(|(s, i)| (*s, digests[*i])).collect();
                     let key =
                         Self::node_key(stage.name(), stage.version(), &stage.params_digest(), backend, &input_digests);
-                    let (artifact, digest, cache, stats) = if let Some((a, d)) = self.memory.get(&key) {
-                        (a.clone(), *d, CacheStatus::Memory, vec![])
-                    } else if let Some((a, d)) = self.disk.as_ref().and_then(|c| c.load(&key)) {
-                        (Arc::new(a), d, CacheStatus::Disk, vec![])
-                    } else {
-                        let values: Vec<Option<&AnyArtifact>> = stage
-                            .inputs()
-                            .iter()
-                            .map(|slot| {
-                                node.inputs.iter().find(|(s, _)| *s == slot.name).map(|(_, i)| outputs[*i].as_ref())
-                            })
-                            .collect();
-                        let inputs = Inputs::new(stage.name(), stage.inputs(), values);
-                        let ctx = RunContext::default();
-                        let out = stage
-                            .run(backend, &inputs, &ctx)
-                            .map_err(|source| ExecError::Stage { node: node.name.clone(), source })?;
-                        let digest = codec::digest_of(&out).map_err(codec_err)?;
-                        if let Some(disk) = &self.disk {
-                            let prov = Provenance {
-                                stage: stage.name().into(),
-                                stage_version: stage.version(),
-                                params_digest: stage.params_digest(),
-                                input_digests: input_digests.iter().map(|(s, d)| (s.to_string(), *d)).collect(),
-                            };
-                            disk.store(&key, &out, &prov);
-                        }
-                        (Arc::new(out), digest, CacheStatus::Computed, ctx.stats())
-                    };
-                    self.memory.insert(key, (artifact.clone(), digest));
-                    outputs.push(artifact);
-                    digests.push(digest);
-                    NodeReport {
+                    let in_run = alive.get(&key).and_then(|(w, d)| w.upgrade().map(|a| (a, *d)));
+                    let (artifact, digest, cache, stats) =
+                        if let Some((a, d)) = in_run.or_else(|| self.memory.get(&key).cloned()) {
+                            (a, d, CacheStatus::Memory, vec![])
+                        } else if let Some((a, d)) = self.disk.as_ref().and_then(|c| c.load(&key)) {
+                            (Arc::new(a), d, CacheStatus::Disk, vec![])
+                        } else {
+                            let values: Vec<Option<&AnyArtifact>> = stage
+                                .inputs()
+                                .iter()
+                                .map(|slot| {
+                                    node.inputs
+                                        .iter()
+                                        .find(|(s, _)| *s == slot.name)
+                                        .and_then(|(_, i)| outputs[*i].as_deref())
+                                })
+                                .collect();
+                            let inputs = Inputs::new(stage.name(), stage.inputs(), values);
+                            let ctx = RunContext::default();
+                            let out = stage
+                                .run(backend, &inputs, &ctx)
+                                .map_err(|source| ExecError::Stage { node: node.name.clone(), source })?;
+                            let digest = codec::digest_of(&out).map_err(codec_err)?;
+                            if let Some(disk) = &self.disk {
+                                let prov = Provenance {
+                                    stage: stage.name().into(),
+                                    stage_version: stage.version(),
+                                    params_digest: stage.params_digest(),
+                                    input_digests: input_digests.iter().map(|(s, d)| (s.to_string(), *d)).collect(),
+                                };
+                                disk.store(&key, &out, &prov);
+                            }
+                            (Arc::new(out), digest, CacheStatus::Computed, ctx.stats())
+                        };
+                    if remember {
+                        self.memory.insert(key, (artifact.clone(), digest));
+                    }
+                    alive.insert(key, (Arc::downgrade(&artifact), digest));
+                    let report = NodeReport {
                         id,
                         name: node.name.clone(),
                         stage: stage.name(),
@@ -235,12 +319,28 @@ impl Executor {
                         wall_s: start.elapsed().as_secs_f64(),
                         cache,
                         stats,
-                    }
+                    };
+                    (report, artifact)
                 }
             };
+            digests[id] = report.digest;
             observer(Event::Finished(&report));
+            on_output(id, &artifact).map_err(|message| ExecError::Sink { node: node.name.clone(), message })?;
             reports.push(report);
+            outputs[id] = Some(artifact);
+            if !keep_all {
+                for (_, j) in &node.inputs {
+                    readers_left[*j] -= 1;
+                    if readers_left[*j] == 0 {
+                        outputs[*j] = None;
+                    }
+                }
+                if readers_left[id] == 0 {
+                    outputs[id] = None;
+                }
+            }
         }
-        Ok(RunOutput { reports, outputs })
+        reports.sort_by_key(|r| r.id);
+        Ok((reports, outputs))
     }
 }

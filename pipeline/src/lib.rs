@@ -27,5 +27,5 @@ pub mod stage;
 pub use artifact::{AnyArtifact, Artifact, ArtifactKind};
 pub use dag::{Dag, NodeId};
 pub use digest::Digest;
-pub use executor::{CacheStatus, Executor};
+pub use executor::{CacheStatus, Executor, Streaming};
 pub use stage::{Backend, BackendChoice, Inputs, RunContext, Slot, Stage, StageError, StageRegistry};

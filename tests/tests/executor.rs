@@ -144,3 +144,135 @@ fn stage_failures_name_the_node() {
     let e = Executor::new(BackendChoice::Cpu).run(&dag, &mut |_| {}).err().unwrap();
     assert!(e.to_string().contains("node `sum`") && e.to_string().contains("sizes differ"), "{e}");
 }
+
+/// Per frame f: src → scale.f → add.f (add also reads a shared node), as an
+/// animation's DAG is laid out: all scales first, then all adds.
+fn frames_dag(n: u32) -> (Dag, Vec<usize>) {
+    let mut dag = Dag::new();
+    let src = dag.add_source("src", AnyArtifact::Image(gradient(8, 4)), "test").unwrap();
+    let shared =
+        dag.add_stage("shared", configure::<ScaleImage>(ScaleParams { factor: 0.5 }), &[("image", src)], None).unwrap();
+    let scales: Vec<usize> = (0..n)
+        .map(|f| {
+            let p = ScaleParams { factor: 1.0 + f as f32 };
+            dag.add_stage(&format!("scale.f{f}"), configure::<ScaleImage>(p), &[("image", src)], Some(f)).unwrap()
+        })
+        .collect();
+    let images = (0..n)
+        .map(|f| {
+            let wiring = [("a", scales[f as usize]), ("b", shared)];
+            dag.add_stage(&format!("add.f{f}"), configure::<AddImages>(AddParams { offset: 0.0 }), &wiring, Some(f))
+                .unwrap()
+        })
+        .collect();
+    (dag, images)
+}
+
+#[test]
+fn a_streamed_run_finishes_frames_in_turn_and_keeps_nothing() {
+    let (dag, images) = frames_dag(4);
+    let full = Executor::new(BackendChoice::Cpu).run(&dag, &mut |_| {}).unwrap();
+    let mut got: Vec<(usize, AnyArtifact)> = Vec::new();
+    let mut started: Vec<String> = Vec::new();
+    let mut sink = |id: usize, a: &AnyArtifact| {
+        got.push((id, a.clone()));
+        Ok(())
+    };
+    let streaming = avis_pipeline::Streaming { targets: &images, keep_all: false, sink: &mut sink };
+    let run = Executor::new(BackendChoice::Cpu)
+        .run_streaming(&dag, streaming, &mut |e| {
+            if let avis_pipeline::executor::Event::Started { name, .. } = e {
+                started.push(name.to_string());
+            }
+        })
+        .unwrap();
+    // Each frame's nodes run just before its image, frame after frame.
+    assert_eq!(
+        started,
+        ["src", "shared", "scale.f0", "add.f0", "scale.f1", "add.f1", "scale.f2", "add.f2", "scale.f3", "add.f3"]
+    );
+    // The images are the full run's, in frame order.
+    assert_eq!(got.iter().map(|(id, _)| *id).collect::<Vec<_>>(), images);
+    for (id, a) in &got {
+        assert_eq!(avis_pipeline::codec::digest_of(a).unwrap(), full.reports[*id].digest);
+    }
+    // Nothing is held at the end but what no node reads (none here).
+    assert!(run.outputs.iter().all(Option::is_none), "every output dropped after its last reader");
+    assert_eq!(run.reports.iter().map(|r| r.id).collect::<Vec<_>>(), (0..dag.nodes().len()).collect::<Vec<_>>());
+    // keep_all keeps them, and the result is the plain run's.
+    let mut sink = |_: usize, _: &AnyArtifact| Ok(());
+    let kept = Executor::new(BackendChoice::Cpu)
+        .run_streaming(
+            &dag,
+            avis_pipeline::Streaming { targets: &images, keep_all: true, sink: &mut sink },
+            &mut |_| {},
+        )
+        .unwrap()
+        .into_run_output()
+        .expect("all kept");
+    for (a, b) in kept.reports.iter().zip(&full.reports) {
+        assert_eq!((a.id, a.digest), (b.id, b.digest));
+    }
+    // A sink that fails stops the run with the node's name.
+    let mut refuse = |_: usize, _: &AnyArtifact| Err("disk full".to_string());
+    let err = Executor::new(BackendChoice::Cpu)
+        .run_streaming(
+            &dag,
+            avis_pipeline::Streaming { targets: &images, keep_all: false, sink: &mut refuse },
+            &mut |_| {},
+        )
+        .err()
+        .expect("an error");
+    assert!(err.to_string().contains("add.f0") && err.to_string().contains("disk full"), "{err}");
+}
+
+#[test]
+fn concurrent_writers_of_one_cache_entry_leave_one_valid_entry() {
+    let dir = tempfile::tempdir().unwrap();
+    let dag = diamond(2.0, 0.5);
+    // Eight executors on eight threads fill one cache with the same keys at once.
+    let digests: Vec<Vec<avis_pipeline::Digest>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..8)
+            .map(|_| {
+                s.spawn(|| {
+                    let mut exec =
+                        Executor::new(BackendChoice::Cpu).with_disk_cache(DiskCache::open(dir.path()).unwrap());
+                    exec.run(&dag, &mut |_| {}).unwrap().reports.iter().map(|r| r.digest).collect()
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    assert!(digests.windows(2).all(|w| w[0] == w[1]));
+    // Three entries, each whole, and no temporary file left behind.
+    let names: Vec<String> =
+        std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert_eq!(names.len(), 3, "{names:?}");
+    let mut exec = Executor::new(BackendChoice::Cpu).with_disk_cache(DiskCache::open(dir.path()).unwrap());
+    let again = exec.run(&dag, &mut |_| {}).unwrap();
+    assert_eq!(again.computed_count(), 0, "every entry decodes");
+}
+
+#[test]
+fn concurrent_atomic_writes_of_one_path_never_mix() {
+    // Writers of one path with different bytes (a cache entry's writers
+    // write equal bytes; different ones show any mixing): every write
+    // succeeds, and the file is always one writer's whole content.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("entry.avis");
+    std::thread::scope(|s| {
+        for w in 0..12u8 {
+            let path = &path;
+            s.spawn(move || {
+                let bytes = vec![w; 1 << 20];
+                for _ in 0..8 {
+                    avis_pipeline::fsutil::write_atomic(path, &bytes).expect("every write succeeds");
+                    let now = std::fs::read(path).unwrap();
+                    assert!(now.len() == 1 << 20 && now.iter().all(|&b| b == now[0]), "a mixed or partial file");
+                }
+            });
+        }
+    });
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(left.len(), 1, "no temporary file is left");
+}
