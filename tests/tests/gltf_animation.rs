@@ -817,3 +817,17 @@ fn bad_cameras_are_clear_errors() {
     let e = err(dir.path(), &camera_scene("origin = [0, 1, 4]\ntarget = [0, 0, 0]\nanimation = 0", 1));
     assert!(e.contains("camera.animation"), "{e}");
 }
+
+#[test]
+fn the_morph_blob_fixture_follows_the_spec() {
+    // Position and normal deltas on a node that is not skinned: its world matrix, then the deltas' normals.
+    let scene = load_scene(&avis_tests::fixtures().join("scenes/morph_blob.toml")).unwrap();
+    let file = asset("morph_blob.gltf");
+    let doc = Doc::open(&file);
+    for frame in [0, 3, 6, 9, 17, 23] {
+        // Object 1 is the blob; check_frame reads object 0, so pose a one-object view.
+        let mut one = scene.clone();
+        one.asset.objects.remove(0);
+        check_frame(&one, &doc, 0, frame, Mat4::IDENTITY, 1.0);
+    }
+}

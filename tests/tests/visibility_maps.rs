@@ -378,3 +378,61 @@ fn the_shared_trace_scene_follows_the_triangles() {
     assert_eq!(c.triangles, TraceScene::build(&moved).triangles);
     assert_ne!(c.triangles, a.triangles);
 }
+
+/// Möller–Trumbore in f64: whether the ray meets triangle (a, b, c) at t > 0.
+fn ray_hits_triangle(o: DVec3, d: DVec3, [a, b, c]: [DVec3; 3]) -> bool {
+    let (e1, e2) = (b - a, c - a);
+    let p = d.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() < 1e-18 {
+        return false;
+    }
+    let tv = o - a;
+    let u = tv.dot(p) / det;
+    let q = tv.cross(e1);
+    let v = d.dot(q) / det;
+    u >= 0.0 && v >= 0.0 && u + v <= 1.0 && e2.dot(q) / det > 0.0
+}
+
+/// The swept bounds of a deforming mesh (the fox between two frames of its
+/// walk) hold every ray that meets one of its triangles in either frame,
+/// and leave out most rays that a single box around the fox would keep.
+#[test]
+fn swept_bounds_hold_every_ray_toward_what_moved() {
+    let scene = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/fox_walk.toml")).unwrap();
+    let (now, before) = (scene.posed_at(3), scene.posed_at(2));
+    let moving = [false, true];
+    let swept = cpu::SweptBounds::new(&now, &before, &moving);
+    assert_eq!(swept.len(), now.objects[1].indices.len());
+    let fox = now.objects[1].bounds.union(before.objects[1].bounds);
+    let tris: Vec<[DVec3; 3]> = [&now.objects[1], &before.objects[1]]
+        .iter()
+        .flat_map(|o| o.indices.iter().map(|t| t.map(|i| o.positions[i as usize].as_dvec3())))
+        .collect();
+    let mut rng = 0x1234_5678_u64;
+    let mut unit = || {
+        rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (rng >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut hits, mut kept, mut in_box) = (0, 0, 0);
+    for _ in 0..20_000 {
+        // From the floor near the fox, up into the hemisphere.
+        let o = DVec3::new(unit() * 2.0 - 1.0, 1e-4, unit() * 2.0 - 1.0);
+        let (z, phi) = (unit(), unit() * std::f64::consts::TAU);
+        let r = (1.0 - z * z).sqrt();
+        let d = DVec3::new(r * phi.cos(), z, r * phi.sin());
+        let hit = tris.iter().any(|t| ray_hits_triangle(o, d, *t));
+        let meets = swept.meets(o.as_vec3().to_array(), d.as_vec3().to_array());
+        assert!(!hit || meets, "a ray from {o} along {d} meets the fox but no swept box");
+        hits += hit as u32;
+        kept += meets as u32;
+        // A slab test against one box around the fox in both frames.
+        let inv = d.recip();
+        let (a, b) = ((fox.min.as_dvec3() - o) * inv, (fox.max.as_dvec3() - o) * inv);
+        let (t0, t1) = (a.min(b).max_element().max(0.0), a.max(b).min_element());
+        in_box += (t0 <= t1) as u32;
+    }
+    println!("20000 rays: {hits} meet the fox, {kept} meet its swept triangles, {in_box} its swept box");
+    assert!(hits > 100, "the test's rays do reach the fox");
+    assert!(kept < in_box, "per-triangle bounds re-trace fewer rays than one box");
+}

@@ -101,13 +101,97 @@ fn ray_meets_box(o: [f32; 3], d: [f32; 3], min: glam::Vec3, max: glam::Vec3) -> 
     t0 <= t1
 }
 
+/// The swept bounds of everything that moved or deformed between two
+/// frames: per triangle of a moving object, the box of its corners in both
+/// frames, padded (1e-4 of the box's diagonal plus 1e-5 of its distance
+/// from the origin and of the scene's size, far above the rounding of any
+/// ray–box or ray–triangle test), under a BVH. A ray that meets none of
+/// them meets only static geometry; one box per object re-traced every ray
+/// toward a walking figure's whole stride.
+pub struct SweptBounds {
+    boxes: Vec<obvhs::aabb::Aabb>,
+    bvh: obvhs::bvh2::Bvh2,
+}
+
+impl SweptBounds {
+    /// The swept boxes of `moving` objects between `before` and `now`
+    /// (an object whose triangles differ in count gets one box of its
+    /// bounds in both frames).
+    pub fn new(now: &PosedScene, before: &PosedScene, moving: &[bool]) -> SweptBounds {
+        use glam::{Vec3, Vec3A};
+        let scene_size = now.bounds.diagonal().max(before.bounds.diagonal());
+        let padded = |lo: Vec3, hi: Vec3| {
+            let pad = 1e-4 * (hi - lo).length() + 1e-5 * (scene_size + lo.abs().max(hi.abs()).max_element()) + 1e-30;
+            obvhs::aabb::Aabb::new(Vec3A::from(lo - Vec3::splat(pad)), Vec3A::from(hi + Vec3::splat(pad)))
+        };
+        let mut boxes = Vec::new();
+        for ((a, b), _) in now.objects.iter().zip(&before.objects).zip(moving).filter(|(_, m)| **m) {
+            if a.indices == b.indices && a.positions.len() == b.positions.len() {
+                for t in &a.indices {
+                    let corners = t.iter().flat_map(|&i| [a.positions[i as usize], b.positions[i as usize]]);
+                    let (lo, hi) = corners.fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| (lo.min(p), hi.max(p)));
+                    boxes.push(padded(lo, hi));
+                }
+            } else {
+                let u = a.bounds.union(b.bounds);
+                boxes.push(padded(u.min, u.max));
+            }
+        }
+        let bvh = if boxes.is_empty() {
+            obvhs::bvh2::Bvh2::default()
+        } else {
+            obvhs::ploc::PlocBuilder::new().build(
+                obvhs::ploc::PlocSearchDistance::Medium,
+                &boxes,
+                (0..boxes.len() as u32).collect(),
+                obvhs::ploc::SortPrecision::U64,
+                1,
+            )
+        };
+        SweptBounds { boxes, bvh }
+    }
+
+    /// How many boxes there are.
+    pub fn len(&self) -> usize {
+        self.boxes.len()
+    }
+
+    /// Whether nothing moved.
+    pub fn is_empty(&self) -> bool {
+        self.boxes.is_empty()
+    }
+
+    /// Whether the ray from `o` along `d` (t ≥ 0) meets some swept box.
+    pub fn meets(&self, o: [f32; 3], d: [f32; 3]) -> bool {
+        if self.boxes.is_empty() {
+            return false;
+        }
+        let ray = obvhs::ray::Ray::new(glam::Vec3A::from_array(o), glam::Vec3A::from_array(d), 0.0, f32::INFINITY);
+        let mut hit = obvhs::ray::RayHit::none();
+        let mut found = false;
+        super::geometry::with_traversal_stack(|stack| {
+            self.bvh.ray_traverse_dynamic(stack, ray, &mut hit, |node, _, _| {
+                for p in node.first_index..node.first_index + node.prim_count {
+                    let b = &self.boxes[self.bvh.primitive_indices[p as usize] as usize];
+                    if ray_meets_box(o, d, b.min.into(), b.max.into()) {
+                        found = true;
+                        return false;
+                    }
+                }
+                true
+            })
+        });
+        found
+    }
+}
+
 /// Which texels of each sample an incremental frame re-traces, and the
 /// values it keeps for the others: a sample that is also in the previous
 /// frame, on an object that does not move, keeps every texel whose ray
-/// cannot meet a moving object's swept bounds (the union of its bounds in
-/// both frames) — such a ray meets only static geometry, as it did before —
-/// and re-traces the rest. Other samples are traced in full. Both twins
-/// follow this plan, so both equal a full trace bit for bit.
+/// cannot meet the [`SweptBounds`] of what moved or deformed — such a ray
+/// meets only static geometry, as it did before — and re-traces the rest.
+/// Other samples are traced in full. Both twins follow this plan, so both
+/// equal a full trace bit for bit.
 pub struct RetracePlan {
     /// Per (sample, word): bit set where the texel is traced.
     pub trace: Vec<u32>,
@@ -133,19 +217,13 @@ pub fn retrace_plan(
     let dirs = local_directions(layout);
     let fr = frames(samples);
     let words = layout.words_per_map();
-    let swept: Vec<(glam::Vec3, glam::Vec3)> = scene
-        .objects
-        .iter()
-        .zip(&prev.scene.objects)
-        .filter(|(now, before)| now.animated || now.object_to_world != before.object_to_world)
-        .map(|(now, before)| (now.bounds.min.min(before.bounds.min), now.bounds.max.max(before.bounds.max)))
-        .collect();
     let moving: Vec<bool> = scene
         .objects
         .iter()
         .zip(&prev.scene.objects)
         .map(|(a, b)| a.animated || a.object_to_world != b.object_to_world)
         .collect();
+    let swept = SweptBounds::new(scene, prev.scene, &moving);
     let key = |s: &Sample| (s.object, s.position.to_array().map(f32::to_bits), s.normal.to_array().map(f32::to_bits));
     // Maps of another layout cannot be reused at all.
     let before: HashMap<_, usize> = if prev.maps.layout == *layout {
@@ -165,7 +243,7 @@ pub fn retrace_plan(
             for (t, l) in dirs.iter().enumerate() {
                 let d = world_direction(f, l);
                 match reuse {
-                    Some(m) if !swept.iter().any(|(lo, hi)| ray_meets_box(origin, d, *lo, *hi)) => {
+                    Some(m) if !swept.meets(origin, d) => {
                         if prev.maps.visible(m, t) {
                             kp[t / 32] |= 1 << (t % 32);
                         }
