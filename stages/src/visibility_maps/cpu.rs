@@ -129,7 +129,8 @@ impl SweptBounds {
             if a.indices == b.indices && a.positions.len() == b.positions.len() {
                 for t in &a.indices {
                     let corners = t.iter().flat_map(|&i| [a.positions[i as usize], b.positions[i as usize]]);
-                    let (lo, hi) = corners.fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| (lo.min(p), hi.max(p)));
+                    let (lo, hi) =
+                        corners.fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| (lo.min(p), hi.max(p)));
                     boxes.push(padded(lo, hi));
                 }
             } else {
