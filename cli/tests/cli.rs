@@ -517,3 +517,44 @@ fn shards_in_separate_processes_sharing_a_cache_add_up_to_the_whole_run() {
         assert!(a == std::fs::read(k).unwrap(), "k8s {f}");
     }
 }
+
+#[test]
+fn frames_are_written_as_they_finish_and_an_interrupted_run_resumes_from_its_cache() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = fixtures().join("scenes/fox_walk.toml");
+    let scene = scene.to_str().unwrap();
+    let common = ["render", scene, "--frames", "0..6", "--size", "32x24", "--quality", "draft", "--backend", "cpu"];
+    let whole = avis(&[&common[..], &["-q", "-o", "whole/f.exr"]].concat(), dir.path());
+    assert!(whole.status.success(), "{}", text(&whole));
+    // Start the run, and kill it once its second frame is on disk: the first frames are written before the last is made.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_avis"))
+        .args(common)
+        .args(["-q", "-o", "cut/f.exr", "--cache", "cache"])
+        .current_dir(dir.path())
+        .env("XDG_RUNTIME_DIR", dir.path())
+        .spawn()
+        .unwrap();
+    let second = dir.path().join("cut/f.0001.exr");
+    let start = std::time::Instant::now();
+    while !second.exists() && child.try_wait().unwrap().is_none() && start.elapsed().as_secs() < 300 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let finished_anyway = child.try_wait().unwrap().is_some();
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(second.exists(), "frame 1 was written while the run went on");
+    if !finished_anyway {
+        assert!(!dir.path().join("cut/f.0005.exr").exists(), "killed before the last frame");
+    }
+    // The rerun reads the finished frames' nodes from the cache and ends with the whole run's bytes.
+    let o = avis(&[&common[..], &["-o", "cut/f.exr", "--cache", "cache"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let log = text(&o);
+    let from_disk = log.lines().filter(|l| l.contains(".f0000") && l.contains(" disk ")).count();
+    assert!(from_disk >= 5, "frame 0's nodes come from the cache:\n{log}");
+    for f in 0..6 {
+        let name = format!("f.{f:04}.exr");
+        let a = std::fs::read(dir.path().join("whole").join(&name)).unwrap();
+        assert!(a == std::fs::read(dir.path().join("cut").join(&name)).unwrap(), "{name}");
+    }
+}

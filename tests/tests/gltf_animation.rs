@@ -831,3 +831,29 @@ fn the_morph_blob_fixture_follows_the_spec() {
         check_frame(&one, &doc, 0, frame, Mat4::IDENTITY, 1.0);
     }
 }
+
+#[test]
+fn fox_walk_frames_hold_defaults_bound_against_the_reference() {
+    // Frames 0, 24 and 47 of the walk at `default` against the exact Monte
+    // Carlo reference (1024 paths per pixel), over geometry pixels: within
+    // the corpus test's per-scene bound for `default` (12 %).
+    let mut scene = load_scene(&avis_tests::fixtures().join("scenes/fox_walk.toml")).unwrap();
+    scene.render.width = 64;
+    scene.render.height = 48;
+    for frame in [0u32, 24, 47] {
+        let mut exec = avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu);
+        let opts = avis_stages::study::frame_options(frame, Some("default"));
+        let image = avis_stages::study::render_frame(&scene, &opts, &mut exec, &mut |_| {}).unwrap().image;
+        let posed = scene.posed_at(frame);
+        let camera = scene.camera_at(frame);
+        let params = avis_stages::reference::ReferenceParams::exact(1024, 1);
+        let reference =
+            avis_stages::reference::render(&posed, &camera, &scene.environment, &params, Default::default());
+        let mask = avis_stages::study::geometry_mask(&posed, &camera);
+        let m = avis_pipeline::metrics::compare(&image, &reference, Some(&mask));
+        let bias = m.bias.expect("compare measures the bias");
+        println!("frame {frame}: rel. RMSE {:.4}, bias {bias:+.4}", m.rel_rmse);
+        assert!(m.rel_rmse <= 0.12, "frame {frame}: {:.4}", m.rel_rmse);
+        assert!(bias.abs() <= 0.04, "frame {frame}: bias {bias:+.4}");
+    }
+}

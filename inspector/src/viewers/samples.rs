@@ -47,7 +47,8 @@ pub fn show(ui: &mut egui::Ui, s: &SampleSet, st: &mut SamplesState, cx: &mut Vi
         }
     });
     ui.add(egui::Slider::new(&mut st.zoom, 0.5..=8.0).text("zoom"));
-    let camera = cx.artifacts.find(cx.graph, |_, name| name == "camera");
+    // A moving camera is a source per frame (`camera.f0000`, …): the first is shown.
+    let camera = cx.artifacts.find(cx.graph, |_, name| name == "camera" || name.starts_with("camera.f"));
     let image = cx.artifacts.find(cx.graph, |stage, _| stage == "shading");
     egui::ScrollArea::both().show(ui, |ui| {
         ui.horizontal_top(|ui| {
