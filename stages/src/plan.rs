@@ -203,6 +203,28 @@ fn interpolation_reason(q: &crate::quality::Quality) -> String {
     reason
 }
 
+/// Which objects move rigidly (keyframes: their samples' maps are re-traced
+/// toward them) and which deform (a glTF clip: their own samples are
+/// re-traced in full), for the plan's reasons.
+fn motion_summary(scene: &Scene) -> String {
+    let (mut rigid, mut deforming) = (Vec::new(), Vec::new());
+    for o in &scene.asset.objects {
+        if scene.asset.meshes[o.mesh as usize].deform.is_some() {
+            deforming.push(o.name.as_str());
+        } else if !o.keyframes.is_empty() {
+            rigid.push(o.name.as_str());
+        }
+    }
+    let mut parts = Vec::new();
+    if !rigid.is_empty() {
+        parts.push(format!("{} rigid (keyframes)", rigid.join(", ")));
+    }
+    if !deforming.is_empty() {
+        parts.push(format!("{} deforming (a glTF clip)", deforming.join(", ")));
+    }
+    parts.join("; ")
+}
+
 /// Builds the DAG for `scene`.
 pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
     let count = scene.render.frames;
@@ -287,7 +309,8 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         decision: if !(animated || rotates) && frame_count > 1 { Decision::Reuse } else { Decision::Run },
         reason: if animated {
             format!(
-                "objects move or deform (keyframes or a glTF clip): posed at t = frame / {} fps for each of {frame_count} frame(s){}",
+                "{}: posed at t = frame / {} fps for each of {frame_count} frame(s){}",
+                motion_summary(scene),
                 scene.render.fps,
                 if rotates { ", with the environment's rotation at t" } else { "" }
             )
