@@ -71,11 +71,65 @@ fn print_reports(reports: &[avis_pipeline::executor::NodeReport]) {
     }
 }
 
+/// Checks an output path before anything runs: a known extension, and no
+/// `--png` preview beside a PNG output.
+fn check_output(output: &Path, png: bool) -> Result<()> {
+    let format = avis_pipeline::image_out::Format::of(output).map_err(anyhow::Error::msg)?;
+    if png && format == avis_pipeline::image_out::Format::Png {
+        bail!(
+            "-o {} --png: the output is already an sRGB PNG; drop --png (it adds a preview beside an .exr or .hdr)",
+            output.display()
+        );
+    }
+    Ok(())
+}
+
+/// Writes `img` to `path` by its extension (and its PNG preview with `png`).
+fn write_output(
+    path: &Path,
+    img: &avis_pipeline::artifact::Image,
+    png: bool,
+    out: &crate::OutputArgs,
+    metadata: Vec<(String, String)>,
+) -> std::result::Result<(), String> {
+    let opts = avis_pipeline::image_out::WriteOptions {
+        half: out.half,
+        exposure_ev: out.exposure,
+        tonemap: out.tonemap.into(),
+        metadata,
+    };
+    avis_pipeline::image_out::write(path, img, &opts)?;
+    if png {
+        avis_pipeline::image_out::write(&path.with_extension("png"), img, &opts)?;
+    }
+    Ok(())
+}
+
+/// The digest of the scene a DAG renders (its `scene` source), for metadata.
+fn scene_digest(dag: &avis_pipeline::dag::Dag) -> String {
+    dag.find("scene")
+        .and_then(|id| match &dag.nodes()[id].op {
+            avis_pipeline::dag::NodeOp::Source { artifact, .. } => avis_pipeline::codec::digest_of(artifact).ok(),
+            _ => None,
+        })
+        .map_or_else(String::new, |d| d.hex())
+}
+
 /// `avis render`: frames are written as each is done, and (without
 /// `--dump` or `--inspect`) every artifact is dropped once nothing later
 /// reads it.
 pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
-    let scene = resize(load(args.scene.as_deref())?, args.size.as_deref())?;
+    check_output(&args.output, args.png)?;
+    let mut scene = resize(load(args.scene.as_deref())?, args.size.as_deref())?;
+    if let Some(aa) = args.aa {
+        if !(1..=16).contains(&aa) {
+            bail!("--aa {aa} is out of range: use 1 to 16 (aa × aa rays per pixel)");
+        }
+        scene.render.aa = Some(aa);
+    }
+    if let Some(seed) = args.seed {
+        scene.quality.seed = Some(seed);
+    }
     let count = scene.render.frames;
     let selected = match args.frames.as_deref() {
         Some(f) => parse_frames(f)?,
@@ -118,16 +172,23 @@ pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
     let shared = std::cell::Cell::new(0.0f64);
     let targets: Vec<usize> = plan.frames.iter().map(|f| f.image).collect();
     let names = selected.len();
+    let digest = scene_digest(&plan.dag);
+    let preset = plan.quality.preset.clone();
+    let seed = plan.quality.seed;
     let mut sink = |id: usize, a: &avis_pipeline::AnyArtifact| -> std::result::Result<(), String> {
         let avis_pipeline::AnyArtifact::Image(img) = a else {
             return Err("the shading node produced no image".into());
         };
         for f in plan.frames.iter().filter(|f| f.image == id) {
             let path = frame_path(&args.output, f.frame, names);
-            avis_pipeline::image_io::write_image_exr(&path, img)?;
-            if args.png {
-                avis_pipeline::image_io::write_png(&path.with_extension("png"), img, 1.0)?;
-            }
+            let metadata = vec![
+                ("avis_version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+                ("scene".to_string(), digest.clone()),
+                ("preset".to_string(), preset.clone()),
+                ("frame".to_string(), f.frame.to_string()),
+                ("seed".to_string(), seed.to_string()),
+            ];
+            write_output(&path, img, args.png, &args.out, metadata)?;
             let non_finite = img.non_finite_count();
             if non_finite > 0 {
                 tracing::warn!("frame {}: {non_finite} non-finite pixels", f.frame);
@@ -704,6 +765,7 @@ pub fn reference(
     size: Option<&str>,
     output: &Path,
     png: bool,
+    out: &crate::OutputArgs,
     cache: Option<&Path>,
     sw: &Switches,
     quiet: bool,
@@ -712,6 +774,7 @@ pub fn reference(
     if spp == 0 {
         bail!("--spp 0: use at least 1 path per pixel");
     }
+    check_output(output, png)?;
     let scene = resize(load(scene)?, size)?;
     if frame >= scene.render.frames {
         bail!("--frame {frame}: the scene has frames 0..{}", scene.render.frames);
@@ -736,10 +799,15 @@ pub fn reference(
     let avis_pipeline::AnyArtifact::Image(img) = run.outputs[id].as_ref() else {
         bail!("the reference produced no image")
     };
-    avis_pipeline::image_io::write_image_exr(output, img).map_err(anyhow::Error::msg)?;
-    if png {
-        avis_pipeline::image_io::write_png(&output.with_extension("png"), img, 1.0).map_err(anyhow::Error::msg)?;
-    }
+    let metadata = vec![
+        ("avis_version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+        ("scene".to_string(), scene_digest(&dag)),
+        ("preset".to_string(), "reference".to_string()),
+        ("frame".to_string(), frame.to_string()),
+        ("seed".to_string(), seed.to_string()),
+        ("spp".to_string(), spp.to_string()),
+    ];
+    write_output(output, img, png, out, metadata).map_err(anyhow::Error::msg)?;
     if !quiet {
         let cached = if report.cache == CacheStatus::Computed { "rendered" } else { "from cache" };
         eprintln!(

@@ -24,7 +24,7 @@ mod default_scene;
 mod progress;
 mod shard;
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -222,12 +222,15 @@ enum Command {
         /// Image size WxH instead of the scene's render.width and render.height.
         #[arg(long)]
         size: Option<String>,
-        /// Output image (OpenEXR).
+        /// Output image: .exr, .png or .hdr.
         #[arg(short, long, default_value = "ref.exr")]
         output: PathBuf,
         /// Also write an sRGB PNG preview.
         #[arg(long)]
         png: bool,
+        /// How the image is written.
+        #[command(flatten)]
+        out: OutputArgs,
         /// Reuse references across runs (keyed by content digest).
         #[arg(long)]
         cache: Option<PathBuf>,
@@ -388,12 +391,21 @@ pub struct BenchArgs {
 pub struct RenderArgs {
     /// Scene file (TOML); none: the built-in default scene.
     pub scene: Option<PathBuf>,
-    /// Output image (OpenEXR); frames get a number before the extension.
+    /// Output image: .exr, .png or .hdr; frames get a number before the extension.
     #[arg(short, long, default_value = "out.exr")]
     pub output: PathBuf,
-    /// Also write an sRGB PNG preview beside the EXR.
+    /// Also write an sRGB PNG preview beside the output.
     #[arg(long)]
     pub png: bool,
+    /// How the image is written.
+    #[command(flatten)]
+    pub out: OutputArgs,
+    /// aa × aa primary rays per pixel instead of the scene's (`[render] aa`).
+    #[arg(long)]
+    pub aa: Option<u32>,
+    /// Seed of every random choice instead of the scene's (`[quality] seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Frames to render, `A..B` (half-open), `A..=B` or `N`.
     #[arg(long)]
     pub frames: Option<String>,
@@ -429,6 +441,41 @@ pub struct RenderArgs {
     pub shards: Option<u32>,
 }
 
+/// How an output image is written (its format is its extension's).
+#[derive(Args, Debug, Clone)]
+pub struct OutputArgs {
+    /// EXR outputs: f16 channels instead of f32.
+    #[arg(long)]
+    pub half: bool,
+    /// PNG outputs and previews: exposure in stops (a factor 2^EV).
+    #[arg(long, default_value_t = 0.0, value_name = "EV", allow_hyphen_values = true)]
+    pub exposure: f32,
+    /// PNG outputs and previews: the tone map.
+    #[arg(long, value_enum, default_value = "clamp")]
+    pub tonemap: TonemapArg,
+}
+
+/// `--tonemap`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum TonemapArg {
+    /// Clamp to [0, 1].
+    Clamp,
+    /// x / (1 + x).
+    Reinhard,
+    /// The ACES filmic fit (Narkowicz 2015).
+    Aces,
+}
+
+impl From<TonemapArg> for avis_pipeline::image_out::Tonemap {
+    fn from(t: TonemapArg) -> Self {
+        match t {
+            TonemapArg::Clamp => Self::Clamp,
+            TonemapArg::Reinhard => Self::Reinhard,
+            TonemapArg::Aces => Self::Aces,
+        }
+    }
+}
+
 fn init_logging(verbose: u8, quiet: bool) {
     let level = match (quiet, verbose) {
         (true, _) => "error",
@@ -445,6 +492,8 @@ fn init_logging(verbose: u8, quiet: bool) {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     init_logging(cli.verbose, cli.quiet);
+    // The adapter probe of `--backend auto` keeps the drivers' stderr chatter to itself unless -v.
+    avis_pipeline::gpu::GpuContext::set_quiet_probe(cli.verbose == 0);
     let result = match cli.command {
         Command::Render(args) => commands::render(&args, cli.quiet),
         Command::Plan { scene, frames, quality, no_shortcuts } => {
@@ -461,6 +510,7 @@ fn main() -> ExitCode {
             size,
             output,
             png,
+            out,
             cache,
             lighting,
             brdf,
@@ -477,6 +527,7 @@ fn main() -> ExitCode {
                 size.as_deref(),
                 &output,
                 png,
+                &out,
                 cache.as_deref(),
                 &switches,
                 cli.quiet,

@@ -558,3 +558,96 @@ fn frames_are_written_as_they_finish_and_an_interrupted_run_resumes_from_its_cac
         assert!(a == std::fs::read(dir.path().join("cut").join(&name)).unwrap(), "{name}");
     }
 }
+
+#[test]
+fn the_adapter_probe_is_quiet_unless_asked() {
+    // `--backend auto` (the default) probes for a hardware adapter; without
+    // XDG_RUNTIME_DIR the Vulkan drivers complain on stderr, which a CPU
+    // render did not ask to hear.
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_avis"))
+        .args(["render", "-q", "--quality", "draft", "--size", "32x24", "-o", "q.exr"])
+        .current_dir(dir.path())
+        .env_remove("XDG_RUNTIME_DIR")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(String::from_utf8_lossy(&o.stderr), "", "stderr must be empty");
+    assert!(dir.path().join("q.exr").exists());
+}
+
+#[test]
+fn outputs_take_their_format_from_the_extension() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = ["render", "--quality", "draft", "--size", "32x24", "--backend", "cpu", "-q"];
+    for (out, magic) in [("a.exr", &b"\x76\x2f\x31\x01"[..]), ("a.png", b"\x89PNG\r\n"), ("a.hdr", b"#?RADIANCE")] {
+        let o = avis(&[&base[..], &["-o", out]].concat(), dir.path());
+        assert!(o.status.success(), "{out}: {}", text(&o));
+        assert!(std::fs::read(dir.path().join(out)).unwrap().starts_with(magic), "{out} has the wrong magic");
+    }
+    // The EXR carries avis's metadata, and --half halves its pixel data.
+    let meta = avis_pipeline::image_out::read_exr_metadata(&std::fs::read(dir.path().join("a.exr")).unwrap()).unwrap();
+    let keys: Vec<&str> = meta.iter().map(|(k, _)| k.as_str()).collect();
+    assert_eq!(keys, ["avis_version", "scene", "preset", "frame", "seed"]);
+    assert!(meta.contains(&("preset".into(), "draft".into())) && meta.contains(&("frame".into(), "0".into())));
+    let o = avis(&[&base[..], &["-o", "h.exr", "--half"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let (full, half) = (dir.path().join("a.exr"), dir.path().join("h.exr"));
+    assert!(std::fs::metadata(&half).unwrap().len() < std::fs::metadata(&full).unwrap().len());
+    let (a, h) = (
+        avis_pipeline::image_io::read_image_exr(&full).unwrap(),
+        avis_pipeline::image_io::read_image_exr(&half).unwrap(),
+    );
+    for (x, y) in a.pixels.iter().flatten().zip(h.pixels.iter().flatten()) {
+        assert!((x - y).abs() <= x.abs() * 1e-3 + 1e-6, "{x} against its f16 {y}");
+    }
+    // A brighter exposure gives a brighter PNG; a tone map changes it.
+    let png = |args: &[&str]| {
+        let o = avis(&[&base[..], &["-o", "p.png"], args].concat(), dir.path());
+        assert!(o.status.success(), "{}", text(&o));
+        avis_pipeline::image_io::decode_png(&std::fs::read(dir.path().join("p.png")).unwrap(), false).unwrap()
+    };
+    let mean = |i: &avis_pipeline::image_io::RgbaF32| i.pixels.iter().map(|p| p[0] + p[1] + p[2]).sum::<f32>();
+    let (plain, bright, aces) = (png(&[]), png(&["--exposure", "1"]), png(&["--tonemap", "aces"]));
+    assert!(mean(&bright) > mean(&plain) && mean(&aces) != mean(&plain));
+    // Unknown extensions and a PNG with a PNG preview are errors before anything renders.
+    let o = avis(&[&base[..], &["-o", "a.jpg"]].concat(), dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains(".exr") && text(&o).contains(".hdr"), "{}", text(&o));
+    let o = avis(&[&base[..], &["-o", "b.png", "--png"]].concat(), dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("drop --png") && !dir.path().join("b.png").exists(), "{}", text(&o));
+    // The reference writes by extension too.
+    let o = avis(&["reference", "--spp", "1", "--size", "16x12", "-o", "r.hdr", "-q"], dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(std::fs::read(dir.path().join("r.hdr")).unwrap().starts_with(b"#?RADIANCE"));
+}
+
+#[test]
+fn aa_and_seed_on_the_command_line_equal_the_scene_edited_by_hand() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = std::fs::read_to_string(fixtures().join("scenes/default.toml")).unwrap();
+    let abs = format!("\"{}/", fixtures().display());
+    let edited = src
+        .replace("aa = 2\n", "aa = 1\n")
+        .replace("[camera]", "[quality]\nseed = 7\n\n[camera]")
+        .replace("\"../", &abs);
+    assert_ne!(edited, src);
+    std::fs::write(dir.path().join("edited.toml"), &edited).unwrap();
+    let base = ["render", "--quality", "draft", "--size", "48x36", "--backend", "cpu", "-q"];
+    let default = fixtures().join("scenes/default.toml");
+    let a = avis(
+        &[&base[..], &[default.to_str().unwrap(), "--aa", "1", "--seed", "7", "-o", "a.exr"]].concat(),
+        dir.path(),
+    );
+    let b = avis(&[&base[..], &["edited.toml", "-o", "b.exr"]].concat(), dir.path());
+    assert!(a.status.success() && b.status.success(), "{}{}", text(&a), text(&b));
+    let (a, b) = (
+        avis_pipeline::image_io::read_image_exr(&dir.path().join("a.exr")).unwrap(),
+        avis_pipeline::image_io::read_image_exr(&dir.path().join("b.exr")).unwrap(),
+    );
+    assert_eq!(a.pixels, b.pixels, "the overrides render what the edited scene renders");
+    let o = avis(&[&base[..], &["--aa", "17"]].concat(), dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("1 to 16"), "{}", text(&o));
+}

@@ -1,47 +1,8 @@
 //! Turning HDR values and signed fields into displayable sRGB bytes.
 
-use avis_pipeline::artifact::image::linear_to_srgb;
-
-/// How HDR radiance maps to display values.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Tonemap {
-    /// Exposure, then clamp to [0, 1].
-    Clamp,
-    /// Reinhard, x / (1 + x), per channel.
-    Reinhard,
-    /// The ACES filmic fit of Narkowicz (2015).
-    Aces,
-}
-
-impl Tonemap {
-    /// All choices, for the combo box.
-    pub const ALL: [Tonemap; 3] = [Tonemap::Clamp, Tonemap::Reinhard, Tonemap::Aces];
-
-    /// Its name in the UI.
-    pub fn name(self) -> &'static str {
-        match self {
-            Tonemap::Clamp => "clamp",
-            Tonemap::Reinhard => "Reinhard",
-            Tonemap::Aces => "ACES (fit)",
-        }
-    }
-
-    /// One linear value, already exposed, to [0, 1].
-    pub fn apply(self, x: f32) -> f32 {
-        let x = if x.is_finite() { x.max(0.0) } else { 0.0 };
-        match self {
-            Tonemap::Clamp => x.min(1.0),
-            Tonemap::Reinhard => x / (1.0 + x),
-            Tonemap::Aces => ((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14)).clamp(0.0, 1.0),
-        }
-    }
-}
-
-/// RGB radiance to sRGB bytes at `exposure` stops.
-pub fn display(rgb: [f32; 3], exposure_stops: f32, tonemap: Tonemap) -> [u8; 3] {
-    let k = exposure_stops.exp2();
-    rgb.map(|c| (linear_to_srgb(tonemap.apply(c * k)) * 255.0).round() as u8)
-}
+/// The tone maps and the sRGB preview of the image writer: one definition,
+/// so that the inspector shows what `avis render -o x.png` writes.
+pub use avis_pipeline::image_out::{Tonemap, display};
 
 /// A diverging ramp for a signed value in [−max, max]: blue (negative,
 /// occluded) through near-white (0) to red (positive, visible).

@@ -236,6 +236,8 @@ impl Executor {
         observer: &mut dyn FnMut(Event<'_>),
     ) -> Result<(Vec<NodeReport>, HeldOutputs), ExecError> {
         if self.backend == BackendChoice::Gpu {
+            // A GPU asked for: what its drivers say is for the user to see.
+            GpuContext::set_quiet_probe(false);
             GpuContext::shared().map_err(ExecError::NoGpu)?;
         }
         let total = dag.nodes().len();

@@ -17,6 +17,7 @@ pub mod export;
 pub mod fsutil;
 pub mod gpu;
 pub mod image_io;
+pub mod image_out;
 pub mod metrics;
 pub mod mitsuba;
 pub mod parity;

@@ -49,10 +49,33 @@ pub struct GpuContext {
 
 static SHARED: OnceLock<Result<GpuContext, GpuError>> = OnceLock::new();
 
+/// Whether creating the context may print what the drivers write to the
+/// process's stderr (see [`GpuContext::set_quiet_probe`]).
+static QUIET_PROBE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
 impl GpuContext {
     /// The process-wide context, created on first use.
     pub fn shared() -> Result<&'static GpuContext, GpuError> {
-        SHARED.get_or_init(Self::create).as_ref().map_err(Clone::clone)
+        SHARED
+            .get_or_init(|| {
+                if QUIET_PROBE.load(std::sync::atomic::Ordering::Relaxed) {
+                    quiet::without_stderr(Self::create)
+                } else {
+                    Self::create()
+                }
+            })
+            .as_ref()
+            .map_err(Clone::clone)
+    }
+
+    /// With `true`, creating the context silences the process's stderr
+    /// meanwhile: the Vulkan loader and Mesa's drivers write there
+    /// directly (`XDG_RUNTIME_DIR is invalid or not set`, twice, in a
+    /// container), which a CPU render under `--backend auto` did not ask
+    /// to hear. The CLI sets it unless a GPU is asked for or `-v` is given;
+    /// the context's own errors are still returned.
+    pub fn set_quiet_probe(quiet: bool) {
+        QUIET_PROBE.store(quiet, std::sync::atomic::Ordering::Relaxed);
     }
 
     /// Whether a hardware adapter exists: what `--backend auto` asks before
@@ -100,5 +123,34 @@ impl GpuContext {
     /// One line naming the adapter, for logs and manifests.
     pub fn describe(&self) -> String {
         format!("{} ({:?}, {})", self.adapter_info.name, self.adapter_info.backend, self.adapter_info.driver)
+    }
+}
+
+mod quiet {
+    /// Runs `f` with file descriptor 2 pointed at /dev/null, then restores it.
+    #[cfg(unix)]
+    pub fn without_stderr<R>(f: impl FnOnce() -> R) -> R {
+        use std::os::fd::AsRawFd;
+        let Ok(null) = std::fs::OpenOptions::new().write(true).open("/dev/null") else { return f() };
+        // SAFETY: dup and dup2 on the process's own stderr and a file we
+        // hold open; the saved descriptor is restored and closed below.
+        let saved = unsafe { libc::dup(2) };
+        if saved < 0 {
+            return f();
+        }
+        unsafe { libc::dup2(null.as_raw_fd(), 2) };
+        let out = f();
+        // SAFETY: as above; `saved` is a descriptor this function owns.
+        unsafe {
+            libc::dup2(saved, 2);
+            libc::close(saved);
+        }
+        out
+    }
+
+    /// Elsewhere the probe is not silenced.
+    #[cfg(not(unix))]
+    pub fn without_stderr<R>(f: impl FnOnce() -> R) -> R {
+        f()
     }
 }
