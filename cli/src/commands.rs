@@ -228,6 +228,45 @@ pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
     let run = exec.run_streaming(&plan.dag, streaming, &mut observer);
     progress.finish();
     let run = run?;
+    if args.json {
+        let frames: Vec<serde_json::Value> = plan
+            .frames
+            .iter()
+            .map(|f| {
+                serde_json::json!({
+                    "frame": f.frame,
+                    "path": frame_path(&args.output, f.frame, names).display().to_string(),
+                    "seconds": tally.borrow().get(&f.frame).map_or(0.0, |t| t[0]),
+                })
+            })
+            .collect();
+        let nodes: Vec<serde_json::Value> = run
+            .reports
+            .iter()
+            .map(|r| {
+                serde_json::json!({
+                    "name": r.name,
+                    "stage": r.stage,
+                    "backend": r.backend.map(|b| b.as_str()),
+                    "cache": r.cache,
+                    "seconds": r.wall_s,
+                    "digest": r.digest.hex(),
+                    "stats": r.stats.iter().map(|(k, v)| (k.clone(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
+                })
+            })
+            .collect();
+        let v = serde_json::json!({
+            "scene": scene.file,
+            "preset": plan.quality.preset,
+            "width": scene.render.width,
+            "height": scene.render.height,
+            "frames": frames,
+            "shared_seconds": shared.get(),
+            "seconds": run.reports.iter().map(|r| r.wall_s).sum::<f64>(),
+            "nodes": nodes,
+        });
+        say_raw!("{}\n", v)?;
+    }
     if !quiet {
         print_reports(&run.reports);
         if plan.frames.len() > 1 {
@@ -505,15 +544,32 @@ pub fn inspect(dir: &Path, node: Option<&str>) -> Result<ExitCode> {
 }
 
 /// `avis compare`.
-pub fn compare(
-    image: &Path,
-    reference: &Path,
-    scene: Option<&Path>,
-    diff: Option<&Path>,
-    diff_max: f64,
-) -> Result<ExitCode> {
+/// `avis compare`'s options beside the two images.
+pub struct CompareOptions<'a> {
+    /// The scene both show (geometry pixels).
+    pub scene: Option<&'a Path>,
+    /// Where to write the error map.
+    pub diff: Option<&'a Path>,
+    /// The error the map shows as white.
+    pub diff_max: f64,
+    /// The frame of an animated scene.
+    pub frame: u32,
+    /// Exit 1 above this relative RMSE.
+    pub fail_above: Option<f64>,
+    /// One JSON object instead of the table.
+    pub json: bool,
+}
+
+/// `avis compare`: exit 0, or 1 where `--fail-above` is exceeded (errors: 2).
+pub fn compare(image: &Path, reference: &Path, o: &CompareOptions<'_>) -> Result<ExitCode> {
     use avis_pipeline::image_io::read_image_exr;
     use avis_pipeline::metrics;
+    let (scene, diff, diff_max) = (o.scene, o.diff, o.diff_max);
+    if let Some(x) = o.fail_above
+        && !(x.is_finite() && x >= 0.0)
+    {
+        bail!("--fail-above {x}: use a relative RMSE ≥ 0 (0.05 for 5 %)");
+    }
     let x = read_image_exr(image).map_err(anyhow::Error::msg).with_context(|| format!("{}", image.display()))?;
     let r =
         read_image_exr(reference).map_err(anyhow::Error::msg).with_context(|| format!("{}", reference.display()))?;
@@ -529,6 +585,9 @@ pub fn compare(
         );
     }
     let print = |what: &str, m: &metrics::ErrorMetrics| {
+        if o.json {
+            return Ok(());
+        }
         say!(
             "{what:<9} pixels {:>8}  rel. RMSE {:.4}  per-pixel rel. error p50 {:.4} p90 {:.4} p99 {:.4}  bias {}  outliers {}",
             m.pixels,
@@ -540,10 +599,15 @@ pub fn compare(
             m.outliers_text()
         )
     };
-    print("all", &metrics::compare(&x, &r, None))?;
+    let all = metrics::compare(&x, &r, None);
+    print("all", &all)?;
+    let mut geometry = None;
     if let Some(path) = scene {
         let scene = load(Some(path))?;
-        let cam = scene.camera_at(0);
+        if o.frame >= scene.render.frames {
+            bail!("--frame {}: {} has frames 0..{}", o.frame, path.display(), scene.render.frames);
+        }
+        let cam = scene.camera_at(o.frame);
         if (cam.width, cam.height) != (x.width, x.height) {
             bail!(
                 "--scene {}: its camera is {}×{}, the images {}×{}",
@@ -554,10 +618,14 @@ pub fn compare(
                 x.height
             );
         }
-        let posed = avis_pipeline::scene::pose::pose(&scene.asset, 0.0);
+        let posed = scene.posed_at(o.frame);
         let mask = avis_stages::study::geometry_mask(&posed, &cam);
-        print("geometry", &metrics::compare(&x, &r, Some(&mask)))?;
+        let m = metrics::compare(&x, &r, Some(&mask));
+        print("geometry", &m)?;
+        geometry = Some(m);
     }
+    let judged = geometry.as_ref().unwrap_or(&all).rel_rmse;
+    let failed = o.fail_above.is_some_and(|limit| !(judged <= limit));
     if let Some(out) = diff {
         if diff_max.is_nan() || diff_max <= 0.0 {
             bail!("--diff-max {diff_max}: use a positive relative error");
@@ -565,9 +633,26 @@ pub fn compare(
         let rgb: Vec<u8> =
             metrics::relative_error_map(&x, &r).iter().flat_map(|&e| metrics::false_colour(e, diff_max)).collect();
         avis_pipeline::image_io::write_png_rgb8(out, x.width, x.height, &rgb).map_err(anyhow::Error::msg)?;
-        say!("wrote {} (relative error, white ≥ {diff_max})", out.display())?;
+        if !o.json {
+            say!("wrote {} (relative error, white ≥ {diff_max})", out.display())?;
+        }
     }
-    Ok(ExitCode::SUCCESS)
+    if o.json {
+        let v = serde_json::json!({
+            "image": image.display().to_string(),
+            "reference": reference.display().to_string(),
+            "all": all,
+            "geometry": geometry,
+            "fail_above": o.fail_above,
+            "failed": failed,
+        });
+        say_raw!("{}\n", v)?;
+    } else if let Some(limit) = o.fail_above
+        && failed
+    {
+        say!("rel. RMSE {judged:.4} is above --fail-above {limit}")?;
+    }
+    Ok(if failed { ExitCode::from(1) } else { ExitCode::SUCCESS })
 }
 
 /// `avis export`.

@@ -202,6 +202,22 @@ enum Command {
         /// The relative error that maps to white in --diff.
         #[arg(long, default_value_t = 0.5)]
         diff_max: f64,
+        /// The frame of an animated --scene the images show.
+        #[arg(long, default_value_t = 0)]
+        frame: u32,
+        /// Exit 1 when §8's relative RMSE (over geometry pixels with --scene) exceeds X.
+        #[arg(long, value_name = "X")]
+        fail_above: Option<f64>,
+        /// Print one JSON object on stdout instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a shell completion script (bash, zsh or fish) on stdout.
+    #[command(after_help = "Example:\n  avis completions bash > ~/.local/share/bash-completion/completions/avis")]
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
     },
     /// Render the Monte Carlo reference (exact BRDF, map and visibility; env and GGX sampling with MIS).
     #[command(
@@ -406,6 +422,9 @@ pub struct RenderArgs {
     /// Seed of every random choice instead of the scene's (`[quality] seed`).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Print one JSON object on stdout: the frames written and every node's report.
+    #[arg(long)]
+    pub json: bool,
     /// Frames to render, `A..B` (half-open), `A..=B` or `N`.
     #[arg(long)]
     pub frames: Option<String>,
@@ -542,8 +561,21 @@ fn main() -> ExitCode {
             None => commands::bench(&args, cli.quiet),
         },
         Command::Inspect { dir, node } => commands::inspect(&dir, node.as_deref()),
-        Command::Compare { image, reference, scene, diff, diff_max } => {
-            commands::compare(&image, &reference, scene.as_deref(), diff.as_deref(), diff_max)
+        Command::Compare { image, reference, scene, diff, diff_max, frame, fail_above, json } => {
+            let opts = commands::CompareOptions {
+                scene: scene.as_deref(),
+                diff: diff.as_deref(),
+                diff_max,
+                frame,
+                fail_above,
+                json,
+            };
+            commands::compare(&image, &reference, &opts)
+        }
+        Command::Completions { shell } => {
+            let mut cmd = <Cli as clap::CommandFactory>::command();
+            clap_complete::generate(shell, &mut cmd, "avis", &mut std::io::stdout());
+            Ok(ExitCode::SUCCESS)
         }
         Command::Export { file, to, output } => commands::export(&file, to, output.as_deref(), cli.quiet),
         Command::GenScene { seed, size, aa, output, assets } => {

@@ -651,3 +651,41 @@ fn aa_and_seed_on_the_command_line_equal_the_scene_edited_by_hand() {
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains("1 to 16"), "{}", text(&o));
 }
+
+#[test]
+fn json_summaries_thresholds_and_completions() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = ["render", "--size", "32x24", "--backend", "cpu", "-q"];
+    let o = avis(&[&base[..], &["--quality", "draft", "-o", "draft.exr", "--json"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object on stdout");
+    assert_eq!(v["preset"], "draft");
+    assert_eq!(v["frames"][0]["path"], "draft.exr");
+    assert!(v["nodes"].as_array().unwrap().iter().any(|n| n["stage"] == "shading"));
+    let o = avis(&[&base[..], &["--quality", "default", "-o", "default.exr"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", text(&o));
+    // draft against default: the error is measured, then judged against the threshold.
+    let cmp = |extra: &[&str]| avis(&[&["compare", "draft.exr", "default.exr"][..], extra].concat(), dir.path());
+    let o = cmp(&["--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let e = v["all"]["rel_rmse"].as_f64().unwrap();
+    assert!(e > 0.0 && v["failed"] == false && v["geometry"].is_null());
+    let below = format!("{}", e * 0.5);
+    let above = format!("{}", e * 2.0);
+    assert_eq!(cmp(&["--fail-above", &above]).status.code(), Some(0));
+    let o = cmp(&["--fail-above", &below]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("above --fail-above"));
+    let o = cmp(&["--fail-above", &below, "--json"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()["failed"], true);
+    assert_eq!(cmp(&["--fail-above", "-1"]).status.code(), Some(2), "errors stay 2");
+    assert_eq!(cmp(&["--fail-above", "0.1", "missing.exr"]).status.code(), Some(2));
+    for shell in ["bash", "zsh", "fish"] {
+        let o = avis(&["completions", shell], dir.path());
+        assert!(o.status.success(), "{shell}: {}", text(&o));
+        let script = String::from_utf8_lossy(&o.stdout);
+        assert!(script.contains("avis") && script.contains("render") && script.contains("--shard"), "{shell}");
+    }
+}
