@@ -625,7 +625,8 @@ pub fn compare(image: &Path, reference: &Path, o: &CompareOptions<'_>) -> Result
         geometry = Some(m);
     }
     let judged = geometry.as_ref().unwrap_or(&all).rel_rmse;
-    let failed = o.fail_above.is_some_and(|limit| !(judged <= limit));
+    // A NaN error (a NaN pixel) fails too.
+    let failed = o.fail_above.is_some_and(|limit| judged > limit || judged.is_nan());
     if let Some(out) = diff {
         if diff_max.is_nan() || diff_max <= 0.0 {
             bail!("--diff-max {diff_max}: use a positive relative error");
