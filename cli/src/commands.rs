@@ -13,10 +13,38 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+/// The `--set` overrides every loaded scene gets (set once, by `main`).
+static OVERRIDES: std::sync::OnceLock<Vec<avis_pipeline::scene::Override>> = std::sync::OnceLock::new();
+
+/// Parses and keeps the `--set KEY=VALUE` overrides.
+pub fn set_overrides(sets: &[String]) -> Result<()> {
+    let parsed = sets
+        .iter()
+        .map(|s| avis_pipeline::scene::Override::parse(s))
+        .collect::<std::result::Result<Vec<_>, _>>()
+        .map_err(anyhow::Error::msg)?;
+    let _ = OVERRIDES.set(parsed);
+    Ok(())
+}
+
+/// A scene: a file, `-` (the scene's text on stdin, its paths relative to
+/// the working directory) or the built-in one, with the `--set` overrides.
 fn load(scene: Option<&Path>) -> Result<Scene> {
+    let overrides = OVERRIDES.get().map(Vec::as_slice).unwrap_or(&[]);
     Ok(match scene {
-        Some(p) => load_scene(p)?,
-        None => default_scene::load()?,
+        Some(p) if p == Path::new("-") => {
+            let mut text = String::new();
+            std::io::Read::read_to_string(&mut std::io::stdin(), &mut text).context("reading the scene from stdin")?;
+            let base = std::env::current_dir().context("the working directory")?;
+            avis_pipeline::scene::load_scene_text(
+                &text,
+                "<stdin>",
+                &avis_pipeline::scene::FsResources { base },
+                overrides,
+            )?
+        }
+        Some(p) => avis_pipeline::scene::load_scene_with(p, overrides)?,
+        None => default_scene::load(overrides)?,
     })
 }
 

@@ -1,7 +1,7 @@
 //! The built-in default scene, compiled into the binary so that `avis
 //! render` works from any directory on a fresh machine.
 
-use avis_pipeline::scene::{EmbeddedResources, Scene, SceneError, load_scene_from};
+use avis_pipeline::scene::{EmbeddedResources, Override, Scene, SceneError, load_scene_text};
 
 const TOML: &str = include_str!("../../fixtures/scenes/default.toml");
 
@@ -12,7 +12,7 @@ static FILES: &[(&str, &[u8])] = &[
     ("../meshes/suzanne.obj", include_bytes!("../../fixtures/meshes/suzanne.obj")),
 ];
 
-/// Loads the built-in scene.
-pub fn load() -> Result<Scene, SceneError> {
-    load_scene_from(TOML, "<built-in>/scenes/default.toml", &EmbeddedResources { files: FILES })
+/// Loads the built-in scene, with `--set` overrides.
+pub fn load(overrides: &[Override]) -> Result<Scene, SceneError> {
+    load_scene_text(TOML, "<built-in>/scenes/default.toml", &EmbeddedResources { files: FILES }, overrides)
 }

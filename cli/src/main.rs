@@ -51,6 +51,11 @@ struct Cli {
     /// Only errors: no progress bars, no summaries.
     #[arg(short, long, global = true)]
     quiet: bool,
+    /// Change a scene key for this run, e.g. `--set quality.sg_lobes=64`,
+    /// `--set objects[1].translate=[0,1,0]` (repeatable; values are TOML;
+    /// checked as the file is).
+    #[arg(long = "set", value_name = "KEY=VALUE", global = true, action = clap::ArgAction::Append)]
+    set: Vec<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -513,6 +518,10 @@ fn main() -> ExitCode {
     init_logging(cli.verbose, cli.quiet);
     // The adapter probe of `--backend auto` keeps the drivers' stderr chatter to itself unless -v.
     avis_pipeline::gpu::GpuContext::set_quiet_probe(cli.verbose == 0);
+    if let Err(e) = commands::set_overrides(&cli.set) {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     let result = match cli.command {
         Command::Render(args) => commands::render(&args, cli.quiet),
         Command::Plan { scene, frames, quality, no_shortcuts } => {

@@ -689,3 +689,46 @@ fn json_summaries_thresholds_and_completions() {
         assert!(script.contains("avis") && script.contains("render") && script.contains("--shard"), "{shell}");
     }
 }
+
+#[test]
+fn set_overrides_and_a_scene_on_stdin_equal_the_scene_edited_by_hand() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = std::fs::read_to_string(fixtures().join("scenes/default.toml")).unwrap();
+    let abs = format!("\"{}/", fixtures().display());
+    let edited = src
+        .replace("fov_deg = 40.0", "fov_deg = 50.0")
+        .replace("translate = [1.1, 0.4, -0.4]", "translate = [0.8, 0.4, -0.2]")
+        .replace("\"../", &abs);
+    std::fs::write(dir.path().join("edited.toml"), &edited).unwrap();
+    let base = ["render", "--quality", "draft", "--size", "40x30", "--backend", "cpu", "-q"];
+    let default = fixtures().join("scenes/default.toml");
+    let sets = ["--set", "camera.fov_deg=50", "--set", "objects[1].translate=[0.8, 0.4, -0.2]"];
+    let a = avis(&[&base[..], &[default.to_str().unwrap(), "-o", "a.exr"], &sets[..]].concat(), dir.path());
+    let b = avis(&[&base[..], &["edited.toml", "-o", "b.exr"]].concat(), dir.path());
+    assert!(a.status.success() && b.status.success(), "{}{}", text(&a), text(&b));
+    // `render -`: the scene's text on stdin.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_avis"))
+        .args(base)
+        .args(["-", "-o", "c.exr"])
+        .current_dir(dir.path())
+        .env("XDG_RUNTIME_DIR", dir.path())
+        .stdin(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::io::Write::write_all(&mut child.stdin.take().unwrap(), edited.as_bytes()).unwrap();
+    assert!(child.wait().unwrap().success());
+    let read = |n: &str| avis_pipeline::image_io::read_image_exr(&dir.path().join(n)).unwrap().pixels;
+    assert_eq!(read("a.exr"), read("b.exr"), "--set renders what the edited scene renders");
+    assert_eq!(read("c.exr"), read("b.exr"), "the scene on stdin renders the same");
+    // Checked as the file is, and named as an override.
+    for (set, want) in [
+        ("quality.sg_lobes=999", "out of range 1..=512"),
+        ("objects[7].scale=2", "has 3 entries"),
+        ("camera.fov_deg=abc", "camera"),
+        ("nonsense", "KEY=VALUE"),
+    ] {
+        let o = avis(&["plan", "--set", set], dir.path());
+        assert_eq!(o.status.code(), Some(2), "--set {set}: {}", text(&o));
+        assert!(text(&o).contains(want), "--set {set}: {}", text(&o));
+    }
+}

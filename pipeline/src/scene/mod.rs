@@ -14,6 +14,7 @@ mod file;
 pub mod generate;
 pub mod gltf;
 mod mesh;
+pub mod overrides;
 pub mod pose;
 mod resources;
 
@@ -22,6 +23,7 @@ pub use envmap::load_environment;
 pub use error::SceneError;
 pub use file::{QualityOverrides, SceneFile};
 pub use mesh::{load_obj, smooth_normals};
+pub use overrides::Override;
 pub use resources::{EmbeddedResources, FsResources, Resources};
 
 use crate::artifact::{
@@ -147,11 +149,50 @@ impl Scene {
 
 /// Loads a scene file from disk.
 pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
+    load_scene_with(path, &[])
+}
+
+/// Loads a scene file from disk with `--set` overrides applied.
+pub fn load_scene_with(path: &Path, overrides: &[Override]) -> Result<Scene, SceneError> {
     let file = path.display().to_string();
     let text =
         std::fs::read_to_string(path).map_err(|e| SceneError::file(&file, format!("cannot read scene file: {e}")))?;
     let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    load_scene_from(&text, &file, &FsResources { base })
+    load_scene_text(&text, &file, &FsResources { base }, overrides)
+}
+
+/// Loads a scene from its text with `--set` overrides applied: the result
+/// is checked by the same rules as the file; an error about an overridden
+/// key names the override, and one about another key keeps the file's line
+/// (the file is read again without the overrides to find it).
+pub fn load_scene_text(
+    text: &str,
+    file: &str,
+    resources: &dyn Resources,
+    overrides: &[Override],
+) -> Result<Scene, SceneError> {
+    if overrides.is_empty() {
+        return load_scene_from(text, file, resources);
+    }
+    let edited = overrides::apply(text, file, overrides)?;
+    load_scene_from(&edited, file, resources).map_err(|mut e| {
+        if let Some(o) = overrides::blame(overrides, e.key.as_deref()) {
+            e.line = None;
+            e.message = format!("--set {}={}: {}", o.key, o.text, e.message);
+        } else {
+            // Lines of the edited text are not the file's: the file's own
+            // error keeps its line; one the overrides made says so.
+            match load_scene_from(text, file, resources) {
+                Err(orig) if orig.message == e.message || (orig.key == e.key && orig.key.is_some()) => return orig,
+                _ => {
+                    let sets: Vec<String> = overrides.iter().map(|o| format!("{}={}", o.key, o.text)).collect();
+                    e.line = None;
+                    e.message = format!("{} (with --set {})", e.message, sets.join(", --set "));
+                }
+            }
+        }
+        e
+    })
 }
 
 struct Ctx<'a> {
