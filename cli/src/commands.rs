@@ -331,7 +331,21 @@ pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
     if args.inspect
         && let Some(dir) = &dump_dir
     {
-        return inspect(dir, None);
+        return match inspect(dir, None) {
+            Ok(code) => Ok(code),
+            Err(e) => {
+                // No window (over SSH, no display): keep the dump rather than lose the render.
+                let kept = match temp {
+                    Some(t) => t.keep(),
+                    None => dir.clone(),
+                };
+                Err(e.context(format!(
+                    "the inspector could not open a window; the dump is kept in {} (open it with `avis inspect {}` where a display is)",
+                    kept.display(),
+                    kept.display()
+                )))
+            }
+        };
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -571,7 +585,6 @@ pub fn inspect(dir: &Path, node: Option<&str>) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// `avis compare`.
 /// `avis compare`'s options beside the two images.
 pub struct CompareOptions<'a> {
     /// The scene both show (geometry pixels).

@@ -732,3 +732,23 @@ fn set_overrides_and_a_scene_on_stdin_equal_the_scene_edited_by_hand() {
         assert!(text(&o).contains(want), "--set {set}: {}", text(&o));
     }
 }
+
+#[test]
+fn inspect_without_a_display_keeps_the_dump_and_says_where() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_avis"))
+        .args(["render", "--quality", "draft", "--size", "16x12", "--backend", "cpu", "-q", "--inspect"])
+        .current_dir(dir.path())
+        .env("XDG_RUNTIME_DIR", dir.path())
+        .env("TMPDIR", dir.path())
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .env_remove("WAYLAND_SOCKET")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let t = text(&o);
+    let kept = t.split("the dump is kept in ").nth(1).and_then(|r| r.split(' ').next()).expect("where the dump is");
+    assert!(Path::new(kept).join("manifest.json").exists(), "{t}");
+    assert!(dir.path().join("out.exr").exists(), "the image is written too");
+}
