@@ -267,3 +267,84 @@ fn image_png(rgb: &[u8]) -> Vec<u8> {
     avis_pipeline::image_io::write_png_rgb8(&p, (rgb.len() / 3) as u32, 1, rgb).unwrap();
     std::fs::read(p).unwrap()
 }
+
+/// An ASCII PLY of `m` with normals and UVs (v up, as OBJ writes it).
+fn ascii_ply(m: &avis_pipeline::artifact::Mesh) -> String {
+    let mut s = format!(
+        "ply\nformat ascii 1.0\ncomment from an OBJ\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
+         property float nx\nproperty float ny\nproperty float nz\nproperty float u\nproperty float v\nelement face {}\n\
+         property list uchar int vertex_indices\nend_header\n",
+        m.positions.len(),
+        m.indices.len()
+    );
+    for (i, p) in m.positions.iter().enumerate() {
+        let (n, t) = (m.normals[i], m.uvs[i]);
+        s += &format!("{} {} {} {} {} {} {} {}\n", p.x, p.y, p.z, n.x, n.y, n.z, t.x, 1.0 - t.y);
+    }
+    for t in &m.indices {
+        s += &format!("3 {} {} {}\n", t[0], t[1], t[2]);
+    }
+    s
+}
+
+/// A binary little-endian PLY of `m`'s positions and triangles only.
+fn binary_ply(m: &avis_pipeline::artifact::Mesh) -> Vec<u8> {
+    let mut b = format!(
+        "ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
+         element face {}\nproperty list uchar uint vertex_indices\nend_header\n",
+        m.positions.len(),
+        m.indices.len()
+    )
+    .into_bytes();
+    for p in &m.positions {
+        for c in p.to_array() {
+            b.extend(c.to_le_bytes());
+        }
+    }
+    for t in &m.indices {
+        b.push(3);
+        for i in t {
+            b.extend(i.to_le_bytes());
+        }
+    }
+    b
+}
+
+#[test]
+fn ply_meshes_load_as_the_same_geometry_from_obj() {
+    use avis_pipeline::scene::load_obj;
+    let dir = tempfile::tempdir().unwrap();
+    // ASCII, with normals and UVs: the OBJ's own.
+    let obj = load_obj(&std::fs::read(fixtures().join("meshes/plane_uv.obj")).unwrap(), "plane_uv.obj").unwrap();
+    std::fs::write(dir.path().join("plane.ply"), ascii_ply(&obj)).unwrap();
+    // Binary, positions only: smooth normals, as the OBJ without normals gets.
+    let suz = load_obj(&std::fs::read(fixtures().join("meshes/suzanne.obj")).unwrap(), "suzanne.obj").unwrap();
+    std::fs::write(dir.path().join("suzanne.ply"), binary_ply(&suz)).unwrap();
+    let text = minimal("").replace(&fx("meshes/plane.obj"), "plane.ply") + "\n[[objects]]\nmesh = \"suzanne.ply\"\n";
+    let s = load_scene(&write(dir.path(), "p.toml", &text)).unwrap();
+    let (plane, suzanne) = (&s.asset.meshes[0], &s.asset.meshes[1]);
+    assert_eq!(plane.positions, obj.positions);
+    assert_eq!(plane.indices, obj.indices);
+    for (a, b) in plane.normals.iter().zip(&obj.normals) {
+        assert!((*a - *b).length() < 1e-6);
+    }
+    for (a, b) in plane.uvs.iter().zip(&obj.uvs) {
+        assert!((*a - *b).length() < 1e-6, "{a} against {b}");
+    }
+    assert_eq!((&suzanne.positions, &suzanne.indices, &suzanne.normals), (&suz.positions, &suz.indices, &suz.normals));
+    // A quad is two triangles (a fan); a bad index names the face.
+    let quad = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n\
+                element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n1 0 1\n0 0 1\n4 0 1 2 3\n";
+    std::fs::write(dir.path().join("quad.ply"), quad).unwrap();
+    let s =
+        load_scene(&write(dir.path(), "q.toml", &minimal("").replace(&fx("meshes/plane.obj"), "quad.ply"))).unwrap();
+    assert_eq!(s.asset.meshes[0].indices, [[0, 1, 2], [0, 2, 3]]);
+    std::fs::write(dir.path().join("bad.ply"), quad.replace("4 0 1 2 3", "3 0 1 9")).unwrap();
+    let e =
+        load_scene(&write(dir.path(), "b.toml", &minimal("").replace(&fx("meshes/plane.obj"), "bad.ply"))).unwrap_err();
+    assert!(e.to_string().contains("bad.ply") && e.to_string().contains("face 0"), "{e}");
+    std::fs::write(dir.path().join("cut.ply"), &binary_ply(&suz)[..4000]).unwrap();
+    let e =
+        load_scene(&write(dir.path(), "c.toml", &minimal("").replace(&fx("meshes/plane.obj"), "cut.ply"))).unwrap_err();
+    assert!(e.to_string().contains("cut.ply"), "{e}");
+}

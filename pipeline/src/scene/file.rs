@@ -276,7 +276,7 @@ pub struct KeyframeSection {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObjectSection {
-    /// `.obj`, `.gltf` or `.glb`, relative to the scene file.
+    /// `.obj`, `.ply`, `.gltf` or `.glb`, relative to the scene file.
     pub mesh: String,
     /// Material name; absent: the glTF's own or the default.
     pub material: Option<String>,

@@ -1,4 +1,5 @@
-//! Mesh loading: OBJ (`tobj`; glTF is in [`super::gltf`]), plus the normal
+//! Mesh loading: OBJ (`tobj`), PLY (`ply-rs-bw`; ASCII and binary; glTF is
+//! in [`super::gltf`]), plus the normal
 //! rules of DESIGN §2: the file's vertex normals; none → area-weighted
 //! smooth normals (welded by position, so UV seams do not crease);
 //! `face_normals` → flat.
@@ -109,6 +110,102 @@ pub fn load_obj(bytes: &[u8], file: &str) -> Result<Mesh, SceneError> {
     if !all_have_normals {
         mesh.normals = smooth_normals(&mesh.positions, &mesh.indices);
     }
+    Ok(mesh)
+}
+
+/// A PLY property as f64 (None for a list).
+fn ply_scalar(p: &ply_rs_bw::ply::Property) -> Option<f64> {
+    use ply_rs_bw::ply::Property as P;
+    Some(match p {
+        P::Char(v) => *v as f64,
+        P::UChar(v) => *v as f64,
+        P::Short(v) => *v as f64,
+        P::UShort(v) => *v as f64,
+        P::Int(v) => *v as f64,
+        P::UInt(v) => *v as f64,
+        P::Float(v) => *v as f64,
+        P::Double(v) => *v,
+        _ => return None,
+    })
+}
+
+/// A PLY list property as indices (None for a scalar or a negative index).
+fn ply_list(p: &ply_rs_bw::ply::Property) -> Option<Vec<u32>> {
+    use ply_rs_bw::ply::Property as P;
+    fn all<T: Copy + TryInto<u32>>(v: &[T]) -> Option<Vec<u32>> {
+        v.iter().map(|&x| x.try_into().ok()).collect()
+    }
+    match p {
+        P::ListChar(v) => all(v),
+        P::ListUChar(v) => all(v),
+        P::ListShort(v) => all(v),
+        P::ListUShort(v) => all(v),
+        P::ListInt(v) => all(v),
+        P::ListUInt(v) => all(v),
+        _ => None,
+    }
+}
+
+/// Loads a PLY (ASCII or binary) from bytes: `vertex` with x, y, z and
+/// optional nx, ny, nz and u, v (or s, t; v up, as OBJ's), `face` with
+/// `vertex_indices` (or `vertex_index`) lists, polygons split as fans.
+/// Without normals the mesh gets smooth ones, as an OBJ does.
+pub fn load_ply(bytes: &[u8], file: &str) -> Result<Mesh, SceneError> {
+    use ply_rs_bw::ply::DefaultElement;
+    let parser = ply_rs_bw::parser::Parser::<DefaultElement>::new();
+    let ply = parser
+        .read_ply(&mut std::io::Cursor::new(bytes))
+        .map_err(|e| SceneError::file(file, format!("cannot parse PLY: {e}")))?;
+    let vertices =
+        ply.payload.get("vertex").ok_or_else(|| SceneError::file(file, "the PLY has no `vertex` element"))?;
+    let faces = ply.payload.get("face").ok_or_else(|| SceneError::file(file, "the PLY has no `face` element"))?;
+    let get = |e: &DefaultElement, k: &str| e.get(k).and_then(ply_scalar);
+    let mut positions = Vec::with_capacity(vertices.len());
+    for (i, v) in vertices.iter().enumerate() {
+        let (Some(x), Some(y), Some(z)) = (get(v, "x"), get(v, "y"), get(v, "z")) else {
+            return Err(SceneError::file(file, format!("vertex {i} has no x, y and z")));
+        };
+        positions.push(Vec3::new(x as f32, y as f32, z as f32));
+    }
+    let normals: Option<Vec<Vec3>> = vertices
+        .iter()
+        .map(|v| {
+            Some(Vec3::new(get(v, "nx")? as f32, get(v, "ny")? as f32, get(v, "nz")? as f32).normalize_or(Vec3::Y))
+        })
+        .collect();
+    let uv_keys = [("u", "v"), ("s", "t"), ("texture_u", "texture_v")];
+    let uvs: Vec<Vec2> = uv_keys
+        .iter()
+        .find_map(|(ku, kv)| {
+            vertices
+                .iter()
+                .map(|v| Some(Vec2::new(get(v, ku)? as f32, 1.0 - get(v, kv)? as f32)))
+                .collect::<Option<Vec<_>>>()
+        })
+        .unwrap_or_default();
+    let mut indices = Vec::new();
+    for (f, face) in faces.iter().enumerate() {
+        let list =
+            face.get("vertex_indices").or_else(|| face.get("vertex_index")).and_then(ply_list).ok_or_else(|| {
+                SceneError::file(file, format!("face {f} has no vertex_indices list of non-negative integers"))
+            })?;
+        if list.len() < 3 {
+            return Err(SceneError::file(
+                file,
+                format!("face {f} has {} vertices: a face needs at least 3", list.len()),
+            ));
+        }
+        for k in 1..list.len() - 1 {
+            indices.push([list[0], list[k], list[k + 1]]);
+        }
+    }
+    let mut mesh =
+        Mesh { name: file.to_string(), positions, normals: vec![], uvs, indices, material: None, deform: None };
+    validate(&mesh, file)?;
+    mesh.normals = match normals {
+        Some(n) if !n.is_empty() => n,
+        _ => smooth_normals(&mesh.positions, &mesh.indices),
+    };
     Ok(mesh)
 }
 

@@ -636,6 +636,9 @@ fn load_object(
     let meshes = if lower.ends_with(".obj") {
         let bytes = cx.read(&key("mesh"), &o.mesh)?;
         vec![load_obj(&bytes, &described)?]
+    } else if lower.ends_with(".ply") {
+        let bytes = cx.read(&key("mesh"), &o.mesh)?;
+        vec![mesh::load_ply(&bytes, &described)?]
     } else if lower.ends_with(".gltf") || lower.ends_with(".glb") {
         let g = import_gltf(cx, &key("mesh"), &o.mesh)?;
         let speed = check_speed(cx, &key("animation_speed"), o.animation.is_some(), o.animation_speed)?;
@@ -652,7 +655,9 @@ fn load_object(
         asset.rigs.extend(loaded.rig);
         loaded.meshes
     } else {
-        return Err(cx.err(&key("mesh"), format!("\"{}\": unsupported mesh format (use .obj, .gltf or .glb)", o.mesh)));
+        return Err(
+            cx.err(&key("mesh"), format!("\"{}\": unsupported mesh format (use .obj, .ply, .gltf or .glb)", o.mesh))
+        );
     };
     for (mi, mut m) in meshes.into_iter().enumerate() {
         if o.face_normals {
