@@ -13,6 +13,43 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+/// The cache `--cache DIR` names; `auto`: the per-user one
+/// (`$XDG_CACHE_HOME/avis`, else `~/.cache/avis`).
+pub fn open_cache(dir: &Path) -> Result<DiskCache> {
+    let dir = if dir == Path::new("auto") {
+        avis_pipeline::cache::auto_dir().map_err(anyhow::Error::msg)?
+    } else {
+        dir.to_path_buf()
+    };
+    DiskCache::open(&dir).with_context(|| format!("--cache {}", dir.display()))
+}
+
+/// `avis cache info|clean`.
+pub fn cache(action: crate::CacheAction, dir: &Path, max: Option<&str>) -> Result<ExitCode> {
+    let cache = open_cache(dir)?;
+    let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+    match action {
+        crate::CacheAction::Info => {
+            let u = cache.usage().with_context(|| format!("reading {}", cache.dir().display()))?;
+            say!("{}: {} entries, {:.3} GiB ({} bytes)", cache.dir().display(), u.entries, gib(u.bytes), u.bytes)?;
+        }
+        crate::CacheAction::Clean => {
+            let max = max.map(avis_pipeline::cache::parse_size).transpose().map_err(anyhow::Error::msg)?.unwrap_or(0);
+            let r = cache.trim(max).with_context(|| format!("cleaning {}", cache.dir().display()))?;
+            let u = cache.usage()?;
+            say!(
+                "{}: removed {} entries ({:.3} GiB), {} left ({:.3} GiB)",
+                cache.dir().display(),
+                r.entries,
+                gib(r.bytes),
+                u.entries,
+                gib(u.bytes)
+            )?;
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 /// The `--set` overrides every loaded scene gets (set once, by `main`).
 static OVERRIDES: std::sync::OnceLock<Vec<avis_pipeline::scene::Override>> = std::sync::OnceLock::new();
 
@@ -185,9 +222,22 @@ pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
     let opts = PlanOptions { frames: Some(frames), quality: args.quality.clone(), no_shortcuts: args.no_shortcuts };
     let plan = make_plan(&scene, &opts)?;
     let mut exec = Executor::new(args.backend.into());
-    if let Some(dir) = &args.cache {
-        exec = exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);
+    let cache_max = args
+        .cache_max
+        .as_deref()
+        .map(avis_pipeline::cache::parse_size)
+        .transpose()
+        .map_err(|e| anyhow::anyhow!("--cache-max {e}"))?;
+    if cache_max.is_some() && args.cache.is_none() {
+        bail!("--cache-max caps a cache: give --cache DIR or --cache auto");
     }
+    let trim = match &args.cache {
+        Some(dir) => {
+            exec = exec.with_disk_cache(open_cache(dir)?);
+            cache_max.map(|m| (open_cache(dir), m))
+        }
+        None => None,
+    };
     if let Some(dir) = args.output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("-o {}: cannot create {}", args.output.display(), dir.display()))?;
@@ -304,6 +354,13 @@ pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
                 plan.frames.len(),
                 shared.get()
             );
+        }
+    }
+    if let Some((cache, max)) = trim {
+        let cache = cache?;
+        let r = cache.trim(max).with_context(|| format!("--cache-max: trimming {}", cache.dir().display()))?;
+        if !quiet && r.entries > 0 {
+            eprintln!("--cache-max: removed the {} least recently used entries ({} bytes)", r.entries, r.bytes);
         }
     }
     if !keep_all {
@@ -426,8 +483,7 @@ pub fn bench(args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
     }
     let mut reference_exec = Executor::new(BackendChoice::Cpu);
     if let Some(dir) = args.cache.as_deref() {
-        reference_exec =
-            reference_exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);
+        reference_exec = reference_exec.with_disk_cache(open_cache(dir)?);
     }
     if let Some(n) = args.corpus {
         return bench_corpus(args, n, &mut reference_exec, quiet);
@@ -916,7 +972,7 @@ pub fn reference(
     let (dag, id) = avis_stages::study::run::reference_dag(&scene, &req)?;
     let mut exec = Executor::new(BackendChoice::Cpu);
     if let Some(dir) = cache {
-        exec = exec.with_disk_cache(DiskCache::open(dir).with_context(|| format!("--cache {}", dir.display()))?);
+        exec = exec.with_disk_cache(open_cache(dir)?);
     }
     let progress = NodeProgress::new(quiet);
     let run = exec.run(&dag, &mut |e| progress.on_event(e));

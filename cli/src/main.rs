@@ -217,6 +217,19 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Show or trim the node cache (`--cache auto` by default).
+    #[command(after_help = "Examples:\n  avis cache info\n  avis cache clean --max 10G --cache /shared/avis-cache")]
+    Cache {
+        /// info: entries and size; clean: remove entries (all, or down to --max).
+        #[arg(value_enum)]
+        action: CacheAction,
+        /// The cache directory, or `auto`.
+        #[arg(long, default_value = "auto", value_name = "DIR|auto")]
+        cache: PathBuf,
+        /// clean: keep up to SIZE (e.g. 10G), removing the least recently used first.
+        #[arg(long, value_name = "SIZE")]
+        max: Option<String>,
+    },
     /// Print a shell completion script (bash, zsh or fish) on stdout.
     #[command(after_help = "Example:\n  avis completions bash > ~/.local/share/bash-completion/completions/avis")]
     Completions {
@@ -445,9 +458,12 @@ pub struct RenderArgs {
     /// Write every artifact and manifest.json into DIR.
     #[arg(long)]
     pub dump: Option<PathBuf>,
-    /// Reuse and store node outputs in DIR across runs.
-    #[arg(long)]
+    /// Reuse and store node outputs in DIR across runs (`auto`: $XDG_CACHE_HOME/avis).
+    #[arg(long, value_name = "DIR|auto")]
     pub cache: Option<PathBuf>,
+    /// After the run, trim the cache to SIZE (e.g. 10G), least recently used entries first.
+    #[arg(long, value_name = "SIZE")]
+    pub cache_max: Option<String>,
     /// Run every stage even where a planner rule would skip it (to measure what the rule costs in accuracy).
     #[arg(long)]
     pub no_shortcuts: bool,
@@ -477,6 +493,15 @@ pub struct OutputArgs {
     /// PNG outputs and previews: the tone map.
     #[arg(long, value_enum, default_value = "clamp")]
     pub tonemap: TonemapArg,
+}
+
+/// `avis cache` actions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum CacheAction {
+    /// Entries and bytes.
+    Info,
+    /// Remove entries.
+    Clean,
 }
 
 /// `--tonemap`.
@@ -581,6 +606,7 @@ fn main() -> ExitCode {
             };
             commands::compare(&image, &reference, &opts)
         }
+        Command::Cache { action, cache, max } => commands::cache(action, &cache, max.as_deref()),
         Command::Completions { shell } => {
             let mut cmd = <Cli as clap::CommandFactory>::command();
             clap_complete::generate(shell, &mut cmd, "avis", &mut std::io::stdout());

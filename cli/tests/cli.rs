@@ -752,3 +752,42 @@ fn inspect_without_a_display_keeps_the_dump_and_says_where() {
     assert!(Path::new(kept).join("manifest.json").exists(), "{t}");
     assert!(dir.path().join("out.exr").exists(), "the image is written too");
 }
+
+#[test]
+fn the_auto_cache_its_cap_and_the_cache_command() {
+    let dir = tempfile::tempdir().unwrap();
+    let xdg = dir.path().join("xdg");
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_avis"))
+            .args(args)
+            .current_dir(dir.path())
+            .env("XDG_RUNTIME_DIR", dir.path())
+            .env("XDG_CACHE_HOME", &xdg)
+            .output()
+            .unwrap()
+    };
+    let render = ["render", "--quality", "draft", "--size", "24x18", "--backend", "cpu", "-q", "--cache", "auto"];
+    let o = run(&render);
+    assert!(o.status.success(), "{}", text(&o));
+    let entries = std::fs::read_dir(xdg.join("avis")).unwrap().count();
+    assert!(entries > 5, "the auto cache is $XDG_CACHE_HOME/avis ({entries} entries)");
+    let o = run(&["cache", "info"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains(&format!("{entries} entries")), "{}", text(&o));
+    // A second run reads every node back.
+    let o = run(&[&render[..], &["-o", "again.exr"]].concat());
+    assert!(o.status.success());
+    // Capped: the least recently used go first, down to the cap.
+    let o = run(&["cache", "clean", "--max", "200K"]);
+    assert!(o.status.success() && text(&o).contains("removed"), "{}", text(&o));
+    let bytes: u64 = std::fs::read_dir(xdg.join("avis")).unwrap().map(|e| e.unwrap().metadata().unwrap().len()).sum();
+    assert!(bytes <= 200 << 10, "{bytes} bytes left");
+    let o = run(&[&render[..], &["--cache-max", "0"]].concat());
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(std::fs::read_dir(xdg.join("avis")).unwrap().count(), 0, "--cache-max 0 leaves nothing");
+    let o = run(&["render", "--cache-max", "1G"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("--cache"), "{}", text(&o));
+    let o = run(&["cache", "clean", "--max", "lots"]);
+    assert_eq!(o.status.code(), Some(2));
+}

@@ -158,7 +158,7 @@ fn encode_hdr(image: &Image) -> Result<Vec<u8>, String> {
     Ok(bytes)
 }
 
-/// The `avis` metadata of an EXR file written by [`write`], as its pairs.
+/// The `avis` metadata of an EXR file written by [`write()`], as its pairs.
 pub fn read_exr_metadata(bytes: &[u8]) -> Result<Vec<(String, String)>, String> {
     let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false)
         .map_err(|e| format!("cannot read OpenEXR header: {e}"))?;
