@@ -348,3 +348,54 @@ fn ply_meshes_load_as_the_same_geometry_from_obj() {
         load_scene(&write(dir.path(), "c.toml", &minimal("").replace(&fx("meshes/plane.obj"), "cut.ply"))).unwrap_err();
     assert!(e.to_string().contains("cut.ply"), "{e}");
 }
+
+#[test]
+fn obj_mtl_materials_apply_per_group_where_the_scene_gives_none() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = "mtllib parts.mtl\no left\nv 0 0 0\nv 1 0 0\nv 0 0 1\nusemtl red\nf 1 2 3\n\
+               o right\nv 2 0 0\nv 3 0 0\nv 2 0 1\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl shiny\nf 4/1 5/2 6/3\n";
+    let mtl = "newmtl red\nKd 0.8 0.1 0.1\nNs 100\n\nnewmtl shiny\nKd 0.2 0.2 0.2\nKs 0.5 0.5 0.5\nPr 0.3\nmap_Kd tex/t.png\n";
+    std::fs::create_dir_all(dir.path().join("m/tex")).unwrap();
+    std::fs::write(dir.path().join("m/parts.obj"), obj).unwrap();
+    std::fs::write(dir.path().join("m/parts.mtl"), mtl).unwrap();
+    std::fs::write(dir.path().join("m/tex/t.png"), image_png(&[255, 0, 0, 0, 255, 0])).unwrap();
+    let text = minimal("").replace(&fx("meshes/plane.obj"), "m/parts.obj");
+    let s = load_scene(&write(dir.path(), "s.toml", &text)).unwrap();
+    assert_eq!(s.asset.objects.len(), 2, "one object per group");
+    let mat = |k: usize| &s.asset.materials[s.asset.objects[k].material as usize];
+    match (mat(0), mat(1)) {
+        (
+            Material::Avis { diffuse: d0, alpha: a0, specular: s0, .. },
+            Material::Avis { diffuse: d1, alpha: a1, specular: s1, .. },
+        ) => {
+            use avis_pipeline::artifact::{ColorParam, ScalarParam};
+            assert_eq!(*d0, ColorParam::Constant([0.8, 0.1, 0.1]));
+            assert_eq!(*s0, ColorParam::Constant([0.0; 3]));
+            let ScalarParam::Constant(a0) = a0 else { panic!("constant α") };
+            assert!((a0 - (2.0f32 / 102.0).sqrt()).abs() < 1e-6, "α = √(2/(Ns + 2)): {a0}");
+            assert!(matches!(d1, ColorParam::Texture(_)), "map_Kd, relative to the OBJ");
+            assert_eq!(*s1, ColorParam::Constant([0.5; 3]));
+            let ScalarParam::Constant(a1) = a1 else { panic!("constant α") };
+            assert!((a1 - 0.09).abs() < 1e-6, "α = Pr²: {a1}");
+        }
+        m => panic!("avis materials expected, got {m:?}"),
+    }
+    // The same geometry as the OBJ loaded whole, group by group.
+    let whole = avis_pipeline::scene::load_obj(obj.as_bytes(), "parts.obj").unwrap();
+    let split: Vec<glam::Vec3> = s.asset.meshes.iter().flat_map(|m| m.positions.clone()).collect();
+    assert_eq!(split, whole.positions);
+    // The scene's material wins over the library's.
+    let named = load_scene(&write(
+        dir.path(),
+        "n.toml",
+        &minimal("material = \"m\"\n")
+            .replace(&fx("meshes/plane.obj"), "m/parts.obj")
+            .replace("[[objects]]", "[materials.m]\ndiffuse = 0.3\n\n[[objects]]"),
+    ))
+    .unwrap();
+    assert!(named.asset.objects.iter().all(|o| o.material == named.asset.objects[0].material));
+    // A missing library is not an error: the default material.
+    std::fs::remove_file(dir.path().join("m/parts.mtl")).unwrap();
+    let bare = load_scene(&write(dir.path(), "b.toml", &text)).unwrap();
+    assert_eq!(bare.asset.objects.len(), 1);
+}

@@ -66,51 +66,95 @@ pub fn flatten(mesh: &mut Mesh) {
     mesh.uvs = uvs;
 }
 
-/// Loads an OBJ from bytes (all models merged; materials ignored).
+/// Loads an OBJ from bytes, all models merged into one mesh, materials ignored.
 pub fn load_obj(bytes: &[u8], file: &str) -> Result<Mesh, SceneError> {
+    let (mut meshes, _) = load_obj_with(bytes, file, &|_| None)?;
+    Ok(meshes.remove(0))
+}
+
+/// An OBJ's meshes and its `.mtl` materials: with materials, one mesh per
+/// model (`o`/`g` group) carrying its material's index into the returned
+/// list; without, one mesh of all models. `read_mtl` reads a `mtllib`
+/// (relative to the OBJ); a library that cannot be read is a warning, not
+/// an error (the objects then take the scene's or the default material).
+pub fn load_obj_with(
+    bytes: &[u8],
+    file: &str,
+    read_mtl: &dyn Fn(&str) -> Option<Vec<u8>>,
+) -> Result<(Vec<Mesh>, Vec<tobj::Material>), SceneError> {
     let opts = tobj::LoadOptions { triangulate: true, single_index: true, ignore_points: true, ignore_lines: true };
     let mut reader = std::io::BufReader::new(bytes);
-    let (models, _) = tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
-        .map_err(|e| SceneError::file(file, format!("cannot parse OBJ: {e}")))?;
-    let mut mesh = Mesh {
-        name: file.to_string(),
-        positions: vec![],
-        normals: vec![],
-        uvs: vec![],
-        indices: vec![],
-        material: None,
-        deform: None,
+    let (models, materials) = tobj::load_obj_buf(&mut reader, &opts, |p| {
+        let rel = p.to_string_lossy();
+        let bytes = read_mtl(&rel).ok_or(tobj::LoadError::OpenFileFailed)?;
+        tobj::load_mtl_buf(&mut std::io::BufReader::new(&bytes[..]))
+    })
+    .map_err(|e| SceneError::file(file, format!("cannot parse OBJ: {e}")))?;
+    let materials = match materials {
+        Ok(m) => m,
+        Err(tobj::LoadError::OpenFileFailed) if bytes.windows(6).any(|w| w == b"mtllib") => {
+            tracing::warn!("{file}: its mtllib cannot be read: its objects take the scene's or the default material");
+            vec![]
+        }
+        Err(_) => vec![],
     };
-    let mut all_have_normals = true;
-    let mut all_have_uvs = true;
-    for m in &models {
-        let m = &m.mesh;
-        let base = mesh.positions.len() as u32;
-        let count = m.positions.len() / 3;
-        mesh.positions.extend(m.positions.chunks_exact(3).map(|p| Vec3::new(p[0], p[1], p[2])));
-        if m.normals.len() == m.positions.len() {
-            mesh.normals.extend(m.normals.chunks_exact(3).map(|n| Vec3::new(n[0], n[1], n[2]).normalize_or(Vec3::Y)));
-        } else {
-            all_have_normals = false;
+    let split = !materials.is_empty() && models.iter().any(|m| m.mesh.material_id.is_some());
+    let groups: Vec<Vec<&tobj::Model>> =
+        if split { models.iter().map(|m| vec![m]).collect() } else { vec![models.iter().collect()] };
+    let mut meshes = Vec::new();
+    for group in &groups {
+        let name = if split { format!("{file}#{}", group[0].name) } else { file.to_string() };
+        let mut mesh = Mesh {
+            name,
+            positions: vec![],
+            normals: vec![],
+            uvs: vec![],
+            indices: vec![],
+            material: None,
+            deform: None,
+        };
+        let mut all_have_normals = true;
+        let mut all_have_uvs = true;
+        for m in group {
+            let m = &m.mesh;
+            let base = mesh.positions.len() as u32;
+            let count = m.positions.len() / 3;
+            mesh.positions.extend(m.positions.chunks_exact(3).map(|p| Vec3::new(p[0], p[1], p[2])));
+            if m.normals.len() == m.positions.len() {
+                mesh.normals
+                    .extend(m.normals.chunks_exact(3).map(|n| Vec3::new(n[0], n[1], n[2]).normalize_or(Vec3::Y)));
+            } else {
+                all_have_normals = false;
+            }
+            if m.texcoords.len() / 2 == count {
+                // OBJ's v points up; avis textures have row 0 (v = 0) at the top.
+                mesh.uvs.extend(m.texcoords.chunks_exact(2).map(|t| Vec2::new(t[0], 1.0 - t[1])));
+            } else {
+                all_have_uvs = false;
+            }
+            for t in m.indices.chunks_exact(3) {
+                mesh.indices.push([t[0] + base, t[1] + base, t[2] + base]);
+            }
         }
-        if m.texcoords.len() / 2 == count {
-            // OBJ's v points up; avis textures have row 0 (v = 0) at the top.
-            mesh.uvs.extend(m.texcoords.chunks_exact(2).map(|t| Vec2::new(t[0], 1.0 - t[1])));
-        } else {
-            all_have_uvs = false;
+        if split {
+            mesh.material = group[0].mesh.material_id.filter(|&i| i < materials.len()).map(|i| i as u32);
         }
-        for t in m.indices.chunks_exact(3) {
-            mesh.indices.push([t[0] + base, t[1] + base, t[2] + base]);
+        if !all_have_uvs {
+            mesh.uvs.clear();
         }
+        if mesh.indices.is_empty() && split && groups.len() > 1 {
+            continue; // a group of points or lines only
+        }
+        validate(&mesh, file)?;
+        if !all_have_normals {
+            mesh.normals = smooth_normals(&mesh.positions, &mesh.indices);
+        }
+        meshes.push(mesh);
     }
-    if !all_have_uvs {
-        mesh.uvs.clear();
+    if meshes.is_empty() {
+        return Err(SceneError::file(file, "the mesh has no triangles"));
     }
-    validate(&mesh, file)?;
-    if !all_have_normals {
-        mesh.normals = smooth_normals(&mesh.positions, &mesh.indices);
-    }
-    Ok(mesh)
+    Ok((meshes, materials))
 }
 
 /// A PLY property as f64 (None for a list).

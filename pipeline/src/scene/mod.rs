@@ -635,7 +635,21 @@ fn load_object(
     }
     let meshes = if lower.ends_with(".obj") {
         let bytes = cx.read(&key("mesh"), &o.mesh)?;
-        vec![load_obj(&bytes, &described)?]
+        // A mtllib and its textures are relative to the OBJ.
+        let dir = Path::new(&o.mesh).parent().map(Path::to_path_buf).unwrap_or_default();
+        let beside = |rel: &str| dir.join(rel).to_string_lossy().into_owned();
+        let read_mtl = |rel: &str| cx.res.read(&beside(rel)).ok();
+        let (mut meshes, mtls) = mesh::load_obj_with(&bytes, &described, &read_mtl)?;
+        let base = asset.materials.len() as u32;
+        let mut cache = HashMap::new();
+        for m in &mtls {
+            let mat = mtl_material(cx, &key("mesh"), &described, m, &beside, &mut asset.textures, &mut cache)?;
+            asset.materials.push(mat);
+        }
+        for m in &mut meshes {
+            m.material = m.material.map(|i| base + i);
+        }
+        meshes
     } else if lower.ends_with(".ply") {
         let bytes = cx.read(&key("mesh"), &o.mesh)?;
         vec![mesh::load_ply(&bytes, &described)?]
@@ -687,6 +701,42 @@ fn load_object(
         asset.meshes.push(m);
     }
     Ok(())
+}
+
+/// An OBJ `.mtl` material as avis's (README "Meshes"): Kd → ρd, Ks → ρs
+/// (each clamped to [0, 1]), α = Pr² from a PBR roughness `Pr`, else
+/// √(2 / (Ns + 2)) from the Phong exponent `Ns` (the Beckmann–Phong
+/// correspondence), else 0.5, clamped to avis's α range; `map_Kd` (relative
+/// to the OBJ) → an sRGB diffuse texture; no Fresnel.
+fn mtl_material(
+    cx: &Ctx<'_>,
+    key: &str,
+    file: &str,
+    m: &tobj::Material,
+    beside: &dyn Fn(&str) -> String,
+    textures: &mut Vec<Texture>,
+    cache: &mut HashMap<(String, bool), u32>,
+) -> Result<Material, SceneError> {
+    let rgb =
+        |c: Option<[f32; 3]>, d: f32| c.unwrap_or([d; 3]).map(|x| if x.is_finite() { x.clamp(0.0, 1.0) } else { d });
+    let roughness = m.unknown_param.get("Pr").and_then(|v| v.trim().parse::<f32>().ok()).filter(|r| r.is_finite());
+    let alpha = match (roughness, m.shininess.filter(|n| n.is_finite() && *n >= 0.0)) {
+        (Some(r), _) => r * r,
+        (None, Some(ns)) => (2.0 / (ns + 2.0)).sqrt(),
+        (None, None) => 0.5,
+    }
+    .clamp(crate::artifact::ALPHA_RANGE.0, crate::artifact::ALPHA_RANGE.1);
+    let diffuse = match &m.diffuse_texture {
+        Some(t) => ColorParam::Texture(load_texture(cx, key, &beside(t), true, textures, cache)?),
+        None => ColorParam::Constant(rgb(m.diffuse, 0.5)),
+    };
+    Ok(Material::Avis {
+        name: format!("{file}#{}", m.name),
+        diffuse,
+        specular: ColorParam::Constant(rgb(m.specular, 0.0)),
+        alpha: ScalarParam::Constant(alpha),
+        fresnel: Fresnel::None,
+    })
 }
 
 fn gltf_texture(img: &::gltf::image::Data, name: String, srgb: bool) -> Result<Texture, String> {
