@@ -170,16 +170,6 @@ fn write_output(
     Ok(())
 }
 
-/// The digest of the scene a DAG renders (its `scene` source), for metadata.
-fn scene_digest(dag: &avis_pipeline::dag::Dag) -> String {
-    dag.find("scene")
-        .and_then(|id| match &dag.nodes()[id].op {
-            avis_pipeline::dag::NodeOp::Source { artifact, .. } => avis_pipeline::codec::digest_of(artifact).ok(),
-            _ => None,
-        })
-        .map_or_else(String::new, |d| d.hex())
-}
-
 /// `avis render`: frames are written as each is done, and (without
 /// `--dump` or `--inspect`) every artifact is dropped once nothing later
 /// reads it.
@@ -250,7 +240,7 @@ pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
     let shared = std::cell::Cell::new(0.0f64);
     let targets: Vec<usize> = plan.frames.iter().map(|f| f.image).collect();
     let names = selected.len();
-    let digest = scene_digest(&plan.dag);
+    let digest = scene.content_digest().hex();
     let preset = plan.quality.preset.clone();
     let seed = plan.quality.seed;
     let mut sink = |id: usize, a: &avis_pipeline::AnyArtifact| -> std::result::Result<(), String> {
@@ -984,7 +974,7 @@ pub fn reference(
     };
     let metadata = vec![
         ("avis_version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
-        ("scene".to_string(), scene_digest(&dag)),
+        ("scene".to_string(), scene.content_digest().hex()),
         ("preset".to_string(), "reference".to_string()),
         ("frame".to_string(), frame.to_string()),
         ("seed".to_string(), seed.to_string()),

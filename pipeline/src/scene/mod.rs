@@ -141,6 +141,35 @@ impl Scene {
         posed
     }
 
+    /// A digest of what the scene renders — its assets, map texels,
+    /// settings and camera — with every name and path left out, so that
+    /// the same scene read from another folder or machine has the same
+    /// digest (the EXR metadata of shards compared byte for byte).
+    pub fn content_digest(&self) -> crate::Digest {
+        let mut asset = self.asset.clone();
+        asset.meshes.iter_mut().for_each(|m| m.name.clear());
+        asset.objects.iter_mut().for_each(|o| o.name.clear());
+        asset.textures.iter_mut().for_each(|t| t.name.clear());
+        asset.rigs.iter_mut().for_each(|r| r.file.clear());
+        for m in &mut asset.materials {
+            match m {
+                Material::Avis { name, .. } | Material::MetallicRoughness { name, .. } => name.clear(),
+            }
+        }
+        let mut env = self.environment.clone();
+        env.source.clear();
+        let mut camera = self.camera.clone();
+        if let Some(g) = camera.gltf.as_mut() {
+            g.rig.file.clear();
+        }
+        let part = |a: crate::AnyArtifact| crate::codec::digest_of(&a).unwrap_or_default();
+        let mut b = crate::digest::DigestBuilder::new("avis.scene-content.v1");
+        b.digest(&part(crate::AnyArtifact::SceneAsset(asset)))
+            .digest(&part(crate::AnyArtifact::EnvironmentMap(env)))
+            .str(&format!("{:?}|{:?}|{camera:?}|{:?}", self.render, self.quality, self.environment_keys));
+        b.finish()
+    }
+
     /// Whether any object moves or deforms (keyframes, or a glTF clip).
     pub fn is_animated(&self) -> bool {
         self.asset.objects.iter().any(|o| pose::is_animated(&self.asset, o))
