@@ -15,9 +15,24 @@ pub struct RgbaF32 {
     pub pixels: Vec<[f32; 4]>,
 }
 
+/// Most pixels an OpenEXR layer may declare (8192 × 4096; RGBA f32: 512 MiB):
+/// checked from the header before the decoder allocates anything, so a
+/// corrupt size field cannot claim gigabytes.
+pub const MAX_EXR_PIXELS: u64 = 8192 * 4096;
+
 /// Decodes the first RGB(A) layer of an OpenEXR file held in memory.
 pub fn decode_exr(bytes: &[u8]) -> Result<RgbaF32, String> {
     use exr::prelude::*;
+    let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false)
+        .map_err(|e| format!("cannot decode OpenEXR: {e}"))?;
+    for h in &meta.headers {
+        let (w, ht) = (h.layer_size.width() as u64, h.layer_size.height() as u64);
+        if w.saturating_mul(ht) > MAX_EXR_PIXELS {
+            return Err(format!(
+                "OpenEXR layer of {w} × {ht} pixels: more than avis reads ({MAX_EXR_PIXELS} pixels; a corrupt size field?)"
+            ));
+        }
+    }
     let image = read()
         .no_deep_data()
         .largest_resolution_level()

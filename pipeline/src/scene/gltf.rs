@@ -40,10 +40,13 @@ pub struct GltfFile {
 /// relative buffers resolve). An `extensionsRequired` avis does not
 /// implement is named in the error.
 pub fn import(bytes: &[u8], path: Option<&std::path::Path>, file: &str) -> Result<GltfFile, SceneError> {
-    let imported = match path {
+    let imported = super::contain::contain(|| match path {
         Some(p) => gltf::import(p),
         None => gltf::import_slice(bytes),
-    };
+    })
+    .map_err(|m| {
+        SceneError::file(file, format!("cannot load glTF (the decoder failed: {m}): the file is malformed"))
+    })?;
     match imported {
         Ok((doc, buffers, images)) => Ok(GltfFile { doc, buffers, images }),
         Err(e) => {
@@ -97,6 +100,20 @@ pub struct Loaded {
 /// [`Deform`] (index `rig_index` into the scene's rigs) and the rig plays
 /// the clip at `speed`; without, they are posed once at the rest pose.
 pub fn load(
+    g: &GltfFile,
+    file: &str,
+    material_base: u32,
+    clip: Option<(&ClipRef, f32)>,
+    rig_index: u32,
+    push_texture: &mut dyn FnMut(&gltf::image::Data, String, bool) -> Result<u32, SceneError>,
+) -> Result<Loaded, SceneError> {
+    // The gltf crate's readers panic on some malformed files: contained.
+    super::contain::contain(|| load_unguarded(g, file, material_base, clip, rig_index, push_texture)).map_err(|m| {
+        SceneError::file(file, format!("cannot read glTF (the decoder failed: {m}): the file is malformed"))
+    })?
+}
+
+fn load_unguarded(
     g: &GltfFile,
     file: &str,
     material_base: u32,
@@ -274,6 +291,23 @@ fn load_clip(g: &GltfFile, file: &str, rig: &Rig, c: &ClipRef, speed: f32) -> Re
         SceneError::file(file, format!("no {what}: {}", clip_names(g)))
     })?;
     let name = anim.name().map(str::to_string).unwrap_or_else(|| format!("animation {}", anim.index()));
+    // The gltf crate does not check a channel's target node and sampler
+    // indices (and panics on a bad one): check them in the JSON first.
+    let raw = &g.doc.as_json().animations[anim.index()];
+    for (ci, c) in raw.channels.iter().enumerate() {
+        if c.target.node.value() >= g.doc.nodes().len() || c.sampler.value() >= raw.samplers.len() {
+            return Err(SceneError::file(
+                file,
+                format!(
+                    "{name}, channel {ci}: target node {} or sampler {} does not exist ({} nodes, {} samplers)",
+                    c.target.node.value(),
+                    c.sampler.value(),
+                    g.doc.nodes().len(),
+                    raw.samplers.len()
+                ),
+            ));
+        }
+    }
     let mut channels = Vec::new();
     let mut duration = 0.0f32;
     for (ci, ch) in anim.channels().enumerate() {
@@ -496,6 +530,17 @@ impl GltfCamera {
 
 /// The camera of node `node_name` in `g`.
 pub fn load_camera(
+    g: &GltfFile,
+    file: &str,
+    node_name: &str,
+    clip: Option<(&ClipRef, f32)>,
+) -> Result<GltfCamera, SceneError> {
+    super::contain::contain(|| load_camera_unguarded(g, file, node_name, clip)).map_err(|m| {
+        SceneError::file(file, format!("cannot read glTF (the decoder failed: {m}): the file is malformed"))
+    })?
+}
+
+fn load_camera_unguarded(
     g: &GltfFile,
     file: &str,
     node_name: &str,

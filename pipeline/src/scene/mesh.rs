@@ -82,6 +82,7 @@ pub fn load_obj_with(
     file: &str,
     read_mtl: &dyn Fn(&str) -> Option<Vec<u8>>,
 ) -> Result<(Vec<Mesh>, Vec<tobj::Material>), SceneError> {
+    check_obj_indices(bytes, file)?;
     let opts = tobj::LoadOptions { triangulate: true, single_index: true, ignore_points: true, ignore_lines: true };
     let mut reader = std::io::BufReader::new(bytes);
     let (models, materials) = tobj::load_obj_buf(&mut reader, &opts, |p| {
@@ -155,6 +156,47 @@ pub fn load_obj_with(
         return Err(SceneError::file(file, "the mesh has no triangles"));
     }
     Ok((meshes, materials))
+}
+
+/// Rejects a face (or line, point) index that names no element: 0, past
+/// the file's line count, or a relative (negative) one reaching before the
+/// first `v`, `vt` or `vn` read so far. tobj resolves such indices with
+/// unchecked arithmetic (`len - 3` with no texture coordinates yet, then
+/// `vt * 2 + 1`), which overflows: a panic in debug builds, a wrapped index
+/// in release.
+fn check_obj_indices(bytes: &[u8], file: &str) -> Result<(), SceneError> {
+    let text = String::from_utf8_lossy(bytes);
+    let lines = text.lines().count() as u64 + 1;
+    let mut seen = [0u64; 3]; // v, vt, vn so far
+    for (n, line) in text.lines().enumerate() {
+        let mut tokens = line.split_whitespace();
+        match tokens.next() {
+            Some("v") => seen[0] += 1,
+            Some("vt") => seen[1] += 1,
+            Some("vn") => seen[2] += 1,
+            Some("f" | "l" | "p") => {
+                for t in tokens {
+                    for (kind, part) in t.split('/').enumerate().take(3) {
+                        if part.is_empty() {
+                            continue;
+                        }
+                        let ok = part.parse::<i64>().is_ok_and(|i| {
+                            i != 0 && i.unsigned_abs() <= lines && (i > 0 || i.unsigned_abs() <= seen[kind])
+                        });
+                        if !ok {
+                            let what = ["vertex", "texture coordinate", "normal"][kind];
+                            return Err(SceneError::file(
+                                file,
+                                format!("line {}: {what} index `{part}` names no {what} of the file", n + 1),
+                            ));
+                        }
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(())
 }
 
 /// A PLY property as f64 (None for a list).

@@ -8,6 +8,7 @@
 //! scene file, the line and key.
 
 mod camera;
+pub mod contain;
 mod envmap;
 mod error;
 mod file;
@@ -22,7 +23,7 @@ pub use camera::{CameraKey, CameraSettings};
 pub use envmap::load_environment;
 pub use error::SceneError;
 pub use file::{QualityOverrides, SceneFile};
-pub use mesh::{load_obj, smooth_normals};
+pub use mesh::{load_obj, load_obj_with, load_ply, smooth_normals};
 pub use overrides::Override;
 pub use resources::{EmbeddedResources, FsResources, Resources};
 
