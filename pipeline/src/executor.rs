@@ -66,6 +66,8 @@ pub enum Event<'a> {
         index: usize,
         /// Total nodes.
         total: usize,
+        /// Its progress, where the stage reports one (the reference's pixels).
+        progress: &'a Arc<crate::stage::Progress>,
     },
     /// A node finished.
     Finished(&'a NodeReport),
@@ -248,7 +250,8 @@ impl Executor {
         let mut reports = Vec::with_capacity(total);
         for (index, &id) in order.iter().enumerate() {
             let node = &dag.nodes()[id];
-            observer(Event::Started { name: &node.name, index, total });
+            let progress = Arc::new(crate::stage::Progress::default());
+            observer(Event::Started { name: &node.name, index, total, progress: &progress });
             let start = Instant::now();
             let codec_err = |source| ExecError::Codec { node: node.name.clone(), source };
             let (report, artifact) = match &node.op {
@@ -291,7 +294,7 @@ impl Executor {
                                 })
                                 .collect();
                             let inputs = Inputs::new(stage.name(), stage.inputs(), values);
-                            let ctx = RunContext::default();
+                            let ctx = RunContext::with_progress(progress.clone());
                             let out = stage
                                 .run(backend, &inputs, &ctx)
                                 .map_err(|source| ExecError::Stage { node: node.name.clone(), source })?;

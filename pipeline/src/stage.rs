@@ -143,14 +143,52 @@ impl<'a> Inputs<'a> {
     }
 }
 
+/// How far a running stage is: units done of a total, set from any thread
+/// (a long stage such as the reference reports its pixels), read by a
+/// progress display on another.
+#[derive(Default, Debug)]
+pub struct Progress {
+    done: std::sync::atomic::AtomicU64,
+    total: std::sync::atomic::AtomicU64,
+}
+
+impl Progress {
+    /// Sets the total (0: unknown) and restarts the count.
+    pub fn start(&self, total: u64) {
+        self.done.store(0, std::sync::atomic::Ordering::Relaxed);
+        self.total.store(total, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// Adds `n` units done.
+    pub fn add(&self, n: u64) {
+        self.done.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// (done, total); total 0 while unknown.
+    pub fn get(&self) -> (u64, u64) {
+        (self.done.load(std::sync::atomic::Ordering::Relaxed), self.total.load(std::sync::atomic::Ordering::Relaxed))
+    }
+}
+
 /// Per-run side channel: counters a stage reports (rays cast, points shaded)
-/// that end up in the manifest and the benchmark tables.
+/// that end up in the manifest and the benchmark tables, and its progress.
 #[derive(Default)]
 pub struct RunContext {
     stats: Mutex<Vec<(String, f64)>>,
+    progress: std::sync::Arc<Progress>,
 }
 
 impl RunContext {
+    /// A context whose progress a display reads.
+    pub fn with_progress(progress: std::sync::Arc<Progress>) -> Self {
+        RunContext { stats: Mutex::default(), progress }
+    }
+
+    /// The stage's progress counter.
+    pub fn progress(&self) -> &Progress {
+        &self.progress
+    }
+
     /// Records a named figure (summed if recorded twice).
     pub fn record(&self, name: &str, value: f64) {
         let mut s = self.stats.lock().unwrap_or_else(|p| p.into_inner());

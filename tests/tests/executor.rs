@@ -276,3 +276,29 @@ fn concurrent_atomic_writes_of_one_path_never_mix() {
     let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
     assert_eq!(left.len(), 1, "no temporary file is left");
 }
+
+#[test]
+fn the_reference_reports_its_pixels_as_it_goes() {
+    let mut scene = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/default.toml")).unwrap();
+    scene.render.width = 12;
+    scene.render.height = 9;
+    let req = avis_stages::study::ReferenceRequest {
+        frame: 0,
+        quality: Some("draft"),
+        spp: 2,
+        seed: 1,
+        switches: Default::default(),
+    };
+    let (dag, id) = avis_stages::study::run::reference_dag(&scene, &req).unwrap();
+    let mut seen = None;
+    Executor::new(BackendChoice::Cpu)
+        .run(&dag, &mut |e| {
+            if let avis_pipeline::executor::Event::Started { index, progress, .. } = e
+                && dag.nodes()[id].name == dag.nodes()[index].name
+            {
+                seen = Some(progress.clone());
+            }
+        })
+        .unwrap();
+    assert_eq!(seen.expect("the reference node started").get(), (108, 108), "every pixel counted, of 12 × 9");
+}

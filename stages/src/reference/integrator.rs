@@ -280,6 +280,18 @@ pub fn render(
     p: &ReferenceParams,
     approx: Approximations<'_>,
 ) -> Image {
+    render_reporting(scene, camera, env, p, approx, &avis_pipeline::stage::Progress::default())
+}
+
+/// [`render`], counting finished pixels in `progress` (for a bar with an ETA).
+pub fn render_reporting(
+    scene: &PosedScene,
+    camera: &Camera,
+    env: &EnvironmentMap,
+    p: &ReferenceParams,
+    approx: Approximations<'_>,
+    progress: &avis_pipeline::stage::Progress,
+) -> Image {
     let t = &scene.environment;
     let lobes: Vec<(DVec3, f64, [f64; 3])> = approx
         .lighting
@@ -315,6 +327,7 @@ pub fn render(
         shadows: p.visibility != super::VisibilityMode::None,
     };
     let (w, h) = (camera.width, camera.height);
+    progress.start(w as u64 * h as u64);
     let k = (p.spp as f64).sqrt().ceil() as u32;
     let pixels = (0..w * h)
         .into_par_iter()
@@ -338,6 +351,7 @@ pub fn render(
                     acc[c] += l[c];
                 }
             }
+            progress.add(1);
             acc.map(|c| (c / p.spp as f64) as f32)
         })
         .collect();

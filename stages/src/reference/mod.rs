@@ -181,7 +181,7 @@ impl Stage for Reference {
                 VisibilityMode::Exact | VisibilityMode::None => None,
             },
         };
-        let img = render(scene, camera, env, p, approx);
+        let img = integrator::render_reporting(scene, camera, env, p, approx, ctx.progress());
         ctx.record("paths", (camera.width as u64 * camera.height as u64 * p.spp as u64) as f64);
         Ok(img)
     }
