@@ -481,7 +481,10 @@ pub fn bench(args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
     let scene = resize(load(args.scene.as_deref())?, args.size.as_deref())?;
     let r = bench_scene(&scene, args.scene.as_deref(), args, args.presets_only, &mut reference_exec, quiet)?;
     report::write_all(&r, &args.output).map_err(anyhow::Error::msg)?;
-    if !quiet {
+    if args.json {
+        // The report bench.json holds, as one object on stdout.
+        say!("{}", serde_json::to_string(&r).context("the bench report as JSON")?)?;
+    } else if !quiet {
         say!("{}", report::markdown(&r))?;
         eprintln!("wrote bench.csv, bench.json, bench.md, bench.png, bench.svg to {}", args.output.display());
     }
@@ -595,7 +598,9 @@ fn bench_corpus(args: &BenchArgs, n: u64, reference_exec: &mut Executor, quiet: 
         study.scenes.push(corpus::CorpusScene { seed, report: r });
         corpus::write_all(&study, out).map_err(anyhow::Error::msg)?;
     }
-    if !quiet {
+    if args.json {
+        say!("{}", serde_json::to_string(&study).context("the corpus study as JSON")?)?;
+    } else if !quiet {
         say!("{}", corpus::markdown(&study))?;
         eprintln!("wrote corpus.json and corpus.md to {} (each scene's bench in its NN/)", out.display());
     }

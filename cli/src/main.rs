@@ -373,6 +373,9 @@ pub struct BenchArgs {
     /// Scene file (TOML); none: the built-in default scene.
     #[arg(conflicts_with = "corpus")]
     pub scene: Option<PathBuf>,
+    /// Print the report (bench.json's, or corpus.json's) as one JSON object on stdout instead of Markdown.
+    #[arg(long)]
+    pub json: bool,
     /// Bench the presets on the first N generated scenes (`avis gen-scene` seeds 0 to N − 1, at 256x256 and
     /// aa 4 unless --size and --aa say otherwise): each scene's bench in OUTPUT/NN/, every preset's median
     /// and worst in OUTPUT/corpus.md and corpus.json.

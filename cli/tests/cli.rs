@@ -114,10 +114,16 @@ fn bench_writes_its_table_chart_and_data() {
             "cpu",
             "--repeat",
             "2",
+            "--json",
         ],
         dir.path(),
     );
     assert!(o.status.success(), "{}", text(&o));
+    // --json: the report bench.json holds, as one object on stdout.
+    let printed: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object on stdout");
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("b/bench.json")).unwrap()).unwrap();
+    assert_eq!(printed, written);
     let csv = std::fs::read_to_string(dir.path().join("b/bench.csv")).unwrap();
     assert_eq!(csv.lines().count(), 5, "header and four presets: {csv}");
     assert!(csv.lines().skip(1).all(|l| l.starts_with("preset,")));
