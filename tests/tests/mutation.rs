@@ -347,6 +347,7 @@ fn the_inputs_that_found_defects_are_clear_errors() {
         ("gltf_channel_target_past_nodes.gltf", gltf),
         ("gltf_validation_index_panic.gltf", gltf),
         ("gltf_invalid_target_path.gltf", gltf),
+        ("gltf_node_cycle.glb", gltf),
     ] {
         let bytes = std::fs::read(dir.join(file)).unwrap();
         let r = std::panic::catch_unwind(|| load(&bytes, &dir.join(file)));

@@ -217,10 +217,28 @@ fn load_materials(
 
 /// The file's node hierarchy and skins (no clip yet).
 fn rig_of(g: &GltfFile, file: &str) -> Result<Rig, SceneError> {
-    let mut parent = vec![ROOT; g.doc.nodes().len()];
+    let count = g.doc.nodes().len();
+    let mut parent = vec![ROOT; count];
     for n in g.doc.nodes() {
         for c in n.children() {
+            if parent[c.index()] != ROOT || c.index() == n.index() {
+                return Err(SceneError::file(
+                    file,
+                    format!("node {} has two parents (or is its own child): glTF nodes form a tree", c.index()),
+                ));
+            }
             parent[c.index()] = n.index() as u32;
+        }
+    }
+    // A cycle has no root: walking up from any of its nodes never ends.
+    for start in 0..count {
+        let (mut at, mut steps) = (start, 0);
+        while parent[at] != ROOT {
+            at = parent[at] as usize;
+            steps += 1;
+            if steps > count {
+                return Err(SceneError::file(file, format!("the node hierarchy has a cycle through node {start}")));
+            }
         }
     }
     let nodes = g
