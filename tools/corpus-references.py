@@ -6,7 +6,7 @@ assets named in fixtures/, not copied), `avis export-mitsuba` exports it, and
 Mitsuba 3 renders it as two independent halves of --spp paths per pixel each
 (in passes of at most --pass-spp). ref.exr is the halves' mean; noise.exr is
 half their difference, whose RMS over the reference's mean is the mean's own
-noise (DESIGN section 8's metric). manifest.json records every setting, each
+noise (ARCHITECTURE §8's metric). manifest.json records every setting, each
 scene's noise and Mitsuba's time.
 
 A glint of a small bright light in a glossy object is a few pixels hundreds

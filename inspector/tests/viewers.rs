@@ -236,7 +236,7 @@ fn image_difference_against_another_image_of_the_dump() {
     }
     let (art, header) = avis_pipeline::codec::read_file(&dir.join("shading.avis")).unwrap();
     let avis_pipeline::AnyArtifact::Image(mut img) = art else { panic!("image") };
-    // x = r / 1.1 everywhere: the RMSE is (1 − 1/1.1) · RMS(r), divided by mean(r) (DESIGN §8).
+    // x = r / 1.1 everywhere: the RMSE is (1 − 1/1.1) · RMS(r), divided by mean(r) (ARCHITECTURE §8).
     let values: Vec<f64> = img.pixels.iter().flatten().map(|&c| 1.1 * c as f64).collect();
     let mean = values.iter().sum::<f64>() / values.len() as f64;
     let rms = (values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64).sqrt();

@@ -119,7 +119,7 @@ pub fn read_image_exr(path: &Path) -> Result<Image, String> {
     Ok(Image { width: img.width, height: img.height, pixels: img.pixels.iter().map(|p| [p[0], p[1], p[2]]).collect() })
 }
 
-/// Writes an 8-bit sRGB PNG preview (exposure, sRGB transfer, clamp; DESIGN §8).
+/// Writes an 8-bit sRGB PNG preview (exposure, sRGB transfer, clamp; ARCHITECTURE §8).
 pub fn write_png(path: &Path, image: &Image, exposure: f32) -> Result<(), String> {
     let data = image.to_srgb8(exposure);
     write_png_rgb8(path, image.width, image.height, &data)

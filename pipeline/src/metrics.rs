@@ -1,4 +1,4 @@
-//! Image error metrics of the accuracy study (DESIGN §8, "how we measure"):
+//! Image error metrics of the accuracy study (ARCHITECTURE §8, "how we measure"):
 //! the global relative RMSE (divided by the reference's mean), per-pixel
 //! relative error percentiles, the bias (whether an approximation darkens
 //! or brightens) and the outlier count, over all pixels or a mask (e.g. the
@@ -13,7 +13,7 @@ pub struct ErrorMetrics {
     /// Pixels compared.
     pub pixels: usize,
     /// √(mean (x − r)²) / mean(r) over pixels and RGB channels: the global
-    /// relative RMSE of DESIGN §8. Divided by the reference's mean, not its
+    /// relative RMSE of ARCHITECTURE §8. Divided by the reference's mean, not its
     /// RMS: the RMS form reads about 0.7 × as much on typical scenes (bench
     /// reports written before this change hold that form; their `metric`
     /// says so).
@@ -32,7 +32,7 @@ pub struct ErrorMetrics {
     pub bias: Option<f64>,
     /// Pixels whose mean over channels is under ½ or over 2 × the
     /// reference's, counted where the reference's exceeds
-    /// [`OUTLIER_FLOOR`] × its mean (DESIGN §8): isolated black or blown
+    /// [`OUTLIER_FLOOR`] × its mean (ARCHITECTURE §8): isolated black or blown
     /// pixels that an RMSE averages away. None in reports written before
     /// it was measured.
     #[serde(default)]
@@ -52,7 +52,7 @@ impl ErrorMetrics {
 }
 
 /// Which reference pixels can hold an outlier: those whose mean over
-/// channels exceeds this fraction of the reference's mean (DESIGN §8), so
+/// channels exceeds this fraction of the reference's mean (ARCHITECTURE §8), so
 /// that noise in near-black pixels is not counted.
 pub const OUTLIER_FLOOR: f64 = 0.1;
 
@@ -170,7 +170,7 @@ mod tests {
         assert_eq!(ErrorMetrics::default().bias_text(), "–", "a report from before the bias");
     }
 
-    /// DESIGN §8 divides by the reference's mean, not its RMS: on a
+    /// ARCHITECTURE §8 divides by the reference's mean, not its RMS: on a
     /// reference of 1 and 3 with an error of 1 on the second pixel, the
     /// RMSE is √(½), the mean 2 (the RMS form would divide by √5).
     #[test]

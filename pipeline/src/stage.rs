@@ -1,4 +1,4 @@
-//! The stage contract (DESIGN §4): a name, a version, typed params, typed
+//! The stage contract (ARCHITECTURE §4): a name, a version, typed params, typed
 //! input slots and output, `run_cpu` always and `run_gpu` where a GPU twin
 //! exists. Like a Falcor pass, a stage declares its inputs and output; the
 //! DAG wires them and the executor, the dumps and the inspector need nothing

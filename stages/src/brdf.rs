@@ -1,4 +1,4 @@
-//! The one BRDF of DESIGN §2, exactly, in f64: Lambert plus GGX with
+//! The one BRDF of ARCHITECTURE §2, exactly, in f64: Lambert plus GGX with
 //! uncorrelated Smith G1 in its stable form, S = ρs or Schlick.
 //!
 //! Local frame: n = +Z. All functions return 0 where n·ωi ≤ 0 or n·ωo ≤ 0.
@@ -37,7 +37,7 @@ pub fn schlick(rho_s: f64, h_dot_wi: f64) -> f64 {
     rho_s + (1.0 - rho_s) * (1.0 - h_dot_wi.clamp(0.0, 1.0)).powi(5)
 }
 
-/// f(ωi, ωo) per channel (DESIGN §2).
+/// f(ωi, ωo) per channel (ARCHITECTURE §2).
 pub fn eval(p: &BrdfParams, wi: DVec3, wo: DVec3) -> [f64; 3] {
     if wi.z <= 0.0 || wo.z <= 0.0 {
         return [0.0; 3];

@@ -1,8 +1,8 @@
-//! The planner (DESIGN §6): derive the DAG from the scene, simulating only
+//! The planner (ARCHITECTURE §6): derive the DAG from the scene, simulating only
 //! what the scene calls for, and say why each stage runs, is reused or is
 //! skipped.
 //!
-//! It lives here rather than in `avis-pipeline` (where DESIGN §5 puts it)
+//! It lives here rather than in `avis-pipeline` (where ARCHITECTURE §5 puts it)
 //! because it names concrete stages and builds their params; the pipeline
 //! crate stays ignorant of which stages exist.
 
@@ -118,7 +118,7 @@ pub struct FrameNodes {
 pub struct Plan {
     /// The DAG.
     pub dag: Dag,
-    /// One entry per stage of DESIGN §3, in pipeline order.
+    /// One entry per stage of ARCHITECTURE §3, in pipeline order.
     pub entries: Vec<PlanEntry>,
     /// Per-frame node ids.
     pub frames: Vec<FrameNodes>,

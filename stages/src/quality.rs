@@ -1,4 +1,4 @@
-//! Quality presets (DESIGN §7): each a set of the pipeline's knobs, with the
+//! Quality presets (ARCHITECTURE §7): each a set of the pipeline's knobs, with the
 //! scene's `[quality]` keys and `[render] aa` overriding them.
 //!
 //! The values come from the accuracy-vs-time study (`avis bench`; the

@@ -2,7 +2,7 @@
 //! 0–23: the twelve maps, five shapes, diffuse to α 0.01, textured floors,
 //! cameras from grazing to high) at 96 × 72, against Mitsuba 3 references
 //! committed in `fixtures/corpus/` (`tools/corpus-references.py`; CI only
-//! reads them). Errors are DESIGN §8's rel. RMSE over geometry pixels.
+//! reads them). Errors are ARCHITECTURE §8's rel. RMSE over geometry pixels.
 //!
 //! The bounds hold what the presets reach today, with the reference's own
 //! noise as slack; they are not issue 31's goals (`default` ≤ 2 % on every

@@ -6,7 +6,7 @@ use avis_pipeline::gpu::GpuContext;
 use avis_stages::distance_transform::{DEFAULT_D_MAX, cpu, gpu};
 use glam::DVec3;
 
-/// Texel centre directions recomputed in f64 from DESIGN §3 note 4.
+/// Texel centre directions recomputed in f64 from ARCHITECTURE §3 note 4.
 fn dir(l: &MapLayout, t: usize) -> DVec3 {
     let phi = ((t % l.n_phi as usize) as f64 + 0.5) * std::f64::consts::TAU / l.n_phi as f64;
     let theta = ((t / l.n_phi as usize) as f64 + 0.5) * l.theta_max as f64 / l.n_theta as f64;

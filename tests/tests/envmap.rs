@@ -1,4 +1,4 @@
-//! The environment map against the Mitsuba mapping of DESIGN §2, written
+//! The environment map against the Mitsuba mapping of ARCHITECTURE §2, written
 //! out independently here in f64 as the oracle.
 
 use avis_pipeline::artifact::{EnvTransform, EnvironmentMap};
@@ -12,7 +12,7 @@ fn formula_direction(u: f64, v: f64) -> [f64; 3] {
     [(2.0 * PI * u).sin() * (PI * v).sin(), (PI * v).cos(), -(2.0 * PI * u).cos() * (PI * v).sin()]
 }
 
-/// The bilinear lookup of DESIGN §2, in f64: periodic in u, rows clamped.
+/// The bilinear lookup of ARCHITECTURE §2, in f64: periodic in u, rows clamped.
 fn formula_lookup(map: &EnvironmentMap, d: [f64; 3]) -> [f64; 3] {
     let (w, h) = (map.width as f64, map.height as f64);
     let u = (d[0].atan2(-d[2]) / (2.0 * PI)).rem_euclid(1.0);
@@ -144,7 +144,7 @@ fn hdr_maps_load() {
         assert_eq!((map.width, map.height), (1024, 512));
         assert!(map.texels.iter().all(|t| t.iter().all(|c| c.is_finite() && *c >= 0.0)));
     }
-    // The DWAB EXR has a few negative texels from resampling (shared/assets/CREDITS.md).
+    // The DWAB EXR has a few negative texels from resampling (fixtures/CREDITS.md).
     let path = fixtures().join("env/city_512x256_dwab.exr");
     let map = load_environment(&std::fs::read(&path).unwrap(), "city_512x256_dwab.exr").unwrap();
     assert_eq!((map.width, map.height), (512, 256));

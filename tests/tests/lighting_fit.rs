@@ -119,7 +119,10 @@ fn park_sun_energy_and_total_energy() {
     let r = 0.5f64.to_radians();
     let (map_sun, map_total) = (map_energy(&map, |d| angle(d, axis) <= r), map_energy(&map, |_| true));
     let share = map_sun[1] / map_total[1];
-    assert!((0.55..0.75).contains(&share), "DESIGN: 64 % of park's energy within 0.5° of the sun; measured {share}");
+    assert!(
+        (0.55..0.75).contains(&share),
+        "ARCHITECTURE §3 note 1: 64 % of park's energy within 0.5° of the sun; measured {share}"
+    );
     let fit_sun = fit_energy_in_cone(&fit, axis, r);
     let fit_total = total_energy(&fit);
     for c in 0..3 {

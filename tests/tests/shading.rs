@@ -348,7 +348,7 @@ fn quiet_reference(name: &str) -> &'static QuietReference {
 fn presets_error_falls_against_the_exact_reference() {
     let (noise, errors) = preset_errors("default", 96, 72, 2048);
     assert!(noise <= 0.02, "the reference's own noise {noise:.4}");
-    // Measured in DESIGN §8's metric: 8.99 / 2.84 / 2.24 % (reference noise 1.17 %). `high`
+    // Measured in ARCHITECTURE §8's metric: 8.99 / 2.84 / 2.24 % (reference noise 1.17 %). `high`
     // and `default` are near each other within the reference's noise (at 1024 spp high, high
     // with L = 256, high with 128 × 32 maps and ultra all read alike): this scene's floor is not
     // a knob of the presets. So the fall is asserted strictly from draft to default, and high may
@@ -360,7 +360,7 @@ fn presets_error_falls_against_the_exact_reference() {
 
 /// The glossy fixture scenes at the bench's 96 × 72, each against its
 /// quiet reference (its noise under a third of the bounds): the error falls
-/// from draft to default to high, within bounds stated in DESIGN §8's
+/// from draft to default to high, within bounds stated in ARCHITECTURE §8's
 /// metric (divided by the reference's mean). Measured (draft / default /
 /// high, geometry pixels): glossy_city 8.5 / 2.23 / 1.04 %, glossy_park
 /// 79.1 / 3.59 / 2.17 %, glossy_studio 47.2 / 4.18 / 2.17 %. The goals of
@@ -380,7 +380,7 @@ fn glossy_scenes_error_falls_across_the_presets() {
 }
 
 /// `high` on every glossy scene against a reference whose own noise is at
-/// most a third of the bound: within 2.5 % in DESIGN §8's metric
+/// most a third of the bound: within 2.5 % in ARCHITECTURE §8's metric
 /// (measured 1.04 / 2.17 / 2.17 % on city / park / studio; the 2 % goal
 /// is not yet met on park and studio).
 #[test]
@@ -533,7 +533,7 @@ fn cpu_and_gpu_shading_agree() {
         // cell depth 3 with no lighting levels reads the same 3.07e-5 / 4.9e-3,
         // depth 1 5.1e-7 / 5.5e-5 (ultra is at depth 3 and was not checked here
         // before). Not traced to one cause; an `fma` in the GPU's iso-line
-        // distance changed nothing. Bounded here, not hidden. In DESIGN §8's metric (divided
+        // distance changed nothing. Bounded here, not hidden. In ARCHITECTURE §8's metric (divided
         // by the mean, where the RMS form read 3.07e-5) it reads 6.09e-5.
         let (rel_bound, worst_bound) = if name == "hard_cases" { (1e-4, 6e-3) } else { (1e-5, 1e-3) };
         assert!(rel < rel_bound && worst < worst_bound, "{name}: rel {rel}, worst {worst}");

@@ -1,4 +1,4 @@
-//! `Camera`: the pinhole camera of a frame (DESIGN §2).
+//! `Camera`: the pinhole camera of a frame (ARCHITECTURE §2).
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};

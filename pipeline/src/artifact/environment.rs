@@ -1,6 +1,6 @@
 //! `EnvironmentMap`: an equirectangular radiance map with the Mitsuba 3 mapping.
 //!
-//! The mapping (DESIGN §2) is pinned by `fixtures/conventions/env_one_texel*`:
+//! The mapping (ARCHITECTURE §2) is pinned by `fixtures/conventions/env_one_texel*`:
 //! `d(u, v) = (sin 2πu · sin πv, cos πv, −cos 2πu · sin πv)`, texel (i, j) at
 //! `u = (i + ½)/W`, `v = j/(H − 1)` (rows 0 and H−1 on the poles), bilinear
 //! lookup periodic in u with rows clamped.

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Linear RGB radiance, f32, row-major, row 0 at the top (DESIGN §2).
+/// Linear RGB radiance, f32, row-major, row 0 at the top (ARCHITECTURE §2).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Image {
     /// Width in pixels.
@@ -37,7 +37,7 @@ impl Image {
         self.pixels.iter().filter(|p| p.iter().any(|c| !c.is_finite())).count()
     }
 
-    /// 8-bit sRGB preview (DESIGN §8): `exposure`, then the sRGB transfer, clamped.
+    /// 8-bit sRGB preview (ARCHITECTURE §8): `exposure`, then the sRGB transfer, clamped.
     pub fn to_srgb8(&self, exposure: f32) -> Vec<u8> {
         self.pixels.iter().flat_map(|p| p.map(|c| (linear_to_srgb(c * exposure) * 255.0 + 0.5) as u8)).collect()
     }

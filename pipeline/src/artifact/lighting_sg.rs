@@ -4,7 +4,7 @@ use super::EnvironmentMap;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-/// One spherical Gaussian `G(ω) = μ · exp(λ (p·ω − 1))` (DESIGN §1), with RGB μ.
+/// One spherical Gaussian `G(ω) = μ · exp(λ (p·ω − 1))` (ARCHITECTURE §1), with RGB μ.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SgLobe {
     /// Unit lobe axis p.

@@ -1,4 +1,4 @@
-//! Materials and textures: the one BRDF model of DESIGN §2 and its inputs.
+//! Materials and textures: the one BRDF model of ARCHITECTURE §2 and its inputs.
 
 use serde::{Deserialize, Serialize};
 
@@ -52,7 +52,7 @@ pub enum Material {
         fresnel: Fresnel,
     },
     /// glTF metallic-roughness: ρd = base·(1 − metal), ρs = lerp(0.04, base, metal),
-    /// α = roughness², Schlick (DESIGN §2).
+    /// α = roughness², Schlick (ARCHITECTURE §2).
     MetallicRoughness {
         /// Name from the glTF file.
         name: String,
@@ -101,7 +101,7 @@ pub struct Texture {
 
 impl Texture {
     /// Bilinear lookup with repeat wrap at UV (u right, v down), of `f` applied
-    /// to each texel before filtering (e.g. `ln` for α, DESIGN §2).
+    /// to each texel before filtering (e.g. `ln` for α, ARCHITECTURE §2).
     pub fn sample_with(&self, uv: [f32; 2], f: impl Fn([f32; 4]) -> [f32; 4]) -> [f32; 4] {
         let (w, h) = (self.width as i64, self.height as i64);
         let x = uv[0] * w as f32 - 0.5;
@@ -138,7 +138,7 @@ fn color(p: &ColorParam, uv: [f32; 2], textures: &[Texture]) -> [f32; 3] {
 
 impl ScalarParam {
     /// α at texture coordinate `uv`, before the clamp to [`ALPHA_RANGE`]:
-    /// a texture is filtered in log α (DESIGN §2), so that a checker of
+    /// a texture is filtered in log α (ARCHITECTURE §2), so that a checker of
     /// 0.01 and 0.5 blends to a geometric, not arithmetic, mean at the edges.
     pub fn alpha_at(&self, uv: [f32; 2], textures: &[Texture]) -> f32 {
         match *self {

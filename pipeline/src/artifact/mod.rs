@@ -1,4 +1,4 @@
-//! Every artifact that flows along an edge of the DAG (DESIGN §3).
+//! Every artifact that flows along an edge of the DAG (ARCHITECTURE §3).
 //!
 //! An artifact is plain data: serde types with no behaviour beyond lookups
 //! that every consumer needs (the environment map's bilinear lookup, an

@@ -26,7 +26,7 @@ pub struct Mesh {
 }
 
 /// Translate, rotate (degrees, X then Y then Z) and scale: x_world = T · R · S · x
-/// with R = Rz · Ry · Rx (DESIGN §2).
+/// with R = Rz · Ry · Rx (ARCHITECTURE §2).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Trs {
     /// Translation.

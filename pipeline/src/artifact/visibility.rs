@@ -5,7 +5,7 @@ use std::f32::consts::TAU;
 
 /// The texel grid of a map: Nφ × Nθ texels over φ ∈ [0, 2π), θ ∈ [0, θmax],
 /// centres at ((i + ½)·2π/Nφ, (j + ½)·θmax/Nθ) in the sample's (t, b, n) frame
-/// (DESIGN §3 note 4). Texel index = j·Nφ + i.
+/// (ARCHITECTURE §3 note 4). Texel index = j·Nφ + i.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MapLayout {
     /// Nφ.

@@ -1,4 +1,4 @@
-//! avis's BRDF (DESIGN §2) as Mitsuba 3 BSDFs.
+//! avis's BRDF (ARCHITECTURE §2) as Mitsuba 3 BSDFs.
 //!
 //! With `fresnel = "none"`, f = ρd/π + ρs · D · G1 · G1 / (4 cos cos). Mitsuba's
 //! `diffuse(R)` is R/π and its `roughconductor` with `material = "none"`

@@ -1,5 +1,5 @@
 //! Mitsuba 3 as the yardstick: any scene avis loads, written as a Mitsuba 3
-//! XML scene that renders what `avis reference` renders (DESIGN §8,
+//! XML scene that renders what `avis reference` renders (ARCHITECTURE §8,
 //! "against Mitsuba 3"), and the Mitsuba found on this machine to render it
 //! ([`runner`]).
 //!
@@ -7,7 +7,7 @@
 //! world space (the frame's posed vertices, the normals avis shades with,
 //! its texture coordinates), the environment map as avis decoded it (bad
 //! texels already clamped) as an f32 EXR with `to_world` = R_y(rotate_y_deg)
-//! (DESIGN §2, pinned by `fixtures/conventions/env_one_texel_rot90`), the
+//! (ARCHITECTURE §2, pinned by `fixtures/conventions/env_one_texel_rot90`), the
 //! camera (`perspective`, `fov_axis = "x"`, box filter), each material
 //! ([`bsdf`]: exact), the `direct` integrator with one emitter and one BSDF
 //! sample per path, and `spp` (by default the preset's aa², given by the
@@ -17,7 +17,7 @@
 //! expressible).
 //!
 //! One documented approximation: α textures. avis filters α in log α
-//! (DESIGN §2); Mitsuba's bitmap filters linearly. The exported α texture
+//! (ARCHITECTURE §2); Mitsuba's bitmap filters linearly. The exported α texture
 //! holds avis's own log-filtered α sampled at [`ALPHA_UPSAMPLE`] × the
 //! texture's resolution, which Mitsuba's bilinear filter then follows to
 //! within the relative error the export measures and reports
@@ -268,7 +268,7 @@ fn write_staged(
     doc.value("boolean", "mis_compensation", "true");
     doc.open("transform", &[("name", "to_world")]);
     let (s, c) = (posed.environment.rotate_y_deg as f64).to_radians().sin_cos();
-    // R_y(t) = [[c, 0, s], [0, 1, 0], [−s, 0, c]] (DESIGN §2), row by row.
+    // R_y(t) = [[c, 0, s], [0, 1, 0], [−s, 0, c]] (ARCHITECTURE §2), row by row.
     doc.empty("matrix", &[("value", &format!("{c} 0 {s} 0 0 1 0 0 {} 0 {c} 0 0 0 0 1", -s))]);
     doc.close("transform");
     doc.close("emitter");

@@ -1,5 +1,5 @@
 //! Environment-map loading: `.hdr` or `.exr`, 2:1 equirectangular, bad
-//! texels clamped with one warning (DESIGN §2).
+//! texels clamped with one warning (ARCHITECTURE §2).
 
 use crate::artifact::EnvironmentMap;
 use crate::image_io;

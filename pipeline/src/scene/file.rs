@@ -1,4 +1,4 @@
-//! The TOML scene file of DESIGN §7, as serde types. Unknown keys are
+//! The TOML scene file of ARCHITECTURE §7, as serde types. Unknown keys are
 //! rejected (`deny_unknown_fields`) and toml reports them with line and
 //! column; semantic checks in `load` locate their key through [`KeyLines`].
 

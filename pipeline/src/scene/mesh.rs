@@ -1,6 +1,6 @@
 //! Mesh loading: OBJ (`tobj`), PLY (`ply-rs-bw`; ASCII and binary; glTF is
 //! in [`super::gltf`]), plus the normal
-//! rules of DESIGN §2: the file's vertex normals; none → area-weighted
+//! rules of ARCHITECTURE §2: the file's vertex normals; none → area-weighted
 //! smooth normals (welded by position, so UV seams do not crease);
 //! `face_normals` → flat.
 

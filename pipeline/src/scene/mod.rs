@@ -1,4 +1,4 @@
-//! The scene model and its loaders (DESIGN §7): the TOML file, meshes
+//! The scene model and its loaders (ARCHITECTURE §7): the TOML file, meshes
 //! (OBJ, glTF/GLB), the environment map, textures, transforms and keyframes.
 //!
 //! [`load_scene`] reads a scene file and everything it references, checks
@@ -36,7 +36,7 @@ use glam::Vec3;
 use std::collections::HashMap;
 use std::path::Path;
 
-/// The quality preset names (DESIGN §7).
+/// The quality preset names (ARCHITECTURE §7).
 pub const QUALITY_PRESETS: &[&str] = &["draft", "default", "high", "ultra"];
 
 /// `[render]` after defaults.

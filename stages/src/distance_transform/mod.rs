@@ -3,7 +3,7 @@
 //! `D(v) = +min_{V(t)=0} ∠(t, v)` where v is visible, `−min_{V(t)=1} ∠(t, v)`
 //! where it is occluded, t and v texel centres, |D| clamped to `d_max`.
 //!
-//! **Method** (DESIGN §3 note 5). For texel (θj, φi) and another row θk,
+//! **Method** (ARCHITECTURE §3 note 5). For texel (θj, φi) and another row θk,
 //! cos∠ = cos θj cos θk + sin θj sin θk cos Δφ falls as |Δφ| grows (sin θ > 0
 //! at every texel centre), so the nearest texel of a class in row k is the
 //! one with the smallest circular column distance. Pass 1, per row: the

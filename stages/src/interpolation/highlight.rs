@@ -53,7 +53,7 @@ impl Highlight {
     /// Σ_l ∫ G_l K_r dω for the mirrored view ray `r` (unit) and roughness
     /// `alpha`: each term a_l e^s S(λ_m) / S(λ_b), the lobes' product
     /// (axis, λ_m, s) and the sphere integral S of [`crate::sg`] in their
-    /// stable forms (DESIGN §8), in f64.
+    /// stable forms (ARCHITECTURE §8), in f64.
     pub fn prefiltered(&self, r: Vec3, alpha: f32) -> f32 {
         let a = alpha.clamp(1e-3, 1.0) as f64;
         let lb = 1.0 / (2.0 * a * a);

@@ -5,7 +5,7 @@
 //!    stratum centres; when they all hit one object with normals within 5°
 //!    the pixel has one shading point (the pixel-centre hit: the mean of the
 //!    hits would lie inside a convex surface), otherwise each hit is a
-//!    point weighted 1/aa² (DESIGN §3, shading rate). A pixel whose value
+//!    point weighted 1/aa² (ARCHITECTURE §3, shading rate). A pixel whose value
 //!    varies within it — on a silhouette or between two objects, with
 //!    normals spread past `refine_spread_deg`, or inside one object of
 //!    α < 1/6 whose normals spread past 30°·α (a glint), or whose

@@ -1,4 +1,4 @@
-//! `pose_scene`: the scene's geometry at time t (DESIGN §2 transforms and
+//! `pose_scene`: the scene's geometry at time t (ARCHITECTURE §2 transforms and
 //! keyframes). Every frame's visibility is sampled from its own posed scene
 //! (run-time visibility, no precomputation); a static scene is posed once.
 //! A rotating environment map is posed too: the frame's `rotate_y_deg`

@@ -1,5 +1,5 @@
 //! `reference`: Monte Carlo direct lighting, the ground truth the pipeline
-//! is measured against (DESIGN §3 "Reference").
+//! is measured against (ARCHITECTURE §3 "Reference").
 //!
 //! Exact BRDF ([`crate::brdf`]), the exact environment map with the same
 //! bilinear lookup as everything else, exact ray-traced visibility. Each
@@ -46,7 +46,7 @@ pub enum LightingMode {
 /// Which BRDF the reference integrates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum BrdfMode {
-    /// DESIGN §2's BRDF.
+    /// ARCHITECTURE §2's BRDF.
     #[default]
     Exact,
     /// Lambert plus the `BrdfSgTable` lobes.

@@ -1,7 +1,7 @@
-//! Spherical Gaussians: `G(ω; p, λ, μ) = μ · exp(λ (p·ω − 1))` (DESIGN §1).
+//! Spherical Gaussians: `G(ω; p, λ, μ) = μ · exp(λ (p·ω − 1))` (ARCHITECTURE §1).
 //!
 //! Everything here works for λ from 1e-4 (almost constant) to 1e5 (a sun a
-//! few hundredths of a degree wide), in the stable forms of DESIGN §8:
+//! few hundredths of a degree wide), in the stable forms of ARCHITECTURE §8:
 //! - evaluation as `μ exp(−½ λ |ω − p|²)`, which equals the definition for
 //!   unit vectors without the cancellation in `p·ω − 1` near the axis;
 //! - products with the exponent `−λ1 λ2 |p1 − p2|² / (λm + λ1 + λ2)`,

@@ -1,6 +1,6 @@
 //! `sg_lighting_fit` (stage 1): environment map → `LightingSg`, L lobes.
 //!
-//! The fit has two parts (DESIGN §3 note 1):
+//! The fit has two parts (ARCHITECTURE §3 note 1):
 //!
 //! 1. **Bright sources** ([`bright`]): a small source holding a large share
 //!    of the map's energy (park.hdr's sun: 64 % within 0.5°) gets its own

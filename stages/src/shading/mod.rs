@@ -1,5 +1,5 @@
 //! `shading` (stage 7): the HDR image, from the lighting lobes, the BRDF
-//! lobes and each shading point's cells (DESIGN §3 note 7).
+//! lobes and each shading point's cells (ARCHITECTURE §3 note 7).
 //!
 //! For a point with normal n, view ωo, diffuse ρd and specular lobes
 //! B_m (the SVBRDF table's fit of f·cos, so they carry the cosine):

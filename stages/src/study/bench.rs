@@ -108,7 +108,7 @@ pub struct BenchReport {
     pub contributions: Vec<Contribution>,
     /// The pipeline runs.
     pub rows: Vec<BenchRow>,
-    /// How `rel_rmse` was normalised: "mean" (DESIGN §8); reports written
+    /// How `rel_rmse` was normalised: "mean" (ARCHITECTURE §8); reports written
     /// before it was, which divided by the reference's RMS, read "rms".
     #[serde(default = "rms")]
     pub metric: String,

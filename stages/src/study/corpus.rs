@@ -111,7 +111,7 @@ pub fn markdown(r: &CorpusReport) -> String {
         return "No scene benched yet.\n".into();
     };
     let mut s = format!(
-        "{} corpus scenes (`avis gen-scene` seeds {}) at {}×{}, aa {}; references {} spp; rel. RMSE as DESIGN §8.\n\n",
+        "{} corpus scenes (`avis gen-scene` seeds {}) at {}×{}, aa {}; references {} spp; rel. RMSE as ARCHITECTURE §8.\n\n",
         r.scenes.len(),
         seed_list(r),
         first.report.width,

@@ -1,4 +1,4 @@
-//! The accuracy-vs-time study behind `avis bench` (DESIGN §8): renders a
+//! The accuracy-vs-time study behind `avis bench` (ARCHITECTURE §8): renders a
 //! scene's reference once, then the pipeline under each preset and each
 //! swept knob, and measures time per stage and error against the
 //! reference (over all pixels and over the geometry pixels).

@@ -74,9 +74,9 @@ pub fn markdown(r: &BenchReport) -> String {
         r.reference_noise,
         if r.repeat > 1 { format!("; times are each stage's fastest of {} runs", r.repeat) } else { String::new() },
         if r.metric == "rms" {
-            "rel. RMSE divided by the reference's RMS (a report from before DESIGN §8's metric: it reads about 0.7 × §8's)"
+            "rel. RMSE divided by the reference's RMS (a report from before ARCHITECTURE §8's metric: it reads about 0.7 × §8's)"
         } else {
-            "rel. RMSE as DESIGN §8 (divided by the reference's mean)"
+            "rel. RMSE as ARCHITECTURE §8 (divided by the reference's mean)"
         }
     );
     if !r.contributions.is_empty() {

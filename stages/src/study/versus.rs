@@ -1,5 +1,5 @@
 //! `avis bench --against-mitsuba`: what avis buys over a path tracer, as
-//! the time Mitsuba 3 needs to reach each preset's error (DESIGN §8,
+//! the time Mitsuba 3 needs to reach each preset's error (ARCHITECTURE §8,
 //! "against Mitsuba 3": the same scene exported, time to equal error, both
 //! as whole processes on the same machine).
 //!

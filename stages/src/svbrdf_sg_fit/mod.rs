@@ -5,7 +5,7 @@
 //!
 //! Wang 2009 fits the NDF with SGs, warps them into the reflected direction
 //! and evaluates F·G·cos at the lobe centre; past θo = 60° that errs by
-//! 30–90 % even at α = 0.1 (DESIGN §3 note 2). Here each (α, θo) entry is
+//! 30–90 % even at α = 0.1 (ARCHITECTURE §3 note 2). Here each (α, θo) entry is
 //! fitted to f·cos itself ([`fit`]), so G, the cosine and the off-specular
 //! shift of the lobe are all in the fit, with the energy ∫ f·cos dω as one
 //! of the fit's residuals (energy is what a glossy highlight must not lose)

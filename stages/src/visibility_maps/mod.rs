@@ -2,7 +2,7 @@
 //! directions of its hemisphere (and β beyond it) see the environment.
 //!
 //! Texel (i, j) is the direction ((i + ½)·2π/Nφ, (j + ½)·θmax/Nθ) in the
-//! sample's (t, b, n) frame, θmax ≥ π/2 + β (DESIGN §3 note 4; see
+//! sample's (t, b, n) frame, θmax ≥ π/2 + β (ARCHITECTURE §3 note 4; see
 //! [`VisibilityParams::layout`] for why it is rounded up): a shading
 //! point whose normal differs from the sample's by up to β still finds a
 //! value for its whole hemisphere. The frame comes from the geometric
