@@ -1,12 +1,12 @@
 //! The subcommands: each loads what it needs, calls the library, prints a summary.
 
 use crate::progress::NodeProgress;
-use crate::{BenchArgs, ExportArg, RenderArgs, default_scene};
+use crate::{ExportArg, RenderArgs, default_scene};
 use anyhow::{Context, Result, bail};
 use avis_pipeline::cache::DiskCache;
 use avis_pipeline::executor::CacheStatus;
 use avis_pipeline::replay::{Tolerance, replay as replay_node};
-use avis_pipeline::scene::{Scene, load_scene};
+use avis_pipeline::scene::Scene;
 use avis_pipeline::{BackendChoice, Executor, codec, dump, export as exp};
 use avis_stages::plan::{PlanOptions, plan as make_plan};
 use std::ops::Range;
@@ -66,7 +66,7 @@ pub fn set_overrides(sets: &[String]) -> Result<()> {
 
 /// A scene: a file, `-` (the scene's text on stdin, its paths relative to
 /// the working directory) or the built-in one, with the `--set` overrides.
-fn load(scene: Option<&Path>) -> Result<Scene> {
+pub fn load(scene: Option<&Path>) -> Result<Scene> {
     let overrides = OVERRIDES.get().map(Vec::as_slice).unwrap_or(&[]);
     Ok(match scene {
         Some(p) if p == Path::new("-") => {
@@ -86,7 +86,7 @@ fn load(scene: Option<&Path>) -> Result<Scene> {
 }
 
 /// `scene` at `--size WxH` (each 1 to 16384), when given.
-fn resize(mut scene: Scene, size: Option<&str>) -> Result<Scene> {
+pub fn resize(mut scene: Scene, size: Option<&str>) -> Result<Scene> {
     if let Some(s) = size {
         let Some((w, h)) = pair(s, 1..=16384) else {
             bail!("--size {s}: use WIDTHxHEIGHT, each 1 to 16384 (e.g. 256x192)");
@@ -459,170 +459,6 @@ pub fn replay(
     }
 }
 
-/// `avis bench`: one scene, or with `--corpus N` the first N generated scenes.
-pub fn bench(args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
-    use avis_stages::study::report;
-    if args.spp == 0 {
-        bail!("--spp 0: use at least 1 path per pixel");
-    }
-    if !(1..=100).contains(&args.repeat) {
-        bail!("--repeat {}: use 1 to 100 runs per configuration", args.repeat);
-    }
-    if let Some(bad) = args.presets.iter().find(|p| !avis_pipeline::scene::QUALITY_PRESETS.contains(&p.as_str())) {
-        bail!("--presets {bad}: use some of {}", avis_pipeline::scene::QUALITY_PRESETS.join(", "));
-    }
-    let mut reference_exec = Executor::new(BackendChoice::Cpu);
-    if let Some(dir) = args.cache.as_deref() {
-        reference_exec = reference_exec.with_disk_cache(open_cache(dir)?);
-    }
-    if let Some(n) = args.corpus {
-        return bench_corpus(args, n, &mut reference_exec, quiet);
-    }
-    let scene = resize(load(args.scene.as_deref())?, args.size.as_deref())?;
-    let r = bench_scene(&scene, args.scene.as_deref(), args, args.presets_only, &mut reference_exec, quiet)?;
-    report::write_all(&r, &args.output).map_err(anyhow::Error::msg)?;
-    if args.json {
-        // The report bench.json holds, as one object on stdout.
-        say!("{}", serde_json::to_string(&r).context("the bench report as JSON")?)?;
-    } else if !quiet {
-        say!("{}", report::markdown(&r))?;
-        eprintln!("wrote bench.csv, bench.json, bench.md, bench.png, bench.svg to {}", args.output.display());
-    }
-    Ok(ExitCode::SUCCESS)
-}
-
-/// The bench of one loaded scene (`path`: its file, for `--against-mitsuba`'s
-/// timed `avis render`; None: the built-in default scene).
-fn bench_scene(
-    scene: &Scene,
-    path: Option<&Path>,
-    args: &BenchArgs,
-    presets_only: bool,
-    reference_exec: &mut Executor,
-    quiet: bool,
-) -> Result<avis_stages::study::bench::BenchReport> {
-    use avis_stages::study::bench;
-    // Mitsuba is looked for before the long run, so that a missing one fails at once.
-    let work = args
-        .against_mitsuba
-        .then(|| tempfile::Builder::new().prefix("avis-versus-").tempdir().context("creating a scratch directory"))
-        .transpose()?;
-    let against_mitsuba = match &work {
-        None => None,
-        Some(work) => {
-            let max_spp = args.mitsuba_max_spp;
-            if !(avis_stages::study::versus::MIN_LAST_SPP..=1 << 24).contains(&max_spp) {
-                bail!("--mitsuba-max-spp {}: use {} to {}", max_spp, avis_stages::study::versus::MIN_LAST_SPP, 1 << 24);
-            }
-            let mitsuba = avis_pipeline::mitsuba::runner::Mitsuba::find(args.mitsuba_python.as_deref(), "llvm_ad_rgb")?;
-            // Fail before the long run, not after it, on a scene Mitsuba cannot express.
-            avis_pipeline::mitsuba::export(scene, 0, default_spp(scene), &work.path().join("check/scene.xml"))?;
-            let backend = match args.backend {
-                crate::BackendArg::Auto => "auto",
-                crate::BackendArg::Cpu => "cpu",
-                crate::BackendArg::Gpu => "gpu",
-            };
-            let opts = avis_stages::study::versus::VersusOptions {
-                avis: std::env::current_exe().context("locating the avis binary to time")?,
-                scene_path: path.map(Path::to_path_buf),
-                backend: backend.into(),
-                repeat: args.repeat,
-                presets: presets(args),
-                samplers: vec!["independent".into(), "ldsampler".into()],
-                max_spp,
-                work: work.path().to_path_buf(),
-            };
-            Some((mitsuba, opts))
-        }
-    };
-    let opts = bench::BenchOptions {
-        spp: args.spp,
-        presets_only,
-        presets: presets(args),
-        contributions: args.corpus.is_none(),
-        backend: args.backend.into(),
-        repeat: args.repeat,
-        against_mitsuba,
-    };
-    Ok(bench::bench(scene, &opts, reference_exec, &mut |line| {
-        if !quiet {
-            eprintln!("{line}");
-        }
-    })?)
-}
-
-/// `--presets`, or all four.
-fn presets(args: &BenchArgs) -> Vec<String> {
-    if args.presets.is_empty() {
-        avis_pipeline::scene::QUALITY_PRESETS.iter().map(|p| p.to_string()).collect()
-    } else {
-        args.presets.clone()
-    }
-}
-
-/// `avis bench --corpus N`: seeds 0 to N − 1 written under the output
-/// folder (`NN/scene.toml`, the assets once in `assets/`), each benched at
-/// its presets into `NN/`, and after each scene `corpus.json` and
-/// `corpus.md` (every preset's median and worst) rewritten, so that an
-/// interrupted study keeps what it finished.
-fn bench_corpus(args: &BenchArgs, n: u64, reference_exec: &mut Executor, quiet: bool) -> Result<ExitCode> {
-    use avis_stages::study::{corpus, report};
-    if !(1..=1000).contains(&n) {
-        bail!("--corpus {n}: use 1 to 1000 scenes");
-    }
-    let size = args.size.as_deref().unwrap_or(CORPUS_SIZE);
-    let Some((w, h)) = pair(size, 1..=16384) else {
-        bail!("--size {size}: use WIDTHxHEIGHT, each 1 to 16384 (e.g. 256x256)");
-    };
-    let aa = args.aa.unwrap_or(CORPUS_AA);
-    if !(1..=16).contains(&aa) {
-        bail!("--aa {aa}: use 1 to 16 (aa × aa rays per pixel)");
-    }
-    let out = args.output.as_path();
-    write_assets(&out.join("assets"), &avis_pipeline::scene::generate::every_asset())?;
-    let mut study = corpus::CorpusReport { scenes: Vec::new(), aa };
-    for seed in 0..n {
-        let dir = out.join(format!("{seed:02}"));
-        let path = dir.join("scene.toml");
-        let g = avis_pipeline::scene::generate::generate(seed, "../assets/", w, h, Some(aa));
-        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        avis_pipeline::fsutil::write_atomic(&path, g.toml.as_bytes())
-            .with_context(|| format!("cannot write {}", path.display()))?;
-        if !quiet {
-            eprintln!("scene {} of {n}: {}", seed + 1, path.display());
-        }
-        let scene = load_scene(&path)?;
-        let r = bench_scene(&scene, Some(&path), args, true, reference_exec, quiet)
-            .with_context(|| format!("corpus seed {seed} ({})", path.display()))?;
-        report::write_all(&r, &dir).map_err(anyhow::Error::msg)?;
-        study.scenes.push(corpus::CorpusScene { seed, report: r });
-        corpus::write_all(&study, out).map_err(anyhow::Error::msg)?;
-    }
-    if args.json {
-        say!("{}", serde_json::to_string(&study).context("the corpus study as JSON")?)?;
-    } else if !quiet {
-        say!("{}", corpus::markdown(&study))?;
-        eprintln!("wrote corpus.json and corpus.md to {} (each scene's bench in its NN/)", out.display());
-    }
-    Ok(ExitCode::SUCCESS)
-}
-
-/// `bench --corpus`'s image size and aa unless given (issue 31's judging size).
-const CORPUS_SIZE: &str = "256x256";
-const CORPUS_AA: u32 = 4;
-
-/// `avis bench --replot DIR`: the reports of DIR/bench.json written again
-/// (after a change to the chart or the tables; nothing is run).
-pub fn replot(dir: &Path, quiet: bool) -> Result<ExitCode> {
-    use avis_stages::study::{bench::BenchReport, report};
-    let r: BenchReport = report::read(dir).map_err(|e| anyhow::anyhow!("--replot {}: {e}", dir.display()))?;
-    report::write_all(&r, dir).map_err(anyhow::Error::msg)?;
-    if !quiet {
-        eprintln!("rewrote bench.csv, bench.json, bench.md, bench.png, bench.svg in {}", dir.display());
-    }
-    Ok(ExitCode::SUCCESS)
-}
-
 /// `avis inspect`.
 pub fn inspect(dir: &Path, node: Option<&str>) -> Result<ExitCode> {
     let graph =
@@ -711,7 +547,7 @@ pub fn compare(image: &Path, reference: &Path, o: &CompareOptions<'_>) -> Result
             );
         }
         let posed = scene.posed_at(o.frame);
-        let mask = avis_stages::study::geometry_mask(&posed, &cam);
+        let mask = avis_stages::render::geometry_mask(&posed, &cam);
         let m = metrics::compare(&x, &r, Some(&mask));
         print("geometry", &m)?;
         geometry = Some(m);
@@ -836,7 +672,7 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
 }
 
 /// `AxB` (or `AXB`) as two numbers, each within `range`.
-fn pair(s: &str, range: std::ops::RangeInclusive<u32>) -> Option<(u32, u32)> {
+pub fn pair(s: &str, range: std::ops::RangeInclusive<u32>) -> Option<(u32, u32)> {
     let (a, b) = s.split_once(['x', 'X'])?;
     let (a, b) = (a.parse::<u32>().ok()?, b.parse::<u32>().ok()?);
     (range.contains(&a) && range.contains(&b)).then_some((a, b))
@@ -957,14 +793,14 @@ pub fn reference(
     if frame >= scene.render.frames {
         bail!("--frame {frame}: the scene has frames 0..{}", scene.render.frames);
     }
-    let switches = avis_stages::study::Switches {
+    let switches = avis_stages::render::Switches {
         lighting: sw.lighting == Sg,
         brdf: sw.brdf == Sg,
         visibility: sw.visibility.into(),
         pipeline_primary: sw.primary == crate::PrimaryArg::Pipeline,
     };
-    let req = avis_stages::study::ReferenceRequest { frame, quality: sw.quality.as_deref(), spp, seed, switches };
-    let (dag, id) = avis_stages::study::run::reference_dag(&scene, &req)?;
+    let req = avis_stages::render::ReferenceRequest { frame, quality: sw.quality.as_deref(), spp, seed, switches };
+    let (dag, id) = avis_stages::render::reference_dag(&scene, &req)?;
     let mut exec = Executor::new(BackendChoice::Cpu);
     if let Some(dir) = cache {
         exec = exec.with_disk_cache(open_cache(dir)?);
@@ -1002,7 +838,7 @@ pub fn reference(
 
 /// The spp an export defaults to: the scene's aa² (its preset's aa unless
 /// `[render] aa` overrides it).
-fn default_spp(scene: &Scene) -> u32 {
+pub fn default_spp(scene: &Scene) -> u32 {
     // The preset was checked when the scene loaded; 2 × 2 is the default scene's aa.
     avis_stages::quality::resolve(scene, None).map_or(4, |q| q.aa * q.aa)
 }
@@ -1062,7 +898,7 @@ pub fn gen_scene(
 /// Writes each of `assets` (compiled into this avis) under `root`. One
 /// already there with the same bytes is left as it is; each file is
 /// written whole or not at all (`fsutil::write_atomic`).
-fn write_assets(root: &Path, assets: &[&str]) -> Result<()> {
+pub fn write_assets(root: &Path, assets: &[&str]) -> Result<()> {
     for a in assets {
         let bytes = crate::corpus_assets::bytes(a)
             .with_context(|| format!("asset {a} is not compiled into this avis (a build from another checkout?)"))?;

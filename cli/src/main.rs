@@ -18,6 +18,8 @@ macro_rules! say_raw {
     }};
 }
 
+#[cfg(feature = "bench")]
+mod bench;
 mod commands;
 mod corpus_assets;
 mod default_scene;
@@ -598,10 +600,15 @@ fn main() -> ExitCode {
             commands::fit_env(&map, &lobes, output.as_deref(), table, cli.quiet)
         }
         Command::FitBrdf { lobes, grid, entries } => commands::fit_brdf(&lobes, grid.as_deref(), entries),
+        #[cfg(feature = "bench")]
         Command::Bench(args) => match &args.replot {
-            Some(dir) => commands::replot(dir, cli.quiet),
-            None => commands::bench(&args, cli.quiet),
+            Some(dir) => bench::replot(dir, cli.quiet),
+            None => bench::bench(&args, cli.quiet),
         },
+        #[cfg(not(feature = "bench"))]
+        Command::Bench(_) => Err(anyhow::anyhow!(
+            "this avis was built without the `bench` feature (the accuracy-vs-time study): rebuild with default features, e.g. `cargo install --path cli --locked`"
+        )),
         Command::Inspect { dir, node } => commands::inspect(&dir, node.as_deref()),
         Command::Compare { image, reference, scene, diff, diff_max, frame, fail_above, json } => {
             let opts = commands::CompareOptions {

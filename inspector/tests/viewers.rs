@@ -18,11 +18,7 @@ fn dump() -> PathBuf {
 
 /// True when wgpu finds an adapter (lavapipe counts); otherwise the test says it was skipped.
 fn have_gpu(test: &str) -> bool {
-    let ok = avis_pipeline::gpu::GpuContext::shared().is_ok();
-    if !ok {
-        println!("{test}: skipped: no GPU adapter (install mesa-vulkan-drivers for lavapipe)");
-    }
-    ok
+    avis_pipeline::gpu::GpuContext::for_test(test).is_some()
 }
 
 fn harness(app: InspectorApp) -> Harness<'static, InspectorApp> {

@@ -62,9 +62,9 @@ impl fmt::Display for Digest {
 const PARALLEL: usize = 1 << 20;
 
 /// Appends `bytes` to `h`, a long slice's subtrees hashed on rayon's
-/// threads: the same digest (blake3's tree does not depend on them). 122 MB,
-/// the default scene's cells (the interpolation node's output), took
-/// 59–61 ms on one thread and 29–36 ms on the 2-core machine's two.
+/// threads: the same digest (blake3's tree does not depend on them). The
+/// interpolation's output is a hundred megabytes a frame, which one
+/// thread hashes at about half the speed of two.
 fn update_long(h: &mut blake3::Hasher, bytes: &[u8]) {
     if bytes.len() >= PARALLEL {
         h.update_rayon(bytes);

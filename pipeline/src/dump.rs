@@ -80,6 +80,9 @@ pub enum DumpError {
     /// Writing an artifact failed.
     #[error(transparent)]
     Codec(#[from] CodecError),
+    /// A node's params do not serialise.
+    #[error(transparent)]
+    Stage(#[from] crate::stage::StageError),
     /// Manifest I/O.
     #[error("{path}: {message}")]
     Manifest {
@@ -121,7 +124,7 @@ pub fn write_dump(dir: &Path, dag: &Dag, run: &RunOutput, description: &str) -> 
         let file = format!("{}.avis", node.name);
         let (stage_version, params, params_digest, origin) = match &node.op {
             NodeOp::Source { origin, .. } => (0, serde_json::Value::Null, Digest::default(), Some(origin.clone())),
-            NodeOp::Stage(s) => (s.version(), s.params_json(), s.params_digest(), None),
+            NodeOp::Stage(s) => (s.version(), s.params_json()?, s.params_digest()?, None),
         };
         let inputs: Vec<(String, String)> =
             node.inputs.iter().map(|(slot, id)| (slot.to_string(), dag.nodes()[*id].name.clone())).collect();

@@ -274,8 +274,9 @@ impl Executor {
                     let backend = self.resolve_backend(stage.has_gpu()).map_err(ExecError::NoGpu)?;
                     let input_digests: Vec<(&str, Digest)> =
                         node.inputs.iter().map(|(s, i)| (*s, digests[*i])).collect();
-                    let key =
-                        Self::node_key(stage.name(), stage.version(), &stage.params_digest(), backend, &input_digests);
+                    let stage_err = |source| ExecError::Stage { node: node.name.clone(), source };
+                    let params_digest = stage.params_digest().map_err(stage_err)?;
+                    let key = Self::node_key(stage.name(), stage.version(), &params_digest, backend, &input_digests);
                     let in_run = alive.get(&key).and_then(|(w, d)| w.upgrade().map(|a| (a, *d)));
                     let (artifact, digest, cache, stats) =
                         if let Some((a, d)) = in_run.or_else(|| self.memory.get(&key).cloned()) {
@@ -295,15 +296,13 @@ impl Executor {
                                 .collect();
                             let inputs = Inputs::new(stage.name(), stage.inputs(), values);
                             let ctx = RunContext::with_progress(progress.clone());
-                            let out = stage
-                                .run(backend, &inputs, &ctx)
-                                .map_err(|source| ExecError::Stage { node: node.name.clone(), source })?;
+                            let out = stage.run(backend, &inputs, &ctx).map_err(stage_err)?;
                             let digest = codec::digest_of(&out).map_err(codec_err)?;
                             if let Some(disk) = &self.disk {
                                 let prov = Provenance {
                                     stage: stage.name().into(),
                                     stage_version: stage.version(),
-                                    params_digest: stage.params_digest(),
+                                    params_digest,
                                     input_digests: input_digests.iter().map(|(s, d)| (s.to_string(), *d)).collect(),
                                 };
                                 disk.store(&key, &out, &prov);

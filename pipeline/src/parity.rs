@@ -8,7 +8,8 @@ use crate::stage::{Backend, DynStage, Inputs, RunContext, StageError};
 
 /// The outcome of a parity run.
 pub enum Parity {
-    /// No adapter: the GPU side could not run. Tests print this and pass.
+    /// No adapter: the GPU side could not run. Tests print this and pass
+    /// (under `AVIS_REQUIRE_GPU` the harness panics instead).
     Skipped(String),
     /// Both ran.
     Compared {
@@ -30,9 +31,9 @@ pub fn cpu_gpu_parity(
     abs: f64,
     rel: f64,
 ) -> Result<Parity, StageError> {
-    let gpu = match GpuContext::shared() {
-        Ok(g) => g,
-        Err(e) => return Ok(Parity::Skipped(format!("skipped: no GPU adapter ({e})"))),
+    // A missing adapter skips, or fails under AVIS_REQUIRE_GPU (CI).
+    let Some(gpu) = GpuContext::for_test(stage.name()) else {
+        return Ok(Parity::Skipped(format!("{}: skipped: no GPU adapter", stage.name())));
     };
     let bind = || Inputs::new(stage.name(), stage.inputs(), inputs.to_vec());
     let cpu_out = stage.run(Backend::Cpu, &bind(), &RunContext::default())?;

@@ -247,10 +247,13 @@ pub trait DynStage: Send + Sync {
     fn output_kind(&self) -> ArtifactKind;
     /// Whether a GPU twin exists.
     fn has_gpu(&self) -> bool;
-    /// The params as JSON (manifest, replay).
-    fn params_json(&self) -> serde_json::Value;
-    /// Digest of the params' canonical (bincode) encoding.
-    fn params_digest(&self) -> Digest;
+    /// The params as JSON (manifest, replay); an error where they do not
+    /// serialise (a manifest with `null` params could not be replayed).
+    fn params_json(&self) -> Result<serde_json::Value, StageError>;
+    /// Digest of the params' canonical (bincode) encoding; an error where
+    /// they do not encode, never the digest of nothing (two stages' keys
+    /// would then collide).
+    fn params_digest(&self) -> Result<Digest, StageError>;
     /// Runs on the given backend.
     fn run(&self, backend: Backend, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<AnyArtifact, StageError>;
 }
@@ -281,12 +284,16 @@ impl<S: Stage> DynStage for Configured<S> {
     fn has_gpu(&self) -> bool {
         S::HAS_GPU
     }
-    fn params_json(&self) -> serde_json::Value {
-        serde_json::to_value(&self.params).unwrap_or(serde_json::Value::Null)
+    fn params_json(&self) -> Result<serde_json::Value, StageError> {
+        serde_json::to_value(&self.params).map_err(|e| StageError::Params {
+            stage: S::NAME,
+            message: format!("the params do not serialise to JSON: {e}"),
+        })
     }
-    fn params_digest(&self) -> Digest {
-        let bytes = bincode::serde::encode_to_vec(&self.params, bincode::config::standard()).unwrap_or_default();
-        Digest::of(&bytes)
+    fn params_digest(&self) -> Result<Digest, StageError> {
+        let bytes = bincode::serde::encode_to_vec(&self.params, bincode::config::standard())
+            .map_err(|e| StageError::Params { stage: S::NAME, message: format!("the params do not encode: {e}") })?;
+        Ok(Digest::of(&bytes))
     }
     fn run(&self, backend: Backend, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<AnyArtifact, StageError> {
         let out = match backend {

@@ -28,11 +28,11 @@
 //!   error on the four glossy scenes).
 //!   `high` takes 2 + 2, `ultra` 3 + 1 (the GPU twin's deepest grid).
 //! - **Quadrature.** The wide lobes are integrated over an occluded cell
-//!   at its midpoint in `draft` and `default` (`cell_quadrature` 1, since
-//!   2026-12-24): against 2 × 2 nodes the default scene reads 2.55 %
+//!   at its midpoint in `draft` and `default` (`cell_quadrature` 1):
+//!   against 2 × 2 nodes the default scene reads 2.55 %
 //!   against 2.41 % at 160 × 120, glossy_city 2.89 against 2.76 %,
 //!   glossy_park and glossy_studio the same, for 59 % fewer nodes and
-//!   18 % less shading (the warm frame 0.756 → 0.688 s by turns). `high` and `ultra`
+//!   18 % less shading. `high` and `ultra`
 //!   keep 3 × 3. Each rule's bound is [`crate::shading::cells::cell_quadrature_max_error`].
 //! - **Pixels.** Every preset traces silhouettes and object borders again
 //!   at (aa + 2)²; `high` and `ultra` also every pixel whose normals spread

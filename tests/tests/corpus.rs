@@ -13,7 +13,7 @@ use avis_pipeline::image_io::read_image_exr;
 use avis_pipeline::metrics::{ErrorMetrics, compare};
 use avis_pipeline::scene::{Scene, generate, load_scene};
 use avis_pipeline::{BackendChoice, Executor};
-use avis_stages::study::{ReferenceRequest, Switches, frame_options, geometry_mask, reference_frame, render_frame};
+use avis_stages::render::{ReferenceRequest, Switches, frame_options, geometry_mask, reference_frame, render_frame};
 use avis_tests::fixtures;
 
 /// One corpus scene with its reference.
@@ -119,7 +119,7 @@ fn floor(case: &Case) -> f64 {
 const FLOOR_SPP: u32 = 256;
 
 fn median(v: &[f64]) -> f64 {
-    avis_stages::study::corpus::median(v).expect("a scene at least")
+    avis_study::corpus::median(v).expect("a scene at least")
 }
 
 /// `draft` and `default` over the corpus against the committed references:

@@ -2,7 +2,6 @@
 //! maps where it is easiest to get wrong, and CPU/GPU bit identity.
 
 use avis_pipeline::artifact::{MapLayout, Ssdf, VisibilityMaps};
-use avis_pipeline::gpu::GpuContext;
 use avis_stages::distance_transform::{DEFAULT_D_MAX, cpu, gpu};
 use glam::DVec3;
 
@@ -110,12 +109,8 @@ fn neighbouring_opposite_texels_straddle_zero() {
 
 #[test]
 fn cpu_and_gpu_are_bit_identical() {
-    let gpu_ctx = match GpuContext::shared() {
-        Ok(g) => g,
-        Err(e) => {
-            println!("skipped: no GPU adapter ({e})");
-            return;
-        }
+    let Some(gpu_ctx) = avis_pipeline::gpu::GpuContext::for_test("cpu_and_gpu_are_bit_identical") else {
+        return;
     };
     for layout in layouts() {
         let maps = hard_maps(layout);

@@ -282,14 +282,14 @@ fn the_reference_reports_its_pixels_as_it_goes() {
     let mut scene = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/default.toml")).unwrap();
     scene.render.width = 12;
     scene.render.height = 9;
-    let req = avis_stages::study::ReferenceRequest {
+    let req = avis_stages::render::ReferenceRequest {
         frame: 0,
         quality: Some("draft"),
         spp: 2,
         seed: 1,
         switches: Default::default(),
     };
-    let (dag, id) = avis_stages::study::run::reference_dag(&scene, &req).unwrap();
+    let (dag, id) = avis_stages::render::reference_dag(&scene, &req).unwrap();
     let mut seen = None;
     Executor::new(BackendChoice::Cpu)
         .run(&dag, &mut |e| {
@@ -301,4 +301,57 @@ fn the_reference_reports_its_pixels_as_it_goes() {
         })
         .unwrap();
     assert_eq!(seen.expect("the reference node started").get(), (108, 108), "every pixel counted, of 12 × 9");
+}
+
+/// Params whose serialisation fails (as a map with non-string keys fails
+/// JSON, or a custom impl fails bincode).
+#[derive(Clone, Debug)]
+struct Unencodable;
+
+impl serde::Serialize for Unencodable {
+    fn serialize<S: serde::Serializer>(&self, _: S) -> Result<S::Ok, S::Error> {
+        Err(serde::ser::Error::custom("this value refuses to be written"))
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Unencodable {
+    fn deserialize<D: serde::Deserializer<'de>>(_: D) -> Result<Self, D::Error> {
+        Ok(Unencodable)
+    }
+}
+
+struct Opaque;
+
+impl avis_pipeline::Stage for Opaque {
+    type Params = Unencodable;
+    type Output = avis_pipeline::artifact::Image;
+    const NAME: &'static str = "test_opaque";
+    const VERSION: u32 = 1;
+    const INPUTS: &'static [avis_pipeline::stage::Slot] =
+        &[avis_pipeline::stage::Slot::required("image", avis_pipeline::ArtifactKind::Image)];
+    fn run_cpu(
+        _: &Unencodable,
+        inputs: &avis_pipeline::stage::Inputs<'_>,
+        _: &avis_pipeline::stage::RunContext,
+    ) -> Result<avis_pipeline::artifact::Image, avis_pipeline::stage::StageError> {
+        Ok(inputs.get::<avis_pipeline::artifact::Image>("image")?.clone())
+    }
+}
+
+/// A stage whose params do not serialise is an error naming the node and
+/// the stage, not a key made from the digest of nothing (two such stages'
+/// keys would collide and one would read the other's output); a dump of it
+/// fails the same way instead of writing `null` params no replay can read.
+#[test]
+fn params_that_do_not_serialise_are_an_error_not_an_empty_digest() {
+    let stage = configure::<Opaque>(Unencodable);
+    let e = stage.params_digest().unwrap_err().to_string();
+    assert!(e.contains("test_opaque") && e.contains("do not encode") && e.contains("refuses"), "{e}");
+    let e = stage.params_json().unwrap_err().to_string();
+    assert!(e.contains("test_opaque") && e.contains("JSON"), "{e}");
+    let mut dag = Dag::new();
+    let src = dag.add_source("src", AnyArtifact::Image(gradient(2, 2)), "t").unwrap();
+    dag.add_stage("opaque", stage, &[("image", src)], None).unwrap();
+    let e = Executor::new(BackendChoice::Cpu).run(&dag, &mut |_| {}).err().expect("an error").to_string();
+    assert!(e.contains("opaque") && e.contains("do not encode"), "{e}");
 }

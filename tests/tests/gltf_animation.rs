@@ -842,14 +842,14 @@ fn fox_walk_frames_hold_defaults_bound_against_the_reference() {
     scene.render.height = 48;
     for frame in [0u32, 24, 47] {
         let mut exec = avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu);
-        let opts = avis_stages::study::frame_options(frame, Some("default"));
-        let image = avis_stages::study::render_frame(&scene, &opts, &mut exec, &mut |_| {}).unwrap().image;
+        let opts = avis_stages::render::frame_options(frame, Some("default"));
+        let image = avis_stages::render::render_frame(&scene, &opts, &mut exec, &mut |_| {}).unwrap().image;
         let posed = scene.posed_at(frame);
         let camera = scene.camera_at(frame);
         let params = avis_stages::reference::ReferenceParams::exact(1024, 1);
         let reference =
             avis_stages::reference::render(&posed, &camera, &scene.environment, &params, Default::default());
-        let mask = avis_stages::study::geometry_mask(&posed, &camera);
+        let mask = avis_stages::render::geometry_mask(&posed, &camera);
         let m = avis_pipeline::metrics::compare(&image, &reference, Some(&mask));
         let bias = m.bias.expect("compare measures the bias");
         println!("frame {frame}: rel. RMSE {:.4}, bias {bias:+.4}", m.rel_rmse);

@@ -1,6 +1,7 @@
 //! The GPU context, the dispatch helper and the CPU/GPU parity harness.
-//! Without an adapter each test prints "skipped: no GPU adapter" and passes;
-//! CI installs lavapipe, a real Vulkan adapter, so there they run.
+//! Without an adapter each test prints "skipped: no GPU adapter" and passes,
+//! unless `AVIS_REQUIRE_GPU` is set: CI sets it and installs lavapipe, a
+//! real Vulkan adapter, so there they run or fail.
 
 use avis_pipeline::gpu::GpuContext;
 use avis_pipeline::parity::{Parity, cpu_gpu_parity};
@@ -33,6 +34,7 @@ fn backend_gpu_without_adapter_is_a_clear_error() {
     let result = Executor::new(BackendChoice::Gpu).run(&dag, &mut |_| {});
     match GpuContext::shared() {
         Err(e) => {
+            assert!(!avis_pipeline::gpu::gpu_required(), "AVIS_REQUIRE_GPU is set and no GPU adapter loads: {e}");
             println!("skipped: no GPU adapter ({e}); checking the error instead");
             let msg = result.err().unwrap().to_string();
             assert!(msg.contains("--backend gpu") && msg.contains("no GPU adapter"), "{msg}");

@@ -279,7 +279,7 @@ fn cells_keep_the_maps_visible_solid_angle() {
 /// scene, camera, last sample set, SSDF and SG lighting of a real render.
 fn studio_inputs(w: u32, h: u32) -> (PosedScene, avis_pipeline::artifact::Camera, SampleSet, Ssdf, LightingSg) {
     use avis_pipeline::{AnyArtifact, BackendChoice, Executor};
-    use avis_stages::study::{frame_options, render_frame};
+    use avis_stages::render::{frame_options, render_frame};
     let mut scene =
         avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/glossy_studio.toml")).unwrap();
     scene.render.width = w;
@@ -310,12 +310,8 @@ fn studio_inputs(w: u32, h: u32) -> (PosedScene, avis_pipeline::artifact::Camera
 #[test]
 fn cpu_and_gpu_interpolation_agree() {
     use avis_stages::interpolation::{InterpolationParams, gpu, interpolate};
-    let g = match avis_pipeline::gpu::GpuContext::shared() {
-        Ok(g) => g,
-        Err(e) => {
-            println!("skipped: no GPU adapter ({e})");
-            return;
-        }
+    let Some(g) = avis_pipeline::gpu::GpuContext::for_test("cpu_and_gpu_interpolation_agree") else {
+        return;
     };
     let (s, c, set, d, l) = studio_inputs(48, 36);
     let (s, c, set, d, l) = (&s, &c, &set, &d, &l);
@@ -764,4 +760,29 @@ fn posed_fixture(
     let posed = avis_pipeline::scene::pose::pose(&s.asset, 0.0);
     let ts = TraceScene::build(&posed);
     (posed, ts, s.camera_at(0))
+}
+
+/// A `cell_depth` past what the GPU twin evaluates is a params error
+/// naming the knob and the way out, not a dispatch failure of the device.
+#[test]
+fn gpu_twin_refuses_a_deep_cell_depth_as_a_params_error() {
+    use avis_pipeline::stage::{Backend, Inputs, RunContext, StageError, configure};
+    use avis_pipeline::{AnyArtifact, Stage};
+    use avis_stages::interpolation::{Interpolation, InterpolationParams, gpu::MAX_GPU_DEPTH};
+    if avis_pipeline::gpu::GpuContext::for_test("gpu_twin_refuses_a_deep_cell_depth_as_a_params_error").is_none() {
+        return;
+    }
+    let (s, c, set, d, _) = studio_inputs(16, 12);
+    let values =
+        [AnyArtifact::PosedScene(s), AnyArtifact::Camera(c), AnyArtifact::SampleSet(set), AnyArtifact::Ssdf(d)];
+    let stage = configure::<Interpolation>(InterpolationParams::unlit(2, MAX_GPU_DEPTH + 1));
+    let inputs =
+        Inputs::new(Interpolation::NAME, Interpolation::INPUTS, values.iter().map(Some).chain([None]).collect());
+    match stage.run(Backend::Gpu, &inputs, &RunContext::default()) {
+        Err(e @ StageError::Params { .. }) => {
+            let msg = e.to_string();
+            assert!(msg.contains("cell_depth") && msg.contains("--backend cpu"), "{msg}");
+        }
+        other => panic!("expected a params error, got {:?}", other.map(|_| ()).map_err(|e| e.to_string())),
+    }
 }

@@ -69,7 +69,7 @@ fn small(path: &str, w: u32, h: u32) -> avis_pipeline::scene::Scene {
 
 fn image_of(scene: &avis_pipeline::scene::Scene, opts: &PlanOptions) -> (avis_pipeline::artifact::Image, Vec<String>) {
     let mut exec = avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu);
-    let r = avis_stages::study::render_frame(scene, opts, &mut exec, &mut |_| {}).unwrap();
+    let r = avis_stages::render::render_frame(scene, opts, &mut exec, &mut |_| {}).unwrap();
     (r.image, r.plan.dag.nodes().iter().map(|n| n.stage_name().to_string()).collect())
 }
 
@@ -79,9 +79,9 @@ fn one_convex_object_skips_visibility_within_its_tolerance() {
     let p = plan(&scene, &PlanOptions::default()).unwrap();
     assert_eq!(entry(&p, "visibility_maps").decision, Decision::Skip);
     assert!(avis_stages::plan::single_convex_object(&scene));
-    let shortcut = image_of(&scene, &avis_stages::study::frame_options(0, Some("draft")));
+    let shortcut = image_of(&scene, &avis_stages::render::frame_options(0, Some("draft")));
     let full =
-        image_of(&scene, &PlanOptions { no_shortcuts: true, ..avis_stages::study::frame_options(0, Some("draft")) });
+        image_of(&scene, &PlanOptions { no_shortcuts: true, ..avis_stages::render::frame_options(0, Some("draft")) });
     assert!(!shortcut.1.iter().any(|s| s == "visibility_maps") && full.1.iter().any(|s| s == "visibility_maps"));
     let err = avis_pipeline::metrics::compare(&shortcut.0, &full.0, None).rel_rmse;
     println!("one convex object, V = 1 against traced visibility: rel. RMSE {err:.2e}");
@@ -96,9 +96,9 @@ fn one_convex_object_skips_visibility_within_its_tolerance() {
 fn rules_that_only_reuse_give_the_same_bits_as_a_full_run() {
     // All diffuse: no BRDF fit; the forced run fits one and shades ρs = 0 with it.
     let scene = small("scenes/diffuse.toml", 48, 36);
-    let shortcut = image_of(&scene, &avis_stages::study::frame_options(0, Some("draft")));
+    let shortcut = image_of(&scene, &avis_stages::render::frame_options(0, Some("draft")));
     let full =
-        image_of(&scene, &PlanOptions { no_shortcuts: true, ..avis_stages::study::frame_options(0, Some("draft")) });
+        image_of(&scene, &PlanOptions { no_shortcuts: true, ..avis_stages::render::frame_options(0, Some("draft")) });
     assert!(!shortcut.1.iter().any(|s| s == "svbrdf_sg_fit") && full.1.iter().any(|s| s == "svbrdf_sg_fit"));
     assert_eq!(shortcut.0, full.0, "diffuse rule changed the image");
     // Static scene over 3 frames: one pose, one image, the same bits as frame 2 planned alone.
@@ -108,7 +108,7 @@ fn rules_that_only_reuse_give_the_same_bits_as_a_full_run() {
     assert_eq!(p.dag.nodes().iter().filter(|n| n.stage_name() == "shading").count(), 1);
     let mut exec = avis_pipeline::Executor::new(avis_pipeline::BackendChoice::Cpu);
     let run = exec.run(&p.dag, &mut |_| {}).unwrap();
-    let alone = image_of(&s, &avis_stages::study::frame_options(2, Some("draft")));
+    let alone = image_of(&s, &avis_stages::render::frame_options(2, Some("draft")));
     let avis_pipeline::AnyArtifact::Image(frame2) = run.outputs[p.frames[2].image].as_ref() else { panic!("image") };
     assert_eq!(frame2, &alone.0);
 }
@@ -169,8 +169,7 @@ fn animated_frames_retrace_fewer_rays_than_texels() {
 /// bit (the reuse is exact on the GPU too, not only at level 1).
 #[test]
 fn gpu_incremental_maps_are_exact_at_every_level() {
-    if let Err(e) = avis_pipeline::gpu::GpuContext::shared() {
-        println!("skipped: no GPU adapter ({e})");
+    if avis_pipeline::gpu::GpuContext::for_test("gpu_incremental_maps_are_exact_at_every_level").is_none() {
         return;
     }
     let scene = small("scenes/animated.toml", 32, 24);

@@ -11,11 +11,11 @@ use avis_pipeline::metrics::compare;
 use avis_pipeline::scene::load_scene;
 use avis_pipeline::{BackendChoice, Executor};
 use avis_stages::random::uniforms;
+use avis_stages::render::{ReferenceRequest, Switches, frame_options, geometry_mask, reference_frame, render_frame};
 use avis_stages::sg::integrate;
 use avis_stages::shading::ShadingParams;
 use avis_stages::shading::cells::{PointFrame, cell_quadrature_max_error, nodes_for, occluded_integral};
 use avis_stages::shading::cpu::{FrameInputs, shade};
-use avis_stages::study::{ReferenceRequest, Switches, frame_options, geometry_mask, reference_frame, render_frame};
 use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_table};
 use glam::{DVec3, Vec3};
 use std::f64::consts::{FRAC_PI_2, TAU};
@@ -480,12 +480,8 @@ impl PipelineInputs {
 /// terms, up to the f32 rounding of a term at the threshold).
 #[test]
 fn cpu_and_gpu_shading_agree() {
-    let gpu = match avis_pipeline::gpu::GpuContext::shared() {
-        Ok(g) => g,
-        Err(e) => {
-            println!("skipped: no GPU adapter ({e})");
-            return;
-        }
+    let Some(gpu) = avis_pipeline::gpu::GpuContext::for_test("cpu_and_gpu_shading_agree") else {
+        return;
     };
     let tolerance = avis_stages::quality::preset("default").unwrap().lookup_tolerance;
     for name in ["glossy_city", "glossy_studio", "svbrdf", "hard_cases"] {
@@ -526,7 +522,7 @@ fn cpu_and_gpu_shading_agree() {
         assert_eq!((cpu_stats.shading_points, cpu_stats.lobe_pairs), (gpu_stats.shading_points, gpu_stats.lobe_pairs));
         let (a, b) = (cpu_stats.skipped_lookups as f64, gpu_stats.skipped_lookups as f64);
         assert!((a - b).abs() <= 1e-3 * a.max(b) + 2.0, "{name}: skipped {a} on the CPU, {b} on the GPU");
-        // hard_cases since `default` reaches depth 3 (2026-12-18): the near-mirror's
+        // hard_cases, since `default` reaches depth 3: the near-mirror's
         // sun pixels move apart (rel 3.07e-5, worst 4.9e-3 of the mean at a pixel
         // 13.6× the mean, 3.9e-4 of its own value; 4 of its 914 k quadrature nodes
         // differ). It comes with depth-3 cells, not with the lighting's splits:

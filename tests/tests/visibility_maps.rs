@@ -132,12 +132,8 @@ fn compare(s: &PosedScene, set: &SampleSet, p: &VisibilityParams, g: &GpuContext
 
 #[test]
 fn cpu_and_gpu_agree() {
-    let g = match GpuContext::shared() {
-        Ok(g) => g,
-        Err(e) => {
-            println!("skipped: no GPU adapter ({e})");
-            return;
-        }
+    let Some(g) = avis_pipeline::gpu::GpuContext::for_test("cpu_and_gpu_agree") else {
+        return;
     };
     let s = scene(
         "[[objects]]\nmesh = \"PLANE\"\n[[objects]]\nmesh = \"BOX\"\ntranslate = [1.0, 0.5, -0.5]\n\
@@ -206,14 +202,11 @@ fn incremental_maps_equal_a_full_recompute_and_trace_fewer_rays() {
     // The floor's are re-traced only where their rays can meet the box.
     assert!(10 * inc.rays_traced < 9 * full.rays_traced, "{} vs {}", inc.rays_traced, full.rays_traced);
     // The GPU twin follows the same plan: the same bits and the same count.
-    match GpuContext::shared() {
-        Ok(g) => {
-            let prev = PreviousFrame { scene: &s0, samples: &a0.samples, maps: &m0 };
-            let ginc = gpu::trace_incremental(g, &s1, &a1.samples, &layout, &prev).unwrap();
-            assert_eq!(ginc.bits, full.bits, "GPU incremental, bit for bit");
-            assert_eq!(ginc.rays_traced, inc.rays_traced);
-        }
-        Err(e) => println!("GPU part skipped: no GPU adapter ({e})"),
+    if let Some(g) = GpuContext::for_test("incremental maps, GPU part") {
+        let prev = PreviousFrame { scene: &s0, samples: &a0.samples, maps: &m0 };
+        let ginc = gpu::trace_incremental(g, &s1, &a1.samples, &layout, &prev).unwrap();
+        assert_eq!(ginc.bits, full.bits, "GPU incremental, bit for bit");
+        assert_eq!(ginc.rays_traced, inc.rays_traced);
     }
 }
 
@@ -222,12 +215,8 @@ fn incremental_maps_equal_a_full_recompute_and_trace_fewer_rays() {
 /// within rounding of a triangle edge (checked in f64 by `compare`).
 #[test]
 fn cpu_and_gpu_agree_on_random_scenes() {
-    let g = match GpuContext::shared() {
-        Ok(g) => g,
-        Err(e) => {
-            println!("skipped: no GPU adapter ({e})");
-            return;
-        }
+    let Some(g) = avis_pipeline::gpu::GpuContext::for_test("cpu_and_gpu_agree_on_random_scenes") else {
+        return;
     };
     let (mut differing, mut total) = (0, 0);
     for seed in 1..=3u64 {

@@ -1,11 +1,8 @@
 //! Packed binary forms of the artifacts' large arrays.
 //!
 //! serde writes a `Vec<f32>` or a `Vec<Cell>` one field at a time: for the
-//! default scene's 4.4 M cells some 35 M encoder calls, and the digest the
-//! executor takes of every output took 205 ms of the warm frame (60–75 ms
-//! packed, of which hashing the 122 MB is 40–55; 43–64 ms, mean 52, with
-//! the blobs packed on both threads and hashed by blake3's parallel path,
-//! against 52–85 ms, mean 68, packed on one). In
+//! default scene's 4.4 M cells some 35 M encoder calls in the digest the
+//! executor takes of every output, a large share of a warm frame. In
 //! binary formats (bincode: `is_human_readable()` false) these arrays are
 //! written instead as little-endian byte strings — floats as they lie in
 //! memory, cells as fixed 26-byte records in blobs of [`CELLS_PER_BLOB`] —

@@ -3,8 +3,8 @@
 //! read back the results" — the shape of every GPU twin in avis.
 //!
 //! On a machine without an adapter, [`GpuContext::shared`] returns
-//! [`GpuError::NoAdapter`]; tests print "skipped: no GPU adapter" and the
-//! CLI's `--backend gpu` fails with that message. Mesa's lavapipe (Debian
+//! [`GpuError::NoAdapter`]; tests go through [`GpuContext::for_test`], which
+//! skips them (or fails them under `AVIS_REQUIRE_GPU`), and the CLI's `--backend gpu` fails with that message. Mesa's lavapipe (Debian
 //! `mesa-vulkan-drivers`) is a real Vulkan adapter and is what CI uses.
 
 mod dispatch;
@@ -53,6 +53,16 @@ static SHARED: OnceLock<Result<GpuContext, GpuError>> = OnceLock::new();
 /// process's stderr (see [`GpuContext::set_quiet_probe`]).
 static QUIET_PROBE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
+/// The environment variable under which a GPU test fails instead of
+/// skipping when no adapter loads (`.ci/run` sets it; any value but `0`
+/// or empty counts).
+pub const REQUIRE_GPU_VAR: &str = "AVIS_REQUIRE_GPU";
+
+/// Whether [`REQUIRE_GPU_VAR`] asks for an adapter.
+pub fn gpu_required() -> bool {
+    std::env::var_os(REQUIRE_GPU_VAR).is_some_and(|v| !v.is_empty() && v != "0")
+}
+
 impl GpuContext {
     /// The process-wide context, created on first use.
     pub fn shared() -> Result<&'static GpuContext, GpuError> {
@@ -68,6 +78,24 @@ impl GpuContext {
             .map_err(Clone::clone)
     }
 
+    /// The shared context for a test of a GPU twin. Without an adapter it
+    /// prints `<test>: skipped: no GPU adapter (…)` and returns `None`, so
+    /// a developer machine without Vulkan still runs the rest; with
+    /// [`REQUIRE_GPU_VAR`] set (CI sets it) it panics naming the missing
+    /// adapter instead, so that CI cannot pass by skipping every GPU test.
+    pub fn for_test(test: &str) -> Option<&'static GpuContext> {
+        match Self::shared() {
+            Ok(gpu) => Some(gpu),
+            Err(e) if gpu_required() => {
+                panic!("{test}: {REQUIRE_GPU_VAR} is set and no GPU adapter loads: {e}")
+            }
+            Err(e) => {
+                println!("{test}: skipped: no GPU adapter ({e}); set {REQUIRE_GPU_VAR}=1 to make this a failure");
+                None
+            }
+        }
+    }
+
     /// With `true`, creating the context silences the process's stderr
     /// meanwhile: the Vulkan loader and Mesa's drivers write there
     /// directly (`XDG_RUNTIME_DIR is invalid or not set`, twice, in a
@@ -81,9 +109,8 @@ impl GpuContext {
     /// Whether a hardware adapter exists: what `--backend auto` asks before
     /// it runs a GPU twin. A software adapter (wgpu's device type `Cpu`:
     /// Mesa's lavapipe, SwiftShader, WARP) runs the twins on the same cores
-    /// as the rayon twins and slower than they do (the default scene at
-    /// 512 × 384 on the 2-core machine: 20.1 s cold on lavapipe against
-    /// 2.8 s on the CPU twins), so `auto` takes the CPU there; `--backend
+    /// as the rayon twins and several times slower than they do
+    /// (docs/speed.md), so `auto` takes the CPU there; `--backend
     /// gpu` still runs on it, which is how CI tests the twins.
     pub fn hardware_available() -> bool {
         Self::shared().is_ok_and(|gpu| !gpu.is_software())
@@ -95,7 +122,14 @@ impl GpuContext {
     }
 
     fn create() -> Result<GpuContext, GpuError> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        // Vulkan, Metal and DX12 only: without a Vulkan driver wgpu would
+        // fall back to an OpenGL adapter (Mesa's llvmpipe through EGL) whose
+        // compute support is downlevel and that CI does not test, so a
+        // missing Vulkan driver would pass unseen. `WGPU_BACKEND=gl` still
+        // picks it on purpose.
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = wgpu::Backends::PRIMARY;
+        let instance = wgpu::Instance::new(desc.with_env());
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
             force_fallback_adapter: false,

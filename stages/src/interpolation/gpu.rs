@@ -84,15 +84,7 @@ pub fn interpolate(
 ) -> Result<ShadingVisibility, GpuError> {
     let importance = p.importance(lighting, scene);
     let split = p.lighting_split(importance.as_ref());
-    if p.cell_depth > MAX_GPU_DEPTH {
-        return Err(GpuError::Dispatch {
-            kernel: KERNEL.label.into(),
-            message: format!(
-                "cell_depth {} > {MAX_GPU_DEPTH}: the GPU evaluates the full grid of corners; lower it in [quality], or use --backend cpu",
-                p.cell_depth
-            ),
-        });
-    }
+    debug_assert!(p.cell_depth <= MAX_GPU_DEPTH, "run_gpu checks cell_depth first");
     let ts = TraceScene::shared(scene);
     let pts = points::shading_points(scene, &ts, camera, p.sampling(), lighting);
     let index = blend::SampleIndex::new(samples);

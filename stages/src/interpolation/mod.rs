@@ -215,6 +215,17 @@ impl Stage for Interpolation {
         ctx: &RunContext,
     ) -> Result<ShadingVisibility, StageError> {
         let (scene, camera, samples, ssdf) = checked(p, inputs)?;
+        if p.cell_depth > gpu::MAX_GPU_DEPTH {
+            // A limit of the twin's params, not a failure of the device.
+            return Err(StageError::Params {
+                stage: Self::NAME,
+                message: format!(
+                    "cell_depth {} > {}: the GPU twin evaluates the full grid of corners; lower it in [quality], or use --backend cpu",
+                    p.cell_depth,
+                    gpu::MAX_GPU_DEPTH
+                ),
+            });
+        }
         let lighting = inputs.optional::<LightingSg>("lighting")?;
         let out = gpu::interpolate(g, scene, camera, samples, ssdf, lighting, p)?;
         record(ctx, &out, p.aa);
@@ -381,9 +392,9 @@ pub fn interpolate_with(
     }
 }
 
-/// The chunks' cells in chunk order, copied on every thread: the default
-/// scene's 4.4 M cells (123 MB) took 131–138 ms copied by one, 83–97 ms
-/// on two.
+/// The chunks' cells in chunk order, copied on every thread: a frame's
+/// cells are a hundred megabytes, a copy bound by memory bandwidth that
+/// one thread does not saturate.
 fn concatenate(chunks: &[ChunkCells]) -> Vec<avis_pipeline::artifact::Cell> {
     use rayon::prelude::*;
     // offsets[c]: the index of chunk c's first cell.

@@ -75,8 +75,8 @@ pub fn hemisphere_integral_exact(lambda: f64, c: f64, weight: Weight) -> f64 {
 
 /// Tolerance of the table's entries, relative to the lobe's sphere
 /// integral: 2·10⁴ times below the interpolation bound
-/// [`HEMISPHERE_TABLE_MAX_ERROR`]; the tables build in 0.45 s instead of
-/// the 0.76 s of 1e-11 (2 cores), once per process.
+/// [`HEMISPHERE_TABLE_MAX_ERROR`], and looser than 1e-11 because a
+/// tighter tolerance buys nothing past that bound and costs build time.
 const TABLE_ENTRY_TOLERANCE: f64 = 1e-8;
 
 /// H(λ, c) to absolute tolerance `tol` × the lobe's sphere integral.
@@ -317,8 +317,8 @@ static FLAT: OnceLock<Table> = OnceLock::new();
 static COSINE: OnceLock<Table> = OnceLock::new();
 
 /// Both tables as [`Table::build`] makes them (H₀ then H₁, row-major, f64
-/// little-endian): building them took 0.9 s of every process's first
-/// stage that shades or fits (2 cores), for values that never change.
+/// little-endian): building them would cost every process's first stage
+/// that shades or fits most of a second, for values that never change.
 /// `embedded_tables_are_a_fresh_build` checks every bit and rewrites the
 /// file when run with `AVIS_WRITE_TABLES=1` (after a change to the
 /// quadrature or the grid).
@@ -388,8 +388,8 @@ pub const ROW_ENTRIES: usize = 2049;
 /// k = asinh √λ), then interpolated linearly in v. A lighting lobe's λ is
 /// fixed for a frame, so its diffuse integral H₁(λ, n·p) at every shading
 /// point costs one logarithm, where the table's lookup costs four (a row
-/// per λ node, each in its own stretch) and a Catmull–Rom pair (the
-/// default scene's shading, 64 lights × 134 635 points: 5.4 → 4.6 s).
+/// per λ node, each in its own stretch) and a Catmull–Rom pair: lights ×
+/// points of these per frame, the shading's inner loop.
 #[derive(Clone, Debug)]
 pub struct LambdaRow {
     /// λ.

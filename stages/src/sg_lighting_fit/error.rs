@@ -98,8 +98,7 @@ fn prefiltered_direct(map: &EnvironmentMap, normals: &[(DVec3, f64)]) -> Vec<Pre
 ///   the normal (a contiguous Δφ window, a + b cos Δφ > 0) its sum is
 ///   a Σ L + b (cos φk Σ L cos φi + sin φk Σ L sin φi), three running sums
 ///   of the texel row read at the window's ends: O(W + 32) per row pair
-///   instead of O(32 W). With the tighter gloss cut, the prefilters of
-///   city.hdr (1024 × 512) take 0.26 s instead of 0.36 s.
+///   instead of O(32 W).
 ///
 /// Equal to the direct sum up to rounding (the f32 texel directions it
 /// uses, ≈ 1e-7 in n·ω, and the running sums' differences). None for

@@ -161,9 +161,8 @@ pub fn downsample(map: &EnvironmentMap, width: u32) -> Samples {
 /// solid angle, and merged its texels are about as wide as they are tall.
 /// Energy and solid angle add; a run's direction is its centre's. At
 /// 128 × 64 the fit sees 6 258 texels instead of 8 192 at the same angular
-/// resolution: city.hdr's fit 1.11 → 0.95 s, its errors (raw, cosine,
-/// gloss) 0.1933 / 0.0081 / 0.0146 → 0.1934 / 0.0082 / 0.0147, park's and
-/// studio's the same to four digits. (Runs of ⌈W sin θ⌉ texels, not
+/// resolution, for errors (raw, cosine, gloss) within 1e-4 of the full
+/// rows' on city, park and studio (docs/fits.md, "Equal-area rows near the poles"). (Runs of ⌈W sin θ⌉ texels, not
 /// powers of two, cut 37 % but moved city's gloss error to 0.0160.)
 pub fn downsample_equal_area(map: &EnvironmentMap, width: u32) -> Samples {
     let w = width.min(map.width) as usize;
@@ -231,9 +230,9 @@ fn initial(n: usize, mean: [f64; 3]) -> Vec<Lobe> {
 /// Lobe values below this exponent are skipped (e^−30 ≈ 1e-13).
 const CULL: f64 = 30.0;
 /// The gradient's cut: a lobe adds nothing to a texel's model or gradient
-/// past e^−16 (1e-7) of its peak. At e^−30 (as [`CULL`]) the Adam steps
-/// took city.hdr's fit 0.96 s instead of 0.80 s, with the same errors to
-/// four digits on city, park and studio; at e^−12 the fourth digit moves.
+/// past e^−16 (1e-7) of its peak: at e^−30 (as [`CULL`]) the Adam steps
+/// do more work for the same errors to four digits on city, park and
+/// studio; at e^−12 the fourth digit moves.
 const GRAD_CULL: f64 = 16.0;
 
 /// Non-negative least squares for the amplitudes (axes and λ fixed), per

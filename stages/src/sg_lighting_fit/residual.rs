@@ -76,7 +76,7 @@ fn lambda_of_width(width: u32) -> f64 {
 /// one level per grid width doubling up to half the map's, then Δ itself.
 pub fn levels(delta: &EnvironmentMap) -> Vec<ResidualLevel> {
     // The finest prefiltered level is half the map's width (the map itself
-    // is the last level): a full-width one took 1 s of 1.4 s on a 1024-wide map.
+    // is the last level): a full-width one would cost most of the prefilter's time.
     let top = (delta.width / 2).max(MIN_WIDTH);
     let mut plan: Vec<(u32, f64)> = Vec::new();
     let coarse = MIN_WIDTH.min(top);

@@ -336,8 +336,8 @@ fn visibility_in(groups: &[&[Edge]], phi: f64, theta: f64, s: f64, (sqrt_l, reac
 /// seen as visible without a scan: [`visibility_at`] would skip every cell
 /// by its θ gap and return 1 (a cell exactly at the reach may fall either
 /// way by one rounding, a change of under Φ(−3)). On a floor the cells hug
-/// the horizon and most lights stand above them (with the table's cheaper
-/// asinh, the default scene's shading went from 6.6 to 5.3 s, 2 cores).
+/// the horizon and most lights stand above them, so most sharp lookups
+/// end here.
 pub struct CellSet<'a> {
     cells: &'a [Cell],
     /// Smallest θ₀ and largest θ₁ of the cells (f64 of their f32 bounds).
@@ -359,8 +359,7 @@ const BASE_DTHETA: f64 = FRAC_PI_2 / BASE.1 as f64;
 /// the cells' base cells) by a multiplication, not a division. Each range
 /// has a margin far past the product's rounding, and a cell's centre lies
 /// half a leaf from its base cell's edges, so the ranges and the runs are
-/// the same as by division (four divisions fewer a lookup: the default
-/// scene's shading 661 → 654 ms, a non-LTO build, four replays each).
+/// the same as by division (four divisions fewer a lookup).
 const PER_DPHI: f64 = BASE.0 as f64 / TAU;
 const PER_DTHETA: f64 = BASE.1 as f64 / FRAC_PI_2;
 

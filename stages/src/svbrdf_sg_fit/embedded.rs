@@ -6,9 +6,8 @@
 //! `high` and `ultra`) are fitted once, stored here as ordinary artifact
 //! files (`table_m2.avis`, `table_m4.avis`, `table_m4_32x24.avis`: `avis
 //! export` and `avis inspect` read them) and decoded at the first lookup,
-//! the way a real-time renderer ships its BRDF tables. A fresh fit of M = 4
-//! is 2.2–2.8 s of every cold render on the 2-core machine (32 × 24: 5.6 s);
-//! other params are fitted as before. `embedded_tables_are_a_fresh_fit`
+//! the way a real-time renderer ships its BRDF tables: a fresh fit would
+//! be seconds of every cold render (docs/fits.md measures it); other params are fitted as before. `embedded_tables_are_a_fresh_fit`
 //! checks every bit against a fresh fit and rewrites the files when run
 //! with `AVIS_WRITE_TABLES=1` (after a change to the fit).
 

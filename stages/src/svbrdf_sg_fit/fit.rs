@@ -300,7 +300,10 @@ fn cost(r: &[f64]) -> f64 {
     r.iter().map(|x| x * x).sum()
 }
 
-/// Solves (A + μ diag A) x = b in place by Gaussian elimination with partial pivoting.
+/// Solves A x = b (A n × n, row-major, consumed) by Gaussian elimination
+/// with partial pivoting; `None` where a pivot falls below 1e-300 (A
+/// singular to working precision). The Levenberg–Marquardt damping μ diag A
+/// is the caller's: it adds it to A's diagonal before the call.
 fn solve(mut a: Vec<f64>, mut b: Vec<f64>, n: usize) -> Option<Vec<f64>> {
     for col in 0..n {
         let piv = (col..n).max_by(|&i, &j| a[i * n + col].abs().total_cmp(&a[j * n + col].abs()))?;
@@ -526,8 +529,9 @@ pub const CONTINUITY_SLACK: f64 = 1.2;
 /// lobes sorted by λ, the lookup midway between M = 4 entries erred by up
 /// to 0.53 (mean 0.057 for α ≥ 0.05, θo ≤ 60°) where the entries themselves
 /// err at most 0.078; kept on one branch, 0.110 (mean 0.031). Sequential
-/// (each entry's starts in parallel): 2.3 s against 1.3 s for M = 4, once,
-/// since the presets' tables ship ([`super::embedded`]).
+/// (each entry's starts in parallel), which is slower than rows in
+/// parallel but paid once, since the presets' tables ship
+/// ([`super::embedded`]).
 pub fn fit_table(p: &BrdfFitParams) -> BrdfSgTable {
     let (alphas, thetas) = grids(p);
     let m = p.lobes as usize;
@@ -617,4 +621,23 @@ pub fn fit_entry(alpha: f64, theta_o: f64, lobes: u32, horizon_lobe: bool, sampl
     let q = quadrature(alpha, theta_o, samples, horizon_lobe);
     let params = best_fit(&q, starts(lobes as usize, &q, alpha, theta_o, None), 80);
     entry(&q, &params)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::solve;
+
+    /// Against a system with a known solution that needs a row swap (a
+    /// zero first pivot), and a singular one.
+    #[test]
+    fn solve_pivots_and_refuses_singular_systems() {
+        let a = vec![0.0, 2.0, 1.0, 1.0, 1.0, 1.0, 2.0, 1.0, 3.0];
+        let x = [1.0, -2.0, 3.0];
+        let b: Vec<f64> = (0..3).map(|r| (0..3).map(|c| a[r * 3 + c] * x[c]).sum()).collect();
+        let got = solve(a, b, 3).expect("regular");
+        for (g, w) in got.iter().zip(x) {
+            assert!((g - w).abs() < 1e-12, "{got:?}");
+        }
+        assert!(solve(vec![1.0, 2.0, 2.0, 4.0], vec![1.0, 2.0], 2).is_none());
+    }
 }

@@ -128,8 +128,8 @@ const SHARED_SCENES: usize = 2;
 impl TraceScene {
     /// The [`TraceScene`] of `scene`, built once per process for the same
     /// world triangles and shared: a frame's stages (the three levels'
-    /// maps, the interpolation, the shading) each built the same two BVHs,
-    /// 12–16 ms on the default scene. Keyed by a digest of every object's
+    /// maps, the interpolation, the shading) would each build the same two
+    /// BVHs. Keyed by a digest of every object's
     /// world positions and triangles, in order (what [`TraceScene::build`]
     /// reads); the last `SHARED_SCENES` scenes are kept (an animation's
     /// frames each pose another).

@@ -28,7 +28,8 @@
 //! posed scene as explicit inputs, static samples re-trace only the texels
 //! whose rays can meet a moving object's swept bounds
 //! ([`cpu::trace_incremental`]); the result equals a full trace bit for bit.
-//! The GPU twin traces in full.
+//! The GPU twin ([`gpu::trace_incremental`]) follows the same plan: it
+//! re-traces the same texels and gives the same bits and the same count.
 
 pub mod cpu;
 pub mod geometry;

@@ -3,7 +3,7 @@
 //! Mitsuba), summarised per preset by the median and the worst over the
 //! scenes: what a preset can be trusted to do on a scene nobody tuned for.
 
-use super::bench::BenchReport;
+use crate::bench::BenchReport;
 use avis_pipeline::metrics::ErrorMetrics;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -191,7 +191,7 @@ pub fn write_all(r: &CorpusReport, dir: &Path) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::study::bench::BenchRow;
+    use crate::bench::BenchRow;
 
     fn row(preset: &str, rel: f64, bias: f64, outliers: usize, s: f64) -> BenchRow {
         let m = ErrorMetrics {

@@ -12,13 +12,14 @@
 //!    interpolation and shading), peak memory, errors over all pixels and
 //!    over geometry pixels, and ꟻLIP.
 
-use super::mask::geometry_mask;
-use super::run::{ReferenceRequest, StudyError, Switches, frame_options, reference_frame, render_frame};
-use crate::reference::VisibilityMode;
+use crate::StudyError;
 use avis_pipeline::artifact::Image;
 use avis_pipeline::metrics::{ErrorMetrics, compare};
 use avis_pipeline::scene::{QUALITY_PRESETS, Scene};
 use avis_pipeline::{BackendChoice, Executor};
+use avis_stages::reference::VisibilityMode;
+use avis_stages::render::geometry_mask;
+use avis_stages::render::{ReferenceRequest, RenderError, Switches, frame_options, reference_frame, render_frame};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -245,8 +246,8 @@ pub fn bench(
         let img = match reference_frame(scene, &req(1, Some("default"), sw), reference_exec, none) {
             Ok((img, _)) => img,
             // The scene has no such stage (no shadows, or nothing that casts one).
-            Err(StudyError::Switch(_)) => continue,
-            Err(e) => return Err(e),
+            Err(RenderError::Switch(_)) => continue,
+            Err(e) => return Err(e.into()),
         };
         let c = Contribution {
             stage: stage.into(),
@@ -371,7 +372,7 @@ pub fn bench(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::quality::resolve;
+    use avis_stages::quality::resolve;
 
     /// Every swept value reaches the knob it names: the resolved quality
     /// differs from `default`'s, in that knob alone (a value that failed to

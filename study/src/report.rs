@@ -1,7 +1,7 @@
 //! The study's outputs: CSV, JSON, a Markdown table, and the
 //! error-vs-time chart (PNG and SVG, plotters).
 
-use super::bench::{BenchReport, BenchRow};
+use crate::bench::{BenchReport, BenchRow};
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -9,7 +9,7 @@ use std::path::Path;
 fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
-        let bytes: &'static [u8] = include_bytes!("../../../fixtures/fonts/DejaVuSans.ttf");
+        let bytes: &'static [u8] = include_bytes!("../../fixtures/fonts/DejaVuSans.ttf");
         // A font plotters cannot parse would leave the chart without text, not fail it.
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, bytes);
     });

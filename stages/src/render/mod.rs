@@ -2,6 +2,10 @@
 //! and `avis reference` do, from a library (so the bench and the tests run
 //! exactly what the CLI runs).
 
+mod mask;
+
+pub use mask::geometry_mask;
+
 use crate::plan::{Plan, PlanError, PlanOptions, plan};
 use crate::reference::{BrdfMode, LightingMode, Reference, ReferenceParams, VisibilityMode};
 use avis_pipeline::artifact::Image;
@@ -13,7 +17,7 @@ use avis_pipeline::{AnyArtifact, Executor};
 
 /// Why a study run failed.
 #[derive(Debug, thiserror::Error)]
-pub enum StudyError {
+pub enum RenderError {
     /// The planner refused the scene or options.
     #[error(transparent)]
     Plan(#[from] PlanError),
@@ -26,13 +30,6 @@ pub enum StudyError {
     /// A switch needs a stage this scene does not have.
     #[error("{0}")]
     Switch(String),
-    /// Two runs of one configuration gave different images (a bug: the
-    /// pipeline is deterministic, whatever the thread count).
-    #[error("bench --repeat: {0} gave another image than the first run; please report this with the scene")]
-    Nondeterministic(String),
-    /// `--against-mitsuba`: the export, Mitsuba or an avis run failed.
-    #[error("--against-mitsuba: {0}")]
-    Versus(#[from] super::versus::VersusError),
 }
 
 /// The reference's three switches (false: exact).
@@ -87,7 +84,7 @@ pub fn render_frame(
     opts: &PlanOptions,
     exec: &mut Executor,
     observer: &mut dyn FnMut(Event<'_>),
-) -> Result<Rendered, StudyError> {
+) -> Result<Rendered, RenderError> {
     let plan = plan(scene, opts)?;
     let run = exec.run(&plan.dag, observer)?;
     let AnyArtifact::Image(img) = run.outputs[plan.frames[0].image].as_ref() else {
@@ -98,7 +95,7 @@ pub fn render_frame(
 
 /// The planner's DAG for `frame`, cut down to what the switched
 /// approximations need, plus the reference node (returned).
-pub fn reference_dag(scene: &Scene, req: &ReferenceRequest<'_>) -> Result<(Dag, NodeId), StudyError> {
+pub fn reference_dag(scene: &Scene, req: &ReferenceRequest<'_>) -> Result<(Dag, NodeId), RenderError> {
     let (frame, quality, sw) = (req.frame, req.quality, req.switches);
     let plan = plan(scene, &frame_options(frame, quality))?;
     let nodes = plan.dag.nodes();
@@ -113,14 +110,14 @@ pub fn reference_dag(scene: &Scene, req: &ReferenceRequest<'_>) -> Result<(Dag, 
     }
     if sw.brdf {
         let id = last_of("svbrdf_sg_fit").ok_or_else(|| {
-            StudyError::Switch("--brdf sg: every material is diffuse, there is no BRDF fit to use".into())
+            RenderError::Switch("--brdf sg: every material is diffuse, there is no BRDF fit to use".into())
         })?;
         needed.push(id);
         inputs.push(("brdf", needed.len() - 1));
     }
     if sw.visibility == VisibilityMode::Ssdf {
         let (Some(s), Some(d)) = (last_of("spatial_sampling"), last_of("distance_transform")) else {
-            return Err(StudyError::Switch(
+            return Err(RenderError::Switch(
                 "--visibility ssdf: the scene has no visibility stages ([render] shadows = false, or one convex object)"
                     .into(),
             ));
@@ -151,7 +148,7 @@ pub fn reference_frame(
     req: &ReferenceRequest<'_>,
     exec: &mut Executor,
     observer: &mut dyn FnMut(Event<'_>),
-) -> Result<(Image, RunOutput), StudyError> {
+) -> Result<(Image, RunOutput), RenderError> {
     let (dag, id) = reference_dag(scene, req)?;
     let run = exec.run(&dag, observer)?;
     let AnyArtifact::Image(img) = run.outputs[id].as_ref() else { unreachable!("the reference's output is an image") };
