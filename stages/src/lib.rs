@@ -21,6 +21,7 @@ pub mod spatial_sampling;
 pub mod svbrdf_sg_fit;
 pub mod trig;
 pub mod visibility_maps;
+pub mod wgsl;
 
 use avis_pipeline::StageRegistry;
 

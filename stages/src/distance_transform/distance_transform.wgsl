@@ -3,7 +3,7 @@
 // distance to the nearest texel of each cls. Pass `texels`: one invocation
 // per texel takes the minimum of angle-table entries over the rows.
 
-struct Config {
+struct DtConfig {
     n_phi: u32,
     n_theta: u32,
     map_count: u32,
@@ -14,9 +14,9 @@ struct Config {
     _pad1: u32,
 }
 
-const NONE: u32 = 0xffffffffu;
+// NONE, WORKGROUP_SIZE: the prelude (`distance_transform::gpu::SOURCE`).
 
-@group(0) @binding(0) var<uniform> cfg: Config;
+@group(0) @binding(0) var<uniform> cfg: DtConfig;
 @group(0) @binding(1) var<storage, read> bits: array<u32>;
 @group(0) @binding(2) var<storage, read> table: array<f32>;
 @group(0) @binding(3) var<storage, read_write> dist: array<u32>;
@@ -26,9 +26,9 @@ fn bit(m: u32, t: u32) -> u32 {
     return (bits[m * cfg.words_per_map + t / 32u] >> (t % 32u)) & 1u;
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn rows(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let id = gid.x + gid.y * nwg.x * 64u;
+    let id = gid.x + gid.y * nwg.x * WORKGROUP_SIZE;
     if (id >= cfg.map_count * cfg.n_theta) { return; }
     let m = id / cfg.n_theta;
     let k = id % cfg.n_theta;
@@ -59,9 +59,9 @@ fn rows(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn texels(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let id = gid.x + gid.y * nwg.x * 64u;
+    let id = gid.x + gid.y * nwg.x * WORKGROUP_SIZE;
     let texels_per_map = cfg.n_phi * cfg.n_theta;
     if (id >= cfg.map_count * texels_per_map) { return; }
     let m = id / texels_per_map;

@@ -2,21 +2,22 @@
 //! in batches small enough for one dispatch and the storage-buffer limit.
 
 use super::{DtConfig, angle_table};
+use crate::wgsl::{Prelude, workgroups};
 use avis_pipeline::artifact::{Ssdf, VisibilityMaps};
 use avis_pipeline::gpu::{Binding, ComputeKernel, GpuContext, GpuError};
+use std::sync::LazyLock;
 
-const KERNEL: ComputeKernel =
-    ComputeKernel { label: "distance_transform", source: include_str!("distance_transform.wgsl"), entry: "texels" };
+/// The shader: the prelude's constants (`NONE` from Rust), then
+/// `distance_transform.wgsl`.
+static SOURCE: LazyLock<String> =
+    LazyLock::new(|| Prelude::new().u32("NONE", super::NONE).source(include_str!("distance_transform.wgsl")));
+
+fn kernel() -> ComputeKernel {
+    ComputeKernel { label: "distance_transform", source: SOURCE.as_str(), entry: "texels" }
+}
 
 /// Most invocations of one pass in one batch (2-D dispatch of 64-wide groups).
 const MAX_INVOCATIONS: usize = 1 << 22;
-
-/// Workgroup counts for `n` invocations: x ≤ 65535, y as needed.
-pub fn workgroups(n: usize) -> [u32; 3] {
-    let groups = n.div_ceil(64).max(1);
-    let x = groups.min(65535);
-    [x as u32, groups.div_ceil(x) as u32, 1]
-}
 
 /// The whole transform on the GPU.
 pub fn transform(gpu: &GpuContext, maps: &VisibilityMaps, d_max: f32) -> Result<Ssdf, GpuError> {
@@ -34,7 +35,7 @@ pub fn transform(gpu: &GpuContext, maps: &VisibilityMaps, d_max: f32) -> Result<
         let out = vec![0.0f32; count * texels];
         let rows = count * layout.n_theta as usize;
         let result = gpu.dispatch_passes(
-            &KERNEL,
+            &kernel(),
             &[("rows", workgroups(rows)), ("texels", workgroups(count * texels))],
             &[
                 Binding::Uniform(bytemuck::bytes_of(&cfg)),
@@ -48,4 +49,17 @@ pub fn transform(gpu: &GpuContext, maps: &VisibilityMaps, d_max: f32) -> Result<
         start += count;
     }
     Ok(Ssdf { layout, map_count: maps.map_count, d_max, values })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wgsl::{check_layout, rust_layout};
+
+    /// `DtConfig` is laid out alike on both sides.
+    #[test]
+    fn the_uniform_block_matches_its_rust_twin() {
+        let rust = rust_layout!(DtConfig { n_phi, n_theta, map_count, words_per_map, table_stride, d_max, _pad });
+        check_layout(&SOURCE, "DtConfig", rust);
+    }
 }

@@ -17,24 +17,24 @@ struct Config {
     _pad1: u32,
 }
 
-struct PointFrame {
+struct GpuPoint {
     t: vec4<f32>,
     b: vec4<f32>,
     n: vec4<f32>,
     range: vec4<u32>, // first entry, entry count
 }
 
-struct MapFrame {
+struct GpuFrame {
     t: vec4<f32>,
     b: vec4<f32>,
     n: vec4<f32>,
 }
 
 @group(0) @binding(0) var<uniform> cfg: Config;
-@group(0) @binding(1) var<storage, read> points: array<PointFrame>;
+@group(0) @binding(1) var<storage, read> points: array<GpuPoint>;
 // (map index, weight bits).
 @group(0) @binding(2) var<storage, read> entries: array<vec2<u32>>;
-@group(0) @binding(3) var<storage, read> frames: array<MapFrame>;
+@group(0) @binding(3) var<storage, read> frames: array<GpuFrame>;
 // Every map's texels, map after map.
 @group(0) @binding(4) var<storage, read> values: array<f32>;
 // (cos φ, sin φ, cos θ, sin θ) of each grid node, from the CPU's f32
@@ -42,9 +42,7 @@ struct MapFrame {
 @group(0) @binding(5) var<storage, read> nodes: array<vec4<f32>>;
 @group(0) @binding(6) var<storage, read_write> out: array<f32>;
 
-const TAU: f32 = 6.283185307179586;
-const PI: f32 = 3.141592653589793;
-const HALF_PI: f32 = 1.5707963267948966;
+// TAU, PI, HALF_PI, WORKGROUP_SIZE: the prelude (`interpolation::gpu::SOURCE`).
 
 // atan(x) for |x| ≤ 1: one half-angle step (|h| ≤ tan π/8) and the series
 // to h¹⁵ (truncation 2e-8). Vulkan allows atan 4096 ULP; the CPU twin's is
@@ -120,9 +118,9 @@ fn lookup(m: u32, w: vec3<f32>) -> f32 {
     return top + (bottom - top) * ay;
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let idx = gid.x + gid.y * groups.x * 64u;
+    let idx = gid.x + gid.y * groups.x * WORKGROUP_SIZE;
     if idx >= cfg.point_count * cfg.node_count {
         return;
     }

@@ -19,15 +19,20 @@
 use super::bright_pixels::{self, PassCells};
 use super::cells::{Grid, build_from_grid};
 use super::{InterpolationParams, blend, points};
-use crate::distance_transform::gpu::workgroups;
 use crate::visibility_maps::geometry::TraceScene;
+use crate::wgsl::{Prelude, workgroups};
 use avis_pipeline::artifact::{Camera, Cell, LightingSg, PosedScene, SampleSet, ShadingVisibility, Ssdf};
 use avis_pipeline::gpu::{Binding, ComputeKernel, GpuContext, GpuError};
 use glam::Vec3;
 use rayon::prelude::*;
 
-const KERNEL: ComputeKernel =
-    ComputeKernel { label: "interpolation", source: include_str!("field.wgsl"), entry: "main" };
+/// The shader: the prelude's shared constants, then `field.wgsl`.
+static SOURCE: std::sync::LazyLock<String> =
+    std::sync::LazyLock::new(|| Prelude::new().source(include_str!("field.wgsl")));
+
+fn kernel() -> ComputeKernel {
+    ComputeKernel { label: "interpolation", source: SOURCE.as_str(), entry: "main" }
+}
 
 /// Deepest cell subdivision the GPU twin takes: its grid is then 385 × 97
 /// corners per point (`ultra` uses 3).
@@ -49,7 +54,7 @@ struct Config {
     _pad: [u32; 2],
 }
 
-/// Mirrors `PointFrame`.
+/// Mirrors `GpuPoint` in `field.wgsl` (checked by `tests`).
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct GpuPoint {
@@ -59,7 +64,7 @@ struct GpuPoint {
     range: [u32; 4],
 }
 
-/// Mirrors `MapFrame`.
+/// Mirrors `GpuFrame` in `field.wgsl`.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct GpuFrame {
@@ -156,7 +161,7 @@ pub fn interpolate(
             if values.len() * 4 > limit {
                 if end - start == 1 {
                     return Err(GpuError::Dispatch {
-                        kernel: KERNEL.label.into(),
+                        kernel: kernel().label.into(),
                         message: format!(
                             "one point's maps exceed the adapter's {} MiB storage binding; use --backend cpu",
                             limit >> 20
@@ -177,7 +182,7 @@ pub fn interpolate(
             };
             let out = vec![0.0f32; batch.len() * nodes.len()];
             let result = gpu.dispatch(
-                &KERNEL,
+                &kernel(),
                 &[
                     Binding::Uniform(bytemuck::bytes_of(&cfg)),
                     Binding::Storage(bytemuck::cast_slice(&batch)),
@@ -206,4 +211,22 @@ pub fn interpolate(
         Ok(out)
     };
     bright_pixels::in_passes(scene, &ts, camera, &pts, (p.aa, p.bright_pixels), importance.as_ref(), pass)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wgsl::{check_layout, rust_layout};
+
+    /// Every buffer the shader reads is laid out as Rust writes it.
+    #[test]
+    fn buffers_match_their_rust_twins() {
+        check_layout(
+            &SOURCE,
+            "Config",
+            rust_layout!(Config { point_count, node_count, n_phi, n_theta, theta_max, texels, _pad }),
+        );
+        check_layout(&SOURCE, "GpuPoint", rust_layout!(GpuPoint { t, b, n, range }));
+        check_layout(&SOURCE, "GpuFrame", rust_layout!(GpuFrame { t, b, n }));
+    }
 }

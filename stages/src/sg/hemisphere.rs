@@ -104,10 +104,15 @@ fn hemisphere_integral_to(lambda: f64, c: f64, weight: Weight, tol: f64) -> f64 
     cuts.windows(2).map(|w| integrate(|x| (-lambda * x).exp() * kernel(x, c, s, weight), w[0], w[1], tol * scale)).sum()
 }
 
-const N_LAMBDA: usize = 129;
-const N_V: usize = 257;
-const LN_MIN: f64 = -9.210_340_371_976_184; // ln 1e-4
-const LN_MAX: f64 = 11.512_925_464_970_229; // ln 1e5
+/// Rows of the tables: λ nodes, log-spaced over [`LN_MIN`, `LN_MAX`] (the
+/// shading shader reads the same tables: its prelude takes these).
+pub(crate) const N_LAMBDA: usize = 129;
+/// Columns of the tables: nodes in v = n·p.
+pub(crate) const N_V: usize = 257;
+/// ln of the smallest λ tabulated (1e-4, [`super::LAMBDA_MIN`]).
+pub(crate) const LN_MIN: f64 = -9.210_340_371_976_184;
+/// ln of the largest λ tabulated (1e5, [`super::LAMBDA_MAX`]).
+pub(crate) const LN_MAX: f64 = 11.512_925_464_970_229;
 
 struct Table {
     ratio: Vec<f64>, // N_LAMBDA × N_V

@@ -19,13 +19,38 @@ use super::lobes::{WideLightMap, world_lights};
 use super::quadrature::gauss_legendre;
 use super::ratio::{TermSums, combine, point_radiance, residual_for};
 use super::{ShadingParams, ShadingStats};
-use crate::distance_transform::gpu::workgroups;
 use crate::sg::Weight;
 use crate::visibility_maps::geometry::TraceScene;
+use crate::wgsl::{Prelude, workgroups};
 use avis_pipeline::artifact::{CellBoundary, Image};
 use avis_pipeline::gpu::{Binding, ComputeKernel, GpuContext, GpuError};
 
-const KERNEL: ComputeKernel = ComputeKernel { label: "shading", source: include_str!("shading.wgsl"), entry: "shade" };
+/// The shader: the prelude's constants, each from its Rust source (the
+/// hemisphere tables' grid, the lookups' reach and skipped value, the
+/// point's most BRDF lobes, the wide-light map's border, the rules' slots,
+/// the base cell grid), then `shading.wgsl`.
+static SOURCE: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| {
+    use crate::sg::{LAMBDA_MAX, LAMBDA_MIN, hemisphere};
+    Prelude::new()
+        .f32("EDGE_REACH_SIGMAS", super::cells::EDGE_REACH_SIGMAS as f32)
+        .f32("SKIPPED_VISIBILITY", super::cpu::SKIPPED_VISIBILITY as f32)
+        .u32("N_LAMBDA", hemisphere::N_LAMBDA as u32)
+        .u32("N_V", hemisphere::N_V as u32)
+        .f32("LN_MIN", hemisphere::LN_MIN as f32)
+        .f32("LN_MAX", hemisphere::LN_MAX as f32)
+        .f32("LAMBDA_MIN", LAMBDA_MIN as f32)
+        .f32("LAMBDA_MAX", LAMBDA_MAX as f32)
+        .u32("ROW_ENTRIES", hemisphere::ROW_ENTRIES as u32)
+        .u32("MAX_BRDF_LOBES", MAX_BRDF_LOBES as u32)
+        .u32("WIDE_BORDER", super::lobes::BORDER as u32)
+        .u32("RULE_SLOTS", RULE_SLOTS as u32)
+        .u32("BASE_PHI", crate::interpolation::cells::BASE.0)
+        .source(include_str!("shading.wgsl"))
+});
+
+fn kernel() -> ComputeKernel {
+    ComputeKernel { label: "shading", source: SOURCE.as_str(), entry: "shade" }
+}
 
 /// Most points in one batch.
 const MAX_POINTS: usize = 1 << 20;
@@ -68,7 +93,7 @@ const RULE_SLOTS: usize = 36;
 /// work missing; a point's chunks are summed on the CPU.
 const LIGHTS_PER_INVOCATION: usize = 16;
 
-/// Mirrors `Point`.
+/// Mirrors `GpuPoint` in `shading.wgsl` (checked by `tests`).
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct GpuPoint {
@@ -79,7 +104,7 @@ struct GpuPoint {
     range: [u32; 4],
 }
 
-/// Mirrors `Lobe` and `Light`: (axis, λ), (RGB, μ or unused).
+/// Mirrors `GpuLobe`, both the BRDF lobes and the lights: (axis, λ), (RGB, μ or unused).
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct GpuLobe {
@@ -87,7 +112,7 @@ struct GpuLobe {
     rgb_mu: [f32; 4],
 }
 
-/// Mirrors `GCell`: (φ0, φ1, θ0, θ1), (kind, k or c, b, visible side).
+/// Mirrors `GpuCell`: (φ0, φ1, θ0, θ1), (kind, k or c, b, visible side).
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct GpuCell {
@@ -139,7 +164,7 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
     let max_lobes = inp.brdf.map_or(0, |t| t.lobes_per_entry as usize);
     if max_lobes > MAX_BRDF_LOBES {
         return Err(GpuError::Dispatch {
-            kernel: KERNEL.label.into(),
+            kernel: kernel().label.into(),
             message: format!(
                 "the BRDF table has {max_lobes} lobes per entry; the shading kernel takes at most {MAX_BRDF_LOBES}"
             ),
@@ -222,7 +247,7 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
         let out = vec![[0.0f32; 4]; points.len() * chunks * groups * 2];
         let counts = vec![[0u32; 4]; 2 * points.len() * chunks];
         let result = gpu.dispatch(
-            &KERNEL,
+            &kernel(),
             &[
                 Binding::Uniform(bytemuck::bytes_of(&cfg)),
                 Binding::Storage(bytemuck::cast_slice(&points)),
@@ -267,4 +292,44 @@ pub fn shade(gpu: &GpuContext, inp: &FrameInputs<'_>, p: &ShadingParams) -> Resu
         start = end;
     }
     Ok((resolve(inp, &ts, &vis, &radiance, p.aa), stats))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wgsl::{check_layout, rust_layout};
+
+    /// Every buffer the shader reads is laid out as Rust writes it.
+    #[test]
+    fn buffers_match_their_rust_twins() {
+        let config = rust_layout!(Config {
+            point_count,
+            light_count,
+            nodes,
+            chunk,
+            lambda_split,
+            cull_log_scale,
+            chunks,
+            node_chunk,
+            map_size,
+            map_any,
+            lookup_tolerance,
+            groups,
+            rules,
+        });
+        check_layout(&SOURCE, "Config", config);
+        check_layout(&SOURCE, "GpuPoint", rust_layout!(GpuPoint { n, t, b, kd, range }));
+        check_layout(&SOURCE, "GpuLobe", rust_layout!(GpuLobe { axis_lambda, rgb_mu }));
+        check_layout(&SOURCE, "GpuCell", rust_layout!(GpuCell { bounds, line }));
+    }
+
+    /// The prelude carries the Rust values, read back through naga.
+    #[test]
+    fn the_prelude_carries_the_rust_constants() {
+        use crate::wgsl::constant;
+        assert_eq!(constant(&SOURCE, "N_LAMBDA"), crate::sg::hemisphere::N_LAMBDA as f64);
+        assert_eq!(constant(&SOURCE, "LN_MAX") as f32, crate::sg::hemisphere::LN_MAX as f32);
+        assert_eq!(constant(&SOURCE, "BASE_PHI"), crate::interpolation::cells::BASE.0 as f64);
+        assert_eq!(constant(&SOURCE, "SKIPPED_VISIBILITY") as f32, crate::shading::cpu::SKIPPED_VISIBILITY as f32);
+    }
 }

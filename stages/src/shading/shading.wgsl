@@ -41,10 +41,10 @@ struct Config {
     groups: u32,
     // Gauss–Legendre (node, weight) in .xy: the rules of 1 to 8 nodes, the
     // k-node one from k(k − 1)/2.
-    rules: array<vec4<f32>, 36>,
+    rules: array<vec4<f32>, RULE_SLOTS>,
 }
 
-struct Point {
+struct GpuPoint {
     n: vec4<f32>,     // shading normal; w = 1 when the point faces the viewer
     t: vec4<f32>,     // tangent of the cells' frame
     b: vec4<f32>,     // bitangent
@@ -52,26 +52,23 @@ struct Point {
     range: vec4<u32>, // first cell (in this batch), cell count, BRDF lobe count, first lobe
 }
 
-struct Lobe {
-    axis_lambda: vec4<f32>, // world axis, λ
-    s_mu: vec4<f32>,        // RGB specular weight, μ
-}
-
-struct Light {
+// A BRDF lobe: world axis, λ; RGB specular weight, μ. A light: world
+// axis, λ; RGB amplitude (w unused).
+struct GpuLobe {
     axis_lambda: vec4<f32>,
-    mu: vec4<f32>,
+    rgb_mu: vec4<f32>,
 }
 
-struct GCell {
+struct GpuCell {
     bounds: vec4<f32>, // φ0, φ1, θ0, θ1
     line: vec4<f32>,   // kind (0 visible, 1 occluded, 2 line, 3 meridian), k or c, b, visible side (1/0)
 }
 
 @group(0) @binding(0) var<uniform> cfg: Config;
-@group(0) @binding(1) var<storage, read> points: array<Point>;
-@group(0) @binding(2) var<storage, read> lobes: array<Lobe>;
-@group(0) @binding(3) var<storage, read> lights: array<Light>;
-@group(0) @binding(4) var<storage, read> cells: array<GCell>;
+@group(0) @binding(1) var<storage, read> points: array<GpuPoint>;
+@group(0) @binding(2) var<storage, read> lobes: array<GpuLobe>;
+@group(0) @binding(3) var<storage, read> lights: array<GpuLobe>;
+@group(0) @binding(4) var<storage, read> cells: array<GpuCell>;
 // The flat table, then the cosine table, each N_LAMBDA × N_V, then each
 // light's H₁ row (`light_cosine`).
 @group(0) @binding(5) var<storage, read> tables: array<f32>;
@@ -83,21 +80,10 @@ struct GCell {
 // The wide-light map's RGB texels, row-major.
 @group(0) @binding(8) var<storage, read> wide_map: array<vec4<f32>>;
 
-const TAU: f32 = 6.283185307179586;
-const PI: f32 = 3.141592653589793;
-const EDGE_REACH_SIGMAS: f32 = 3.0;
-// `shading::cpu::SKIPPED_VISIBILITY`.
-const SKIPPED_VISIBILITY: f32 = 0.5;
-const HALF_PI: f32 = 1.5707963267948966;
-const N_LAMBDA: u32 = 129u;
-const N_V: u32 = 257u;
-const LN_MIN: f32 = -9.210340371976184;
-const LN_MAX: f32 = 11.512925464970229;
-const LAMBDA_MIN: f32 = 1e-4;
-const LAMBDA_MAX: f32 = 1e5;
-const ROW_ENTRIES: u32 = 2049u;
-// Most BRDF lobes of a point (`shading::gpu::MAX_BRDF_LOBES`).
-const MAX_BRDF_LOBES: u32 = 8u;
+// TAU, PI, HALF_PI, WORKGROUP_SIZE, EDGE_REACH_SIGMAS, SKIPPED_VISIBILITY,
+// N_LAMBDA, N_V, LN_MIN, LN_MAX, LAMBDA_MIN, LAMBDA_MAX, ROW_ENTRIES,
+// MAX_BRDF_LOBES, WIDE_BORDER, RULE_SLOTS, BASE_PHI: the prelude, made from
+// their Rust sources (`shading::gpu::SOURCE`).
 
 // e^x − 1 without cancellation for small |x|.
 fn expm1(x: f32) -> f32 {
@@ -259,7 +245,7 @@ fn wrap_phi(d: f32) -> f32 {
 }
 
 // Squared distance from the axis to a cell's box, local metric (`cells::box_distance2`).
-fn box_distance2(c: GCell, phi: f32, theta: f32, s: f32) -> f32 {
+fn box_distance2(c: GpuCell, phi: f32, theta: f32, s: f32) -> f32 {
     let a = wrap_phi(c.bounds.x - phi);
     let b = wrap_phi(c.bounds.y - phi);
     var dx = min(abs(a), abs(b));
@@ -272,7 +258,7 @@ fn box_distance2(c: GCell, phi: f32, theta: f32, s: f32) -> f32 {
 
 // Squared distance from the axis to a cut cell's iso-line segment; -1 for
 // none (`cells::segment_distance2`).
-fn segment_distance2(c: GCell, phi: f32, theta: f32, s: f32) -> f32 {
+fn segment_distance2(c: GpuCell, phi: f32, theta: f32, s: f32) -> f32 {
     let kind = u32(c.line.x);
     var pa = vec2<f32>(0.0);
     var pb = vec2<f32>(0.0);
@@ -379,7 +365,7 @@ fn visibility_at(first: u32, count: u32, band: vec2<f32>, phi: f32, theta: f32, 
 
 // (φ, θ) of a unit direction; θ by atan2, which keeps f32 accuracy near the
 // pole where acos would lose half the digits (a sun's Φ(d√λ) would feel it).
-fn angles(p: Point, w: vec3<f32>) -> vec2<f32> {
+fn angles(p: GpuPoint, w: vec3<f32>) -> vec2<f32> {
     let x = dot(w, p.t.xyz);
     let y = dot(w, p.b.xyz);
     var phi = atan2(y, x);
@@ -389,7 +375,7 @@ fn angles(p: Point, w: vec3<f32>) -> vec2<f32> {
     return vec2<f32>(phi, atan2(sqrt(x * x + y * y), dot(w, p.n.xyz)));
 }
 
-fn dir(p: Point, phi: f32, theta: f32) -> vec3<f32> {
+fn dir(p: GpuPoint, phi: f32, theta: f32) -> vec3<f32> {
     let st = sin(theta);
     return p.t.xyz * (st * cos(phi)) + p.b.xyz * (st * sin(phi)) + p.n.xyz * cos(theta);
 }
@@ -405,7 +391,6 @@ fn catmull_rom_weights(f: f32) -> vec4<f32> {
 // map, as `WideLightMap::lookup` (face 2a + (d[a] < 0) of the largest
 // component a, u = d[a+1]/|d[a]|, v = d[a+2]/|d[a]|, N × N texels plus a
 // border of WIDE_BORDER).
-const WIDE_BORDER: u32 = 2u;
 
 fn wide_light(d: vec3<f32>) -> vec3<f32> {
     let ad = abs(d);
@@ -450,7 +435,7 @@ struct Pair {
     culled: bool,
 }
 
-fn pair(n: vec3<f32>, lobe: Lobe, li: Light) -> Pair {
+fn pair(n: vec3<f32>, lobe: GpuLobe, li: GpuLobe) -> Pair {
     let p1 = li.axis_lambda.xyz;
     let lam1 = li.axis_lambda.w;
     let p2 = lobe.axis_lambda.xyz;
@@ -470,13 +455,13 @@ fn pair(n: vec3<f32>, lobe: Lobe, li: Light) -> Pair {
     if log_scale < cfg.cull_log_scale {
         return Pair(0.0, axis, lm, true);
     }
-    return Pair(lobe.s_mu.w * exp(log_scale) * hemisphere_flat(lm, dot(n, axis)), axis, lm, false);
+    return Pair(lobe.rgb_mu.w * exp(log_scale) * hemisphere_flat(lm, dot(n, axis)), axis, lm, false);
 }
 
 // The point's sharp-lookup threshold ε T / N over all its lights (every
 // chunk computes it alike): T its unshadowed radiance summed over RGB, N
 // its sharp terms (`shading::cpu::SharpBudget`); 0 when it has none.
-fn lookup_threshold(p: Point) -> f32 {
+fn lookup_threshold(p: GpuPoint) -> f32 {
     let n = p.n.xyz;
     var total = 0.0;
     var sharp = 0u;
@@ -485,7 +470,7 @@ fn lookup_threshold(p: Point) -> f32 {
             let li = lights[l];
             let lambda = li.axis_lambda.w;
             let h = light_cosine(l, lambda, dot(n, li.axis_lambda.xyz));
-            let rgb = p.kd.xyz * li.mu.xyz * h;
+            let rgb = p.kd.xyz * li.rgb_mu.xyz * h;
             total = total + rgb.x + rgb.y + rgb.z;
             if lambda > cfg.lambda_split && h != 0.0 {
                 sharp = sharp + 1u;
@@ -500,7 +485,7 @@ fn lookup_threshold(p: Point) -> f32 {
             if q.culled {
                 continue;
             }
-            let rgb = lobe.s_mu.xyz * li.mu.xyz * q.h;
+            let rgb = lobe.rgb_mu.xyz * li.rgb_mu.xyz * q.h;
             total = total + rgb.x + rgb.y + rgb.z;
             if (li.axis_lambda.w > cfg.lambda_split || lobe.axis_lambda.w > cfg.lambda_split) && q.h != 0.0 {
                 sharp = sharp + 1u;
@@ -520,9 +505,9 @@ fn clear_of_cells(band: vec2<f32>, theta: f32, lambda: f32) -> bool {
     return theta > HALF_PI || theta + reach <= band.x || theta - reach >= band.y;
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let idx = gid.x + gid.y * groups.x * 64u;
+    let idx = gid.x + gid.y * groups.x * WORKGROUP_SIZE;
     if idx >= cfg.point_count * cfg.chunks {
         return;
     }
@@ -567,7 +552,7 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
             let li = lights[l];
             let lambda = li.axis_lambda.w;
             let h = light_cosine(l, lambda, dot(n, li.axis_lambda.xyz));
-            let rgb = p.kd.xyz * li.mu.xyz * h;
+            let rgb = p.kd.xyz * li.rgb_mu.xyz * h;
             var v = 1.0;
             if occluded && lambda > cfg.lambda_split && h != 0.0 {
                 let a = angles(p, li.axis_lambda.xyz);
@@ -596,7 +581,7 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
                 continue;
             }
             pairs = pairs + 1u;
-            let rgb = lobe.s_mu.xyz * li.mu.xyz * q.h;
+            let rgb = lobe.rgb_mu.xyz * li.rgb_mu.xyz * q.h;
             var v = 1.0;
             if occluded && (li.axis_lambda.w > cfg.lambda_split || lobe.axis_lambda.w > cfg.lambda_split) && q.h != 0.0 {
                 let a = angles(p, q.axis);
@@ -642,7 +627,7 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
                 let width = c.bounds.y - c.bounds.x;
                 var splits = 0u;
                 if width > 0.0 {
-                    splits = u32(max(round(log2(TAU / 12.0 / width)), 0.0));
+                    splits = u32(max(round(log2(TAU / f32(BASE_PHI) / width)), 0.0));
                 }
                 let k = max(select(0u, cfg.nodes - splits, cfg.nodes > splits), 1u);
                 let off = k * (k - 1u) / 2u;
@@ -676,7 +661,7 @@ fn shade(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
                             let lobe = lobes[p.range.w + m];
                             if lobe.axis_lambda.w <= cfg.lambda_split {
                                 let d = w - lobe.axis_lambda.xyz;
-                                ss[m] = ss[m] - light * lobe.s_mu.xyz * (lobe.s_mu.w * exp(-0.5 * lobe.axis_lambda.w * dot(d, d)));
+                                ss[m] = ss[m] - light * lobe.rgb_mu.xyz * (lobe.rgb_mu.w * exp(-0.5 * lobe.axis_lambda.w * dot(d, d)));
                             }
                         }
                     }

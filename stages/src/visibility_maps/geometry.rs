@@ -8,7 +8,7 @@ use avis_pipeline::artifact::PosedScene;
 use glam::{Vec3, Vec3A};
 use obvhs::bvh2::Bvh2;
 
-/// A BVH node as the WGSL twin reads it (mirrors `Node` in `visibility_maps.wgsl`).
+/// A BVH node as the WGSL twin reads it (`GpuNode` in `visibility_maps.wgsl`, checked by `gpu::tests`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct GpuNode {

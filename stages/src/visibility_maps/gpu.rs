@@ -2,12 +2,19 @@
 
 use super::geometry::{GpuNode, MAX_STACK, TraceScene};
 use super::{cpu, frames, local_directions};
-use crate::distance_transform::gpu::workgroups;
+use crate::wgsl::{Prelude, workgroups};
 use avis_pipeline::artifact::{MapLayout, PosedScene, Sample, VisibilityMaps};
 use avis_pipeline::gpu::{Binding, ComputeKernel, GpuContext, GpuError};
 
-const KERNEL: ComputeKernel =
-    ComputeKernel { label: "visibility_maps", source: include_str!("visibility_maps.wgsl"), entry: "main" };
+/// The shader: the prelude's constants (`MAX_STACK` from Rust), then
+/// `visibility_maps.wgsl`.
+static SOURCE: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| {
+    Prelude::new().u32("MAX_STACK", MAX_STACK as u32).source(include_str!("visibility_maps.wgsl"))
+});
+
+fn kernel() -> ComputeKernel {
+    ComputeKernel { label: "visibility_maps", source: SOURCE.as_str(), entry: "main" }
+}
 
 /// Mirrors `Config` in the WGSL.
 #[repr(C)]
@@ -88,7 +95,7 @@ fn trace_planned(
             None => (vec![u32::MAX; count * words], vec![0u32; count * words]),
         };
         let result = gpu.dispatch(
-            &KERNEL,
+            &kernel(),
             &[
                 Binding::Uniform(bytemuck::bytes_of(&cfg)),
                 Binding::Storage(bytemuck::cast_slice(nodes)),
@@ -107,4 +114,26 @@ fn trace_planned(
     }
     maps.rays_traced = plan.map_or((samples.len() * layout.texels()) as u64, |p| p.rays());
     Ok(maps)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::visibility_maps::Frame;
+    use crate::wgsl::{check_layout, rust_layout};
+
+    /// Every buffer the shader reads is laid out as Rust writes it.
+    #[test]
+    fn buffers_match_their_rust_twins() {
+        check_layout(&SOURCE, "Config", rust_layout!(Config { sample_count, texels, words_per_map, node_count }));
+        check_layout(&SOURCE, "GpuNode", rust_layout!(GpuNode { min, prim_count, max, first_index }));
+        check_layout(&SOURCE, "Frame", rust_layout!(Frame { origin, t, b, n }));
+        // A triangle is `[[f32; 4]; 3]` in Rust: three corners of 16 bytes.
+        let corner = std::mem::size_of::<[f32; 4]>();
+        check_layout(
+            &SOURCE,
+            "Tri",
+            (std::mem::size_of::<[[f32; 4]; 3]>(), vec![("v0", 0), ("v1", corner), ("v2", 2 * corner)]),
+        );
+    }
 }

@@ -3,6 +3,8 @@
 // sample's frame, traverse the flat BVH with a stack, run the same
 // watertight test as geometry.rs, and write the word's bits.
 
+// MAX_STACK, WORKGROUP_SIZE: the prelude (`visibility_maps::gpu::SOURCE`).
+
 struct Config {
     sample_count: u32,
     texels: u32,
@@ -10,7 +12,7 @@ struct Config {
     node_count: u32,
 }
 
-struct Node {
+struct GpuNode {
     min: vec3<f32>,
     prim_count: u32,
     max: vec3<f32>,
@@ -31,7 +33,7 @@ struct Tri {
 }
 
 @group(0) @binding(0) var<uniform> cfg: Config;
-@group(0) @binding(1) var<storage, read> nodes: array<Node>;
+@group(0) @binding(1) var<storage, read> nodes: array<GpuNode>;
 @group(0) @binding(2) var<storage, read> tris: array<Tri>;
 @group(0) @binding(3) var<storage, read> frames: array<Frame>;
 @group(0) @binding(4) var<storage, read> dirs: array<vec4<f32>>;
@@ -48,7 +50,7 @@ fn comp(v: vec3<f32>, k: u32) -> f32 {
 }
 
 // Slab test with a relative pad, so the GPU's inexact 1/d only ever visits more boxes.
-fn box_hit(n: Node, o: vec3<f32>, inv: vec3<f32>) -> bool {
+fn box_hit(n: GpuNode, o: vec3<f32>, inv: vec3<f32>) -> bool {
     let pad = 1e-5 * (abs(n.max - n.min) + abs(n.max) + abs(n.min)) + vec3<f32>(1e-30);
     let t0 = (n.min - pad - o) * inv;
     let t1 = (n.max + pad - o) * inv;
@@ -87,7 +89,7 @@ fn occluded(o: vec3<f32>, d: vec3<f32>) -> bool {
     if (comp(d, kz) < 0.0) { let tmp = kx; kx = ky; ky = tmp; }
     let s = vec3<f32>(comp(d, kx) / comp(d, kz), comp(d, ky) / comp(d, kz), 1.0 / comp(d, kz));
     let inv = vec3<f32>(1.0) / d;
-    var stack: array<u32, 128>;
+    var stack: array<u32, MAX_STACK>;
     var sp = 0u;
     stack[0] = 0u;
     sp = 1u;
@@ -109,9 +111,9 @@ fn occluded(o: vec3<f32>, d: vec3<f32>) -> bool {
     return false;
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let id = gid.x + gid.y * nwg.x * 64u;
+    let id = gid.x + gid.y * nwg.x * WORKGROUP_SIZE;
     if (id >= cfg.sample_count * cfg.words_per_map) { return; }
     let m = id / cfg.words_per_map;
     let w = id % cfg.words_per_map;
