@@ -12,9 +12,8 @@ use avis_pipeline::gpu::GpuContext;
 use avis_pipeline::scene::{load_scene, pose::pose};
 use avis_stages::distance_transform;
 use avis_stages::spatial_sampling::{SamplingParams, level_one};
-use avis_stages::visibility_maps::{
-    VisibilityParams, cpu, frames, geometry::TraceScene, local_directions, world_direction,
-};
+use avis_stages::trace::TraceScene;
+use avis_stages::visibility_maps::{VisibilityParams, cpu, frames, local_directions, world_direction};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use obvhs::ray::{Ray, RayHit};
 use rayon::prelude::*;

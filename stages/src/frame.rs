@@ -37,7 +37,7 @@ pub enum FrameReuse {
 
 /// The normals (by their bits) that many points share, numbered: a flat
 /// face's points (its triangles' vertex normals are equal, and
-/// [`crate::interpolation::points::hit_point`] keeps their bits) have one
+/// [`crate::primary::hit_point`] keeps their bits) have one
 /// frame, and the interpolation and the shading do per-frame work once per
 /// such frame instead of once per point. Points whose normals have the
 /// same bits have the same frame, so the reuse changes no value.

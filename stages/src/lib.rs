@@ -4,12 +4,14 @@
 //! replay rebuild any node.
 
 pub mod atan;
+pub mod base_grid;
 pub mod brdf;
 pub mod distance_transform;
 pub mod frame;
 pub mod interpolation;
 pub mod plan;
 pub mod pose_scene;
+pub mod primary;
 pub mod quality;
 pub mod random;
 pub mod reference;
@@ -19,6 +21,7 @@ pub mod sg_lighting_fit;
 pub mod shading;
 pub mod spatial_sampling;
 pub mod svbrdf_sg_fit;
+pub mod trace;
 pub mod trig;
 pub mod visibility_maps;
 pub mod wgsl;

@@ -169,7 +169,7 @@ fn interpolation_reason(q: &crate::quality::Quality) -> String {
     let mut reason = format!(
         "{}² primary rays per pixel, one shading point where they share a surface, {}² where they straddle an edge",
         q.aa,
-        crate::interpolation::points::refined_aa(q.aa)
+        crate::primary::refined_aa(q.aa)
     );
     if q.refine_spread_deg < 180.0 {
         reason += &format!(" or their normals spread past {}°", q.refine_spread_deg);
@@ -180,7 +180,7 @@ fn interpolation_reason(q: &crate::quality::Quality) -> String {
     if q.share_contrast > 0.0 {
         reason += &format!(
             "; one point too where their normals spread within {}° and their highlights differ by at most {}",
-            crate::interpolation::points::SHARE_SPREAD_MAX_DEG,
+            crate::primary::SHARE_SPREAD_MAX_DEG,
             q.share_contrast
         );
     }

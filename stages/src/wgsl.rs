@@ -10,7 +10,7 @@
 //!   redefinition).
 //! - **Struct layouts.** The buffers a shader reads are `bytemuck` structs
 //!   with a WGSL twin of the same name; each twin's tests call
-//!   [`check_layout`], which reads the shader with naga and compares the
+//!   `check_layout` (test-only), which reads the shader with naga and compares the
 //!   struct's size (naga's layouter) and every member's offset with Rust's
 //!   `size_of` and `offset_of!`.
 //! - **Dispatch.** Every shader runs `@workgroup_size(WORKGROUP_SIZE)` over

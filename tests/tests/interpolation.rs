@@ -5,8 +5,10 @@
 use avis_pipeline::artifact::{CellBoundary, EnvTransform, LightingSg, PosedScene, SampleSet, SgLobe, Ssdf};
 use avis_stages::distance_transform::cpu as dt;
 use avis_stages::interpolation::importance::Importance;
-use avis_stages::interpolation::{blend, cells, points::ShadingPointIn};
-use avis_stages::visibility_maps::{VisibilityParams, cpu, geometry::TraceScene, onb};
+use avis_stages::interpolation::{blend, cells};
+use avis_stages::primary::ShadingPointIn;
+use avis_stages::trace::TraceScene;
+use avis_stages::visibility_maps::{VisibilityParams, cpu, onb};
 use avis_tests::sample_at;
 use glam::Vec3;
 
@@ -380,7 +382,7 @@ fn cpu_and_gpu_interpolation_agree() {
 /// object); a pixel refined inside one object sums to exactly 1.
 #[test]
 fn highlight_pixels_are_sampled_finer_and_weights_cover_the_pixel() {
-    use avis_stages::interpolation::points::{Sampling, shading_points};
+    use avis_stages::primary::{Sampling, shading_points};
     use std::collections::BTreeMap;
     // (refined inside one object, refined with misses, at aa², well formed)
     let count = |path: &str, refine_spread_deg: f32| {
@@ -401,7 +403,7 @@ fn highlight_pixels_are_sampled_finer_and_weights_cover_the_pixel() {
         });
         let one_object = |objs: &[u32]| objs.iter().all(|&o| o == objs[0]);
         // Pixels whose corner rays see another object (or none) are refined as edges.
-        let corners = avis_stages::interpolation::points::Corners::trace(&posed, &ts, &camera);
+        let corners = avis_stages::primary::Corners::trace(&posed, &ts, &camera);
         let corner_edge = |pixel: u32, obj: u32| !corners.all_see(pixel, obj);
         let fine = per
             .iter()
@@ -432,7 +434,7 @@ fn highlight_pixels_are_sampled_finer_and_weights_cover_the_pixel() {
 fn the_highlight_rule_refines_only_where_the_highlight_varies() {
     use avis_pipeline::artifact::Camera;
     use avis_stages::interpolation::InterpolationParams;
-    use avis_stages::interpolation::points::{Sampling, shading_points};
+    use avis_stages::primary::{Sampling, shading_points};
     use std::collections::BTreeMap;
     let s = scene(
         "[[objects]]\nmesh = \"PLANE\"\n[[objects]]\nmesh = \"SUZANNE\"\ntranslate = [0.0, 0.6, 0.0]\nmaterial = \"glossy\"\n[materials.glossy]\ndiffuse = 0.2\nspecular = 0.5\nalpha = 0.3\n",
@@ -446,7 +448,7 @@ fn the_highlight_rule_refines_only_where_the_highlight_varies() {
     let softbox = SgLobe { axis: (eye - Vec3::new(0.0, 0.6, 0.0)).normalize(), sharpness: 60.0, amplitude: [80.0; 3] };
     let off = Sampling::edges(2);
     let on = Sampling { highlight_contrast: 0.25, ..off };
-    let per_pixel = |pts: &[avis_stages::interpolation::points::ShadingPointIn]| {
+    let per_pixel = |pts: &[avis_stages::primary::ShadingPointIn]| {
         let mut per: BTreeMap<u32, (usize, f32)> = BTreeMap::new();
         for p in pts {
             let e = per.entry(p.pixel).or_default();
@@ -457,8 +459,7 @@ fn the_highlight_rule_refines_only_where_the_highlight_varies() {
     };
     let base = shading_points(&s, &ts, &camera, off, None);
     let flat = shading_points(&s, &ts, &camera, on, Some(&lit(vec![sky])));
-    let same = |a: &[avis_stages::interpolation::points::ShadingPointIn],
-                b: &[avis_stages::interpolation::points::ShadingPointIn]| {
+    let same = |a: &[avis_stages::primary::ShadingPointIn], b: &[avis_stages::primary::ShadingPointIn]| {
         a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.pixel == q.pixel && p.position == q.position)
     };
     assert!(same(&base, &flat), "a constant sky changed the points ({} → {})", base.len(), flat.len());
@@ -495,7 +496,7 @@ fn the_highlight_rule_refines_only_where_the_highlight_varies() {
 fn the_share_rule_shades_a_gentle_curve_once_where_its_highlight_agrees() {
     use avis_pipeline::artifact::Camera;
     use avis_stages::interpolation::InterpolationParams;
-    use avis_stages::interpolation::points::{
+    use avis_stages::primary::{
         SHARE_SPREAD_MAX_DEG, Sampling, ShadingPointIn, hit_point, shading_points, sub_sample_direction,
     };
     use std::collections::BTreeMap;
@@ -599,7 +600,7 @@ fn refused_without_the_lighting(
 /// gets any.
 #[test]
 fn pixels_whose_centres_all_miss_beside_a_hit_are_refined() {
-    use avis_stages::interpolation::points::{Sampling, hit_point, shading_points, sub_sample_direction};
+    use avis_stages::primary::{Sampling, hit_point, shading_points, sub_sample_direction};
     let (posed, ts, camera) = posed_fixture("scenes/glossy_studio.toml", 96, 72);
     let pts = shading_points(&posed, &ts, &camera, Sampling::edges(2), None);
     let n = (camera.width * camera.height) as usize;
@@ -718,7 +719,7 @@ fn bright_pixels_are_shaded_at_their_sub_samples() {
 /// than the centres' 1.
 #[test]
 fn pixels_whose_corners_see_another_object_are_refined() {
-    use avis_stages::interpolation::points::{Corners, Sampling, hit_point, shading_points, sub_sample_direction};
+    use avis_stages::primary::{Corners, Sampling, hit_point, shading_points, sub_sample_direction};
     let (posed, ts, camera) = posed_fixture("scenes/diffuse.toml", 96, 72);
     let pts = shading_points(&posed, &ts, &camera, Sampling::edges(2), None);
     let corners = Corners::trace(&posed, &ts, &camera);

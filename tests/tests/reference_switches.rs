@@ -160,7 +160,7 @@ fn a_slab_overhead_shadows_by_its_view_factor_and_none_removes_it() {
 /// n² centre directions, and the jittered reference is not.
 #[test]
 fn pipeline_primary_rays_go_through_the_stratum_centres() {
-    use avis_stages::interpolation::points::sub_sample_direction;
+    use avis_stages::primary::sub_sample_direction;
     let mut scene = load_scene(&fixtures().join("scenes/default.toml")).unwrap();
     scene.asset.objects.clear();
     (scene.render.width, scene.render.height) = (32, 24);

@@ -596,7 +596,7 @@ fn sharp_lookup_budget_stays_within_its_bound() {
 /// creases are refined, and the spread rule adds points to the edge rule.
 #[test]
 fn refined_pixels_keep_the_box_filter_whole() {
-    use avis_stages::interpolation::points::refined_aa;
+    use avis_stages::primary::refined_aa;
     use avis_stages::shading::cpu::unshadowed_points;
     let scene = avis_tests::scene_with(
         "[materials.w]\ndiffuse = 1.0\n[[objects]]\nmesh = \"SUZANNE\"\nmaterial = \"w\"\n[[objects]]\nmesh = \"BOX\"\nmaterial = \"w\"\ntranslate = [0.6, -0.3, -0.5]\nscale = 0.5\n",
@@ -621,7 +621,7 @@ fn refined_pixels_keep_the_box_filter_whole() {
         brdf: None,
         visibility: None,
     };
-    let ts = avis_stages::visibility_maps::geometry::TraceScene::build(&scene);
+    let ts = avis_stages::trace::TraceScene::build(&scene);
     let fine = refined_aa(2) as f32;
     let mut counts = vec![];
     for spread in [180.0, 5.0] {

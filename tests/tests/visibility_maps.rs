@@ -275,7 +275,7 @@ fn cpu_and_gpu_agree_on_random_scenes() {
 /// a map carries it, against the binary tree's answers.
 #[test]
 fn the_wide_tree_and_the_last_blocker_answer_as_the_binary_tree() {
-    use avis_stages::visibility_maps::geometry::TraceScene;
+    use avis_stages::trace::TraceScene;
     let file = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/default.toml")).unwrap();
     let posed = avis_pipeline::scene::pose::pose(&file.asset, 0.0);
     let mut rng = 7u64;
@@ -313,7 +313,7 @@ fn the_wide_tree_and_the_last_blocker_answer_as_the_binary_tree() {
 /// just short of a wall is clear where one just past it is blocked.
 #[test]
 fn segments_are_blocked_as_by_every_triangle() {
-    use avis_stages::visibility_maps::geometry::{TraceScene, hits_before, prepare};
+    use avis_stages::trace::{TraceScene, hits_before, prepare};
     let file = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/default.toml")).unwrap();
     let posed = avis_pipeline::scene::pose::pose(&file.asset, 0.0);
     let ts = TraceScene::build(&posed);
@@ -355,7 +355,7 @@ fn segments_are_blocked_as_by_every_triangle() {
 /// whose triangles are a fresh build's.
 #[test]
 fn the_shared_trace_scene_follows_the_triangles() {
-    use avis_stages::visibility_maps::geometry::TraceScene;
+    use avis_stages::trace::TraceScene;
     let file = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/default.toml")).unwrap();
     let a = TraceScene::shared(&avis_pipeline::scene::pose::pose(&file.asset, 0.0));
     let b = TraceScene::shared(&avis_pipeline::scene::pose::pose(&file.asset, 0.0));

@@ -36,7 +36,8 @@ const FIELD_GRID: (usize, usize) = (48, 12);
 /// dump's last samples and SSDFs (the shading normal stands in for the
 /// geometric one, which the artifact does not keep), with D_max.
 fn interpolated_field(cx: &mut ViewCtx<'_>, p: &avis_pipeline::artifact::ShadingPoint) -> Option<(Vec<f32>, f32)> {
-    use avis_stages::interpolation::{blend, points::ShadingPointIn};
+    use avis_stages::interpolation::blend;
+    use avis_stages::primary::ShadingPointIn;
     let (_, samples) = cx.artifacts.find(cx.graph, |stage, _| stage == "spatial_sampling")?;
     let (_, ssdf) = cx.artifacts.find(cx.graph, |stage, _| stage == "distance_transform")?;
     let (_, posed) = cx.artifacts.find(cx.graph, |stage, _| stage == "pose_scene")?;
@@ -50,7 +51,7 @@ fn interpolated_field(cx: &mut ViewCtx<'_>, p: &avis_pipeline::artifact::Shading
     }
     let beta =
         cx.graph.nodes[cx.node].manifest.params.get("normal_tolerance_deg").and_then(|v| v.as_f64()).unwrap_or(25.0);
-    let ts = avis_stages::visibility_maps::geometry::TraceScene::build(posed);
+    let ts = avis_stages::trace::TraceScene::build(posed);
     let index = blend::SampleIndex::new(samples);
     let sp = ShadingPointIn {
         pixel: p.pixel,

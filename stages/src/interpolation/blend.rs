@@ -1,7 +1,7 @@
 //! Finding a point's samples and blending their SSDFs.
 
-use super::points::ShadingPointIn;
-use crate::visibility_maps::geometry::TraceScene;
+use crate::primary::ShadingPointIn;
+use crate::trace::TraceScene;
 use crate::visibility_maps::{cpu, onb};
 use avis_pipeline::artifact::{MapLayout, NO_PARENT, Sample, SampleSet, Ssdf};
 use glam::Vec3;

@@ -2,7 +2,7 @@
 //! shaded again at their aa² sub-samples.
 //!
 //! A pixel whose aa² sub-samples share a surface is shaded once, at its
-//! centre (see [`super::points`]): its visibility is the centre's. Where a
+//! centre (see [`crate::primary`]): its visibility is the centre's. Where a
 //! shadow boundary crosses the pixel the reference averages the two sides
 //! and the one point takes one of them. Under a dim sky that costs little;
 //! under studio.hdr's softboxes a floor pixel by Suzanne's shadow reads the
@@ -19,8 +19,8 @@
 //! scene's city.hdr, whose bound peaks at 15 L̄, at κ = 100).
 
 use super::importance::Importance;
-use super::points::{ShadingPointIn, grid_points};
-use crate::visibility_maps::geometry::TraceScene;
+use crate::primary::{ShadingPointIn, grid_points};
+use crate::trace::TraceScene;
 use avis_pipeline::artifact::{Camera, Cell, CellBoundary, PosedScene, ShadingVisibility};
 use rayon::prelude::*;
 

@@ -2,15 +2,11 @@
 
 use super::blend::{Field, MAX_BLEND, NodeCache};
 use super::importance::Importance;
+use crate::base_grid::BASE;
 use crate::visibility_maps::onb;
 use avis_pipeline::artifact::{Cell, CellBoundary};
 use glam::Vec3;
 use std::f32::consts::{FRAC_PI_2, TAU};
-
-/// Base grid: 12 cells in φ, 3 in θ over [0, π/2] (30° × 30°). Their
-/// angular radius (≤ 0.36 rad) is below D_max = π/8, so a cell deep in
-/// visible space is proven visible without splitting.
-pub const BASE: (u32, u32) = (12, 3);
 
 #[derive(Clone, Copy)]
 struct Frame {

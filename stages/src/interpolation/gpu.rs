@@ -18,8 +18,9 @@
 
 use super::bright_pixels::{self, PassCells};
 use super::cells::{Grid, build_from_grid};
-use super::{InterpolationParams, blend, points};
-use crate::visibility_maps::geometry::TraceScene;
+use super::{InterpolationParams, blend};
+
+use crate::trace::TraceScene;
 use crate::wgsl::{Prelude, workgroups};
 use avis_pipeline::artifact::{Camera, Cell, LightingSg, PosedScene, SampleSet, ShadingVisibility, Ssdf};
 use avis_pipeline::gpu::{Binding, ComputeKernel, GpuContext, GpuError};
@@ -91,7 +92,7 @@ pub fn interpolate(
     let split = p.lighting_split(importance.as_ref());
     debug_assert!(p.cell_depth <= MAX_GPU_DEPTH, "run_gpu checks cell_depth first");
     let ts = TraceScene::shared(scene);
-    let pts = points::shading_points(scene, &ts, camera, p.sampling(), lighting);
+    let pts = crate::primary::shading_points(scene, &ts, camera, p.sampling(), lighting);
     let index = blend::SampleIndex::new(samples);
     let beta = p.normal_tolerance_deg.to_radians();
     // The ordinary grid's corners, the same for both passes.
@@ -108,7 +109,7 @@ pub fn interpolate(
         .collect();
     let layout = ssdf.layout;
     let limit = gpu.device.limits().max_storage_buffer_binding_size as usize;
-    let pass = |pts: &[points::ShadingPointIn]| -> Result<PassCells, GpuError> {
+    let pass = |pts: &[crate::primary::ShadingPointIn]| -> Result<PassCells, GpuError> {
         // Each point's field (each thread's buffers reused from point to point,
         // as the CPU twin does): the GPU evaluates it at the ordinary grid's
         // nodes, the CPU at the few nodes the lighting's splits reach past it.

@@ -3,7 +3,7 @@
 //!
 //! A pixel whose aa² normals spread past the material's tolerance but not
 //! past `refine_spread_deg` is shaded at its aa² sub-samples (see
-//! [`super::points`]). Where the lighting is smooth those sub-samples
+//! [`crate::primary`]). Where the lighting is smooth those sub-samples
 //! estimate the pixel's box integral well; where a softbox's highlight
 //! crosses the pixel they do not (glossy_studio's Suzanne under studio.hdr:
 //! two thirds of `default`'s squared error over a fifth of the geometry
@@ -23,7 +23,7 @@
 //! ([`Highlight::contrast`]). Past `highlight_contrast` the pixel is refined
 //! at (aa + 2)²: the contrast a box filter of aa² stratum centres
 //! misjudges. At most `share_contrast`, and with its normals within
-//! [`super::points::SHARE_SPREAD_MAX_DEG`], it shares one point as a pixel
+//! [`crate::primary::SHARE_SPREAD_MAX_DEG`], it shares one point as a pixel
 //! within the material's tolerance does: its value varies across it too
 //! little for the sub-samples to change it (the default scene's Suzanne
 //! under city.hdr: three in four of its spread pixels). Under a constant

@@ -1,7 +1,7 @@
 //! `interpolation` (stage 6): for each shading point, an SSDF blended from
 //! the nearby samples' SSDFs, and the cells of its hemisphere (paper Eq. 5).
 //!
-//! 1. **Shading points** ([`points`]): aa × aa primary rays per pixel at the
+//! 1. **Shading points** ([`crate::primary`], shared with the shading): aa × aa primary rays per pixel at the
 //!    stratum centres; when they all hit one object with normals within 5°
 //!    the pixel has one shading point (the pixel-centre hit: the mean of the
 //!    hits would lie inside a convex surface), otherwise each hit is a
@@ -58,10 +58,12 @@
 pub mod blend;
 pub mod bright_pixels;
 pub mod cells;
+pub mod cpu;
 pub mod gpu;
 pub mod highlight;
 pub mod importance;
-pub mod points;
+
+pub use cpu::{interpolate, interpolate_with};
 
 use avis_pipeline::artifact::{ArtifactKind, Camera, LightingSg, PosedScene, SampleSet, ShadingVisibility, Ssdf};
 use avis_pipeline::gpu::GpuContext;
@@ -78,7 +80,7 @@ pub struct InterpolationParams {
     /// Most 2 × 2 splits of a base cell.
     pub cell_depth: u32,
     /// Normal spread (degrees) past which a pixel is traced again at
-    /// (aa + 2)² sub-samples ([`points::Sampling`]).
+    /// (aa + 2)² sub-samples ([`crate::primary::Sampling`]).
     pub refine_spread_deg: f32,
     /// τ of the lighting's splits past `cell_depth` ([`importance`]; 0: none).
     #[serde(default)]
@@ -86,11 +88,11 @@ pub struct InterpolationParams {
     /// Most splits past `cell_depth` where the lighting is bright (needs the `lighting` input).
     #[serde(default)]
     pub lighting_depth: u32,
-    /// The highlight rule's contrast ([`points::Sampling::highlight_contrast`];
+    /// The highlight rule's contrast ([`crate::primary::Sampling::highlight_contrast`];
     /// 0: off; needs the `lighting` input).
     #[serde(default)]
     pub highlight_contrast: f32,
-    /// The share rule's contrast ([`points::Sampling::share_contrast`]; 0:
+    /// The share rule's contrast ([`crate::primary::Sampling::share_contrast`]; 0:
     /// off, as a manifest written before the knob means; needs the `lighting` input).
     #[serde(default)]
     pub share_contrast: f32,
@@ -120,8 +122,8 @@ impl InterpolationParams {
     }
 
     /// How the pixels are sampled.
-    pub fn sampling(&self) -> points::Sampling {
-        points::Sampling {
+    pub fn sampling(&self) -> crate::primary::Sampling {
+        crate::primary::Sampling {
             aa: self.aa,
             refine_spread_deg: self.refine_spread_deg,
             highlight_contrast: self.highlight_contrast,
@@ -242,7 +244,7 @@ fn record(ctx: &RunContext, out: &ShadingVisibility, aa: u32) {
     for sp in &out.points {
         if last != Some(sp.pixel) {
             last = Some(sp.pixel);
-            let n = points::grid_of_weight(sp.weight);
+            let n = crate::primary::grid_of_weight(sp.weight);
             rates[if n == 1 {
                 0
             } else if n <= aa {
@@ -316,138 +318,4 @@ fn checked<'a>(
         return Err(StageError::Input { stage: Interpolation::NAME, slot: "lighting", message });
     }
     Ok((scene, camera, samples, ssdf))
-}
-
-/// The whole stage on the CPU.
-pub fn interpolate(
-    scene: &PosedScene,
-    camera: &Camera,
-    samples: &SampleSet,
-    ssdf: &Ssdf,
-    lighting: Option<&LightingSg>,
-    p: &InterpolationParams,
-) -> ShadingVisibility {
-    interpolate_with(scene, camera, samples, ssdf, lighting, p, crate::frame::FrameReuse::Shared)
-}
-
-/// [`interpolate`], the maps' node values shared within a flat face's frame
-/// or not ([`crate::frame::FrameReuse`]): the same output.
-pub fn interpolate_with(
-    scene: &PosedScene,
-    camera: &Camera,
-    samples: &SampleSet,
-    ssdf: &Ssdf,
-    lighting: Option<&LightingSg>,
-    p: &InterpolationParams,
-    reuse: crate::frame::FrameReuse,
-) -> ShadingVisibility {
-    use rayon::prelude::*;
-    let ts = crate::visibility_maps::geometry::TraceScene::shared(scene);
-    let pts = points::shading_points(scene, &ts, camera, p.sampling(), lighting);
-    let index = blend::SampleIndex::new(samples);
-    let beta = p.normal_tolerance_deg.to_radians();
-    let importance = p.importance(lighting, scene);
-    let split = p.lighting_split(importance.as_ref());
-    // The shared frames' caches hold the ordinary grid (see `cells::build_shared`).
-    let nodes = cells::node_count(p.cell_depth);
-    let pass = |pts: &[points::ShadingPointIn]| {
-        let frames = crate::frame::SharedFrames::new(pts.iter().map(|sp| sp.normal), reuse);
-        // Chunks of points, each thread reusing its buffers and each chunk
-        // appending to one cell list (no allocation per point).
-        let chunks: Vec<ChunkCells> = pts
-            .par_chunks(POINTS_PER_CHUNK)
-            .map_init(
-                || (blend::Scratch::default(), Vec::new(), blend::NodeCache::new(nodes)),
-                |(scratch, memo, cache), chunk| {
-                    let mut cells = Vec::new();
-                    let counts = chunk
-                        .iter()
-                        .map(|sp| {
-                            let field = blend::field_with(scratch, &index, samples, ssdf, &ts, sp, beta);
-                            let before = cells.len();
-                            let shared = frames.id(sp.normal).map(|f| (&mut *cache, f));
-                            let depth = (p.cell_depth, split.as_ref());
-                            cells::build_shared(&field, sp.normal, depth, memo, shared, &mut cells);
-                            (field.own_map(), (cells.len() - before) as u32)
-                        })
-                        .collect();
-                    (counts, cells)
-                },
-            )
-            .collect();
-        let per_point = chunks.iter().flat_map(|(c, _)| c.iter());
-        bright_pixels::PassCells {
-            own: per_point.clone().map(|c| c.0).collect(),
-            counts: per_point.map(|c| c.1).collect(),
-            cells: concatenate(&chunks),
-        }
-    };
-    let rule = (p.aa, p.bright_pixels);
-    let passes = bright_pixels::in_passes(scene, &ts, camera, &pts, rule, importance.as_ref(), |pts| {
-        Ok::<_, std::convert::Infallible>(pass(pts))
-    });
-    match passes {
-        Ok(out) => out,
-        Err(never) => match never {},
-    }
-}
-
-/// The chunks' cells in chunk order, copied on every thread: a frame's
-/// cells are a hundred megabytes, a copy bound by memory bandwidth that
-/// one thread does not saturate.
-fn concatenate(chunks: &[ChunkCells]) -> Vec<avis_pipeline::artifact::Cell> {
-    use rayon::prelude::*;
-    // offsets[c]: the index of chunk c's first cell.
-    let offsets: Vec<usize> = std::iter::once(0)
-        .chain(chunks.iter().scan(0, |end, (_, c)| {
-            *end += c.len();
-            Some(*end)
-        }))
-        .collect();
-    let total = *offsets.last().expect("one offset at least");
-    let mut cells = Vec::with_capacity(total);
-    // Each job copies an ascending run of indices, keeping the chunk it is
-    // in and searching the offsets only when it leaves it.
-    cells.par_extend((0..total).into_par_iter().with_min_len(1 << 14).map_init(
-        || 0usize,
-        |c, k| {
-            if !(offsets[*c] <= k && k < offsets[*c + 1]) {
-                *c = offsets.partition_point(|&o| o <= k) - 1;
-            }
-            chunks[*c].1[k - offsets[*c]]
-        },
-    ));
-    cells
-}
-
-/// One chunk's points as (traced its own map, cell count), and its cells.
-type ChunkCells = (Vec<(bool, u32)>, Vec<avis_pipeline::artifact::Cell>);
-
-/// Points per parallel work item of [`interpolate`].
-const POINTS_PER_CHUNK: usize = 64;
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use avis_pipeline::artifact::{Cell, CellBoundary};
-
-    /// The parallel copy is the serial concatenation, empty chunks and
-    /// runs longer than one job included.
-    #[test]
-    fn concatenation_keeps_the_chunks_order() {
-        let cell = |i: usize| Cell { phi: [i as f32, 0.0], theta: [0.0, 1.0], boundary: CellBoundary::Occluded };
-        let mut next = 0;
-        let chunks: Vec<ChunkCells> = [0, 3, 0, 0, 40_000, 1, 0, 17_000, 5]
-            .iter()
-            .map(|&n| {
-                let c: Vec<Cell> = (next..next + n).map(cell).collect();
-                next += n;
-                (vec![], c)
-            })
-            .collect();
-        let got = concatenate(&chunks);
-        assert_eq!(got.len(), next);
-        assert!(got.iter().enumerate().all(|(i, c)| c.phi[0] == i as f32));
-        assert!(concatenate(&[]).is_empty());
-    }
 }

@@ -7,8 +7,8 @@ use super::{Approximations, ReferenceParams};
 use crate::brdf::{self, g1_over_cos, ggx_d};
 use crate::frame::onb;
 use crate::random::splitmix64 as mix;
+use crate::trace::{TraceScene, offset_origin};
 use crate::visibility_maps::cpu::occluded;
-use crate::visibility_maps::geometry::{TraceScene, offset_origin};
 use avis_pipeline::artifact::{BrdfParams, Camera, EnvironmentMap, Image, PosedScene};
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
@@ -223,7 +223,7 @@ impl Ctx<'_> {
         };
         let field = match (self.approx.visibility, &self.index) {
             (Some((samples, ssdf)), Some(index)) => {
-                let sp = crate::interpolation::points::ShadingPointIn {
+                let sp = crate::primary::ShadingPointIn {
                     pixel: 0,
                     weight: 1.0,
                     object: hit.object,
@@ -337,7 +337,7 @@ pub fn render_reporting(
             for s in 0..p.spp {
                 let mut rng = Rng::new(p.seed, pix as u64, s as u64);
                 let d = match p.primary_aa {
-                    Some(n) => crate::interpolation::points::sub_sample_direction(camera, pix, s % (n * n), n),
+                    Some(n) => crate::primary::sub_sample_direction(camera, pix, s % (n * n), n),
                     None => {
                         // Stratum of the √N × √N grid, jittered.
                         let (sx, sy) = ((s % k) as f64, ((s / k) % k) as f64);

@@ -1,7 +1,7 @@
 //! Which pixels show geometry: the error over them is the one the
 //! pipeline's approximations make (background pixels read the map itself).
 
-use crate::visibility_maps::geometry::TraceScene;
+use crate::trace::TraceScene;
 use avis_pipeline::artifact::{Camera, PosedScene};
 use rayon::prelude::*;
 

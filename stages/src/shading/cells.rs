@@ -21,7 +21,7 @@
 //!   occluded cell) within 3σ, so a penumbra runs on past cell borders.
 
 use super::quadrature::gauss_legendre;
-use crate::interpolation::cells::BASE;
+use crate::base_grid::{BASE, BASE_CELLS, BASE_DPHI, BASE_DTHETA, PER_DPHI, PER_DTHETA};
 use avis_pipeline::artifact::{Cell, CellBoundary};
 use glam::DVec3;
 use std::f64::consts::{FRAC_PI_2, TAU};
@@ -350,18 +350,6 @@ pub struct CellSet<'a> {
     /// Whether `scan` holds this set's cells.
     built: bool,
 }
-
-const BASE_CELLS: usize = (BASE.0 * BASE.1) as usize;
-/// A base cell's width in φ and height in θ.
-const BASE_DPHI: f64 = TAU / BASE.0 as f64;
-const BASE_DTHETA: f64 = FRAC_PI_2 / BASE.1 as f64;
-/// Base cells per radian in φ and θ: the lookups' base-cell ranges (and
-/// the cells' base cells) by a multiplication, not a division. Each range
-/// has a margin far past the product's rounding, and a cell's centre lies
-/// half a leaf from its base cell's edges, so the ranges and the runs are
-/// the same as by division (four divisions fewer a lookup).
-const PER_DPHI: f64 = BASE.0 as f64 / TAU;
-const PER_DTHETA: f64 = BASE.1 as f64 / FRAC_PI_2;
 
 /// The base cell (row-major index) that holds `c`, if it lies within one.
 fn base_cell_of(c: &Cell) -> Option<usize> {

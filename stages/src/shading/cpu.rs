@@ -4,11 +4,11 @@ use super::cells::{CellSet, EdgeBuffer, Node, PointFrame, occluded_nodes};
 use super::lobes::{WideLightMap, WorldLight, hemisphere_cosine_row, hemisphere_flat, world_lights};
 use super::ratio::{TermSums, point_radiance, residual_for};
 use super::{ShadingParams, ShadingStats};
-use crate::interpolation::points::{Sampling, grid_of_weight, hit_point, shading_points, sub_sample_direction};
+use crate::primary::{Sampling, grid_of_weight, hit_point, shading_points, sub_sample_direction};
 use crate::sg::Sg;
 use crate::sg::hemisphere::LambdaRow;
 use crate::svbrdf_sg_fit::BrdfLookup;
-use crate::visibility_maps::geometry::TraceScene;
+use crate::trace::TraceScene;
 use avis_pipeline::artifact::CellBoundary;
 use avis_pipeline::artifact::{
     BrdfSgTable, Camera, Cell, EnvironmentMap, FitResidual, Image, LightingSg, PosedScene, ShadingPoint,

@@ -20,7 +20,7 @@ use super::quadrature::gauss_legendre;
 use super::ratio::{TermSums, combine, point_radiance, residual_for};
 use super::{ShadingParams, ShadingStats};
 use crate::sg::Weight;
-use crate::visibility_maps::geometry::TraceScene;
+use crate::trace::TraceScene;
 use crate::wgsl::{Prelude, workgroups};
 use avis_pipeline::artifact::{CellBoundary, Image};
 use avis_pipeline::gpu::{Binding, ComputeKernel, GpuContext, GpuError};
@@ -44,7 +44,7 @@ static SOURCE: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| {
         .u32("MAX_BRDF_LOBES", MAX_BRDF_LOBES as u32)
         .u32("WIDE_BORDER", super::lobes::BORDER as u32)
         .u32("RULE_SLOTS", RULE_SLOTS as u32)
-        .u32("BASE_PHI", crate::interpolation::cells::BASE.0)
+        .u32("BASE_PHI", crate::base_grid::BASE.0)
         .source(include_str!("shading.wgsl"))
 });
 
@@ -329,7 +329,7 @@ mod tests {
         use crate::wgsl::constant;
         assert_eq!(constant(&SOURCE, "N_LAMBDA"), crate::sg::hemisphere::N_LAMBDA as f64);
         assert_eq!(constant(&SOURCE, "LN_MAX") as f32, crate::sg::hemisphere::LN_MAX as f32);
-        assert_eq!(constant(&SOURCE, "BASE_PHI"), crate::interpolation::cells::BASE.0 as f64);
+        assert_eq!(constant(&SOURCE, "BASE_PHI"), crate::base_grid::BASE.0 as f64);
         assert_eq!(constant(&SOURCE, "SKIPPED_VISIBILITY") as f32, crate::shading::cpu::SKIPPED_VISIBILITY as f32);
     }
 }

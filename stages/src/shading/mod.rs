@@ -56,11 +56,11 @@ pub struct ShadingParams {
     #[serde(default)]
     pub lookup_tolerance: f32,
     /// The interpolation's `highlight_contrast`, for the stage's own shading
-    /// points (see [`crate::interpolation::points::Sampling::highlight_contrast`]).
+    /// points (see [`crate::primary::Sampling::highlight_contrast`]).
     #[serde(default)]
     pub highlight_contrast: f32,
     /// The interpolation's `share_contrast`, for the stage's own shading
-    /// points (see [`crate::interpolation::points::Sampling::share_contrast`]).
+    /// points (see [`crate::primary::Sampling::share_contrast`]).
     #[serde(default)]
     pub share_contrast: f32,
     /// Whether the unshadowed light comes from the map where the lighting
@@ -72,8 +72,8 @@ pub struct ShadingParams {
 
 impl ShadingParams {
     /// How the stage's own shading points sample the pixels.
-    pub fn sampling(&self) -> crate::interpolation::points::Sampling {
-        crate::interpolation::points::Sampling {
+    pub fn sampling(&self) -> crate::primary::Sampling {
+        crate::primary::Sampling {
             aa: self.aa,
             refine_spread_deg: self.refine_spread_deg,
             highlight_contrast: self.highlight_contrast,

@@ -1,8 +1,8 @@
 //! The CPU twin: obvhs any-hit traversal with the shared watertight test,
 //! rayon over samples.
 
-use super::geometry::{TraceScene, hits, prepare, with_traversal_stack};
 use super::{frames, local_directions, world_direction};
+use crate::trace::{TraceScene, hits, prepare, with_traversal_stack};
 use avis_pipeline::artifact::{MapLayout, PosedScene, Sample, VisibilityMaps};
 use obvhs::ray::{Ray, RayHit};
 use rayon::prelude::*;
@@ -170,7 +170,7 @@ impl SweptBounds {
         let ray = obvhs::ray::Ray::new(glam::Vec3A::from_array(o), glam::Vec3A::from_array(d), 0.0, f32::INFINITY);
         let mut hit = obvhs::ray::RayHit::none();
         let mut found = false;
-        super::geometry::with_traversal_stack(|stack| {
+        crate::trace::with_traversal_stack(|stack| {
             self.bvh.ray_traverse_dynamic(stack, ray, &mut hit, |node, _, _| {
                 for p in node.first_index..node.first_index + node.prim_count {
                     let b = &self.boxes[self.bvh.primitive_indices[p as usize] as usize];

@@ -1,7 +1,7 @@
 //! The GPU twin: `visibility_maps.wgsl` over the flat copy of the BVH.
 
-use super::geometry::{GpuNode, MAX_STACK, TraceScene};
 use super::{cpu, frames, local_directions};
+use crate::trace::{GpuNode, MAX_STACK, TraceScene};
 use crate::wgsl::{Prelude, workgroups};
 use avis_pipeline::artifact::{MapLayout, PosedScene, Sample, VisibilityMaps};
 use avis_pipeline::gpu::{Binding, ComputeKernel, GpuContext, GpuError};

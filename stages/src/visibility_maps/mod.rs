@@ -7,14 +7,14 @@
 //! point whose normal differs from the sample's by up to β still finds a
 //! value for its whole hemisphere. The frame comes from the geometric
 //! normal by the branchless ONB of Duff et al. 2017. Rays start at the
-//! sample moved off its surface by [`geometry::offset_origin`]; directions
+//! sample moved off its surface by [`crate::trace::offset_origin`]; directions
 //! below the surface therefore hit it and are occluded, which is what a
 //! one-sided surface must do to light from behind.
 //!
 //! The local directions are computed once on the CPU (in f64, rounded to
 //! f32) and shared by both twins, which rotate them into each sample's
 //! frame with the same f32 multiply-adds and run the same watertight test
-//! ([`geometry::hits`]). The CPU twin traverses the obvhs BVH (any-hit);
+//! ([`crate::trace::hits`]). The CPU twin traverses the obvhs BVH (any-hit);
 //! the GPU twin traverses a flat copy of the same nodes. They agree except
 //! for rays within rounding of a triangle edge (GPU compilers may fuse
 //! multiply-adds, and WGSL division is not correctly rounded); the tests
@@ -32,7 +32,6 @@
 //! re-traces the same texels and gives the same bits and the same count.
 
 pub mod cpu;
-pub mod geometry;
 pub mod gpu;
 
 use avis_pipeline::artifact::{ArtifactKind, MapLayout, PosedScene, Sample, SampleSet, VisibilityMaps};
@@ -102,7 +101,7 @@ pub fn frames(samples: &[Sample]) -> Vec<Frame> {
         .map(|s| {
             let n = s.normal.normalize_or(Vec3::Y);
             let (t, b) = onb(n);
-            let o = geometry::offset_origin(s.position, n);
+            let o = crate::trace::offset_origin(s.position, n);
             let w = |v: Vec3| [v.x, v.y, v.z, 0.0];
             Frame { origin: w(o), t: w(t), b: w(b), n: w(n) }
         })

@@ -1,7 +1,7 @@
 // visibility_maps.wgsl: the GPU twin of cpu.rs. One invocation per
 // (sample, 32-texel word): rotate each texel's local direction into the
 // sample's frame, traverse the flat BVH with a stack, run the same
-// watertight test as geometry.rs, and write the word's bits.
+// watertight test as `crate::trace` (trace.rs), and write the word's bits.
 
 // MAX_STACK, WORKGROUP_SIZE: the prelude (`visibility_maps::gpu::SOURCE`).
 

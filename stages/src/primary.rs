@@ -1,7 +1,7 @@
 //! Primary rays to shading points.
 
-use super::highlight::Highlight;
-use crate::visibility_maps::geometry::TraceScene;
+use crate::interpolation::highlight::Highlight;
+use crate::trace::TraceScene;
 use avis_pipeline::artifact::{Camera, LightingSg, PosedScene, ShadingPoint};
 use glam::Vec3;
 use rayon::prelude::*;
