@@ -21,6 +21,7 @@ pub mod image_out;
 pub mod metrics;
 pub mod mitsuba;
 pub mod parity;
+pub mod quality;
 pub mod replay;
 pub mod scene;
 pub mod stage;

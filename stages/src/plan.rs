@@ -147,25 +147,10 @@ pub enum PlanError {
     Dag(#[from] DagError),
 }
 
-/// The interpolation's knobs from the resolved quality.
-fn interpolation_params(q: &crate::quality::Quality) -> InterpolationParams {
-    InterpolationParams {
-        aa: q.aa,
-        normal_tolerance_deg: q.normal_tolerance_deg,
-        cell_depth: q.cell_depth,
-        refine_spread_deg: q.refine_spread_deg,
-        lighting_split: q.lighting_split,
-        lighting_depth: q.lighting_depth,
-        highlight_contrast: q.highlight_contrast,
-        share_contrast: q.share_contrast,
-        bright_pixels: q.bright_pixels,
-    }
-}
-
 /// Why the interpolation runs as it does: its shading rate, its cells, and
 /// whether its rules read the SG lighting.
 fn interpolation_reason(q: &crate::quality::Quality) -> String {
-    let ip = interpolation_params(q);
+    let ip = InterpolationParams::from_quality(q);
     let mut reason = format!(
         "{}² primary rays per pixel, one shading point where they share a surface, {}² where they straddle an edge",
         q.aa,
@@ -326,7 +311,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
         nodes: pose_names,
     });
 
-    let lighting = LightingFitParams::with_lobes(quality.sg_lobes);
+    let lighting = LightingFitParams::from_quality(&quality);
     let lighting_node =
         dag.add_stage("sg_lighting_fit", configure::<SgLightingFit>(lighting), &[("environment", env)], None)?;
     entries.push(PlanEntry {
@@ -361,12 +346,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             nodes: vec![],
         }
     } else {
-        let brdf = BrdfFitParams {
-            lobes: quality.brdf_lobes,
-            n_alpha: quality.brdf_alpha_entries,
-            n_theta: quality.brdf_theta_entries,
-            ..Default::default()
-        };
+        let brdf = BrdfFitParams::from_quality(&quality);
         let reason = format!(
             "glossy materials: M = {} lobes tabulated over {} α × {} θo, looked up per point",
             brdf.lobes, brdf.n_alpha, brdf.n_theta
@@ -388,7 +368,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
                 if !visibility_of.iter().any(|((p, c), _)| *p == fnode.posed && *c == fnode.camera) {
                     // Same geometry, another camera: only the interpolation is new.
                     let n = format!("interpolation.f{:04}", fnode.frame);
-                    let ip = interpolation_params(&quality);
+                    let ip = InterpolationParams::from_quality(&quality);
                     let mut inputs =
                         vec![("scene", fnode.posed), ("camera", fnode.camera), ("samples", samples), ("ssdf", ssdf)];
                     if ip.reads_lighting() {
@@ -403,19 +383,8 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             posed_done.push(fnode.posed);
             let suffix = if animated { format!(".f{:04}", fnode.frame) } else { String::new() };
             let frame = animated.then_some(fnode.frame);
-            let vis = VisibilityParams {
-                n_phi: quality.map_phi,
-                n_theta: quality.map_theta,
-                normal_tolerance_deg: quality.normal_tolerance_deg,
-            };
-            let sampling = |level: u8| SamplingParams {
-                level,
-                base_spacing: quality.base_spacing,
-                refine_threshold: quality.refine_threshold,
-                sample_budget: quality.sample_budget,
-                normal_tolerance_deg: quality.normal_tolerance_deg,
-                seed: quality.seed,
-            };
+            let vis = VisibilityParams::from_quality(&quality);
+            let sampling = |level: u8| SamplingParams::from_quality(&quality, level);
             let n = format!("spatial_sampling.l1{suffix}");
             let mut samples =
                 dag.add_stage(&n, configure::<SpatialSampling>(sampling(1)), &[("scene", fnode.posed)], frame)?;
@@ -477,7 +446,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             } else {
                 format!("interpolation{suffix}")
             };
-            let ip = interpolation_params(&quality);
+            let ip = InterpolationParams::from_quality(&quality);
             let mut inputs =
                 vec![("scene", fnode.posed), ("camera", fnode.camera), ("samples", samples), ("ssdf", ssdf)];
             if ip.reads_lighting() {
@@ -544,16 +513,7 @@ pub fn plan(scene: &Scene, opts: &PlanOptions) -> Result<Plan, PlanError> {
             entries.push(PlanEntry { stage, decision: Decision::Skip, reason: reason.into(), nodes: vec![] });
         }
     }
-    let shading = ShadingParams {
-        aa: quality.aa,
-        lambda_split: quality.lambda_split,
-        quadrature: quality.cell_quadrature,
-        refine_spread_deg: quality.refine_spread_deg,
-        lookup_tolerance: quality.lookup_tolerance,
-        highlight_contrast: quality.highlight_contrast,
-        share_contrast: quality.share_contrast,
-        residual: true,
-    };
+    let shading = ShadingParams::from_quality(&quality);
     let mut shading_names = Vec::new();
     let mut image_of: Vec<((NodeId, NodeId), NodeId)> = Vec::new();
     for fnode in &mut frame_nodes {

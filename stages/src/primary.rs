@@ -128,11 +128,27 @@ impl Sampling {
     /// Whether the knobs are in range: aa 1..=16, the spread 0..=180°, the
     /// contrasts finite and ≥ 0.
     pub fn is_valid(&self) -> bool {
-        let contrast = |c: f32| c.is_finite() && c >= 0.0;
-        (1..=16).contains(&self.aa)
-            && (0.0..=180.0).contains(&self.refine_spread_deg)
-            && contrast(self.highlight_contrast)
-            && contrast(self.share_contrast)
+        self.check("primary rays").is_ok()
+    }
+
+    /// The sampling's knobs against the knob table's ranges (aa against
+    /// `[render] aa`'s), as a params error of `stage`.
+    pub fn check(&self, stage: &'static str) -> Result<(), avis_pipeline::StageError> {
+        if !avis_pipeline::quality::AA_RANGE.contains(&self.aa) {
+            let (lo, hi) = (avis_pipeline::quality::AA_RANGE.start(), avis_pipeline::quality::AA_RANGE.end());
+            return Err(avis_pipeline::StageError::Params {
+                stage,
+                message: format!("aa {} is out of range {lo}..={hi}", self.aa),
+            });
+        }
+        crate::quality::check_params(
+            stage,
+            &[
+                ("refine_spread_deg", self.refine_spread_deg as f64),
+                ("highlight_contrast", self.highlight_contrast as f64),
+                ("share_contrast", self.share_contrast as f64),
+            ],
+        )
     }
 
     /// Whether the sampling reads the lighting (either highlight rule is on).

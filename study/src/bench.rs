@@ -150,59 +150,36 @@ pub fn flip(x: &Image, r: &Image, mask: &[bool]) -> (f64, f64) {
     (all, if n > 0 { s / n as f64 } else { 0.0 })
 }
 
-/// The knobs swept around the default preset, as scene overrides.
+/// The knobs swept around the default preset: every row of the knob
+/// table with a sweep ([`avis_pipeline::quality::KNOBS`]), then `[render] aa`.
 fn sweeps() -> Vec<(&'static str, Vec<&'static str>)> {
-    vec![
-        ("sg_lobes", vec!["16", "64", "128", "256"]),
-        ("brdf_lobes", vec!["1", "2", "3"]),
-        ("brdf_table", vec!["8x6", "32x24"]),
-        ("map", vec!["16x4", "128x32"]),
-        ("base_spacing", vec!["0.08", "0.01"]),
-        ("refine_threshold", vec!["0.05", "0.02"]),
-        ("cell_depth", vec!["1", "2"]),
-        ("lighting_depth", vec!["0", "1", "2"]),
-        ("cell_quadrature", vec!["2", "3"]),
-        ("aa", vec!["1", "3"]),
-        ("lambda_split", vec!["4", "64"]),
-        ("refine_spread_deg", vec!["5", "20"]),
-        ("highlight_contrast", vec!["0", "0.25", "1"]),
-        ("share_contrast", vec!["0", "0.25"]),
-        ("bright_pixels", vec!["0", "20"]),
-        ("lookup_tolerance", vec!["0", "0.1"]),
-    ]
+    use avis_pipeline::quality::{AA_SWEEP, KNOBS};
+    let mut v: Vec<_> = KNOBS.iter().filter_map(|k| k.sweep).map(|w| (w.name, w.values.to_vec())).collect();
+    v.push(("aa", AA_SWEEP.to_vec()));
+    v
 }
 
-fn with_knob(scene: &Scene, knob: &str, value: &str) -> Scene {
+/// `scene` with the sweep `sweep` at `value` (`AxB` for a pair of knobs).
+fn with_knob(scene: &Scene, sweep: &str, value: &str) -> Scene {
     let mut s = scene.clone();
-    let q = &mut s.quality;
-    let u = || value.parse::<u32>().expect("sweep values are numbers");
-    let f = || value.parse::<f32>().expect("sweep values are numbers");
-    // `AxB` sweeps (the maps' Nφ × Nθ, the BRDF table's Nα × Nθ).
-    let two = || {
-        let (a, b) = value.split_once('x').expect("an AxB sweep value");
-        (
-            Some(a.parse::<u32>().expect("sweep values are numbers")),
-            Some(b.parse::<u32>().expect("sweep values are numbers")),
-        )
+    if sweep == "aa" {
+        s.render.aa = Some(value.parse().expect("aa sweep values are numbers"));
+        return s;
+    }
+    let knob = avis_pipeline::quality::KNOBS
+        .iter()
+        .find(|k| k.sweep.is_some_and(|w| w.name == sweep))
+        .unwrap_or_else(|| unreachable!("unknown sweep {sweep}"));
+    let set = |q: &mut avis_pipeline::scene::QualityOverrides, name: &str, v: &str| {
+        q.set(name, v).unwrap_or_else(|e| unreachable!("the table's sweep values parse: {e}"))
     };
-    match knob {
-        "sg_lobes" => q.sg_lobes = Some(u()),
-        "brdf_lobes" => q.brdf_lobes = Some(u()),
-        "brdf_table" => (q.brdf_alpha_entries, q.brdf_theta_entries) = two(),
-        "map" => (q.map_phi, q.map_theta) = two(),
-        "base_spacing" => q.base_spacing = Some(f()),
-        "refine_threshold" => q.refine_threshold = Some(f()),
-        "cell_depth" => q.cell_depth = Some(u()),
-        "lighting_depth" => q.lighting_depth = Some(u()),
-        "cell_quadrature" => q.cell_quadrature = Some(u()),
-        "lambda_split" => q.lambda_split = Some(f()),
-        "refine_spread_deg" => q.refine_spread_deg = Some(f()),
-        "highlight_contrast" => q.highlight_contrast = Some(f()),
-        "share_contrast" => q.share_contrast = Some(f()),
-        "bright_pixels" => q.bright_pixels = Some(f()),
-        "lookup_tolerance" => q.lookup_tolerance = Some(f()),
-        "aa" => s.render.aa = Some(u()),
-        _ => unreachable!("unknown sweep {knob}"),
+    match knob.sweep.and_then(|w| w.with) {
+        Some(other) => {
+            let (a, b) = value.split_once('x').expect("an AxB sweep value");
+            set(&mut s.quality, knob.name, a);
+            set(&mut s.quality, other, b);
+        }
+        None => set(&mut s.quality, knob.name, value),
     }
     s
 }

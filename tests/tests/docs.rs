@@ -159,3 +159,28 @@ fn each_study_is_dated_once_at_its_top() {
     assert!(studies >= 8, "only {studies} documents in docs/");
     assert!(bad.is_empty(), "studies dated below their top or more than once:\n{}", bad.join("\n"));
 }
+
+/// docs/cli.md's knob table is the knob table's own rendering
+/// (`avis_pipeline::quality::markdown_table`): a knob added to the table
+/// shows up there. `UPDATE_DOCS=1` rewrites the section.
+#[test]
+fn the_knob_table_in_the_docs_is_the_schema() {
+    let path = root().join("docs/cli.md");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let start = text.find("## Quality knobs\n").expect("docs/cli.md has a `## Quality knobs` section");
+    let body_start = start + "## Quality knobs\n".len();
+    let end = text[body_start..].find("\n## ").map_or(text.len(), |i| body_start + i + 1);
+    let want = format!(
+        "\n`[quality]` takes any of these knobs (the table is `pipeline/src/quality.rs`'s; a preset's value is the\ndefault, a scene's key overrides it, and the stages check their params by the same ranges):\n\n{}\n",
+        avis_pipeline::quality::markdown_table()
+    );
+    if std::env::var_os("UPDATE_DOCS").is_some() {
+        std::fs::write(&path, format!("{}{want}{}", &text[..body_start], &text[end..])).unwrap();
+        return;
+    }
+    assert_eq!(
+        &text[body_start..end],
+        want,
+        "docs/cli.md's knob table differs from the schema: rerun with UPDATE_DOCS=1"
+    );
+}

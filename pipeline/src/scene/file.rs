@@ -63,63 +63,7 @@ fn default_quality() -> String {
     "default".into()
 }
 
-/// `[quality]`: optional overrides of the preset's knobs.
-#[derive(Debug, Clone, Default, PartialEq, Deserialize, serde::Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct QualityOverrides {
-    /// L, lighting lobes.
-    pub sg_lobes: Option<u32>,
-    /// M, BRDF lobes.
-    pub brdf_lobes: Option<u32>,
-    /// Entries of the BRDF table in α (log-spaced over [1e-3, 1]).
-    pub brdf_alpha_entries: Option<u32>,
-    /// Entries of the BRDF table in θo (uniform over [0, 87°]).
-    pub brdf_theta_entries: Option<u32>,
-    /// Nφ.
-    pub map_phi: Option<u32>,
-    /// Nθ.
-    pub map_theta: Option<u32>,
-    /// Level-1 spacing, relative to each object's bounds diagonal (at most the scene's).
-    pub base_spacing: Option<f32>,
-    /// Level-2 refinement threshold (fraction of differing texels).
-    pub refine_threshold: Option<f32>,
-    /// Deepest refinement level.
-    pub max_level: Option<u32>,
-    /// Most samples in all.
-    pub sample_budget: Option<u32>,
-    /// β: largest normal difference interpolation accepts.
-    pub normal_tolerance_deg: Option<f32>,
-    /// Cell subdivision depth.
-    pub cell_depth: Option<u32>,
-    /// τ (≥ 0) of the cells' splits past `cell_depth` where the lighting's
-    /// bound over a cut cell reaches τ of the sky's mean irradiance (0: none).
-    pub lighting_split: Option<f32>,
-    /// Most splits past `cell_depth` where the lighting is bright (cell_depth + this ≤ 8).
-    pub lighting_depth: Option<u32>,
-    /// Contrast (≥ 0, in units of the sky's mean luminance) of a spread
-    /// pixel's sub-samples' prefiltered highlights past which it is traced
-    /// again at (aa + 2)² (0: off).
-    pub highlight_contrast: Option<f32>,
-    /// A pixel whose normals spread past the material's tolerance but within
-    /// 20° shares one shading point where its sub-samples' prefiltered
-    /// highlights differ by at most this (≥ 0, in units of the sky's mean
-    /// luminance; 0: off).
-    pub share_contrast: Option<f32>,
-    /// κ (≥ 0): a one-point pixel is shaded at its aa² sub-samples where a
-    /// cut cell of its point lies under a light of κ times the sky's mean radiance (0: off).
-    pub bright_pixels: Option<f32>,
-    /// λₛ: lobes sharper than this are shadowed by the cell under their axis, wider ones by quadrature.
-    pub lambda_split: Option<f32>,
-    /// Gauss–Legendre nodes per axis of an occluded base cell (1 to 8; one fewer per split, at least 1).
-    pub cell_quadrature: Option<u32>,
-    /// Normal spread (degrees, 0 to 180) within a pixel past which it is traced again at (aa + 2)².
-    pub refine_spread_deg: Option<f32>,
-    /// ε (0 to 1): a point's sharp terms each under ε / N of its unshadowed
-    /// radiance skip the cell-edge search (error at most ε / 2 of it).
-    pub lookup_tolerance: Option<f32>,
-    /// Seed of every random choice.
-    pub seed: Option<u64>,
-}
+pub use crate::quality::QualityOverrides;
 
 /// `[camera]`.
 #[derive(Debug, Clone, Deserialize)]

@@ -37,7 +37,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 /// The quality preset names (ARCHITECTURE §7).
-pub const QUALITY_PRESETS: &[&str] = &["draft", "default", "high", "ultra"];
+pub use crate::quality::QUALITY_PRESETS;
 
 /// `[render]` after defaults.
 #[derive(Clone, Debug, PartialEq)]
@@ -326,9 +326,10 @@ fn check_render(cx: &Ctx<'_>, f: &SceneFile) -> Result<RenderSettings, SceneErro
         }
     }
     if let Some(aa) = r.aa
-        && !(1..=16).contains(&aa)
+        && !crate::quality::AA_RANGE.contains(&aa)
     {
-        return Err(cx.err("render.aa", format!("{aa} is out of range: use 1 to 16 (aa × aa rays per pixel)")));
+        let (lo, hi) = (crate::quality::AA_RANGE.start(), crate::quality::AA_RANGE.end());
+        return Err(cx.err("render.aa", format!("{aa} is out of range: use {lo} to {hi} (aa × aa rays per pixel)")));
     }
     if !QUALITY_PRESETS.contains(&r.quality.as_str()) {
         return Err(cx.err(
@@ -354,70 +355,13 @@ fn check_render(cx: &Ctx<'_>, f: &SceneFile) -> Result<RenderSettings, SceneErro
 }
 
 fn check_quality(cx: &Ctx<'_>, q: &QualityOverrides) -> Result<(), SceneError> {
-    let range_u = |key: &str, v: Option<u32>, lo: u32, hi: u32| match v {
-        Some(v) if !(lo..=hi).contains(&v) => Err(cx.err(key, format!("{v} is out of range {lo}..={hi}"))),
-        _ => Ok(()),
-    };
-    range_u("quality.sg_lobes", q.sg_lobes, 1, 512)?;
-    range_u("quality.brdf_lobes", q.brdf_lobes, 1, 4)?;
-    range_u("quality.brdf_alpha_entries", q.brdf_alpha_entries, 2, 128)?;
-    range_u("quality.brdf_theta_entries", q.brdf_theta_entries, 2, 128)?;
-    range_u("quality.map_phi", q.map_phi, 4, 512)?;
-    range_u("quality.map_theta", q.map_theta, 2, 256)?;
-    range_u("quality.max_level", q.max_level, 1, 8)?;
-    range_u("quality.sample_budget", q.sample_budget, 1, 10_000_000)?;
-    range_u("quality.cell_depth", q.cell_depth, 0, 8)?;
-    range_u("quality.cell_quadrature", q.cell_quadrature, 1, 8)?;
-    range_u("quality.lighting_depth", q.lighting_depth, 0, 8)?;
+    // Each knob against its range in the knob table (crate::quality).
+    q.check().map_err(|(key, message)| cx.err(&key, message))?;
+    // The one rule between two knobs: the subdivision's grid is 2^8 deep.
     if let (Some(c), Some(l)) = (q.cell_depth, q.lighting_depth)
         && c + l > 8
     {
         return Err(cx.err("quality.lighting_depth", format!("cell_depth {c} + lighting_depth {l} must be at most 8")));
-    }
-    let range_f = |key: &str, v: Option<f32>, lo: f32, hi: f32| match v {
-        Some(v) if !(v.is_finite() && v > lo && v <= hi) => {
-            Err(cx.err(key, format!("{v} is out of range ({lo}, {hi}]")))
-        }
-        _ => Ok(()),
-    };
-    range_f("quality.base_spacing", q.base_spacing, 0.0, 1.0)?;
-    range_f("quality.refine_threshold", q.refine_threshold, 0.0, 1.0)?;
-    range_f("quality.normal_tolerance_deg", q.normal_tolerance_deg, 0.0, 60.0)?;
-    range_f("quality.lambda_split", q.lambda_split, 0.0, 1e5)?;
-    range_f("quality.refine_spread_deg", q.refine_spread_deg, 0.0, 180.0)?;
-    if let Some(v) = q.lighting_split
-        && !(v.is_finite() && (0.0..=1e3).contains(&v))
-    {
-        return Err(cx.err("quality.lighting_split", format!("{v} is out of range 0..=1000 (0: no lighting splits)")));
-    }
-    if let Some(v) = q.bright_pixels
-        && !(v.is_finite() && (0.0..=1e6).contains(&v))
-    {
-        return Err(cx.err(
-            "quality.bright_pixels",
-            format!("{v} is out of range 0..=1000000 (0: no pixels shaded again under bright lights)"),
-        ));
-    }
-    if let Some(v) = q.highlight_contrast
-        && !(v.is_finite() && (0.0..=1e3).contains(&v))
-    {
-        return Err(cx.err(
-            "quality.highlight_contrast",
-            format!("{v} is out of range 0..=1000 (0: no pixels refined by their highlight)"),
-        ));
-    }
-    if let Some(v) = q.share_contrast
-        && !(v.is_finite() && (0.0..=1e3).contains(&v))
-    {
-        return Err(cx.err(
-            "quality.share_contrast",
-            format!("{v} is out of range 0..=1000 (0: no spread pixel shaded once by its highlight)"),
-        ));
-    }
-    if let Some(v) = q.lookup_tolerance
-        && !(0.0..=1.0).contains(&v)
-    {
-        return Err(cx.err("quality.lookup_tolerance", format!("{v} is out of range 0..=1")));
     }
     Ok(())
 }

@@ -104,6 +104,21 @@ pub struct InterpolationParams {
 }
 
 impl InterpolationParams {
+    /// The knobs' params.
+    pub fn from_quality(q: &avis_pipeline::quality::Quality) -> Self {
+        InterpolationParams {
+            aa: q.aa,
+            normal_tolerance_deg: q.normal_tolerance_deg,
+            cell_depth: q.cell_depth,
+            refine_spread_deg: q.refine_spread_deg,
+            lighting_split: q.lighting_split,
+            lighting_depth: q.lighting_depth,
+            highlight_contrast: q.highlight_contrast,
+            share_contrast: q.share_contrast,
+            bright_pixels: q.bright_pixels,
+        }
+    }
+
     /// aa² rays per pixel and cells of `cell_depth` split by D alone (no
     /// lighting input), β = 25°, only silhouettes and borders refined: the
     /// knobs the tests and benchmarks that call the stage directly start from.
@@ -278,23 +293,22 @@ fn checked<'a>(
         });
     }
     let bad = |message: String| Err(StageError::Params { stage: Interpolation::NAME, message });
-    if !p.sampling().is_valid() {
-        return bad(format!(
-            "aa {} must be 1..=16, refine_spread_deg {} in 0..=180, highlight_contrast {} and share_contrast {} finite and ≥ 0",
-            p.aa, p.refine_spread_deg, p.highlight_contrast, p.share_contrast
-        ));
-    }
+    p.sampling().check(Interpolation::NAME)?;
+    crate::quality::check_params(
+        Interpolation::NAME,
+        &[
+            ("normal_tolerance_deg", p.normal_tolerance_deg as f64),
+            ("cell_depth", p.cell_depth as f64),
+            ("lighting_depth", p.lighting_depth as f64),
+            ("lighting_split", p.lighting_split as f64),
+            ("bright_pixels", p.bright_pixels as f64),
+        ],
+    )?;
     if p.cell_depth + p.lighting_depth > 8 {
         return bad(format!(
             "cell_depth {} + lighting_depth {} must be at most 8: lower either in [quality]",
             p.cell_depth, p.lighting_depth
         ));
-    }
-    if !(p.lighting_split.is_finite() && p.lighting_split >= 0.0) {
-        return bad(format!("lighting_split {} must be a finite τ ≥ 0 (0: no lighting splits)", p.lighting_split));
-    }
-    if !(p.bright_pixels.is_finite() && p.bright_pixels >= 0.0) {
-        return bad(format!("bright_pixels {} must be a finite κ ≥ 0 (0: off)", p.bright_pixels));
     }
     if p.reads_lighting() && inputs.optional::<LightingSg>("lighting")?.is_none() {
         let message = if p.splits_by_lighting() {

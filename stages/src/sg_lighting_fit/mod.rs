@@ -50,6 +50,11 @@ pub struct LightingFitParams {
 }
 
 impl LightingFitParams {
+    /// The knobs' params: L = `sg_lobes`.
+    pub fn from_quality(q: &avis_pipeline::quality::Quality) -> Self {
+        Self::with_lobes(q.sg_lobes)
+    }
+
     /// Provisional defaults for L lobes (the shading issue's study settles L).
     pub fn with_lobes(lobes: u32) -> Self {
         LightingFitParams {
@@ -86,10 +91,11 @@ impl Stage for SgLightingFit {
 
     fn run_cpu(p: &LightingFitParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<LightingSg, StageError> {
         let map: &EnvironmentMap = inputs.get("environment")?;
-        if !(1..=512).contains(&p.lobes) || p.fit_width < 16 || !p.fit_width.is_multiple_of(2) {
+        crate::quality::check_params(Self::NAME, &[("sg_lobes", p.lobes as f64)])?;
+        if p.fit_width < 16 || !p.fit_width.is_multiple_of(2) {
             return Err(StageError::Params {
                 stage: Self::NAME,
-                message: format!("lobes {} must be 1..=512 and fit_width {} even and ≥ 16", p.lobes, p.fit_width),
+                message: format!("fit_width {} must be even and ≥ 16", p.fit_width),
             });
         }
         let out = fit_environment(map, p);

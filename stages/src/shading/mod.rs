@@ -71,6 +71,20 @@ pub struct ShadingParams {
 }
 
 impl ShadingParams {
+    /// The knobs' params (the SG lighting's residual on).
+    pub fn from_quality(q: &avis_pipeline::quality::Quality) -> Self {
+        ShadingParams {
+            aa: q.aa,
+            lambda_split: q.lambda_split,
+            quadrature: q.cell_quadrature,
+            refine_spread_deg: q.refine_spread_deg,
+            lookup_tolerance: q.lookup_tolerance,
+            highlight_contrast: q.highlight_contrast,
+            share_contrast: q.share_contrast,
+            residual: true,
+        }
+    }
+
     /// How the stage's own shading points sample the pixels.
     pub fn sampling(&self) -> crate::primary::Sampling {
         crate::primary::Sampling {
@@ -173,25 +187,15 @@ fn record(ctx: &RunContext, stats: &ShadingStats) {
 
 /// The checked params and inputs of one frame.
 fn frame_inputs<'a>(p: &ShadingParams, inputs: &Inputs<'a>) -> Result<cpu::FrameInputs<'a>, StageError> {
-    let valid = p.sampling().is_valid()
-        && (1..=quadrature::MAX_NODES as u32).contains(&p.quadrature)
-        && p.lambda_split.is_finite()
-        && p.lambda_split >= 0.0;
-    if !valid {
-        return Err(StageError::Params {
-            stage: Shading::NAME,
-            message: format!(
-                "aa {} must be 1..=16, quadrature {} 1..={}, lambda_split {} finite and ≥ 0, refine_spread_deg {} in 0..=180, highlight_contrast {} and share_contrast {} finite and ≥ 0",
-                p.aa,
-                p.quadrature,
-                quadrature::MAX_NODES,
-                p.lambda_split,
-                p.refine_spread_deg,
-                p.highlight_contrast,
-                p.share_contrast
-            ),
-        });
-    }
+    p.sampling().check(Shading::NAME)?;
+    crate::quality::check_params(
+        Shading::NAME,
+        &[
+            ("cell_quadrature", p.quadrature as f64),
+            ("lambda_split", p.lambda_split as f64),
+            ("lookup_tolerance", p.lookup_tolerance as f64),
+        ],
+    )?;
     let inp = cpu::FrameInputs {
         scene: inputs.get("scene")?,
         camera: inputs.get("camera")?,

@@ -55,3 +55,13 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+mod knob_range {
+    /// The `cell_quadrature` knob accepts exactly the rules tabulated here.
+    #[test]
+    fn the_knob_range_is_the_rules_here() {
+        let k = avis_pipeline::quality::knob("cell_quadrature").unwrap();
+        assert_eq!(k.range, avis_pipeline::quality::KnobRange::Closed(1.0, super::MAX_NODES as f64));
+    }
+}

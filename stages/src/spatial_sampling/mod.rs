@@ -61,6 +61,20 @@ pub struct SamplingParams {
     pub seed: u64,
 }
 
+impl SamplingParams {
+    /// The knobs' params of the node that makes `level`.
+    pub fn from_quality(q: &avis_pipeline::quality::Quality, level: u8) -> Self {
+        SamplingParams {
+            level,
+            base_spacing: q.base_spacing,
+            refine_threshold: q.refine_threshold,
+            sample_budget: q.sample_budget,
+            normal_tolerance_deg: q.normal_tolerance_deg,
+            seed: q.seed,
+        }
+    }
+}
+
 /// The stage: level 1 from the scene alone; level k from level k−1's samples and maps.
 pub struct SpatialSampling;
 
@@ -79,12 +93,18 @@ impl Stage for SpatialSampling {
     ];
 
     fn run_cpu(p: &SamplingParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<SampleSet, StageError> {
-        if !(p.base_spacing > 0.0 && p.base_spacing <= 1.0) || p.level == 0 {
-            return Err(StageError::Params {
-                stage: Self::NAME,
-                message: format!("base_spacing {} must be in (0, 1], level ≥ 1", p.base_spacing),
-            });
+        if p.level == 0 {
+            return Err(StageError::Params { stage: Self::NAME, message: "level 0: levels start at 1".into() });
         }
+        crate::quality::check_params(
+            Self::NAME,
+            &[
+                ("base_spacing", p.base_spacing as f64),
+                ("refine_threshold", p.refine_threshold as f64),
+                ("sample_budget", p.sample_budget as f64),
+                ("normal_tolerance_deg", p.normal_tolerance_deg as f64),
+            ],
+        )?;
         let scene: &PosedScene = inputs.get("scene")?;
         let out = if p.level == 1 {
             level_one(scene, p)

@@ -53,6 +53,18 @@ fn yes() -> bool {
     true
 }
 
+impl BrdfFitParams {
+    /// The knobs' params: M = `brdf_lobes` over `brdf_alpha_entries` × `brdf_theta_entries`.
+    pub fn from_quality(q: &avis_pipeline::quality::Quality) -> Self {
+        BrdfFitParams {
+            lobes: q.brdf_lobes,
+            n_alpha: q.brdf_alpha_entries,
+            n_theta: q.brdf_theta_entries,
+            ..Default::default()
+        }
+    }
+}
+
 impl Default for BrdfFitParams {
     fn default() -> Self {
         BrdfFitParams { lobes: 4, n_alpha: 16, n_theta: 12, samples: 32, horizon_lobe: true }
@@ -84,10 +96,18 @@ impl Stage for SvbrdfSgFit {
     const INPUTS: &'static [Slot] = &[];
 
     fn run_cpu(p: &BrdfFitParams, _inputs: &Inputs<'_>, ctx: &RunContext) -> Result<BrdfSgTable, StageError> {
-        if !(1..=4).contains(&p.lobes) || p.n_alpha < 2 || p.n_theta < 2 || p.samples < 8 {
+        crate::quality::check_params(
+            Self::NAME,
+            &[
+                ("brdf_lobes", p.lobes as f64),
+                ("brdf_alpha_entries", p.n_alpha as f64),
+                ("brdf_theta_entries", p.n_theta as f64),
+            ],
+        )?;
+        if p.samples < 8 {
             return Err(StageError::Params {
                 stage: Self::NAME,
-                message: format!("lobes {} must be 1..=4, n_alpha and n_theta ≥ 2, samples ≥ 8", p.lobes),
+                message: format!("samples {} must be ≥ 8", p.samples),
             });
         }
         let (table, shipped) = embedded::table_for(p);

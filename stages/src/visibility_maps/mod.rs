@@ -52,6 +52,11 @@ pub struct VisibilityParams {
 }
 
 impl VisibilityParams {
+    /// The knobs' params: `map_phi` × `map_theta` texels over 90° + β.
+    pub fn from_quality(q: &avis_pipeline::quality::Quality) -> Self {
+        VisibilityParams { n_phi: q.map_phi, n_theta: q.map_theta, normal_tolerance_deg: q.normal_tolerance_deg }
+    }
+
     /// The texel grid. θmax is the smallest multiple of a row height that
     /// puts the horizon on a row boundary and reaches 90° + β: with
     /// N↑ = ⌊Nθ · 90/(90 + β)⌋ rows above the horizon, rows are 90°/N↑ high
@@ -192,18 +197,14 @@ fn merge(
 type Checked<'a> = (&'a PosedScene, &'a SampleSet, Option<&'a VisibilityMaps>);
 
 fn check<'a>(p: &VisibilityParams, inputs: &Inputs<'a>) -> Result<Checked<'a>, StageError> {
-    if !(4..=512).contains(&p.n_phi)
-        || !(2..=256).contains(&p.n_theta)
-        || !(0.0..=60.0).contains(&p.normal_tolerance_deg)
-    {
-        return Err(StageError::Params {
-            stage: "visibility_maps",
-            message: format!(
-                "{}×{} maps with β = {}° (need Nφ 4..=512, Nθ 2..=256, β 0..=60°)",
-                p.n_phi, p.n_theta, p.normal_tolerance_deg
-            ),
-        });
-    }
+    crate::quality::check_params(
+        "visibility_maps",
+        &[
+            ("map_phi", p.n_phi as f64),
+            ("map_theta", p.n_theta as f64),
+            ("normal_tolerance_deg", p.normal_tolerance_deg as f64),
+        ],
+    )?;
     let samples: &SampleSet = inputs.get("samples")?;
     let previous: Option<&VisibilityMaps> = inputs.optional("previous")?;
     if let Some(prev) = previous
