@@ -5,7 +5,7 @@
 //! ([`check_knob`]), `avis bench`'s sweeps ([`Knob::sweep`]) and the knob
 //! table of `docs/cli.md` ([`markdown_table`], checked by a test).
 //!
-//! Adding a knob is one row of [`quality_knobs!`]'s invocation below and
+//! Adding a knob is one row of the `quality_knobs!` invocation below and
 //! the stage that reads it (its params' `from_quality`).
 //!
 //! Why the presets hold the values they do, knob by knob (errors are

@@ -39,6 +39,14 @@ pub struct DistanceTransformParams {
 /// D_max by default: π/8 (22.5°), a few cell radii of a default map.
 pub const DEFAULT_D_MAX: f32 = std::f32::consts::FRAC_PI_8;
 
+impl DistanceTransformParams {
+    /// The knobs' params (none of the knobs is the transform's today: D_max
+    /// is fixed at [`DEFAULT_D_MAX`]).
+    pub fn from_quality(_q: &avis_pipeline::quality::Quality) -> Self {
+        Self::default()
+    }
+}
+
 impl Default for DistanceTransformParams {
     fn default() -> Self {
         DistanceTransformParams { d_max: DEFAULT_D_MAX }
