@@ -32,7 +32,7 @@ pub fn bench(args: &BenchArgs, quiet: bool) -> Result<ExitCode> {
     }
     let scene = resize(load(args.scene.as_deref())?, args.size.as_deref())?;
     let r = bench_scene(&scene, args.scene.as_deref(), args, args.presets_only, &mut reference_exec, quiet)?;
-    report::write_all(&r, &args.output).map_err(anyhow::Error::msg)?;
+    report::write_all(&r, &args.output)?;
     if args.json {
         // The report bench.json holds, as one object on stdout.
         say!("{}", serde_json::to_string(&r).context("the bench report as JSON")?)?;
@@ -146,9 +146,9 @@ fn bench_corpus(args: &BenchArgs, n: u64, reference_exec: &mut Executor, quiet: 
         let scene = load_scene(&path)?;
         let r = bench_scene(&scene, Some(&path), args, true, reference_exec, quiet)
             .with_context(|| format!("corpus seed {seed} ({})", path.display()))?;
-        report::write_all(&r, &dir).map_err(anyhow::Error::msg)?;
+        report::write_all(&r, &dir)?;
         study.scenes.push(corpus::CorpusScene { seed, report: r });
-        corpus::write_all(&study, out).map_err(anyhow::Error::msg)?;
+        corpus::write_all(&study, out)?;
     }
     if args.json {
         say!("{}", serde_json::to_string(&study).context("the corpus study as JSON")?)?;
@@ -168,7 +168,7 @@ const CORPUS_AA: u32 = 4;
 pub fn replot(dir: &Path, quiet: bool) -> Result<ExitCode> {
     use avis_study::{bench::BenchReport, report};
     let r: BenchReport = report::read(dir).map_err(|e| anyhow::anyhow!("--replot {}: {e}", dir.display()))?;
-    report::write_all(&r, dir).map_err(anyhow::Error::msg)?;
+    report::write_all(&r, dir)?;
     if !quiet {
         eprintln!("rewrote bench.csv, bench.json, bench.md, bench.png, bench.svg in {}", dir.display());
     }

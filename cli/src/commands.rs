@@ -16,11 +16,7 @@ use std::process::ExitCode;
 /// The cache `--cache DIR` names; `auto`: the per-user one
 /// (`$XDG_CACHE_HOME/avis`, else `~/.cache/avis`).
 pub fn open_cache(dir: &Path) -> Result<DiskCache> {
-    let dir = if dir == Path::new("auto") {
-        avis_pipeline::cache::auto_dir().map_err(anyhow::Error::msg)?
-    } else {
-        dir.to_path_buf()
-    };
+    let dir = if dir == Path::new("auto") { avis_pipeline::cache::auto_dir()? } else { dir.to_path_buf() };
     DiskCache::open(&dir).with_context(|| format!("--cache {}", dir.display()))
 }
 
@@ -34,7 +30,7 @@ pub fn cache(action: crate::CacheAction, dir: &Path, max: Option<&str>) -> Resul
             say!("{}: {} entries, {:.3} GiB ({} bytes)", cache.dir().display(), u.entries, gib(u.bytes), u.bytes)?;
         }
         crate::CacheAction::Clean => {
-            let max = max.map(avis_pipeline::cache::parse_size).transpose().map_err(anyhow::Error::msg)?.unwrap_or(0);
+            let max = max.map(avis_pipeline::cache::parse_size).transpose()?.unwrap_or(0);
             let r = cache.trim(max).with_context(|| format!("cleaning {}", cache.dir().display()))?;
             let u = cache.usage()?;
             say!(
@@ -55,11 +51,8 @@ static OVERRIDES: std::sync::OnceLock<Vec<avis_pipeline::scene::Override>> = std
 
 /// Parses and keeps the `--set KEY=VALUE` overrides.
 pub fn set_overrides(sets: &[String]) -> Result<()> {
-    let parsed = sets
-        .iter()
-        .map(|s| avis_pipeline::scene::Override::parse(s))
-        .collect::<std::result::Result<Vec<_>, _>>()
-        .map_err(anyhow::Error::msg)?;
+    let parsed =
+        sets.iter().map(|s| avis_pipeline::scene::Override::parse(s)).collect::<std::result::Result<Vec<_>, _>>()?;
     let _ = OVERRIDES.set(parsed);
     Ok(())
 }
@@ -139,7 +132,7 @@ fn print_reports(reports: &[avis_pipeline::executor::NodeReport]) {
 /// Checks an output path before anything runs: a known extension, and no
 /// `--png` preview beside a PNG output.
 fn check_output(output: &Path, png: bool) -> Result<()> {
-    let format = avis_pipeline::image_out::Format::of(output).map_err(anyhow::Error::msg)?;
+    let format = avis_pipeline::image_out::Format::of(output)?;
     if png && format == avis_pipeline::image_out::Format::Png {
         bail!(
             "-o {} --png: the output is already an sRGB PNG; drop --png (it adds a preview beside an .exr or .hdr)",
@@ -156,7 +149,7 @@ fn write_output(
     png: bool,
     out: &crate::OutputArgs,
     metadata: Vec<(String, String)>,
-) -> std::result::Result<(), String> {
+) -> std::result::Result<(), avis_pipeline::file_error::FileError> {
     let opts = avis_pipeline::image_out::WriteOptions {
         half: out.half,
         exposure_ev: out.exposure,
@@ -243,7 +236,7 @@ pub fn render(args: &RenderArgs, quiet: bool) -> Result<ExitCode> {
     let digest = scene.content_digest().hex();
     let preset = plan.quality.preset.clone();
     let seed = plan.quality.seed;
-    let mut sink = |id: usize, a: &avis_pipeline::AnyArtifact| -> std::result::Result<(), String> {
+    let mut sink = |id: usize, a: &avis_pipeline::AnyArtifact| -> std::result::Result<(), avis_pipeline::SinkError> {
         let avis_pipeline::AnyArtifact::Image(img) = a else {
             return Err("the shading node produced no image".into());
         };
@@ -468,7 +461,7 @@ pub fn inspect(dir: &Path, node: Option<&str>) -> Result<ExitCode> {
     {
         bail!("--node {n}: {} has no such node (see its manifest.json)", dir.display());
     }
-    avis_inspector::run(graph, node).map_err(anyhow::Error::msg)?;
+    avis_inspector::run(graph, node)?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -498,9 +491,8 @@ pub fn compare(image: &Path, reference: &Path, o: &CompareOptions<'_>) -> Result
     {
         bail!("--fail-above {x}: use a relative RMSE ≥ 0 (0.05 for 5 %)");
     }
-    let x = read_image_exr(image).map_err(anyhow::Error::msg).with_context(|| format!("{}", image.display()))?;
-    let r =
-        read_image_exr(reference).map_err(anyhow::Error::msg).with_context(|| format!("{}", reference.display()))?;
+    let x = read_image_exr(image)?;
+    let r = read_image_exr(reference)?;
     if (x.width, x.height) != (r.width, r.height) {
         bail!(
             "{} is {}×{} but {} is {}×{}: compare images of the same size",
@@ -561,7 +553,7 @@ pub fn compare(image: &Path, reference: &Path, o: &CompareOptions<'_>) -> Result
         }
         let rgb: Vec<u8> =
             metrics::relative_error_map(&x, &r).iter().flat_map(|&e| metrics::false_colour(e, diff_max)).collect();
-        avis_pipeline::image_io::write_png_rgb8(out, x.width, x.height, &rgb).map_err(anyhow::Error::msg)?;
+        avis_pipeline::image_io::write_png_rgb8(out, x.width, x.height, &rgb)?;
         if !o.json {
             say!("wrote {} (relative error, white ≥ {diff_max})", out.display())?;
         }
@@ -597,9 +589,7 @@ pub fn export(file: &Path, to: ExportArg, output: Option<&Path>, quiet: bool) ->
         bail!("{}: the output would overwrite the input; pass -o", out.display());
     }
     let (artifact, _) = codec::read_file(file)?;
-    exp::export(&artifact, format, &out)
-        .map_err(anyhow::Error::msg)
-        .with_context(|| format!("exporting {}", file.display()))?;
+    exp::export(&artifact, format, &out).with_context(|| format!("exporting {}", file.display()))?;
     if !quiet {
         eprintln!("wrote {} ({} as {})", out.display(), artifact.kind().name(), format.extension());
     }
@@ -649,8 +639,8 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
         };
         // The lobes and their errors (the residual's tables are the stage's, for the shading).
         let any = avis_pipeline::AnyArtifact::LightingSg(LightingSg { residual: None, ..fit.clone() });
-        exp::export(&any, exp::Format::Json, &stem.with_extension("json")).map_err(anyhow::Error::msg)?;
-        exp::export(&any, exp::Format::Exr, &stem.with_extension("exr")).map_err(anyhow::Error::msg)?;
+        exp::export(&any, exp::Format::Json, &stem.with_extension("json"))?;
+        exp::export(&any, exp::Format::Exr, &stem.with_extension("exr"))?;
         if !quiet {
             say!("{name}: L = {l}, fitted in {secs:.2} s (errors and residual in {err_secs:.2} s)")?;
             say!(
@@ -821,7 +811,7 @@ pub fn reference(
         ("seed".to_string(), seed.to_string()),
         ("spp".to_string(), spp.to_string()),
     ];
-    write_output(output, img, png, out, metadata).map_err(anyhow::Error::msg)?;
+    write_output(output, img, png, out, metadata)?;
     if !quiet {
         let cached = if report.cache == CacheStatus::Computed { "rendered" } else { "from cache" };
         eprintln!(

@@ -106,7 +106,7 @@ impl InspectorApp {
             Err(e) => {
                 egui::Frame::new().fill(egui::Color32::from_rgb(70, 20, 20)).inner_margin(8.0).show(ui, |ui| {
                     ui.colored_label(egui::Color32::from_rgb(255, 160, 160), "cannot show this node's artifact");
-                    ui.label(e);
+                    ui.label(e.to_string());
                 });
             }
         }
@@ -136,10 +136,21 @@ impl eframe::App for InspectorApp {
     }
 }
 
+/// Why the inspector's window did not run.
+#[derive(Debug, thiserror::Error)]
+pub enum WindowError {
+    /// Neither wgpu nor OpenGL could open a window (no display, no driver).
+    #[error("no window could be opened: {0}")]
+    NoWindow(String),
+    /// The dump could not be opened again for the OpenGL attempt.
+    #[error(transparent)]
+    Dump(#[from] avis_pipeline::dump::DumpError),
+}
+
 /// Opens a window on `graph` with node `node` selected (default: the final
 /// image), blocking until it is closed. wgpu first, glow (OpenGL) when no
 /// wgpu adapter can present.
-pub fn run(graph: DumpGraph, node: Option<&str>) -> Result<(), String> {
+pub fn run(graph: DumpGraph, node: Option<&str>) -> Result<(), WindowError> {
     let title = format!("avis inspect — {}", graph.dir.display());
     let attempt = |renderer: eframe::Renderer, graph: DumpGraph| {
         let options = eframe::NativeOptions {
@@ -165,8 +176,8 @@ pub fn run(graph: DumpGraph, node: Option<&str>) -> Result<(), String> {
         Ok(()) => Ok(()),
         Err(e) => {
             eprintln!("warning: the wgpu renderer failed ({e}); trying OpenGL");
-            let g = DumpGraph::open(&dir).map_err(|e| e.to_string())?;
-            attempt(eframe::Renderer::Glow, g).map_err(|e| format!("no window could be opened: {e}"))
+            let g = DumpGraph::open(&dir)?;
+            attempt(eframe::Renderer::Glow, g).map_err(|e| WindowError::NoWindow(e.to_string()))
         }
     }
 }

@@ -30,6 +30,18 @@ pub struct GraphNode {
     pub status: NodeStatus,
 }
 
+/// Why a node's artifact cannot be shown (kept by the viewers' cache, so
+/// it is `Clone` and holds the decoder's message rather than its error).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum OutputError {
+    /// No node of that index.
+    #[error("no node {0}")]
+    NoNode(usize),
+    /// The file is missing or does not decode: why.
+    #[error("{0}")]
+    Unreadable(String),
+}
+
 /// A dump directory opened for inspection.
 pub struct DumpGraph {
     /// The directory.
@@ -68,13 +80,13 @@ impl DumpGraph {
     }
 
     /// Decodes node `i`'s artifact (for a viewer), or the reason it cannot be shown.
-    pub fn output(&self, i: usize) -> Result<AnyArtifact, String> {
-        let n = self.nodes.get(i).ok_or_else(|| format!("no node {i}"))?;
+    pub fn output(&self, i: usize) -> Result<AnyArtifact, OutputError> {
+        let n = self.nodes.get(i).ok_or(OutputError::NoNode(i))?;
         match &n.status {
-            NodeStatus::Ok { .. } => {
-                codec::read_file(&self.dir.join(&n.manifest.file)).map(|(a, _)| a).map_err(|e| e.to_string())
-            }
-            NodeStatus::Missing(m) | NodeStatus::Corrupt(m) => Err(m.clone()),
+            NodeStatus::Ok { .. } => codec::read_file(&self.dir.join(&n.manifest.file))
+                .map(|(a, _)| a)
+                .map_err(|e| OutputError::Unreadable(e.to_string())),
+            NodeStatus::Missing(m) | NodeStatus::Corrupt(m) => Err(OutputError::Unreadable(m.clone())),
         }
     }
 

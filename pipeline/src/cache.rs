@@ -138,8 +138,22 @@ impl DiskCache {
     }
 }
 
+/// A cache option that cannot be used.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum CacheOptionError {
+    /// A size that is not bytes or a number with a unit.
+    #[error("{0}: use bytes or a number with K, M, G or T (e.g. 10G)")]
+    Size(String),
+    /// A negative (or not finite) size.
+    #[error("{0}: a size must be ≥ 0")]
+    NegativeSize(String),
+    /// `--cache auto` with no home to put it in.
+    #[error("--cache auto: neither XDG_CACHE_HOME nor HOME is set: give --cache DIR")]
+    NoHome,
+}
+
 /// Parses a size: bytes, or a number with K, M, G or T (powers of 1024), e.g. `10G`, `1.5G`, `500M`.
-pub fn parse_size(s: &str) -> Result<u64, String> {
+pub fn parse_size(s: &str) -> Result<u64, CacheOptionError> {
     let t = s.trim();
     let (num, unit) = match t.char_indices().find(|(_, c)| c.is_ascii_alphabetic()) {
         Some((i, _)) => (&t[..i], t[i..].to_ascii_uppercase()),
@@ -151,24 +165,24 @@ pub fn parse_size(s: &str) -> Result<u64, String> {
         "M" => 1 << 20,
         "G" => 1 << 30,
         "T" => 1 << 40,
-        _ => return Err(format!("{s}: use bytes or a number with K, M, G or T (e.g. 10G)")),
+        _ => return Err(CacheOptionError::Size(s.into())),
     };
-    let v: f64 = num.trim().parse().map_err(|_| format!("{s}: use bytes or a number with K, M, G or T (e.g. 10G)"))?;
+    let v: f64 = num.trim().parse().map_err(|_| CacheOptionError::Size(s.into()))?;
     if !(v.is_finite() && v >= 0.0) {
-        return Err(format!("{s}: a size must be ≥ 0"));
+        return Err(CacheOptionError::NegativeSize(s.into()));
     }
     Ok((v * factor as f64) as u64)
 }
 
 /// The per-user cache directory of `--cache auto`: `$XDG_CACHE_HOME/avis`,
 /// else `$HOME/.cache/avis`.
-pub fn auto_dir() -> Result<PathBuf, String> {
+pub fn auto_dir() -> Result<PathBuf, CacheOptionError> {
     if let Some(x) = std::env::var_os("XDG_CACHE_HOME").filter(|x| !x.is_empty()) {
         return Ok(PathBuf::from(x).join("avis"));
     }
     match std::env::var_os("HOME").filter(|h| !h.is_empty()) {
         Some(h) => Ok(PathBuf::from(h).join(".cache").join("avis")),
-        None => Err("--cache auto: neither XDG_CACHE_HOME nor HOME is set: give --cache DIR".into()),
+        None => Err(CacheOptionError::NoHome),
     }
 }
 

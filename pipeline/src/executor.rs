@@ -88,12 +88,12 @@ pub enum ExecError {
     #[error("--backend gpu: {0}")]
     NoGpu(GpuError),
     /// The sink of a streamed run refused an output (a frame could not be written).
-    #[error("node `{node}`: {message}")]
+    #[error("node `{node}`: {source}")]
     Sink {
         /// The node.
         node: String,
-        /// Why.
-        message: String,
+        /// Why, in the sink's own error type.
+        source: SinkError,
     },
     /// Encoding an output failed.
     #[error("node `{node}`: {source}")]
@@ -105,6 +105,10 @@ pub enum ExecError {
     },
 }
 
+/// What a streamed run's sink may fail with: the caller's own error (a
+/// file it could not write), carried through [`ExecError::Sink`].
+pub type SinkError = Box<dyn std::error::Error + Send + Sync>;
+
 /// Outputs by node id, `None` where dropped.
 type HeldOutputs = Vec<Option<Arc<AnyArtifact>>>;
 
@@ -115,7 +119,7 @@ pub struct Streaming<'a> {
     /// Keep every output to the end (a dump needs them all).
     pub keep_all: bool,
     /// Receives each target's output as soon as it is made; an error stops the run.
-    pub sink: &'a mut dyn FnMut(NodeId, &AnyArtifact) -> Result<(), String>,
+    pub sink: &'a mut dyn FnMut(NodeId, &AnyArtifact) -> Result<(), SinkError>,
 }
 
 /// The result of [`Executor::run_streaming`].
@@ -234,7 +238,7 @@ impl Executor {
         order: &[NodeId],
         keep_all: bool,
         remember: bool,
-        on_output: &mut dyn FnMut(NodeId, &AnyArtifact) -> Result<(), String>,
+        on_output: &mut dyn FnMut(NodeId, &AnyArtifact) -> Result<(), SinkError>,
         observer: &mut dyn FnMut(Event<'_>),
     ) -> Result<(Vec<NodeReport>, HeldOutputs), ExecError> {
         if self.backend == BackendChoice::Gpu {
@@ -329,7 +333,7 @@ impl Executor {
             };
             digests[id] = report.digest;
             observer(Event::Finished(&report));
-            on_output(id, &artifact).map_err(|message| ExecError::Sink { node: node.name.clone(), message })?;
+            on_output(id, &artifact).map_err(|source| ExecError::Sink { node: node.name.clone(), source })?;
             reports.push(report);
             outputs[id] = Some(artifact);
             if !keep_all {

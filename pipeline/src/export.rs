@@ -3,6 +3,7 @@
 //! numpy) or PLY (point sets and meshes, for a point-cloud viewer).
 
 use crate::artifact::{AnyArtifact, EnvironmentMap, LightingSg, MapLayout};
+use crate::file_error::{FileError, write_file};
 use crate::image_io;
 use std::path::Path;
 
@@ -38,13 +39,19 @@ Ssdf [N, Nθ, Nφ] f32, SampleSet [N, 9] f32 (x y z nx ny nz level object parent
 ply: SampleSet (points with normal, level, object, parent), PosedScene (triangle mesh)";
 
 /// Writes `artifact` to `out` in `format`; errors say which formats fit instead.
-pub fn export(artifact: &AnyArtifact, format: Format, out: &Path) -> Result<(), String> {
-    let unsupported =
-        || format!("a {} artifact has no {} form ({SUPPORT})", artifact.kind().name(), format.extension());
+pub fn export(artifact: &AnyArtifact, format: Format, out: &Path) -> Result<(), FileError> {
+    let unsupported = || {
+        FileError::Unsupported(format!(
+            "a {} artifact has no {} form ({SUPPORT})",
+            artifact.kind().name(),
+            format.extension()
+        ))
+    };
     match format {
         Format::Json => {
-            let text = serde_json::to_string_pretty(&artifact.to_json()).map_err(|e| e.to_string())?;
-            crate::fsutil::write_atomic(out, text.as_bytes()).map_err(|e| format!("{}: {e}", out.display()))
+            let text = serde_json::to_string_pretty(&artifact.to_json())
+                .map_err(|e| FileError::Encode { format: "JSON", message: e.to_string() }.at(out))?;
+            write_file(out, text.as_bytes())
         }
         Format::Exr => match artifact {
             AnyArtifact::Image(img) => image_io::write_image_exr(out, img),
@@ -119,7 +126,7 @@ enum NpyData {
     U8(Vec<u8>),
 }
 
-fn write_npy(out: &Path, shape: &[u64], data: NpyData) -> Result<(), String> {
+fn write_npy(out: &Path, shape: &[u64], data: NpyData) -> Result<(), FileError> {
     use npyz::WriterBuilder;
     let mut bytes = Vec::new();
     let res = match data {
@@ -136,12 +143,12 @@ fn write_npy(out: &Path, shape: &[u64], data: NpyData) -> Result<(), String> {
             })
         }
     };
-    res.map_err(|e| format!("{}: {e}", out.display()))?;
-    crate::fsutil::write_atomic(out, &bytes).map_err(|e| format!("{}: {e}", out.display()))
+    res.map_err(|e| FileError::Encode { format: "NPY", message: e.to_string() }.at(out))?;
+    write_file(out, &bytes)
 }
 
 /// The SG reconstruction, in map space, at the fitted map's size and texel centres.
-fn write_sg_reconstruction(out: &Path, sg: &LightingSg) -> Result<(), String> {
+fn write_sg_reconstruction(out: &Path, sg: &LightingSg) -> Result<(), FileError> {
     let (w, h) = (sg.source_width.max(2), sg.source_height.max(1));
     let probe = EnvironmentMap { width: w, height: h, texels: vec![], source: String::new(), clamped_texels: 0 };
     image_io::write_exr(out, w, h, |x, y| sg.radiance(probe.texel_direction(x as u32, y as u32)))
@@ -153,9 +160,9 @@ fn write_atlas(
     layout: &MapLayout,
     count: u32,
     value: impl Fn(usize, usize) -> f32 + Sync,
-) -> Result<(), String> {
+) -> Result<(), FileError> {
     if count == 0 {
-        return Err("the artifact holds no maps".into());
+        return Err(FileError::Unsupported("the artifact holds no maps".into()));
     }
     let cols = (count as f64).sqrt().ceil() as u32;
     let rows = count.div_ceil(cols);
@@ -173,6 +180,7 @@ fn write_atlas(
 
 mod ply {
     use crate::artifact::{NO_PARENT, PosedScene, SampleSet};
+    use crate::file_error::FileError;
     use ply_rs_bw::ply::{
         Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType, ScalarType,
     };
@@ -186,10 +194,12 @@ mod ply {
         e
     }
 
-    fn write(out: &Path, ply: &mut Ply<DefaultElement>) -> Result<(), String> {
+    fn write(out: &Path, ply: &mut Ply<DefaultElement>) -> Result<(), FileError> {
         let mut bytes = Vec::new();
-        ply_rs_bw::writer::Writer::new().write_ply(&mut bytes, ply).map_err(|e| format!("{}: {e}", out.display()))?;
-        crate::fsutil::write_atomic(out, &bytes).map_err(|e| format!("{}: {e}", out.display()))
+        ply_rs_bw::writer::Writer::new()
+            .write_ply(&mut bytes, ply)
+            .map_err(|e| FileError::Encode { format: "PLY", message: e.to_string() }.at(out))?;
+        crate::file_error::write_file(out, &bytes)
     }
 
     fn new_ply(comment: &str) -> Ply<DefaultElement> {
@@ -200,7 +210,7 @@ mod ply {
     }
 
     /// Samples as points with normal, level, object and parent (−1 for level 1).
-    pub fn write_samples(out: &Path, s: &SampleSet) -> Result<(), String> {
+    pub fn write_samples(out: &Path, s: &SampleSet) -> Result<(), FileError> {
         let f = || PropertyType::Scalar(ScalarType::Float);
         let i = || PropertyType::Scalar(ScalarType::Int);
         let mut ply = new_ply("avis SampleSet");
@@ -244,7 +254,7 @@ mod ply {
     }
 
     /// The posed scene's triangles, all objects merged.
-    pub fn write_mesh(out: &Path, scene: &PosedScene) -> Result<(), String> {
+    pub fn write_mesh(out: &Path, scene: &PosedScene) -> Result<(), FileError> {
         let f = || PropertyType::Scalar(ScalarType::Float);
         let mut ply = new_ply("avis PosedScene");
         ply.header

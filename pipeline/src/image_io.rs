@@ -2,6 +2,7 @@
 //! PNG previews (`image`). Writes are atomic.
 
 use crate::artifact::Image;
+use crate::file_error::{FileError, read_file, write_file};
 use std::io::Cursor;
 use std::path::Path;
 
@@ -21,16 +22,18 @@ pub struct RgbaF32 {
 pub const MAX_EXR_PIXELS: u64 = 8192 * 4096;
 
 /// Decodes the first RGB(A) layer of an OpenEXR file held in memory.
-pub fn decode_exr(bytes: &[u8]) -> Result<RgbaF32, String> {
+pub fn decode_exr(bytes: &[u8]) -> Result<RgbaF32, FileError> {
     use exr::prelude::*;
     let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false)
-        .map_err(|e| format!("cannot decode OpenEXR: {e}"))?;
+        .map_err(|e| FileError::Decode { format: "OpenEXR", message: e.to_string() })?;
     for h in &meta.headers {
         let (w, ht) = (h.layer_size.width() as u64, h.layer_size.height() as u64);
         if w.saturating_mul(ht) > MAX_EXR_PIXELS {
-            return Err(format!(
-                "OpenEXR layer of {w} × {ht} pixels: more than avis reads ({MAX_EXR_PIXELS} pixels; a corrupt size field?)"
-            ));
+            return Err(FileError::TooLarge {
+                format: "OpenEXR",
+                what: format!("layer of {w} × {ht} pixels"),
+                limit: format!("{MAX_EXR_PIXELS} pixels"),
+            });
         }
     }
     let image = read()
@@ -50,14 +53,14 @@ pub fn decode_exr(bytes: &[u8]) -> Result<RgbaF32, String> {
         .first_valid_layer()
         .all_attributes()
         .from_buffered(Cursor::new(bytes))
-        .map_err(|e| format!("cannot decode OpenEXR: {e}"))?;
+        .map_err(|e| FileError::Decode { format: "OpenEXR", message: e.to_string() })?;
     Ok(image.layer_data.channel_data.pixels)
 }
 
 /// Decodes a Radiance `.hdr`.
-pub fn decode_hdr(bytes: &[u8]) -> Result<RgbaF32, String> {
+pub fn decode_hdr(bytes: &[u8]) -> Result<RgbaF32, FileError> {
     let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Hdr)
-        .map_err(|e| format!("cannot decode Radiance HDR: {e}"))?;
+        .map_err(|e| FileError::Decode { format: "Radiance HDR", message: e.to_string() })?;
     let rgb = img.to_rgb32f();
     Ok(RgbaF32 {
         width: rgb.width(),
@@ -67,9 +70,9 @@ pub fn decode_hdr(bytes: &[u8]) -> Result<RgbaF32, String> {
 }
 
 /// Decodes an 8/16-bit PNG; with `srgb`, colour channels are converted to linear.
-pub fn decode_png(bytes: &[u8], srgb: bool) -> Result<RgbaF32, String> {
+pub fn decode_png(bytes: &[u8], srgb: bool) -> Result<RgbaF32, FileError> {
     let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png)
-        .map_err(|e| format!("cannot decode PNG: {e}"))?;
+        .map_err(|e| FileError::Decode { format: "PNG", message: e.to_string() })?;
     let rgba = img.to_rgba32f();
     let conv = |c: f32| if srgb { crate::artifact::image::srgb_to_linear(c) } else { c };
     Ok(RgbaF32 {
@@ -90,7 +93,7 @@ pub fn write_exr(
     width: u32,
     height: u32,
     pixel: impl Fn(usize, usize) -> [f32; 3] + Sync,
-) -> Result<(), String> {
+) -> Result<(), FileError> {
     use exr::prelude::*;
     let channels = SpecificChannels::rgb(|pos: Vec2<usize>| {
         let p = pixel(pos.x(), pos.y());
@@ -102,37 +105,36 @@ pub fn write_exr(
     image
         .write()
         .to_buffered(Cursor::new(&mut bytes))
-        .map_err(|e| format!("{}: cannot encode OpenEXR: {e}", path.display()))?;
-    crate::fsutil::write_atomic(path, &bytes).map_err(|e| format!("{}: {e}", path.display()))
+        .map_err(|e| FileError::Encode { format: "OpenEXR", message: e.to_string() }.at(path))?;
+    write_file(path, &bytes)
 }
 
 /// Writes an [`Image`] as OpenEXR.
-pub fn write_image_exr(path: &Path, image: &Image) -> Result<(), String> {
+pub fn write_image_exr(path: &Path, image: &Image) -> Result<(), FileError> {
     let w = image.width as usize;
     write_exr(path, image.width, image.height, |x, y| image.pixels[y * w + x])
 }
 
 /// Reads an OpenEXR file into an [`Image`] (first three channels).
-pub fn read_image_exr(path: &Path) -> Result<Image, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let img = decode_exr(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+pub fn read_image_exr(path: &Path) -> Result<Image, FileError> {
+    let img = decode_exr(&read_file(path)?).map_err(|e| e.at(path))?;
     Ok(Image { width: img.width, height: img.height, pixels: img.pixels.iter().map(|p| [p[0], p[1], p[2]]).collect() })
 }
 
 /// Writes an 8-bit sRGB PNG preview (exposure, sRGB transfer, clamp; ARCHITECTURE §8).
-pub fn write_png(path: &Path, image: &Image, exposure: f32) -> Result<(), String> {
+pub fn write_png(path: &Path, image: &Image, exposure: f32) -> Result<(), FileError> {
     let data = image.to_srgb8(exposure);
     write_png_rgb8(path, image.width, image.height, &data)
 }
 
 /// Writes raw 8-bit RGB as PNG, atomically.
-pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), String> {
+pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), FileError> {
     use image::ImageEncoder;
     let mut bytes = Vec::new();
     image::codecs::png::PngEncoder::new(&mut bytes)
         .write_image(rgb, width, height, image::ExtendedColorType::Rgb8)
-        .map_err(|e| format!("{}: cannot encode PNG: {e}", path.display()))?;
-    crate::fsutil::write_atomic(path, &bytes).map_err(|e| format!("{}: {e}", path.display()))
+        .map_err(|e| FileError::Encode { format: "PNG", message: e.to_string() }.at(path))?;
+    write_file(path, &bytes)
 }
 
 #[cfg(test)]

@@ -7,6 +7,7 @@
 
 use crate::artifact::Image;
 use crate::artifact::image::linear_to_srgb;
+use crate::file_error::{FileError, write_file};
 use std::io::Cursor;
 use std::path::Path;
 
@@ -68,13 +69,13 @@ pub const EXTENSIONS: &str = ".exr (linear f32, or f16 with --half), .png (an sR
 
 impl Format {
     /// The format `path`'s extension names (case-insensitive), or why none.
-    pub fn of(path: &Path) -> Result<Format, String> {
+    pub fn of(path: &Path) -> Result<Format, FileError> {
         let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
         match ext.as_deref() {
             Some("exr") => Ok(Format::Exr),
             Some("png") => Ok(Format::Png),
             Some("hdr") => Ok(Format::Hdr),
-            _ => Err(format!("{}: unknown image format: use {EXTENSIONS}", path.display())),
+            _ => Err(FileError::UnknownExtension { what: "image", expected: EXTENSIONS }.at(path)),
         }
     }
 }
@@ -93,17 +94,17 @@ pub struct WriteOptions {
 }
 
 /// Writes `image` to `path` in the format its extension names.
-pub fn write(path: &Path, image: &Image, opts: &WriteOptions) -> Result<(), String> {
+pub fn write(path: &Path, image: &Image, opts: &WriteOptions) -> Result<(), FileError> {
     let bytes = match Format::of(path)? {
         Format::Exr => encode_exr(image, opts),
         Format::Png => encode_png(image, opts),
         Format::Hdr => encode_hdr(image),
     }
-    .map_err(|e| format!("{}: {e}", path.display()))?;
-    crate::fsutil::write_atomic(path, &bytes).map_err(|e| format!("{}: {e}", path.display()))
+    .map_err(|e| e.at(path))?;
+    write_file(path, &bytes)
 }
 
-fn encode_exr(image: &Image, opts: &WriteOptions) -> Result<Vec<u8>, String> {
+fn encode_exr(image: &Image, opts: &WriteOptions) -> Result<Vec<u8>, FileError> {
     use exr::prelude::*;
     let w = image.width as usize;
     let px = |pos: Vec2<usize>| image.pixels[pos.y() * w + pos.x()];
@@ -134,34 +135,34 @@ fn encode_exr(image: &Image, opts: &WriteOptions) -> Result<Vec<u8>, String> {
         let layer = Layer::new(size, attributes, encoding, channels);
         exr::prelude::Image::from_layer(layer).write().to_buffered(Cursor::new(&mut bytes))
     };
-    result.map_err(|e| format!("cannot encode OpenEXR: {e}"))?;
+    result.map_err(|e| FileError::Encode { format: "OpenEXR", message: e.to_string() })?;
     Ok(bytes)
 }
 
-fn encode_png(image: &Image, opts: &WriteOptions) -> Result<Vec<u8>, String> {
+fn encode_png(image: &Image, opts: &WriteOptions) -> Result<Vec<u8>, FileError> {
     use image::ImageEncoder;
     let rgb: Vec<u8> = image.pixels.iter().flat_map(|&p| display(p, opts.exposure_ev, opts.tonemap)).collect();
     let mut bytes = Vec::new();
     image::codecs::png::PngEncoder::new(&mut bytes)
         .write_image(&rgb, image.width, image.height, image::ExtendedColorType::Rgb8)
-        .map_err(|e| format!("cannot encode PNG: {e}"))?;
+        .map_err(|e| FileError::Encode { format: "PNG", message: e.to_string() })?;
     Ok(bytes)
 }
 
-fn encode_hdr(image: &Image) -> Result<Vec<u8>, String> {
+fn encode_hdr(image: &Image) -> Result<Vec<u8>, FileError> {
     let rgb: Vec<image::Rgb<f32>> =
         image.pixels.iter().map(|p| image::Rgb(p.map(|c| if c.is_finite() { c.max(0.0) } else { 0.0 }))).collect();
     let mut bytes = Vec::new();
     image::codecs::hdr::HdrEncoder::new(&mut bytes)
         .encode(&rgb, image.width as usize, image.height as usize)
-        .map_err(|e| format!("cannot encode Radiance HDR: {e}"))?;
+        .map_err(|e| FileError::Encode { format: "Radiance HDR", message: e.to_string() })?;
     Ok(bytes)
 }
 
 /// The `avis` metadata of an EXR file written by [`write()`], as its pairs.
-pub fn read_exr_metadata(bytes: &[u8]) -> Result<Vec<(String, String)>, String> {
+pub fn read_exr_metadata(bytes: &[u8]) -> Result<Vec<(String, String)>, FileError> {
     let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false)
-        .map_err(|e| format!("cannot read OpenEXR header: {e}"))?;
+        .map_err(|e| FileError::Decode { format: "OpenEXR", message: format!("header: {e}") })?;
     let Some(header) = meta.headers.first() else { return Ok(vec![]) };
     let Some(exr::meta::attribute::AttributeValue::Text(t)) =
         header.own_attributes.other.get(&exr::meta::attribute::Text::from("avis"))
@@ -204,6 +205,9 @@ mod tests {
         let back = crate::image_io::read_image_exr(&dir.path().join("a.exr")).unwrap();
         assert_eq!(back.pixels, img().pixels, "f32 EXR is lossless");
         let err = write(&dir.path().join("a.jpg"), &img(), &opts).unwrap_err();
+        assert!(matches!(&err, FileError::In { source, .. } if matches!(**source, FileError::UnknownExtension { .. })));
+        let err = err.to_string();
+        assert!(err.starts_with(&format!("{}: ", dir.path().join("a.jpg").display())), "{err}");
         assert!(err.contains(".exr") && err.contains(".png") && err.contains(".hdr"), "{err}");
     }
 

@@ -140,16 +140,45 @@ pub struct Knob {
 }
 
 impl Knob {
-    /// `v` checked against the range: the scene file's message for it.
-    pub fn check(&self, v: f64, shown: &str) -> Result<(), String> {
+    /// `v` checked against the range: the scene file's message for it
+    /// (`shown` is the value as the file wrote it).
+    pub fn check(&self, v: f64, shown: &str) -> Result<(), KnobError> {
         if self.range.contains(v) {
             return Ok(());
         }
-        Err(match self.note {
-            Some(note) => format!("{shown} is out of range {} ({note})", self.range),
-            None => format!("{shown} is out of range {}", self.range),
-        })
+        Err(KnobError::OutOfRange { knob: None, value: shown.to_string(), range: self.range, note: self.note })
     }
+}
+
+/// A knob's value that the table refuses.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum KnobError {
+    /// Outside the knob's range (`knob` is named where the message has no
+    /// key of its own, as in a stage's params check).
+    #[error("{}{value} is out of range {range}{}", knob.map(|k| format!("{k} ")).unwrap_or_default(), note.map(|n| format!(" ({n})")).unwrap_or_default())]
+    OutOfRange {
+        /// The knob, when the message must name it.
+        knob: Option<&'static str>,
+        /// The value as written.
+        value: String,
+        /// The range it misses.
+        range: KnobRange,
+        /// What 0 or the range's end means.
+        note: Option<&'static str>,
+    },
+    /// The text does not parse as the knob's type.
+    #[error("{knob}: `{value}` is not a {kind}")]
+    NotOfType {
+        /// The knob.
+        knob: String,
+        /// The text.
+        value: String,
+        /// The type it must be.
+        kind: &'static str,
+    },
+    /// No knob has this name.
+    #[error("`{0}` is not a quality knob")]
+    Unknown(String),
 }
 
 /// The knob named `name`.
@@ -163,11 +192,14 @@ pub fn knob(name: &str) -> Option<&'static Knob> {
 ///
 /// # Panics
 /// On a name that is not a knob: a programming error.
-pub fn check_knob(name: &str, v: f64) -> Result<(), String> {
-    knob(name)
-        .unwrap_or_else(|| panic!("`{name}` is not a quality knob"))
-        .check(v, &v.to_string())
-        .map_err(|e| format!("{name} {e}"))
+pub fn check_knob(name: &str, v: f64) -> Result<(), KnobError> {
+    let k = knob(name).unwrap_or_else(|| panic!("`{name}` is not a quality knob"));
+    k.check(v, &v.to_string()).map_err(|e| match e {
+        KnobError::OutOfRange { value, range, note, .. } => {
+            KnobError::OutOfRange { knob: Some(k.name), value, range, note }
+        }
+        other => other,
+    })
 }
 
 /// A value a knob holds.
@@ -260,7 +292,7 @@ macro_rules! quality_knobs {
         impl QualityOverrides {
             /// Each set knob against its range: the key (`quality.NAME`)
             /// and the message of the first that is out of it.
-            pub fn check(&self) -> Result<(), (String, String)> {
+            pub fn check(&self) -> Result<(), (String, KnobError)> {
                 $(if let Some(v) = self.$name {
                     let k = knob(stringify!($name)).expect("every field is a row");
                     k.check(KnobValue::as_f64(v), &v.to_string())
@@ -270,12 +302,16 @@ macro_rules! quality_knobs {
             }
 
             /// Sets the knob `name` from its text (the bench's sweeps).
-            pub fn set(&mut self, name: &str, value: &str) -> Result<(), String> {
+            pub fn set(&mut self, name: &str, value: &str) -> Result<(), KnobError> {
                 match name {
                     $(stringify!($name) => {
-                        self.$name = Some(value.parse::<$ty>().map_err(|_| format!("{name}: `{value}` is not a {}", stringify!($ty)))?);
+                        self.$name = Some(value.parse::<$ty>().map_err(|_| KnobError::NotOfType {
+                            knob: name.to_string(),
+                            value: value.to_string(),
+                            kind: stringify!($ty),
+                        })?);
                     })*
-                    _ => return Err(format!("`{name}` is not a quality knob")),
+                    _ => return Err(KnobError::Unknown(name.to_string())),
                 }
                 Ok(())
             }
@@ -398,11 +434,14 @@ mod tests {
         assert!(LeftOpen(0.0, 1.0).contains(1.0) && !LeftOpen(0.0, 1.0).contains(0.0));
         assert!(Closed(0.0, 1.0).contains(0.0) && !Closed(0.0, 1.0).contains(f64::NAN));
         let e = check_knob("lighting_split", -1.0).unwrap_err();
-        assert_eq!(e, "lighting_split -1 is out of range 0..=1000 (0: no lighting splits)");
+        assert_eq!(e.to_string(), "lighting_split -1 is out of range 0..=1000 (0: no lighting splits)");
+        assert!(matches!(e, KnobError::OutOfRange { knob: Some("lighting_split"), range: Closed(0.0, 1000.0), .. }));
         let mut o = QualityOverrides { sg_lobes: Some(999), ..Default::default() };
-        assert_eq!(o.check().unwrap_err(), ("quality.sg_lobes".into(), "999 is out of range 1..=512".into()));
+        let (key, e) = o.check().unwrap_err();
+        assert_eq!((key.as_str(), e.to_string().as_str()), ("quality.sg_lobes", "999 is out of range 1..=512"));
         o.set("sg_lobes", "64").unwrap();
         assert_eq!(o.sg_lobes, Some(64));
-        assert!(o.set("sg_lobes", "x").is_err() && o.set("no_such", "1").is_err());
+        assert!(matches!(o.set("sg_lobes", "x"), Err(KnobError::NotOfType { kind: "u32", .. })));
+        assert_eq!(o.set("no_such", "1"), Err(KnobError::Unknown("no_such".into())));
     }
 }

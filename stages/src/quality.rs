@@ -29,7 +29,7 @@ pub fn resolve(scene: &Scene, preset_name: Option<&str>) -> Option<Quality> {
 pub fn check_params(stage: &'static str, knobs: &[(&str, f64)]) -> Result<(), avis_pipeline::StageError> {
     for &(name, v) in knobs {
         avis_pipeline::quality::check_knob(name, v)
-            .map_err(|message| avis_pipeline::StageError::Params { stage, message })?;
+            .map_err(|e| avis_pipeline::StageError::Params { stage, message: e.to_string() })?;
     }
     Ok(())
 }

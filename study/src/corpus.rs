@@ -178,13 +178,10 @@ fn seed_list(r: &CorpusReport) -> String {
 
 /// Writes `corpus.json` and `corpus.md` into `dir` (each whole or not at
 /// all, so an interrupted study keeps the scenes it finished).
-pub fn write_all(r: &CorpusReport, dir: &Path) -> Result<(), String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let put = |name: &str, bytes: &[u8]| {
-        avis_pipeline::fsutil::write_atomic(&dir.join(name), bytes)
-            .map_err(|e| format!("{}: {e}", dir.join(name).display()))
-    };
-    put("corpus.json", serde_json::to_string_pretty(r).map_err(|e| e.to_string())?.as_bytes())?;
+pub fn write_all(r: &CorpusReport, dir: &Path) -> Result<(), avis_pipeline::file_error::FileError> {
+    std::fs::create_dir_all(dir).map_err(|e| avis_pipeline::file_error::FileError::io(dir, e))?;
+    let put = |name: &str, bytes: &[u8]| avis_pipeline::file_error::write_file(&dir.join(name), bytes);
+    put("corpus.json", crate::report::to_json(r)?.as_bytes())?;
     put("corpus.md", markdown(r).as_bytes())
 }
 

@@ -2,8 +2,9 @@
 //! error-vs-time chart (PNG and SVG, plotters).
 
 use crate::bench::{BenchReport, BenchRow};
+use avis_pipeline::file_error::{FileError, write_file};
 use plotters::prelude::*;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The chart's font (DejaVu Sans, `fixtures/fonts`), registered once.
 fn register_font() {
@@ -150,11 +151,11 @@ fn draw_mitsuba<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     r: &BenchReport,
     v: &super::versus::Versus,
-) -> Result<(), String>
+) -> Result<(), ReportError>
 where
     DB::ErrorType: 'static,
 {
-    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| ReportError::Chart(x.to_string());
     root.fill(&WHITE).map_err(e)?;
     // An animation's chart shows the first compared frame's curves (the
     // table has every frame's figures).
@@ -221,11 +222,11 @@ where
     root.present().map_err(e)
 }
 
-fn draw<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, r: &BenchReport) -> Result<(), String>
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, r: &BenchReport) -> Result<(), ReportError>
 where
     DB::ErrorType: 'static,
 {
-    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| ReportError::Chart(x.to_string());
     root.fill(&WHITE).map_err(e)?;
     let (tmin, tmax) =
         r.rows.iter().fold((f64::INFINITY, 0.0f64), |(a, b), row| (a.min(row.total_s), b.max(row.total_s)));
@@ -369,43 +370,84 @@ impl Labels {
     }
 }
 
+/// What reading or writing a bench report can fail with.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// No `bench.json` in the directory.
+    #[error("{}: {source} (write one with `avis bench -o {}`)", path.display(), dir.display())]
+    Missing {
+        /// The file looked for.
+        path: PathBuf,
+        /// Its directory.
+        dir: PathBuf,
+        /// Why it could not be read.
+        source: std::io::Error,
+    },
+    /// A file that is not a report of this avis.
+    #[error("{}: not a bench report of this avis ({source}); re-run `avis bench`", path.display())]
+    NotAReport {
+        /// The file.
+        path: PathBuf,
+        /// The parser's reason.
+        source: serde_json::Error,
+    },
+    /// A chart could not be drawn.
+    #[error("cannot draw the chart: {0}")]
+    Chart(String),
+    /// A file could not be written.
+    #[error(transparent)]
+    File(#[from] FileError),
+}
+
 /// The report in `dir/bench.json` (as [`write_all`] wrote it), so that
 /// the tables and the chart can be drawn again without re-running.
-pub fn read(dir: &Path) -> Result<BenchReport, String> {
+pub fn read(dir: &Path) -> Result<BenchReport, ReportError> {
     let path = dir.join("bench.json");
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| format!("{}: {e} (write one with `avis bench -o {}`)", path.display(), dir.display()))?;
-    serde_json::from_str(&text)
-        .map_err(|e| format!("{}: not a bench report of this avis ({e}); re-run `avis bench`", path.display()))
+    let text = std::fs::read_to_string(&path).map_err(|source| ReportError::Missing {
+        path: path.clone(),
+        dir: dir.into(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|source| ReportError::NotAReport { path, source })
 }
 
 /// Writes `bench.csv`, `bench.json`, `bench.md`, `bench.png` and `bench.svg`
 /// into `dir`, and with a Mitsuba comparison `mitsuba.csv`, `mitsuba.png`
 /// and `mitsuba.svg`.
-pub fn write_all(r: &BenchReport, dir: &Path) -> Result<(), String> {
+pub fn write_all(r: &BenchReport, dir: &Path) -> Result<(), ReportError> {
     register_font();
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let put = |name: &str, bytes: &[u8]| {
-        avis_pipeline::fsutil::write_atomic(&dir.join(name), bytes)
-            .map_err(|e| format!("{}: {e}", dir.join(name).display()))
-    };
+    std::fs::create_dir_all(dir).map_err(|e| FileError::io(dir, e))?;
+    let put = |name: &str, bytes: &[u8]| write_file(&dir.join(name), bytes);
     put("bench.csv", csv(r).as_bytes())?;
-    put("bench.json", serde_json::to_string_pretty(r).map_err(|e| e.to_string())?.as_bytes())?;
+    put("bench.json", to_json(r)?.as_bytes())?;
     put("bench.md", markdown(r).as_bytes())?;
     if !r.rows.is_empty() {
         let png = dir.join("bench.png");
-        draw(BitMapBackend::new(&png, (960, 600)).into_drawing_area(), r)?;
+        draw(BitMapBackend::new(&png, (960, 600)).into_drawing_area(), r).map_err(|e| in_file(e, &png))?;
         let svg = dir.join("bench.svg");
-        draw(SVGBackend::new(&svg, (960, 600)).into_drawing_area(), r)?;
+        draw(SVGBackend::new(&svg, (960, 600)).into_drawing_area(), r).map_err(|e| in_file(e, &svg))?;
     }
     if let Some(v) = r.mitsuba.as_ref().filter(|v| !v.points.is_empty()) {
         put("mitsuba.csv", mitsuba_csv(v).as_bytes())?;
         let png = dir.join("mitsuba.png");
-        draw_mitsuba(BitMapBackend::new(&png, (960, 600)).into_drawing_area(), r, v)?;
+        draw_mitsuba(BitMapBackend::new(&png, (960, 600)).into_drawing_area(), r, v).map_err(|e| in_file(e, &png))?;
         let svg = dir.join("mitsuba.svg");
-        draw_mitsuba(SVGBackend::new(&svg, (960, 600)).into_drawing_area(), r, v)?;
+        draw_mitsuba(SVGBackend::new(&svg, (960, 600)).into_drawing_area(), r, v).map_err(|e| in_file(e, &svg))?;
     }
     Ok(())
+}
+
+/// A chart's error, said to be about its file.
+fn in_file(e: ReportError, path: &Path) -> ReportError {
+    match e {
+        ReportError::Chart(message) => ReportError::File(FileError::Encode { format: "chart", message }.at(path)),
+        other => other,
+    }
+}
+
+/// `value` as pretty JSON, an error as an encoding one.
+pub(crate) fn to_json(value: &impl serde::Serialize) -> Result<String, FileError> {
+    serde_json::to_string_pretty(value).map_err(|e| FileError::Encode { format: "JSON", message: e.to_string() })
 }
 
 #[cfg(test)]

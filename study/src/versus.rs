@@ -174,6 +174,9 @@ pub enum VersusError {
     /// An avis run.
     #[error("{0}")]
     Avis(String),
+    /// An image of an avis run.
+    #[error(transparent)]
+    Image(#[from] avis_pipeline::file_error::FileError),
     /// A frame's reference.
     #[error("the reference of frame {frame}: {message}")]
     Reference {
@@ -252,7 +255,7 @@ fn avis_render(
     }
     let images = frames
         .iter()
-        .map(|&f| avis_pipeline::image_io::read_image_exr(&path_of(f)).map_err(VersusError::Avis))
+        .map(|&f| avis_pipeline::image_io::read_image_exr(&path_of(f)).map_err(VersusError::Image))
         .collect::<Result<Vec<_>, _>>()?;
     Ok((secs, images))
 }
@@ -283,7 +286,8 @@ pub fn against_mitsuba(
                     images.get_or_insert(imgs);
                 }
                 // A preset the machine cannot run (killed for memory) is reported, not fatal.
-                Err(VersusError::Avis(why)) => {
+                Err(e @ (VersusError::Avis(_) | VersusError::Image(_))) => {
+                    let why = e.to_string();
                     log(&format!("avis {preset:<8} failed: {why}"));
                     failed = Some(why);
                     break;

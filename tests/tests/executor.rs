@@ -214,7 +214,7 @@ fn a_streamed_run_finishes_frames_in_turn_and_keeps_nothing() {
         assert_eq!((a.id, a.digest), (b.id, b.digest));
     }
     // A sink that fails stops the run with the node's name.
-    let mut refuse = |_: usize, _: &AnyArtifact| Err("disk full".to_string());
+    let mut refuse = |_: usize, _: &AnyArtifact| Err("disk full".into());
     let err = Executor::new(BackendChoice::Cpu)
         .run_streaming(
             &dag,

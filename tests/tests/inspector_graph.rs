@@ -50,7 +50,7 @@ fn corrupt_and_missing_artifacts_are_node_states() {
     }
     assert!(matches!(status("pose_scene"), NodeStatus::Missing(_)));
     let cam = g.nodes.iter().position(|n| n.manifest.name == "camera").unwrap();
-    assert!(g.output(cam).unwrap_err().contains("digest"));
+    assert!(g.output(cam).unwrap_err().to_string().contains("digest"));
     // The other nodes are still there to inspect.
     assert!(matches!(status("environment"), NodeStatus::Ok { .. }));
     // Not a dump: a clear error naming manifest.json.

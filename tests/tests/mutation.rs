@@ -180,7 +180,7 @@ fn environment(bytes: &[u8], p: &Path) -> Result<(), String> {
     avis_pipeline::scene::load_environment(bytes, &name).map(drop).map_err(|e| e.to_string())
 }
 fn png(bytes: &[u8], _: &Path) -> Result<(), String> {
-    avis_pipeline::image_io::decode_png(bytes, true).map(drop)
+    avis_pipeline::image_io::decode_png(bytes, true).map(drop).map_err(|e| e.to_string())
 }
 fn artifact(bytes: &[u8], _: &Path) -> Result<(), String> {
     avis_pipeline::codec::decode(bytes).map(drop).map_err(|e| e.to_string())

@@ -9,7 +9,7 @@ pub mod samples;
 pub mod shading_visibility;
 pub mod ssdf;
 
-use crate::graph::DumpGraph;
+use crate::graph::{DumpGraph, OutputError};
 use crate::textures::Textures;
 use avis_pipeline::AnyArtifact;
 use std::sync::Arc;
@@ -29,12 +29,12 @@ pub struct ViewCtx<'a> {
 /// Decoded artifacts, loaded on first view.
 #[derive(Default)]
 pub struct Loaded {
-    map: std::collections::HashMap<usize, Result<Arc<AnyArtifact>, String>>,
+    map: std::collections::HashMap<usize, Result<Arc<AnyArtifact>, OutputError>>,
 }
 
 impl Loaded {
     /// Node `i`'s artifact, or why it cannot be shown.
-    pub fn get(&mut self, graph: &DumpGraph, i: usize) -> Result<Arc<AnyArtifact>, String> {
+    pub fn get(&mut self, graph: &DumpGraph, i: usize) -> Result<Arc<AnyArtifact>, OutputError> {
         self.map.entry(i).or_insert_with(|| graph.output(i).map(Arc::new)).clone()
     }
 

@@ -53,10 +53,7 @@ pub mod floats {
         d.deserialize_bytes(BytesVisitor(|bytes: &[u8]| {
             let size = std::mem::size_of::<T>();
             if !bytes.len().is_multiple_of(size) {
-                return Err(format!(
-                    "a packed float array of {} bytes is not a whole number of {size}-byte values",
-                    bytes.len()
-                ));
+                return Err(UnpackError::ArrayLength { bytes: bytes.len(), size });
             }
             let mut out = vec![T::zeroed(); bytes.len() / size];
             let floats: &mut [f32] = bytemuck::cast_slice_mut(&mut out);
@@ -160,12 +157,32 @@ fn pack(c: &Cell, out: &mut Vec<u8>) {
     out.extend_from_slice(&r);
 }
 
-fn unpack(r: &[u8]) -> Result<Cell, String> {
+/// Why a packed blob (cells or a float array) does not read back.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+enum UnpackError {
+    /// A float array whose length is not a whole number of values.
+    #[error("a packed float array of {bytes} bytes is not a whole number of {size}-byte values")]
+    ArrayLength { bytes: usize, size: usize },
+    /// A length that is not a whole number of cells.
+    #[error("a cell blob of {0} bytes is not a whole number of {CELL_BYTES}-byte cells")]
+    Length(usize),
+    /// A side flag other than 0 or 1.
+    #[error("cell {cell} of a blob of {cells}: side flag {flag} is neither 0 nor 1")]
+    Flag { cell: usize, cells: usize, flag: u8 },
+    /// A boundary tag past the four kinds.
+    #[error(
+        "cell {cell} of a blob of {cells}: boundary tag {tag} is not 0 (visible), 1 (occluded), 2 (line) or 3 (meridian)"
+    )]
+    Tag { cell: usize, cells: usize, tag: u8 },
+}
+
+/// Cell `cell` of a blob of `cells`, from its bytes.
+fn unpack(r: &[u8], cell: usize, cells: usize) -> Result<Cell, UnpackError> {
     let f = |i: usize| f32::from_le_bytes([r[i], r[i + 1], r[i + 2], r[i + 3]]);
     let flag = match r[25] {
         0 => false,
         1 => true,
-        x => return Err(format!("side flag {x} is neither 0 nor 1")),
+        flag => return Err(UnpackError::Flag { cell, cells, flag }),
     };
     let (a, b) = (f(17), f(21));
     let boundary = match r[16] {
@@ -173,7 +190,7 @@ fn unpack(r: &[u8]) -> Result<Cell, String> {
         1 => CellBoundary::Occluded,
         2 => CellBoundary::Line { k: a, b, visible_below: flag },
         3 => CellBoundary::Meridian { c: a, visible_left: flag },
-        t => return Err(format!("boundary tag {t} is not 0 (visible), 1 (occluded), 2 (line) or 3 (meridian)")),
+        tag => return Err(UnpackError::Tag { cell, cells, tag }),
     };
     Ok(Cell { phi: [f(0), f(4)], theta: [f(8), f(12)], boundary })
 }
@@ -195,15 +212,10 @@ impl<'de> Deserialize<'de> for CellBlob {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         d.deserialize_bytes(BytesVisitor(|b: &[u8]| {
             if !b.len().is_multiple_of(CELL_BYTES) {
-                return Err(format!(
-                    "a cell blob of {} bytes is not a whole number of {CELL_BYTES}-byte cells",
-                    b.len()
-                ));
+                return Err(UnpackError::Length(b.len()));
             }
-            b.chunks_exact(CELL_BYTES)
-                .enumerate()
-                .map(|(i, r)| unpack(r).map_err(|e| format!("cell {i} of a blob of {}: {e}", b.len() / CELL_BYTES)))
-                .collect::<Result<Vec<Cell>, String>>()
+            let cells = b.len() / CELL_BYTES;
+            b.chunks_exact(CELL_BYTES).enumerate().map(|(i, r)| unpack(r, i, cells)).collect::<Result<Vec<Cell>, _>>()
         }))
         .map(CellBlob)
     }
@@ -213,7 +225,7 @@ impl<'de> Deserialize<'de> for CellBlob {
 /// becomes the deserializer's error.
 struct BytesVisitor<F>(F);
 
-impl<'de, V, F: FnOnce(&[u8]) -> Result<V, String>> Visitor<'de> for BytesVisitor<F> {
+impl<'de, V, F: FnOnce(&[u8]) -> Result<V, UnpackError>> Visitor<'de> for BytesVisitor<F> {
     type Value = V;
 
     fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {

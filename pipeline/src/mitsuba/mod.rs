@@ -67,17 +67,12 @@ pub enum ExportError {
     #[error("{0}")]
     Request(String),
     /// A file could not be written.
-    #[error("{path}: {message}")]
-    Io {
-        /// The path.
-        path: PathBuf,
-        /// What went wrong.
-        message: String,
-    },
+    #[error(transparent)]
+    File(#[from] crate::file_error::FileError),
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> ExportError + '_ {
-    move |e| ExportError::Io { path: path.to_path_buf(), message: e.to_string() }
+    move |e| ExportError::File(crate::file_error::FileError::io(path, e))
 }
 
 /// What an export wrote.
@@ -193,7 +188,7 @@ fn write_staged(
     let assets = staging.join(stem);
     std::fs::create_dir_all(&assets).map_err(io(&assets))?;
     let exr = |path: &Path, w: u32, h: u32, px: &(dyn Fn(usize, usize) -> [f32; 3] + Sync)| {
-        crate::image_io::write_exr(path, w, h, px).map_err(|message| ExportError::Io { path: path.into(), message })
+        crate::image_io::write_exr(path, w, h, px).map_err(ExportError::File)
     };
     // The map as avis decoded it.
     let env = &scene.environment;

@@ -155,7 +155,7 @@ impl Mitsuba {
             let said = [tail(&output.stdout, 3), tail(&output.stderr, 3)].join(" ");
             return Err(fail(format!("it wrote no image ({})", said.trim())));
         }
-        let image = crate::image_io::read_image_exr(out).map_err(fail)?;
+        let image = crate::image_io::read_image_exr(out).map_err(|e| fail(e.to_string()))?;
         Ok((image, secs))
     }
 }

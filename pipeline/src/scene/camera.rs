@@ -65,20 +65,36 @@ impl CameraSettings {
 
     /// The pinhole camera at time `t` for a `width × height` image, or why
     /// there is none (origin on the target, up along the view, fov out of range).
-    pub fn camera(&self, t: f32, width: u32, height: u32) -> Result<Camera, String> {
+    pub fn camera(&self, t: f32, width: u32, height: u32) -> Result<Camera, CameraError> {
         let (origin, target, up, fov) = self.look_at(t, width as f32 / height as f32);
         if !(fov.is_finite() && fov > 0.0 && fov < 180.0) {
-            return Err(format!("the horizontal field of view is {fov}°: it must lie between 0 and 180"));
+            return Err(CameraError::FieldOfView(fov));
         }
         if !(origin.is_finite() && target.is_finite() && up.is_finite()) {
-            return Err("origin, target and up must be finite".into());
+            return Err(CameraError::NotFinite);
         }
         if (target - origin).length() < 1e-6 {
-            return Err("target equals origin: the camera has no viewing direction".into());
+            return Err(CameraError::NoDirection);
         }
-        Camera::look_at(origin, target, up, fov, width, height)
-            .ok_or_else(|| "up is parallel to the viewing direction (or zero): choose another up vector".into())
+        Camera::look_at(origin, target, up, fov, width, height).ok_or(CameraError::UpAlongView)
     }
+}
+
+/// Why a camera's pose (at some time) gives no camera.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum CameraError {
+    /// The horizontal field of view (degrees) outside (0, 180).
+    #[error("the horizontal field of view is {0}°: it must lie between 0 and 180")]
+    FieldOfView(f32),
+    /// An infinite or NaN coordinate.
+    #[error("origin, target and up must be finite")]
+    NotFinite,
+    /// The target on the origin.
+    #[error("target equals origin: the camera has no viewing direction")]
+    NoDirection,
+    /// Up parallel to the view (or zero).
+    #[error("up is parallel to the viewing direction (or zero): choose another up vector")]
+    UpAlongView,
 }
 
 #[cfg(test)]

@@ -14,9 +14,14 @@ thread_local! {
 
 static HOOK: Once = Once::new();
 
+/// A panic caught by [`contain`]: its message.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct Panicked(pub String);
+
 /// Runs `f`; a panic inside it is returned as `Err` with its message
 /// (and not printed). Panics elsewhere are reported as before.
-pub fn contain<T>(f: impl FnOnce() -> T) -> Result<T, String> {
+pub fn contain<T>(f: impl FnOnce() -> T) -> Result<T, Panicked> {
     HOOK.call_once(|| {
         let previous = std::panic::take_hook();
         std::panic::set_hook(Box::new(move |info| {
@@ -29,10 +34,12 @@ pub fn contain<T>(f: impl FnOnce() -> T) -> Result<T, String> {
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
     CONTAINED.with(|c| c.set(outer));
     result.map_err(|p| {
-        p.downcast_ref::<String>()
-            .cloned()
-            .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-            .unwrap_or_else(|| "the decoder failed".into())
+        Panicked(
+            p.downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "the decoder failed".into()),
+        )
     })
 }
 
@@ -42,6 +49,6 @@ mod tests {
     fn a_contained_panic_is_an_error_and_values_pass_through() {
         assert_eq!(super::contain(|| 7), Ok(7));
         let e = super::contain(|| -> u32 { panic!("bad index {}", 4) }).unwrap_err();
-        assert_eq!(e, "bad index 4");
+        assert_eq!(e.to_string(), "bad index 4");
     }
 }

@@ -13,9 +13,12 @@ pub fn load_environment(bytes: &[u8], file: &str) -> Result<EnvironmentMap, Scen
     } else if lower.ends_with(".exr") {
         image_io::decode_exr(bytes)
     } else {
-        Err("unsupported environment map format: use a Radiance .hdr or an OpenEXR .exr".to_string())
+        Err(crate::file_error::FileError::UnknownExtension {
+            what: "environment map",
+            expected: "a Radiance .hdr or an OpenEXR .exr",
+        })
     }
-    .map_err(|m| SceneError::file(file, m))?;
+    .map_err(|e| SceneError::file(file, e.to_string()))?;
     if img.height < 2 || img.width != 2 * img.height {
         return Err(SceneError::file(
             file,

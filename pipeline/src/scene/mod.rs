@@ -19,18 +19,19 @@ pub mod overrides;
 pub mod pose;
 mod resources;
 
-pub use camera::{CameraKey, CameraSettings};
+pub use camera::{CameraError, CameraKey, CameraSettings};
 pub use envmap::load_environment;
 pub use error::SceneError;
 pub use file::{QualityOverrides, SceneFile};
 pub use mesh::{load_obj, load_obj_with, load_ply, smooth_normals};
-pub use overrides::Override;
+pub use overrides::{Override, OverrideError};
 pub use resources::{EmbeddedResources, FsResources, Resources};
 
 use crate::artifact::{
     Camera, ColorParam, EnvTransform, EnvironmentMap, Fresnel, Keyframe, Material, ObjectDesc, ScalarParam, SceneAsset,
     Texture, Trs,
 };
+use crate::file_error::FileError;
 use file::{ColorValue, KeyLines, ScalarValue};
 use glam::Vec3;
 use std::collections::HashMap;
@@ -356,7 +357,7 @@ fn check_render(cx: &Ctx<'_>, f: &SceneFile) -> Result<RenderSettings, SceneErro
 
 fn check_quality(cx: &Ctx<'_>, q: &QualityOverrides) -> Result<(), SceneError> {
     // Each knob against its range in the knob table (crate::quality).
-    q.check().map_err(|(key, message)| cx.err(&key, message))?;
+    q.check().map_err(|(key, e)| cx.err(&key, e.to_string()))?;
     // The one rule between two knobs: the subdivision's grid is 2^8 deep.
     if let (Some(c), Some(l)) = (q.cell_depth, q.lighting_depth)
         && c + l > 8
@@ -438,7 +439,11 @@ fn check_camera(cx: &Ctx<'_>, f: &SceneFile, render: &RenderSettings) -> Result<
             let key = if settings.gltf.is_some() {
                 "camera.node"
             } else if settings.keys.is_empty() {
-                if m.contains("up") { "camera.up" } else { "camera.target" }
+                match m {
+                    CameraError::FieldOfView(_) => "camera.fov_deg",
+                    CameraError::NotFinite | CameraError::UpAlongView => "camera.up",
+                    CameraError::NoDirection => "camera.target",
+                }
             } else {
                 "camera.keyframes"
             };
@@ -491,7 +496,10 @@ fn load_texture(
     } else if lower.ends_with(".exr") {
         crate::image_io::decode_exr(&bytes)
     } else {
-        Err("unsupported texture format: use PNG (sRGB for colours, linear for alpha) or EXR".into())
+        Err(crate::file_error::FileError::UnknownExtension {
+            what: "texture",
+            expected: "PNG (sRGB for colours, linear for alpha) or EXR",
+        })
     }
     .map_err(|m| cx.err(key, format!("{}: {m}", cx.res.describe(rel))))?;
     textures.push(Texture { name: rel.into(), width: decoded.width, height: decoded.height, texels: decoded.pixels });
@@ -634,7 +642,7 @@ fn load_object(
         let rig_index = asset.rigs.len() as u32;
         let textures = &mut asset.textures;
         let mut push = |img: &::gltf::image::Data, name: String, srgb: bool| -> Result<u32, SceneError> {
-            textures.push(gltf_texture(img, name, srgb).map_err(|m| SceneError::file(&described, m))?);
+            textures.push(gltf_texture(img, name, srgb).map_err(|e| SceneError::file(&described, e.to_string()))?);
             Ok(textures.len() as u32 - 1)
         };
         let clip = o.animation.as_ref().map(|a| (a, speed));
@@ -713,14 +721,14 @@ fn mtl_material(
     })
 }
 
-fn gltf_texture(img: &::gltf::image::Data, name: String, srgb: bool) -> Result<Texture, String> {
+fn gltf_texture(img: &::gltf::image::Data, name: String, srgb: bool) -> Result<Texture, FileError> {
     use ::gltf::image::Format;
     let channels = match img.format {
         Format::R8 => 1,
         Format::R8G8 => 2,
         Format::R8G8B8 => 3,
         Format::R8G8B8A8 => 4,
-        other => return Err(format!("texture {name}: unsupported pixel format {other:?}")),
+        other => return Err(FileError::Unsupported(format!("texture {name}: unsupported pixel format {other:?}"))),
     };
     let conv = |c: u8, is_color: bool| {
         let v = c as f32 / 255.0;

@@ -21,17 +21,47 @@ pub struct Override {
     pub value: toml::Value,
 }
 
+/// An override that cannot be parsed, or that names no place in the scene.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum OverrideError {
+    /// No `=`.
+    #[error("--set {0}: use KEY=VALUE, e.g. --set quality.sg_lobes=64 or --set objects[1].translate=[0,1,0]")]
+    Syntax(String),
+    /// The key is not a dotted path.
+    #[error("--set {given}: `{key}` is not a key path (section.key, objects[1].key)")]
+    NotAKeyPath {
+        /// The override as given.
+        given: String,
+        /// Its key.
+        key: String,
+    },
+    /// A segment that must be a table holds a value.
+    #[error("`{0}` is a value, not a table")]
+    NotATable(String),
+    /// An index into an array the scene does not have.
+    #[error("the scene has no array `{0}`")]
+    NoArray(String),
+    /// An index past the array's end.
+    #[error("`{name}` has {len} entries (0 to {}), not {index}", len.saturating_sub(1))]
+    Index {
+        /// The array.
+        name: String,
+        /// Its length.
+        len: usize,
+        /// The index asked for.
+        index: usize,
+    },
+}
+
 impl Override {
     /// Parses `KEY=VALUE`.
-    pub fn parse(s: &str) -> Result<Override, String> {
+    pub fn parse(s: &str) -> Result<Override, OverrideError> {
         let Some((key, text)) = s.split_once('=') else {
-            return Err(format!(
-                "--set {s}: use KEY=VALUE, e.g. --set quality.sg_lobes=64 or --set objects[1].translate=[0,1,0]"
-            ));
+            return Err(OverrideError::Syntax(s.into()));
         };
         let (key, text) = (key.trim(), text.trim());
         if key.is_empty() || segments(key).is_err() {
-            return Err(format!("--set {s}: `{key}` is not a key path (section.key, objects[1].key)"));
+            return Err(OverrideError::NotAKeyPath { given: s.into(), key: key.into() });
         }
         let value = match toml::from_str::<toml::Table>(&format!("v = {text}")) {
             Ok(mut t) => t.remove("v").expect("the key just parsed"),
@@ -56,8 +86,9 @@ fn segments(key: &str) -> Result<Vec<(&str, Option<usize>)>, ()> {
         .collect()
 }
 
-fn set(table: &mut toml::Table, o: &Override) -> Result<(), String> {
-    let segs = segments(&o.key).map_err(|_| format!("`{}` is not a key path", o.key))?;
+fn set(table: &mut toml::Table, o: &Override) -> Result<(), OverrideError> {
+    let segs = segments(&o.key)
+        .map_err(|_| OverrideError::NotAKeyPath { given: format!("{}={}", o.key, o.text), key: o.key.clone() })?;
     let mut here = table;
     for (k, (name, index)) in segs.iter().enumerate() {
         let last = k + 1 == segs.len();
@@ -68,22 +99,21 @@ fn set(table: &mut toml::Table, o: &Override) -> Result<(), String> {
             }
             (None, false) => {
                 let next = here.entry(name.to_string()).or_insert_with(|| toml::Value::Table(Default::default()));
-                here = next.as_table_mut().ok_or_else(|| format!("`{name}` is a value, not a table"))?;
+                here = next.as_table_mut().ok_or_else(|| OverrideError::NotATable(name.to_string()))?;
             }
             (Some(i), _) => {
                 let array = here
                     .get_mut(*name)
                     .and_then(toml::Value::as_array_mut)
-                    .ok_or_else(|| format!("the scene has no array `{name}`"))?;
+                    .ok_or_else(|| OverrideError::NoArray(name.to_string()))?;
                 let len = array.len();
-                let item = array
-                    .get_mut(*i)
-                    .ok_or_else(|| format!("`{name}` has {len} entries (0 to {}), not {i}", len.saturating_sub(1)))?;
+                let item =
+                    array.get_mut(*i).ok_or_else(|| OverrideError::Index { name: name.to_string(), len, index: *i })?;
                 if last {
                     *item = o.value.clone();
                     return Ok(());
                 }
-                here = item.as_table_mut().ok_or_else(|| format!("`{name}[{i}]` is a value, not a table"))?;
+                here = item.as_table_mut().ok_or_else(|| OverrideError::NotATable(format!("{name}[{i}]")))?;
             }
         }
     }
