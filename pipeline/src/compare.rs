@@ -7,8 +7,9 @@
 //! variant names, lengths, strings, flags). Equal digests mean the same
 //! structure, and the numbers are compared pairwise; otherwise a walk of
 //! both JSON forms finds the first structural difference and its path.
-//! (The JSON walk alone took 66 s and gigabytes to compare the default
-//! scene's 25 M-number interpolation output on replay.)
+//! (A walk of the JSON forms alone holds every number as a JSON value: for
+//! an interpolation output of tens of millions of numbers that is
+//! gigabytes, so it runs only to find a structural difference.)
 
 use crate::artifact::AnyArtifact;
 use serde_json::Value;
