@@ -95,6 +95,13 @@ pub enum ExecError {
         /// Why, in the sink's own error type.
         source: SinkError,
     },
+    /// The run was cancelled ([`Executor::cancelled_by`]) before or
+    /// while `node` ran; nothing of that node was kept.
+    #[error("cancelled at node `{node}`")]
+    Cancelled {
+        /// The node that did not finish.
+        node: String,
+    },
     /// Encoding an output failed.
     #[error("node `{node}`: {source}")]
     Codec {
@@ -158,12 +165,29 @@ pub struct Executor {
     backend: BackendChoice,
     memory: HashMap<Digest, (Arc<AnyArtifact>, Digest)>,
     disk: Option<DiskCache>,
+    cancel: Option<Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl Executor {
     /// An executor with the given backend choice and no disk cache.
     pub fn new(backend: BackendChoice) -> Self {
-        Executor { backend, memory: HashMap::new(), disk: None }
+        Executor { backend, memory: HashMap::new(), disk: None, cancel: None }
+    }
+
+    /// Runs end with [`ExecError::Cancelled`] once `flag` is set: checked
+    /// before every node and, through [`RunContext::cancelled`], inside the
+    /// long loops of the stages that check it. An interactive view sets it
+    /// when a newer request makes the running one pointless.
+    pub fn cancelled_by(mut self, flag: Arc<std::sync::atomic::AtomicBool>) -> Self {
+        self.cancel = Some(flag);
+        self
+    }
+
+    /// Keeps in memory only the outputs whose node keys are in `keys` (the
+    /// latest run's, say), so that a long interactive session holds one
+    /// scene's worth of artifacts rather than every camera it ever had.
+    pub fn retain_memory(&mut self, keys: &std::collections::HashSet<Digest>) {
+        self.memory.retain(|k, _| keys.contains(k));
     }
 
     /// Adds a disk cache.
@@ -252,8 +276,12 @@ impl Executor {
         let mut readers_left = dag.consumer_counts();
         let mut alive: HashMap<Digest, (Weak<AnyArtifact>, Digest)> = HashMap::new();
         let mut reports = Vec::with_capacity(total);
+        let cancelled = || self.cancel.as_ref().is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed));
         for (index, &id) in order.iter().enumerate() {
             let node = &dag.nodes()[id];
+            if cancelled() {
+                return Err(ExecError::Cancelled { node: node.name.clone() });
+            }
             let progress = Arc::new(crate::stage::Progress::default());
             observer(Event::Started { name: &node.name, index, total, progress: &progress });
             let start = Instant::now();
@@ -278,7 +306,10 @@ impl Executor {
                     let backend = self.resolve_backend(stage.has_gpu()).map_err(ExecError::NoGpu)?;
                     let input_digests: Vec<(&str, Digest)> =
                         node.inputs.iter().map(|(s, i)| (*s, digests[*i])).collect();
-                    let stage_err = |source| ExecError::Stage { node: node.name.clone(), source };
+                    let stage_err = |source| match source {
+                        StageError::Cancelled(_) => ExecError::Cancelled { node: node.name.clone() },
+                        source => ExecError::Stage { node: node.name.clone(), source },
+                    };
                     let params_digest = stage.params_digest().map_err(stage_err)?;
                     let key = Self::node_key(stage.name(), stage.version(), &params_digest, backend, &input_digests);
                     let in_run = alive.get(&key).and_then(|(w, d)| w.upgrade().map(|a| (a, *d)));
@@ -299,7 +330,10 @@ impl Executor {
                                 })
                                 .collect();
                             let inputs = Inputs::new(stage.name(), stage.inputs(), values);
-                            let ctx = RunContext::with_progress(progress.clone());
+                            let mut ctx = RunContext::with_progress(progress.clone());
+                            if let Some(flag) = &self.cancel {
+                                ctx = ctx.cancelled_by(flag.clone());
+                            }
                             let out = stage.run(backend, &inputs, &ctx).map_err(stage_err)?;
                             let digest = codec::digest_of(&out).map_err(codec_err)?;
                             if let Some(disk) = &self.disk {

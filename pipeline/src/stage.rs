@@ -87,6 +87,9 @@ pub enum StageError {
         /// What is wrong.
         message: String,
     },
+    /// The run was cancelled while the stage ran (nothing is kept).
+    #[error("stage {0}: cancelled")]
+    Cancelled(&'static str),
     /// The GPU backend was asked of a stage that has no GPU twin.
     #[error("stage {0} has no GPU implementation")]
     NoGpuTwin(&'static str),
@@ -176,12 +179,28 @@ impl Progress {
 pub struct RunContext {
     stats: Mutex<Vec<(String, f64)>>,
     progress: std::sync::Arc<Progress>,
+    cancel: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl RunContext {
     /// A context whose progress a display reads.
     pub fn with_progress(progress: std::sync::Arc<Progress>) -> Self {
-        RunContext { stats: Mutex::default(), progress }
+        RunContext { stats: Mutex::default(), progress, cancel: None }
+    }
+
+    /// The same context, cancelled once `flag` is set (by a newer request
+    /// of an interactive view): a stage that checks [`Self::cancelled`]
+    /// in its long loops then returns [`StageError::Cancelled`].
+    pub fn cancelled_by(mut self, flag: std::sync::Arc<std::sync::atomic::AtomicBool>) -> Self {
+        self.cancel = Some(flag);
+        self
+    }
+
+    /// Whether the run this stage belongs to was cancelled: a long loop
+    /// stops and returns [`StageError::Cancelled`] (its output would be
+    /// thrown away).
+    pub fn cancelled(&self) -> bool {
+        self.cancel.as_ref().is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed))
     }
 
     /// The stage's progress counter.

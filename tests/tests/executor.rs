@@ -355,3 +355,84 @@ fn params_that_do_not_serialise_are_an_error_not_an_empty_digest() {
     let e = Executor::new(BackendChoice::Cpu).run(&dag, &mut |_| {}).err().expect("an error").to_string();
     assert!(e.contains("opaque") && e.contains("do not encode"), "{e}");
 }
+
+/// A cancelled run stops before the next node, keeps what finished, and a
+/// later run reuses that and gives the plain run's bits; `retain_memory`
+/// keeps only the keys asked for.
+#[test]
+fn a_cancelled_run_stops_at_the_next_node_and_keeps_what_finished() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let dag = diamond(2.0, 0.5);
+    let plain = Executor::new(BackendChoice::Cpu).run(&dag, &mut |_| {}).unwrap();
+    let flag = Arc::new(AtomicBool::new(false));
+    let mut exec = Executor::new(BackendChoice::Cpu).cancelled_by(flag.clone());
+    // Cancelled when scale_a finishes: scale_b never starts.
+    let err = exec
+        .run(&dag, &mut |e| {
+            if let avis_pipeline::executor::Event::Finished(r) = e
+                && r.name == "scale_a"
+            {
+                flag.store(true, Ordering::Relaxed);
+            }
+        })
+        .err()
+        .expect("cancelled");
+    match &err {
+        avis_pipeline::executor::ExecError::Cancelled { node } => assert_eq!(node, "scale_b"),
+        other => panic!("{other}"),
+    }
+    flag.store(false, Ordering::Relaxed);
+    let again = exec.run(&dag, &mut |_| {}).unwrap();
+    let cache: Vec<CacheStatus> = again.reports.iter().map(|r| r.cache).collect();
+    assert_eq!(cache, [CacheStatus::Source, CacheStatus::Memory, CacheStatus::Computed, CacheStatus::Computed]);
+    for (a, b) in again.reports.iter().zip(&plain.reports) {
+        assert_eq!(a.digest, b.digest, "{}", a.name);
+    }
+    // Only the kept keys stay in memory.
+    let keep: std::collections::HashSet<_> = again.reports.iter().filter(|r| r.name == "add").map(|r| r.key).collect();
+    exec.retain_memory(&keep);
+    let third = exec.run(&dag, &mut |_| {}).unwrap();
+    let cache: Vec<CacheStatus> = third.reports.iter().map(|r| r.cache).collect();
+    assert_eq!(cache, [CacheStatus::Source, CacheStatus::Computed, CacheStatus::Computed, CacheStatus::Memory]);
+    // Set before the run: nothing runs.
+    flag.store(true, Ordering::Relaxed);
+    assert!(matches!(exec.run(&dag, &mut |_| {}), Err(avis_pipeline::executor::ExecError::Cancelled { .. })));
+}
+
+/// Cancelling while a long stage runs ends it from inside its loops: the
+/// interpolation and the shading each see the flag set as they start and
+/// stop with the run cancelled at their node, not after finishing.
+#[test]
+fn interpolation_and_shading_stop_inside_their_loops() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let mut scene = avis_pipeline::scene::load_scene(&avis_tests::fixtures().join("scenes/default.toml")).unwrap();
+    (scene.render.width, scene.render.height) = (24, 18);
+    let opts = avis_stages::plan::PlanOptions { quality: Some("draft".into()), ..Default::default() };
+    let p = avis_stages::plan::plan(&scene, &opts).unwrap();
+    for stage in ["interpolation", "shading"] {
+        let flag = Arc::new(AtomicBool::new(false));
+        let mut exec = Executor::new(BackendChoice::Cpu).cancelled_by(flag.clone());
+        let mut started = None;
+        let err = exec
+            .run(&p.dag, &mut |e| {
+                if let avis_pipeline::executor::Event::Started { name, .. } = e
+                    && name.starts_with(stage)
+                {
+                    started = Some(name.to_string());
+                    flag.store(true, Ordering::Relaxed);
+                }
+            })
+            .err()
+            .expect("cancelled");
+        match err {
+            avis_pipeline::executor::ExecError::Cancelled { node } => assert_eq!(Some(node), started, "{stage}"),
+            other => panic!("{stage}: {other}"),
+        }
+        // Without the flag the same executor finishes, reusing what it kept.
+        flag.store(false, Ordering::Relaxed);
+        let run = exec.run(&p.dag, &mut |_| {}).unwrap();
+        assert!(run.reports.iter().any(|r| r.cache == CacheStatus::Memory), "{stage}: earlier nodes reused");
+    }
+}

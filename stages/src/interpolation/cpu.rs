@@ -28,6 +28,27 @@ pub fn interpolate_with(
     p: &InterpolationParams,
     reuse: crate::frame::FrameReuse,
 ) -> ShadingVisibility {
+    interpolate_until(scene, camera, samples, ssdf, lighting, p, reuse, &|| false).expect("never stopped")
+}
+
+/// Asked to stop ([`interpolate_until`]'s `stop` returned true).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Stopped;
+
+/// [`interpolate_with`], giving up (None) once `stop` returns true: each
+/// chunk of points checks it before its work, so a cancelled frame ends
+/// within one chunk per thread. `stop` must stay true once it is.
+#[allow(clippy::too_many_arguments)]
+pub fn interpolate_until(
+    scene: &PosedScene,
+    camera: &Camera,
+    samples: &SampleSet,
+    ssdf: &Ssdf,
+    lighting: Option<&LightingSg>,
+    p: &InterpolationParams,
+    reuse: crate::frame::FrameReuse,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Option<ShadingVisibility> {
     use rayon::prelude::*;
     let ts = crate::trace::TraceScene::shared(scene);
     let pts = crate::primary::shading_points(scene, &ts, camera, p.sampling(), lighting);
@@ -47,6 +68,9 @@ pub fn interpolate_with(
                 || (blend::Scratch::default(), Vec::new(), blend::NodeCache::new(nodes)),
                 |(scratch, memo, cache), chunk| {
                     let mut cells = Vec::new();
+                    if stop() {
+                        return (Vec::new(), cells); // thrown away below
+                    }
                     let counts = chunk
                         .iter()
                         .map(|sp| {
@@ -62,21 +86,18 @@ pub fn interpolate_with(
                 },
             )
             .collect();
+        if stop() {
+            return Err(Stopped);
+        }
         let per_point = chunks.iter().flat_map(|(c, _)| c.iter());
-        bright_pixels::PassCells {
+        Ok(bright_pixels::PassCells {
             own: per_point.clone().map(|c| c.0).collect(),
             counts: per_point.map(|c| c.1).collect(),
             cells: concatenate(&chunks),
-        }
+        })
     };
     let rule = (p.aa, p.bright_pixels);
-    let passes = bright_pixels::in_passes(scene, &ts, camera, &pts, rule, importance.as_ref(), |pts| {
-        Ok::<_, std::convert::Infallible>(pass(pts))
-    });
-    match passes {
-        Ok(out) => out,
-        Err(never) => match never {},
-    }
+    bright_pixels::in_passes(scene, &ts, camera, &pts, rule, importance.as_ref(), pass).ok()
 }
 
 /// The chunks' cells in chunk order, copied on every thread: a frame's

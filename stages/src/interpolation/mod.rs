@@ -220,7 +220,10 @@ impl Stage for Interpolation {
     ) -> Result<ShadingVisibility, StageError> {
         let (scene, camera, samples, ssdf) = checked(p, inputs)?;
         let lighting = inputs.optional::<LightingSg>("lighting")?;
-        let out = interpolate(scene, camera, samples, ssdf, lighting, p);
+        let reuse = crate::frame::FrameReuse::Shared;
+        let stop = || ctx.cancelled();
+        let out = cpu::interpolate_until(scene, camera, samples, ssdf, lighting, p, reuse, &stop)
+            .ok_or(StageError::Cancelled(Self::NAME))?;
         record(ctx, &out, p.aa);
         Ok(out)
     }

@@ -472,6 +472,18 @@ pub fn shade(inp: &FrameInputs<'_>, p: &ShadingParams) -> (Image, ShadingStats) 
 /// [`shade`], the per-frame terms shared within a flat face's frame or not
 /// ([`crate::frame::FrameReuse`]): the same image.
 pub fn shade_with(inp: &FrameInputs<'_>, p: &ShadingParams, reuse: crate::frame::FrameReuse) -> (Image, ShadingStats) {
+    shade_until(inp, p, reuse, &|| false).expect("never stopped")
+}
+
+/// [`shade_with`], giving up (None) once `stop` returns true: every point
+/// checks it before its work, so a cancelled frame ends within one point
+/// per thread. `stop` must stay true once it is.
+pub fn shade_until(
+    inp: &FrameInputs<'_>,
+    p: &ShadingParams,
+    reuse: crate::frame::FrameReuse,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Option<(Image, ShadingStats)> {
     crate::sg::hemisphere::warm_tables();
     let ts = TraceScene::shared(inp.scene);
     let vis = frame_points(inp, &ts, p.sampling());
@@ -494,12 +506,18 @@ pub fn shade_with(inp: &FrameInputs<'_>, p: &ShadingParams, reuse: crate::frame:
         .map_init(
             || (FrameCache::default(), Scratch::default()),
             |(cache, scratch), i| {
+                if stop() {
+                    return ([0.0; 3], Counts::default()); // thrown away below
+                }
                 let sp = &vis.points[i];
                 let shared = frames.id(sp.normal).map(|f| (&mut *cache, f));
                 shader.shade(sp, vis.cells_of(i), eye, shared, scratch)
             },
         )
         .collect();
+    if stop() {
+        return None;
+    }
     let total = shaded.iter().fold(Counts::default(), |t, (_, c)| t.add(*c));
     let radiance: Vec<[f64; 3]> = shaded.iter().map(|(l, _)| *l).collect();
     let stats = ShadingStats {
@@ -510,7 +528,7 @@ pub fn shade_with(inp: &FrameInputs<'_>, p: &ShadingParams, reuse: crate::frame:
         skipped_lookups: total.skipped,
         quadrature_nodes: total.nodes,
     };
-    (resolve(inp, &ts, &vis, &radiance, p.aa), stats)
+    Some((resolve(inp, &ts, &vis, &radiance, p.aa), stats))
 }
 
 /// Shading points with no cells, for scenes shaded without shadows.

@@ -163,7 +163,9 @@ impl Stage for Shading {
 
     fn run_cpu(p: &ShadingParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<Image, StageError> {
         let inp = frame_inputs(p, inputs)?;
-        let (img, stats) = cpu::shade(&inp, p);
+        let stop = || ctx.cancelled();
+        let (img, stats) = cpu::shade_until(&inp, p, crate::frame::FrameReuse::Shared, &stop)
+            .ok_or(StageError::Cancelled(Self::NAME))?;
         record(ctx, &stats);
         Ok(img)
     }
