@@ -94,4 +94,46 @@ impl DumpGraph {
     pub fn inputs_of(&self, i: usize) -> Vec<usize> {
         self.edges.iter().filter(|e| e.1 == i).map(|e| e.0).collect()
     }
+
+    /// The frame node `i` belongs to: its manifest's, else (a source, such
+    /// as a moving camera's `camera.f0003`) the frame its name ends in;
+    /// None for what every frame shares.
+    pub fn frame_of(&self, i: usize) -> Option<u32> {
+        let m = &self.nodes.get(i)?.manifest;
+        m.frame.or_else(|| m.name.rsplit_once(".f").and_then(|(_, f)| f.parse().ok()))
+    }
+
+    /// The frames the dump's images show, in order (empty when its one
+    /// image belongs to no frame: a still scene's, or none).
+    pub fn frames(&self) -> Vec<u32> {
+        let mut f: Vec<u32> = (0..self.nodes.len())
+            .filter(|&i| self.nodes[i].manifest.stage == "shading")
+            .filter_map(|i| self.frame_of(i))
+            .collect();
+        f.sort_unstable();
+        f.dedup();
+        f
+    }
+
+    /// The camera frame `frame` is seen through: its own source when the
+    /// camera moves, else the shared one (None: the shared one, or the
+    /// first frame's).
+    pub fn camera_of(&self, frame: Option<u32>) -> Option<usize> {
+        let named = |name: &str| self.nodes.iter().position(|n| n.manifest.name == name);
+        let own = match frame {
+            Some(f) => named(&format!("camera.f{f:04}")),
+            None => self.nodes.iter().position(|n| n.manifest.name.starts_with("camera.f")),
+        };
+        named("camera").filter(|_| own.is_none()).or(own)
+    }
+
+    /// Frame `frame`'s image, the shading node of that frame (None: the
+    /// last shading node, a still scene's one image).
+    pub fn image_of(&self, frame: Option<u32>) -> Option<usize> {
+        let shading = |i: &usize| self.nodes[*i].manifest.stage == "shading";
+        match frame {
+            Some(f) => (0..self.nodes.len()).filter(shading).find(|&i| self.frame_of(i) == Some(f)),
+            None => (0..self.nodes.len()).filter(shading).last(),
+        }
+    }
 }

@@ -57,3 +57,59 @@ fn corrupt_and_missing_artifacts_are_node_states() {
     let empty = tempfile::tempdir().unwrap();
     assert!(DumpGraph::open(empty.path()).err().unwrap().to_string().contains("manifest.json"));
 }
+
+/// A moving camera's dump: each frame's image and camera are found by the
+/// frame (what the samples viewer draws over), and frame k's camera is the
+/// scene's own camera at frame k.
+#[test]
+fn each_frame_of_a_moving_camera_has_its_camera_and_image() {
+    let mut scene = load_scene(&fixtures().join("scenes/default.toml")).unwrap();
+    (scene.render.width, scene.render.height, scene.render.frames) = (16, 12, 3);
+    scene.camera.keys = vec![
+        avis_pipeline::scene::CameraKey {
+            t: 0.0,
+            origin: Some(glam::Vec3::new(0.0, 2.2, 5.5)),
+            target: None,
+            up: None,
+            fov_deg: None,
+        },
+        avis_pipeline::scene::CameraKey {
+            t: 2.0 / scene.render.fps,
+            origin: Some(glam::Vec3::new(3.0, 2.0, 4.0)),
+            target: None,
+            up: None,
+            fov_deg: Some(50.0),
+        },
+    ];
+    let opts = PlanOptions { quality: Some("draft".into()), frames: Some(1..3), ..Default::default() };
+    let p = plan(&scene, &opts).unwrap();
+    let run = Executor::new(BackendChoice::Cpu).run(&p.dag, &mut |_| {}).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    write_dump(dir.path(), &p.dag, &run, &scene.file).unwrap();
+    let g = DumpGraph::open(dir.path()).unwrap();
+    assert_eq!(g.frames(), [1, 2]);
+    for f in [1u32, 2] {
+        let cam = g.camera_of(Some(f)).expect("a camera per frame");
+        assert_eq!(g.nodes[cam].manifest.name, format!("camera.f{f:04}"));
+        assert_eq!(g.frame_of(cam), Some(f));
+        match g.output(cam).unwrap() {
+            avis_pipeline::AnyArtifact::Camera(c) => assert_eq!(c, scene.camera_at(f)),
+            other => panic!("{:?}", other.kind()),
+        }
+        let img = g.image_of(Some(f)).expect("an image per frame");
+        assert_eq!((g.nodes[img].manifest.stage.as_str(), g.frame_of(img)), ("shading", Some(f)));
+    }
+    // What every frame shares belongs to none.
+    let fit = g.nodes.iter().position(|n| n.manifest.name == "sg_lighting_fit").unwrap();
+    assert_eq!(g.frame_of(fit), None);
+    // A static camera is one node that every frame is seen through.
+    let dir = tempfile::tempdir().unwrap();
+    dump(dir.path());
+    let g = DumpGraph::open(dir.path()).unwrap();
+    let shared = g.nodes.iter().position(|n| n.manifest.name == "camera");
+    assert!(shared.is_some());
+    assert_eq!((g.camera_of(None), g.camera_of(Some(0))), (shared, shared));
+    assert_eq!(g.frames(), [] as [u32; 0], "a still scene's image belongs to no frame");
+    let img = g.image_of(None).expect("its one image");
+    assert_eq!(g.nodes[img].manifest.stage, "shading");
+}

@@ -19,11 +19,14 @@ pub struct SamplesState {
     pub zoom: f32,
     /// The sample picked (index), shared with the map viewers.
     pub picked: Option<usize>,
+    /// The frame whose camera and image the samples are drawn over (None:
+    /// the selected node's frame, else the first).
+    pub frame: Option<u32>,
 }
 
 impl Default for SamplesState {
     fn default() -> Self {
-        SamplesState { yaw: 0.6, pitch: 0.5, zoom: 2.0, picked: None }
+        SamplesState { yaw: 0.6, pitch: 0.5, zoom: 2.0, picked: None, frame: None }
     }
 }
 
@@ -46,10 +49,21 @@ pub fn show(ui: &mut egui::Ui, s: &SampleSet, st: &mut SamplesState, cx: &mut Vi
             ui.colored_label(level_colour(l as u8 + 1), format!("level {}: {c}", l + 1));
         }
     });
+    // The samples over one frame's camera and image: the selected node's
+    // frame (a deforming object's samples belong to one), else the first;
+    // with several frames a control picks another (a moving camera's).
+    let frames = cx.graph.frames();
+    let own = cx.graph.frame_of(cx.node).filter(|f| frames.contains(f));
+    let mut frame = st.frame.filter(|f| frames.contains(f)).or(own).or(frames.first().copied());
     ui.add(egui::Slider::new(&mut st.zoom, 0.5..=8.0).text("zoom"));
-    // A moving camera is a source per frame (`camera.f0000`, …): the first is shown.
-    let camera = cx.artifacts.find(cx.graph, |_, name| name == "camera" || name.starts_with("camera.f"));
-    let image = cx.artifacts.find(cx.graph, |stage, _| stage == "shading");
+    if let (Some(f), Some(&first), Some(&last)) = (frame.as_mut(), frames.first(), frames.last())
+        && frames.len() > 1
+        && ui.add(egui::DragValue::new(f).range(first..=last).prefix("frame ")).changed()
+    {
+        st.frame = Some(*f);
+    }
+    let camera = cx.graph.camera_of(frame).and_then(|i| cx.artifacts.get(cx.graph, i).ok().map(|a| (i, a)));
+    let image = cx.graph.image_of(frame).and_then(|i| cx.artifacts.get(cx.graph, i).ok().map(|a| (i, a)));
     egui::ScrollArea::both().show(ui, |ui| {
         ui.horizontal_top(|ui| {
             if let Some((_, cam)) = &camera
