@@ -452,6 +452,24 @@ pub fn replay(
     }
 }
 
+/// `avis view`.
+pub fn view(scene: Option<&Path>, quality: Option<String>, backend: BackendChoice) -> Result<ExitCode> {
+    let scene = load(scene)?;
+    let quality = quality.unwrap_or_else(|| scene.render.quality.clone());
+    if !avis_pipeline::scene::QUALITY_PRESETS.contains(&quality.as_str()) {
+        bail!("--quality {quality}: use one of {}", avis_pipeline::scene::QUALITY_PRESETS.join(", "));
+    }
+    if backend == BackendChoice::Gpu {
+        avis_pipeline::gpu::GpuContext::set_quiet_probe(false);
+        avis_pipeline::gpu::GpuContext::shared().context("--backend gpu")?;
+    }
+    // The orbit's camera, for a scene file or `--set camera.…` (stdout: what programs read).
+    if let Some(camera) = avis_inspector::view::run(scene, &quality, backend)? {
+        print!("{camera}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 /// `avis inspect`.
 pub fn inspect(dir: &Path, node: Option<&str>) -> Result<ExitCode> {
     let graph =

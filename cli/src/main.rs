@@ -182,6 +182,21 @@ enum Command {
         after_help = "Examples:\n  avis bench fixtures/scenes/default.toml --spp 1024 -o bench/ --cache ~/.cache/avis\n  avis bench --replot bench/                  redraw the chart and tables from bench/bench.json\n  avis bench --corpus 24 --spp 4096 -o corpus/ --cache ~/.cache/avis   every preset's median and worst over 24 generated scenes\nWrites bench.csv, bench.json, bench.md, bench.png and bench.svg into the output directory."
     )]
     Bench(BenchArgs),
+    /// Look around a scene: an interactive window (orbit, pan, dolly, play / scrub time) that renders
+    /// quick frames while the camera or time moves and refines to the preset at rest.
+    #[command(
+        after_help = "Example:\n  avis view fixtures/scenes/default.toml --quality default\nLeft drag orbits, right or middle drag pans, the wheel dollies; the panel exports the camera as the scene file's [camera]."
+    )]
+    View {
+        /// Scene file (TOML); none: the built-in default scene.
+        scene: Option<PathBuf>,
+        /// The preset to refine to (default: the scene's).
+        #[arg(long)]
+        quality: Option<String>,
+        /// Where stages with a GPU twin run.
+        #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+        backend: BackendArg,
+    },
     /// Open the inspector on a dump directory (written by `avis render --dump DIR`).
     #[command(after_help = "Example:\n  avis render --dump dump/ && avis inspect dump/")]
     Inspect {
@@ -610,6 +625,7 @@ fn main() -> ExitCode {
             "this avis was built without the `bench` feature (the accuracy-vs-time study): rebuild with default features, e.g. `cargo install --path cli --locked`"
         )),
         Command::Inspect { dir, node } => commands::inspect(&dir, node.as_deref()),
+        Command::View { scene, quality, backend } => commands::view(scene.as_deref(), quality, backend.into()),
         Command::Compare { image, reference, scene, diff, diff_max, frame, fail_above, json } => {
             let opts = commands::CompareOptions {
                 scene: scene.as_deref(),

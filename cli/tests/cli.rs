@@ -797,3 +797,50 @@ fn the_auto_cache_its_cap_and_the_cache_command() {
     let o = run(&["cache", "clean", "--max", "lots"]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn view_refuses_a_bad_preset_and_says_when_no_window_can_open() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_avis"))
+            .args(args)
+            .current_dir(dir.path())
+            .env("XDG_RUNTIME_DIR", dir.path())
+            .env_remove("DISPLAY")
+            .env_remove("WAYLAND_DISPLAY")
+            .env_remove("WAYLAND_SOCKET")
+            .output()
+            .unwrap()
+    };
+    let o = run(&["view", "--quality", "fast", "--backend", "cpu"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("--quality fast: use one of draft, default, high, ultra"), "{}", text(&o));
+    let o = run(&["view", "no_such.toml"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let o = run(&["view", "--quality", "draft", "--backend", "cpu"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("no window could be opened"), "{}", text(&o));
+}
+
+/// A real window: `tools/view-under-xvfb.sh` opens `avis view` under Xvfb,
+/// drags it with xdotool, closes it with Escape and checks the camera it
+/// printed turned. CI installs Xvfb and xdotool and sets AVIS_REQUIRE_XVFB,
+/// so there a missing one fails; elsewhere the test says why it skipped.
+#[test]
+fn view_under_xvfb_turns_with_a_drag() {
+    let have = |tool: &str| {
+        Command::new("sh").args(["-c", &format!("command -v {tool}")]).output().is_ok_and(|o| o.status.success())
+    };
+    if !(have("Xvfb") && have("xdotool")) {
+        assert!(
+            std::env::var_os("AVIS_REQUIRE_XVFB").is_none(),
+            "AVIS_REQUIRE_XVFB is set but Xvfb or xdotool is missing"
+        );
+        eprintln!("skipped: Xvfb and xdotool are not installed (apt-get install xvfb xdotool)");
+        return;
+    }
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/view-under-xvfb.sh");
+    let o = Command::new("bash").arg(script).arg(env!("CARGO_BIN_EXE_avis")).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("[camera]\norigin = "), "{}", text(&o));
+}

@@ -115,7 +115,7 @@ impl InspectorApp {
 
 /// DejaVu Sans (`fixtures/fonts`) as the fallback of every family: egui's
 /// own fonts lack the symbols the views use (●, ✖, ←, ≥ …).
-fn install_fonts(ctx: &egui::Context) {
+pub(crate) fn install_fonts(ctx: &egui::Context) {
     static DEJAVU: &[u8] = include_bytes!("../../fixtures/fonts/DejaVuSans.ttf");
     ctx.add_font(egui::epaint::text::FontInsert::new(
         "DejaVuSans",

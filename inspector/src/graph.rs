@@ -133,7 +133,7 @@ impl DumpGraph {
         let shading = |i: &usize| self.nodes[*i].manifest.stage == "shading";
         match frame {
             Some(f) => (0..self.nodes.len()).filter(shading).find(|&i| self.frame_of(i) == Some(f)),
-            None => (0..self.nodes.len()).filter(shading).last(),
+            None => (0..self.nodes.len()).rev().find(shading),
         }
     }
 }

@@ -8,11 +8,16 @@
 //! artifact kind in [`viewers`] (rerun-style). Like the stages, the
 //! viewers know artifacts, not stage internals; the stages know nothing
 //! of egui.
+//!
+//! [`view`] is `avis view`, the interactive renderer: one scene, a camera
+//! to orbit, time to play, frames rendered off the UI thread with what
+//! did not change reused.
 
 pub mod app;
 pub mod colour;
 pub mod graph;
 pub mod textures;
+pub mod view;
 pub mod viewers;
 
 pub use app::{InspectorApp, run};
