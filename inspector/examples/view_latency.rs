@@ -1,0 +1,79 @@
+//! The view's latency from a camera move to its quick frame and to the
+//! refined frame, on the render thread `avis view` uses (the UI's own
+//! frame and the 0.25 s rest before refining come on top).
+//!
+//!     cargo run --release -p avis-inspector --example view_latency -- [SCENE] [WxH] [PRESET] [cpu|gpu|auto]
+//!
+//! Defaults: the default scene at 512 × 384 under `default` on the CPU.
+//! Prints the cold first frame, then for eight orbit steps of 20 points the
+//! seconds to the quick frame (aa 1, half size) and to the refined one.
+
+use avis_inspector::view::ViewApp;
+use avis_inspector::view::orbit::Orbit;
+use avis_inspector::view::worker::{Request, Worker};
+use avis_pipeline::BackendChoice;
+use avis_pipeline::scene::load_scene;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures");
+    let file = args.first().map(std::path::PathBuf::from).unwrap_or_else(|| root.join("scenes/default.toml"));
+    let size = args.get(1).map(String::as_str).unwrap_or("512x384");
+    let (w, h) = size.split_once('x').map(|(a, b)| (a.parse().unwrap(), b.parse().unwrap())).expect("WxH");
+    let preset = args.get(2).cloned().unwrap_or_else(|| "default".into());
+    let backend = match args.get(3).map(String::as_str) {
+        Some("gpu") => BackendChoice::Gpu,
+        Some("auto") => BackendChoice::Auto,
+        _ => BackendChoice::Cpu,
+    };
+    let scene = load_scene(&file).unwrap_or_else(|e| panic!("{e}"));
+    let mut app = ViewApp::new(scene.clone(), &preset, backend);
+    let worker = Worker::spawn(backend);
+    let mut id = 0;
+    let mut frame = |app: &ViewApp, refined: bool| {
+        let size = if refined { (w, h) } else { (w / 2, h / 2) };
+        let start = Instant::now();
+        worker.request(Request {
+            id,
+            scene: Arc::new(app.scene_for(size, refined)),
+            frame: 0,
+            quality: preset.clone(),
+            refined,
+        });
+        id += 1;
+        loop {
+            match worker.poll() {
+                Some(Ok(f)) if f.request.id + 1 == id => return (start.elapsed().as_secs_f64(), f),
+                Some(Err(e)) => panic!("{e}"),
+                _ => std::thread::sleep(Duration::from_millis(1)),
+            }
+        }
+    };
+    let (cold, _) = frame(&app, true);
+    println!("{} at {w}x{h}, {preset}, {backend:?}: cold refined frame {cold:.3} s", file.display());
+    let c = &scene.camera;
+    let mut orbit = Orbit::from_look(c.origin, c.target, c.up, c.fov_deg);
+    let (mut quick, mut refined) = (Vec::new(), Vec::new());
+    for _ in 0..8 {
+        orbit.turn(20.0, 0.0);
+        app.orbit = Some(orbit);
+        let (q, f) = frame(&app, false);
+        let computed: Vec<&str> = f
+            .nodes
+            .iter()
+            .filter(|n| n.cache == avis_pipeline::CacheStatus::Computed)
+            .map(|n| n.name.as_str())
+            .collect();
+        let (r, _) = frame(&app, true);
+        println!("move: quick {q:.3} s ({}), refined {r:.3} s", computed.join(", "));
+        quick.push(q);
+        refined.push(r);
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    println!("median over 8 moves: quick {:.3} s, refined {:.3} s", median(&mut quick), median(&mut refined));
+}
