@@ -76,4 +76,45 @@ fn main() {
         v[v.len() / 2]
     };
     println!("median over 8 moves: quick {:.3} s, refined {:.3} s", median(&mut quick), median(&mut refined));
+    // Cancellation: a refined frame is asked for, and after `wait` a newer
+    // request; the time until the thread has dropped the old one and taken
+    // the new (the old one's stages check the flag inside their loops).
+    let mut cancels = Vec::new();
+    for wait_ms in [50u64, 150, 300, 450, 600, 750, 900, 1050] {
+        orbit.turn(20.0, 0.0);
+        app.orbit = Some(orbit);
+        let old = id;
+        worker.request(Request {
+            id,
+            scene: Arc::new(app.scene_for((w, h), true)),
+            frame: 0,
+            quality: preset.clone(),
+            refined: true,
+        });
+        id += 1;
+        std::thread::sleep(Duration::from_millis(wait_ms));
+        if worker.busy() != Some(old) {
+            continue; // finished (or not started) already: nothing to cancel
+        }
+        orbit.turn(20.0, 0.0);
+        app.orbit = Some(orbit);
+        let start = Instant::now();
+        worker.request(Request {
+            id,
+            scene: Arc::new(app.scene_for((w, h), true)),
+            frame: 0,
+            quality: preset.clone(),
+            refined: true,
+        });
+        id += 1;
+        while worker.busy() != Some(id - 1) {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        cancels.push(start.elapsed().as_secs_f64());
+        while !matches!(worker.poll(), Some(Ok(f)) if f.request.id + 1 == id) {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    let ms: Vec<String> = cancels.iter().map(|c| format!("{:.1}", c * 1e3)).collect();
+    println!("cancel to the next request taken, ms (requests cut 50–1050 ms in): {}", ms.join(", "));
 }

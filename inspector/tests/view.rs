@@ -83,6 +83,16 @@ fn a_drag_turns_the_orbit_and_the_rested_image_is_the_exported_cameras_render() 
     let want = render("scenes/default.toml", &as_sets(&toml_text), size, 0);
     assert!(shown.pixels == want.pixels, "the view's rested image differs from the render of its exported camera");
     assert!(render("scenes/default.toml", &[], size, 0).pixels != want.pixels, "the drag moved the camera");
+    // "dump" writes the shown frame's dump: its image node is the shown image.
+    let dir = tempfile::tempdir().unwrap();
+    h.state_mut().dump_path = dir.path().join("d").display().to_string();
+    h.state_mut().dump();
+    let g = avis_inspector::graph::DumpGraph::open(&dir.path().join("d")).unwrap();
+    let img = g.image_of(None).expect("the dump's image");
+    match g.output(img).unwrap() {
+        avis_pipeline::AnyArtifact::Image(i) => assert!(i.pixels == shown.pixels, "the dump holds the shown frame"),
+        other => panic!("{:?}", other.kind()),
+    }
     // A wheel step of 50 points dollies 9.5 % closer.
     let before = h.state().orbit.unwrap().distance;
     h.hover_at(from);
@@ -109,6 +119,13 @@ fn scrubbing_to_a_frame_shows_that_frames_render() {
     assert_eq!(h.state().shown().unwrap().request.frame, k);
     let want = render("scenes/animated.toml", &[], h.state().rest_size(), k);
     assert!(shown.pixels == want.pixels, "frame {k} differs from `avis render --frames {k}`");
+    // A knob set in the panel is the scene's `[quality]` override.
+    h.state_mut().knobs.set("sg_lobes", "8").unwrap();
+    let before = shown;
+    let shown = rest(&mut h);
+    assert!(shown.pixels != before.pixels, "8 lobes change the image");
+    let want = render("scenes/animated.toml", &["quality.sg_lobes=8".into()], h.state().rest_size(), k);
+    assert!(shown.pixels == want.pixels, "the knob override differs from `--set quality.sg_lobes=8`");
 }
 
 #[test]

@@ -301,6 +301,15 @@ macro_rules! quality_knobs {
                 Ok(())
             }
 
+            /// The knob `name`'s override, if set (None also for a name
+            /// that is no knob).
+            pub fn get(&self, name: &str) -> Option<f64> {
+                match name {
+                    $(stringify!($name) => self.$name.map(KnobValue::as_f64),)*
+                    _ => None,
+                }
+            }
+
             /// Sets the knob `name` from its text (the bench's sweeps).
             pub fn set(&mut self, name: &str, value: &str) -> Result<(), KnobError> {
                 match name {
@@ -440,7 +449,7 @@ mod tests {
         let (key, e) = o.check().unwrap_err();
         assert_eq!((key.as_str(), e.to_string().as_str()), ("quality.sg_lobes", "999 is out of range 1..=512"));
         o.set("sg_lobes", "64").unwrap();
-        assert_eq!(o.sg_lobes, Some(64));
+        assert_eq!((o.sg_lobes, o.get("sg_lobes"), o.get("map_phi")), (Some(64), Some(64.0), None));
         assert!(matches!(o.set("sg_lobes", "x"), Err(KnobError::NotOfType { kind: "u32", .. })));
         assert_eq!(o.set("no_such", "1"), Err(KnobError::Unknown("no_such".into())));
     }

@@ -235,6 +235,19 @@ pub fn shading_points(
     s: Sampling,
     lighting: Option<&LightingSg>,
 ) -> Vec<ShadingPointIn> {
+    shading_points_until(scene, ts, camera, s, lighting, &|| false).expect("never stopped")
+}
+
+/// [`shading_points`], giving up (None) once `stop` returns true: each row
+/// of pixels checks it before its rays. `stop` must stay true once it is.
+pub fn shading_points_until(
+    scene: &PosedScene,
+    ts: &TraceScene,
+    camera: &Camera,
+    s: Sampling,
+    lighting: Option<&LightingSg>,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Option<Vec<ShadingPointIn>> {
     let (w, h) = (camera.width, camera.height);
     let refine_cos = s.refine_spread_deg.to_radians().cos();
     let highlight = s.highlight(lighting, scene);
@@ -256,15 +269,21 @@ pub fn shading_points(
         .into_par_iter()
         .map_init(Vec::new, |hits, y| {
             let mut out = Vec::new();
+            if stop() {
+                return (out, Vec::new()); // thrown away below
+            }
             let missed = (y * w..(y + 1) * w)
                 .map(|pixel| !pixel_points(scene, ts, camera, &rule, pixel, hits, &mut out))
                 .collect();
             (out, missed)
         })
         .collect();
+    if stop() {
+        return None;
+    }
     let fine = refined_aa(s.aa);
     if fine == s.aa {
-        return rows.into_iter().flat_map(|(points, _)| points).collect();
+        return Some(rows.into_iter().flat_map(|(points, _)| points).collect());
     }
     // A pixel whose stratum centres all missed beside one whose did not
     // may still hold an edge they stepped over (the floor's far edge
@@ -282,18 +301,22 @@ pub fn shading_points(
             })
         })
     };
-    rows.into_par_iter()
+    let points: Vec<ShadingPointIn> = rows
+        .into_par_iter()
         .enumerate()
         .map(|(y, (points, _))| {
             let row = y as u32 * w..(y as u32 + 1) * w;
             let mut extra = Vec::new();
-            for pixel in row.filter(|&p| missed[p as usize] && beside_a_hit(p)) {
-                grid_points(scene, ts, camera, pixel, fine, &mut extra);
+            if !stop() {
+                for pixel in row.filter(|&p| missed[p as usize] && beside_a_hit(p)) {
+                    grid_points(scene, ts, camera, pixel, fine, &mut extra);
+                }
             }
             merge_by_pixel(points, extra)
         })
         .flatten()
-        .collect()
+        .collect();
+    (!stop()).then_some(points)
 }
 
 /// Two lists of points, each grouped by ascending pixel, as one (no pixel is in both).

@@ -14,6 +14,7 @@ use super::orbit::Orbit;
 use super::worker::{Frame, Request, Worker};
 use crate::colour::Tonemap;
 use crate::viewers::image::to_rgb8;
+use avis_pipeline::quality::{KNOBS, KnobRange, QualityOverrides};
 use avis_pipeline::scene::{CameraSettings, QUALITY_PRESETS, Scene};
 use avis_pipeline::{BackendChoice, CacheStatus};
 use std::sync::Arc;
@@ -33,6 +34,7 @@ struct Want {
     size: (u32, u32),
     quality: String,
     shadows: bool,
+    knobs: QualityOverrides,
 }
 
 /// The application state.
@@ -50,12 +52,18 @@ pub struct ViewApp {
     pub quality: String,
     /// Shadows (`[render] shadows`).
     pub shadows: bool,
+    /// `[quality]` overrides of the preset's knobs (the scene's to start).
+    pub knobs: QualityOverrides,
+    /// Where stages with a GPU twin run (a change restarts the render thread).
+    pub backend: BackendChoice,
     /// Render pixels per screen pixel at rest.
     pub scale: f32,
     /// Render pixels per screen pixel while moving.
     pub moving_scale: f32,
     /// Where the screenshot goes (`.exr`, `.png` or `.hdr`).
     pub screenshot_path: String,
+    /// Where "dump" writes the frame's dump.
+    pub dump_path: String,
     worker: Worker,
     next_id: u64,
     sent: Option<(Want, bool)>,
@@ -72,7 +80,10 @@ impl ViewApp {
     /// A view of `scene` under `quality` on `backend`.
     pub fn new(scene: Scene, quality: &str, backend: BackendChoice) -> ViewApp {
         let shadows = scene.render.shadows;
+        let knobs = scene.quality.clone();
         ViewApp {
+            knobs,
+            backend,
             scene: Arc::new(scene),
             orbit: None,
             frame: 0,
@@ -83,6 +94,7 @@ impl ViewApp {
             scale: 1.0,
             moving_scale: 0.5,
             screenshot_path: "view.exr".into(),
+            dump_path: "view-dump".into(),
             worker: Worker::spawn(backend),
             next_id: 0,
             sent: None,
@@ -145,6 +157,7 @@ impl ViewApp {
         }
         (s.render.width, s.render.height) = size;
         s.render.shadows = self.shadows;
+        s.quality = self.knobs.clone();
         if !refined {
             s.render.aa = Some(1);
         }
@@ -158,7 +171,14 @@ impl ViewApp {
     }
 
     fn want(&self, size: (u32, u32)) -> Want {
-        Want { camera: self.orbit, frame: self.frame, size, quality: self.quality.clone(), shadows: self.shadows }
+        Want {
+            camera: self.orbit,
+            frame: self.frame,
+            size,
+            quality: self.quality.clone(),
+            shadows: self.shadows,
+            knobs: self.knobs.clone(),
+        }
     }
 
     fn send(&mut self, want: Want, refined: bool) {
@@ -311,6 +331,22 @@ impl ViewApp {
             }
         });
         ui.checkbox(&mut self.shadows, "shadows");
+        let before = self.backend;
+        egui::ComboBox::from_label("backend").selected_text(format!("{:?}", self.backend).to_lowercase()).show_ui(
+            ui,
+            |ui| {
+                for b in [BackendChoice::Auto, BackendChoice::Cpu, BackendChoice::Gpu] {
+                    ui.selectable_value(&mut self.backend, b, format!("{b:?}").to_lowercase());
+                }
+            },
+        );
+        if self.backend != before {
+            // A new thread on the new backend (the old one is cancelled and
+            // joined); what it kept in memory was keyed by the old backend.
+            self.worker = Worker::spawn(self.backend);
+            self.sent = None;
+        }
+        egui::CollapsingHeader::new("knobs").show(ui, |ui| self.knob_panel(ui));
         ui.add(egui::Slider::new(&mut self.scale, 0.1..=2.0).text("resolution scale"));
         ui.add(egui::Slider::new(&mut self.moving_scale, 0.1..=1.0).text("scale while moving"));
         ui.separator();
@@ -345,6 +381,16 @@ impl ViewApp {
                 self.message = Some(self.screenshot());
             }
         });
+        ui.horizontal(|ui| {
+            let label = ui.label("to");
+            ui.text_edit_singleline(&mut self.dump_path).labelled_by(label.id);
+            if ui.button("dump").clicked() {
+                self.message = Some(self.dump());
+            }
+            if ui.button("inspect").on_hover_text("dump the frame and open the inspector on it").clicked() {
+                self.message = Some(self.inspect());
+            }
+        });
         if let Some(m) = &self.message {
             ui.label(m);
         }
@@ -366,6 +412,64 @@ impl ViewApp {
                     ui.end_row();
                 }
             });
+        }
+    }
+
+    /// Each knob of the table at the preset's value or the override, with
+    /// its range; a change is an override (`[quality]` KEY).
+    fn knob_panel(&mut self, ui: &mut egui::Ui) {
+        let column = QUALITY_PRESETS.iter().position(|p| *p == self.quality).unwrap_or(1);
+        egui::Grid::new("knobs").show(ui, |ui| {
+            for k in KNOBS {
+                let set = self.knobs.get(k.name);
+                let mut v = set.unwrap_or(k.presets[column]);
+                let (lo, hi) = match k.range {
+                    KnobRange::Closed(lo, hi) | KnobRange::LeftOpen(lo, hi) => (lo, hi),
+                    KnobRange::Any => (0.0, u32::MAX as f64),
+                };
+                let whole = k.kind != "f32";
+                let name = if set.is_some() { format!("{} *", k.name) } else { k.name.to_string() };
+                let label = ui.label(name).on_hover_text(k.doc);
+                let speed = if whole { 0.25 } else { (hi - lo).min(1.0) * 0.005 };
+                let drag = egui::DragValue::new(&mut v).range(lo..=hi).speed(speed);
+                let drag = if whole { drag.fixed_decimals(0) } else { drag };
+                if ui.add(drag).labelled_by(label.id).changed() && k.range.contains(v) {
+                    let text = if whole { format!("{}", v.round() as u64) } else { format!("{}", v as f32) };
+                    if let Err(e) = self.knobs.set(k.name, &text) {
+                        self.message = Some(e.to_string());
+                    }
+                }
+                ui.end_row();
+            }
+        });
+        if ui.button("the scene's knobs").clicked() {
+            self.knobs = self.scene.quality.clone();
+        }
+    }
+
+    /// Writes the dump of the frame on screen to [`Self::dump_path`]; what happened.
+    pub fn dump(&self) -> String {
+        let Some(f) = &self.shown else { return "nothing on screen yet".into() };
+        match f.dump(std::path::Path::new(&self.dump_path)) {
+            Ok(()) => format!("dumped to {}", self.dump_path),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    /// Dumps the frame on screen and opens `avis inspect` on it, as its own
+    /// process (this window stays responsive); what happened.
+    pub fn inspect(&self) -> String {
+        let said = self.dump();
+        if !said.starts_with("dumped") {
+            return said;
+        }
+        let exe = match std::env::current_exe() {
+            Ok(e) if e.file_stem().is_some_and(|s| s == "avis") => e,
+            _ => return format!("{said}; open it with `avis inspect {}`", self.dump_path),
+        };
+        match std::process::Command::new(exe).arg("inspect").arg(&self.dump_path).spawn() {
+            Ok(_) => format!("{said}; the inspector opens on it"),
+            Err(e) => format!("{said}; the inspector did not start ({e})"),
         }
     }
 

@@ -44,7 +44,7 @@ pub struct NodeTiming {
 }
 
 /// A finished frame.
-#[derive(Clone, Debug)]
+#[derive(Clone)]
 pub struct Frame {
     /// The request it answers.
     pub request: Request,
@@ -54,6 +54,17 @@ pub struct Frame {
     pub nodes: Vec<NodeTiming>,
     /// From taking the request to the image, seconds.
     pub seconds: f64,
+    /// The plan and every node's output (shared with the executor's
+    /// memory, not copied), for a dump of this frame.
+    pub rendered: Arc<avis_stages::render::Rendered>,
+}
+
+impl Frame {
+    /// Writes this frame's dump (`avis render --dump`'s layout) to `dir`.
+    pub fn dump(&self, dir: &std::path::Path) -> Result<(), avis_pipeline::dump::DumpError> {
+        let r = &self.rendered;
+        avis_pipeline::dump::write_dump(dir, &r.plan.dag, &r.run, &self.request.scene.file).map(drop)
+    }
 }
 
 /// What the thread sends back: a frame, or why a request failed (a
@@ -178,7 +189,8 @@ fn serve(
                     .filter(|n| n.cache != CacheStatus::Source)
                     .map(|n| NodeTiming { name: n.name.clone(), seconds: n.wall_s, cache: n.cache })
                     .collect();
-                Ok(Frame { image: Arc::new(r.image), nodes, seconds: start.elapsed().as_secs_f64(), request })
+                let image = Arc::new(r.image.clone());
+                Ok(Frame { image, nodes, seconds: start.elapsed().as_secs_f64(), request, rendered: Arc::new(r) })
             }
             Err(RenderError::Exec(ExecError::Cancelled { .. })) => continue,
             Err(e) => Err(e.to_string()),

@@ -51,7 +51,7 @@ pub fn interpolate_until(
 ) -> Option<ShadingVisibility> {
     use rayon::prelude::*;
     let ts = crate::trace::TraceScene::shared(scene);
-    let pts = crate::primary::shading_points(scene, &ts, camera, p.sampling(), lighting);
+    let pts = crate::primary::shading_points_until(scene, &ts, camera, p.sampling(), lighting, stop)?;
     let index = blend::SampleIndex::new(samples);
     let beta = p.normal_tolerance_deg.to_radians();
     let importance = p.importance(lighting, scene);
