@@ -31,42 +31,47 @@ fn main() {
     let scene = load_scene(&file).unwrap_or_else(|e| panic!("{e}"));
     let mut app = ViewApp::new(scene.clone(), &preset, backend);
     let worker = Worker::spawn(backend);
-    let mut id = 0;
-    let mut frame = |app: &ViewApp, refined: bool| {
+    let mut next = 0;
+    // Asks for the view's frame (full size refined, else half); its id.
+    let mut ask = |app: &ViewApp, refined: bool| {
         let size = if refined { (w, h) } else { (w / 2, h / 2) };
-        let start = Instant::now();
-        worker.request(Request {
-            id,
-            scene: Arc::new(app.scene_for(size, refined)),
-            frame: 0,
-            quality: preset.clone(),
-            refined,
-        });
-        id += 1;
-        loop {
-            match worker.poll() {
-                Some(Ok(f)) if f.request.id + 1 == id => return (start.elapsed().as_secs_f64(), f),
-                Some(Err(e)) => panic!("{e}"),
-                _ => std::thread::sleep(Duration::from_millis(1)),
-            }
+        let scene = Arc::new(app.scene_for(size, refined));
+        worker.request(Request { id: next, scene, frame: 0, quality: preset.clone(), refined });
+        next += 1;
+        next - 1
+    };
+    let wait = |id: u64| loop {
+        match worker.poll() {
+            Some(Ok(f)) if f.request.id == id => return f,
+            Some(Err(e)) => panic!("{e}"),
+            _ => std::thread::sleep(Duration::from_millis(1)),
         }
     };
-    let (cold, _) = frame(&app, true);
+    let start = Instant::now();
+    wait(ask(&app, true));
+    let cold = start.elapsed().as_secs_f64();
     println!("{} at {w}x{h}, {preset}, {backend:?}: cold refined frame {cold:.3} s", file.display());
     let c = &scene.camera;
     let mut orbit = Orbit::from_look(c.origin, c.target, c.up, c.fov_deg);
-    let (mut quick, mut refined) = (Vec::new(), Vec::new());
-    for _ in 0..8 {
+    let mut step = |app: &mut ViewApp| {
         orbit.turn(20.0, 0.0);
         app.orbit = Some(orbit);
-        let (q, f) = frame(&app, false);
+    };
+    let (mut quick, mut refined) = (Vec::new(), Vec::new());
+    for _ in 0..8 {
+        step(&mut app);
+        let start = Instant::now();
+        let f = wait(ask(&app, false));
+        let q = start.elapsed().as_secs_f64();
         let computed: Vec<&str> = f
             .nodes
             .iter()
             .filter(|n| n.cache == avis_pipeline::CacheStatus::Computed)
             .map(|n| n.name.as_str())
             .collect();
-        let (r, _) = frame(&app, true);
+        let start = Instant::now();
+        wait(ask(&app, true));
+        let r = start.elapsed().as_secs_f64();
         println!("move: quick {q:.3} s ({}), refined {r:.3} s", computed.join(", "));
         quick.push(q);
         refined.push(r);
@@ -76,44 +81,25 @@ fn main() {
         v[v.len() / 2]
     };
     println!("median over 8 moves: quick {:.3} s, refined {:.3} s", median(&mut quick), median(&mut refined));
-    // Cancellation: a refined frame is asked for, and after `wait` a newer
+    // Cancellation: a refined frame is asked for, and after `wait_ms` a newer
     // request; the time until the thread has dropped the old one and taken
     // the new (the old one's stages check the flag inside their loops).
     let mut cancels = Vec::new();
     for wait_ms in [50u64, 150, 300, 450, 600, 750, 900, 1050] {
-        orbit.turn(20.0, 0.0);
-        app.orbit = Some(orbit);
-        let old = id;
-        worker.request(Request {
-            id,
-            scene: Arc::new(app.scene_for((w, h), true)),
-            frame: 0,
-            quality: preset.clone(),
-            refined: true,
-        });
-        id += 1;
+        step(&mut app);
+        let old = ask(&app, true);
         std::thread::sleep(Duration::from_millis(wait_ms));
         if worker.busy() != Some(old) {
             continue; // finished (or not started) already: nothing to cancel
         }
-        orbit.turn(20.0, 0.0);
-        app.orbit = Some(orbit);
+        step(&mut app);
         let start = Instant::now();
-        worker.request(Request {
-            id,
-            scene: Arc::new(app.scene_for((w, h), true)),
-            frame: 0,
-            quality: preset.clone(),
-            refined: true,
-        });
-        id += 1;
-        while worker.busy() != Some(id - 1) {
+        let new = ask(&app, true);
+        while worker.busy() != Some(new) {
             std::thread::sleep(Duration::from_micros(200));
         }
         cancels.push(start.elapsed().as_secs_f64());
-        while !matches!(worker.poll(), Some(Ok(f)) if f.request.id + 1 == id) {
-            std::thread::sleep(Duration::from_millis(1));
-        }
+        wait(new);
     }
     let ms: Vec<String> = cancels.iter().map(|c| format!("{:.1}", c * 1e3)).collect();
     println!("cancel to the next request taken, ms (requests cut 50–1050 ms in): {}", ms.join(", "));

@@ -184,7 +184,7 @@ impl Executor {
     }
 
     /// Keeps in memory only the outputs whose node keys are in `keys` (the
-    /// latest run's, say), so that a long interactive session holds one
+    /// latest run's, say), so that a long-running interactive view holds one
     /// scene's worth of artifacts rather than every camera it ever had.
     pub fn retain_memory(&mut self, keys: &std::collections::HashSet<Digest>) {
         self.memory.retain(|k, _| keys.contains(k));

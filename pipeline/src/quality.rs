@@ -10,7 +10,7 @@
 //!
 //! Why the presets hold the values they do, knob by knob (errors are
 //! relative RMSE over geometry pixels, times the default scene's at
-//! 512 × 384; `docs/history/presets.md` has each session's study):
+//! 512 × 384; `docs/history/presets.md` has the studies behind them):
 //!
 //! - **Sampling and maps.** A level-1 spacing of 0.02 of the bounds
 //!   diagonal and 64 × 16 maps were the cheapest steps down in error on

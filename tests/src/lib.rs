@@ -330,3 +330,20 @@ pub fn sample_at(p: glam::Vec3, n: glam::Vec3, spacing: f32) -> Sample {
         spacing,
     }
 }
+
+/// Makes the default scene's camera move over frames 0 to 2: its origin
+/// from (0, 2.2, 5.5) to (3, 2, 4) and its fov to 50° by frame 2 (held
+/// after), the target fixed: a moving camera over static geometry.
+pub fn swing_the_camera(scene: &mut avis_pipeline::scene::Scene) {
+    let key = |t: f32, origin: glam::Vec3, fov_deg: Option<f32>| avis_pipeline::scene::CameraKey {
+        t,
+        origin: Some(origin),
+        target: None,
+        up: None,
+        fov_deg,
+    };
+    scene.camera.keys = vec![
+        key(0.0, glam::Vec3::new(0.0, 2.2, 5.5), None),
+        key(2.0 / scene.render.fps, glam::Vec3::new(3.0, 2.0, 4.0), Some(50.0)),
+    ];
+}

@@ -65,22 +65,7 @@ fn corrupt_and_missing_artifacts_are_node_states() {
 fn each_frame_of_a_moving_camera_has_its_camera_and_image() {
     let mut scene = load_scene(&fixtures().join("scenes/default.toml")).unwrap();
     (scene.render.width, scene.render.height, scene.render.frames) = (16, 12, 3);
-    scene.camera.keys = vec![
-        avis_pipeline::scene::CameraKey {
-            t: 0.0,
-            origin: Some(glam::Vec3::new(0.0, 2.2, 5.5)),
-            target: None,
-            up: None,
-            fov_deg: None,
-        },
-        avis_pipeline::scene::CameraKey {
-            t: 2.0 / scene.render.fps,
-            origin: Some(glam::Vec3::new(3.0, 2.0, 4.0)),
-            target: None,
-            up: None,
-            fov_deg: Some(50.0),
-        },
-    ];
+    avis_tests::swing_the_camera(&mut scene);
     let opts = PlanOptions { quality: Some("draft".into()), frames: Some(1..3), ..Default::default() };
     let p = plan(&scene, &opts).unwrap();
     let run = Executor::new(BackendChoice::Cpu).run(&p.dag, &mut |_| {}).unwrap();

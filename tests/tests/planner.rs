@@ -345,22 +345,7 @@ fn a_deforming_glb_frame_equals_that_frame_rendered_alone() {
 fn a_moving_camera_reuses_the_visibility_and_reinterpolates_per_frame() {
     let mut scene = small("scenes/default.toml", 32, 24);
     scene.render.frames = 3;
-    scene.camera.keys = vec![
-        avis_pipeline::scene::CameraKey {
-            t: 0.0,
-            origin: Some(glam::Vec3::new(0.0, 2.2, 5.5)),
-            target: None,
-            up: None,
-            fov_deg: None,
-        },
-        avis_pipeline::scene::CameraKey {
-            t: 2.0 / scene.render.fps,
-            origin: Some(glam::Vec3::new(3.0, 2.0, 4.0)),
-            target: None,
-            up: None,
-            fov_deg: Some(50.0),
-        },
-    ];
+    avis_tests::swing_the_camera(&mut scene);
     assert!(scene.camera_moves());
     let opts = |frames| PlanOptions { frames: Some(frames), quality: Some("draft".into()), ..Default::default() };
     let p = plan(&scene, &opts(0..3)).unwrap();

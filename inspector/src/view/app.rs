@@ -108,8 +108,9 @@ impl ViewApp {
         }
     }
 
-    /// Keeps `slot` set to the camera's `[camera]` TOML (None for the
-    /// scene's own), so that whoever opened the window has it when it closes.
+    /// Sets `slot` to the camera's `[camera]` TOML (None for the scene's
+    /// own) when the view is dropped, so that whoever opened the window has
+    /// it when it closes.
     pub fn export_camera_to(mut self, slot: Arc<std::sync::Mutex<Option<String>>>) -> Self {
         self.exported = Some(slot);
         self
@@ -203,9 +204,6 @@ impl ViewApp {
         egui::Panel::right("view controls").resizable(true).default_size(280.0).show(ui, |ui| self.panel(ui));
         egui::CentralPanel::default().show(ui, |ui| self.central(ui));
         self.ask(ui.ctx());
-        if let Some(slot) = &self.exported {
-            *slot.lock().unwrap_or_else(|p| p.into_inner()) = self.camera_toml();
-        }
         // Escape or Ctrl+Q closes the window.
         if ui.input(|i| i.key_pressed(egui::Key::Escape) || (i.modifiers.command && i.key_pressed(egui::Key::Q))) {
             ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
@@ -315,10 +313,9 @@ impl ViewApp {
     /// The orbit, started from the scene's camera at the frame shown.
     fn orbit_mut(&mut self) -> &mut Orbit {
         let (w, h) = self.rest_size();
-        let camera = self.scene.camera.clone();
-        let t = self.scene.frame_time(self.frame);
+        let (scene, t) = (&self.scene, self.scene.frame_time(self.frame));
         self.orbit.get_or_insert_with(|| {
-            let (origin, target, up, fov) = camera.look_at(t, w.max(1) as f32 / h.max(1) as f32);
+            let (origin, target, up, fov) = scene.camera.look_at(t, w as f32 / h as f32);
             Orbit::from_look(origin, target, up, fov)
         })
     }
@@ -480,6 +477,16 @@ impl ViewApp {
         match avis_pipeline::image_out::write(&path, &f.image, &Default::default()) {
             Ok(()) => format!("wrote {}", path.display()),
             Err(e) => e.to_string(),
+        }
+    }
+}
+
+impl Drop for ViewApp {
+    /// Hands the camera to whoever opened the window (the render thread is
+    /// cancelled and joined when the worker drops, right after).
+    fn drop(&mut self) {
+        if let Some(slot) = &self.exported {
+            *slot.lock().unwrap_or_else(|p| p.into_inner()) = self.camera_toml();
         }
     }
 }
