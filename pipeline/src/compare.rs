@@ -360,6 +360,7 @@ mod tests {
             position: Vec3::new(0.5, k, 0.0),
             normal: Vec3::Y,
             uv: [0.0; 2],
+            footprint: 0.0,
             first_cell: 0,
             cell_count: 2,
             traced_own_map: false,

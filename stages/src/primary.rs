@@ -23,6 +23,9 @@ pub struct ShadingPointIn {
     pub geometric: Vec3,
     /// Texture coordinates (zero when the mesh has none).
     pub uv: [f32; 2],
+    /// The variance per axis (rad²) of the mirror direction over the part of
+    /// the pixel the point stands for ([`footprints`]).
+    pub footprint: f32,
 }
 
 impl ShadingPointIn {
@@ -35,6 +38,7 @@ impl ShadingPointIn {
             position: self.position,
             normal: self.normal,
             uv: self.uv,
+            footprint: self.footprint,
             first_cell,
             cell_count,
             traced_own_map,
@@ -199,22 +203,104 @@ pub fn grid_points(
     n: u32,
     out: &mut Vec<ShadingPointIn>,
 ) {
-    let grid = (0..n * n).map(|k| hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, k, n)));
-    points_of(pixel, grid, n, out);
+    let grid: Vec<_> =
+        (0..n * n).map(|k| hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, k, n))).collect();
+    points_of(camera.origin, pixel, &grid, n, out);
 }
 
-/// Appends one point per hit of an `n` × `n` sub-sample grid, each weighing 1/n².
-fn points_of(pixel: u32, hits: impl Iterator<Item = Option<PrimaryHit>>, n: u32, out: &mut Vec<ShadingPointIn>) {
+/// Appends one point per hit of an `n` × `n` sub-sample grid seen from
+/// `eye`, each weighing 1/n² and standing for one cell of the grid.
+fn points_of(eye: Vec3, pixel: u32, hits: &[Option<PrimaryHit>], n: u32, out: &mut Vec<ShadingPointIn>) {
     let weight = 1.0 / (n * n) as f32;
-    out.extend(hits.flatten().map(|(object, position, normal, geometric, uv)| ShadingPointIn {
-        pixel,
-        weight,
-        object,
-        position,
-        normal,
-        geometric,
-        uv,
+    let spread = footprints(eye, hits, n);
+    out.extend(hits.iter().zip(spread).filter_map(|(h, footprint)| {
+        h.map(|(object, position, normal, geometric, uv)| ShadingPointIn {
+            pixel,
+            weight,
+            object,
+            position,
+            normal,
+            geometric,
+            uv,
+            footprint,
+        })
     }));
+}
+
+/// The mirror direction of a hit seen from `eye`.
+fn mirror(eye: Vec3, hit: &PrimaryHit) -> Vec3 {
+    let (p, n) = (hit.1, hit.2);
+    let v = (eye - p).normalize_or(n);
+    (2.0 * n.dot(v) * n - v).normalize_or(n)
+}
+
+/// The largest turn of the normal between two neighbouring sub-samples
+/// that [`footprints`] reads as one smooth surface: past it the step
+/// crosses a crease (a box's edge) or a fold, where the mirror direction
+/// jumps rather than spreads (widening a box's lobes by its 90° edge
+/// darkened corpus seed 17's edges by a quarter).
+pub const FOOTPRINT_MAX_TURN_DEG: f32 = 20.0;
+
+/// Per cell of an `n` × `n` grid of sub-sample `hits` (row-major), the
+/// variance per axis (rad²) of the mirror direction over the cell: each
+/// axis's step of the mirror direction to the next sub-sample on the same
+/// object and smooth surface ([`FOOTPRINT_MAX_TURN_DEG`]; or the previous
+/// one), that step's square over 12 (a direction
+/// spread uniformly over a step s has variance s²/12), the two axes
+/// averaged; an axis with no neighbour on the object takes the other's, a
+/// cell with neither 0. Both the view's change across the cell (a flat
+/// mirror) and the normal's (a curved one) are in it.
+///
+/// The shading widens a glossy lobe by it ([`widen`]): a sharp highlight
+/// smaller than the cell (a sun in a near-mirror sphere) is then spread
+/// over the cells it falls between with its energy kept, where a point
+/// sampled at the cell's centre either hits it, the whole cell at its peak,
+/// or misses it (corpus seed 07, a sun glint: 44.0 where the reference
+/// reads 63.6).
+pub fn footprints(eye: Vec3, hits: &[Option<PrimaryHit>], n: u32) -> Vec<f32> {
+    let n = n as usize;
+    let smooth = FOOTPRINT_MAX_TURN_DEG.to_radians().cos();
+    let dirs: Vec<Option<(u32, Vec3, Vec3)>> =
+        hits.iter().map(|h| h.as_ref().map(|h| (h.0, h.2, mirror(eye, h)))).collect();
+    let step = |k: usize, a: Option<usize>, b: Option<usize>| -> Option<f32> {
+        let (obj, n, r) = dirs[k]?;
+        let other = |j: Option<usize>| {
+            j.and_then(|j| dirs[j]).filter(|d| d.0 == obj && d.1.dot(n) >= smooth).map(|d| (d.2 - r).length_squared())
+        };
+        other(a).or_else(|| other(b))
+    };
+    (0..n * n)
+        .map(|k| {
+            let (x, y) = (k % n, k / n);
+            let dx = step(k, (x + 1 < n).then(|| k + 1), x.checked_sub(1).map(|_| k - 1));
+            let dy = step(k, (y + 1 < n).then(|| k + n), y.checked_sub(1).map(|_| k - n));
+            let s2 = match (dx, dy) {
+                (Some(a), Some(b)) => 0.5 * (a + b),
+                (Some(a), None) | (None, Some(a)) => a,
+                (None, None) => 0.0,
+            };
+            s2 / 12.0
+        })
+        .collect()
+}
+
+/// A lobe of sharpness `lambda` and amplitude `mu` convolved with a
+/// Gaussian spread of its axis of variance `footprint` per axis (rad²):
+/// the variances add, 1/λ' = 1/λ + σ², and μ' = μ λ'/λ keeps the lobe's
+/// energy (2πμ/λ for the sharp lobes this changes: a lobe of λ ≤ 1/σ² is
+/// widened by at most a factor 2 in width, and for λ σ² ≪ 1, the wide
+/// lobes, by nothing that matters). The Gaussian stands for a spread that
+/// is really a cell's box: on a near-mirror sphere's glint at aa 2 the
+/// widened points read 14 % (relative RMSE over the glint's pixels)
+/// against 66 % unwidened, and keep its energy within 2 % of a 16 × 16
+/// brute force (`cargo test -p avis-tests --test shading glint`, held at
+/// 0.4 × and 5 %).
+pub fn widen(lambda: f64, mu: f64, footprint: f64) -> (f64, f64) {
+    if footprint <= 0.0 {
+        return (lambda, mu);
+    }
+    let wide = lambda / (1.0 + lambda * footprint);
+    (wide, mu * wide / lambda)
 }
 
 /// The shading points of an image (pixels in row order): one per pixel
@@ -408,13 +494,11 @@ impl Rule<'_> {
         let Some(h) = self.highlight.filter(|_| self.refine_contrast > 0.0 || can_share) else {
             return Spread::SubSamples;
         };
-        let values = hits.iter().flatten().map(|&(object, position, normal, _, uv)| {
-            let obj = &scene.objects[object as usize];
-            let brdf = scene.materials[obj.material as usize].eval(uv, &scene.textures);
+        let values = hits.iter().flatten().map(|hit| {
+            let obj = &scene.objects[hit.0 as usize];
+            let brdf = scene.materials[obj.material as usize].eval(hit.4, &scene.textures);
             let rho_s = (brdf.rho_s[0] + brdf.rho_s[1] + brdf.rho_s[2]) / 3.0;
-            let v = (eye - position).normalize_or(normal);
-            let r = (2.0 * normal.dot(v) * normal - v).normalize_or(normal);
-            rho_s * h.prefiltered(r, brdf.alpha)
+            rho_s * h.prefiltered(mirror(eye, hit), brdf.alpha)
         });
         let contrast = h.contrast(values);
         if self.refine_contrast > 0.0 && contrast > self.refine_contrast {
@@ -431,12 +515,14 @@ impl Rule<'_> {
 /// share a surface. It must lie on the surface: the mean of the hits lies
 /// inside a convex surface (and a ray from there is blocked by the surface
 /// itself). The pixel-centre ray's hit is used, or, should it land on
-/// another object, the sub-sample hit nearest the mean.
+/// another object, the sub-sample hit nearest the mean. `hits` is the
+/// pixel's aa × aa grid.
 fn one_point(
     scene: &PosedScene,
     ts: &TraceScene,
     camera: &Camera,
     pixel: u32,
+    aa: u32,
     hits: &[Option<PrimaryHit>],
 ) -> ShadingPointIn {
     let obj = hits.iter().flatten().next().expect("shared pixels have hits").0;
@@ -449,7 +535,53 @@ fn one_point(
             .min_by(|a, b| (a.1 - mean).length_squared().total_cmp(&(b.1 - mean).length_squared()))
             .expect("shared pixels have hits")
     });
-    ShadingPointIn { pixel, weight: 1.0, object: obj, position: at.1, normal: at.2, geometric: at.3, uv: at.4 }
+    // The point stands for the whole pixel, aa grid steps a side.
+    let spread = footprints(camera.origin, hits, aa);
+    let footprint = (aa * aa) as f32 * spread.iter().sum::<f32>() / spread.len() as f32;
+    ShadingPointIn {
+        pixel,
+        weight: 1.0,
+        object: obj,
+        position: at.1,
+        normal: at.2,
+        geometric: at.3,
+        uv: at.4,
+        footprint,
+    }
+}
+
+/// How far a pixel's sub-samples' materials may differ and still be shaded
+/// at one point: ρd and ρs per channel by this share of the largest
+/// ρd + ρs among them, α by a ratio of 1 + this. A textured material's
+/// edge inside a pixel (a checker of near-mirror and rough squares, an
+/// albedo's stripe or seam) is a pixel whose value varies within it, as a
+/// silhouette is: shaded at its one centre it takes one square's value
+/// where the reference averages both (corpus seed 13, an α checker at
+/// 96 × 72: 12.0 % shared, 3.3 % with such pixels traced at (aa + 2)²).
+/// Sharing where the centre's ρ is merely the sub-samples' mean (a linear
+/// albedo gradient) read worse on the corpus's textured floors (13, 14,
+/// 20: 4.5, 3.4, 6.6 % against 3.3, 2.8, 5.6 %): one point also misses
+/// what the shadows do within the pixel.
+pub const MATERIAL_TOLERANCE: f32 = 0.05;
+
+/// The smallest α among a pixel's sub-sample `hits` (the sharpest lobe
+/// sets the normal tolerance, [`share_cos`]) and whether their materials
+/// differ past [`MATERIAL_TOLERANCE`].
+fn material_spread(scene: &PosedScene, hits: &[Option<PrimaryHit>]) -> (f32, bool) {
+    let (mut lo, mut hi) = ([f32::INFINITY; 6], [f32::NEG_INFINITY; 6]);
+    let (mut amin, mut amax, mut scale) = (f32::INFINITY, 0.0f32, 0.0f32);
+    for &(object, _, _, _, uv) in hits.iter().flatten() {
+        let obj = &scene.objects[object as usize];
+        let b = scene.materials[obj.material as usize].eval(uv, &scene.textures);
+        let c = [b.rho_d[0], b.rho_d[1], b.rho_d[2], b.rho_s[0], b.rho_s[1], b.rho_s[2]];
+        for k in 0..6 {
+            (lo[k], hi[k]) = (lo[k].min(c[k]), hi[k].max(c[k]));
+        }
+        (0..3).for_each(|k| scale = scale.max(c[k] + c[k + 3]));
+        (amin, amax) = (amin.min(b.alpha), amax.max(b.alpha));
+    }
+    let colour = (0..6).any(|k| hi[k] - lo[k] > MATERIAL_TOLERANCE * scale);
+    (amin, colour || amax > amin * (1.0 + MATERIAL_TOLERANCE))
 }
 
 /// Appends pixel `pixel`'s points to `out` (see [`shading_points`]) by
@@ -473,15 +605,14 @@ fn pixel_points(
     let Some(first) = hits.iter().flatten().next().copied() else {
         return false; // The environment alone (`shading::cpu::resolve`).
     };
-    let obj = &scene.objects[first.0 as usize];
-    let alpha = scene.materials[obj.material as usize].eval(first.4, &scene.textures).alpha;
+    let (alpha, texture_edge) = material_spread(scene, hits);
     let within = |cos: f32| hits.iter().all(|hh| hh.is_some_and(|q| q.0 == first.0 && q.2.dot(first.2) >= cos));
     // A silhouette can cross a pixel beyond its stratum centres (a sliver of
     // the floor behind a box's edge, under a quarter of the pixel at aa 2,
     // read 3 × too dark): the rays through its corners see it.
     let corner_edge = !rule.corners.all_see(pixel, first.0);
-    if !corner_edge && within(share_cos(alpha)) {
-        out.push(one_point(scene, ts, camera, pixel, hits));
+    if !corner_edge && !texture_edge && within(share_cos(alpha)) {
+        out.push(one_point(scene, ts, camera, pixel, aa, hits));
         return true;
     }
     // The sub-samples disagree. Where the pixel straddles a silhouette or
@@ -497,8 +628,9 @@ fn pixel_points(
     // whose highlight varies by at most the share rule's contrast shares
     // one point; any other gentle curve past 5° has a point per sub-sample.
     let glint = alpha < GLINT_ALPHA;
-    let edge_or_spread =
-        corner_edge || hits.iter().any(|hh| hh.is_none_or(|q| q.0 != first.0 || q.2.dot(first.2) < refine_cos));
+    let edge_or_spread = corner_edge
+        || texture_edge
+        || hits.iter().any(|hh| hh.is_none_or(|q| q.0 != first.0 || q.2.dot(first.2) < refine_cos));
     let spread = if glint || edge_or_spread {
         Spread::Refine
     } else {
@@ -507,9 +639,53 @@ fn pixel_points(
     };
     let fine = refined_aa(aa);
     match spread {
-        Spread::Share => out.push(one_point(scene, ts, camera, pixel, hits)),
-        Spread::Refine if fine != aa => points_of(pixel, grid(fine), fine, out),
-        Spread::Refine | Spread::SubSamples => points_of(pixel, hits.iter().copied(), aa, out),
+        Spread::Share => out.push(one_point(scene, ts, camera, pixel, aa, hits)),
+        Spread::Refine if fine != aa => {
+            let finer: Vec<_> = grid(fine).collect();
+            points_of(camera.origin, pixel, &finer, fine, out);
+        }
+        Spread::Refine | Spread::SubSamples => points_of(camera.origin, pixel, hits, aa, out),
     }
     true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A hit on object 0 at `p` with normal `n`.
+    fn hit(p: Vec3, n: Vec3) -> Option<PrimaryHit> {
+        Some((0, p, n, n, [0.0; 2]))
+    }
+
+    /// On a flat mirror the mirror direction turns as the view does (a
+    /// reflection is an isometry): each cell's variance is the angle
+    /// between neighbouring rays squared over 12. Across a crease (a
+    /// neighbour's normal 90° away) an axis takes the other axis's step.
+    #[test]
+    fn a_flat_mirrors_footprint_is_the_views_step() {
+        let eye = Vec3::new(0.0, 2.0, 0.0);
+        let ps =
+            [Vec3::new(0.0, 0.0, 0.0), Vec3::new(0.1, 0.0, 0.0), Vec3::new(0.0, 0.0, 0.1), Vec3::new(0.1, 0.0, 0.1)];
+        let hits: Vec<_> = ps.iter().map(|&p| hit(p, Vec3::Y)).collect();
+        let f = footprints(eye, &hits, 2);
+        let angle = |a: Vec3, b: Vec3| (a - eye).normalize().angle_between((b - eye).normalize());
+        let want0 = 0.5 * (angle(ps[0], ps[1]).powi(2) + angle(ps[0], ps[2]).powi(2)) / 12.0;
+        assert!((f[0] - want0).abs() <= 1e-3 * want0, "{} vs {want0}", f[0]);
+        // Chords and angles agree to (angle)²/24 of the angle: 4e-4 here.
+        let mut creased = hits.clone();
+        creased[1] = hit(ps[1], Vec3::X);
+        let g = footprints(eye, &creased, 2);
+        let want = angle(ps[0], ps[2]).powi(2) / 12.0;
+        assert!((g[0] - want).abs() <= 1e-3 * want, "{} vs {want}", g[0]);
+        assert_eq!(footprints(eye, &[hit(ps[0], Vec3::Y)], 1), vec![0.0]);
+    }
+
+    /// Widening keeps μ/λ (a sharp lobe's energy) and adds the variances.
+    #[test]
+    fn widening_adds_variances_and_keeps_the_energy() {
+        let (l, m) = widen(1e4, 3.0, 1e-4);
+        assert!((1.0 / l - (1e-4 + 1e-4)).abs() < 1e-12 && (m / l - 3.0 / 1e4).abs() < 1e-12);
+        assert_eq!(widen(50.0, 2.0, 0.0), (50.0, 2.0));
+    }
 }

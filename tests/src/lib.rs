@@ -172,6 +172,7 @@ pub fn one_of_each() -> Vec<AnyArtifact> {
                 position: Vec3::ONE,
                 normal: Vec3::Y,
                 uv: [0.25, 0.5],
+                footprint: 0.0,
                 first_cell: 0,
                 cell_count: 2,
                 traced_own_map: false,
@@ -284,7 +285,8 @@ pub fn gradient(w: u32, h: u32) -> Image {
 }
 
 /// A posed test scene under the constant 16 × 8 map from `[[objects]]`
-/// TOML, where `PLANE`, `BOX` and `SUZANNE` stand for the fixture meshes.
+/// TOML, where `PLANE`, `BOX`, `SUZANNE` and `SPHERE` (the conventions'
+/// unit sphere) stand for the fixture meshes.
 pub fn scene_with(objects: &str) -> avis_pipeline::artifact::PosedScene {
     let dir = tempfile::tempdir().expect("temp dir");
     let m = |f: &str| fixtures().join("meshes").join(f).canonicalize().expect("fixture mesh").display().to_string();
@@ -292,7 +294,11 @@ pub fn scene_with(objects: &str) -> avis_pipeline::artifact::PosedScene {
     let text = format!(
         "[render]\nwidth = 8\nheight = 8\n[camera]\norigin = [0.0, 1.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n[environment]\npath = \"{}\"\n{}",
         env.display(),
-        objects.replace("PLANE", &m("plane.obj")).replace("BOX", &m("box.obj")).replace("SUZANNE", &m("suzanne.obj"))
+        objects
+            .replace("PLANE", &m("plane.obj"))
+            .replace("BOX", &m("box.obj"))
+            .replace("SUZANNE", &m("suzanne.obj"))
+            .replace("SPHERE", &m("../conventions/meshes/sphere.obj"))
     );
     std::fs::write(dir.path().join("s.toml"), text).expect("write scene");
     let scene = avis_pipeline::scene::load_scene(&dir.path().join("s.toml")).expect("valid test scene");

@@ -33,7 +33,16 @@ fn grid_samples(spacing: f32) -> SampleSet {
 }
 
 fn point(p: Vec3) -> ShadingPointIn {
-    ShadingPointIn { pixel: 0, weight: 1.0, object: 0, position: p, normal: Vec3::Y, geometric: Vec3::Y, uv: [0.0; 2] }
+    ShadingPointIn {
+        pixel: 0,
+        weight: 1.0,
+        object: 0,
+        position: p,
+        normal: Vec3::Y,
+        geometric: Vec3::Y,
+        uv: [0.0; 2],
+        footprint: 0.0,
+    }
 }
 
 const PARAMS: VisibilityParams = VisibilityParams { n_phi: 32, n_theta: 8, normal_tolerance_deg: 25.0 };
@@ -422,6 +431,60 @@ fn highlight_pixels_are_sampled_finer_and_weights_cover_the_pixel() {
     assert!(fine == 0 && edge > 10 && split > 10 && ok, "{fine} {edge} {split}");
     let (fine5, _, split5, ok) = count("scenes/glossy_studio.toml", 5.0);
     assert!(fine5 > 10 && split5 < split && ok, "{fine5} {split5}");
+}
+
+/// A texture edge inside a pixel refines it as a silhouette does: on
+/// corpus seed 13's floor at 192 × 144 (α a checker of 8 × 8 squares, 0.05 and 0.5, on
+/// a plane) every pixel whose 2 × 2 stratum centres fall in squares of
+/// both kinds, each a texel clear of the squares' edges, is traced at
+/// 4 × 4; every pixel whose centres fall in one square, clear of its edges
+/// (and whose corners see the floor), keeps its one point (the floor's
+/// albedo made constant). The squares are read from the texture
+/// coordinates alone, not from the material.
+#[test]
+fn a_texture_edge_inside_a_pixel_refines_it() {
+    use avis_stages::primary::{Corners, Sampling, hit_point, shading_points, sub_sample_direction};
+    use std::collections::BTreeMap;
+    let (mut posed, ts, camera) = posed_fixture("corpus/13/scene.toml", 192, 144);
+    // The floor's albedo (a gradient) made constant: α alone varies.
+    let floor = posed.objects[0].material as usize;
+    let avis_pipeline::artifact::Material::Avis { diffuse, .. } = &mut posed.materials[floor] else {
+        panic!("an avis material")
+    };
+    *diffuse = avis_pipeline::artifact::ColorParam::Constant([0.4; 3]);
+    let mut per: BTreeMap<u32, usize> = BTreeMap::new();
+    for p in shading_points(&posed, &ts, &camera, Sampling::edges(2), None) {
+        *per.entry(p.pixel).or_default() += 1;
+    }
+    let corners = Corners::trace(&posed, &ts, &camera);
+    // (square parity, whether a texel clear of its edges) of a uv.
+    let square = |uv: [f32; 2]| {
+        let (u, v) = (uv[0] * 8.0, uv[1] * 8.0);
+        let clear = [u, v].iter().all(|x| (x - x.round()).abs() > 8.0 / 64.0);
+        ((u.floor() + v.floor()).rem_euclid(2.0) as u8, clear)
+    };
+    let (mut straddle, mut inside) = (0, 0);
+    for pixel in 0..camera.width * camera.height {
+        let hits: Vec<_> =
+            (0..4).map(|k| hit_point(&posed, &ts, camera.origin, sub_sample_direction(&camera, pixel, k, 2))).collect();
+        if !hits.iter().all(|h| h.is_some_and(|h| h.0 == 0)) || !corners.all_see(pixel, 0) {
+            continue;
+        }
+        let squares: Vec<(u8, bool)> = hits.iter().map(|h| square(h.unwrap().4)).collect();
+        if !squares.iter().all(|s| s.1) {
+            continue;
+        }
+        let n = per[&pixel];
+        if squares.iter().any(|s| s.0 != squares[0].0) {
+            assert_eq!(n, 16, "pixel {pixel} straddles the checker: {n} points");
+            straddle += 1;
+        } else {
+            assert_eq!(n, 1, "pixel {pixel} lies in one square: {n} points");
+            inside += 1;
+        }
+    }
+    println!("{straddle} pixels straddle a square's edge, {inside} lie inside one");
+    assert!(straddle > 20 && inside > 100, "{straddle} straddle, {inside} inside");
 }
 
 /// The highlight rule (`highlight_contrast`): under a constant sky it

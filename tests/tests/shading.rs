@@ -134,6 +134,12 @@ fn two_lobes() -> LightingSg {
 }
 
 /// A 1×1 camera looking straight down at the plane's centre.
+/// The conventions' constant 16 × 8 map (radiance 1), the background of the synthetic scenes.
+fn constant_map() -> avis_pipeline::artifact::EnvironmentMap {
+    let bytes = std::fs::read(avis_tests::fixtures().join("conventions/env/constant_16x8.exr")).unwrap();
+    avis_pipeline::scene::load_environment(&bytes, "constant_16x8.exr").unwrap()
+}
+
 fn camera_down() -> Camera {
     Camera::look_at(Vec3::new(0.0, 2.0, 0.01), Vec3::ZERO, Vec3::Y, 1.0, 1, 1).unwrap()
 }
@@ -149,6 +155,7 @@ fn one_point(cells: Vec<Cell>) -> ShadingVisibility {
             position: Vec3::ZERO,
             normal: Vec3::Y,
             uv: [0.5, 0.5],
+            footprint: 0.0,
             first_cell: 0,
             cell_count: cells.len() as u32,
             traced_own_map: false,
@@ -160,11 +167,7 @@ fn one_point(cells: Vec<Cell>) -> ShadingVisibility {
 #[test]
 fn a_fully_occluded_hemisphere_is_black_and_an_open_one_matches_the_reference() {
     let scene = glossy_plane();
-    let env = avis_pipeline::scene::load_environment(
-        &std::fs::read(avis_tests::fixtures().join("conventions/env/constant_16x8.exr")).unwrap(),
-        "constant_16x8.exr",
-    )
-    .unwrap();
+    let env = constant_map();
     let lighting = two_lobes();
     let table = fit_table(&BrdfFitParams::default());
     let camera = camera_down();
@@ -601,8 +604,7 @@ fn refined_pixels_keep_the_box_filter_whole() {
     let scene = avis_tests::scene_with(
         "[materials.w]\ndiffuse = 1.0\n[[objects]]\nmesh = \"SUZANNE\"\nmaterial = \"w\"\n[[objects]]\nmesh = \"BOX\"\nmaterial = \"w\"\ntranslate = [0.6, -0.3, -0.5]\nscale = 0.5\n",
     );
-    let bytes = std::fs::read(avis_tests::fixtures().join("conventions/env/constant_16x8.exr")).unwrap();
-    let environment = avis_pipeline::scene::load_environment(&bytes, "constant_16x8.exr").unwrap();
+    let environment = constant_map();
     let lighting = LightingSg {
         lobes: vec![SgLobe { axis: Vec3::Y, sharpness: 1e-4, amplitude: [1.0; 3] }],
         source_width: 16,
@@ -639,6 +641,74 @@ fn refined_pixels_keep_the_box_filter_whole() {
         counts.push((pts.points.len(), refined));
     }
     assert!(counts[1].1 > counts[0].1, "{counts:?}");
+}
+
+/// A glint smaller than a sub-sample is integrated over its pixel: a
+/// near-mirror sphere (α 0.01) mirrors a light of λ = 2·10⁴ (0.4° wide)
+/// toward the camera at 48 × 36. Shaded at aa 2 (its pixels refined to
+/// 4 × 4), each point's lobes widened by its footprint, the image is held
+/// against the same shading at aa 16 (256 sub-samples a pixel, widened by
+/// footprints 64 × smaller, the brute force): over the glint's pixels (the
+/// brute force above 10 × the sphere's median) the relative RMSE must be at
+/// most 0.4 × what the same points read unwidened (measured 0.142 against
+/// 0.658), and the glint's energy (their sum) within 5 % of the brute
+/// force's (measured +1.7 %, unwidened +8.0 %).
+#[test]
+fn a_glint_smaller_than_a_sub_sample_is_integrated_over_its_pixel() {
+    use avis_stages::shading::cpu::unshadowed_points;
+    let scene = avis_tests::scene_with(
+        "[materials.m]\ndiffuse = 0.0\nspecular = 1.0\nalpha = 0.01\nfresnel = \"none\"\n[[objects]]\nmesh = \"SPHERE\"\nmaterial = \"m\"\n",
+    );
+    let environment = constant_map();
+    let eye = Vec3::new(0.3, 0.5, 3.0);
+    // The light sits where the sphere's point facing (eye + light) mirrors it to the eye.
+    let light = Vec3::new(-0.6, 0.7, 0.4).normalize();
+    let lighting = LightingSg::synthetic(vec![SgLobe { axis: light, sharpness: 2e4, amplitude: [1e4; 3] }]);
+    let camera = Camera::look_at(eye, Vec3::ZERO, Vec3::Y, 40.0, 48, 36).unwrap();
+    let table = avis_stages::svbrdf_sg_fit::embedded::table_for(&BrdfFitParams::default()).0.into_owned();
+    let ts = avis_stages::trace::TraceScene::build(&scene);
+    let own = FrameInputs {
+        scene: &scene,
+        camera: &camera,
+        environment: &environment,
+        lighting: &lighting,
+        brdf: Some(&table),
+        visibility: None,
+    };
+    let render = |aa: u32, widen: bool| {
+        let p = ShadingParams { aa, ..ShadingParams::default() };
+        let mut vis = unshadowed_points(&own, &ts, p.sampling());
+        if !widen {
+            vis.points.iter_mut().for_each(|q| q.footprint = 0.0);
+        }
+        shade(&FrameInputs { visibility: Some(&vis), ..own }, &p).0
+    };
+    let truth = render(16, true);
+    let mask = geometry_mask(&scene, &camera);
+    let lum = |p: &[f32; 3]| (p[0] + p[1] + p[2]) as f64;
+    let mut on_sphere: Vec<f64> = truth.pixels.iter().zip(&mask).filter(|m| *m.1).map(|(p, _)| lum(p)).collect();
+    on_sphere.sort_by(f64::total_cmp);
+    let median = on_sphere[on_sphere.len() / 2];
+    let glint: Vec<usize> =
+        (0..truth.pixels.len()).filter(|&i| mask[i] && lum(&truth.pixels[i]) > 10.0 * median).collect();
+    let error = |img: &Image| {
+        let sq: f64 = glint.iter().map(|&i| (lum(&img.pixels[i]) - lum(&truth.pixels[i])).powi(2)).sum();
+        let sum_t: f64 = glint.iter().map(|&i| lum(&truth.pixels[i])).sum();
+        let sum: f64 = glint.iter().map(|&i| lum(&img.pixels[i])).sum();
+        ((sq / glint.len() as f64).sqrt() / (sum_t / glint.len() as f64), sum / sum_t)
+    };
+    let (widened, unwidened) = (error(&render(2, true)), error(&render(2, false)));
+    println!(
+        "{} glint pixels: rel. RMSE {:.4} widened, {:.4} unwidened; energy {:.4} / {:.4} of the brute force's",
+        glint.len(),
+        widened.0,
+        unwidened.0,
+        widened.1,
+        unwidened.1
+    );
+    assert!(glint.len() >= 2, "{} glint pixels", glint.len());
+    assert!(widened.0 <= 0.4 * unwidened.0, "widened {:.4}, unwidened {:.4}", widened.0, unwidened.0);
+    assert!((widened.1 - 1.0).abs() <= 0.05, "energy {:.4} of the brute force's", widened.1);
 }
 
 /// The work a flat face's points share (the interpolation's per-map node

@@ -61,6 +61,7 @@ fn interpolated_field(cx: &mut ViewCtx<'_>, p: &avis_pipeline::artifact::Shading
         normal: p.normal,
         geometric: p.normal,
         uv: p.uv,
+        footprint: p.footprint,
     };
     let field = blend::field(&index, samples, ssdf, &ts, &sp, (beta as f32).to_radians());
     let frame = PointFrame::new(p.normal);

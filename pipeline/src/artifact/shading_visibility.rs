@@ -57,6 +57,11 @@ pub struct ShadingPoint {
     pub normal: Vec3,
     /// Texture coordinates (the pixel-centre hit's when the pixel shares one point).
     pub uv: [f32; 2],
+    /// The variance per axis (rad²) of the mirror direction over the part
+    /// of the pixel the point stands for: the shading widens its glossy
+    /// lobes by it (0: a point of its own, not widened).
+    #[serde(default)]
+    pub footprint: f32,
     /// First cell in [`ShadingVisibility::cells`].
     pub first_cell: u32,
     /// Number of cells.

@@ -586,6 +586,7 @@ mod tests {
             normal: Vec3::Y,
             geometric: Vec3::Y,
             uv: [0.0; 2],
+            footprint: 0.0,
         };
         let r = 2.0;
         let (t, b) = onb(Vec3::Y);

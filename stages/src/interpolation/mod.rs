@@ -202,7 +202,8 @@ impl Stage for Interpolation {
     //     the point-to-sample segments by the watertight test over the CWBVH.
     // 15: the lighting bound's texel by the polynomial atan2 (its cones 1e-5 rad wider).
     // 16: a pixel whose corner rays see another object or none is refined.
-    const VERSION: u32 = 16;
+    // 17: a pixel whose sub-samples' materials differ is refined; each point's mirror-direction footprint.
+    const VERSION: u32 = 17;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

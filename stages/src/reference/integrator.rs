@@ -231,6 +231,8 @@ impl Ctx<'_> {
                     normal: ns,
                     geometric: ng,
                     uv,
+                    // A path is one point of the pixel: nothing to widen.
+                    footprint: 0.0,
                 };
                 Some(crate::interpolation::blend::field(index, samples, ssdf, &self.ts, &sp, self.beta.to_radians()))
             }

@@ -216,6 +216,11 @@ pub fn point_setup_into(
         && params.rho_s.iter().any(|&s| s > 0.0)
     {
         t.world_lobes_into(&params, n, wo, &mut buffers.lobes, &mut buffers.brdf);
+        // Over the point's share of its pixel the mirror direction spreads: the
+        // lobes are that spread's convolution (`primary::footprints`).
+        for (sg, _) in &mut buffers.brdf {
+            (sg.lambda, sg.mu) = crate::primary::widen(sg.lambda, sg.mu, sp.footprint as f64);
+        }
     }
     Some((n, kd))
 }

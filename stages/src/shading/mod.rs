@@ -149,7 +149,8 @@ impl Stage for Shading {
     // 15: its own points refine a pixel whose corners see another object.
     // 16: the BRDF lookup leaves a massless lobe out of its slot's shape.
     // 17: past θo = 87° the lookup scales the last entry's lobes to the exact energy.
-    const VERSION: u32 = 17;
+    // 18: glossy lobes widened by the point's footprint; its own points refine texture edges.
+    const VERSION: u32 = 18;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
