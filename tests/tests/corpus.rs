@@ -80,22 +80,22 @@ fn render(case: &Case, preset: &str) -> ErrorMetrics {
 }
 
 /// `default`'s bounds over the corpus: what it reaches today (measured,
-/// 96 × 72: median 5.69 %, |bias| median 0.50 %; on scenes without a
-/// glint 1.05–12.66 %), with room for the reference's noise. Issue 31's
+/// 96 × 72: median 4.85 %, |bias| median 0.47 %; on scenes whose floor is
+/// under 5 % 1.05–7.40 %), with room for the reference's noise. Issue 31's
 /// goals (2 %, |bias| ≤ 0.5 % on every scene) are not met.
-const MEDIAN_BOUND: f64 = 0.06;
-const SCENE_BOUND: f64 = 0.12;
+const MEDIAN_BOUND: f64 = 0.052;
+const SCENE_BOUND: f64 = 0.10;
 const BIAS_BOUND: f64 = 0.04;
 const MEDIAN_BIAS_BOUND: f64 = 0.006;
 
 /// Scenes known to miss the bounds, with their own (rel. RMSE, |bias|) and why.
 const KNOWN: [(&str, f64, f64, &str); 1] = [(
     "19",
-    0.40,
+    0.23,
     0.065,
     "a glossy floor whose α is a checker (near-mirror squares) seen 7° above it: the SG BRDF \
      at α ≤ 0.03 and grazing θo (issue 31, item 3) darkens the sky's reflection by 8–11 % \
-     (36 %, bias −5.6 %)",
+     (19.8 %, bias −5.8 %)",
 )];
 
 /// The scene's floor: the exact integrand at `default`'s aa × aa primary
