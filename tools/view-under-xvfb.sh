@@ -16,14 +16,32 @@ cleanup() {
     rm -rf "$work"
 }
 trap cleanup EXIT
-# A free display number (Xvfb refuses one in use).
-for n in $(seq 91 199); do
-    [ -e "/tmp/.X$n-lock" ] || { display=":$n"; break; }
-done
-Xvfb "$display" -screen 0 1280x800x24 -nolisten tcp >"$work/xvfb.log" 2>&1 &
+# Xvfb picks a free display itself and writes its number to fd 3 once it
+# accepts connections (-displayfd), so neither a display left by another
+# server nor a slow start under load can race the view.
+Xvfb -displayfd 3 -screen 0 1280x800x24 -nolisten tcp 3>"$work/display" >"$work/xvfb.log" 2>&1 &
 xvfb=$!
-export DISPLAY="$display"
-for _ in $(seq 100); do xdotool getmouselocation >/dev/null 2>&1 && break; sleep 0.1; done
+for _ in $(seq 600); do
+    [ -s "$work/display" ] && break
+    kill -0 "$xvfb" 2>/dev/null || break
+    sleep 0.1
+done
+if [ ! -s "$work/display" ]; then
+    echo "view-under-xvfb: Xvfb did not start" >&2
+    cat "$work/xvfb.log" >&2
+    exit 1
+fi
+export DISPLAY=":$(tr -d '[:space:]' <"$work/display")"
+ready=""
+for _ in $(seq 300); do
+    xdotool getmouselocation >/dev/null 2>&1 && { ready=1; break; }
+    sleep 0.1
+done
+if [ -z "$ready" ]; then
+    echo "view-under-xvfb: Xvfb on $DISPLAY does not answer" >&2
+    cat "$work/xvfb.log" >&2
+    exit 1
+fi
 "$avis" view --quality draft --backend cpu >"$work/camera.toml" 2>"$work/view.err" &
 view=$!
 window=""
