@@ -377,6 +377,11 @@ pub fn shading_points_until(
     // the refined grid, its hits points of weight 1/(aa + 2)² and its
     // misses the environment on the same grid. glossy_studio at 96 × 72:
     // a fifth of the squared error over all pixels sat in such pixels.
+    // Where a ray through one of its corners sees an object, the object
+    // does reach into it, by a sliver the (aa + 2)² centres can still step
+    // over (a bright floor's far edge under an eighth of the pixel, corpus
+    // seed 03): it is traced at MAX_REFINED_AA², which resolves a sixty-
+    // fourth of it.
     let missed: Vec<bool> = rows.iter().flat_map(|(_, m)| m.iter().copied()).collect();
     let beside_a_hit = |pixel: u32| {
         let (x, y) = ((pixel % w) as i64, (pixel / w) as i64);
@@ -395,7 +400,8 @@ pub fn shading_points_until(
             let mut extra = Vec::new();
             if !stop() {
                 for pixel in row.filter(|&p| missed[p as usize] && beside_a_hit(p)) {
-                    grid_points(scene, ts, camera, pixel, fine, &mut extra);
+                    let n = if corners.any_sees(pixel) { MAX_REFINED_AA.max(fine) } else { fine };
+                    grid_points(scene, ts, camera, pixel, n, &mut extra);
                 }
             }
             merge_by_pixel(points, extra)
@@ -447,13 +453,21 @@ impl Corners {
         Corners { width: camera.width, objects }
     }
 
-    /// Whether all four corners of `pixel` see object `obj`.
-    pub fn all_see(&self, pixel: u32, obj: u32) -> bool {
+    /// Whether a corner of `pixel` sees an object.
+    pub fn any_sees(&self, pixel: u32) -> bool {
+        self.corners_of(pixel).iter().any(|c| c.is_some())
+    }
+
+    /// What the four corners of `pixel` see.
+    fn corners_of(&self, pixel: u32) -> [Option<u32>; 4] {
         let (x, y) = (pixel % self.width, pixel / self.width);
         let stride = self.width + 1;
-        [(x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1)]
-            .iter()
-            .all(|&(cx, cy)| self.objects[(cy * stride + cx) as usize] == Some(obj))
+        [(x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1)].map(|(cx, cy)| self.objects[(cy * stride + cx) as usize])
+    }
+
+    /// Whether all four corners of `pixel` see object `obj`.
+    pub fn all_see(&self, pixel: u32, obj: u32) -> bool {
+        self.corners_of(pixel).iter().all(|&c| c == Some(obj))
     }
 }
 

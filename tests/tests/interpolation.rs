@@ -386,8 +386,8 @@ fn cpu_and_gpu_interpolation_agree() {
 /// normals spread past 30°·α (a highlight that varies within the pixel),
 /// and where normals spread past `refine_spread_deg`; aa² elsewhere
 /// (a pixel refined inside one object because its corners see another is
-/// an edge, not counted as refined inside). Each pixel's points come from one grid (weights all 1, 1/aa² or
-/// 1/(aa + 2)²) and sum to at most 1 (less where sub-samples miss every
+/// an edge, not counted as refined inside). Each pixel's points come from one grid (weights all 1, 1/aa²,
+/// 1/(aa + 2)² or, beside a silhouette whose centres all miss, 1/64) and sum to at most 1 (less where sub-samples miss every
 /// object); a pixel refined inside one object sums to exactly 1.
 #[test]
 fn highlight_pixels_are_sampled_finer_and_weights_cover_the_pixel() {
@@ -408,7 +408,7 @@ fn highlight_pixels_are_sampled_finer_and_weights_cover_the_pixel() {
             e.3.push(p.object);
         }
         let one_grid = per.values().all(|(_, w, ws, _)| {
-            *w <= 1.0 + 1e-5 && [1.0, 0.25, 1.0 / 16.0].iter().any(|&g| ws.iter().all(|&x| x == g))
+            *w <= 1.0 + 1e-5 && [1.0, 0.25, 1.0 / 16.0, 1.0 / 64.0].iter().any(|&g| ws.iter().all(|&x| x == g))
         });
         let one_object = |objs: &[u32]| objs.iter().all(|&o| o == objs[0]);
         // Pixels whose corner rays see another object (or none) are refined as edges.
@@ -656,11 +656,12 @@ fn refused_without_the_lighting(
 }
 
 /// A pixel whose aa² stratum centres all miss beside one whose did not is
-/// traced again at (aa + 2)²: on glossy_studio (the floor's far edge,
-/// Suzanne's ears) such pixels get points, and the points' weights (the
-/// pixel's coverage they claim) come closer to its coverage by a 32 × 32
-/// grid of rays than the aa² centres' zero; no pixel far from every hit
-/// gets any.
+/// traced again at (aa + 2)², or at 8 × 8 where a ray through one of its
+/// corners sees an object: on glossy_studio (the floor's far edge,
+/// Suzanne's ears) such pixels get points, each from the grid its corners
+/// call for, and the points' weights (the pixel's coverage they claim)
+/// come closer to its coverage by a 32 × 32 grid of rays than the aa²
+/// centres' zero; no pixel far from every hit gets any.
 #[test]
 fn pixels_whose_centres_all_miss_beside_a_hit_are_refined() {
     use avis_stages::primary::{Sampling, hit_point, shading_points, sub_sample_direction};
@@ -685,6 +686,13 @@ fn pixels_whose_centres_all_miss_beside_a_hit_are_refined() {
             })
         })
     };
+    let corners = avis_stages::primary::Corners::trace(&posed, &ts, &camera);
+    for p in &pts {
+        if missed[p.pixel as usize] {
+            let want = if corners.any_sees(p.pixel) { 1.0 / 64.0 } else { 1.0 / 16.0 };
+            assert_eq!(p.weight, want, "pixel {}", p.pixel);
+        }
+    }
     let (mut refined, mut err_rule, mut err_centres) = (0, 0.0f64, 0.0f64);
     for p in 0..n {
         if !missed[p] {

@@ -203,7 +203,8 @@ impl Stage for Interpolation {
     // 15: the lighting bound's texel by the polynomial atan2 (its cones 1e-5 rad wider).
     // 16: a pixel whose corner rays see another object or none is refined.
     // 17: a pixel whose sub-samples' materials differ is refined; each point's mirror-direction footprint.
-    const VERSION: u32 = 17;
+    // 18: a pixel whose centres all miss but a corner ray hits is traced at MAX_REFINED_AA².
+    const VERSION: u32 = 18;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),
