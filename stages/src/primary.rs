@@ -610,12 +610,9 @@ fn pixel_points(
     hits: &mut Vec<Option<PrimaryHit>>,
     out: &mut Vec<ShadingPointIn>,
 ) -> bool {
-    let grid = |n: u32| {
-        (0..n * n).map(move |s| hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, s, n)))
-    };
     let (aa, refine_cos) = (rule.aa, rule.refine_cos);
     hits.clear();
-    hits.extend(grid(aa));
+    hits.extend((0..aa * aa).map(|s| hit_point(scene, ts, camera.origin, sub_sample_direction(camera, pixel, s, aa))));
     let Some(first) = hits.iter().flatten().next().copied() else {
         return false; // The environment alone (`shading::cpu::resolve`).
     };
@@ -654,10 +651,7 @@ fn pixel_points(
     let fine = refined_aa(aa);
     match spread {
         Spread::Share => out.push(one_point(scene, ts, camera, pixel, aa, hits)),
-        Spread::Refine if fine != aa => {
-            let finer: Vec<_> = grid(fine).collect();
-            points_of(camera.origin, pixel, &finer, fine, out);
-        }
+        Spread::Refine if fine != aa => grid_points(scene, ts, camera, pixel, fine, out),
         Spread::Refine | Spread::SubSamples => points_of(camera.origin, pixel, hits, aa, out),
     }
     true
