@@ -5,7 +5,9 @@
 use avis_pipeline::artifact::{BrdfParams, Fresnel};
 use avis_stages::brdf::specular_cos;
 use avis_stages::sg::{Weight, integrate};
-use avis_stages::svbrdf_sg_fit::{BrdfFitParams, BrdfLookup, fit::fit_entry, fit::fit_table, lobes_at};
+use avis_stages::svbrdf_sg_fit::{
+    BrdfFitParams, BrdfLookup, embedded::table_for, fit::fit_entry, fit::fit_table, lobes_at,
+};
 use glam::DVec3;
 use std::f64::consts::PI;
 
@@ -164,7 +166,8 @@ fn table_lookup_reproduces_grid_entries_and_stays_finite() {
 /// BRDF subtract light).
 #[test]
 fn default_table_is_within_ten_percent_for_alpha_from_005_and_theta_to_60() {
-    let table = fit_table(&BrdfFitParams::default());
+    // The shipped table (`embedded_tables_are_a_fresh_fit` holds it to a fresh fit).
+    let table = table_for(&BrdfFitParams::default()).0.into_owned();
     let mut worst = 0.0f64;
     for (a, &alpha) in table.alphas.iter().enumerate() {
         for (t, &theta) in table.theta_o.iter().enumerate() {
@@ -204,7 +207,7 @@ fn default_table_is_within_ten_percent_for_alpha_from_005_and_theta_to_60() {
 fn lookups_between_entries_stay_within_twelve_percent() {
     use avis_stages::svbrdf_sg_fit::fit::{lobes_error, midway_errors};
     let p = BrdfFitParams::default();
-    let table = fit_table(&p);
+    let table = table_for(&p).0.into_owned();
     for (a, &alpha) in table.alphas.iter().enumerate().step_by(5) {
         for (t, &theta) in table.theta_o.iter().enumerate().step_by(3) {
             let e = table.entry(a, t);
@@ -234,55 +237,65 @@ fn lookups_between_entries_stay_within_twelve_percent() {
     println!("worst relative L2 error midway between entries, α ≥ 0.05, θo ≤ 60°: {worst:.4}");
 }
 
-/// Anywhere inside a cell of every shipped table (a 5 × 5 scan inside each
-/// cell, α ≥ 0.05, every θo), the lookup's rel. L2 error of f·cos is at
-/// most the worst of the cell's four entries plus 0.25: what the blend adds
-/// to what the entries err (measured 0.19–0.20, at α ≥ 0.7, where broad
-/// lobes' λ runs toward 0 from one α entry to the next). When a slot's
-/// massless lobe (the horizon lobe at λ = 0 or 1e5, |a| ≈ 1e-3) still shaped
-/// the blend, the 32 × 24 table erred by 3.5 at α 0.2, θo 12°: fireflies
-/// on a smooth sphere at `high`.
+/// Anywhere in a cell of every shipped table (a 6 × 6 scan of each cell
+/// from its first corner, so the middles of its edges too, every α and
+/// θo), the lookup's rel. L2 error of f·cos is at most the worst of the
+/// cell's four entries plus 0.15 for α ≥ 0.05 (measured 0.03 / 0.10 / 0.04
+/// on the M = 2, M = 4 and 32 × 24 tables) and plus 0.4 below (0.25 / 0.12 /
+/// 0.34, where the λ cap leaves the entries themselves 0.3–0.97 off):
+/// what the blend adds to what the entries err. Fitted entry by entry, with
+/// ln |a| blended, the blend added 0.20 at α ≥ 0.7 and 78 between the
+/// 32 × 24 table's α entries 0.00125 and 0.00156 at θo 0 (a near-mirror
+/// seen head-on); the joint fit (`svbrdf_sg_fit::joint`) fits the blend
+/// itself, and the blend takes each slot's mass over the hemisphere
+/// linearly. When a slot's massless lobe (the horizon lobe at λ = 0 or 1e5,
+/// |a| ≈ 1e-3) still shaped the blend, the 32 × 24 table erred by 3.5 at
+/// α 0.2, θo 12°: fireflies on a smooth sphere at `high`.
 #[test]
 fn lookups_anywhere_in_a_cell_add_little_to_its_entries_error() {
     use avis_stages::svbrdf_sg_fit::embedded::{EMBEDDED, embedded, embedded_params};
     use avis_stages::svbrdf_sg_fit::fit::lobes_error;
+    let mut failures = vec![];
     for k in 0..EMBEDDED.len() {
         let p = embedded_params(k);
         let table = embedded(&p).expect("a shipped table");
         let look = BrdfLookup::new(table);
         let (na, nt) = (table.alphas.len(), table.theta_o.len());
-        let mut worst: (f64, f64, f64, f64) = (0.0, 0.0, 0.0, 0.0);
+        // (excess, α, θo in degrees, rel. L2) for α ≥ 0.05 and below.
+        let mut worst = [(0.0f64, 0.0, 0.0, 0.0); 2];
         for a in 0..na - 1 {
-            if table.alphas[a] < 0.0499 {
-                continue;
-            }
             for t in 0..nt - 1 {
                 let corners = [(a, t), (a + 1, t), (a, t + 1), (a + 1, t + 1)];
                 let bound = corners.iter().map(|&(i, j)| table.entry(i, j).rel_l2_error as f64).fold(0.0, f64::max);
-                for i in 1..6 {
-                    for j in 1..6 {
+                for i in 0..6 {
+                    for j in 0..6 {
                         let (fa, ft) = (i as f64 / 6.0, j as f64 / 6.0);
                         let alpha = (table.alphas[a] as f64).powf(1.0 - fa) * (table.alphas[a + 1] as f64).powf(fa);
                         let theta = table.theta_o[t] as f64 * (1.0 - ft) + table.theta_o[t + 1] as f64 * ft;
                         let e = lobes_error(&look.lobes_at(alpha, theta), alpha, theta, p.samples, p.horizon_lobe);
-                        if e - bound > worst.0 {
-                            worst = (e - bound, alpha, theta.to_degrees(), e);
+                        let w = &mut worst[usize::from(alpha < 0.05)];
+                        if e - bound > w.0 {
+                            *w = (e - bound, alpha, theta.to_degrees(), e);
                         }
                     }
                 }
             }
         }
-        let (excess, alpha, deg, e) = worst;
-        println!(
-            "table {:?}: the lookup's largest excess over its cell's entries {excess:.4} (α {alpha:.3}, θo {deg:.1}°, rel. L2 {e:.4})",
-            EMBEDDED[k]
-        );
-        assert!(
-            excess <= 0.25,
-            "table {:?}: α {alpha:.4} θo {deg:.1}°: rel. L2 {e:.4}, {excess:.4} over its cell's entries",
-            EMBEDDED[k]
-        );
+        for ((excess, alpha, deg, e), (range, limit)) in worst.into_iter().zip([("α ≥ 0.05", 0.15), ("α < 0.05", 0.4)])
+        {
+            println!(
+                "table {:?}, {range}: the lookup's largest excess over its cell's entries {excess:.4} (α {alpha:.4}, θo {deg:.1}°, rel. L2 {e:.4})",
+                EMBEDDED[k]
+            );
+            if excess > limit {
+                failures.push(format!(
+                    "table {:?}: α {alpha:.4} θo {deg:.1}°: rel. L2 {e:.4}, {excess:.4} over its cell's entries (bound {limit})",
+                    EMBEDDED[k]
+                ));
+            }
+        }
     }
+    assert!(failures.is_empty(), "{failures:#?}");
 }
 
 /// Past the table's last θo (87°) a lookup keeps the 87° entry's lobes but

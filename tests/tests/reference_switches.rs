@@ -9,7 +9,7 @@ use avis_stages::distance_transform::cpu as dt;
 use avis_stages::reference::{Approximations, BrdfMode, LightingMode, ReferenceParams, VisibilityMode, render};
 use avis_stages::sg_lighting_fit::{LightingFitParams, fit_environment};
 use avis_stages::spatial_sampling::{SamplingParams, level_one};
-use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_table};
+use avis_stages::svbrdf_sg_fit::{BrdfFitParams, embedded::table_for};
 use avis_stages::visibility_maps::{VisibilityParams, cpu};
 use avis_tests::fixtures;
 
@@ -23,7 +23,8 @@ fn each_switch_measures_one_stage() {
     let posed = pose(&scene.asset, 0.0);
     let camera = scene.camera_at(0);
     let lighting = fit_environment(&scene.environment, &LightingFitParams::with_lobes(64));
-    let table = fit_table(&BrdfFitParams::default());
+    // The shipped table (`embedded_tables_are_a_fresh_fit` holds it to a fresh fit).
+    let table = table_for(&BrdfFitParams::default()).0.into_owned();
     let samples = level_one(
         &posed,
         &SamplingParams {

@@ -16,7 +16,7 @@ use avis_stages::sg::integrate;
 use avis_stages::shading::ShadingParams;
 use avis_stages::shading::cells::{PointFrame, cell_quadrature_max_error, nodes_for, occluded_integral};
 use avis_stages::shading::cpu::{FrameInputs, shade};
-use avis_stages::svbrdf_sg_fit::{BrdfFitParams, fit::fit_table};
+use avis_stages::svbrdf_sg_fit::{BrdfFitParams, embedded::table_for};
 use glam::{DVec3, Vec3};
 use std::f64::consts::{FRAC_PI_2, TAU};
 
@@ -169,7 +169,8 @@ fn a_fully_occluded_hemisphere_is_black_and_an_open_one_matches_the_reference() 
     let scene = glossy_plane();
     let env = constant_map();
     let lighting = two_lobes();
-    let table = fit_table(&BrdfFitParams::default());
+    // The shipped table (`embedded_tables_are_a_fresh_fit` holds it to a fresh fit).
+    let table = table_for(&BrdfFitParams::default()).0.into_owned();
     let camera = camera_down();
     let all_occluded: Vec<Cell> = (0..36)
         .map(|k| {
@@ -665,7 +666,7 @@ fn a_glint_smaller_than_a_sub_sample_is_integrated_over_its_pixel() {
     let light = Vec3::new(-0.6, 0.7, 0.4).normalize();
     let lighting = LightingSg::synthetic(vec![SgLobe { axis: light, sharpness: 2e4, amplitude: [1e4; 3] }]);
     let camera = Camera::look_at(eye, Vec3::ZERO, Vec3::Y, 40.0, 48, 36).unwrap();
-    let table = avis_stages::svbrdf_sg_fit::embedded::table_for(&BrdfFitParams::default()).0.into_owned();
+    let table = table_for(&BrdfFitParams::default()).0.into_owned();
     let ts = avis_stages::trace::TraceScene::build(&scene);
     let own = FrameInputs {
         scene: &scene,

@@ -151,7 +151,8 @@ impl Stage for Shading {
     // 17: past θo = 87° the lookup scales the last entry's lobes to the exact energy.
     // 18: glossy lobes widened by the point's footprint; its own points refine texture edges.
     // 19: its own points: a pixel whose centres all miss but a corner ray hits is traced at MAX_REFINED_AA².
-    const VERSION: u32 = 19;
+    // 20: the BRDF lookup blends each slot's mass over the hemisphere linearly.
+    const VERSION: u32 = 20;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -31,19 +31,19 @@ use glam::DVec3;
 use rayon::prelude::*;
 use std::f64::consts::FRAC_PI_2;
 
-struct Quadrature {
-    dirs: Vec<DVec3>,
-    weights: Vec<f64>,
+pub(super) struct Quadrature {
+    pub(super) dirs: Vec<DVec3>,
+    pub(super) weights: Vec<f64>,
     /// √weights, which the residuals use.
-    sqrt_weights: Vec<f64>,
-    target: Vec<f64>,
+    pub(super) sqrt_weights: Vec<f64>,
+    pub(super) target: Vec<f64>,
     /// ∫ f·cos dω over the points: the energy every fit must keep.
-    energy: f64,
+    pub(super) energy: f64,
     /// Weight of the energy residual: √(Σ w t²) · ENERGY_WEIGHT / energy, so
     /// a relative energy error ε costs like a relative L2 error of ENERGY_WEIGHT·ε.
-    energy_scale: f64,
+    pub(super) energy_scale: f64,
     /// Where the horizon lobe is and how large it may be.
-    layout: Layout,
+    pub(super) layout: Layout,
 }
 
 /// How much an energy error weighs against the shape error (see [`Quadrature::energy_scale`]).
@@ -56,7 +56,7 @@ fn ggx_pdf(wi: DVec3, wo: DVec3, alpha: f64) -> f64 {
     if oh <= 0.0 || h.z <= 0.0 { 0.0 } else { ggx_d(h.z, alpha) * h.z / (4.0 * oh) }
 }
 
-fn quadrature(alpha: f64, theta_o: f64, n: u32, horizon: bool) -> Quadrature {
+pub(super) fn quadrature(alpha: f64, theta_o: f64, n: u32, horizon: bool) -> Quadrature {
     let wo = DVec3::new(theta_o.sin(), 0.0, theta_o.cos());
     let mut q = Quadrature {
         dirs: vec![],
@@ -116,7 +116,7 @@ const MAX_LN_AMPLITUDE: f64 = 30.0;
 
 /// How the parameter vector is laid out.
 #[derive(Clone, Copy)]
-struct Layout {
+pub(super) struct Layout {
     /// Whether the last lobe is the negative horizon lobe.
     horizon: bool,
     /// ln of the largest sphere integral |a| · 2π(1 − e^(−2λ))/λ the horizon
@@ -133,13 +133,13 @@ const HORIZON_MASS: f64 = 8.0;
 
 /// One lobe decoded from its three parameters: (β, ln λ, ln |a|) for a
 /// positive lobe, (β, ln λ, ln of its sphere integral) for the horizon lobe.
-struct Decoded {
-    axis: DVec3,
+pub(super) struct Decoded {
+    pub(super) axis: DVec3,
     /// ∂axis/∂β.
     d_axis: DVec3,
-    lambda: f64,
+    pub(super) lambda: f64,
     /// Signed amplitude.
-    amplitude: f64,
+    pub(super) amplitude: f64,
     /// ∂ln|a|/∂ln λ: 0, or for the horizon lobe −∂ln S/∂ln λ = 1 − 2λ/(e^(2λ) − 1).
     d_ln_amplitude: f64,
     beta_free: bool,
@@ -178,7 +178,7 @@ fn decode(params: &[f64], k: usize, layout: Layout) -> Decoded {
 }
 
 /// Every lobe of `params`, decoded once.
-fn decode_all(params: &[f64], layout: Layout) -> Vec<Decoded> {
+pub(super) fn decode_all(params: &[f64], layout: Layout) -> Vec<Decoded> {
     (0..params.len() / 3).map(|k| decode(params, k, layout)).collect()
 }
 
@@ -188,7 +188,7 @@ fn model(lobes: &[Decoded], w: DVec3) -> f64 {
 
 /// The model's energy over the upper hemisphere, from the hemisphere table
 /// (its per-row lookup: the shading's reads agree within the table's bound).
-fn model_energy(params: &[f64], layout: Layout) -> f64 {
+pub(super) fn model_energy(params: &[f64], layout: Layout) -> f64 {
     decode_all(params, layout)
         .iter()
         .map(|l| l.amplitude * hemisphere_integral_per_row(l.lambda, l.axis.z, Weight::Flat))
@@ -198,7 +198,7 @@ fn model_energy(params: &[f64], layout: Layout) -> f64 {
 /// How much more a negative model value costs than a positive error of the
 /// same size: the horizon lobe may cancel the positive lobes' tails, not
 /// subtract light (f·cos stays ≥ −1 % of its peak; `tests/tests/brdf_fit.rs`).
-const NEGATIVE_WEIGHT: f64 = 10.0;
+pub(super) const NEGATIVE_WEIGHT: f64 = 10.0;
 
 /// The model at the quadrature points for one parameter vector: each
 /// lobe's Gaussian factor exp(−λ|ω − p|²/2) per point (lobe-major), and
@@ -393,6 +393,63 @@ fn levenberg_marquardt(q: &Quadrature, mut p: Vec<f64>, iterations: usize) -> (V
     (p, c)
 }
 
+/// Levenberg–Marquardt on residuals `f` whose Jacobian is taken by forward
+/// differences (step 1e-6 in each parameter: β, ln λ and ln |a| are all of
+/// order one), from `p` for at most `iterations` steps: the parameters and
+/// their cost. For objectives whose residuals go through a blend that has
+/// no analytic Jacobian ([`super::joint`]).
+pub(super) fn lm_numeric(f: &dyn Fn(&[f64]) -> Vec<f64>, mut p: Vec<f64>, iterations: usize) -> (Vec<f64>, f64) {
+    const STEP: f64 = 1e-6;
+    let n = p.len();
+    let mut r = f(&p);
+    let mut c = cost(&r);
+    let mut mu = 1e-3;
+    for _ in 0..iterations {
+        let jac: Vec<Vec<f64>> = (0..n)
+            .map(|j| {
+                let mut x = p.clone();
+                x[j] += STEP;
+                f(&x).iter().zip(&r).map(|(a, b)| (a - b) / STEP).collect()
+            })
+            .collect();
+        let mut jtj = vec![0.0; n * n];
+        let mut jtr = vec![0.0; n];
+        for i in 0..n {
+            for j in 0..=i {
+                let v = dot(&jac[i], &jac[j]);
+                jtj[i * n + j] = v;
+                jtj[j * n + i] = v;
+            }
+            jtr[i] = -dot(&jac[i], &r);
+        }
+        let mut improved = false;
+        let floor = 1e-8 * (0..n).map(|i| jtj[i * n + i]).fold(1e-300, f64::max);
+        for _ in 0..12 {
+            let mut a = jtj.clone();
+            for i in 0..n {
+                a[i * n + i] += mu * jtj[i * n + i].max(floor);
+            }
+            let Some(step) = solve(a, jtr.clone(), n) else { break };
+            let trial: Vec<f64> = p.iter().zip(&step).map(|(x, s)| x + s).collect();
+            let rt = f(&trial);
+            let ct = cost(&rt);
+            if ct.is_finite() && ct < c {
+                p = trial;
+                r = rt;
+                improved = c - ct > 1e-8 * c;
+                c = ct;
+                mu = (mu * 0.3).max(1e-9);
+                break;
+            }
+            mu *= 10.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    (p, c)
+}
+
 /// Splits of λ and of the peak value for M lobes at the first θo of an α,
 /// then (with `horizon_ln_mass`) the horizon lobe at −n, λ = 2, with that ln
 /// of its sphere integral.
@@ -528,16 +585,18 @@ pub const CONTINUITY_SLACK: f64 = 1.2;
 /// with rows fitted independently, the best start taken and the positive
 /// lobes sorted by λ, the lookup midway between M = 4 entries erred by up
 /// to 0.53 (mean 0.057 for α ≥ 0.05, θo ≤ 60°) where the entries themselves
-/// err at most 0.078; kept on one branch, 0.110 (mean 0.031). Sequential
-/// (each entry's starts in parallel), which is slower than rows in
-/// parallel but paid once, since the presets' tables ship
-/// ([`super::embedded`]).
+/// err at most 0.078; kept on one branch, 0.110 (mean 0.031). The branch
+/// is then refined for the lookup itself ([`super::joint::refine`]: 0.103,
+/// and at most 0.056 where α 0.79 read 0.223). Sequential (each entry's
+/// starts in parallel), which is slower than rows in parallel but paid
+/// once, since the presets' tables ship ([`super::embedded`]).
 pub fn fit_table(p: &BrdfFitParams) -> BrdfSgTable {
     let (alphas, thetas) = grids(p);
     let m = p.lobes as usize;
     crate::sg::hemisphere::warm_tables();
     let mut entries = Vec::with_capacity(alphas.len() * thetas.len());
     let mut prev_row: Option<Vec<Vec<f64>>> = None;
+    let mut all: Vec<Vec<f64>> = Vec::with_capacity(alphas.len() * thetas.len());
     for (i, &alpha) in alphas.iter().enumerate() {
         let alpha = alpha as f64;
         let mut row: Vec<Vec<f64>> = Vec::with_capacity(thetas.len());
@@ -554,11 +613,15 @@ pub fn fit_table(p: &BrdfFitParams) -> BrdfSgTable {
             let pick = (1..fits.len()).rev().find(|&k| fits[k].1 <= CONTINUITY_SLACK * best).unwrap_or_else(|| {
                 fits.iter().enumerate().min_by(|a, b| a.1.1.total_cmp(&b.1.1)).map(|(k, _)| k).expect("one start")
             });
-            let params = fits[pick].0.clone();
-            entries.push(entry(&q, &params));
-            row.push(params);
+            row.push(fits[pick].0.clone());
         }
+        all.extend(row.iter().cloned());
         prev_row = Some(row);
+    }
+    super::joint::refine(p, &alphas, &thetas, &mut all);
+    for (k, params) in all.iter().enumerate() {
+        let q = quadrature(alphas[k / thetas.len()] as f64, thetas[k % thetas.len()] as f64, p.samples, p.horizon_lobe);
+        entries.push(entry(&q, params));
     }
     let lobes_per_entry = p.lobes + u32::from(p.horizon_lobe);
     BrdfSgTable { lobes_per_entry, alphas, theta_o: thetas, entries }

@@ -13,16 +13,19 @@
 //! Each entry records the relative L2 error of f·cos and the error of its
 //! energy, which is then made exact by scaling the amplitudes.
 //!
-//! Lookup interpolates each lobe's (axis angle, ln λ, ln |amplitude|)
-//! bilinearly in (ln α, θo) and keeps the blended energy of the four
-//! entries. That blend is a fit only where a slot holds the same lobe in
-//! all four entries, so the table is fitted by continuation in α and θo and
-//! the lobes keep their slots ([`fit::fit_table`]; the horizon lobe last):
+//! Lookup interpolates each lobe's axis angle and ln λ bilinearly in
+//! (ln α, θo), and its mass over the hemisphere linearly, so it keeps the
+//! blended energy of the four entries. That blend is a fit only where a
+//! slot holds the same lobe in all four entries, so the table is fitted by
+//! continuation in α and θo, the lobes keep their slots
+//! ([`fit::fit_table`]; the horizon lobe last), and the entries are then
+//! refined for the lookup between them ([`joint`]):
 //! `avis fit-brdf` reports the error midway between entries beside the
 //! entries' own.
 
 pub mod embedded;
 pub mod fit;
+pub mod joint;
 
 use crate::sg::{Sg, Weight, hemisphere_integral_per_row};
 use avis_pipeline::artifact::{BrdfLobe, BrdfParams, BrdfSgTable, Fresnel};
@@ -92,7 +95,8 @@ impl Stage for SvbrdfSgFit {
     type Output = BrdfSgTable;
     const NAME: &'static str = "svbrdf_sg_fit";
     // 3: continuation in α and θo, lobes kept in their slots (lookups between entries).
-    const VERSION: u32 = 3;
+    // 4: the entries refined jointly for the lookup between them.
+    const VERSION: u32 = 4;
     const INPUTS: &'static [Slot] = &[];
 
     fn run_cpu(p: &BrdfFitParams, _inputs: &Inputs<'_>, ctx: &RunContext) -> Result<BrdfSgTable, StageError> {
@@ -164,27 +168,31 @@ pub struct BrdfLookup<'a> {
 }
 
 /// A stored lobe as [`BrdfLookup::lobes_at`] blends it: its axis angle from
-/// +Z toward +X, ln λ (λ at least 1e-6), ln |a| (|a| at least 1e-30), the
-/// sign of a and its mass |a| ∫_S² G dω.
+/// +Z toward +X, ln λ (λ at least 1e-6), the sign of a and its mass
+/// |a| ∫_H² G dω over the upper hemisphere, where the shading sees it (the
+/// fit may park a massive negative lobe under the horizon, where it does
+/// nothing).
 #[derive(Clone, Copy, Debug)]
-struct LobeCoords {
+pub(crate) struct LobeCoords {
     beta: f64,
     ln_lambda: f64,
-    ln_amplitude: f64,
     negative: bool,
     mass: f64,
 }
 
 impl LobeCoords {
     fn of(l: &BrdfLobe) -> Self {
-        let lambda = (l.sharpness as f64).max(1e-6);
+        Self::of_f64((l.axis.x as f64).atan2(l.axis.z as f64), l.sharpness as f64, l.amplitude as f64)
+    }
+
+    /// The coordinates of the lobe at angle `beta` with λ `lambda` and signed amplitude `amplitude`.
+    pub(crate) fn of_f64(beta: f64, lambda: f64, amplitude: f64) -> Self {
+        let lambda = lambda.max(1e-6);
         LobeCoords {
-            beta: (l.axis.x as f64).atan2(l.axis.z as f64),
+            beta,
             ln_lambda: lambda.ln(),
-            ln_amplitude: (l.amplitude.abs() as f64).max(1e-30).ln(),
-            negative: l.amplitude < 0.0,
-            // 2π/λ (1 − e^(−2λ)), written so that it tends to 4π as λ → 0.
-            mass: l.amplitude.abs() as f64 * 2.0 * std::f64::consts::PI * (-(-2.0 * lambda).exp_m1()) / lambda,
+            negative: amplitude < 0.0,
+            mass: amplitude.abs() * hemisphere_integral_per_row(lambda, beta.cos(), Weight::Flat),
         }
     }
 }
@@ -227,15 +235,13 @@ impl<'a> BrdfLookup<'a> {
     /// The table's lobes at (α, θo), in the local frame (n = +Z, ωo in the
     /// x–z plane with x ≥ 0), for ρs = 1 and S = 1.
     ///
-    /// Each slot interpolates its (axis angle, ln λ, ln |a|) bilinearly (the
-    /// first two with a massless corner's weight taken away); a
-    /// slot's sign is the same in every entry (positive lobes, then the
-    /// negative horizon lobe), and its angles are unwrapped against the first
-    /// corner's (the horizon lobe sits near β = ±π). The amplitudes are then
-    /// scaled so that the lobes' energy is the bilinear blend of the four
-    /// entries' (exact) energies: where the fit changes how it uses its lobes
-    /// between two entries (at α ≤ 0.0016 several lobes merge on the λ cap),
-    /// blending ln |a| of unrelated lobes would otherwise lose energy in between.
+    /// Each slot interpolates its axis angle and ln λ bilinearly (with a
+    /// massless corner's weight taken away) and its mass over the hemisphere
+    /// linearly (`blend`); a slot's sign is the same in every entry
+    /// (positive lobes, then the negative horizon lobe), and its angles are
+    /// unwrapped against the first corner's (the horizon lobe sits near
+    /// β = ±π). The lobes' energy is then the bilinear blend of the four
+    /// entries' (exact) energies.
     pub fn lobes_at(&self, alpha: f64, theta_o: f64) -> Vec<BrdfLobe> {
         let mut lobes = Vec::new();
         self.lobes_into(alpha, theta_o, &mut lobes);
@@ -262,48 +268,9 @@ impl<'a> BrdfLookup<'a> {
                 }
             }
         }
-        let corners = &corners[..count];
         lobes.clear();
-        lobes.extend((0..m).map(|k| {
-            let first = &corners[0].0[k];
-            let (beta0, sign) = (first.beta, if first.negative { -1.0 } else { 1.0 });
-            // The lobe's shape (axis, λ) is blended with each corner's weight,
-            // scaled down where its mass there is under [`MASSLESS`] of the
-            // slot's heaviest: a lobe the fit left with no mass in one entry
-            // (its λ and axis then arbitrary: the horizon lobe at λ = 0 or
-            // 1e5 with |a| ≈ 1e-3) has no say in its shape between entries.
-            // Blending that λ once made a broad negative lobe that cancelled
-            // the positive ones' energy, and the rescale below then
-            // multiplied every lobe by hundreds (fireflies on an α = 0.2
-            // sphere with the 32 × 24 table).
-            let heaviest = corners.iter().map(|(c, _, _)| c[k].mass).fold(0.0, f64::max);
-            let say = |l: &LobeCoords| if heaviest > 0.0 { (l.mass / (MASSLESS * heaviest)).min(1.0) } else { 1.0 };
-            let total: f64 = corners.iter().map(|(c, _, w)| w * say(&c[k])).sum();
-            let (mut beta, mut ln_l, mut ln_a) = (0.0, 0.0, 0.0);
-            for (coords, _, w) in corners {
-                let l = &coords[k];
-                let turn = l.beta - beta0;
-                let u = w * say(l) / total;
-                beta += u * (beta0 + turn - std::f64::consts::TAU * (turn / std::f64::consts::TAU).round());
-                ln_l += u * l.ln_lambda;
-                ln_a += w * l.ln_amplitude;
-            }
-            BrdfLobe {
-                axis: glam::Vec3::new(beta.sin() as f32, 0.0, beta.cos() as f32),
-                sharpness: ln_l.exp() as f32,
-                amplitude: (sign * ln_a.exp()) as f32,
-            }
-        }));
-        if corners.len() > 1 {
-            let want: f64 = corners.iter().map(|(_, e, w)| w * e).sum();
-            let got = energy(lobes);
-            if got > 0.0 && want > 0.0 {
-                let s = (want / got) as f32;
-                for l in lobes.iter_mut() {
-                    l.amplitude *= s;
-                }
-            }
-        }
+        let (blended, n) = blend(&corners[..count], m);
+        lobes.extend(blended[..n].iter().map(Blended::stored));
         if theta_o > THETA_O_MAX {
             let s = self.grazing_scale(alpha, theta_o) as f32;
             for l in lobes.iter_mut() {
@@ -374,6 +341,87 @@ impl<'a> BrdfLookup<'a> {
         }
     }
 }
+
+/// A blended lobe in f64 (the joint fit differentiates through the blend
+/// by differences, which f32 lobes would drown): axis angle β from +Z
+/// toward +X, λ and the signed amplitude.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Blended {
+    pub beta: f64,
+    pub lambda: f64,
+    pub amplitude: f64,
+}
+
+impl Blended {
+    /// The lobe as a table stores it.
+    fn stored(&self) -> BrdfLobe {
+        BrdfLobe {
+            axis: glam::Vec3::new(self.beta.sin() as f32, 0.0, self.beta.cos() as f32),
+            sharpness: self.lambda as f32,
+            amplitude: self.amplitude as f32,
+        }
+    }
+}
+
+/// The lookup's blend of `m` slots over `corners` ((coordinates of the
+/// lobes, energy, weight), weights summing to 1): what
+/// [`BrdfLookup::lobes_at`] returns inside the table, and what the joint
+/// fit ([`joint`]) fits through.
+///
+/// Each slot's shape (axis angle, ln λ) is blended with each corner's
+/// weight, scaled down where its mass there is under [`MASSLESS`] of the
+/// slot's heaviest, and its mass over the hemisphere is blended linearly;
+/// the amplitude is the mass over the blended shape's hemisphere integral.
+/// So the blend is continuous, reproduces each entry, and its energy is the
+/// blend of the corners' (their masses add with their signs): the lookup
+/// never rescales by more than the hemisphere table's error. A lobe the fit
+/// left with no mass in one entry (its λ and axis then arbitrary: the
+/// horizon lobe at λ = 0 or 1e5 with |a| ≈ 1e-3, or parked under the
+/// horizon) has no say in its shape between entries. Blending such a
+/// lobe's λ once made a broad negative lobe that cancelled the positive
+/// ones' energy, and a rescale then multiplied every lobe by hundreds
+/// (fireflies on an α = 0.2 sphere with the 32 × 24 table); blending ln |a|
+/// of a horizon lobe parked under the horizon at one corner (|a| 1e5) and
+/// broad at the next made lookups err by 40 at α 0.006, θo 86°.
+pub(crate) fn blend(corners: &[(&[LobeCoords], f64, f64)], m: usize) -> ([Blended; MAX_SLOTS], usize) {
+    let mut out = [Blended { beta: 0.0, lambda: 0.0, amplitude: 0.0 }; MAX_SLOTS];
+    let lobes = &mut out[..m];
+    let mut got = 0.0;
+    for (k, slot) in lobes.iter_mut().enumerate() {
+        let first = &corners[0].0[k];
+        let (beta0, sign) = (first.beta, if first.negative { -1.0 } else { 1.0 });
+        let heaviest = corners.iter().map(|(c, _, _)| c[k].mass).fold(0.0, f64::max);
+        let say = |l: &LobeCoords| if heaviest > 0.0 { (l.mass / (MASSLESS * heaviest)).min(1.0) } else { 1.0 };
+        let total: f64 = corners.iter().map(|(c, _, w)| w * say(&c[k])).sum();
+        let (mut beta, mut ln_l, mut mass) = (0.0, 0.0, 0.0);
+        for (coords, _, w) in corners {
+            let l = &coords[k];
+            let turn = l.beta - beta0;
+            let u = w * say(l) / total;
+            beta += u * (beta0 + turn - std::f64::consts::TAU * (turn / std::f64::consts::TAU).round());
+            ln_l += u * l.ln_lambda;
+            mass += w * l.mass;
+        }
+        let lambda = ln_l.exp();
+        let h = hemisphere_integral_per_row(lambda, beta.cos(), Weight::Flat);
+        let amplitude = if h > 1e-300 { sign * mass / h } else { 0.0 };
+        got += sign * mass;
+        *slot = Blended { beta, lambda, amplitude };
+    }
+    if corners.len() > 1 {
+        let want: f64 = corners.iter().map(|(_, e, w)| w * e).sum();
+        if got > 0.0 && want > 0.0 {
+            let s = want / got;
+            for l in lobes.iter_mut() {
+                l.amplitude *= s;
+            }
+        }
+    }
+    (out, m)
+}
+
+/// The most slots an entry has: four positive lobes (`brdf_lobes`' range) and the horizon lobe.
+pub(crate) const MAX_SLOTS: usize = 5;
 
 /// [`BrdfLookup::lobes_at`] for a one-off lookup (prepares the table each call).
 pub fn lobes_at(table: &BrdfSgTable, alpha: f64, theta_o: f64) -> Vec<BrdfLobe> {
