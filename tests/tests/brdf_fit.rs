@@ -298,6 +298,39 @@ fn lookups_anywhere_in_a_cell_add_little_to_its_entries_error() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
+/// Between entries a lookup keeps the exact energy ∫ f·cos dω: at a point
+/// off the entries and off the finer energy grid (`ENERGY_STEPS`) of every
+/// cell of the default table with α ≥ 0.05 (below, the independent
+/// quadrature is slow), within 0.5 % of the adaptive quadrature of the
+/// exact lobe (measured +0.33 %, α 0.12, θo 84°). The blend of the four entries
+/// energies alone read up to 2.3 % too dark (α 0.025, θo 83°).
+#[test]
+fn lookups_between_entries_keep_the_exact_energy() {
+    use avis_stages::svbrdf_sg_fit::embedded::{EMBEDDED, embedded, embedded_params};
+    let mut worst = (0.0f64, 0.0, 0.0);
+    for k in (0..EMBEDDED.len()).filter(|&k| EMBEDDED[k] == (4, 16, 12)) {
+        let table = embedded(&embedded_params(k)).expect("a shipped table");
+        let look = BrdfLookup::new(table);
+        for a in 0..table.alphas.len() - 1 {
+            if table.alphas[a] < 0.05 {
+                continue;
+            }
+            for t in 0..table.theta_o.len() - 1 {
+                let (fa, ft) = (0.37, 0.61);
+                let alpha = (table.alphas[a] as f64).powf(1.0 - fa) * (table.alphas[a + 1] as f64).powf(fa);
+                let theta = table.theta_o[t] as f64 * (1.0 - ft) + table.theta_o[t + 1] as f64 * ft;
+                let r = fitted_energy(&look.lobes_at(alpha, theta)) / exact_energy(alpha, theta) - 1.0;
+                if r.abs() > worst.0.abs() {
+                    worst = (r, alpha, theta.to_degrees());
+                }
+            }
+        }
+    }
+    let (r, alpha, deg) = worst;
+    println!("the lookup's worst energy error between entries: {:+.3} % (α {alpha:.4}, θo {deg:.1}°)", 100.0 * r);
+    assert!(r.abs() < 0.005, "α {alpha:.4} θo {deg:.1}°: energy off by {:+.3} %", 100.0 * r);
+}
+
 /// Past the table's last θo (87°) a lookup keeps the 87° entry's lobes but
 /// scales their energy to the exact lobe's (`GRAZING_DEG`): against the
 /// adaptive quadrature of the exact GGX f·cos, within 2 % up to 89.9°

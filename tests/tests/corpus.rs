@@ -80,10 +80,10 @@ fn render(case: &Case, preset: &str) -> ErrorMetrics {
 }
 
 /// `default`'s bounds over the corpus: what it reaches today (measured,
-/// 96 × 72: median 4.64 %, |bias| median 0.49 %; on scenes whose floor is
-/// under 5 % 1.06–3.31 %), with room for the reference's noise. Issue 31's
+/// 96 × 72: median 4.39 %, |bias| median 0.44 %; on scenes whose floor is
+/// under 5 % 1.05–3.30 %), with room for the reference's noise. Issue 31's
 /// goals (2 %, |bias| ≤ 0.5 % on every scene) are not met.
-const MEDIAN_BOUND: f64 = 0.050;
+const MEDIAN_BOUND: f64 = 0.048;
 const SCENE_BOUND: f64 = 0.10;
 const BIAS_BOUND: f64 = 0.04;
 const MEDIAN_BIAS_BOUND: f64 = 0.006;
@@ -95,7 +95,7 @@ const KNOWN: [(&str, f64, f64, &str); 1] = [(
     0.065,
     "a glossy floor whose α is a checker (near-mirror squares) seen 7° above it: the SG BRDF \
      at α ≤ 0.03 and grazing θo (issue 31, item 3) darkens the sky's reflection by 8–11 % \
-     (18.9 %, bias −4.7 %)",
+     (18.8 %, bias −4.3 %)",
 )];
 
 /// The scene's floor: the exact integrand at `default`'s aa × aa primary

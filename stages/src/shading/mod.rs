@@ -152,7 +152,8 @@ impl Stage for Shading {
     // 18: glossy lobes widened by the point's footprint; its own points refine texture edges.
     // 19: its own points: a pixel whose centres all miss but a corner ray hits is traced at MAX_REFINED_AA².
     // 20: the BRDF lookup blends each slot's mass over the hemisphere linearly.
-    const VERSION: u32 = 20;
+    // 21: between entries the lookup keeps the exact energy (its finer energy grid).
+    const VERSION: u32 = 21;
     const INPUTS: &'static [Slot] = &[
         Slot::required("scene", ArtifactKind::PosedScene),
         Slot::required("camera", ArtifactKind::Camera),

@@ -87,6 +87,15 @@ pub const GRAZING_DEG: [f64; 5] = [87.0, 88.0, 89.0, 89.5, 89.8];
 /// Quadrature points per axis of those energies (the fit's default).
 const GRAZING_SAMPLES: u32 = 32;
 
+/// Steps per cell, in ln α and in θo, of the grid on which a lookup knows
+/// the exact energy ∫ f·cos dω between entries. The blend of the four
+/// entries' exact energies errs by up to −1.6 % between α entries (α 0.5,
+/// θo 8°) and −2.3 % between θo entries (α 0.025, θo 83°) on the 16 × 12
+/// table, always too dark at its worst; interpolating on a grid of a
+/// quarter of a cell's steps takes that to the bound
+/// `tests/tests/brdf_fit.rs` holds.
+pub const ENERGY_STEPS: usize = 4;
+
 /// The stage (no inputs: the table depends on its params only).
 pub struct SvbrdfSgFit;
 
@@ -165,6 +174,11 @@ pub struct BrdfLookup<'a> {
     /// lookup made for a few points (the inspector's, per repaint) pays
     /// nothing for it.
     grazing: Vec<std::sync::OnceLock<[f64; GRAZING_DEG.len()]>>,
+    /// Per α interval, the exact energy on its [`ENERGY_STEPS`]-finer grid
+    /// ((S + 1) α rows × ((nθ − 1) S + 1) θo), computed at the first lookup
+    /// inside the interval (225 quadratures for the 16 × 12 table) for the
+    /// reason of `grazing`.
+    fine: Vec<std::sync::OnceLock<Vec<f64>>>,
 }
 
 /// A stored lobe as [`BrdfLookup::lobes_at`] blends it: its axis angle from
@@ -206,7 +220,46 @@ impl<'a> BrdfLookup<'a> {
             energies: table.entries.iter().map(|e| energy(&e.lobes)).collect(),
             coords: table.entries.iter().map(|e| e.lobes.iter().map(LobeCoords::of).collect()).collect(),
             grazing: table.alphas.iter().map(|_| std::sync::OnceLock::new()).collect(),
+            fine: table.alphas.iter().skip(1).map(|_| std::sync::OnceLock::new()).collect(),
         }
+    }
+
+    /// The exact energy at fractions (`fa`, `ft`) of the cell (`ia`, `it`),
+    /// interpolated bilinearly on the interval's finer grid, over the
+    /// bilinear blend of its values at the cell's corners.
+    fn fine_energy(&self, ia: usize, fa: f64, it: usize, ft: f64) -> f64 {
+        let table = self.table;
+        let nt = table.theta_o.len();
+        let columns = (nt - 1) * ENERGY_STEPS + 1;
+        let grid = self.fine[ia].get_or_init(|| {
+            use rayon::prelude::*;
+            let (l0, l1) = (self.ln_alphas[ia] as f64, self.ln_alphas[ia + 1] as f64);
+            (0..(ENERGY_STEPS + 1) * columns)
+                .into_par_iter()
+                .map(|k| {
+                    let (row, col) = (k / columns, k % columns);
+                    let alpha = (l0 + (l1 - l0) * row as f64 / ENERGY_STEPS as f64).exp();
+                    let (j, l) =
+                        ((col / ENERGY_STEPS).min(nt - 2), col - (col / ENERGY_STEPS).min(nt - 2) * ENERGY_STEPS);
+                    let (t0, t1) = (table.theta_o[j] as f64, table.theta_o[j + 1] as f64);
+                    fit::exact_energy(alpha, t0 + (t1 - t0) * l as f64 / ENERGY_STEPS as f64, GRAZING_SAMPLES)
+                })
+                .collect()
+        });
+        let steps = ENERGY_STEPS as f64;
+        let (x, y) = (fa * steps, (it as f64 + ft) * steps);
+        let (r, c) = ((x.floor() as usize).min(ENERGY_STEPS - 1), (y.floor() as usize).min(columns - 2));
+        let (u, v) = (x - r as f64, y - c as f64);
+        let at = |r: usize, c: usize| grid[r * columns + c];
+        let fine = (at(r, c) * (1.0 - v) + at(r, c + 1) * v) * (1.0 - u)
+            + (at(r + 1, c) * (1.0 - v) + at(r + 1, c + 1) * v) * u;
+        // Over the same grid's bilinear blend of the cell's corners: a
+        // ratio, so that a table fitted on another quadrature keeps its
+        // entries' energies and only the shape between them changes.
+        let (c0, c1) = (it * ENERGY_STEPS, (it + 1) * ENERGY_STEPS);
+        let coarse = (at(0, c0) * (1.0 - ft) + at(0, c1) * ft) * (1.0 - fa)
+            + (at(ENERGY_STEPS, c0) * (1.0 - ft) + at(ENERGY_STEPS, c1) * ft) * fa;
+        if coarse > 0.0 { fine / coarse } else { 1.0 }
     }
 
     /// The exact energy at (α, θo ≥ [`THETA_O_MAX`]) over the last θo entry's.
@@ -269,7 +322,14 @@ impl<'a> BrdfLookup<'a> {
             }
         }
         lobes.clear();
-        let (blended, n) = blend(&corners[..count], m);
+        let (mut blended, n) = blend(&corners[..count], m);
+        if count > 1 {
+            // The blend keeps the blend of the corners' energies; the finer grid knows the exact shape between them.
+            let ratio = self.fine_energy(ia, fa, it, ft);
+            for l in &mut blended[..n] {
+                l.amplitude *= ratio;
+            }
+        }
         lobes.extend(blended[..n].iter().map(Blended::stored));
         if theta_o > THETA_O_MAX {
             let s = self.grazing_scale(alpha, theta_o) as f32;
