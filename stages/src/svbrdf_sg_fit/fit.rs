@@ -345,47 +345,69 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
+/// The normal equations JᵀJ (n × n, row-major) and −Jᵀr of a Jacobian
+/// given per parameter (`jac[i]` over the residuals).
+fn normal_equations(jac: &[Vec<f64>], r: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let n = jac.len();
+    let mut jtj = vec![0.0; n * n];
+    let mut jtr = vec![0.0; n];
+    for i in 0..n {
+        for j in 0..=i {
+            let v = dot(&jac[i], &jac[j]);
+            jtj[i * n + j] = v;
+            jtj[j * n + i] = v;
+        }
+        jtr[i] = -dot(&jac[i], r);
+    }
+    (jtj, jtr)
+}
+
+/// One Levenberg–Marquardt step from `p` (cost `c`, damping `mu`): raises
+/// the damping until a step lowers the cost (at most 12 tries) and returns
+/// the step's parameters, what `eval` made of them and their cost, or None.
+/// Marquardt's scaling is floored so a parameter the residuals barely see
+/// (a faint lobe's) cannot take unbounded steps.
+fn damped_step<E>(
+    p: &[f64],
+    (jtj, jtr): (&[f64], &[f64]),
+    c: f64,
+    mu: &mut f64,
+    eval: impl Fn(&[f64]) -> (E, f64),
+) -> Option<(Vec<f64>, E, f64)> {
+    let n = p.len();
+    let floor = 1e-8 * (0..n).map(|i| jtj[i * n + i]).fold(1e-300, f64::max);
+    for _ in 0..12 {
+        let mut a = jtj.to_vec();
+        for i in 0..n {
+            a[i * n + i] += *mu * jtj[i * n + i].max(floor);
+        }
+        let step = solve(a, jtr.to_vec(), n)?;
+        let trial: Vec<f64> = p.iter().zip(&step).map(|(x, s)| x + s).collect();
+        let (e, ct) = eval(&trial);
+        if ct.is_finite() && ct < c {
+            *mu = (*mu * 0.3).max(1e-9);
+            return Some((trial, e, ct));
+        }
+        *mu *= 10.0;
+    }
+    None
+}
+
 /// The parameters and their cost.
 fn levenberg_marquardt(q: &Quadrature, mut p: Vec<f64>, iterations: usize) -> (Vec<f64>, f64) {
-    let n = p.len();
     let mut eval = residuals(q, &p);
     let mut c = cost(&eval.r);
     let mut mu = 1e-3;
     for _ in 0..iterations {
-        let jac = jacobian(q, &p, &eval);
-        let mut jtj = vec![0.0; n * n];
-        let mut jtr = vec![0.0; n];
-        for i in 0..n {
-            for j in 0..=i {
-                let v = dot(&jac[i], &jac[j]);
-                jtj[i * n + j] = v;
-                jtj[j * n + i] = v;
-            }
-            jtr[i] = -dot(&jac[i], &eval.r);
-        }
-        let mut improved = false;
-        // Marquardt's scaling, floored so a parameter the residuals barely
-        // see (a faint lobe's) cannot take unbounded steps.
-        let floor = 1e-8 * (0..n).map(|i| jtj[i * n + i]).fold(1e-300, f64::max);
-        for _ in 0..12 {
-            let mut a = jtj.clone();
-            for i in 0..n {
-                a[i * n + i] += mu * jtj[i * n + i].max(floor);
-            }
-            let Some(step) = solve(a, jtr.clone(), n) else { break };
-            let trial: Vec<f64> = p.iter().zip(&step).map(|(x, s)| x + s).collect();
-            let et = residuals(q, &trial);
-            let ct = cost(&et.r);
-            if ct.is_finite() && ct < c {
-                p = trial;
-                eval = et;
-                improved = c - ct > 1e-10 * c;
-                c = ct;
-                mu = (mu * 0.3).max(1e-9);
-                break;
-            }
-            mu *= 10.0;
-        }
+        let (jtj, jtr) = normal_equations(&jacobian(q, &p, &eval), &eval.r);
+        let step = damped_step(&p, (&jtj, &jtr), c, &mut mu, |x| {
+            let e = residuals(q, x);
+            let ct = cost(&e.r);
+            (e, ct)
+        });
+        let Some((trial, et, ct)) = step else { break };
+        let improved = c - ct > 1e-10 * c;
+        (p, eval, c) = (trial, et, ct);
         if !improved {
             break;
         }
@@ -412,37 +434,15 @@ pub(super) fn lm_numeric(f: &dyn Fn(&[f64]) -> Vec<f64>, mut p: Vec<f64>, iterat
                 f(&x).iter().zip(&r).map(|(a, b)| (a - b) / STEP).collect()
             })
             .collect();
-        let mut jtj = vec![0.0; n * n];
-        let mut jtr = vec![0.0; n];
-        for i in 0..n {
-            for j in 0..=i {
-                let v = dot(&jac[i], &jac[j]);
-                jtj[i * n + j] = v;
-                jtj[j * n + i] = v;
-            }
-            jtr[i] = -dot(&jac[i], &r);
-        }
-        let mut improved = false;
-        let floor = 1e-8 * (0..n).map(|i| jtj[i * n + i]).fold(1e-300, f64::max);
-        for _ in 0..12 {
-            let mut a = jtj.clone();
-            for i in 0..n {
-                a[i * n + i] += mu * jtj[i * n + i].max(floor);
-            }
-            let Some(step) = solve(a, jtr.clone(), n) else { break };
-            let trial: Vec<f64> = p.iter().zip(&step).map(|(x, s)| x + s).collect();
-            let rt = f(&trial);
+        let (jtj, jtr) = normal_equations(&jac, &r);
+        let step = damped_step(&p, (&jtj, &jtr), c, &mut mu, |x| {
+            let rt = f(x);
             let ct = cost(&rt);
-            if ct.is_finite() && ct < c {
-                p = trial;
-                r = rt;
-                improved = c - ct > 1e-8 * c;
-                c = ct;
-                mu = (mu * 0.3).max(1e-9);
-                break;
-            }
-            mu *= 10.0;
-        }
+            (rt, ct)
+        });
+        let Some((trial, rt, ct)) = step else { break };
+        let improved = c - ct > 1e-8 * c;
+        (p, r, c) = (trial, rt, ct);
         if !improved {
             break;
         }
