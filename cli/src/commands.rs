@@ -617,9 +617,14 @@ pub fn export(file: &Path, to: ExportArg, output: Option<&Path>, quiet: bool) ->
 /// `avis fit-env`.
 pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, quiet: bool) -> Result<ExitCode> {
     use avis_pipeline::artifact::LightingSg;
-    use avis_stages::sg_lighting_fit::{LightingFitParams, fit_lobes, with_errors};
+    use avis_stages::sg_lighting_fit::{LightingFitParams, error::Probes, fit_lobes, with_errors};
     let bytes = std::fs::read(map).with_context(|| format!("{}", map.display()))?;
     let env = avis_pipeline::scene::load_environment(&bytes, &map.display().to_string())?;
+    // The map's prefiltered probes, once for every L; every row's fit
+    // time counts them, as a stage's run does.
+    let start = std::time::Instant::now();
+    let probes = Probes::of(&env);
+    let probe_secs = start.elapsed().as_secs_f64();
     if table {
         say!(
             "| map | L | raw rel. L2 | cosine-prefiltered | gloss-prefiltered | cosine, with the residual | gloss, with the residual | λ min | λ max | fit (s) | errors and residual (s) |"
@@ -632,10 +637,11 @@ pub fn fit_env(map: &Path, lobes: &[u32], output: Option<&Path>, table: bool, qu
         }
         let start = std::time::Instant::now();
         let fitted = fit_lobes(&env, &LightingFitParams::with_lobes(l));
-        let secs = start.elapsed().as_secs_f64();
-        let (fit, corrected) = with_errors(&env, fitted, true);
+        let fit_secs = start.elapsed().as_secs_f64();
+        let (fit, corrected) = with_errors(&env, &probes, fitted, true);
         let corrected = corrected.expect("the residual was asked for");
-        let err_secs = start.elapsed().as_secs_f64() - secs;
+        let err_secs = start.elapsed().as_secs_f64() - fit_secs;
+        let secs = fit_secs + probe_secs;
         let (lmin, lmax) =
             fit.lobes.iter().fold((f32::INFINITY, 0.0f32), |(a, b), l| (a.min(l.sharpness), b.max(l.sharpness)));
         let name = map.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();

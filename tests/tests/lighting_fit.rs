@@ -194,7 +194,7 @@ fn hard_maps_stay_finite() {
 /// L = 16 where the lobes miss the most.
 #[test]
 fn the_residual_lights_every_map_right() {
-    use avis_stages::sg_lighting_fit::{fit_lobes, with_errors};
+    use avis_stages::sg_lighting_fit::{error::Probes, fit_lobes, with_errors};
     let mut maps: Vec<std::path::PathBuf> =
         ["city.hdr", "park.hdr", "studio.hdr"].iter().map(|m| fixtures().join("env").join(m)).collect();
     let mut corpus: Vec<_> =
@@ -205,7 +205,8 @@ fn the_residual_lights_every_map_right() {
     for path in maps {
         let name = path.file_name().unwrap().to_string_lossy().to_string();
         let map = load_environment(&std::fs::read(&path).unwrap(), &name).unwrap();
-        let (fit, with) = with_errors(&map, fit_lobes(&map, &LightingFitParams::with_lobes(16)), true);
+        let probes = Probes::of(&map);
+        let (fit, with) = with_errors(&map, &probes, fit_lobes(&map, &LightingFitParams::with_lobes(16)), true);
         let with = with.expect("the residual was asked for");
         println!(
             "{name}: cosine {:.4} → {:.4}, gloss {:.4} → {:.4}",
@@ -214,4 +215,46 @@ fn the_residual_lights_every_map_right() {
         assert!(with.cosine < 0.01, "{name}: cosine-prefiltered {} with the residual", with.cosine);
         assert!(with.gloss < 0.08, "{name}: gloss-prefiltered {} with the residual", with.gloss);
     }
+}
+
+/// A one-texel sun inside a glow that rises around it (sunrise.hdr's: a
+/// sun of 1 083 in one texel, 4.2 at 1.4°, 7.7 at 3.5°) gets its own lobe
+/// holding the sun's power above the glow, and the glow is left to the
+/// smooth lobes: the window ends at the lowest ring of the sun's own
+/// fall-off. (The window used to grow while the ring stayed above 1e-3
+/// of the peak, into the glow, so the sun was not extracted at all and a
+/// smooth fit of 16 lobes left the cosine-prefiltered map 25 % off.)
+#[test]
+fn a_sun_in_a_glowing_sky_gets_its_own_lobe() {
+    let sun = DVec3::new(0.3, 0.2, -0.9).normalize();
+    let w = 512u32;
+    let probe = synthetic(w, |_| [0.0; 3]);
+    // The texel whose centre is nearest the sun holds it.
+    let (mut best, mut at) = (f64::INFINITY, (0, 0));
+    for j in 0..w / 2 {
+        for i in 0..w {
+            let d = probe.texel_direction(i, j).as_dvec3();
+            if angle(d, sun) < best {
+                best = angle(d, sun);
+                at = (i, j);
+            }
+        }
+    }
+    let sun_dir = probe.texel_direction(at.0, at.1).as_dvec3();
+    let glow = |d: DVec3| {
+        let deg = angle(d, sun_dir).to_degrees();
+        1.0 + 6.0 * (-((deg - 5.0) / 4.0).powi(2)).exp()
+    };
+    let mut map = synthetic(w, |d| [glow(d) as f32; 3]);
+    let excess = 2000.0f32;
+    let k = (at.1 * w + at.0) as usize;
+    map.texels[k] = map.texels[k].map(|v| v + excess);
+    let power = excess as f64 * map.texel_solid_angle(at.1);
+    let fit = fit_environment(&map, &LightingFitParams::with_lobes(16));
+    let lobe = fit.lobes.iter().find(|l| l.sharpness >= 1e4).expect("a sharp lobe for the sun");
+    let off = angle(lobe_axis(lobe), sun_dir).to_degrees();
+    assert!(off < 0.5, "the sun's lobe is {off}° off");
+    let got = lobe.amplitude[0] as f64 * sphere_integral(lobe.sharpness as f64);
+    assert!((got - power).abs() < 0.03 * power, "the sun's lobe holds {got}, the sun {power}");
+    assert!(fit.rel_l2_error_cosine < 0.01, "cosine-prefiltered {}", fit.rel_l2_error_cosine);
 }

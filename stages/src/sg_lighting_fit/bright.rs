@@ -12,6 +12,12 @@ pub use avis_pipeline::artifact::image::luminance;
 pub const MIN_ENERGY_SHARE: f64 = 0.02;
 /// ... and peak at this many times the map's median luminance.
 pub const MIN_PEAK_OVER_MEDIAN: f64 = 50.0;
+/// A ring this far down from the peak (above the background) is in the
+/// source's tail: from there a rising profile is the surroundings, not the
+/// source once it rises to [`RISE`] × the lowest ring.
+pub const TAIL: f64 = 0.05;
+/// See [`TAIL`].
+pub const RISE: f64 = 1.5;
 /// Largest window radius around a source (radians, 10°).
 pub const MAX_WINDOW: f64 = 0.1745;
 
@@ -39,6 +45,7 @@ pub fn extract(map: &EnvironmentMap, max_sources: usize) -> (Vec<SgLobe>, Enviro
         let (peak_idx, &peak) =
             cur.iter().enumerate().fold((0, &f64::NEG_INFINITY), |b, x| if *x.1 > *b.1 { x } else { b });
         if peak.is_nan() || peak <= MIN_PEAK_OVER_MEDIAN * median.max(1e-12) || total <= 0.0 {
+            tracing::debug!(peak, median, "no bright source: the peak is under the threshold");
             break;
         }
         let dir_of = |k: usize| {
@@ -51,19 +58,35 @@ pub fn extract(map: &EnvironmentMap, max_sources: usize) -> (Vec<SgLobe>, Enviro
         // Local background: median of the ring between 1 and 1.5 × the largest window.
         let far: Vec<f64> = near.iter().filter(|t| angle(t) > MAX_WINDOW).map(|t| cur[t.index]).collect();
         let bg_guess = median_of(far).unwrap_or(median);
-        // Grow the window annulus by annulus until the mean falls to 1e-3 of the peak above background.
+        // Grow the window annulus by annulus until the mean falls to 1e-3 of
+        // the peak above background, or until, in the source's tail (under
+        // TAIL of the peak), a ring rises to RISE × the lowest so far
+        // (above background): a sun in a lit sky (sunrise: 1 083 in one
+        // texel, 4.2 at 1.4°, 7.7 at 3.5° where the clouds glow) ends at the
+        // lowest ring of its own fall-off, and the glow around it is left to
+        // the smooth fit. A ring's noise (studio's light: 52 then 55 on its
+        // way down to 3) is not a rise.
         let mut radius = 2.0 * texel_angle;
+        let mut lowest = (f64::INFINITY, radius);
         while radius < MAX_WINDOW {
             let ring: Vec<f64> =
                 near.iter().filter(|t| (angle(t) - radius).abs() < 0.5 * texel_angle).map(|t| cur[t.index]).collect();
-            let mean = if ring.is_empty() { 0.0 } else { ring.iter().sum::<f64>() / ring.len() as f64 };
-            if mean < bg_guess + 1e-3 * (peak - bg_guess) {
+            let mean = if ring.is_empty() { 0.0 } else { ring.iter().sum::<f64>() / ring.len() as f64 } - bg_guess;
+            if mean < 1e-3 * (peak - bg_guess) {
                 break;
+            }
+            if lowest.0 < TAIL * (peak - bg_guess) && mean > RISE * lowest.0 {
+                radius = lowest.1;
+                break;
+            }
+            if mean < lowest.0 {
+                lowest = (mean, radius);
             }
             radius += texel_angle;
         }
         if radius >= MAX_WINDOW {
             // Still bright 10° out: a bright region (a sky around the sun), not a small source.
+            tracing::debug!(peak, bg_guess, "no bright source: still bright 10° out");
             break;
         }
         let window: Vec<&Texel> = near.iter().filter(|t| angle(t) <= radius + texel_angle).collect();
@@ -88,6 +111,7 @@ pub fn extract(map: &EnvironmentMap, max_sources: usize) -> (Vec<SgLobe>, Enviro
         let share = luminance(power.map(|x| x as f32)) / total;
         let solid: f64 = window.iter().map(|t| t.omega).sum();
         if weight <= 0.0 || share < MIN_ENERGY_SHARE || solid > 0.05 * 4.0 * std::f64::consts::PI {
+            tracing::debug!(share, solid, radius_deg = radius.to_degrees(), "no bright source: too faint or too wide");
             break;
         }
         let axis = centroid.normalize();

@@ -260,23 +260,94 @@ pub fn reconstruct(map: &EnvironmentMap, lobes: &[SgLobe]) -> Vec<[f64; 3]> {
 
 /// Evaluates the three errors of `lobes` against `map`.
 pub fn fit_errors(map: &EnvironmentMap, lobes: &[SgLobe]) -> FitErrors {
-    errors(map, lobes, &reconstruct(map, lobes), None).0
+    errors(map, &Probes::of(map), lobes, &reconstruct(map, lobes), None).0
 }
 
-/// The three errors of `lobes` against `map` from their reconstruction
-/// `recon` ([`reconstruct`]) and, given their prefiltered `residual`, the
-/// errors of the lighting the shading's unshadowed terms see: the lobes
-/// plus the residual (E_Δ for the cosine, ∫ G_g · m_Δ for the gloss kernel
-/// G_g; the raw error the lobes'). The map's own prefilters are summed once
-/// for both.
+/// A map's cosine- and gloss-prefiltered radiance at the probe normals
+/// (32 × 16 texel centres), summed over its full-resolution texels once,
+/// for every lobe set judged against it: at 128 × 64 a sun's energy would
+/// sit up to half a texel (1.4°) from where it is, and a 10° gloss kernel
+/// changes by ~40 % over that.
+pub struct Probes {
+    normals: Vec<(DVec3, f64)>,
+    maps: Vec<Prefiltered>,
+}
+
+impl Probes {
+    /// The probes of `map`.
+    pub fn of(map: &EnvironmentMap) -> Self {
+        let probe = EnvironmentMap {
+            width: PROBE.0,
+            height: PROBE.1,
+            texels: vec![],
+            source: String::new(),
+            clamped_texels: 0,
+        };
+        let normals: Vec<(DVec3, f64)> = (0..PROBE.1)
+            .flat_map(|j| (0..PROBE.0).map(move |i| (i, j)))
+            .map(|(i, j)| (probe.texel_direction(i, j).as_dvec3(), probe.texel_solid_angle(j)))
+            .collect();
+        let maps = prefiltered_by_rows(map).unwrap_or_else(|| prefiltered_direct(map, &normals));
+        Probes { normals, maps }
+    }
+
+    /// The cosine- and gloss-prefiltered relative L2 errors of `lobes`
+    /// (and, given it, their prefiltered residual added), in closed form
+    /// per lobe and probe.
+    pub fn prefiltered_errors(
+        &self,
+        lobes: &[SgLobe],
+        residual: Option<&avis_pipeline::artifact::FitResidual>,
+    ) -> [f64; 2] {
+        crate::sg::hemisphere::warm_tables();
+        let lobes: Vec<_> = lobes.iter().map(lobe_f64).collect();
+        let sg_cosine = |n: DVec3| {
+            let mut s = match residual {
+                Some(r) => r.irradiance(n.as_vec3()).map(|x| x as f64),
+                None => [0.0; 3],
+            };
+            for (p, l, mu) in &lobes {
+                let hi = hemisphere_integral_per_row(*l, n.dot(*p), Weight::Cosine);
+                for c in 0..3 {
+                    s[c] += mu[c] * hi;
+                }
+            }
+            s
+        };
+        let sg_gloss = |n: DVec3| {
+            let mut s = match residual {
+                Some(r) => r.mean(n.as_vec3(), GLOSS_LAMBDA as f32).map(|x| x as f64 * sphere_integral(GLOSS_LAMBDA)),
+                None => [0.0; 3],
+            };
+            for (p, l, mu) in &lobes {
+                let (_, lm, e) = product(*p, *l, n, GLOSS_LAMBDA);
+                let v = e.exp() * sphere_integral(lm);
+                for c in 0..3 {
+                    s[c] += mu[c] * v;
+                }
+            }
+            s
+        };
+        let pairs = |sg: &dyn Fn(DVec3) -> [f64; 3], pick: fn(&Prefiltered) -> [f64; 3]| {
+            rel_l2(&self.normals.iter().zip(&self.maps).map(|(&(n, om), m)| (sg(n), pick(m), om)).collect::<Vec<_>>())
+        };
+        [pairs(&sg_cosine, |m| m.0), pairs(&sg_gloss, |m| m.1)]
+    }
+}
+
+/// The three errors of `lobes` against `map` (whose [`Probes`] are
+/// `probes`) from their reconstruction `recon` ([`reconstruct`]) and,
+/// given their prefiltered `residual`, the errors of the lighting the
+/// shading's unshadowed terms see: the lobes plus the residual (E_Δ for
+/// the cosine, ∫ G_g · m_Δ for the gloss kernel G_g; the raw error the
+/// lobes').
 pub fn errors(
     map: &EnvironmentMap,
+    probes: &Probes,
     lobes: &[SgLobe],
     recon: &[[f64; 3]],
     residual: Option<&avis_pipeline::artifact::FitResidual>,
 ) -> (FitErrors, Option<FitErrors>) {
-    crate::sg::hemisphere::warm_tables();
-    let lobes: Vec<_> = lobes.iter().map(lobe_f64).collect();
     let (w, h) = (map.width as usize, map.height as usize);
     // Raw: texel centres of the full map ([`reconstruct`]), reduced row by row in order.
     let rows: Vec<(f64, f64)> = (0..h)
@@ -295,55 +366,9 @@ pub fn errors(
         .collect();
     let (num, den) = rows.iter().fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
     let raw = if den > 0.0 { (num / den).sqrt() } else { 0.0 };
-
-    // The prefiltered maps of the source are summed over its full-resolution
-    // texels: at 128 × 64 a sun's energy would sit up to half a texel (1.4°)
-    // from where it is, and a 10° gloss kernel changes by ~40 % over that.
-    let probe =
-        EnvironmentMap { width: PROBE.0, height: PROBE.1, texels: vec![], source: String::new(), clamped_texels: 0 };
-    let normals: Vec<(DVec3, f64)> = (0..PROBE.1)
-        .flat_map(|j| (0..PROBE.0).map(move |i| (i, j)))
-        .map(|(i, j)| {
-            let d = probe.texel_direction(i, j);
-            (DVec3::new(d.x as f64, d.y as f64, d.z as f64), probe.texel_solid_angle(j))
-        })
-        .collect();
-    let maps = prefiltered_by_rows(map).unwrap_or_else(|| prefiltered_direct(map, &normals));
-    use avis_pipeline::artifact::FitResidual;
-    let sg_cosine = |n: DVec3, residual: Option<&FitResidual>| {
-        let mut s = match residual {
-            Some(r) => r.irradiance(n.as_vec3()).map(|x| x as f64),
-            None => [0.0; 3],
-        };
-        for (p, l, mu) in &lobes {
-            let hi = hemisphere_integral_per_row(*l, n.dot(*p), Weight::Cosine);
-            for c in 0..3 {
-                s[c] += mu[c] * hi;
-            }
-        }
-        s
-    };
-    let sg_gloss = |n: DVec3, residual: Option<&FitResidual>| {
-        let mut s = match residual {
-            Some(r) => r.mean(n.as_vec3(), GLOSS_LAMBDA as f32).map(|x| x as f64 * sphere_integral(GLOSS_LAMBDA)),
-            None => [0.0; 3],
-        };
-        for (p, l, mu) in &lobes {
-            let (_, lm, e) = product(*p, *l, n, GLOSS_LAMBDA);
-            let v = e.exp() * sphere_integral(lm);
-            for c in 0..3 {
-                s[c] += mu[c] * v;
-            }
-        }
-        s
-    };
-    let pairs = |sg: &dyn Fn(DVec3) -> [f64; 3], pick: fn(&Prefiltered) -> [f64; 3]| {
-        rel_l2(&normals.iter().zip(&maps).map(|(&(n, om), m)| (sg(n), pick(m), om)).collect::<Vec<_>>())
-    };
-    let with = |r: Option<&FitResidual>| FitErrors {
-        raw,
-        cosine: pairs(&|n| sg_cosine(n, r), |m| m.0),
-        gloss: pairs(&|n| sg_gloss(n, r), |m| m.1),
+    let with = |r| {
+        let [cosine, gloss] = probes.prefiltered_errors(lobes, r);
+        FitErrors { raw, cosine, gloss }
     };
     (with(None), residual.map(|r| with(Some(r))))
 }

@@ -235,52 +235,145 @@ const CULL: f64 = 30.0;
 /// studio; at e^−12 the fourth digit moves.
 const GRAD_CULL: f64 = 16.0;
 
-/// Non-negative least squares for the amplitudes (axes and λ fixed), per
-/// channel, by projected Gauss–Seidel on the analytic Gram matrix
-/// ∫ G_k G_l dω (closed form through the product), which stays exact for
-/// lobes narrower than a texel.
-fn solve_amplitudes(s: &Samples, lobes: &mut [Lobe]) {
-    let n = lobes.len();
-    let mut gram = vec![0.0f64; n * n];
-    for k in 0..n {
-        for l in 0..n {
-            let (_, lm, e) = product(lobes[k].axis, lobes[k].lambda(), lobes[l].axis, lobes[l].lambda());
-            gram[k * n + l] = e.exp() * sphere_integral(lm);
-        }
+/// What the fit minimises: Σ ω |m − L|² over the texels.
+struct Objective<'a> {
+    s: &'a Samples,
+}
+
+/// Every row's model and hits ([`row_model`]).
+type RowModels = Vec<(Vec<[f64; 3]>, Vec<Hit>)>;
+
+impl<'a> Objective<'a> {
+    /// The objective on `s`.
+    fn new(s: &'a Samples) -> Self {
+        Objective { s }
     }
-    let b: Vec<[f64; 3]> = lobes
-        .par_iter()
-        .map(|lobe| {
-            let mut acc = [0.0; 3];
-            let lambda = lobe.lambda();
-            let angles = AxisAngles::of(lobe.axis);
-            for row in &s.rows {
-                for t in row.window(&angles, lambda, CULL).into_iter().flatten().map(|i| row.start + i) {
-                    let x = 0.5 * (s.dirs[t] - lobe.axis).length_squared() * lambda;
-                    if x < CULL {
-                        let g = (-x).exp() * s.omega[t];
-                        for c in 0..3 {
-                            acc[c] += g * s.values[t][c];
+
+    fn models(&self, lobes: &[Lobe], pre: &Prepared) -> RowModels {
+        self.s
+            .rows
+            .par_iter()
+            .map(|row| {
+                let (mut model, mut hits) = (Vec::new(), Vec::new());
+                row_model(self.s, row, lobes, pre, &mut model, &mut hits);
+                (model, hits)
+            })
+            .collect()
+    }
+
+    /// The objective's value for `lobes`.
+    fn value(&self, lobes: &[Lobe]) -> f64 {
+        let pre = Prepared::of(lobes);
+        let models = self.models(lobes, &pre);
+        let mut raw = 0.0;
+        for (row, (model, _)) in self.s.rows.iter().zip(&models) {
+            for (i, m) in model.iter().enumerate() {
+                let t = row.start + i;
+                raw += self.s.omega[t] * (0..3).map(|c| (m[c] - self.s.values[t][c]).powi(2)).sum::<f64>();
+            }
+        }
+        raw
+    }
+
+    /// Gradient with respect to (axis, ln λ, ln μ), reduced in row order.
+    /// Each lobe visits only the texels of each row within its
+    /// [`GRAD_CULL`] window ([`Row::window`]): with city.hdr's λ (6 to 243,
+    /// median 30) a lobe reaches about a quarter of the sphere, and testing
+    /// every lobe at every texel was most of the fit.
+    fn gradient(&self, lobes: &[Lobe]) -> Vec<(DVec3, f64, [f64; 3])> {
+        let s = self.s;
+        let n = lobes.len();
+        let pre = Prepared::of(lobes);
+        let models = self.models(lobes, &pre);
+        let partials: Vec<Vec<(DVec3, f64, [f64; 3])>> = s
+            .rows
+            .par_iter()
+            .zip(&models)
+            .map(|(row, (model, hits))| {
+                let residual: Vec<[f64; 3]> = model
+                    .iter()
+                    .enumerate()
+                    .map(|(i, m)| {
+                        let t = row.start + i;
+                        std::array::from_fn(|c| 2.0 * s.omega[t] * (m[c] - s.values[t][c]))
+                    })
+                    .collect();
+                let mut g = vec![(DVec3::ZERO, 0.0, [0.0; 3]); n];
+                for &(k, i, x, e) in hits.iter() {
+                    let (k, r) = (k as usize, residual[i as usize]);
+                    let mu = pre.mus[k];
+                    let rmu: f64 = (0..3).map(|c| r[c] * mu[c]).sum::<f64>() * e;
+                    let lambda = pre.lambdas[k];
+                    g[k].0 += s.dirs[row.start + i as usize] * (rmu * lambda);
+                    g[k].1 += -rmu * lambda * x;
+                    for c in 0..3 {
+                        g[k].2[c] += r[c] * mu[c] * e;
+                    }
+                }
+                g
+            })
+            .collect();
+        let mut total = vec![(DVec3::ZERO, 0.0, [0.0; 3]); n];
+        for p in partials {
+            for (t, q) in total.iter_mut().zip(p) {
+                t.0 += q.0;
+                t.1 += q.1;
+                for c in 0..3 {
+                    t.2[c] += q.2[c];
+                }
+            }
+        }
+        total
+    }
+
+    /// Non-negative least squares for the amplitudes (axes and λ fixed),
+    /// per channel, by projected Gauss–Seidel from the current amplitudes
+    /// on the analytic Gram matrix ∫ G_k G_l dω (closed form through the
+    /// product), which stays exact for lobes narrower than a texel.
+    fn solve_amplitudes(&self, lobes: &mut [Lobe]) {
+        let s = self.s;
+        let n = lobes.len();
+        let mut gram = vec![0.0f64; n * n];
+        for k in 0..n {
+            for l in 0..n {
+                let (_, lm, e) = product(lobes[k].axis, lobes[k].lambda(), lobes[l].axis, lobes[l].lambda());
+                gram[k * n + l] = e.exp() * sphere_integral(lm);
+            }
+        }
+        let b: Vec<[f64; 3]> = lobes
+            .par_iter()
+            .map(|lobe| {
+                let mut acc = [0.0; 3];
+                let lambda = lobe.lambda();
+                let angles = AxisAngles::of(lobe.axis);
+                for row in &s.rows {
+                    for t in row.window(&angles, lambda, CULL).into_iter().flatten().map(|i| row.start + i) {
+                        let x = 0.5 * (s.dirs[t] - lobe.axis).length_squared() * lambda;
+                        if x < CULL {
+                            let g = (-x).exp() * s.omega[t];
+                            for c in 0..3 {
+                                acc[c] += g * s.values[t][c];
+                            }
                         }
                     }
                 }
-            }
-            acc
-        })
-        .collect();
-    for c in 0..3 {
-        let mut mu: Vec<f64> = lobes.iter().map(|l| l.ln_mu[c].exp()).collect();
-        for _ in 0..400 {
-            for k in 0..n {
-                let dot: f64 = (0..n).map(|l| gram[k * n + l] * mu[l]).sum();
-                let diag = gram[k * n + k];
-                if diag > 0.0 {
-                    mu[k] = (mu[k] + (b[k][c] - dot) / diag).max(0.0);
+                acc
+            })
+            .collect();
+        for c in 0..3 {
+            let mut mu: Vec<f64> = lobes.iter().map(|l| l.ln_mu[c].exp()).collect();
+            for _ in 0..400 {
+                for k in 0..n {
+                    let dot: f64 = (0..n).map(|l| gram[k * n + l] * mu[l]).sum();
+                    let diag = gram[k * n + k];
+                    if diag > 0.0 {
+                        mu[k] = (mu[k] + (b[k][c] - dot) / diag).max(0.0);
+                    }
                 }
             }
-        }
-        for (lobe, m) in lobes.iter_mut().zip(&mu) {
-            lobe.ln_mu[c] = m.max(1e-30).ln();
+            for (lobe, m) in lobes.iter_mut().zip(&mu) {
+                lobe.ln_mu[c] = m.max(1e-30).ln();
+            }
         }
     }
 }
@@ -289,82 +382,66 @@ fn solve_amplitudes(s: &Samples, lobes: &mut [Lobe]) {
 /// the row, ½|d − p|², e^(−λ x)).
 type Hit = (u32, u32, f64, f64);
 
-/// Gradient of Σ ω (model − L)² with respect to (axis, ln λ, ln μ), reduced
-/// in row order. Each lobe visits only the texels of each row within its
-/// [`GRAD_CULL`] window ([`Row::window`]): with city.hdr's λ (6 to 243,
-/// median 30) a lobe reaches about a quarter of the sphere, and testing
-/// every lobe at every texel was most of the fit.
-fn gradient(s: &Samples, lobes: &[Lobe]) -> Vec<(DVec3, f64, [f64; 3])> {
-    let n = lobes.len();
-    // λ, μ and the axis angles of every lobe, once.
-    let lambdas: Vec<f64> = lobes.iter().map(Lobe::lambda).collect();
-    let mus: Vec<[f64; 3]> = lobes.iter().map(|l| l.ln_mu.map(f64::exp)).collect();
-    let angles: Vec<AxisAngles> = lobes.iter().map(|l| AxisAngles::of(l.axis)).collect();
-    let partials: Vec<Vec<(DVec3, f64, [f64; 3])>> = s
-        .rows
-        .par_iter()
-        .map_init(
-            || (Vec::new(), Vec::new()),
-            |(residual, hits): &mut (Vec<[f64; 3]>, Vec<Hit>), row| {
-                // The model at each texel of the row, its lobes added in lobe order.
-                residual.clear();
-                residual.resize(row.len, [0.0; 3]);
-                hits.clear();
-                for (k, lobe) in lobes.iter().enumerate() {
-                    for i in row.window(&angles[k], lambdas[k], GRAD_CULL).into_iter().flatten() {
-                        let x = 0.5 * (s.dirs[row.start + i] - lobe.axis).length_squared();
-                        let lx = x * lambdas[k];
-                        if lx < GRAD_CULL {
-                            let e = (-lx).exp();
-                            for c in 0..3 {
-                                residual[i][c] += mus[k][c] * e;
-                            }
-                            hits.push((k as u32, i as u32, x, e));
-                        }
-                    }
+/// Every lobe's λ, μ and axis angles, computed once per pass.
+struct Prepared {
+    lambdas: Vec<f64>,
+    mus: Vec<[f64; 3]>,
+    angles: Vec<AxisAngles>,
+}
+
+impl Prepared {
+    fn of(lobes: &[Lobe]) -> Self {
+        Prepared {
+            lambdas: lobes.iter().map(Lobe::lambda).collect(),
+            mus: lobes.iter().map(|l| l.ln_mu.map(f64::exp)).collect(),
+            angles: lobes.iter().map(|l| AxisAngles::of(l.axis)).collect(),
+        }
+    }
+}
+
+/// The model at each texel of `row` into `model`, its lobes added in lobe
+/// order, each over the texels within its [`GRAD_CULL`] window
+/// ([`Row::window`]); every lobe–texel pair it adds into `hits`.
+fn row_model(s: &Samples, row: &Row, lobes: &[Lobe], pre: &Prepared, model: &mut Vec<[f64; 3]>, hits: &mut Vec<Hit>) {
+    model.clear();
+    model.resize(row.len, [0.0; 3]);
+    hits.clear();
+    for (k, lobe) in lobes.iter().enumerate() {
+        for i in row.window(&pre.angles[k], pre.lambdas[k], GRAD_CULL).into_iter().flatten() {
+            let x = 0.5 * (s.dirs[row.start + i] - lobe.axis).length_squared();
+            let lx = x * pre.lambdas[k];
+            if lx < GRAD_CULL {
+                let e = (-lx).exp();
+                for c in 0..3 {
+                    model[i][c] += pre.mus[k][c] * e;
                 }
-                for (i, r) in residual.iter_mut().enumerate() {
-                    let t = row.start + i;
-                    *r = std::array::from_fn(|c| 2.0 * s.omega[t] * (r[c] - s.values[t][c]));
-                }
-                let mut g = vec![(DVec3::ZERO, 0.0, [0.0; 3]); n];
-                for &(k, i, x, e) in hits.iter() {
-                    let (k, r) = (k as usize, residual[i as usize]);
-                    let mu = mus[k];
-                    let rmu: f64 = (0..3).map(|c| r[c] * mu[c]).sum::<f64>() * e;
-                    let lambda = lambdas[k];
-                    g[k].0 += s.dirs[row.start + i as usize] * (rmu * lambda);
-                    g[k].1 += -rmu * lambda * x;
-                    for c in 0..3 {
-                        g[k].2[c] += r[c] * mu[c] * e;
-                    }
-                }
-                g
-            },
-        )
-        .collect();
-    let mut total = vec![(DVec3::ZERO, 0.0, [0.0; 3]); n];
-    for p in partials {
-        for (t, q) in total.iter_mut().zip(p) {
-            t.0 += q.0;
-            t.1 += q.1;
-            for c in 0..3 {
-                t.2[c] += q.2[c];
+                hits.push((k as u32, i as u32, x, e));
             }
         }
     }
-    total
 }
 
-/// Adam on all lobe parameters, with the amplitudes re-solved by NNLS every 20 steps.
-fn optimise(s: &Samples, lobes: &mut [Lobe], iterations: u32) {
+/// Adam on all lobe parameters, with the amplitudes re-solved by NNLS every
+/// 20 steps; the lobes end as the best state by [`objective`] among the
+/// input and every NNLS solve, so that the fit never leaves them worse
+/// than it found them (Adam's steps need not descend, and the NNLS's Gram
+/// matrix is the exact one, not the texels' sums).
+fn optimise(obj: &Objective, lobes: &mut [Lobe], iterations: u32) {
     let n = lobes.len();
     let (b1, b2, eps) = (0.9, 0.999, 1e-30);
     let mut m = vec![[0.0f64; 7]; n];
     let mut v = vec![[0.0f64; 7]; n];
-    solve_amplitudes(s, lobes);
+    let mut best = (obj.value(lobes), lobes.to_vec());
+    let mut keep_best = |lobes: &[Lobe]| {
+        let e = obj.value(lobes);
+        if e < best.0 {
+            best = (e, lobes.to_vec());
+        }
+    };
+    obj.solve_amplitudes(lobes);
+    keep_best(lobes);
     for it in 0..iterations {
-        let g = gradient(s, lobes);
+        let g = obj.gradient(lobes);
         // Cosine-decayed steps: 0.02 rad for axes, 0.05 for the logs.
         let decay = 0.5 * (1.0 + (std::f64::consts::PI * it as f64 / iterations.max(1) as f64).cos());
         let steps = [0.02 * decay, 0.02 * decay, 0.02 * decay, 0.05 * decay, 0.05 * decay, 0.05 * decay, 0.05 * decay];
@@ -385,36 +462,117 @@ fn optimise(s: &Samples, lobes: &mut [Lobe], iterations: u32) {
             lobe.axis = (lobe.axis + DVec3::new(delta[0], delta[1], delta[2])).normalize();
             lobe.ln_lambda = (lobe.ln_lambda + delta[3]).clamp(0.01f64.ln(), 1e4f64.ln());
             for c in 0..3 {
-                lobe.ln_mu[c] = (lobe.ln_mu[c] + delta[4 + c]).max(-69.0);
+                lobe.ln_mu[c] = (lobe.ln_mu[c] + delta[4 + c]).max(LN_MU_FLOOR);
             }
         }
         if it % 20 == 19 {
-            solve_amplitudes(s, lobes);
+            obj.solve_amplitudes(lobes);
+            keep_best(lobes);
         }
     }
-    solve_amplitudes(s, lobes);
+    obj.solve_amplitudes(lobes);
+    keep_best(lobes);
+    lobes.copy_from_slice(&best.1);
 }
 
-/// Fits `n` lobes to `map`: a quarter of the iterations at a quarter of
-/// `width`, then the rest at `width`.
-pub fn fit_smooth(map: &EnvironmentMap, n: usize, width: u32, iterations: u32) -> Vec<SgLobe> {
-    let coarse = downsample_equal_area(map, (width / 4).max(16));
-    let total_omega: f64 = coarse.omega.iter().sum();
-    let mean: [f64; 3] = std::array::from_fn(|c| {
-        coarse.values.iter().zip(&coarse.omega).map(|(v, o)| v[c] * o).sum::<f64>() / total_omega
-    });
-    let mut lobes = initial(n, mean);
-    optimise(&coarse, &mut lobes, iterations / 4);
+/// Below this many smooth lobes at half the level, a level is fitted from
+/// the Fibonacci start ([`fit_smooth`]).
+pub const NEST_BASE: usize = 8;
+
+/// Fits the smooth lobes of an L-lobe fit whose `sources` lobes went to
+/// bright sources: L − `sources` lobes to `map`. The levels nest: where
+/// L/2 leaves at least [`NEST_BASE`] smooth lobes, the fit continues the
+/// L/2 fit's lobes (computed the same way) with the rest placed at the
+/// largest residuals, and since [`optimise`] keeps the best state, L lobes
+/// never fit the working map worse than L/2 do.
+/// Otherwise a quarter of the iterations run at a quarter of `width`, then
+/// all at `width`.
+pub fn fit_smooth(map: &EnvironmentMap, lobes: usize, sources: usize, width: u32, iterations: u32) -> Vec<SgLobe> {
     let fine = downsample_equal_area(map, width);
-    optimise(&fine, &mut lobes, iterations);
+    to_sg(&fit_level(map, &Objective::new(&fine), lobes, sources, width, iterations))
+}
+
+/// The lobes as the artifact holds them; an amplitude the fit left at its
+/// floor (e^−69, a lobe the NNLS gave nothing) is zero.
+fn to_sg(lobes: &[Lobe]) -> Vec<SgLobe> {
     lobes
         .iter()
         .map(|l| SgLobe {
             axis: glam::Vec3::new(l.axis.x as f32, l.axis.y as f32, l.axis.z as f32),
             sharpness: l.lambda() as f32,
-            amplitude: l.ln_mu.map(|x| x.exp() as f32),
+            amplitude: l.ln_mu.map(|x| if x <= LN_MU_FLOOR { 0.0 } else { x.exp() as f32 }),
         })
         .collect()
+}
+
+/// The floor of a lobe's ln μ (e^−69 ≈ 1e-30): a lobe there adds nothing.
+const LN_MU_FLOOR: f64 = -69.0;
+
+/// The smooth lobes of level `lobes` ([`fit_smooth`]).
+fn fit_level(
+    map: &EnvironmentMap,
+    fine: &Objective,
+    lobes: usize,
+    sources: usize,
+    width: u32,
+    iterations: u32,
+) -> Vec<Lobe> {
+    let n = lobes - sources;
+    let half = lobes / 2;
+    if half >= sources + NEST_BASE {
+        let mut fitted = fit_level(map, fine, half, sources, width, iterations);
+        let placed = at_residual_peaks(fine.s, &fitted, n - fitted.len(), n);
+        fitted.extend(placed);
+        optimise(fine, &mut fitted, iterations);
+        fitted
+    } else {
+        let coarse = downsample_equal_area(map, (width / 4).max(16));
+        let total_omega: f64 = coarse.omega.iter().sum();
+        let mean: [f64; 3] = std::array::from_fn(|c| {
+            coarse.values.iter().zip(&coarse.omega).map(|(v, o)| v[c] * o).sum::<f64>() / total_omega
+        });
+        let mut fitted = initial(n, mean);
+        optimise(&Objective::new(&coarse), &mut fitted, iterations / 4);
+        optimise(fine, &mut fitted, iterations);
+        fitted
+    }
+}
+
+/// `count` new lobes for a fit of `n` at the texels where the map most
+/// exceeds the lobes' model (by luminance), at least a lobe's width
+/// (√(2/λ), λ as [`initial`] gives n lobes) apart; where too few such
+/// peaks remain, the rest on a Fibonacci sphere. Their amplitudes start at
+/// zero, so the lobes' model is the fitted one until the NNLS gives them
+/// theirs.
+fn at_residual_peaks(s: &Samples, fitted: &[Lobe], count: usize, n: usize) -> Vec<Lobe> {
+    let pre = Prepared::of(fitted);
+    let mut excess = vec![0.0f64; s.dirs.len()];
+    let (mut model, mut hits) = (Vec::new(), Vec::new());
+    for row in &s.rows {
+        row_model(s, row, fitted, &pre, &mut model, &mut hits);
+        for (i, m) in model.iter().enumerate() {
+            let t = row.start + i;
+            let d: [f32; 3] = std::array::from_fn(|c| (s.values[t][c] - m[c]) as f32);
+            excess[t] = super::bright::luminance(d);
+        }
+    }
+    let mut order: Vec<usize> = (0..excess.len()).filter(|&t| excess[t] > 0.0).collect();
+    order.sort_by(|&a, &b| excess[b].total_cmp(&excess[a]).then(a.cmp(&b)));
+    let lambda = (n as f64 / 4.0).max(0.5);
+    let min_cos = 1.0 - 1.0 / lambda; // ½|a − b|² > 1/λ: √(2/λ) apart
+    let mut axes: Vec<DVec3> = Vec::with_capacity(count);
+    for t in order {
+        if axes.len() == count {
+            break;
+        }
+        let d = s.dirs[t];
+        if axes.iter().all(|a| a.dot(d) < min_cos) {
+            axes.push(d);
+        }
+    }
+    let fill = initial(count - axes.len(), [0.0; 3]);
+    axes.extend(fill.iter().map(|l| l.axis));
+    axes.into_iter().map(|axis| Lobe { axis, ln_lambda: lambda.ln(), ln_mu: [LN_MU_FLOOR; 3] }).collect()
 }
 
 #[cfg(test)]
@@ -444,6 +602,31 @@ mod tests {
         assert!(merged.dirs.iter().all(|d| (d.length() - 1.0).abs() < 1e-6));
         let equator: usize = merged.dirs.iter().filter(|d| d.y.abs() < 0.03).count();
         assert_eq!(equator, 2 * 128, "the two rows nearest the equator");
+    }
+
+    /// A level continued from half as many lobes never fits the working map
+    /// worse than they do, and the added lobes buy something: a random map
+    /// with bright texels, levels 8 → 16 → 32 → 64 without bright sources,
+    /// each level's objective against the level below it.
+    #[test]
+    fn more_lobes_never_fit_the_working_map_worse() {
+        let mut map = super::super::random_map(128, 64, 12);
+        for (k, t) in map.texels.iter_mut().enumerate() {
+            if k % 997 < 3 {
+                *t = t.map(|v| 40.0 * v + 10.0);
+            }
+        }
+        let samples = downsample_equal_area(&map, 64);
+        let obj = Objective::new(&samples);
+        let mut previous = f64::INFINITY;
+        for lobes in [8, 16, 32, 64] {
+            let fitted = fit_level(&map, &obj, lobes, 0, 64, 40);
+            assert_eq!(fitted.len(), lobes);
+            let e = obj.value(&fitted);
+            println!("L = {lobes}: objective {e:.6e}");
+            assert!(e < previous, "L = {lobes}: {e} after {previous}");
+            previous = e;
+        }
     }
 
     /// A row's window holds every texel where the lobe passes the cut

@@ -9,15 +9,18 @@
 //!    right by construction), λ from the second moment E[1 − p·ω] = 1/λ
 //!    (up to 1e5 for sources smaller than a texel). The window is then
 //!    filled with its background.
-//! 2. **The rest** ([`fit`]): the remaining L′ lobes start on a Fibonacci
-//!    sphere and are fitted by solid-angle weighted least squares on a
+//! 2. **The rest** ([`fit`]): the remaining L′ lobes continue the fit of
+//!    L/2 lobes (computed the same way) with the new ones placed at the
+//!    largest residuals, or, below 8 smooth lobes at L/2, start on a
+//!    Fibonacci sphere; they are fitted by solid-angle weighted least squares on a
 //!    box-downsampled copy of the map (first at a quarter of the working
 //!    width, then at it; near the poles a row's texels merged in runs so
 //!    that none is much wider than tall, [`fit::downsample_equal_area`]):
 //!    Adam on (axis, ln λ, ln μ) — positivity by
 //!    parameterisation — alternating with non-negative least squares for
-//!    the RGB amplitudes. Sums are reduced in a fixed chunk order, so the
-//!    fit is deterministic whatever the thread count.
+//!    the RGB amplitudes, the best state kept, so that L lobes never fit
+//!    the working map worse than L/2. Sums are reduced in a fixed chunk
+//!    order, so the fit is deterministic whatever the thread count.
 //!
 //! The artifact reports the relative L2 error of the reconstruction on the
 //! full-resolution texels, and of the cosine- and gloss-prefiltered maps
@@ -61,7 +64,7 @@ impl LightingFitParams {
             lobes,
             fit_width: 128,
             iterations: 160,
-            max_bright_sources: (lobes / 8).clamp(1, 4),
+            max_bright_sources: (lobes / 4).clamp(1, 4),
             residual: true,
         }
     }
@@ -86,7 +89,10 @@ impl Stage for SgLightingFit {
     // 4: each lobe's texels by row windows (`fit::Row::window`), the
     //    gradient reduced in row order.
     // 5: the prefiltered residual (`residual`).
-    const VERSION: u32 = 5;
+    // 6: levels nested from L/2 (`fit::fit_smooth`), the best state kept;
+    //    a bright source's window ends where its fall-off does
+    //    (`bright::TAIL`); up to 4 bright sources from L = 16.
+    const VERSION: u32 = 6;
     const INPUTS: &'static [Slot] = &[Slot::required("environment", ArtifactKind::EnvironmentMap)];
 
     fn run_cpu(p: &LightingFitParams, inputs: &Inputs<'_>, ctx: &RunContext) -> Result<LightingSg, StageError> {
@@ -109,26 +115,25 @@ impl Stage for SgLightingFit {
 pub fn fit_lobes(map: &EnvironmentMap, p: &LightingFitParams) -> Vec<SgLobe> {
     let max_sources = p.max_bright_sources.min(p.lobes.saturating_sub(1)) as usize;
     let (sources, residual) = bright::extract(map, max_sources);
-    let rest = p.lobes as usize - sources.len();
-    let mut lobes = sources;
-    if rest > 0 {
-        lobes.extend(fit::fit_smooth(&residual, rest, p.fit_width, p.iterations));
-    }
-    lobes
+    let (total, bright) = (p.lobes as usize, sources.len());
+    let smooth =
+        if total > bright { fit::fit_smooth(&residual, total, bright, p.fit_width, p.iterations) } else { vec![] };
+    sources.into_iter().chain(smooth).collect()
 }
 
 /// The artifact for given lobes: the lobes, their three errors against
-/// `map` and, if asked, their residual prefiltered (with the errors of the
-/// lobes plus it, [`error::errors`]). The lobes are reconstructed at the
-/// map's texels once for both.
+/// `map` (whose probes are `probes`) and, if asked, their residual
+/// prefiltered (with the errors of the lobes plus it, [`error::errors`]).
+/// The lobes are reconstructed at the map's texels once for both.
 pub fn with_errors(
     map: &EnvironmentMap,
+    probes: &error::Probes,
     lobes: Vec<SgLobe>,
     with_residual: bool,
 ) -> (LightingSg, Option<error::FitErrors>) {
     let recon = error::reconstruct(map, &lobes);
     let residual = with_residual.then(|| residual::fit_residual(map, &recon));
-    let (errors, corrected) = error::errors(map, &lobes, &recon, residual.as_ref());
+    let (errors, corrected) = error::errors(map, probes, &lobes, &recon, residual.as_ref());
     let fit = LightingSg {
         residual,
         lobes,
@@ -143,7 +148,8 @@ pub fn with_errors(
 
 /// The whole fit (the stage without the DAG plumbing), for `avis fit-env` and benchmarks.
 pub fn fit_environment(map: &EnvironmentMap, p: &LightingFitParams) -> LightingSg {
-    with_errors(map, fit_lobes(map, p), p.residual).0
+    let probes = error::Probes::of(map);
+    with_errors(map, &probes, fit_lobes(map, p), p.residual).0
 }
 
 /// A `w` × `h` map of uniform random radiance in [0, 1) (the tests' input).
