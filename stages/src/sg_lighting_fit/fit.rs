@@ -483,7 +483,7 @@ pub const NEST_BASE: usize = 8;
 /// bright sources: L − `sources` lobes to `map`. The levels nest: where
 /// L/2 leaves at least [`NEST_BASE`] smooth lobes, the fit continues the
 /// L/2 fit's lobes (computed the same way) with the rest placed at the
-/// largest residuals, and since [`optimise`] keeps the best state, L lobes
+/// largest residuals, and since the optimiser keeps the best state, L lobes
 /// never fit the working map worse than L/2 do.
 /// Otherwise a quarter of the iterations run at a quarter of `width`, then
 /// all at `width`.
