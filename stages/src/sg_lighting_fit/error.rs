@@ -51,6 +51,16 @@ fn rel_l2(pairs: &[([f64; 3], [f64; 3], f64)]) -> f64 {
 /// The probe normals of the prefiltered errors: 32 × 16 texel centres.
 const PROBE: (u32, u32) = (32, 16);
 
+/// The probe normals (texel centres of a [`PROBE`] map) and their solid angles.
+fn probe_normals() -> Vec<(DVec3, f64)> {
+    let probe =
+        EnvironmentMap { width: PROBE.0, height: PROBE.1, texels: vec![], source: String::new(), clamped_texels: 0 };
+    (0..PROBE.1)
+        .flat_map(|j| (0..PROBE.0).map(move |i| (i, j)))
+        .map(|(i, j)| (probe.texel_direction(i, j).as_dvec3(), probe.texel_solid_angle(j)))
+        .collect()
+}
+
 /// A normal's cosine- and gloss-prefiltered radiance.
 type Prefiltered = ([f64; 3], [f64; 3]);
 
@@ -276,17 +286,7 @@ pub struct Probes {
 impl Probes {
     /// The probes of `map`.
     pub fn of(map: &EnvironmentMap) -> Self {
-        let probe = EnvironmentMap {
-            width: PROBE.0,
-            height: PROBE.1,
-            texels: vec![],
-            source: String::new(),
-            clamped_texels: 0,
-        };
-        let normals: Vec<(DVec3, f64)> = (0..PROBE.1)
-            .flat_map(|j| (0..PROBE.0).map(move |i| (i, j)))
-            .map(|(i, j)| (probe.texel_direction(i, j).as_dvec3(), probe.texel_solid_angle(j)))
-            .collect();
+        let normals = probe_normals();
         let maps = prefiltered_by_rows(map).unwrap_or_else(|| prefiltered_direct(map, &normals));
         Probes { normals, maps }
     }
@@ -384,17 +384,7 @@ mod tests {
         let (w, h) = (64u32, 32u32);
         let mut map = super::super::random_map(w, h, 3);
         map.texels[(9 * w + 17) as usize] = [5e4, 4e4, 3e4];
-        let probe = EnvironmentMap {
-            width: PROBE.0,
-            height: PROBE.1,
-            texels: vec![],
-            source: String::new(),
-            clamped_texels: 0,
-        };
-        let normals: Vec<(DVec3, f64)> = (0..PROBE.1)
-            .flat_map(|j| (0..PROBE.0).map(move |i| (i, j)))
-            .map(|(i, j)| (probe.texel_direction(i, j).as_dvec3(), 0.0))
-            .collect();
+        let normals = probe_normals();
         let rows = prefiltered_by_rows(&map).expect("a 2:1 map, width a multiple of 32");
         let direct = prefiltered_direct(&map, &normals);
         let peak = direct.iter().flat_map(|(c, g)| c.iter().chain(g)).fold(0.0f64, |m, v| m.max(*v));

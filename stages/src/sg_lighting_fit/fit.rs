@@ -235,69 +235,100 @@ const CULL: f64 = 30.0;
 /// studio; at e^−12 the fourth digit moves.
 const GRAD_CULL: f64 = 16.0;
 
-/// What the fit minimises: Σ ω |m − L|² over the texels.
-struct Objective<'a> {
-    s: &'a Samples,
-}
-
-/// Every row's model and hits ([`row_model`]).
-type RowModels = Vec<(Vec<[f64; 3]>, Vec<Hit>)>;
-
-impl<'a> Objective<'a> {
-    /// The objective on `s`.
-    fn new(s: &'a Samples) -> Self {
-        Objective { s }
+/// Non-negative least squares for the amplitudes (axes and λ fixed), per
+/// channel, by projected Gauss–Seidel from the current amplitudes on the
+/// analytic Gram matrix ∫ G_k G_l dω (closed form through the product),
+/// which stays exact for lobes narrower than a texel.
+fn solve_amplitudes(s: &Samples, lobes: &mut [Lobe]) {
+    let n = lobes.len();
+    let mut gram = vec![0.0f64; n * n];
+    for k in 0..n {
+        for l in 0..n {
+            let (_, lm, e) = product(lobes[k].axis, lobes[k].lambda(), lobes[l].axis, lobes[l].lambda());
+            gram[k * n + l] = e.exp() * sphere_integral(lm);
+        }
     }
-
-    fn models(&self, lobes: &[Lobe], pre: &Prepared) -> RowModels {
-        self.s
-            .rows
-            .par_iter()
-            .map(|row| {
-                let (mut model, mut hits) = (Vec::new(), Vec::new());
-                row_model(self.s, row, lobes, pre, &mut model, &mut hits);
-                (model, hits)
-            })
-            .collect()
-    }
-
-    /// The objective's value for `lobes`.
-    fn value(&self, lobes: &[Lobe]) -> f64 {
-        let pre = Prepared::of(lobes);
-        let models = self.models(lobes, &pre);
-        let mut raw = 0.0;
-        for (row, (model, _)) in self.s.rows.iter().zip(&models) {
-            for (i, m) in model.iter().enumerate() {
-                let t = row.start + i;
-                raw += self.s.omega[t] * (0..3).map(|c| (m[c] - self.s.values[t][c]).powi(2)).sum::<f64>();
+    let b: Vec<[f64; 3]> = lobes
+        .par_iter()
+        .map(|lobe| {
+            let mut acc = [0.0; 3];
+            let lambda = lobe.lambda();
+            let angles = AxisAngles::of(lobe.axis);
+            for row in &s.rows {
+                for t in row.window(&angles, lambda, CULL).into_iter().flatten().map(|i| row.start + i) {
+                    let x = 0.5 * (s.dirs[t] - lobe.axis).length_squared() * lambda;
+                    if x < CULL {
+                        let g = (-x).exp() * s.omega[t];
+                        for c in 0..3 {
+                            acc[c] += g * s.values[t][c];
+                        }
+                    }
+                }
+            }
+            acc
+        })
+        .collect();
+    for c in 0..3 {
+        let mut mu: Vec<f64> = lobes.iter().map(|l| l.ln_mu[c].exp()).collect();
+        for _ in 0..400 {
+            for k in 0..n {
+                let dot: f64 = (0..n).map(|l| gram[k * n + l] * mu[l]).sum();
+                let diag = gram[k * n + k];
+                if diag > 0.0 {
+                    mu[k] = (mu[k] + (b[k][c] - dot) / diag).max(0.0);
+                }
             }
         }
-        raw
+        for (lobe, m) in lobes.iter_mut().zip(&mu) {
+            lobe.ln_mu[c] = m.max(1e-30).ln();
+        }
     }
+}
 
-    /// Gradient with respect to (axis, ln λ, ln μ), reduced in row order.
-    /// Each lobe visits only the texels of each row within its
-    /// [`GRAD_CULL`] window ([`Row::window`]): with city.hdr's λ (6 to 243,
-    /// median 30) a lobe reaches about a quarter of the sphere, and testing
-    /// every lobe at every texel was most of the fit.
-    fn gradient(&self, lobes: &[Lobe]) -> Vec<(DVec3, f64, [f64; 3])> {
-        let s = self.s;
-        let n = lobes.len();
-        let pre = Prepared::of(lobes);
-        let models = self.models(lobes, &pre);
-        let partials: Vec<Vec<(DVec3, f64, [f64; 3])>> = s
-            .rows
-            .par_iter()
-            .zip(&models)
-            .map(|(row, (model, hits))| {
-                let residual: Vec<[f64; 3]> = model
+/// What the fit minimises, Σ ω |model − L|² over the texels, the model as
+/// the gradient sees it ([`row_model`]); rows summed in order.
+fn objective(s: &Samples, lobes: &[Lobe]) -> f64 {
+    let pre = Prepared::of(lobes);
+    let per_row: Vec<f64> = s
+        .rows
+        .par_iter()
+        .map_init(
+            || (Vec::new(), Vec::new()),
+            |(model, hits): &mut (Vec<[f64; 3]>, Vec<Hit>), row| {
+                row_model(s, row, lobes, &pre, model, hits);
+                model
                     .iter()
                     .enumerate()
                     .map(|(i, m)| {
                         let t = row.start + i;
-                        std::array::from_fn(|c| 2.0 * s.omega[t] * (m[c] - s.values[t][c]))
+                        s.omega[t] * (0..3).map(|c| (m[c] - s.values[t][c]).powi(2)).sum::<f64>()
                     })
-                    .collect();
+                    .sum()
+            },
+        )
+        .collect();
+    per_row.iter().sum()
+}
+
+/// Gradient of [`objective`] with respect to (axis, ln λ, ln μ), reduced
+/// in row order. Each lobe visits only the texels of each row within its
+/// [`GRAD_CULL`] window ([`Row::window`]): with city.hdr's λ (6 to 243,
+/// median 30) a lobe reaches about a quarter of the sphere, and testing
+/// every lobe at every texel was most of the fit.
+fn gradient(s: &Samples, lobes: &[Lobe]) -> Vec<(DVec3, f64, [f64; 3])> {
+    let n = lobes.len();
+    let pre = Prepared::of(lobes);
+    let partials: Vec<Vec<(DVec3, f64, [f64; 3])>> = s
+        .rows
+        .par_iter()
+        .map_init(
+            || (Vec::new(), Vec::new()),
+            |(residual, hits): &mut (Vec<[f64; 3]>, Vec<Hit>), row| {
+                row_model(s, row, lobes, &pre, residual, hits);
+                for (i, r) in residual.iter_mut().enumerate() {
+                    let t = row.start + i;
+                    *r = std::array::from_fn(|c| 2.0 * s.omega[t] * (r[c] - s.values[t][c]));
+                }
                 let mut g = vec![(DVec3::ZERO, 0.0, [0.0; 3]); n];
                 for &(k, i, x, e) in hits.iter() {
                     let (k, r) = (k as usize, residual[i as usize]);
@@ -311,71 +342,20 @@ impl<'a> Objective<'a> {
                     }
                 }
                 g
-            })
-            .collect();
-        let mut total = vec![(DVec3::ZERO, 0.0, [0.0; 3]); n];
-        for p in partials {
-            for (t, q) in total.iter_mut().zip(p) {
-                t.0 += q.0;
-                t.1 += q.1;
-                for c in 0..3 {
-                    t.2[c] += q.2[c];
-                }
-            }
-        }
-        total
-    }
-
-    /// Non-negative least squares for the amplitudes (axes and λ fixed),
-    /// per channel, by projected Gauss–Seidel from the current amplitudes
-    /// on the analytic Gram matrix ∫ G_k G_l dω (closed form through the
-    /// product), which stays exact for lobes narrower than a texel.
-    fn solve_amplitudes(&self, lobes: &mut [Lobe]) {
-        let s = self.s;
-        let n = lobes.len();
-        let mut gram = vec![0.0f64; n * n];
-        for k in 0..n {
-            for l in 0..n {
-                let (_, lm, e) = product(lobes[k].axis, lobes[k].lambda(), lobes[l].axis, lobes[l].lambda());
-                gram[k * n + l] = e.exp() * sphere_integral(lm);
-            }
-        }
-        let b: Vec<[f64; 3]> = lobes
-            .par_iter()
-            .map(|lobe| {
-                let mut acc = [0.0; 3];
-                let lambda = lobe.lambda();
-                let angles = AxisAngles::of(lobe.axis);
-                for row in &s.rows {
-                    for t in row.window(&angles, lambda, CULL).into_iter().flatten().map(|i| row.start + i) {
-                        let x = 0.5 * (s.dirs[t] - lobe.axis).length_squared() * lambda;
-                        if x < CULL {
-                            let g = (-x).exp() * s.omega[t];
-                            for c in 0..3 {
-                                acc[c] += g * s.values[t][c];
-                            }
-                        }
-                    }
-                }
-                acc
-            })
-            .collect();
-        for c in 0..3 {
-            let mut mu: Vec<f64> = lobes.iter().map(|l| l.ln_mu[c].exp()).collect();
-            for _ in 0..400 {
-                for k in 0..n {
-                    let dot: f64 = (0..n).map(|l| gram[k * n + l] * mu[l]).sum();
-                    let diag = gram[k * n + k];
-                    if diag > 0.0 {
-                        mu[k] = (mu[k] + (b[k][c] - dot) / diag).max(0.0);
-                    }
-                }
-            }
-            for (lobe, m) in lobes.iter_mut().zip(&mu) {
-                lobe.ln_mu[c] = m.max(1e-30).ln();
+            },
+        )
+        .collect();
+    let mut total = vec![(DVec3::ZERO, 0.0, [0.0; 3]); n];
+    for p in partials {
+        for (t, q) in total.iter_mut().zip(p) {
+            t.0 += q.0;
+            t.1 += q.1;
+            for c in 0..3 {
+                t.2[c] += q.2[c];
             }
         }
     }
+    total
 }
 
 /// A lobe within the gradient's cut at a texel of a row: (lobe, texel in
@@ -426,22 +406,22 @@ fn row_model(s: &Samples, row: &Row, lobes: &[Lobe], pre: &Prepared, model: &mut
 /// input and every NNLS solve, so that the fit never leaves them worse
 /// than it found them (Adam's steps need not descend, and the NNLS's Gram
 /// matrix is the exact one, not the texels' sums).
-fn optimise(obj: &Objective, lobes: &mut [Lobe], iterations: u32) {
+fn optimise(s: &Samples, lobes: &mut [Lobe], iterations: u32) {
     let n = lobes.len();
     let (b1, b2, eps) = (0.9, 0.999, 1e-30);
     let mut m = vec![[0.0f64; 7]; n];
     let mut v = vec![[0.0f64; 7]; n];
-    let mut best = (obj.value(lobes), lobes.to_vec());
+    let mut best = (objective(s, lobes), lobes.to_vec());
     let mut keep_best = |lobes: &[Lobe]| {
-        let e = obj.value(lobes);
+        let e = objective(s, lobes);
         if e < best.0 {
             best = (e, lobes.to_vec());
         }
     };
-    obj.solve_amplitudes(lobes);
+    solve_amplitudes(s, lobes);
     keep_best(lobes);
     for it in 0..iterations {
-        let g = obj.gradient(lobes);
+        let g = gradient(s, lobes);
         // Cosine-decayed steps: 0.02 rad for axes, 0.05 for the logs.
         let decay = 0.5 * (1.0 + (std::f64::consts::PI * it as f64 / iterations.max(1) as f64).cos());
         let steps = [0.02 * decay, 0.02 * decay, 0.02 * decay, 0.05 * decay, 0.05 * decay, 0.05 * decay, 0.05 * decay];
@@ -466,11 +446,11 @@ fn optimise(obj: &Objective, lobes: &mut [Lobe], iterations: u32) {
             }
         }
         if it % 20 == 19 {
-            obj.solve_amplitudes(lobes);
+            solve_amplitudes(s, lobes);
             keep_best(lobes);
         }
     }
-    obj.solve_amplitudes(lobes);
+    solve_amplitudes(s, lobes);
     keep_best(lobes);
     lobes.copy_from_slice(&best.1);
 }
@@ -489,7 +469,7 @@ pub const NEST_BASE: usize = 8;
 /// all at `width`.
 pub fn fit_smooth(map: &EnvironmentMap, lobes: usize, sources: usize, width: u32, iterations: u32) -> Vec<SgLobe> {
     let fine = downsample_equal_area(map, width);
-    to_sg(&fit_level(map, &Objective::new(&fine), lobes, sources, width, iterations))
+    to_sg(&fit_level(map, &fine, lobes, sources, width, iterations))
 }
 
 /// The lobes as the artifact holds them; an amplitude the fit left at its
@@ -511,7 +491,7 @@ const LN_MU_FLOOR: f64 = -69.0;
 /// The smooth lobes of level `lobes` ([`fit_smooth`]).
 fn fit_level(
     map: &EnvironmentMap,
-    fine: &Objective,
+    fine: &Samples,
     lobes: usize,
     sources: usize,
     width: u32,
@@ -521,7 +501,7 @@ fn fit_level(
     let half = lobes / 2;
     if half >= sources + NEST_BASE {
         let mut fitted = fit_level(map, fine, half, sources, width, iterations);
-        let placed = at_residual_peaks(fine.s, &fitted, n - fitted.len(), n);
+        let placed = at_residual_peaks(fine, &fitted, n - fitted.len(), n);
         fitted.extend(placed);
         optimise(fine, &mut fitted, iterations);
         fitted
@@ -532,7 +512,7 @@ fn fit_level(
             coarse.values.iter().zip(&coarse.omega).map(|(v, o)| v[c] * o).sum::<f64>() / total_omega
         });
         let mut fitted = initial(n, mean);
-        optimise(&Objective::new(&coarse), &mut fitted, iterations / 4);
+        optimise(&coarse, &mut fitted, iterations / 4);
         optimise(fine, &mut fitted, iterations);
         fitted
     }
@@ -617,12 +597,11 @@ mod tests {
             }
         }
         let samples = downsample_equal_area(&map, 64);
-        let obj = Objective::new(&samples);
         let mut previous = f64::INFINITY;
         for lobes in [8, 16, 32, 64] {
-            let fitted = fit_level(&map, &obj, lobes, 0, 64, 40);
+            let fitted = fit_level(&map, &samples, lobes, 0, 64, 40);
             assert_eq!(fitted.len(), lobes);
-            let e = obj.value(&fitted);
+            let e = objective(&samples, &fitted);
             println!("L = {lobes}: objective {e:.6e}");
             assert!(e < previous, "L = {lobes}: {e} after {previous}");
             previous = e;
